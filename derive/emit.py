@@ -1,0 +1,195 @@
+"""Code emission: model description -> files, through jinja2 templates.
+
+All expressions, index maps and dimensions are computed here; the templates only
+print. One ``sympy.cse`` runs over all outputs of each generated function.
+Files are written into a temporary folder beside the destination and moved into
+place only when all of them rendered, so a failure never leaves a half-written
+model.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+from derive.description import dumps, parse_expressions
+
+#: (template, output file pattern) pairs rendered for every model.
+TARGETS: list[tuple[str, str]] = [
+    ("numpy_module.py.j2", "{name}.py"),
+]
+
+
+@dataclass
+class Block:
+    """Straight-line code for one generated function: CSE temporaries, then outputs.
+
+    Attributes
+    ----------
+    temps : list of (str, str)
+        (name, expression code).
+    outputs : list of (str, str)
+        (target code, expression code), zero entries omitted where the target is
+        preallocated with zeros.
+    """
+
+    temps: list = field(default_factory=list)
+    outputs: list = field(default_factory=list)
+
+
+class _PyPrinter(PythonCodePrinter):
+    """Plain Python arithmetic (the expressions are polynomials in named symbols)."""
+
+    def _print_Pow(self, expr, rational=False):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 2 <= int(exp) <= 4:
+            b = self.parenthesize(base, 100)
+            return "*".join([b] * int(exp))
+        return super()._print_Pow(expr, rational=rational)
+
+
+def _block(targets: list[tuple[str, sp.Expr]], printer, prefix: str = "t", skip_zero: bool = True) -> Block:
+    exprs = [e for _, e in targets]
+    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
+    blk = Block()
+    blk.temps = [(str(s), printer.doprint(e)) for s, e in temps]
+    for (target, _), e in zip(targets, reduced):
+        if skip_zero and e == 0:
+            continue
+        blk.outputs.append((target, printer.doprint(e)))
+    return blk
+
+
+def _entries(name: str, m: sp.Matrix, symmetric: bool = False) -> list[tuple[str, sp.Expr]]:
+    out = []
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            if symmetric and j < i:
+                continue
+            out.append((f"{name}[{i}, {j}]", m[i, j]))
+    return out
+
+
+def _subs(value, zeros: dict):
+    if isinstance(value, dict):
+        return {k: _subs(v, zeros) for k, v in value.items()}
+    if isinstance(value, (sp.Expr, sp.MatrixBase)):
+        return value.subs(zeros) if zeros else value
+    return value
+
+
+def numpy_context(desc: dict) -> dict:
+    """Everything the NumPy template prints."""
+    ex = parse_expressions(desc)
+    syms = ex["syms"]
+    # Constants that are exactly zero (orthogonal modes) are substituted, so the
+    # generated code carries no dead terms.
+    zeros = {syms.constants[k]: 0 for k, v in desc["constants"].items() if v == 0.0}
+    ex = {k: _subs(v, zeros) for k, v in ex.items()}
+    pr = _PyPrinter()
+    M, K = ex["mass_matrix"], ex["stiffness"]
+    nq = M.shape[0]
+    q = sp.Matrix(syms.q)
+    nrhs = (-ex["coriolis_vector"] - K * q).applyfunc(sp.expand)
+    sym_pairs = [(i, j) for i in range(nq) for j in range(i + 1, nq)]
+
+    dyn = _block(_entries("M", M, True) + [(f"r[{i}]", nrhs[i]) for i in range(nq)], pr)
+    sdc = _block(_entries("M", M, True)
+                 + _entries("N1", ex["sdc_numerator"]["christoffel"])
+                 + _entries("N2", ex["sdc_numerator"]["paper"]), pr)
+    blocks = {
+        "dynamics": dyn,
+        "sdc": sdc,
+        "mass": _block(_entries("M", M, True), pr),
+        "coriolis_vector": _block([(f"h[{i}]", ex["coriolis_vector"][i]) for i in range(nq)], pr),
+        "coriolis_matrix": _block(_entries("C", ex["coriolis_matrix"]), pr),
+        "stiffness": _block(_entries("K", K), pr),
+        "output": _block([("y", ex["output"])], pr, skip_zero=False),
+        "tip": _block([("v", ex["tip_deflection"])], pr, skip_zero=False),
+        "energy": _block([("e", ex["energy"])], pr, skip_zero=False),
+    }
+    consts = desc["constants"]
+    n = desc["n_modes"]
+    const_lines = [(k, repr(float(consts[k]))) for k in sorted(consts)]
+    params = desc["params"]
+    units = desc["params_units"]
+    return {
+        "d": desc,
+        "n": n,
+        "nq": nq,
+        "ns": desc["n_states"],
+        "state_names": desc["state_names"],
+        "state_units": [desc["state_units"][s] for s in desc["state_names"]],
+        "coord_names": desc["coord_names"],
+        "const_lines": const_lines,
+        "params": [(k, repr(float(params[k])), units[k]) for k in sorted(params)],
+        "freqs": [repr(float(f)) for f in desc["natural_frequencies_hz"]],
+        "exact_freqs": [repr(float(f)) for f in desc["exact_frequencies_hz"]],
+        "modes": [(repr(float(m["beta"])), [repr(float(c)) for c in m["coeffs"]]) for m in desc["modes"]],
+        "sym_pairs": sym_pairs,
+        "blocks": blocks,
+        "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
+        "regen": regenerate_command(desc),
+    }
+
+
+def regenerate_command(desc: dict) -> str:
+    """The CLI call that regenerates this model (parameters given by hash)."""
+    return (f"flmgen derive --modes {desc['n_modes']} --shapes {desc['mode_family']} "
+            f"--name {desc['name']} --params <file with params hash {desc['params_hash'][:16]}>")
+
+
+def _environment() -> jinja2.Environment:
+    root = resources.files("flmgen.templates")
+    return jinja2.Environment(
+        loader=jinja2.FunctionLoader(lambda name: root.joinpath(name).read_text()),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+
+
+def render(desc: dict) -> dict[str, str]:
+    """Render every target of :data:`TARGETS`; returns {file name: text}."""
+    env = _environment()
+    ctx = numpy_context(desc)
+    files = {"model.json": dumps(desc)}
+    for template, pattern in TARGETS:
+        files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
+    return files
+
+
+def write_atomically(files: dict[str, str], dest: Path) -> list[Path]:
+    """Write *files* into folder *dest*, replacing it whole, never half-written.
+
+    The files go to a temporary sibling folder first; only then is *dest*
+    swapped in (old contents moved aside and removed).
+    """
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.tmp-", dir=dest.parent))
+    try:
+        for name, text in sorted(files.items()):
+            with open(tmp / name, "w", newline="\n") as fh:
+                fh.write(text)
+        old = None
+        if dest.exists():
+            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
+            os.replace(dest, old)
+        os.replace(tmp, dest)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [dest / name for name in sorted(files)]
