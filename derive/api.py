@@ -13,7 +13,7 @@ from derive.description import build_description, generator_fingerprint, input_h
 from derive.emit import render, write_atomically
 from derive.modes import validate_modes
 from derive.params import BeamParams, load_params
-from flmgen.errors import ParameterError
+from flmgen.errors import FlmgenError, ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -110,5 +110,8 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
     files = render(desc)
     changed = not (folder.is_dir() and sorted(p.name for p in folder.iterdir()) == sorted(files)
                    and all((folder / k).read_text() == v for k, v in files.items()))
-    paths = write_atomically(files, folder) if changed else [folder / k for k in sorted(files)]
+    try:
+        paths = write_atomically(files, folder) if changed else [folder / k for k in sorted(files)]
+    except OSError as exc:
+        raise FlmgenError(f"cannot write model to {folder}: {exc}") from exc
     return DeriveResult(folder, paths, desc, reused, changed, time.perf_counter() - t0)

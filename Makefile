@@ -1,0 +1,58 @@
+# flmgen -- make demo | make test | make generate | make bench
+# Every target creates or reuses the virtual environment .venv.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+DEMO   := results
+FRESH  := .cache/generated-check
+
+export OPENBLAS_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+
+.PHONY: all venv generate check-generated test demo bench install-check clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+generate: $(STAMP)
+	$(BIN)/flmgen derive -q --modes 2 --name flm2
+	$(BIN)/flmgen derive -q --modes 2 --shapes hub-exact --name flm2_hub
+
+# Regenerate every committed model into a scratch folder and compare byte for byte.
+check-generated: $(STAMP)
+	rm -rf $(FRESH) && mkdir -p $(FRESH)
+	$(BIN)/flmgen derive -q --force --modes 2 --name flm2 --out $(FRESH) >/dev/null
+	$(BIN)/flmgen derive -q --force --modes 2 --shapes hub-exact --name flm2_hub --out $(FRESH) >/dev/null
+	@diff -r -x __pycache__ generated $(FRESH) >/dev/null || { \
+	  echo "generated/ is stale: run 'make generate' and commit the result" >&2; \
+	  diff -r -q -x __pycache__ generated $(FRESH) >&2; exit 1; }
+	@echo "generated/ is fresh"
+
+test: $(STAMP) check-generated
+	$(BIN)/python -m pytest -q
+
+demo: $(STAMP)
+	$(BIN)/flmgen derive --modes 2
+	@echo "demo outputs are in $(DEMO)/"
+
+bench: $(STAMP)
+	$(BIN)/python bench/run.py
+
+# A non-editable install into a fresh venv must find its templates and data.
+install-check:
+	rm -rf .cache/install-check && $(PYTHON) -m venv .cache/install-check/venv
+	.cache/install-check/venv/bin/python -m pip install -q .
+	cd .cache/install-check && venv/bin/flmgen derive --modes 1 --out gen -q && \
+	  venv/bin/python -c "import sys; sys.path.insert(0, 'gen/flm1'); import flm1; print('installed flmgen OK:', flm1.NATURAL_FREQUENCIES_HZ)"
+
+clean:
+	rm -rf .cache $(DEMO) build *.egg-info

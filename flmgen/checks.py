@@ -1,0 +1,123 @@
+"""Pointwise controllability and observability of an SDC model (paper Section 3, ref. [5], [17]).
+
+At each sample state x the pair (A(x), B(x)) is tested with the PBH test: it
+is controllable iff sigma_min([A - lambda I, B]) > 0 for every eigenvalue lambda
+of A. The *PBH margin* reported is the smallest such sigma_min over the
+eigenvalues, divided by ||[A, B]||_2, a scale-free conditioning measure (the
+plain Krylov matrix [B, AB, ...] of a stiff flexible model has a condition
+number near 1e20 and says little). Observability of (A(x), H) is the dual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flmgen.errors import ParameterError
+
+MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
+#: A pair is called controllable / observable when the PBH margin exceeds this.
+PBH_TOL = 1e-10
+
+
+def pbh_margin(A: np.ndarray, B: np.ndarray) -> float:
+    """min over eigenvalues lambda of A of sigma_min([A - lambda I, B]) / ||[A, B]||_2.
+
+    Parameters
+    ----------
+    A : ndarray, (n, n)
+    B : ndarray, (n,) or (n, m)
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    scale = np.linalg.norm(np.hstack([A, B]), 2)
+    eye = np.eye(A.shape[0])
+    worst = np.inf
+    for lam in np.linalg.eigvals(A):
+        s = np.linalg.svd(np.hstack([A - lam * eye, B]), compute_uv=False)
+        worst = min(worst, s[-1])
+    return float(worst / scale) if scale > 0 else 0.0
+
+
+def measurement_matrix(model, which: str) -> np.ndarray:
+    """Output matrix H, (p, N_STATES), for a named measurement set.
+
+    ``hub``: theta. ``hub-modes``: theta and every delta_i (paper Section 6.2
+    case (ii)). ``output``: y = theta + v(L)/L (eq. 9). ``tip``: v(L).
+    The linear maps are read off the model at unit states.
+    """
+    ns = model.n_states
+    if which == "hub":
+        H = np.zeros((1, ns))
+        H[0, 0] = 1.0
+        return H
+    if which == "hub-modes":
+        H = np.zeros((1 + model.n_modes, ns))
+        H[0, 0] = 1.0
+        for i in range(model.n_modes):
+            H[1 + i, 2 + 2 * i] = 1.0
+        return H
+    if which in ("output", "tip"):
+        fun = model.output if which == "output" else model.tip_deflection
+        return np.asarray(fun(np.eye(ns)), dtype=float).reshape(1, ns)
+    raise ParameterError(f"unknown measurement set {which!r} (choose from {', '.join(MEASUREMENTS)})")
+
+
+def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
+    """The origin plus *count* - 1 seeded random states, (N_STATES, count).
+
+    Box: theta in [-pi, pi] rad, theta_dot in [-5, 5] rad/s, delta_i in
+    [-0.02, 0.02] m, delta_i_dot in [-0.02, 0.02] * 2 pi f_i m/s.
+    """
+    if count < 1:
+        raise ParameterError(f"sample count must be at least 1, got {count}")
+    rng = np.random.default_rng(seed)
+    hi = [np.pi, 5.0]
+    for f in model.natural_frequencies_hz:
+        hi += [0.02, 0.02 * 2 * np.pi * f]
+    hi = np.array(hi)
+    X = rng.uniform(-1.0, 1.0, size=(count, model.n_states)) * hi
+    X[0] = 0.0
+    return X.T
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Worst-case PBH margins over the sample states."""
+
+    samples: int
+    alpha: float
+    controllability_margin: float
+    controllable_everywhere: bool
+    observability_margin: dict
+    observable_everywhere: dict
+
+    def as_dict(self) -> dict:
+        return {
+            "samples": self.samples,
+            "alpha": self.alpha,
+            "controllability": {"min_pbh_margin": self.controllability_margin,
+                                "all_controllable": self.controllable_everywhere},
+            "observability": {k: {"min_pbh_margin": self.observability_margin[k],
+                                  "all_observable": self.observable_everywhere[k]}
+                              for k in self.observability_margin},
+            "pbh_tolerance": PBH_TOL,
+        }
+
+
+def check_model(model, samples: int = 100, seed: int = 0, alpha: float = 1.0,
+                measurements: tuple[str, ...] = MEASUREMENTS) -> CheckReport:
+    """PBH controllability of (A(x), B(x)) and observability of (A(x), H) at sample states."""
+    X = sample_states(model, samples, seed)
+    Hs = {m: measurement_matrix(model, m) for m in measurements}
+    ctrl = np.inf
+    obs = {m: np.inf for m in measurements}
+    for k in range(X.shape[1]):
+        A, B = model.sdc(X[:, k], alpha)
+        ctrl = min(ctrl, pbh_margin(A, B))
+        for m, H in Hs.items():
+            obs[m] = min(obs[m], pbh_margin(A.T, H.T))
+    return CheckReport(samples, float(alpha), float(ctrl), bool(ctrl > PBH_TOL),
+                       {m: float(v) for m, v in obs.items()},
+                       {m: bool(v > PBH_TOL) for m, v in obs.items()})

@@ -1,0 +1,37 @@
+"""Shared fixtures: the committed default models, loaded straight from their files."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERATED = ROOT / "generated"
+
+
+def import_generated(folder: Path):
+    """Import NAME.py from a generated folder without touching sys.modules."""
+    name = folder.name
+    spec = importlib.util.spec_from_file_location(f"_test_{name}_{id(folder)}", folder / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def flm2():
+    return import_generated(GENERATED / "flm2")
+
+
+@pytest.fixture(scope="session")
+def flm2_hub():
+    return import_generated(GENERATED / "flm2_hub")
+
+
+@pytest.fixture(scope="session")
+def table1():
+    from derive.params import load_params
+
+    return load_params()

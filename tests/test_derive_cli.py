@@ -1,0 +1,115 @@
+"""``flmgen derive`` / ``flmgen check`` through click's CliRunner."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from derive.params import default_params_text
+from flmgen.cli import main
+
+
+def _run(args, cwd: Path):
+    """Invoke the CLI in folder *cwd*; return the result and the files it left there."""
+    cwd.mkdir(parents=True, exist_ok=True)
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        result = CliRunner().invoke(main, args)
+    finally:
+        os.chdir(old)
+    return result, sorted(str(p.relative_to(cwd)) for p in cwd.rglob("*"))
+
+
+def test_derive_writes_module_and_description(tmp_path):
+    res, files = _run(["derive", "--modes", "1", "--out", "gen"], tmp_path)
+    assert res.exit_code == 0, res.output
+    assert "natural frequencies" in res.output and "gen/flm1/flm1.py" in res.output
+    assert "gen/flm1/flm1.py" in files and "gen/flm1/model.json" in files
+    assert not [f for f in files if ".tmp-" in f or ".old-" in f]
+
+
+def test_derive_with_params_file_and_name(tmp_path):
+    beam = tmp_path / "beam.toml"
+    beam.write_text(default_params_text().replace("length = 0.9 ", "length = 1.2 "))
+    res, files = _run(["derive", "--modes", "2", "--params", str(beam), "--shapes", "hub-exact",
+                       "--name", "long_arm", "--out", "gen"], tmp_path)
+    assert res.exit_code == 0, res.output
+    assert "gen/long_arm/long_arm.py" in files
+    desc = json.loads((tmp_path / "gen/long_arm/model.json").read_text())
+    assert desc["params"]["length"] == 1.2 and desc["mode_family"] == "hub-exact"
+
+
+BAD_PARAMS = [
+    ("length = 0.9 ", "length = -0.9 ", "'beam.length' must be positive"),
+    ("length = 0.9 ", "lenght = 0.9 ", "unknown parameter 'beam.lenght'"),
+    ("density = 2710.0", "density = nan", "'beam.density' must be finite"),
+    ("inertia = 5.8598e-4", "", "missing parameter 'hub.inertia'"),
+    ("width = 0.0032", "width = \"thin\"", "'beam.width' must be a number"),
+    ("[hub]", "[hub", "malformed TOML"),
+]
+
+
+@pytest.mark.parametrize("old,new,words", BAD_PARAMS)
+def test_bad_parameter_files_exit_2_and_write_nothing(tmp_path, old, new, words):
+    beam = tmp_path / "beam.toml"
+    text = default_params_text()
+    assert old in text
+    beam.write_text(text.replace(old, new))
+    res, files = _run(["derive", "--params", str(beam), "--out", "gen"], tmp_path / "work")
+    assert res.exit_code == 2
+    assert words in res.output
+    assert files == []
+
+
+@pytest.mark.parametrize("args,words", [
+    (["derive", "--modes", "0"], "between 1 and 12"),
+    (["derive", "--modes", "40"], "between 1 and 12"),
+    (["derive", "--modes", "two"], "is not a valid integer"),
+    (["derive", "--shapes", "free-free"], "free-free"),
+    (["derive", "--name", "9lives"], "must be an identifier"),
+    (["derive", "--params", "missing.toml"], "parameter file not found"),
+])
+def test_bad_options_exit_2(tmp_path, args, words):
+    res, files = _run(args + ["--out", "gen"], tmp_path)
+    assert res.exit_code == 2, res.output
+    assert words in res.output
+    assert files == []
+
+
+def test_failed_regeneration_keeps_the_old_model(tmp_path, monkeypatch):
+    res, _ = _run(["derive", "--modes", "1", "--out", str(tmp_path / "gen")], tmp_path)
+    assert res.exit_code == 0
+    before = (tmp_path / "gen" / "flm1" / "flm1.py").read_bytes()
+    import derive.emit as emit
+
+    import builtins
+
+    calls = []
+
+    def failing_open(path, *args, **kwargs):
+        """The second file written fails, as on a full disk."""
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return builtins.open(path, *args, **kwargs)
+
+    monkeypatch.setattr(emit, "open", failing_open, raising=False)
+    runner = CliRunner()
+    result = runner.invoke(main, ["derive", "--modes", "1", "--shapes", "hub-exact", "--name", "flm1",
+                                  "--out", str(tmp_path / "gen")])
+    assert result.exit_code == 2 and "No space left" in result.output
+    assert len(calls) == 2
+    assert (tmp_path / "gen" / "flm1" / "flm1.py").read_bytes() == before
+    assert sorted(p.name for p in (tmp_path / "gen").iterdir()) == ["flm1"]
+
+
+def test_reuse_by_hash(tmp_path):
+    res1, _ = _run(["derive", "--modes", "1", "--out", str(tmp_path / "gen")], tmp_path)
+    res2, _ = _run(["derive", "--modes", "1", "--out", str(tmp_path / "gen")], tmp_path)
+    assert "derived in" in res1.output and "reused derivation" in res2.output
+    assert "files unchanged" in res2.output
