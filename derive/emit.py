@@ -18,6 +18,7 @@ from pathlib import Path
 
 import jinja2
 import sympy as sp
+from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from derive.description import dumps, parse_expressions
@@ -25,6 +26,8 @@ from derive.description import dumps, parse_expressions
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
     ("numpy_module.py.j2", "{name}.py"),
+    ("c_header.h.j2", "{name}.h"),
+    ("c_source.c.j2", "{name}.c"),
 ]
 
 
@@ -54,6 +57,24 @@ class _PyPrinter(PythonCodePrinter):
             b = self.parenthesize(base, 100)
             return "*".join([b] * int(exp))
         return super()._print_Pow(expr, rational=rational)
+
+
+class _CPrinter(C99CodePrinter):
+    """C99 with symbols mapped to array slots (x[i], q[i]) and small powers as products."""
+
+    def __init__(self, slots: dict):
+        super().__init__()
+        self._slots = slots
+
+    def _print_Symbol(self, expr):
+        return self._slots.get(expr.name, expr.name)
+
+    def _print_Pow(self, expr):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 2 <= int(exp) <= 4:
+            b = self.parenthesize(base, 100)
+            return "(" + "*".join([b] * int(exp)) + ")"
+        return super()._print_Pow(expr)
 
 
 def _block(targets: list[tuple[str, sp.Expr]], printer, prefix: str = "t", skip_zero: bool = True) -> Block:
@@ -86,14 +107,19 @@ def _subs(value, zeros: dict):
     return value
 
 
-def numpy_context(desc: dict) -> dict:
-    """Everything the NumPy template prints."""
+def _expressions(desc: dict) -> dict:
     ex = parse_expressions(desc)
     syms = ex["syms"]
     # Constants that are exactly zero (orthogonal modes) are substituted, so the
     # generated code carries no dead terms.
     zeros = {syms.constants[k]: 0 for k, v in desc["constants"].items() if v == 0.0}
-    ex = {k: _subs(v, zeros) for k, v in ex.items()}
+    return {k: _subs(v, zeros) for k, v in ex.items()}
+
+
+def numpy_context(desc: dict) -> dict:
+    """Everything the NumPy template prints."""
+    ex = _expressions(desc)
+    syms = ex["syms"]
     pr = _PyPrinter()
     M, K = ex["mass_matrix"], ex["stiffness"]
     nq = M.shape[0]
@@ -141,6 +167,44 @@ def numpy_context(desc: dict) -> dict:
     }
 
 
+def c_context(desc: dict) -> dict:
+    """Everything the C templates print (row-major matrices, symbols mapped to array slots)."""
+    ex = _expressions(desc)
+    syms = ex["syms"]
+    ns, nq = desc["n_states"], desc["n_coords"]
+    x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
+    q_slots = {s.name: f"q[{i}]" for i, s in enumerate(syms.q)}
+    px, pq = _CPrinter(x_slots), _CPrinter(q_slots)
+    M = ex["mass_matrix"]
+    q = sp.Matrix(syms.q)
+    nrhs = (-ex["coriolis_vector"] - ex["stiffness"] * q).applyfunc(sp.expand)
+
+    def flat(name, m, cols, symmetric=False):
+        return [(f"{name}[{i * cols + j}]", m[i, j]) for i in range(m.shape[0]) for j in range(m.shape[1])
+                if not (symmetric and j < i)]
+
+    base = numpy_context(desc)
+    return {
+        **base,
+        "prefix": desc["name"],
+        # exactly-zero constants were substituted away; C would flag them unused
+        "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0],
+        "guard": desc["name"].upper() + "_H",
+        "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
+        "cblocks": {
+            "mass": _block(flat("M", M, nq, True), pq),
+            "dynamics": _block(flat("M", M, nq, True) + [(f"r[{i}]", nrhs[i]) for i in range(nq)], px),
+            "sdc": _block(flat("M", M, nq, True)
+                          + flat("N1", ex["sdc_numerator"]["christoffel"], ns)
+                          + flat("N2", ex["sdc_numerator"]["paper"], ns), px),
+            "output": _block([("y", ex["output"])], px, skip_zero=False),
+            "tip": _block([("v", ex["tip_deflection"])], px, skip_zero=False),
+            "energy": _block([("e", ex["energy"])], px, skip_zero=False),
+        },
+        "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
+    }
+
+
 def regenerate_command(desc: dict) -> str:
     """The CLI call that regenerates this model (parameters given by hash)."""
     return (f"flmgen derive --modes {desc['n_modes']} --shapes {desc['mode_family']} "
@@ -162,7 +226,7 @@ def _environment() -> jinja2.Environment:
 def render(desc: dict) -> dict[str, str]:
     """Render every target of :data:`TARGETS`; returns {file name: text}."""
     env = _environment()
-    ctx = numpy_context(desc)
+    ctx = c_context(desc)
     files = {"model.json": dumps(desc)}
     for template, pattern in TARGETS:
         files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)

@@ -1,0 +1,52 @@
+/* Open-loop simulation of a generated flmgen model from plain C.
+ *
+ * This is how another project imports the dynamics: include the generated
+ * header, compile and link the generated source, call the functions.
+ *
+ *   cc -std=c99 -O2 -I generated/flm2 examples/open_loop.c generated/flm2/flm2.c -lm -o open_loop
+ *   ./open_loop [duration_s] [step_s]
+ *
+ * A torque pulse of 0.05 N m for 0.1 s is applied at the hub, then the arm
+ * coasts; classical RK4 with a fixed step. It prints one line every 0.05 s:
+ * t, theta (rad), tip deflection (m), energy (J), and finally the whole state.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "flm2.h"
+
+#define NS flm2_N_STATES
+
+static double torque(double t) { return t < 0.1 ? 0.05 : 0.0; }
+
+static void rk4_step(double t, double h, double x[NS])
+{
+    double k1[NS], k2[NS], k3[NS], k4[NS], tmp[NS];
+    int i;
+    flm2_f(x, torque(t), k1);
+    for (i = 0; i < NS; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+    flm2_f(tmp, torque(t + 0.5 * h), k2);
+    for (i = 0; i < NS; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+    flm2_f(tmp, torque(t + 0.5 * h), k3);
+    for (i = 0; i < NS; ++i) tmp[i] = x[i] + h * k3[i];
+    flm2_f(tmp, torque(t + h), k4);
+    for (i = 0; i < NS; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+int main(int argc, char **argv)
+{
+    double duration = argc > 1 ? atof(argv[1]) : 0.5;
+    double h = argc > 2 ? atof(argv[2]) : 1e-4;
+    long steps = (long)(duration / h + 0.5), every = (long)(0.05 / h + 0.5), k;
+    double x[NS] = {0.0};
+    int i;
+    for (k = 0; k < steps; ++k) {
+        rk4_step(k * h, h, x);
+        if ((k + 1) % every == 0)
+            printf("%.6f %.17g %.17g %.17g\n", (k + 1) * h, x[0], flm2_tip_deflection(x), flm2_energy(x));
+    }
+    printf("state");
+    for (i = 0; i < NS; ++i) printf(" %.17g", x[i]);
+    printf("\n");
+    return 0;
+}
