@@ -102,8 +102,10 @@ def _entries(name: str, m: sp.Matrix, symmetric: bool = False) -> list[tuple[str
 def _subs(value, zeros: dict):
     if isinstance(value, dict):
         return {k: _subs(v, zeros) for k, v in value.items()}
-    if isinstance(value, (sp.Expr, sp.MatrixBase)):
-        return value.subs(zeros) if zeros else value
+    if isinstance(value, sp.MatrixBase):
+        return value.applyfunc(lambda e: e.xreplace(zeros)) if zeros else value
+    if isinstance(value, sp.Expr):
+        return value.xreplace(zeros) if zeros else value
     return value
 
 
@@ -116,9 +118,9 @@ def _expressions(desc: dict) -> dict:
     return {k: _subs(v, zeros) for k, v in ex.items()}
 
 
-def numpy_context(desc: dict) -> dict:
-    """Everything the NumPy template prints."""
-    ex = _expressions(desc)
+def numpy_context(desc: dict, ex: dict | None = None) -> dict:
+    """Everything the NumPy template prints (*ex*: the expressions, if already parsed)."""
+    ex = ex or _expressions(desc)
     syms = ex["syms"]
     pr = _PyPrinter()
     M, K = ex["mass_matrix"], ex["stiffness"]
@@ -183,7 +185,7 @@ def c_context(desc: dict) -> dict:
         return [(f"{name}[{i * cols + j}]", m[i, j]) for i in range(m.shape[0]) for j in range(m.shape[1])
                 if not (symmetric and j < i)]
 
-    base = numpy_context(desc)
+    base = numpy_context(desc, ex)
     return {
         **base,
         "prefix": desc["name"],
