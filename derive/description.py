@@ -31,7 +31,7 @@ MODE_UNITS = ("m", "m/s")
 
 
 def generator_fingerprint() -> str:
-    """SHA-256 over the derive package's sources and the templates.
+    """SHA-256 over the derive package's sources, the templates and the copied C solver.
 
     Any change to the generator changes the fingerprint, hence the input hash,
     so a stale ``generated/`` is detected and a cached derivation is not reused.
@@ -44,6 +44,9 @@ def generator_fingerprint() -> str:
         digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     for name in sorted(p.name for p in tmpl.iterdir() if p.name.endswith(".j2")):
         digest.update(name.encode() + b"\0" + tmpl.joinpath(name).read_bytes() + b"\0")
+    csrc = resources.files("flmgen.csrc")
+    for name in ("care.h", "care.c"):  # copied into every model folder
+        digest.update(name.encode() + b"\0" + csrc.joinpath(name).read_bytes() + b"\0")
     return digest.hexdigest()
 
 

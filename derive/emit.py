@@ -28,7 +28,11 @@ TARGETS: list[tuple[str, str]] = [
     ("numpy_module.py.j2", "{name}.py"),
     ("c_header.h.j2", "{name}.h"),
     ("c_source.c.j2", "{name}.c"),
+    ("c_sdre.h.j2", "{name}_sdre.h"),
+    ("c_sdre.c.j2", "{name}_sdre.c"),
 ]
+#: Files copied verbatim from flmgen/csrc into every model folder (the Riccati solver).
+VERBATIM: tuple[str, ...] = ("care.h", "care.c")
 
 
 @dataclass
@@ -232,6 +236,9 @@ def render(desc: dict) -> dict[str, str]:
     files = {"model.json": dumps(desc)}
     for template, pattern in TARGETS:
         files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
+    csrc = resources.files("flmgen.csrc")
+    for name in VERBATIM:
+        files[name] = csrc.joinpath(name).read_text()
     return files
 
 

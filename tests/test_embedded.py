@@ -1,0 +1,77 @@
+"""The generated embedded SDRE / Kalman steps (NAME_sdre.c) against scipy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from conftest import GENERATED
+from flmgen import load_model
+from flmgen.cbuild import STRICT_FLAGS, build_shared
+from flmgen.embedded import EmbeddedSDRE
+
+BASE = np.ones(6)
+GAIN = np.array([10.0, 10.0, 100.0, 10.0, 100.0, 10.0])
+
+
+def test_embedded_sources_compile_strictly(tmp_path):
+    folder = GENERATED / "flm2"
+    build_shared([folder / "flm2.c", folder / "flm2_sdre.c"], "strict_sdre", flags=STRICT_FLAGS,
+                 directory=tmp_path)
+
+
+@pytest.fixture(scope="module")
+def emb():
+    return EmbeddedSDRE(GENERATED / "flm2")
+
+
+def test_controller_step_matches_scipy(emb):
+    model = load_model("flm2")
+    x_ref = np.array([1.57, 0, 0, 0, 0, 0])
+    cfg = emb.sdre_config(BASE, GAIN, r=2.0, alpha=1.0, on_error=True)
+    rng = np.random.default_rng(4)
+    emb.reset()
+    x = np.zeros(6)
+    for _ in range(30):                              # a slowly moving state: warm starts
+        x = x + rng.normal(size=6) * np.array([0.05, 0.1, 1e-4, 1e-2, 1e-5, 1e-2])
+        A, B = model.sdc(x, 1.0)
+        e = x - x_ref
+        Q = np.diag(BASE + GAIN * e * e)
+        P = sl.solve_continuous_are(A, B[:, None], Q, np.array([[2.0]]))
+        u_ref = -(B @ P @ e) / 2.0
+        u, status = emb.control(cfg, x, x_ref)
+        assert status == 0
+        assert np.isclose(u, u_ref, rtol=1e-8, atol=1e-10)
+
+
+def test_filter_step_matches_scipy(emb):
+    model = load_model("flm2")
+    H = np.zeros((3, 6))
+    H[0, 0] = H[1, 2] = H[2, 4] = 1.0
+    V = np.diag([0.1, 0.3, 1.5])
+    cfg = emb.kf_config(H, V, alpha=1.0, w=0.5)
+    emb.reset()
+    xhat = np.array([0.3, 0.5, 0.002, 0.0, -0.001, 0.0])
+    y = H @ xhat + np.array([1e-3, 1e-4, -1e-4])
+    F, G = model.sdc(xhat, 1.0)
+    Gam = sl.solve_continuous_are(F.T, H.T, 0.5 * np.outer(G, G), V)
+    ref = F @ xhat + G * 0.2 + Gam @ H.T @ np.linalg.solve(V, y - H @ xhat)
+    out, status = emb.kf_derivative(cfg, xhat, 0.2, y)
+    assert status == 0
+    assert np.allclose(out, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+
+
+def test_failure_holds_the_last_gain_and_never_nan(emb):
+    x_ref = np.zeros(6)
+    good = emb.sdre_config(BASE, GAIN, r=2.0)
+    emb.reset()
+    x = np.array([0.1, 0.0, 0.001, 0.0, 0.0, 0.0])
+    u_good, status = emb.control(good, x, x_ref)
+    assert status == 0
+    nan_cfg = emb.sdre_config(BASE, GAIN, r=float("nan"))
+    u_held, status = emb.control(nan_cfg, x, x_ref)
+    assert status != 0 and np.isfinite(u_held) and np.isclose(u_held, u_good)
+    emb.reset()
+    u_none, status = emb.control(nan_cfg, x, x_ref)
+    assert status != 0 and u_none == 0.0
