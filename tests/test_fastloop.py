@@ -1,0 +1,62 @@
+"""The compiled closed loop against the Python loop (same noise, same algorithm)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flmgen import load_model
+from flmgen.errors import ParameterError, SimulationError
+from flmgen.fastloop import draw_noise, run_sampled_fast
+from flmgen.kalman import SDREKalmanFilter, TrueNoise
+from flmgen.loops import LoopOptions, run_sampled
+from flmgen.sdre import SDRERegulator
+
+X_REF = np.array([1.57, 0, 0, 0, 0, 0])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model("flm2")
+
+
+def test_noise_order_matches_sequential_draws():
+    a = draw_noise(np.random.default_rng(3), 5, np.array([0.1, 0.2]), 0.5)
+    rng = np.random.default_rng(3)
+    ref = []
+    for k in range(6):
+        ref += list(rng.standard_normal(2) * [0.1, 0.2])
+        if k < 5:
+            ref.append(rng.standard_normal() * 0.5)
+    assert np.array_equal(a, np.array(ref))
+
+
+@pytest.mark.parametrize("case", ["sdre", "kf-hub", "kf-full"])
+def test_fast_loop_agrees_with_python_loop(model, case):
+    runs = []
+    for runner in (run_sampled, run_sampled_fast):
+        reg = SDRERegulator(model)
+        est = None if case == "sdre" else SDREKalmanFilter(model, case)
+        runs.append(runner(model, reg, X_REF, 0.08, estimator=est, noise=TrueNoise(),
+                           rng=np.random.default_rng(9), case=case))
+    py, c = runs
+    assert np.allclose(c.t, py.t)
+    assert np.allclose(c.x, py.x, rtol=0, atol=1e-8)
+    assert np.allclose(c.u, py.u, rtol=0, atol=1e-7 * np.abs(py.u).max())
+    if case != "sdre":
+        assert np.allclose(c.xhat, py.xhat, rtol=0, atol=1e-8)
+        idx = list(py.measured)
+        noise_c, noise_py = c.y - c.x[:, idx], py.y - py.x[:, idx]
+        assert np.allclose(noise_c, noise_py, rtol=0, atol=1e-12)   # the very same noise
+        assert np.std(noise_py) > 1e-5
+    assert c.stats["care_failures"] == 0 and c.stats["care_worst_relative_residual"] < 1e-9
+
+
+def test_fast_loop_divergence_is_reported(model):
+    with pytest.raises(SimulationError, match="raise the control rate"):
+        run_sampled_fast(model, SDRERegulator(model), X_REF, 0.2, options=LoopOptions(control_rate_hz=1000.0))
+
+
+def test_fast_loop_rejects_unsupported_fallback(model):
+    with pytest.raises(ParameterError, match="hold"):
+        run_sampled_fast(model, SDRERegulator(model, fallback="regularize"), X_REF, 0.01)
