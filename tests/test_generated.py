@@ -149,3 +149,27 @@ def test_header_and_imports(flm2):
         assert words in head
     imports = [n for n in ast.walk(ast.parse(text)) if isinstance(n, (ast.Import, ast.ImportFrom))]
     assert [a.name for n in imports for a in n.names] == ["numpy"]
+
+
+@pytest.mark.parametrize("n,family", [(1, "clamped-free"), (3, "hub-exact")])
+def test_other_mode_counts(tmp_path_factory, n, family):
+    """Freshly derived N = 1 and N = 3 models: SDC identity, energy drift, C = NumPy."""
+    from flmgen import load_model
+
+    out = tmp_path_factory.mktemp(f"n{n}")
+    res = derive_model(n, family=family, out_dir=out, name=f"m{n}")
+    py = load_model(res.folder)
+    c = load_model(res.folder, backend="c")
+    rng = np.random.default_rng(n)
+    X = _random_states(rng, n, 40).T
+    for alpha in (0.0, 1.0):
+        A, B = py.sdc(X, alpha)
+        lhs = np.einsum("ijk,jk->ik", A, X) + B * 0.4
+        assert np.allclose(lhs, py.f(X, 0.4), rtol=1e-11, atol=1e-11 * np.abs(lhs).max())
+        Ac, _ = c.sdc(X[:, 0], alpha)
+        assert np.allclose(Ac, A[..., 0], rtol=1e-12, atol=1e-12 * np.abs(Ac).max())
+    x0 = np.zeros(2 * n + 2)
+    x0[1], x0[2] = 3.0, 0.01
+    sol = si.solve_ivp(lambda t, x: py.f(x, 0.0), (0, 0.2), x0, method="DOP853", rtol=1e-13, atol=1e-15)
+    e = py.energy(sol.y)
+    assert np.max(np.abs(e - e[0])) / e[0] < 1e-8
