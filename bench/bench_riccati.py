@@ -6,12 +6,14 @@ The matrices are those of the paper's SDRE step response (Section 6.1: hub
 step 0 -> 90 deg, Q(e) = diag(1 + g_i e_i^2) with g = 10 for angles/rates and
 100 for modal coordinates, R = 2) on the generated model generated/flm2 when it
 exists, otherwise on a synthetic 6-state hub + two-mode model. The closed loop
-is integrated with RK4 at the control rate; at every control step the SDC pair
+is integrated with RK4 (steps <= 0.1 ms, input held over each control period);
+at every control step the SDC pair
 (A(x), B(x)) and Q(x) are recorded. scipy.linalg.solve_continuous_are and the
 fast solver are then timed on the same matrices (medians over repeats):
 
 * fast, C sequence : care_solve_sequence, each solve warm-started from the
-  previous step's P, no Python in the loop (the embedded/compiled path);
+  extrapolation 2 P_{k-1} - P_{k-2} of the previous steps, no Python in the
+  loop (the embedded/compiled path);
 * fast, per call   : flmgen.riccati.solve_care(A, B, Q, R, P_prev) from Python;
 * fast, cold       : solve_care without warm start (sign function + polish).
 """
@@ -64,7 +66,8 @@ def load_sdc():
 
 def trajectory(f, sdc, rate, duration):
     """SDC matrices along the closed-loop step response, shape (K, n, n), (K, n), (K, n, n)."""
-    dt = 1.0 / rate
+    substeps = max(1, int(np.ceil(1e4 / rate - 1e-9)))  # RK4 steps of <= 0.1 ms
+    dt = 1.0 / rate / substeps
     x = np.zeros(6)
     x_ref = np.zeros(6)
     x_ref[0] = np.pi / 2
@@ -72,6 +75,8 @@ def trajectory(f, sdc, rate, duration):
     P = None
     As, Bs, Qs = [], [], []
     for _ in range(int(round(duration * rate))):
+        if not np.all(np.abs(x) < 1e3):
+            raise SystemExit(f"the sampled SDRE loop diverges at {rate:g} Hz; use a higher --rate")
         A, B = sdc(x)
         e = x - x_ref
         Q = np.diag(1.0 + gain * e * e)
@@ -81,12 +86,13 @@ def trajectory(f, sdc, rate, duration):
         As.append(A)
         Bs.append(B)
         Qs.append(Q)
-        u = -float(B @ P @ e) / R_WEIGHT
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * dt * k1, u)
-        k3 = f(x + 0.5 * dt * k2, u)
-        k4 = f(x + dt * k3, u)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        u = -float(B @ P @ e) / R_WEIGHT  # held over the control period
+        for _ in range(substeps):
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * dt * k1, u)
+            k3 = f(x + 0.5 * dt * k2, u)
+            k4 = f(x + dt * k3, u)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return np.array(As), np.array(Bs), np.array(Qs)
 
 
@@ -155,7 +161,7 @@ def main() -> None:
 
     rows = [
         ("scipy solve_continuous_are", t_scipy, accuracy(P_sc, sub)),
-        ("fast, C sequence (warm)", t_seq, accuracy([P_seq[k] for k in sub], sub)),
+        ("fast, C sequence (warm, extrap.)", t_seq, accuracy([P_seq[k] for k in sub], sub)),
         ("fast, Python per call (warm)", t_call, accuracy([P_call[k] for k in sub], sub)),
         ("fast, Python per call (cold)", t_cold, accuracy(P_cold, sub)),
     ]
@@ -163,11 +169,11 @@ def main() -> None:
     print(f"CARE per SDRE step, {name}: n=6, m=1, {K} steps at {args.rate:g} Hz "
           f"(scipy and cold timed on every {args.scipy_every}th), median of {args.repeats}; "
           f"numpy {np.__version__}, scipy {scipy.__version__}")
-    print(f"{'method':30s} {'us/solve':>10s} {'vs scipy':>9s} {'max rel.res':>12s} "
+    print(f"{'method':32s} {'us/solve':>10s} {'vs scipy':>9s} {'max rel.res':>12s} "
           f"{'max rel. dK':>12s}")
     for label, t, (res, dk) in rows:
         dk_s = "-" if label.startswith("scipy") else f"{dk:.1e}"
-        print(f"{label:30s} {t * 1e6:10.2f} {t_scipy / t:8.1f}x {res:12.1e} {dk_s:>12s}")
+        print(f"{label:32s} {t * 1e6:10.2f} {t_scipy / t:8.1f}x {res:12.1e} {dk_s:>12s}")
     print(f"C sequence over all {K} steps: max rel. residual {max_res_all:.1e}, "
           f"mean Newton/chord steps {info['iterations'].mean():.2f}, "
           f"LU factorisations {int(info['factorizations'].sum())}, "

@@ -40,3 +40,12 @@ from flmgen.derive_cli import check, derive  # noqa: E402
 
 main.add_command(derive)
 main.add_command(check)
+
+from flmgen.paper.audit_cli import audit_paper  # noqa: E402
+main.add_command(audit_paper)
+
+from flmgen.simulate_cli import simulate  # noqa: E402
+main.add_command(simulate)
+
+from flmgen.paper.compare_cli import compare_paper  # noqa: E402
+main.add_command(compare_paper)

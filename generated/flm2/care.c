@@ -60,7 +60,7 @@
 #define CARE_EPS 2.220446049250313e-16
 /* required residual reduction of a chord step, else refactorise */
 #ifndef CARE_CHORD_RATE
-#define CARE_CHORD_RATE 0.01
+#define CARE_CHORD_RATE 0.03
 #endif
 #define CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
 #define CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
@@ -120,7 +120,7 @@ static int is_psd(int n, const double *a, double *L)
  * In-place LU factorisation with partial pivoting of the row-major N x N
  * matrix a.  On return a holds the factors COLUMN-major with the diagonal of
  * U inverted (the layout lu_solve wants).  Returns 0 if a pivot is below
- * N * eps * max|a| (numerically singular).
+ * 1e-20 * max|a| (or not finite).
  */
 static int lu_factor(int N, double *a, int *piv)
 {
@@ -133,7 +133,8 @@ static int lu_factor(int N, double *a, int *piv)
     }
     if (!(amax > 0.0) || !isfinite(amax))
         return 0;
-    thr = N * CARE_EPS * amax;
+    thr = 1e-20 * amax; /* only hopeless pivots; near-singular solves are caught
+                            by the residual and definiteness checks downstream */
     for (k = 0; k < N; k++) {
         int p = k;
         double best = fabs(a[k * N + k]), inv;
@@ -159,8 +160,8 @@ static int lu_factor(int N, double *a, int *piv)
             double l = a[i * N + k] * inv;
             a[i * N + k] = l;
             if (l != 0.0) {
-                const double *rk = a + k * N;
-                double *ri = a + i * N;
+                const double *restrict rk = a + k * N;
+                double *restrict ri = a + i * N;
                 for (j = k + 1; j < N; j++)
                     ri[j] -= l * rk[j];
             }
@@ -338,8 +339,7 @@ static double evaluate(care_workspace *ws, int n, int m, const double *restrict 
  */
 static int certify(care_workspace *ws, int n, care_info *info)
 {
-    int i, j, k;
-    double e = 0.0;
+    int i, j, k, it;
     for (i = 0; i < n; i++)
         for (j = 0; j < n; j++)
             ws->W[i * n + j] = 2.0 * ws->PGP[i * n + j] - ws->AtP[i * n + j] - ws->AtP[j * n + i];
@@ -356,27 +356,37 @@ static int certify(care_workspace *ws, int n, care_info *info)
     for (i = 0; i < n; i++)
         ws->Pn[i * n + i] = -1.0;
     lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
-    if (!all_finite(n * n, ws->Pn) || !chol(n, ws->Pn, 0.0, CARE_CERT_RTOL, ws->L))
-        return 0;
-    /* residual of that Lyapunov solve, must be small against I */
-    for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) {
-            double s = (i == j) ? 1.0 : 0.0;
-            for (k = 0; k < n; k++)
-                s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
-            e += s * s;
-        }
-    return sqrt(e) < 0.5;
+    /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
+    for (it = 0; it < 4; it++) {
+        double e = 0.0;
+        if (!all_finite(n * n, ws->Pn))
+            return 0;
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                double s = (i == j) ? 1.0 : 0.0;
+                for (k = 0; k < n; k++)
+                    s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
+                ws->W[i * n + j] = -s;
+                e += s * s;
+            }
+        if (sqrt(e) < 0.25)
+            return chol(n, ws->Pn, 0.0, CARE_CERT_RTOL, ws->L);
+        lyap_apply_inverse(ws, n, ws->W, ws->W);
+        for (i = 0; i < n * n; i++)
+            ws->Pn[i] += ws->W[i];
+    }
+    return 0;
 }
 
 /*
  * Newton / chord iteration from ws->P (symmetric).  On CARE_OK, ws->P is the
- * certified solution and info->residual its relative residual.  Failure
- * codes: CARE_NOT_STABILISABLE (not stabilising / certificate failed),
+ * certified solution and info->residual its relative residual (above
+ * CARE_ACCEPT_TOL only if allow_inaccurate).  Failure codes:
+ * CARE_NOT_STABILISABLE (not stabilising / certificate failed),
  * CARE_SINGULAR, CARE_NO_CONVERGENCE.
  */
 static int iterate(care_workspace *ws, int n, int m, const double *A, const double *B,
-                   int force_fresh, care_info *info)
+                   int force_fresh, int allow_inaccurate, care_info *info)
 {
     int it, fresh, i;
     double r = evaluate(ws, n, m, A, B, ws->P), rn;
@@ -421,11 +431,11 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
         r = rn;
     }
     info->residual = r;
-    if (r > CARE_TOL && it >= CARE_MAXIT && r > CARE_ACCEPT_TOL)
+    if (r > CARE_ACCEPT_TOL && !allow_inaccurate)
         return CARE_NO_CONVERGENCE;
     if (!certify(ws, n, info))
-        return CARE_NOT_STABILISABLE;
-    return CARE_OK;
+        return r > CARE_ACCEPT_TOL ? CARE_NO_CONVERGENCE : CARE_NOT_STABILISABLE;
+    return CARE_OK; /* care_solve reports CARE_INACCURATE if r > CARE_ACCEPT_TOL */
 }
 
 /* ------------------------------------------------------------------------ */
@@ -562,6 +572,7 @@ static int sign_start(care_workspace *ws, int n, const double *A, care_info *inf
 CARE_API void care_workspace_init(care_workspace *ws)
 {
     if (ws) {
+        ws->magic = CARE_WS_MAGIC;
         ws->lu_n = 0;
         ws->idx_n = 0;
     }
@@ -638,6 +649,8 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
     info->residual = HUGE_VAL;
     if (n < 1 || n > CARE_NMAX || m < 1 || m > n || !A || !B || !Q || !R || !P || !ws)
         return info->status = CARE_BAD_SIZE;
+    if (ws->magic != CARE_WS_MAGIC)
+        care_workspace_init(ws);
     build_index(ws, n);
     st = prepare(ws, n, m, A, B, Q, R);
     if (st != CARE_OK)
@@ -647,7 +660,7 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
                 ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]);
-        st = iterate(ws, n, m, A, B, 0, info);
+        st = iterate(ws, n, m, A, B, 0, 0, info);
         if (st == CARE_OK) {
             info->method = CARE_METHOD_WARM;
             goto done;
@@ -658,7 +671,7 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
     st = sign_start(ws, n, A, info);
     if (st != CARE_OK)
         return info->status = st;
-    st = iterate(ws, n, m, A, B, 1, info);
+    st = iterate(ws, n, m, A, B, 1, 1, info);
     if (st != CARE_OK)
         return info->status = st;
 done:

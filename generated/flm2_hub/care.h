@@ -16,7 +16,7 @@
  *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P in the packed
  *      n(n+1)/2 Kronecker basis, LU with partial pivoting.  The factorisation
  *      is kept in the workspace and reused (chord steps) across iterations and
- *      calls while each step still cuts the residual 100-fold; along a slowly
+ *      calls while each step still cuts the residual ~30-fold; along a slowly
  *      varying SDRE trajectory most solves need no factorisation at all;
  *   2. a fresh Newton step from P must give Pn >= 0, otherwise A - B K(P) is
  *      not Hurwitz and the warm start is rejected;
@@ -48,9 +48,13 @@
  *   CARE_TOL, CARE_ACCEPT_TOL, CARE_MAXIT, CARE_SIGN_MAXIT, CARE_CHORD_RATE,
  *   CARE_EXTRAPOLATE: see care.c.
  *
- * The workspace must be initialised once with care_workspace_init(); it may
- * then be reused for any sequence of problems (of any n <= CARE_NMAX).  It is
- * not thread safe to share one workspace between threads.
+ * Do not compile with -ffast-math: the NaN/inf checks rely on IEEE semantics.
+ *
+ * The workspace should be initialised once with care_workspace_init(); it may
+ * then be reused for any sequence of problems (of any n <= CARE_NMAX).  Use
+ * one workspace per Riccati equation that is solved repeatedly (e.g. one for
+ * the SDRE controller, one for the filter) so that each keeps its own
+ * factorisation.  Sharing one workspace between threads is not safe.
  */
 #ifndef FLMGEN_CARE_H
 #define FLMGEN_CARE_H
@@ -78,8 +82,9 @@ enum care_status {
     CARE_BAD_Q = 3,            /* Q not symmetric positive semidefinite */
     CARE_BAD_R = 4,            /* R not symmetric positive definite */
     CARE_NOT_STABILISABLE = 5, /* no stabilising solution could be certified: (A, B) not
-                                  stabilisable, or (Q, A) has unobservable modes on the
-                                  imaginary axis */
+                                  stabilisable, (Q, A) has unobservable modes on the
+                                  imaginary axis, or the problem is too ill-conditioned
+                                  (cond(P) ~ 1e12 and more) to certify in double precision */
     CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function or Newton) */
     CARE_SINGULAR = 7,         /* a linear system of the cold start was singular (Hamiltonian
                                   eigenvalue on or near the imaginary axis) */
@@ -106,6 +111,7 @@ typedef struct care_info {
 } care_info;
 
 typedef struct care_workspace {
+    unsigned int magic;                         /* CARE_WS_MAGIC once initialised */
     /* persistent between calls: LU of the last Lyapunov operator */
     int lu_n;                                   /* order it was built for, 0 = none */
     int piv[CARE_NSYM];
@@ -128,7 +134,11 @@ typedef struct care_workspace {
     int zpiv[2 * CARE_NMAX];
 } care_workspace;
 
-/* Prepare a workspace (forget any stored factorisation). Call once. */
+#define CARE_WS_MAGIC 0x43415245u
+
+/* Prepare a workspace (forget any stored factorisation).  Call once before
+   use; a workspace whose magic field is not CARE_WS_MAGIC is initialised on
+   first use anyway. */
 CARE_API void care_workspace_init(care_workspace *ws);
 
 /*

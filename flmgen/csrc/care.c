@@ -1,0 +1,759 @@
+/*
+ * care.c -- certified, warm-started CARE solver; see care.h for the contract.
+ *
+ * Notation: G = B R^-1 B^T, Ric(P) = A^T P + P A - P G P + Q,
+ * Acl(P) = A - G P, K^T = P B R^-1 (stored as Kt, n x m).
+ *
+ * Newton-Kleinman step from P:   Acl^T Pn + Pn Acl = -(Q + P G P),
+ * written as a correction:        L_P(Pn - P) = -Ric(P),  L_P(X) = Acl^T X + X Acl.
+ * L_P is assembled in the packed n(n+1)/2 Kronecker basis and factorised by LU
+ * with partial pivoting.  The factorisation is kept in the workspace and used
+ * as a (chord) preconditioner for later steps -- also in later calls: a step
+ * that reduces the relative residual by less than CARE_CHORD_RATE triggers a
+ * refactorisation at the new iterate (a true Newton step next), one that does
+ * not halve it is discarded and redone as a Newton step.
+ *
+ * Warm-start check: after a Newton step with a fresh factorisation, Pn must be
+ * positive semidefinite (if Acl(P) is Hurwitz, Pn = int e^{Acl^T t}(Q+PGP)e^{Acl t}
+ * dt >= 0); otherwise the warm start does not stabilise and is rejected.
+ *
+ * Certificate of the returned P (independent of how it was found):
+ *   Acl^T P + P Acl = -W,  W = 2 P G P - A^T P - P A  (= Q + PGP - Ric(P)),
+ * and P > 0, W > 0 (Cholesky) imply Acl Hurwitz (Lyapunov).  If W is not
+ * definite (singular Q) the Lyapunov equation Acl^T Y + Y Acl = -I is solved
+ * instead and Y > 0 certifies.  A certified P with a small residual is the
+ * unique stabilising solution.
+ *
+ * Cold start: matrix sign function of the Hamiltonian H = [A, -G; -Q, -A^T]
+ * with determinant scaling, Z <- (mu Z + (mu Z)^-1)/2; the stable invariant
+ * subspace [I; P] spans ker(sign(H) + I), so P solves the 2n x n least-squares
+ * problem [W12; W22 + I] P = -[W11 + I; W21] (Householder QR).  A rank
+ * deficient system means the stable subspace is not a graph: not stabilisable.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "care.h"
+
+/* relative residual at which the iteration stops */
+#ifndef CARE_TOL
+#define CARE_TOL 1e-12
+#endif
+/* largest relative residual accepted as CARE_OK (else CARE_INACCURATE) */
+#ifndef CARE_ACCEPT_TOL
+#define CARE_ACCEPT_TOL 1e-10
+#endif
+/* Newton / chord steps per phase (warm, polish) */
+#ifndef CARE_MAXIT
+#define CARE_MAXIT 60
+#endif
+/* matrix-sign iterations */
+#ifndef CARE_SIGN_MAXIT
+#define CARE_SIGN_MAXIT 100
+#endif
+
+/* care_solve_sequence: warm start from the linear extrapolation 2 P_{k-1} - P_{k-2} */
+#ifndef CARE_EXTRAPOLATE
+#define CARE_EXTRAPOLATE 1
+#endif
+
+#define CARE_EPS 2.220446049250313e-16
+/* required residual reduction of a chord step, else refactorise */
+#ifndef CARE_CHORD_RATE
+#define CARE_CHORD_RATE 0.03
+#endif
+#define CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
+#define CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
+#define CARE_SIGN_TOL 1e-12
+
+/* ------------------------------------------------------------------------ */
+/* small dense kernels                                                      */
+
+static int all_finite(int len, const double *a)
+{
+    int i;
+    for (i = 0; i < len; i++)
+        if (!isfinite(a[i]))
+            return 0;
+    return 1;
+}
+
+/*
+ * Cholesky factorisation a = L L^T of the symmetric n x n matrix a + shift*I
+ * (lower triangle of a is read).  Returns 1 if every pivot d_j satisfies
+ * d_j > rtol * (a_jj + shift) and a_jj + shift > 0, else 0.
+ */
+static int chol(int n, const double *a, double shift, double rtol, double *L)
+{
+    int i, j, k;
+    for (j = 0; j < n; j++) {
+        double ajj = a[j * n + j] + shift;
+        double d = ajj;
+        for (k = 0; k < j; k++)
+            d -= L[j * n + k] * L[j * n + k];
+        if (!(ajj > 0.0) || !(d > rtol * ajj))
+            return 0;
+        d = sqrt(d);
+        L[j * n + j] = d;
+        for (i = j + 1; i < n; i++) {
+            double s = a[i * n + j];
+            for (k = 0; k < j; k++)
+                s -= L[i * n + k] * L[j * n + k];
+            L[i * n + j] = s / d;
+        }
+    }
+    return 1;
+}
+
+/* positive semidefinite up to a relative shift CARE_PSD_SHIFT * max diag */
+static int is_psd(int n, const double *a, double *L)
+{
+    double dmax = 0.0;
+    int i;
+    for (i = 0; i < n; i++)
+        if (fabs(a[i * n + i]) > dmax)
+            dmax = fabs(a[i * n + i]);
+    return chol(n, a, CARE_PSD_SHIFT * dmax + 1e-300, 0.0, L);
+}
+
+/*
+ * In-place LU factorisation with partial pivoting of the row-major N x N
+ * matrix a.  On return a holds the factors COLUMN-major with the diagonal of
+ * U inverted (the layout lu_solve wants).  Returns 0 if a pivot is below
+ * 1e-20 * max|a| (or not finite).
+ */
+static int lu_factor(int N, double *a, int *piv)
+{
+    int i, j, k;
+    double amax = 0.0, thr;
+    for (i = 0; i < N * N; i++) {
+        double v = fabs(a[i]);
+        if (!(v <= amax))
+            amax = v; /* also propagates NaN */
+    }
+    if (!(amax > 0.0) || !isfinite(amax))
+        return 0;
+    thr = 1e-20 * amax; /* only hopeless pivots; near-singular solves are caught
+                            by the residual and definiteness checks downstream */
+    for (k = 0; k < N; k++) {
+        int p = k;
+        double best = fabs(a[k * N + k]), inv;
+        for (i = k + 1; i < N; i++) {
+            double v = fabs(a[i * N + k]);
+            if (v > best) {
+                best = v;
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if (!(best > thr))
+            return 0;
+        if (p != k) {
+            for (j = 0; j < N; j++) {
+                double t = a[k * N + j];
+                a[k * N + j] = a[p * N + j];
+                a[p * N + j] = t;
+            }
+        }
+        inv = 1.0 / a[k * N + k];
+        for (i = k + 1; i < N; i++) {
+            double l = a[i * N + k] * inv;
+            a[i * N + k] = l;
+            if (l != 0.0) {
+                const double *restrict rk = a + k * N;
+                double *restrict ri = a + i * N;
+                for (j = k + 1; j < N; j++)
+                    ri[j] -= l * rk[j];
+            }
+        }
+    }
+    /* store column-major (contiguous columns for lu_solve), diagonal inverted */
+    for (i = 0; i < N; i++) {
+        for (j = i + 1; j < N; j++) {
+            double t = a[i * N + j];
+            a[i * N + j] = a[j * N + i];
+            a[j * N + i] = t;
+        }
+        a[i * N + i] = 1.0 / a[i * N + i];
+    }
+    return 1;
+}
+
+/* solve a x = b in place with the factors of lu_factor; column (axpy) order on
+   contiguous columns, free of the latency-bound chains of dot products */
+static void lu_solve(int N, const double *restrict a, const int *piv, double *restrict b)
+{
+    int i, k;
+    for (k = 0; k < N; k++) {
+        if (piv[k] != k) {
+            double t = b[k];
+            b[k] = b[piv[k]];
+            b[piv[k]] = t;
+        }
+    }
+    for (k = 0; k < N - 1; k++) {
+        const double bk = b[k];
+        const double *col = a + k * N;
+        if (bk != 0.0)
+            for (i = k + 1; i < N; i++)
+                b[i] -= col[i] * bk;
+    }
+    for (k = N - 1; k >= 0; k--) {
+        const double *col = a + k * N;
+        const double bk = (b[k] *= col[k]);
+        if (bk != 0.0)
+            for (i = 0; i < k; i++)
+                b[i] -= col[i] * bk;
+    }
+}
+
+/* ------------------------------------------------------------------------ */
+/* symmetric Lyapunov operator in packed form                               */
+
+static void build_index(care_workspace *ws, int n)
+{
+    int i, j, r = 0;
+    if (ws->idx_n == n)
+        return;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            ws->idx[i * n + j] = r;
+            ws->idx[j * n + i] = r;
+            r++;
+        }
+    ws->idx_n = n;
+}
+
+/* factorise L(X) = Acl^T X + X Acl (packed upper triangle); 1 on success */
+static int lyap_factor(care_workspace *ws, int n, const double *Acl)
+{
+    const int ns = n * (n + 1) / 2;
+    const int *idx = ws->idx;
+    double *M = ws->lu;
+    int i, j, k;
+    memset(M, 0, (size_t)ns * (size_t)ns * sizeof(double));
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            double *row = M + idx[i * n + j] * ns;
+            for (k = 0; k < n; k++) {
+                row[idx[k * n + j]] += Acl[k * n + i];
+                row[idx[i * n + k]] += Acl[k * n + j];
+            }
+        }
+    ws->lu_n = 0;
+    if (!lu_factor(ns, M, ws->piv))
+        return 0;
+    ws->lu_n = n;
+    return 1;
+}
+
+/* X := L^{-1}(S) for symmetric S, both n x n full storage (may alias) */
+static void lyap_apply_inverse(care_workspace *ws, int n, const double *S, double *X)
+{
+    const int ns = n * (n + 1) / 2;
+    int i, j;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++)
+            ws->vec[ws->idx[i * n + j]] = S[i * n + j];
+    lu_solve(ns, ws->lu, ws->piv, ws->vec);
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++)
+            X[i * n + j] = X[j * n + i] = ws->vec[ws->idx[i * n + j]];
+}
+
+/* ------------------------------------------------------------------------ */
+/* Riccati quantities                                                       */
+
+/*
+ * At the symmetric P: PB, Kt = P B R^-1, PGP, Acl, AtP, Ric (all in ws).
+ * Returns the relative residual (+inf if not finite).
+ */
+static double evaluate(care_workspace *ws, int n, int m, const double *restrict A,
+                       const double *restrict B, const double *restrict P)
+{
+    int i, j, k, l;
+    double nr = 0.0, na = 0.0, ng = 0.0, nq = 0.0, scale, r;
+    double *restrict PB = ws->PB, *restrict Kt = ws->Kt, *restrict PGP = ws->PGP;
+    double *restrict Acl = ws->Acl, *restrict AtP = ws->AtP, *restrict Ric = ws->Ric;
+    const double *restrict BRi = ws->BRi, *restrict Q = ws->Q;
+    for (i = 0; i < n; i++)
+        for (l = 0; l < m; l++) {
+            double s1 = 0.0, s2 = 0.0;
+            for (k = 0; k < n; k++) {
+                s1 += P[i * n + k] * B[k * m + l];
+                s2 += P[i * n + k] * BRi[k * m + l];
+            }
+            PB[i * m + l] = s1;
+            Kt[i * m + l] = s2;
+        }
+    if (m == 1) {
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                PGP[i * n + j] = Kt[i] * PB[j];
+                Acl[i * n + j] = A[i * n + j] - B[i] * Kt[j];
+            }
+    } else {
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                double s = 0.0, t = 0.0;
+                for (l = 0; l < m; l++) {
+                    s += Kt[i * m + l] * PB[j * m + l];
+                    t += B[i * m + l] * Kt[j * m + l];
+                }
+                PGP[i * n + j] = s;
+                Acl[i * n + j] = A[i * n + j] - t;
+            }
+    }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            double s = 0.0;
+            for (k = 0; k < n; k++)
+                s += A[k * n + i] * P[k * n + j];
+            AtP[i * n + j] = s;
+            na += s * s;
+        }
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            const double g = 0.5 * (PGP[i * n + j] + PGP[j * n + i]);
+            const double rr = AtP[i * n + j] + AtP[j * n + i] - g + Q[i * n + j];
+            const double w = (i == j) ? 1.0 : 2.0;
+            PGP[i * n + j] = PGP[j * n + i] = g;
+            Ric[i * n + j] = Ric[j * n + i] = rr;
+            nr += w * rr * rr;
+            ng += w * g * g;
+            nq += w * Q[i * n + j] * Q[i * n + j];
+        }
+    scale = sqrt(nq) + 2.0 * sqrt(na) + sqrt(ng);
+    if (!isfinite(nr) || !isfinite(scale))
+        return HUGE_VAL;
+    if (scale > 0.0)
+        r = sqrt(nr) / scale;
+    else
+        r = nr > 0.0 ? HUGE_VAL : 0.0;
+    return r;
+}
+
+/*
+ * Certify that ws->P (with evaluate() current) is the stabilising solution.
+ * Returns 1 if certified.
+ */
+static int certify(care_workspace *ws, int n, care_info *info)
+{
+    int i, j, k, it;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++)
+            ws->W[i * n + j] = 2.0 * ws->PGP[i * n + j] - ws->AtP[i * n + j] - ws->AtP[j * n + i];
+    if (chol(n, ws->W, 0.0, CARE_CERT_RTOL, ws->L) && chol(n, ws->P, 0.0, CARE_CERT_RTOL, ws->L))
+        return 1;
+    /* singular W (e.g. Q singular): Acl^T Y + Y Acl = -I, Y > 0 iff Hurwitz */
+    if (!is_psd(n, ws->P, ws->L))
+        return 0;
+    info->factorizations++;
+    if (!lyap_factor(ws, n, ws->Acl))
+        return 0;
+    for (i = 0; i < n * n; i++)
+        ws->Pn[i] = 0.0;
+    for (i = 0; i < n; i++)
+        ws->Pn[i * n + i] = -1.0;
+    lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
+    /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
+    for (it = 0; it < 4; it++) {
+        double e = 0.0;
+        if (!all_finite(n * n, ws->Pn))
+            return 0;
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                double s = (i == j) ? 1.0 : 0.0;
+                for (k = 0; k < n; k++)
+                    s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
+                ws->W[i * n + j] = -s;
+                e += s * s;
+            }
+        if (sqrt(e) < 0.25)
+            return chol(n, ws->Pn, 0.0, CARE_CERT_RTOL, ws->L);
+        lyap_apply_inverse(ws, n, ws->W, ws->W);
+        for (i = 0; i < n * n; i++)
+            ws->Pn[i] += ws->W[i];
+    }
+    return 0;
+}
+
+/*
+ * Newton / chord iteration from ws->P (symmetric).  On CARE_OK, ws->P is the
+ * certified solution and info->residual its relative residual (above
+ * CARE_ACCEPT_TOL only if allow_inaccurate).  Failure codes:
+ * CARE_NOT_STABILISABLE (not stabilising / certificate failed),
+ * CARE_SINGULAR, CARE_NO_CONVERGENCE.
+ */
+static int iterate(care_workspace *ws, int n, int m, const double *A, const double *B,
+                   int force_fresh, int allow_inaccurate, care_info *info)
+{
+    int it, fresh, i;
+    double r = evaluate(ws, n, m, A, B, ws->P), rn;
+    if (force_fresh)
+        ws->lu_n = 0;
+    if (!(r < HUGE_VAL))
+        return CARE_NOT_STABILISABLE;
+    for (it = 0; it < CARE_MAXIT && r > CARE_TOL; it++) {
+        fresh = 0;
+        if (ws->lu_n != n) {
+            info->factorizations++;
+            if (!lyap_factor(ws, n, ws->Acl))
+                return CARE_SINGULAR;
+            fresh = 1;
+        }
+        info->iterations++;
+        for (i = 0; i < n * n; i++)
+            ws->W[i] = -ws->Ric[i];
+        lyap_apply_inverse(ws, n, ws->W, ws->Pn);
+        for (i = 0; i < n * n; i++)
+            ws->Pn[i] += ws->P[i];
+        rn = evaluate(ws, n, m, A, B, ws->Pn);
+        if (!fresh) {
+            if (!(rn <= 0.5 * r) && !(rn <= CARE_TOL)) {
+                /* stale factorisation useless: rebuild at P, redo as a Newton step */
+                ws->lu_n = 0;
+                r = evaluate(ws, n, m, A, B, ws->P);
+                continue;
+            }
+            if (!(rn <= CARE_CHORD_RATE * r) && rn > CARE_TOL)
+                ws->lu_n = 0; /* keep the step, refactorise at the new iterate */
+        } else {
+            /* Newton step: Pn >= 0 is necessary for Acl(P) Hurwitz */
+            if (!(rn < HUGE_VAL) || !is_psd(n, ws->Pn, ws->L))
+                return CARE_NOT_STABILISABLE;
+        }
+        memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
+        if (fresh && rn > 0.5 * r && rn <= CARE_ACCEPT_TOL) {
+            r = rn; /* rounding floor reached */
+            break;
+        }
+        r = rn;
+    }
+    info->residual = r;
+    if (r > CARE_ACCEPT_TOL && !allow_inaccurate)
+        return CARE_NO_CONVERGENCE;
+    if (!certify(ws, n, info))
+        return r > CARE_ACCEPT_TOL ? CARE_NO_CONVERGENCE : CARE_NOT_STABILISABLE;
+    return CARE_OK; /* care_solve reports CARE_INACCURATE if r > CARE_ACCEPT_TOL */
+}
+
+/* ------------------------------------------------------------------------ */
+/* cold start: matrix sign function of the Hamiltonian                      */
+
+static int sign_start(care_workspace *ws, int n, const double *A, care_info *info)
+{
+    const int N = 2 * n;
+    double *Z = ws->Z, *Zi = ws->Zi, prev = HUGE_VAL;
+    int i, j, k, it, done = 0;
+
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            Z[i * N + j] = A[i * n + j];
+            Z[i * N + n + j] = -ws->G[i * n + j];
+            Z[(n + i) * N + j] = -ws->Q[i * n + j];
+            Z[(n + i) * N + n + j] = -A[j * n + i];
+        }
+    for (it = 0; it < CARE_SIGN_MAXIT && !done; it++) {
+        double logdet = 0.0, mu, diff = 0.0, nz = 0.0;
+        info->sign_iterations++;
+        memcpy(ws->Zlu, Z, (size_t)N * (size_t)N * sizeof(double));
+        if (!lu_factor(N, ws->Zlu, ws->zpiv))
+            return CARE_SINGULAR;
+        for (j = 0; j < N; j++) {
+            for (i = 0; i < N; i++)
+                ws->vec[i] = (i == j) ? 1.0 : 0.0;
+            lu_solve(N, ws->Zlu, ws->zpiv, ws->vec);
+            for (i = 0; i < N; i++)
+                Zi[i * N + j] = ws->vec[i];
+        }
+        for (k = 0; k < N; k++)
+            logdet -= log(fabs(ws->Zlu[k * N + k])); /* diagonal stored inverted */
+        mu = (prev > 1e-2) ? exp(-logdet / N) : 1.0;
+        if (!isfinite(mu) || !(mu > 0.0))
+            mu = 1.0;
+        /* 1-norm of the update and of the new iterate */
+        for (j = 0; j < N; j++) {
+            double cd = 0.0, cz = 0.0;
+            for (i = 0; i < N; i++) {
+                const double znew = 0.5 * (mu * Z[i * N + j] + Zi[i * N + j] / mu);
+                cd += fabs(znew - Z[i * N + j]);
+                cz += fabs(znew);
+                Zi[i * N + j] = znew;
+            }
+            if (cd > diff)
+                diff = cd;
+            if (cz > nz)
+                nz = cz;
+        }
+        memcpy(Z, Zi, (size_t)N * (size_t)N * sizeof(double));
+        if (!isfinite(diff) || !isfinite(nz))
+            return CARE_NO_CONVERGENCE;
+        diff /= nz;
+        if (diff <= CARE_SIGN_TOL || (diff < 1e-8 && diff > 0.5 * prev))
+            done = 1;
+        prev = diff;
+    }
+    if (!done)
+        return CARE_NO_CONVERGENCE;
+
+    /* least squares [W12; W22 + I] P = -[W11 + I; W21]: M in Zlu, rhs in Zi */
+    {
+        double *M = ws->Zlu, *Y = ws->Zi, *v = ws->vec;
+        double *cn = ws->W; /* column norms */
+        int c;
+        for (i = 0; i < N; i++)
+            for (j = 0; j < n; j++) {
+                const double d = (i % n == j) ? 1.0 : 0.0;
+                if (i < n) {
+                    M[i * n + j] = Z[i * N + n + j];
+                    Y[i * n + j] = -(Z[i * N + j] + d);
+                } else {
+                    M[i * n + j] = Z[i * N + n + j] + d;
+                    Y[i * n + j] = -Z[i * N + j];
+                }
+            }
+        for (j = 0; j < n; j++) {
+            double s = 0.0;
+            for (i = 0; i < N; i++)
+                s += M[i * n + j] * M[i * n + j];
+            cn[j] = sqrt(s);
+        }
+        for (j = 0; j < n; j++) {
+            double norm = 0.0, alpha, beta = 0.0;
+            for (i = j; i < N; i++)
+                norm += M[i * n + j] * M[i * n + j];
+            norm = sqrt(norm);
+            if (!(norm > 1e-12 * cn[j]))
+                return CARE_NOT_STABILISABLE; /* stable subspace not a graph */
+            alpha = M[j * n + j] > 0.0 ? -norm : norm;
+            for (i = j; i < N; i++)
+                v[i] = M[i * n + j];
+            v[j] -= alpha;
+            for (i = j; i < N; i++)
+                beta += v[i] * v[i];
+            for (c = j + 1; c < n; c++) {
+                double s = 0.0;
+                for (i = j; i < N; i++)
+                    s += v[i] * M[i * n + c];
+                s *= 2.0 / beta;
+                for (i = j; i < N; i++)
+                    M[i * n + c] -= s * v[i];
+            }
+            for (c = 0; c < n; c++) {
+                double s = 0.0;
+                for (i = j; i < N; i++)
+                    s += v[i] * Y[i * n + c];
+                s *= 2.0 / beta;
+                for (i = j; i < N; i++)
+                    Y[i * n + c] -= s * v[i];
+            }
+            M[j * n + j] = alpha;
+        }
+        for (c = 0; c < n; c++)
+            for (i = n - 1; i >= 0; i--) {
+                double s = Y[i * n + c];
+                for (k = i + 1; k < n; k++)
+                    s -= M[i * n + k] * ws->P[k * n + c];
+                ws->P[i * n + c] = s / M[i * n + i];
+            }
+    }
+    for (i = 0; i < n; i++)
+        for (j = i + 1; j < n; j++)
+            ws->P[i * n + j] = ws->P[j * n + i] = 0.5 * (ws->P[i * n + j] + ws->P[j * n + i]);
+    if (!all_finite(n * n, ws->P))
+        return CARE_NOT_STABILISABLE;
+    return CARE_OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* public API                                                               */
+
+CARE_API void care_workspace_init(care_workspace *ws)
+{
+    if (ws) {
+        ws->magic = CARE_WS_MAGIC;
+        ws->lu_n = 0;
+        ws->idx_n = 0;
+    }
+}
+
+/* validate, store Q (symmetrised), Cholesky of R, BRi = B R^-1, G */
+static int prepare(care_workspace *ws, int n, int m, const double *A, const double *B,
+                   const double *Q, const double *R)
+{
+    int i, j, k, l;
+    double qmax = 0.0, rmax = 0.0;
+    if (!all_finite(n * n, A) || !all_finite(n * m, B) || !all_finite(n * n, Q) ||
+        !all_finite(m * m, R))
+        return CARE_NAN_INPUT;
+    for (i = 0; i < n * n; i++)
+        if (fabs(Q[i]) > qmax)
+            qmax = fabs(Q[i]);
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            if (fabs(Q[i * n + j] - Q[j * n + i]) > 1e-10 * qmax)
+                return CARE_BAD_Q;
+            ws->Q[i * n + j] = ws->Q[j * n + i] = 0.5 * (Q[i * n + j] + Q[j * n + i]);
+        }
+    if (!is_psd(n, ws->Q, ws->L))
+        return CARE_BAD_Q;
+    for (i = 0; i < m * m; i++)
+        if (fabs(R[i]) > rmax)
+            rmax = fabs(R[i]);
+    for (i = 0; i < m; i++)
+        for (j = i + 1; j < m; j++)
+            if (fabs(R[i * m + j] - R[j * m + i]) > 1e-10 * rmax)
+                return CARE_BAD_R;
+    if (!chol(m, R, 0.0, CARE_EPS, ws->Rc))
+        return CARE_BAD_R;
+    /* row b of B: solve R x = b (R = Rc Rc^T) */
+    for (i = 0; i < n; i++) {
+        double *x = ws->BRi + i * m;
+        for (l = 0; l < m; l++) {
+            double s = B[i * m + l];
+            for (k = 0; k < l; k++)
+                s -= ws->Rc[l * m + k] * x[k];
+            x[l] = s / ws->Rc[l * m + l];
+        }
+        for (l = m - 1; l >= 0; l--) {
+            double s = x[l];
+            for (k = l + 1; k < m; k++)
+                s -= ws->Rc[k * m + l] * x[k];
+            x[l] = s / ws->Rc[l * m + l];
+        }
+    }
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            double s = 0.0;
+            for (l = 0; l < m; l++)
+                s += ws->BRi[i * m + l] * B[j * m + l];
+            ws->G[i * n + j] = s;
+        }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < i; j++)
+            ws->G[i * n + j] = ws->G[j * n + i];
+    return CARE_OK;
+}
+
+CARE_API int care_solve(int n, int m, const double *A, const double *B,
+                        const double *Q, const double *R, const double *P0,
+                        double *P, care_workspace *ws, care_info *info)
+{
+    care_info local;
+    int st, i, j;
+    if (!info)
+        info = &local;
+    memset(info, 0, sizeof(*info));
+    info->method = CARE_METHOD_COLD;
+    info->residual = HUGE_VAL;
+    if (n < 1 || n > CARE_NMAX || m < 1 || m > n || !A || !B || !Q || !R || !P || !ws)
+        return info->status = CARE_BAD_SIZE;
+    if (ws->magic != CARE_WS_MAGIC)
+        care_workspace_init(ws);
+    build_index(ws, n);
+    st = prepare(ws, n, m, A, B, Q, R);
+    if (st != CARE_OK)
+        return info->status = st;
+
+    if (P0 && all_finite(n * n, P0)) {
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++)
+                ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]);
+        st = iterate(ws, n, m, A, B, 0, 0, info);
+        if (st == CARE_OK) {
+            info->method = CARE_METHOD_WARM;
+            goto done;
+        }
+        info->method = CARE_METHOD_FALLBACK;
+        info->warm_status = st;
+    }
+    st = sign_start(ws, n, A, info);
+    if (st != CARE_OK)
+        return info->status = st;
+    st = iterate(ws, n, m, A, B, 1, 1, info);
+    if (st != CARE_OK)
+        return info->status = st;
+done:
+    memcpy(P, ws->P, (size_t)n * (size_t)n * sizeof(double));
+    return info->status = (info->residual <= CARE_ACCEPT_TOL) ? CARE_OK : CARE_INACCURATE;
+}
+
+CARE_API int care_solve_filter(int n, int p, const double *A, const double *H,
+                               const double *Q, const double *R, const double *P0,
+                               double *P, care_workspace *ws, care_info *info)
+{
+    int i, j;
+    if (n < 1 || n > CARE_NMAX || p < 1 || p > n || !A || !H || !ws)
+        return care_solve(0, 0, A, H, Q, R, P0, P, ws, info); /* reports BAD_SIZE */
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++)
+            ws->At[i * n + j] = A[j * n + i];
+    for (i = 0; i < n; i++)
+        for (j = 0; j < p; j++)
+            ws->Bt[i * p + j] = H[j * n + i];
+    return care_solve(n, p, ws->At, ws->Bt, Q, R, P0, P, ws, info);
+}
+
+#ifndef CARE_MINIMAL
+CARE_API int care_solve_sequence(int n, int m, int count,
+                                 const double *A, int sA, const double *B, int sB,
+                                 const double *Q, int sQ, const double *R, int sR,
+                                 const double *P0, double *P,
+                                 care_workspace *ws, care_info *info)
+{
+    int k, i, nfail = 0;
+    const size_t nn = (size_t)n * (size_t)n;
+    const double *p1 = P0;   /* last good solution (or P0) */
+    const double *p2 = NULL; /* the good solution before it, if consecutive */
+    care_info local;
+    if (n < 1 || n > CARE_NMAX || !P)
+        return count;
+    for (k = 0; k < count; k++) {
+        double *Pk = P + (size_t)k * nn;
+        const double *warm = p1;
+        int st;
+        if (CARE_EXTRAPOLATE && p1 && p2) {
+            /* linear predictor from the last two consecutive solutions */
+            for (i = 0; i < (int)nn; i++)
+                ws->Px[i] = 2.0 * p1[i] - p2[i];
+            warm = ws->Px;
+        }
+        st = care_solve(n, m, A + (size_t)k * (size_t)sA, B + (size_t)k * (size_t)sB,
+                        Q + (size_t)k * (size_t)sQ, R + (size_t)k * (size_t)sR, warm, Pk, ws,
+                        info ? info + k : &local);
+        if (st == CARE_OK) {
+            p2 = (k > 0 && p1 == Pk - nn) ? p1 : NULL;
+            p1 = Pk;
+        } else {
+            nfail++;
+            p2 = NULL;
+            for (i = 0; i < (int)nn; i++)
+                Pk[i] = 0.0;
+        }
+    }
+    return nfail;
+}
+
+CARE_API int care_solve_packed(int n, int m, int has_p0, double *buf,
+                              care_workspace *ws, care_info *info)
+{
+    const size_t nn = (size_t)n * (size_t)n, nm = (size_t)n * (size_t)m;
+    double *A = buf, *B = A + nn, *Q = B + nm, *R = Q + nn, *P0 = R + (size_t)m * (size_t)m;
+    return care_solve(n, m, A, B, Q, R, has_p0 ? P0 : NULL, P0 + nn, ws, info);
+}
+
+CARE_API int care_nmax(void) { return CARE_NMAX; }
+
+CARE_API size_t care_workspace_bytes(void) { return sizeof(care_workspace); }
+
+CARE_API size_t care_info_bytes(void) { return sizeof(care_info); }
+
+CARE_API const char *care_status_name(int status)
+{
+    static const char *const names[CARE_N_STATUS] = {
+        "OK", "BAD_SIZE", "NAN_INPUT", "BAD_Q", "BAD_R", "NOT_STABILISABLE",
+        "NO_CONVERGENCE", "SINGULAR", "INACCURATE"};
+    return (status >= 0 && status < CARE_N_STATUS) ? names[status] : "UNKNOWN";
+}
+#endif

@@ -1,0 +1,192 @@
+/*
+ * care.h -- certified, warm-started solver for the continuous-time algebraic
+ * Riccati equation (CARE) of the SDRE controller and the SDRE Kalman filter
+ * (paper, Sections 3-4):
+ *
+ *     A^T P + P A - P B R^{-1} B^T P + Q = 0,      P = P^T >= 0,
+ *
+ * returning the stabilising solution (A - B R^{-1} B^T P Hurwitz).
+ *
+ * C99, no malloc, no mutable globals, only <math.h> and <string.h>.
+ * All matrices are row-major: A (n x n), B (n x m), Q (n x n), R (m x m),
+ * P (n x n).  1 <= m <= n <= CARE_NMAX.
+ *
+ * Algorithm (see care.c for details):
+ *   1. warm start (P0 != NULL): Newton-Kleinman steps, written as corrections
+ *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P in the packed
+ *      n(n+1)/2 Kronecker basis, LU with partial pivoting.  The factorisation
+ *      is kept in the workspace and reused (chord steps) across iterations and
+ *      calls while each step still cuts the residual ~30-fold; along a slowly
+ *      varying SDRE trajectory most solves need no factorisation at all;
+ *   2. a fresh Newton step from P must give Pn >= 0, otherwise A - B K(P) is
+ *      not Hurwitz and the warm start is rejected;
+ *   3. the result is CERTIFIED, however it was found: P > 0 and
+ *      W = -(Acl^T P + P Acl) > 0 (Cholesky) prove Acl = A - B R^-1 B^T P
+ *      Hurwitz by Lyapunov's theorem, so P is the unique stabilising solution
+ *      (when W is singular, e.g. Q singular, a second Lyapunov solve with
+ *      right-hand side I certifies instead);
+ *   4. if the warm start is rejected (not stabilising, no convergence, failed
+ *      certificate) or P0 == NULL: cold start by the matrix sign function of
+ *      the Hamiltonian with determinant scaling, then Newton polishing and the
+ *      same certificate.
+ *   Iteration stops at relative residual CARE_TOL (1e-12); CARE_OK needs
+ *   <= CARE_ACCEPT_TOL (1e-10).  The relative residual is
+ *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T.
+ *
+ * Configuration macros, to be defined BEFORE including this header (and
+ * identically for care.c):
+ *   CARE_NMAX   largest state dimension (default 16); sizeof(care_workspace)
+ *               is about 12 kB for CARE_NMAX 6 and 210 kB for 16 (dominated
+ *               by the (n(n+1)/2)^2 Lyapunov factorisation).
+ *   CARE_API    storage class of the public functions (default empty, i.e.
+ *               extern); a single translation unit may `#define CARE_API
+ *               static` and `#include "care.c"` to embed a private copy
+ *               (then also define CARE_MINIMAL to drop the extras below,
+ *               otherwise -Wunused-function may trigger).
+ *   CARE_MINIMAL  omit care_solve_sequence, care_solve_packed, care_nmax,
+ *               care_workspace_bytes, care_info_bytes and care_status_name.
+ *   CARE_TOL, CARE_ACCEPT_TOL, CARE_MAXIT, CARE_SIGN_MAXIT, CARE_CHORD_RATE,
+ *   CARE_EXTRAPOLATE: see care.c.
+ *
+ * Do not compile with -ffast-math: the NaN/inf checks rely on IEEE semantics.
+ *
+ * The workspace should be initialised once with care_workspace_init(); it may
+ * then be reused for any sequence of problems (of any n <= CARE_NMAX).  Use
+ * one workspace per Riccati equation that is solved repeatedly (e.g. one for
+ * the SDRE controller, one for the filter) so that each keeps its own
+ * factorisation.  Sharing one workspace between threads is not safe.
+ */
+#ifndef FLMGEN_CARE_H
+#define FLMGEN_CARE_H
+
+#include <stddef.h>
+
+#ifndef CARE_NMAX
+#define CARE_NMAX 16
+#endif
+#if CARE_NMAX < 1 || CARE_NMAX > 64
+#error "CARE_NMAX must be between 1 and 64"
+#endif
+/* number of unknowns of a symmetric n x n Lyapunov equation */
+#define CARE_NSYM (CARE_NMAX * (CARE_NMAX + 1) / 2)
+
+#ifndef CARE_API
+#define CARE_API
+#endif
+
+/* Status codes (returned, and stored in care_info.status). */
+enum care_status {
+    CARE_OK = 0,               /* converged, certified, residual <= CARE_ACCEPT_TOL */
+    CARE_BAD_SIZE = 1,         /* n, m outside 1 <= m <= n <= CARE_NMAX, or a NULL pointer */
+    CARE_NAN_INPUT = 2,        /* a non-finite entry in A, B, Q or R */
+    CARE_BAD_Q = 3,            /* Q not symmetric positive semidefinite */
+    CARE_BAD_R = 4,            /* R not symmetric positive definite */
+    CARE_NOT_STABILISABLE = 5, /* no stabilising solution could be certified: (A, B) not
+                                  stabilisable, (Q, A) has unobservable modes on the
+                                  imaginary axis, or the problem is too ill-conditioned
+                                  (cond(P) ~ 1e12 and more) to certify in double precision */
+    CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function or Newton) */
+    CARE_SINGULAR = 7,         /* a linear system of the cold start was singular (Hamiltonian
+                                  eigenvalue on or near the imaginary axis) */
+    CARE_INACCURATE = 8        /* certified stabilising, but residual > CARE_ACCEPT_TOL;
+                                  P is written */
+};
+#define CARE_N_STATUS 9
+
+/* How the returned solution was obtained (care_info.method). */
+enum care_method {
+    CARE_METHOD_WARM = 0,      /* warm start from P0 accepted */
+    CARE_METHOD_COLD = 1,      /* P0 == NULL (or non-finite): sign-function cold start */
+    CARE_METHOD_FALLBACK = 2   /* P0 given but rejected, sign-function cold start used */
+};
+
+typedef struct care_info {
+    int status;          /* enum care_status */
+    int method;          /* enum care_method */
+    int warm_status;     /* why the warm start was rejected (enum care_status), 0 if not */
+    int iterations;      /* Newton / chord steps, all phases */
+    int factorizations;  /* LU factorisations of the Lyapunov operator */
+    int sign_iterations; /* matrix-sign iterations (0 unless a cold start ran) */
+    double residual;     /* ||Ric(P)||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F) */
+} care_info;
+
+typedef struct care_workspace {
+    unsigned int magic;                         /* CARE_WS_MAGIC once initialised */
+    /* persistent between calls: LU of the last Lyapunov operator */
+    int lu_n;                                   /* order it was built for, 0 = none */
+    int piv[CARE_NSYM];
+    double lu[CARE_NSYM * CARE_NSYM];
+    int idx_n;                                  /* n the packing table was built for */
+    int idx[CARE_NMAX * CARE_NMAX];
+    /* scratch */
+    double vec[2 * CARE_NMAX > CARE_NSYM ? 2 * CARE_NMAX : CARE_NSYM];
+    double Q[CARE_NMAX * CARE_NMAX], G[CARE_NMAX * CARE_NMAX];
+    double P[CARE_NMAX * CARE_NMAX], Pn[CARE_NMAX * CARE_NMAX];
+    double AtP[CARE_NMAX * CARE_NMAX], PGP[CARE_NMAX * CARE_NMAX];
+    double Ric[CARE_NMAX * CARE_NMAX], Acl[CARE_NMAX * CARE_NMAX];
+    double W[CARE_NMAX * CARE_NMAX], L[CARE_NMAX * CARE_NMAX];
+    double BRi[CARE_NMAX * CARE_NMAX], PB[CARE_NMAX * CARE_NMAX];
+    double Kt[CARE_NMAX * CARE_NMAX], Rc[CARE_NMAX * CARE_NMAX];
+    double At[CARE_NMAX * CARE_NMAX], Bt[CARE_NMAX * CARE_NMAX], Px[CARE_NMAX * CARE_NMAX];
+    /* cold start (2n x 2n Hamiltonian) */
+    double Z[4 * CARE_NMAX * CARE_NMAX], Zi[4 * CARE_NMAX * CARE_NMAX];
+    double Zlu[4 * CARE_NMAX * CARE_NMAX];
+    int zpiv[2 * CARE_NMAX];
+} care_workspace;
+
+#define CARE_WS_MAGIC 0x43415245u
+
+/* Prepare a workspace (forget any stored factorisation).  Call once before
+   use; a workspace whose magic field is not CARE_WS_MAGIC is initialised on
+   first use anyway. */
+CARE_API void care_workspace_init(care_workspace *ws);
+
+/*
+ * Solve A^T P + P A - P B R^-1 B^T P + Q = 0 for the stabilising P.
+ * P0 (may be NULL) is a warm start, typically the previous solution; P0 may
+ * alias P.  P is written only when the status is CARE_OK or CARE_INACCURATE
+ * (so on failure a P0 aliased with P still holds the previous solution).
+ * info may be NULL.  Returns the status.
+ */
+CARE_API int care_solve(int n, int m, const double *A, const double *B,
+                        const double *Q, const double *R, const double *P0,
+                        double *P, care_workspace *ws, care_info *info);
+
+/*
+ * Filter (dual) Riccati equation of the Kalman filter:
+ *     A P + P A^T - P H^T R^-1 H P + Q = 0,
+ * with H (p x n), R (p x p), i.e. care_solve on (A^T, H^T).  Same contract.
+ */
+CARE_API int care_solve_filter(int n, int p, const double *A, const double *H,
+                               const double *Q, const double *R, const double *P0,
+                               double *P, care_workspace *ws, care_info *info);
+
+#ifndef CARE_MINIMAL
+/*
+ * Solve `count` CAREs in sequence, problem k using A + k*sA, B + k*sB,
+ * Q + k*sQ, R + k*sR (element strides; 0 repeats a matrix) and writing
+ * P + k*n*n; each problem is warm-started from the previous successful
+ * solution (the first from P0, may be NULL) -- from the linear extrapolation
+ * 2 P_{k-1} - P_{k-2} once two consecutive solutions exist (CARE_EXTRAPOLATE).
+ * The P of a failed problem is set to zero.  info (may be NULL) receives
+ * `count` records.  Returns the number of problems whose status is not
+ * CARE_OK.
+ */
+CARE_API int care_solve_sequence(int n, int m, int count,
+                                 const double *A, int sA, const double *B, int sB,
+                                 const double *Q, int sQ, const double *R, int sR,
+                                 const double *P0, double *P,
+                                 care_workspace *ws, care_info *info);
+
+/* care_solve with all operands in one array (fewer arguments for FFI callers):
+   buf = [A (n*n) | B (n*m) | Q (n*n) | R (m*m) | P0 (n*n) | P (n*n)] */
+CARE_API int care_solve_packed(int n, int m, int has_p0, double *buf,
+                               care_workspace *ws, care_info *info);
+
+CARE_API int care_nmax(void);                   /* CARE_NMAX */
+CARE_API size_t care_workspace_bytes(void);     /* sizeof(care_workspace) */
+CARE_API size_t care_info_bytes(void);          /* sizeof(care_info) */
+CARE_API const char *care_status_name(int status);
+#endif
+
+#endif /* FLMGEN_CARE_H */

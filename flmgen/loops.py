@@ -1,0 +1,410 @@
+"""Closed-loop simulation: a sampled (zero-order-hold) loop and a continuous loop.
+
+Sampled loop (:func:`run_sampled`, the default)
+    At each control instant ``t_k = k / rate`` the sensors are read (plus
+    seeded noise), the SDRE gain (eq. 15-16) and, in the filter cases, the
+    Kalman gain (eq. 20-21) are computed at the current estimate; the torque
+    is held over ``[t_k, t_k+1)`` while the plant and the filter ODE (eq. 20,
+    the measurement held too) are integrated by ``substeps`` classical RK4
+    steps. The paper's weights put a closed-loop pole near -1e3 rad/s at
+    rest, and the state-dependent weights push it to about -4.6e3 rad/s in
+    the first milliseconds of the step (the hub, light next to the beam,
+    spins up at once). On the default model the ZOH loop diverges at 2 and
+    4 kHz, is accurate to ~1e-2 N m at 5 kHz; the default is 10 kHz with one
+    RK4 step per sample (|lambda h| < 0.5, torque within ~3e-3 N m of the
+    continuous loop).
+
+Continuous loop (:func:`run_continuous`)
+    The control (and filter gain) are evaluated inside the integrator's
+    right-hand side; scipy's LSODA (stiffness-switching, finite-difference
+    Jacobian) integrates the stiff closed loop; CARE warm starts are turned
+    off there (the right-hand side must be a function of the state alone).
+    Noise-free only (white noise has no meaning inside an adaptive ODE
+    solver): the reference the sampled loop is validated against, and the
+    default for the noise-free ``sdre`` case (8 s in ~3 s with the C CARE).
+
+A run whose state leaves a sane envelope (non-finite, hub error above
+``max_angle_error``, a modal coordinate above ``max_delta_fraction`` of the
+beam length) stops with :class:`flmgen.errors.SimulationError` saying when,
+and what to change.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from threadpoolctl import threadpool_limits
+
+from flmgen.errors import ParameterError, SimulationError
+from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
+from flmgen.sdre import PointwiseChecks, SDRERegulator
+
+Progress = Callable[[float], None]
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """Integration and sampling settings.
+
+    Parameters
+    ----------
+    control_rate_hz : float
+        ZOH rate of the sampled loop (and the sensor / noise rate), Hz.
+    substeps : int
+        RK4 steps per control interval in the sampled loop.
+    record_rate_hz : float
+        Rate of the recorded trajectory (CSV, figures, metrics), Hz.
+    gain_every : int
+        Recompute the SDRE and Kalman gains every this many control samples
+        (1 = every sample, the paper's law; larger trades accuracy for speed).
+    u_max : float or None
+        Torque saturation (N m); None = none (the paper has none).
+    method, rtol, atol : continuous loop's solve_ivp settings.
+    check_every_s : float
+        Period of the pointwise controllability / observability checks, s.
+    max_angle_error, max_delta_fraction : divergence envelope (rad, fraction of L).
+    """
+
+    control_rate_hz: float = 10000.0
+    substeps: int = 1
+    record_rate_hz: float = 500.0
+    gain_every: int = 1
+    u_max: float | None = None
+    method: str = "LSODA"
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    check_every_s: float = 0.05
+    max_angle_error: float = 10.0
+    max_delta_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (self.control_rate_hz > 0 and self.record_rate_hz > 0 and self.substeps >= 1 and self.gain_every >= 1):
+            raise ParameterError("rates must be > 0, substeps and gain_every >= 1")
+        if self.record_rate_hz > self.control_rate_hz:
+            raise ParameterError("record rate cannot exceed the control rate")
+
+
+@dataclass
+class Run:
+    """A recorded closed-loop run. Arrays are indexed by record sample ``k``."""
+
+    case: str
+    loop: str
+    t: np.ndarray  # (K,) s
+    u: np.ndarray  # (K,) N m
+    x: np.ndarray  # (K, n_states) true state
+    x_ref: np.ndarray  # (n_states,)
+    state_names: tuple[str, ...]
+    xhat: np.ndarray | None = None  # (K, n_states) estimate
+    y: np.ndarray | None = None  # (K, n_y) measurement incl. noise
+    measured: tuple[int, ...] = ()
+    stats: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def _fastest_pole(model, regulator: SDRERegulator, x: np.ndarray, x_ref: np.ndarray) -> float:
+    try:
+        a, b = model.sdc(x, regulator.alpha)
+        k = regulator.gain(x, x_ref)
+        return float(np.abs(np.linalg.eigvals(a - np.outer(b, k))).max())
+    except Exception:  # only used for a message
+        return float("nan")
+
+
+def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str]) -> None:
+    length = float(model.params.get("length", 1.0))
+    bad = None
+    if not np.all(np.isfinite(x)):
+        bad = "the state became non-finite"
+    elif abs(x[0] - x_ref[0]) > opts.max_angle_error:
+        bad = f"the hub angle error reached {abs(x[0] - x_ref[0]):.3g} rad"
+    elif np.abs(x[2::2]).max() > opts.max_delta_fraction * length:
+        bad = f"a modal coordinate reached {np.abs(x[2::2]).max():.3g} m"
+    if bad:
+        raise SimulationError(f"{what} diverged at t = {t:.4g} s: {bad}. {advice()}")
+
+
+def _rk4(fun, z, h):
+    k1 = fun(z)
+    k2 = fun(z + 0.5 * h * k1)
+    k3 = fun(z + 0.5 * h * k2)
+    k4 = fun(z + h * k3)
+    return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _collect_stats(regulator, estimator, checks) -> dict:
+    st = regulator.stats.as_dict("sdre_care")
+    if estimator is not None:
+        st.update(estimator.stats.as_dict("filter_care"))
+    st["care_solves"] = regulator.stats.solves + (estimator.stats.solves if estimator else 0)
+    st["care_failures"] = regulator.stats.failures + (estimator.stats.failures if estimator else 0)
+    st["care_fallbacks"] = (regulator.stats.held + regulator.stats.regularized) + (
+        estimator.stats.held + estimator.stats.regularized if estimator else 0
+    )
+    last = regulator.stats.last_failure or (estimator.stats.last_failure if estimator else "")
+    if last:
+        st["care_last_failure"] = last
+    st.update(checks.as_dict())
+    return st
+
+
+def run_sampled(
+    model,
+    regulator: SDRERegulator,
+    x_ref: np.ndarray,
+    duration: float,
+    x0: np.ndarray | None = None,
+    estimator: SDREKalmanFilter | None = None,
+    xhat0: np.ndarray | None = None,
+    noise: TrueNoise = NO_NOISE,
+    rng: np.random.Generator | None = None,
+    options: LoopOptions = LoopOptions(),
+    progress: Progress | None = None,
+    case: str = "sdre",
+) -> Run:
+    """Simulate the ZOH loop (see module docstring).
+
+    Parameters
+    ----------
+    model : flmgen.model.Model
+    regulator : SDRERegulator
+    x_ref : ndarray (n_states,)
+        Reference state (the paper: theta = 1.57 rad, the rest 0).
+    duration : float
+        Simulated time, s.
+    x0, xhat0 : ndarray (n_states,), optional
+        True initial state and initial estimate (default rest at the origin).
+    estimator : SDREKalmanFilter, optional
+        None = full-state feedback from the true state (the "sdre" case).
+    noise : TrueNoise
+        Torque disturbance and sensor noise; drawn from *rng*.
+    rng : numpy.random.Generator, optional
+        Default ``default_rng(0)``.
+    progress : callable(fraction), optional
+
+    Returns
+    -------
+    Run
+    """
+    opts = options
+    ns = model.n_states
+    x_ref = np.asarray(x_ref, dtype=float)
+    x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
+    rng = np.random.default_rng(0) if rng is None else rng
+    dt = 1.0 / opts.control_rate_hz
+    n_steps = int(round(duration * opts.control_rate_hz))
+    rec_every = max(1, int(round(opts.control_rate_hz / opts.record_rate_hz)))
+    n_rec = n_steps // rec_every + 1
+    check_every = max(1, int(round(opts.check_every_s * opts.control_rate_hz)))
+    h = dt / opts.substeps
+    has_f = estimator is not None
+    idx = list(estimator.indices) if has_f else []
+    xhat = (np.zeros(ns) if xhat0 is None else np.array(xhat0, dtype=float)) if has_f else x
+    sens_std = noise.sensor_std(tuple(idx)) if has_f else np.zeros(0)
+    torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
+
+    t_rec = np.empty(n_rec)
+    u_rec = np.empty(n_rec)
+    x_rec = np.empty((n_rec, ns))
+    xh_rec = np.empty((n_rec, ns)) if has_f else None
+    y_rec = np.empty((n_rec, len(idx))) if has_f else None
+    checks = PointwiseChecks()
+    x_start = (xhat if has_f else x).copy()
+
+    def advice():
+        pole = max(_fastest_pole(model, regulator, x_start, x_ref), checks.fastest_pole)
+        return (
+            f"The sampled loop runs at {opts.control_rate_hz:g} Hz, too slow for the closed loop: its fastest "
+            f"pole is about {pole:.0f} rad/s, and the paper's state-dependent weights raise it several-fold in "
+            f"the first milliseconds of a step (to ~4.6e3 rad/s on the default model). "
+            f"Raise the control rate (--control-rate, "
+            f"e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}; 10 kHz is validated for the paper's scenario)."
+        )
+    gain = kf = None
+    w = 0.0
+    y = np.zeros(len(idx))
+    wall0 = time.perf_counter()
+    last_prog = -1
+
+    if has_f:
+
+        def fun(z, u_, w_, y_, kf_):
+            xs, xh = z[:ns], z[ns:]
+            out = np.empty(2 * ns)
+            out[:ns] = model.f(xs, u_ + w_)
+            out[ns:] = estimator.derivative(xh, u_, y_, kf_)
+            return out
+
+    else:
+
+        def fun(z, u_, w_, y_, kf_):
+            return model.f(z, u_ + w_)
+
+    z = np.concatenate([x, xhat]) if has_f else x.copy()
+    with threadpool_limits(limits=1):
+        for k in range(n_steps + 1):
+            x = z[:ns]
+            xhat = z[ns:] if has_f else x
+            if has_f:
+                y = x[idx] + sens_std * rng.standard_normal(len(idx))
+            if k % opts.gain_every == 0:
+                gain = regulator.gain(xhat, x_ref)
+                if has_f:
+                    kf = estimator.gain(xhat)
+            u = -float(gain @ (xhat - x_ref))
+            if opts.u_max is not None:
+                u = min(max(u, -opts.u_max), opts.u_max)
+            if k % check_every == 0:
+                checks.update(model, xhat, regulator.alpha, gain, estimator.h if has_f else None)
+            if k % rec_every == 0:
+                j = k // rec_every
+                t_rec[j] = k * dt
+                u_rec[j] = u
+                x_rec[j] = x
+                if has_f:
+                    xh_rec[j] = xhat
+                    y_rec[j] = y
+            if k == n_steps:
+                break
+            w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
+            for _ in range(opts.substeps):
+                z = _rk4(lambda zz: fun(zz, u, w, y, kf), z, h)
+            if not (np.isfinite(z).all() and np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error):
+                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
+                if has_f:
+                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
+            if k % 64 == 0:  # modal coordinates move slowly; check them every 64 samples
+                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
+                if has_f:
+                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
+            if progress is not None:
+                pct = (100 * k) // n_steps
+                if pct != last_prog:
+                    last_prog = pct
+                    progress(k / n_steps)
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    return Run(
+        case=case,
+        loop="sampled",
+        t=t_rec,
+        u=u_rec,
+        x=x_rec,
+        x_ref=x_ref,
+        state_names=tuple(model.state_names),
+        xhat=xh_rec,
+        y=y_rec,
+        measured=tuple(idx),
+        stats=_collect_stats(regulator, estimator, checks),
+        wall_s=wall,
+    )
+
+
+def run_continuous(
+    model,
+    regulator: SDRERegulator,
+    x_ref: np.ndarray,
+    duration: float,
+    x0: np.ndarray | None = None,
+    estimator: SDREKalmanFilter | None = None,
+    xhat0: np.ndarray | None = None,
+    options: LoopOptions = LoopOptions(),
+    progress: Progress | None = None,
+    case: str = "sdre",
+) -> Run:
+    """Simulate the loop with the control evaluated inside the integrator (noise-free).
+
+    Parameters are those of :func:`run_sampled` (no noise); the trajectory is
+    integrated by ``solve_ivp(method=options.method)`` and recorded at
+    ``options.record_rate_hz`` (the torque recomputed at the recorded states).
+    """
+    opts = options
+    ns = model.n_states
+    x_ref = np.asarray(x_ref, dtype=float)
+    x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
+    has_f = estimator is not None
+    idx = list(estimator.indices) if has_f else []
+    xhat = (np.zeros(ns) if xhat0 is None else np.array(xhat0, dtype=float)) if has_f else None
+    z0 = np.concatenate([x, xhat]) if has_f else x
+    checks = PointwiseChecks()
+    state = {"last": -1}
+
+    def control(zz):
+        xs = zz[:ns]
+        xh = zz[ns:] if has_f else xs
+        u = regulator.control(xh, x_ref)
+        if opts.u_max is not None:
+            u = min(max(u, -opts.u_max), opts.u_max)
+        return u, xs, xh
+
+    def rhs(t, zz):
+        u, xs, xh = control(zz)
+        if not np.all(np.isfinite(zz)):
+            raise SimulationError(f"the continuous loop diverged at t = {t:.4g} s: the state became non-finite")
+        if not has_f:
+            return model.f(xs, u)
+        kf = estimator.gain(xh)
+        return np.concatenate([model.f(xs, u), estimator.derivative(xh, u, xs[idx], kf)])
+
+    def prog(t, zz):  # used as an event only to report progress; never triggers
+        if progress is not None:
+            pct = int(100 * t / duration)
+            if pct != state["last"]:
+                state["last"] = pct
+                progress(min(t / duration, 1.0))
+        return 1.0
+
+    n_rec = int(round(duration * opts.record_rate_hz)) + 1
+    t_eval = np.linspace(0.0, duration, n_rec)
+    wall0 = time.perf_counter()
+    cares = [regulator.care] + ([estimator.care] if has_f else [])
+    warm = [c.warm_start for c in cares]
+    for c in cares:
+        c.warm_start = False
+    try:
+        with threadpool_limits(limits=1):
+            sol = solve_ivp(rhs, (0.0, duration), z0, method=opts.method, t_eval=t_eval, rtol=opts.rtol,
+                            atol=opts.atol, events=prog if progress is not None else None)
+            if sol.status != 0:
+                raise SimulationError(
+                    f"the continuous loop stopped at t = {sol.t[-1] if sol.t.size else 0:.4g} s: {sol.message}. "
+                    "Try another method (Radau, BDF), looser tolerances, or the sampled loop."
+                )
+            z = sol.y.T
+            u = np.empty(n_rec)
+            for j in range(n_rec):
+                u[j], xs, xh = control(z[j])
+                _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
+                                lambda: "Check the weights and the model (no sampling rate to raise here).")
+            step = max(1, int(round(opts.check_every_s * opts.record_rate_hz)))
+            for j in range(0, n_rec, step):
+                xc = z[j, ns:] if has_f else z[j, :ns]
+                checks.update(model, xc, regulator.alpha, regulator.gain(xc, x_ref), estimator.h if has_f else None)
+    finally:
+        for c, w in zip(cares, warm):
+            c.warm_start = w
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(1.0)
+    x_rec = z[:, :ns]
+    stats = _collect_stats(regulator, estimator, checks)
+    stats["rhs_evaluations"] = int(sol.nfev)
+    return Run(
+        case=case,
+        loop="continuous",
+        t=t_eval,
+        u=u,
+        x=x_rec.copy(),
+        x_ref=x_ref,
+        state_names=tuple(model.state_names),
+        xhat=z[:, ns:].copy() if has_f else None,
+        y=x_rec[:, idx].copy() if has_f else None,
+        measured=tuple(idx),
+        stats=stats,
+        wall_s=wall,
+    )

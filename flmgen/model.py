@@ -1,0 +1,306 @@
+"""Load a generated model and wrap it in an immutable :class:`Model`.
+
+A generated model is a folder ``NAME/`` holding ``NAME.py`` (the NumPy module
+emitted by ``flmgen derive``, see the module contract in the README) and
+``model.json``. :func:`load_model` finds it by path or by name, imports the
+module from its file, and returns a :class:`Model` exposing the contract's
+attributes and functions under snake-case names.
+
+Backends plug in through :data:`BACKENDS`: a backend is a callable
+``(folder: Path, name: str) -> module-like`` returning an object with the same
+attributes and functions as the NumPy module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable
+
+import numpy as np
+
+from flmgen.errors import ModelError
+
+#: Attributes every generated module must define.
+REQUIRED_ATTRIBUTES = (
+    "N_MODES",
+    "N_STATES",
+    "STATE_NAMES",
+    "PARAMS",
+    "NATURAL_FREQUENCIES_HZ",
+    "f",
+    "g",
+    "sdc",
+    "output",
+    "tip_deflection",
+    "energy",
+    "mass_matrix",
+    "linearize",
+)
+
+#: The special name that loads the paper's printed model (``flmgen.paper.model``).
+PAPER_NAME = "paper"
+
+
+def _numpy_backend(folder: Path, name: str) -> ModuleType:
+    """Import ``folder/name.py`` under a module name unique to its path and content."""
+    source = folder / f"{name}.py"
+    if not source.is_file():
+        raise ModelError(f"{folder} is not a generated model folder: {source.name} is missing")
+    digest = hashlib.sha256(str(source.resolve()).encode() + source.read_bytes()).hexdigest()[:16]
+    modname = f"flmgen._generated_{name}_{digest}"
+    if modname in sys.modules:
+        return sys.modules[modname]
+    spec = importlib.util.spec_from_file_location(modname, source)
+    if spec is None or spec.loader is None:  # pragma: no cover - defensive
+        raise ModelError(f"cannot import {source}")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # a broken generated file: report which one
+        raise ModelError(f"importing {source} failed: {type(exc).__name__}: {exc}") from exc
+    sys.modules[modname] = module
+    return module
+
+
+def _c_backend(folder: Path, name: str) -> Any:
+    """The compiled backend (:mod:`flmgen.cmodel`), imported on first use."""
+    try:
+        from flmgen.cmodel import c_backend
+    except ImportError as exc:
+        raise ModelError(f"the C backend is not available: {exc}") from exc
+    return c_backend(folder, name)
+
+
+#: Backend registry: name -> loader ``(folder, name) -> module-like object``
+#: following the generated-module contract.
+BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": _numpy_backend, "c": _c_backend}
+
+
+def _c_backend(folder: Path, name: str) -> Any:
+    from flmgen.cmodel import c_backend  # lazy: ctypes + compiler only when asked
+
+    return c_backend(folder, name)
+
+
+BACKENDS["c"] = _c_backend
+
+
+def search_dirs() -> list[Path]:
+    """Folders searched for a model given by name, in order.
+
+    ``$FLMGEN_GENERATED`` (if set), ``./generated`` and the source checkout's
+    ``generated/`` folder.
+    """
+    dirs: list[Path] = []
+    env = os.environ.get("FLMGEN_GENERATED")
+    if env:
+        dirs.append(Path(env))
+    dirs.append(Path.cwd() / "generated")
+    import flmgen
+
+    dirs.append(Path(flmgen.__file__).resolve().parents[1] / "generated")
+    unique: list[Path] = []
+    for d in dirs:
+        if d not in unique:
+            unique.append(d)
+    return unique
+
+
+def available_models() -> list[str]:
+    """Names of the models found in :func:`search_dirs` (plus ``"paper"``)."""
+    names = set()
+    for d in search_dirs():
+        if d.is_dir():
+            names.update(p.name for p in d.iterdir() if (p / f"{p.name}.py").is_file())
+    return sorted(names) + [PAPER_NAME]
+
+
+def _is_path(name_or_path: str | os.PathLike) -> bool:
+    text = str(name_or_path)
+    return isinstance(name_or_path, os.PathLike) or os.sep in text or "/" in text or text in (".", "..")
+
+
+def _resolve(name_or_path: str | os.PathLike) -> Path:
+    """The generated folder for a path (PathLike or containing a separator) or a bare name."""
+    p = Path(name_or_path)
+    text = str(name_or_path)
+    if p.suffix == ".py" and p.is_file():
+        return p.parent
+    if _is_path(name_or_path):
+        if p.is_dir():
+            return p
+        raise ModelError(f"model folder {text} does not exist")
+    if (p / f"{text}.py").is_file():  # a bare name that is a generated folder in the cwd
+        return p
+    tried = []
+    for d in search_dirs():
+        cand = d / text
+        tried.append(str(cand))
+        if (cand / f"{text}.py").is_file():
+            return cand
+    raise ModelError(
+        f"no model named {text!r}; looked in: {', '.join(tried)}; "
+        f"available: {', '.join(available_models())} "
+        "(generate one with `flmgen derive`, or pass a folder path)"
+    )
+
+
+def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy") -> "Model":
+    """Load a generated model.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A generated folder (containing ``NAME.py`` and ``model.json``), or a
+        name looked up as ``DIR/NAME`` for DIR in :func:`search_dirs`. The name
+        ``"paper"`` loads the paper's printed model (``flmgen.paper.model``).
+    backend : str
+        A key of :data:`BACKENDS` (``"numpy"``; ``"c"`` once available).
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ModelError
+        Unknown name / backend, missing files, or a module that breaks the contract.
+    """
+    if backend not in BACKENDS:
+        raise ModelError(f"unknown backend {backend!r}; available: {', '.join(sorted(BACKENDS))}")
+    if str(name_or_path) == PAPER_NAME and not _is_path(name_or_path) and not Path(PAPER_NAME, "paper.py").is_file():
+        if backend != "numpy":
+            raise ModelError("the paper model is only available with the numpy backend")
+        try:
+            module = importlib.import_module("flmgen.paper.model")
+        except ImportError as exc:
+            raise ModelError(f"the paper's printed model (flmgen.paper.model) is not available: {exc}") from exc
+        return Model.from_module(module, name=PAPER_NAME, folder=None, backend=backend)
+    folder = _resolve(name_or_path)
+    name = folder.name
+    module = BACKENDS[backend](folder, name)
+    return Model.from_module(module, name=name, folder=folder, backend=backend)
+
+
+@dataclass(frozen=True)
+class Model:
+    """Immutable view of a generated model module (the contract in the README).
+
+    State ``x = [theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m,
+    m/s); input ``u`` = hub torque (N m). Every function accepts one state
+    ``(n_states,)`` or a batch ``(n_states, K)``.
+    """
+
+    name: str
+    n_modes: int
+    n_states: int
+    state_names: tuple[str, ...]
+    params: dict
+    natural_frequencies_hz: tuple[float, ...]
+    source_hash: str
+    mode_family: str
+    backend: str
+    folder: Path | None
+    module: Any = field(repr=False, compare=False)
+
+    @classmethod
+    def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> "Model":
+        """Wrap *module* after checking it follows the contract."""
+        missing = [a for a in REQUIRED_ATTRIBUTES if not hasattr(module, a)]
+        if missing:
+            raise ModelError(f"model {name!r} lacks {', '.join(missing)} (not a generated flmgen module?)")
+        n_modes, n_states = int(module.N_MODES), int(module.N_STATES)
+        names = tuple(module.STATE_NAMES)
+        if n_states != 2 * n_modes + 2 or len(names) != n_states:
+            raise ModelError(
+                f"model {name!r} is inconsistent: N_MODES={n_modes}, N_STATES={n_states}, "
+                f"{len(names)} state names"
+            )
+        return cls(
+            name=name,
+            n_modes=n_modes,
+            n_states=n_states,
+            state_names=names,
+            params=dict(module.PARAMS),
+            natural_frequencies_hz=tuple(float(v) for v in module.NATURAL_FREQUENCIES_HZ),
+            source_hash=str(getattr(module, "SOURCE_HASH", "")),
+            mode_family=str(getattr(module, "MODE_FAMILY", "")),
+            backend=backend,
+            folder=folder,
+            module=module,
+        )
+
+    # --- the contract's functions -----------------------------------------
+    def f(self, x: np.ndarray, u: float | np.ndarray) -> np.ndarray:
+        """State derivative ``f(x) + g(x) u`` (eq. 11), shape like *x*."""
+        return self.module.f(x, u)
+
+    def g(self, x: np.ndarray) -> np.ndarray:
+        """Input vector ``g(x)`` (eq. 11), shape like *x*."""
+        return self.module.g(x)
+
+    def sdc(self, x: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """SDC pair ``(A(x), B(x))`` with ``A x + B u = f(x, u)`` (eq. 14)."""
+        return self.module.sdc(x, alpha)
+
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """Normalised tip output ``theta + v(L)/L`` (eq. 9), rad."""
+        return self.module.output(x)
+
+    def tip_deflection(self, x: np.ndarray) -> np.ndarray:
+        """Tip deflection ``v(L)`` (m)."""
+        return self.module.tip_deflection(x)
+
+    def energy(self, x: np.ndarray) -> np.ndarray:
+        """Total energy ``T + V`` (J)."""
+        return self.module.energy(x)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Inertia matrix ``M(q)`` (eq. 8), ``q = [theta, delta_1..N]``."""
+        return self.module.mass_matrix(q)
+
+    def linearize(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A0, B0)``, the linearisation at the origin."""
+        return self.module.linearize()
+
+    # --- checks -------------------------------------------------------------
+    def theta_enters_dynamics(self, samples: int = 8, seed: int = 0, rtol: float = 1e-9) -> bool:
+        """Whether ``f`` or ``sdc`` depend on ``x[0]`` (checked numerically).
+
+        Evaluates ``f`` and ``A, B = sdc(x)`` at *samples* seeded random states
+        and again with ``theta`` shifted by several values; any relative change
+        above *rtol* means theta enters the dynamics, in which case regulating
+        ``x - x_ref`` (the SDRE tracking law) is not exact.
+        """
+        rng = np.random.default_rng(seed)
+        scale = np.ones(self.n_states)
+        scale[0], scale[1] = np.pi, 3.0
+        scale[2::2], scale[3::2] = 0.02, 1.0
+        for _ in range(samples):
+            x = rng.uniform(-1.0, 1.0, self.n_states) * scale
+            u = float(rng.uniform(-1.0, 1.0))
+            f0 = self.f(x, u)
+            a0, b0 = self.sdc(x)
+            for shift in (0.7, -2.3, 10.0):
+                xs = x.copy()
+                xs[0] += shift
+                for ref, new in ((f0, self.f(xs, u)), (a0, self.sdc(xs)[0]), (b0, self.sdc(xs)[1])):
+                    tol = rtol * (1.0 + np.max(np.abs(ref)))
+                    if not np.all(np.abs(np.asarray(new) - ref) <= tol):
+                        return True
+        return False
+
+    def require_theta_free(self) -> None:
+        """Raise :class:`ModelError` if theta enters the dynamics (see above)."""
+        if self.theta_enters_dynamics():
+            raise ModelError(
+                f"model {self.name!r}: f or sdc depend on theta (x[0]), so regulating x - x_ref "
+                "is not exact; the SDRE tracking law here requires a theta-free model"
+            )

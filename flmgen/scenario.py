@@ -1,0 +1,268 @@
+"""The paper's Section 6 scenario: a 0 -> 1.57 rad hub step under SDRE control.
+
+Cases
+-----
+``sdre``
+    full-state SDRE feedback (Section 6.1, Figures 2-5), noise-free;
+``kf-hub``
+    SDRE on the SDRE-Kalman estimate from the hub angle alone (Section 6.2 (i));
+``kf-full``
+    the same with the hub angle and the modal coordinates measured (6.2 (ii)).
+
+Defaults (validated on the derived 2-mode model ``flm2``): Q on the tracking
+error (:func:`flmgen.sdre.paper_weights`), ``R = 2``; the ``sdre`` case in the
+continuous loop (LSODA), the filter cases in the sampled loop at 10 kHz (the
+closed-loop poles reach ~4.6e3 rad/s in the first milliseconds; 4 kHz
+diverges, 5 kHz is accurate to ~1e-2 N m in torque); filter design W = 0.5,
+V = diag(0.1, 0.3, 1.5); true noise :class:`flmgen.kalman.TrueNoise`; seed 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from flmgen.errors import CompilerError, ParameterError, SimulationError
+from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise, paper_design
+from flmgen.loops import LoopOptions, Run, run_continuous, run_sampled
+from flmgen.metrics import run_metrics
+from flmgen.sdre import SDRERegulator, paper_weights
+
+CASES = ("sdre", "kf-hub", "kf-full")
+LOOPS = ("auto", "sampled", "continuous")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Settings of a scenario run (see the module docstring for the defaults).
+
+    Parameters
+    ----------
+    reference : float
+        Hub-angle step, rad (paper: 1.57).
+    duration : float
+        Simulated time, s.
+    seed : int
+        Seed of the noise generator; case ``c`` uses ``default_rng([seed, index of c])``.
+    weights_on : {"error", "state"}
+        Where Section 6.1's betas are evaluated.
+    solver : {"auto", "scipy", "fast"}
+        CARE solver; "auto" = "fast" (the C solver) if it builds, else "scipy".
+    fallback : {"hold", "regularize", "raise"}
+        CARE failure handling (:class:`flmgen.sdre.CareGain`).
+    loop : {"auto", "sampled", "continuous"}
+        "auto": continuous for "sdre", sampled for the filter cases (noise
+        needs sensor samples). "continuous" runs the filter cases noise-free.
+    options : LoopOptions
+    noise : TrueNoise
+    filter_w : float
+        The filter's design process-noise intensity W (paper 0.5).
+    noise_input : {"input", "identity"}
+        The paper's K in eq. 17 (see :class:`flmgen.kalman.FilterDesign`).
+    """
+
+    reference: float = 1.57
+    duration: float = 8.0
+    seed: int = 0
+    weights_on: str = "error"
+    solver: str = "auto"
+    fallback: str = "hold"
+    loop: str = "auto"
+    options: LoopOptions = field(default_factory=lambda: LoopOptions(control_rate_hz=10000.0, substeps=1))
+    noise: TrueNoise = field(default_factory=TrueNoise)
+    filter_w: float = 0.5
+    noise_input: str = "input"
+
+    def __post_init__(self) -> None:
+        if self.loop not in LOOPS:
+            raise ParameterError(f"loop must be one of {LOOPS}, got {self.loop!r}")
+        if not self.duration > 0:
+            raise ParameterError(f"duration must be > 0, got {self.duration}")
+        if self.solver not in ("auto", "scipy", "fast"):
+            raise ParameterError(f"solver must be auto, scipy or fast, got {self.solver!r}")
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["noise"] = {k: float(v) for k, v in d["noise"].items()}
+        return d
+
+
+def resolve_solver(solver: str) -> str:
+    """``"auto"`` -> ``"fast"`` if the C CARE solver loads and solves, else ``"scipy"``."""
+    if solver != "auto":
+        return solver
+    try:
+        from flmgen.riccati import solve_care
+
+        _, status = solve_care(-np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(1))
+        return "fast" if int(status) == 0 else "scipy"
+    except (ImportError, CompilerError, OSError):
+        return "scipy"
+
+
+def expand_cases(case: str) -> tuple[str, ...]:
+    """``"all"`` -> every case; otherwise validate one case name."""
+    if case == "all":
+        return CASES
+    if case not in CASES:
+        raise ParameterError(f"unknown case {case!r}; use one of {', '.join(CASES)} or all")
+    return (case,)
+
+
+def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callable[[float], None] | None = None) -> Run:
+    """Run one case of the scenario on *model* and return the recorded :class:`Run`."""
+    expand_cases(case)
+    solver = resolve_solver(scenario.solver)
+    weights = paper_weights(model.n_modes, on=scenario.weights_on)
+    reg = SDRERegulator(model, weights, solver=solver, fallback=scenario.fallback)
+    x_ref = np.zeros(model.n_states)
+    x_ref[0] = scenario.reference
+    est = None
+    if case != "sdre":
+        design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input)
+        est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
+    loop = scenario.loop
+    if loop == "auto":
+        loop = "continuous" if case == "sdre" else "sampled"
+    if loop == "continuous":
+        run = run_continuous(model, reg, x_ref, scenario.duration, estimator=est, options=scenario.options,
+                             progress=progress, case=case)
+    else:
+        rng = np.random.default_rng([scenario.seed, CASES.index(case)])
+        noise = scenario.noise if est is not None else NO_NOISE
+        run = run_sampled(model, reg, x_ref, scenario.duration, estimator=est, noise=noise, rng=rng,
+                          options=scenario.options, progress=progress, case=case)
+    run.stats["solver"] = solver
+    return run
+
+
+# --- output ----------------------------------------------------------------------
+def run_table(run: Run) -> tuple[list[str], np.ndarray]:
+    """CSV header and rows of *run*: ``t, u, <states>, [<state>_hat ...]``."""
+    header = ["t", "u", *run.state_names]
+    cols = [run.t[:, None], run.u[:, None], run.x]
+    if run.xhat is not None:
+        header += [f"{n}_hat" for n in run.state_names]
+        cols.append(run.xhat)
+    return header, np.hstack(cols)
+
+
+def write_csv(run: Run, path: Path) -> None:
+    header, rows = run_table(run)
+    np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None  # inf: never settled within the run
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
+    """The ``metrics.json`` document: model, settings, and :func:`run_metrics` per case."""
+    return _jsonable(
+        {
+            "model": {
+                "name": model.name,
+                "n_modes": model.n_modes,
+                "source_hash": model.source_hash,
+                "backend": model.backend,
+                "natural_frequencies_hz": list(model.natural_frequencies_hz),
+            },
+            "scenario": scenario.as_dict(),
+            "cases": {case: run_metrics(run, model) for case, run in runs.items()},
+        }
+    )
+
+
+def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, figures: bool = True) -> dict:
+    """Write ``<case>.csv``, ``metrics.json`` and the figures into *out* atomically.
+
+    Everything is written into a temporary folder next to *out* and moved into
+    place at the end (an existing *out* is replaced), so a failed or
+    interrupted run never leaves a half-written folder. Returns the metrics.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out} exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
+    try:
+        for case, run in runs.items():
+            write_csv(run, tmp / f"{case}.csv")
+        metrics = scenario_metrics(model, runs, scenario)
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        if figures:
+            from flmgen.figures import write_figures
+
+            write_figures(runs, tmp, model)
+        old = None
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.rename(out, old)
+        os.rename(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return metrics
+
+
+def run_scenario(
+    model,
+    cases: tuple[str, ...] = CASES,
+    scenario: Scenario = Scenario(),
+    progress: Callable[[str, float], None] | None = None,
+) -> dict[str, Run]:
+    """Run *cases* in order; *progress(case, fraction)* is called along the way."""
+    runs: dict[str, Run] = {}
+    for case in cases:
+        cb = (lambda frac, c=case: progress(c, frac)) if progress is not None else None
+        try:
+            runs[case] = run_case(model, case, scenario, cb)
+        except SimulationError as exc:
+            raise SimulationError(f"case {case}: {exc}") from exc
+    return runs
+
+
+def format_table(metrics: dict) -> str:
+    """A short plain-text table of the headline metrics per case."""
+    rows = [
+        ("case", "settle s", "overshoot %", "peak u Nm", "decay s (modes)", "est. rms theta", "CARE fail", "wall s")
+    ]
+    for case, m in metrics["cases"].items():
+        decay = "/".join("-" if v is None else f"{v:.2f}" for v in m["vibration_decay_s"].values())
+        est = m.get("estimation_rms", {}).get("theta")
+        settle = m["settling_time_s"]
+        rows.append(
+            (
+                case,
+                "-" if settle is None else f"{settle:.2f}",
+                f"{m['overshoot_pct']:.2f}",
+                f"{m['peak_torque_Nm']:.3f}",
+                decay,
+                "-" if est is None else f"{est:.2e}",
+                f"{m['care_failures']}/{m['care_solves']}",
+                f"{m['wall_s']:.1f}",
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)

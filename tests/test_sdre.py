@@ -1,0 +1,164 @@
+"""The SDRE regulator (flmgen/sdre.py): CARE validation, weights, failure handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from flmgen.errors import ParameterError, RiccatiError
+from flmgen.model import load_model
+from flmgen.sdre import CareGain, SDRERegulator, Weights, check_care, paper_weights, pbh_margin
+
+SOLVERS = ["scipy", "fast"]
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model("flm2")
+
+
+def sample_states(n=6, seed=1):
+    rng = np.random.default_rng(seed)
+    scale = np.array([1.5, 3.0, 0.03, 1.0, 0.002, 0.2])
+    return [rng.uniform(-1, 1, 6) * scale for _ in range(n)]
+
+
+def _solver_or_skip(name):
+    if name == "fast":
+        pytest.importorskip("flmgen.riccati")
+        from flmgen.scenario import resolve_solver
+
+        if resolve_solver("auto") != "fast":
+            pytest.skip("the C CARE solver is not available here")
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_care_residual_and_hurwitz_at_sample_states(model, solver):
+    _solver_or_skip(solver)
+    reg = SDRERegulator(model, solver=solver)
+    x_ref = np.zeros(6)
+    x_ref[0] = 1.57
+    for x in sample_states():
+        k = reg.gain(x, x_ref)
+        a, b = model.sdc(x)
+        q = np.diag(reg.weights.q_diag(x, x_ref))
+        p = reg.care.last_p
+        # independent residual of eq. 16 and closed-loop spectrum
+        res = p @ a + a.T @ p - np.outer(p @ b, b @ p) / 2.0 + q
+        assert np.abs(res).max() <= 1e-8 * np.abs(p @ a).max()
+        np.testing.assert_allclose(k, b @ p / 2.0, rtol=1e-12)
+        assert np.linalg.eigvals(a - np.outer(b, k)).real.max() < 0
+    assert reg.stats.failures == 0
+
+
+def test_paper_weights_pattern_for_n_modes():
+    w = paper_weights(3)
+    np.testing.assert_array_equal(w.gain, [10, 10, 100, 10, 100, 10, 100, 10])
+    np.testing.assert_array_equal(w.base, np.ones(8))
+    assert w.r == 2.0
+    x = np.arange(8.0)
+    ref = np.zeros(8)
+    ref[0] = 1.0
+    err = paper_weights(3, on="error").q_diag(x, ref)
+    st = paper_weights(3, on="state").q_diag(x, ref)
+    assert err[0] == 1.0 + 10 * (0 - 1.0) ** 2 and st[0] == 1.0
+    np.testing.assert_array_equal(err[1:], st[1:])
+    with pytest.raises(ParameterError):
+        Weights(np.ones(2), np.ones(2), on="bogus")
+
+
+def test_check_care_rejects_wrong_solutions():
+    a = np.array([[0.0, 1.0], [0.0, 0.0]])
+    b = np.array([[0.0], [1.0]])
+    q, r = np.eye(2), np.eye(1)
+    p = scipy.linalg.solve_continuous_are(a, b, q, r)
+    assert check_care(a, b, q, r, p).ok
+    assert check_care(a, b, q, r, p, q_min=1.0).ok
+    assert not check_care(a, b, q, r, p * 1.01).ok  # residual
+    assert not check_care(a, b, q, r, np.full((2, 2), np.nan)).ok
+    # the anti-stabilising solution has a tiny residual but a non-Hurwitz closed loop
+    h = np.block([[a, -b @ b.T], [-q, -a.T]])
+    w, v = np.linalg.eig(h)
+    sel = v[:, w.real > 0]
+    p_anti = np.real(sel[2:] @ np.linalg.inv(sel[:2]))
+    chk = check_care(a, b, q, r, p_anti)
+    assert not chk.ok and "Hurwitz" in chk.reason
+
+
+def _failing(after):
+    """A solver that works *after* calls, then fails forever."""
+    calls = {"n": 0}
+
+    def solve(a, b, q, r, p0=None):
+        calls["n"] += 1
+        if calls["n"] > after:
+            raise np.linalg.LinAlgError("simulated failure")
+        return scipy.linalg.solve_continuous_are(a, b, q, r)
+
+    return solve
+
+
+def test_hold_fallback_keeps_last_gain_and_counts(model):
+    reg = SDRERegulator(model, fallback="hold")
+    reg.care.solve_fn = _failing(after=1)
+    x_ref = np.zeros(6)
+    x_ref[0] = 1.57
+    xs = sample_states(3)
+    k0 = reg.gain(xs[0], x_ref)
+    k1 = reg.gain(xs[1], x_ref)
+    k2 = reg.gain(xs[2], x_ref)
+    np.testing.assert_array_equal(k0, k1)
+    np.testing.assert_array_equal(k0, k2)
+    assert reg.stats.solves == 3 and reg.stats.failures == 2 and reg.stats.held == 2
+    assert "simulated failure" in reg.stats.last_failure
+
+
+def test_hold_at_first_step_uses_the_linearisation(model):
+    reg = SDRERegulator(model, fallback="hold")
+    fails_once = {"n": 0}
+
+    def solve(a, b, q, r, p0=None):
+        fails_once["n"] += 1
+        if fails_once["n"] == 1:
+            return np.full_like(q, np.nan)  # a silent-NaN solver must not leak
+        return scipy.linalg.solve_continuous_are(a, b, q, r)
+
+    reg.care.solve_fn = solve
+    k = reg.gain(sample_states(1)[0], np.zeros(6))
+    assert np.all(np.isfinite(k)) and reg.stats.failures == 1 and reg.stats.held == 1
+
+
+def test_regularize_fallback_retries_with_bigger_q(model):
+    reg = SDRERegulator(model, fallback="regularize")
+    seen = []
+
+    def solve(a, b, q, r, p0=None):
+        seen.append(q.copy())
+        if len(seen) == 1:
+            raise ValueError("simulated failure")
+        return scipy.linalg.solve_continuous_are(a, b, q, r)
+
+    reg.care.solve_fn = solve
+    k = reg.gain(sample_states(1)[0], np.zeros(6))
+    assert np.all(np.isfinite(k))
+    assert reg.stats.failures == 1 and reg.stats.regularized == 1 and reg.stats.held == 0
+    assert np.all(np.diag(seen[1]) > np.diag(seen[0]))
+
+
+def test_raise_fallback(model):
+    reg = SDRERegulator(model, fallback="raise")
+    reg.care.solve_fn = _failing(after=0)
+    with pytest.raises(RiccatiError, match="CARE failed"):
+        reg.gain(np.zeros(6), np.zeros(6))
+    with pytest.raises(ParameterError):
+        CareGain(fallback="pray")
+    with pytest.raises(ParameterError):
+        CareGain(solver="magic")
+
+
+def test_pbh_margin_detects_uncontrollable_pair():
+    a = np.diag([-1.0, -2.0])
+    assert pbh_margin(a, np.array([1.0, 0.0])) < 1e-12
+    assert pbh_margin(a, np.array([1.0, 1.0])) > 1e-3
+    assert pbh_margin(a, np.array([[0.0, 1.0]]), dual=True) < 1e-12
