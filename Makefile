@@ -40,9 +40,21 @@ check-generated: $(STAMP)
 test: $(STAMP) check-generated
 	$(BIN)/python -m pytest -q
 
+# The paper's Section 6 scenario on the derived default model (reference path:
+# NumPy model, continuous loop for sdre, 10 kHz sampled loop with the filters),
+# the same on the compiled fast path, the audit of the paper's printed model, and
+# the printed model side by side with the derived one.
 demo: $(STAMP)
+	mkdir -p $(DEMO)
 	$(BIN)/flmgen derive --modes 2
-	@echo "demo outputs are in $(DEMO)/"
+	$(BIN)/flmgen check --model flm2 | tee $(DEMO)/check-flm2.txt
+	$(BIN)/flmgen simulate --case all --out $(DEMO)/paper-scenario
+	$(BIN)/flmgen simulate --case all --backend c --solver fast --out $(DEMO)/paper-scenario-c
+	$(BIN)/flmgen audit-paper > $(DEMO)/audit-paper.txt && $(BIN)/flmgen audit-paper --json > $(DEMO)/audit-paper.json
+	@tail -n 1 $(DEMO)/audit-paper.txt
+	$(BIN)/flmgen compare-paper --out $(DEMO)/paper-vs-derived
+	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json), paper-scenario-c/,"
+	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt"
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

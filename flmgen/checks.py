@@ -21,15 +21,21 @@ MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
 PBH_TOL = 1e-10
 
 
-def pbh_margin(A: np.ndarray, B: np.ndarray) -> float:
+def pbh_margin(A: np.ndarray, B: np.ndarray, dual: bool = False) -> float:
     """min over eigenvalues lambda of A of sigma_min([A - lambda I, B]) / ||[A, B]||_2.
+
+    Zero means (A, B) is uncontrollable at this point. With ``dual=True``, *B*
+    is an output matrix C (p, n) and the observability margin of (A, C) is
+    returned (the same test on (A^T, C^T)).
 
     Parameters
     ----------
     A : ndarray, (n, n)
-    B : ndarray, (n,) or (n, m)
+    B : ndarray, (n,) or (n, m); (p, n) or (n,) with ``dual``
     """
     A = np.asarray(A, dtype=float)
+    if dual:
+        A, B = A.T, np.atleast_2d(np.asarray(B, dtype=float)).T
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     scale = np.linalg.norm(np.hstack([A, B]), 2)
     eye = np.eye(A.shape[0])
@@ -117,7 +123,7 @@ def check_model(model, samples: int = 100, seed: int = 0, alpha: float = 1.0,
         A, B = model.sdc(X[:, k], alpha)
         ctrl = min(ctrl, pbh_margin(A, B))
         for m, H in Hs.items():
-            obs[m] = min(obs[m], pbh_margin(A.T, H.T))
+            obs[m] = min(obs[m], pbh_margin(A, H, dual=True))
     return CheckReport(samples, float(alpha), float(ctrl), bool(ctrl > PBH_TOL),
                        {m: float(v) for m, v in obs.items()},
                        {m: bool(v > PBH_TOL) for m, v in obs.items()})

@@ -11,8 +11,9 @@ tolerances.
 
 Supported: the "hold" fallback (a failed solve keeps the last gain) and
 weights / filter designs of :mod:`flmgen.sdre` and :mod:`flmgen.kalman`.
-Pointwise controllability / observability checks are evaluated afterwards on
-the recorded estimates (every ``check_every_s``), not inside the loop.
+Pointwise controllability / observability checks are evaluated afterwards in
+Python on the recorded estimates (every ``check_every_s``), not inside the loop;
+their gains are solved by the regulator's own solver, outside the C counts.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from flmgen.cbuild import build_shared
 from flmgen.errors import ModelError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
 from flmgen.loops import LoopOptions, Run
+from flmgen.sdre import PointwiseChecks
 
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -95,6 +97,17 @@ def draw_noise(rng: np.random.Generator, n_steps: int, sensor_std: np.ndarray, t
     scale = np.concatenate([sensor_std, [torque_std] if has_w else []])
     block = (z[: n_steps * per].reshape(n_steps, per) * scale).ravel()
     return np.ascontiguousarray(np.concatenate([block, z[n_steps * per:] * sensor_std]))
+
+
+def _pointwise_checks(model, regulator, estimator, states, x_ref, t, opts: LoopOptions) -> dict:
+    """PBH margins and the fastest closed-loop pole at recorded states every ``check_every_s``."""
+    checks = PointwiseChecks()
+    step = max(1, int(round(opts.check_every_s / max(t[1] - t[0], 1e-300)))) if len(t) > 1 else 1
+    for k in range(0, len(t), step):
+        xk = states[k]
+        checks.update(model, xk, regulator.alpha, regulator.gain(xk, x_ref),
+                      estimator.h if estimator is not None else None)
+    return checks.as_dict()
 
 
 def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimator=None, xhat0=None,
@@ -170,6 +183,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
         "care_worst_relative_residual": float(out.worst_residual),
         "solver": "fast (C closed loop)",
     }
+    stats.update(_pointwise_checks(model, regulator, estimator, xh if has_f else x, x_ref, t, opts))
     return Run(case=case, loop="sampled-c", t=t, u=u, x=x, x_ref=x_ref, state_names=tuple(model.state_names),
                xhat=xh if has_f else None, y=y[:, : len(idx)] if has_f else None, measured=tuple(int(i) for i in idx),
                stats=stats, wall_s=wall)

@@ -15,6 +15,10 @@ continuous loop (LSODA), the filter cases in the sampled loop at 10 kHz (the
 closed-loop poles reach ~4.6e3 rad/s in the first milliseconds; 4 kHz
 diverges, 5 kHz is accurate to ~1e-2 N m in torque); filter design W = 0.5,
 V = diag(0.1, 0.3, 1.5); true noise :class:`flmgen.kalman.TrueNoise`; seed 0.
+
+With a model loaded with ``backend="c"`` and ``solver="fast"`` every case runs
+in the sampled loop entirely in compiled code (:mod:`flmgen.fastloop`), which
+agrees with the Python sampled loop to rounding.
 """
 
 from __future__ import annotations
@@ -130,9 +134,18 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
         design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input)
         est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
     loop = scenario.loop
+    compiled = getattr(model, "backend", "numpy") == "c" and solver == "fast"
     if loop == "auto":
-        loop = "continuous" if case == "sdre" else "sampled"
-    if loop == "continuous":
+        # The compiled path runs every case in the sampled loop, entirely in C.
+        loop = "sampled" if compiled or case != "sdre" else "continuous"
+    if loop == "sampled" and compiled:
+        from flmgen.fastloop import run_sampled_fast
+
+        rng = np.random.default_rng([scenario.seed, CASES.index(case)])
+        noise = scenario.noise if est is not None else NO_NOISE
+        run = run_sampled_fast(model, reg, x_ref, scenario.duration, estimator=est, noise=noise, rng=rng,
+                               options=scenario.options, progress=progress, case=case)
+    elif loop == "continuous":
         run = run_continuous(model, reg, x_ref, scenario.duration, estimator=est, options=scenario.options,
                              progress=progress, case=case)
     else:

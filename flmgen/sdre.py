@@ -27,6 +27,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
+from flmgen.checks import pbh_margin
 from flmgen.errors import ParameterError, RiccatiError
 
 FALLBACKS = ("hold", "regularize", "raise")
@@ -159,21 +160,32 @@ def _scipy_care(a, b, q, r, p0=None):
     return scipy.linalg.solve_continuous_are(a, b, q, r)
 
 
-def _fast_care(a, b, q, r, p0=None):
-    from flmgen.riccati import solve_care  # lazy: optional C solver (compiled on first use)
+def _fast_care_factory() -> Callable:
+    """A fast-solver function with its own workspace (its stored factorisation
+    is reused across the calls of one equation, so controller and filter do not
+    evict each other's)."""
+    from flmgen.riccati import CareSolver  # lazy: optional C solver (compiled on first use)
 
-    p, status = solve_care(a, b, q, r, p0)
-    if p is None:  # OK and INACCURATE return P (validated by check_care below); the rest fail
-        raise RiccatiError(f"fast CARE solver failed (status {int(status)}: {getattr(status, 'name', status)})")
-    return p
+    solver = CareSolver()
+
+    def solve(a, b, q, r, p0=None):
+        p, status = solver.solve(a, b, q, r, p0)
+        if p is None:  # OK and INACCURATE return P (validated by check_care below); the rest fail
+            raise RiccatiError(f"fast CARE solver failed (status {int(status)}: {getattr(status, 'name', status)})")
+        return p
+
+    return solve
 
 
 def care_solver(name: str) -> Callable:
-    """The CARE solver function for *name* in :data:`SOLVERS`."""
+    """A CARE solver function ``(a, b, q, r, p0=None) -> P`` for *name* in :data:`SOLVERS`.
+
+    Each call returns a new function for "fast" (one workspace per equation).
+    """
     if name == "scipy":
         return _scipy_care
     if name == "fast":
-        return _fast_care
+        return _fast_care_factory()
     raise ParameterError(f"unknown CARE solver {name!r}; use one of {SOLVERS}")
 
 
@@ -352,27 +364,6 @@ class SDRERegulator:
 
 
 # --- pointwise checks ----------------------------------------------------------
-def pbh_margin(a: np.ndarray, b: np.ndarray, dual: bool = False) -> float:
-    """Normalised PBH distance to loss of controllability (or observability).
-
-    ``min over eigenvalues lam of A of sigma_min([A - lam I, B]) / (||A|| + ||B||)``
-    (with ``[A - lam I; C]`` when *dual*, ``b`` then being ``C``). Zero means
-    (A, B) is uncontrollable (or (A, C) unobservable) at this point; the
-    reported "conditioning" is its inverse.
-    """
-    b2 = np.atleast_2d(b)
-    if not dual and b2.shape[0] != a.shape[0]:
-        b2 = b2.reshape(a.shape[0], -1)
-    n = a.shape[0]
-    scale = np.linalg.norm(a, 2) + np.linalg.norm(b2, 2)
-    worst = np.inf
-    for lam in np.linalg.eigvals(a):
-        m = a - lam * np.eye(n)
-        blk = np.vstack([m, b2]) if dual else np.hstack([m, b2])
-        worst = min(worst, np.linalg.svd(blk, compute_uv=False)[-1])
-    return float(worst / scale)
-
-
 @dataclass
 class PointwiseChecks:
     """Worst pointwise margins seen along a run (sampled every ``check_every_s``).

@@ -13,7 +13,8 @@ from flmgen.cli import library_errors
 @click.command()
 @click.option("--model", "model_name", default="flm2", show_default=True,
               help="Generated model: a name under generated/ (or $FLMGEN_GENERATED), a folder path, or 'paper'.")
-@click.option("--backend", default="numpy", show_default=True, help="Model backend.")
+@click.option("--backend", default="numpy", show_default=True, type=click.Choice(["numpy", "c"]),
+              help="Model backend; with --solver fast, 'c' runs the whole closed loop in compiled code.")
 @click.option("--case", default="all", show_default=True,
               type=click.Choice(["sdre", "kf-hub", "kf-full", "all"]), help="Which case(s) to run.")
 @click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s).")
