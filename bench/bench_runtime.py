@@ -11,27 +11,15 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import statistics  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from _timing import median_time  # noqa: E402
 
 from flmgen.kalman import SDREKalmanFilter  # noqa: E402
 from flmgen.loops import run_continuous  # noqa: E402
 from flmgen.model import load_model  # noqa: E402
 from flmgen.scenario import Scenario, resolve_solver, run_case  # noqa: E402
 from flmgen.sdre import SDRERegulator  # noqa: E402
-
-
-def median_time(fn, repeats: int, number: int) -> float:
-    """Median over *repeats* of the mean time of *number* calls (s)."""
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        out.append((time.perf_counter() - t0) / number)
-    return statistics.median(out)
 
 
 def main() -> None:

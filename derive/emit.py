@@ -9,9 +9,6 @@ model.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -22,6 +19,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from derive.description import dumps, parse_expressions
+from flmgen.atomic import atomic_folder
 
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
@@ -243,26 +241,10 @@ def render(desc: dict) -> dict[str, str]:
 
 
 def write_atomically(files: dict[str, str], dest: Path) -> list[Path]:
-    """Write *files* into folder *dest*, replacing it whole, never half-written.
-
-    The files go to a temporary sibling folder first; only then is *dest*
-    swapped in (old contents moved aside and removed).
-    """
+    """Write *files* into folder *dest*, replacing it whole, never half-written."""
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.tmp-", dir=dest.parent))
-    try:
+    with atomic_folder(dest) as tmp:
         for name, text in sorted(files.items()):
             with open(tmp / name, "w", newline="\n") as fh:
                 fh.write(text)
-        old = None
-        if dest.exists():
-            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
-            os.replace(dest, old)
-        os.replace(tmp, dest)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return [dest / name for name in sorted(files)]

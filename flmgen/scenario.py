@@ -25,15 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from flmgen.atomic import atomic_folder
 from flmgen.errors import CompilerError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise, paper_design
 from flmgen.loops import LoopOptions, Run, run_continuous, run_sampled
@@ -209,15 +207,7 @@ def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, fi
     place at the end (an existing *out* is replaced), so a failed or
     interrupted run never leaves a half-written folder. Returns the metrics.
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {out} exists and is not a folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
-    try:
+    with atomic_folder(out) as tmp:
         for case, run in runs.items():
             write_csv(run, tmp / f"{case}.csv")
         metrics = scenario_metrics(model, runs, scenario)
@@ -226,16 +216,6 @@ def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, fi
             from flmgen.figures import write_figures
 
             write_figures(runs, tmp, model)
-        old = None
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.rename(out, old)
-        os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return metrics
 
 

@@ -116,7 +116,7 @@ def test_hub_exact_shapes_are_admissible_and_orthogonal_with_the_hub(table1):
     # coupling: Y_i = c_i s + phi_i; orthogonality to the rigid mode s fixes c_i.
     ys = []
     for sh in md.shapes:
-        c_i = -(lambda_ := si.quad(lambda v: rho_a * v * shape_values(sh, L, v), 0, L)[0]) / (
+        c_i = -si.quad(lambda v: rho_a * v * shape_values(sh, L, v), 0, L)[0] / (
             table1.hub_inertia + rho_a * L**3 / 3)
         ys.append((c_i, sh))
     for i in range(4):

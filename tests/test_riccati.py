@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from flmgen.errors import ParameterError
@@ -77,15 +77,18 @@ def test_random_cold_and_warm(seed):
     assert 0 <= info2.residual <= 1e-10
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, NMAX), q_rank=st.sampled_from([None, 1, 2]))
+@example(seed=57, n=10, q_rank=None)  # cond(P) = 6e7: the residual-evaluation floor case
 def test_property_matches_scipy(seed, n, q_rank):
     rng = np.random.default_rng(seed)
     m = int(rng.integers(1, min(n, 3) + 1))
     A, B, Q, R = random_system(rng, n, m, q_rank=q_rank if q_rank and q_rank < n else None)
     P, status = solve_care(A, B, Q, R)
     Ps = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    if np.linalg.cond(Ps) < 1e8:
+    # Evaluating the residual in double precision has a floor of about eps * cond(P)
+    # (seen: cond 6e7 gives 1e-9 for scipy's P and ours, while care.c reports 1.5e-13).
+    if np.linalg.cond(Ps) < 1e6:
         check_against_scipy(A, B, Q, R, P, status)
     elif P is not None:  # ill-conditioned: scipy itself is inaccurate; be at least as good
         assert status == CareStatus.OK

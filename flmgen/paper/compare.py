@@ -142,17 +142,16 @@ def write_comparison(models: dict, runs: dict, scenario, out: Path, figures: boo
     """Write the comparison folder *out* (see the module docstring); return the combined metrics."""
     from flmgen.scenario import write_outputs
 
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    for name, model in models.items():
-        write_outputs(model, runs[name], scenario, out / name, figures=False)
-    metrics = comparison_metrics(models, runs, scenario)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "metrics.txt").write_text(format_comparison(metrics) + "\n")
-    if figures:
-        for case in next(iter(runs.values())):
-            _plot_case(case, models, runs, out / f"cmp_{case}.png")
+    from flmgen.atomic import atomic_folder
+
+    with atomic_folder(out) as tmp:
+        for name, model in models.items():
+            write_outputs(model, runs[name], scenario, tmp / name, figures=False)
+        metrics = comparison_metrics(models, runs, scenario)
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        (tmp / "metrics.txt").write_text(format_comparison(metrics) + "\n")
+        if figures:
+            for case in next(iter(runs.values())):
+                _plot_case(case, models, runs, tmp / f"cmp_{case}.png")
     return metrics
 
