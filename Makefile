@@ -23,15 +23,16 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# The models committed under generated/, one `flmgen derive` argument list each.
+MODELS := "--modes 2 --name flm2" "--modes 2 --shapes hub-exact --name flm2_hub"
+
 generate: $(STAMP)
-	$(BIN)/flmgen derive -q --modes 2 --name flm2
-	$(BIN)/flmgen derive -q --modes 2 --shapes hub-exact --name flm2_hub
+	@for args in $(MODELS); do $(BIN)/flmgen derive -q $$args || exit 1; done
 
 # Regenerate every committed model into a scratch folder and compare byte for byte.
 check-generated: $(STAMP)
 	rm -rf $(FRESH) && mkdir -p $(FRESH)
-	$(BIN)/flmgen derive -q --force --modes 2 --name flm2 --out $(FRESH) >/dev/null
-	$(BIN)/flmgen derive -q --force --modes 2 --shapes hub-exact --name flm2_hub --out $(FRESH) >/dev/null
+	@for args in $(MODELS); do $(BIN)/flmgen derive -q --force $$args --out $(FRESH) >/dev/null || exit 1; done
 	@diff -r -x __pycache__ generated $(FRESH) >/dev/null || { \
 	  echo "generated/ is stale: run 'make generate' and commit the result" >&2; \
 	  diff -r -q -x __pycache__ generated $(FRESH) >&2; exit 1; }
