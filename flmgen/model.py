@@ -83,14 +83,6 @@ def _c_backend(folder: Path, name: str) -> Any:
 BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": _numpy_backend, "c": _c_backend}
 
 
-def _c_backend(folder: Path, name: str) -> Any:
-    from flmgen.cmodel import c_backend  # lazy: ctypes + compiler only when asked
-
-    return c_backend(folder, name)
-
-
-BACKENDS["c"] = _c_backend
-
 
 def search_dirs() -> list[Path]:
     """Folders searched for a model given by name, in order.

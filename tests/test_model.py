@@ -54,14 +54,8 @@ def test_unknown_backend_names_the_available_ones():
     assert "numpy" in BACKENDS
 
 
-def test_c_backend_matches_numpy_if_it_builds():
-    pytest.importorskip("flmgen.cmodel")
-    from flmgen.errors import CompilerError
-
-    try:
-        mc = load_model("flm2", backend="c")
-    except (CompilerError, ModelError) as exc:
-        pytest.skip(f"C backend unavailable: {exc}")
+def test_c_backend_matches_numpy():
+    mc = load_model("flm2", backend="c")
     mn = load_model("flm2")
     x = np.array([0.3, -1.0, 0.01, 0.2, -0.002, 0.1])
     np.testing.assert_allclose(mc.f(x, 0.4), mn.f(x, 0.4), rtol=1e-10, atol=1e-12)
@@ -113,8 +107,7 @@ def test_theta_dependence_is_detected(flm2):
         SDRERegulator(bad)
 
 
-def test_paper_model_loads_if_present():
-    pytest.importorskip("flmgen.paper.model")
+def test_paper_model_loads():
     m = load_model("paper")
     assert m.n_modes == 2 and m.folder is None
     x = np.array([0.1, 0.2, 0.003, -0.1, 0.001, 0.05])

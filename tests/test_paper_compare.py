@@ -5,17 +5,8 @@ import json
 import pytest
 from click.testing import CliRunner
 
-import flmgen
 from flmgen.cli import main
-from flmgen.errors import ModelError, ParameterError
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _need_flm2():
-    try:
-        flmgen.load_model("flm2")
-    except ModelError:
-        pytest.skip("generated/flm2 not available")
+from flmgen.errors import ParameterError
 
 
 def test_compare_cli_writes_overlays_and_metrics(tmp_path):

@@ -161,12 +161,8 @@ def test_bad_shape():
 
 def test_same_interface_as_a_generated_model():
     import flmgen
-    from flmgen.errors import ModelError
 
-    try:
-        gen = flmgen.load_model("flm2").module
-    except ModelError:
-        pytest.skip("generated/flm2 not available")
+    gen = flmgen.load_model("flm2").module
     for name in ("N_MODES", "N_STATES", "N_COORDS", "STATE_NAMES", "STATE_UNITS", "PARAMS"):
         assert getattr(pm, name) == getattr(gen, name), name
     for xs in (states(1, 8)[:, 0], states(4, 9)):
