@@ -136,21 +136,18 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
     if loop == "auto":
         # The compiled path runs every case in the sampled loop, entirely in C.
         loop = "sampled" if compiled or case != "sdre" else "continuous"
-    if loop == "sampled" and compiled:
-        from flmgen.fastloop import run_sampled_fast
-
-        rng = np.random.default_rng([scenario.seed, CASES.index(case)])
-        noise = scenario.noise if est is not None else NO_NOISE
-        run = run_sampled_fast(model, reg, x_ref, scenario.duration, estimator=est, noise=noise, rng=rng,
-                               options=scenario.options, progress=progress, case=case)
-    elif loop == "continuous":
+    if loop == "continuous":
         run = run_continuous(model, reg, x_ref, scenario.duration, estimator=est, options=scenario.options,
                              progress=progress, case=case)
     else:
-        rng = np.random.default_rng([scenario.seed, CASES.index(case)])
-        noise = scenario.noise if est is not None else NO_NOISE
-        run = run_sampled(model, reg, x_ref, scenario.duration, estimator=est, noise=noise, rng=rng,
-                          options=scenario.options, progress=progress, case=case)
+        if compiled:
+            from flmgen.fastloop import run_sampled_fast as sampled
+        else:
+            sampled = run_sampled
+        run = sampled(model, reg, x_ref, scenario.duration, estimator=est,
+                      noise=scenario.noise if est is not None else NO_NOISE,
+                      rng=np.random.default_rng([scenario.seed, CASES.index(case)]),
+                      options=scenario.options, progress=progress, case=case)
     run.stats["solver"] = solver
     return run
 

@@ -60,3 +60,19 @@ def test_fast_loop_divergence_is_reported(model):
 def test_fast_loop_rejects_unsupported_fallback(model):
     with pytest.raises(ParameterError, match="hold"):
         run_sampled_fast(model, SDRERegulator(model, fallback="regularize"), X_REF, 0.01)
+
+
+def test_simulate_cli_compiled_path(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    out = tmp_path / "run"
+    res = CliRunner().invoke(main, ["simulate", "--backend", "c", "--solver", "fast", "--case", "kf-full",
+                                    "--duration", "0.05", "--no-figures", "-q", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    case = metrics["cases"]["kf-full"]
+    assert case["loop"] == "sampled-c" and case["care_failures"] == 0 and case["care_solves"] == 2 * 501
