@@ -9,10 +9,11 @@ Sampled loop (:func:`run_sampled`, the default)
     steps. The paper's weights put a closed-loop pole near -1e3 rad/s at
     rest, and the state-dependent weights push it to about -4.6e3 rad/s in
     the first milliseconds of the step (the hub, light next to the beam,
-    spins up at once). On the default model the ZOH loop diverges at 2 and
-    4 kHz, is accurate to ~1e-2 N m at 5 kHz; the default is 10 kHz with one
-    RK4 step per sample (|lambda h| < 0.5, torque within ~3e-3 N m of the
-    continuous loop).
+    spins up at once). On the default model (sdre case, ``bench/bench_sampling.py``)
+    the ZOH loop diverges at 2 and 3 kHz, is bounded but off by up to 4.6 N m
+    at 4 kHz and 0.11 N m at 5 kHz; the default is 10 kHz with one RK4 step
+    per sample (|lambda h| < 0.5, torque within ~4e-3 N m of the continuous
+    loop).
 
 Continuous loop (:func:`run_continuous`)
     The control (and filter gain) are evaluated inside the integrator's

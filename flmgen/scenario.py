@@ -12,8 +12,9 @@ Cases
 Defaults (validated on the derived 2-mode model ``flm2``): Q on the tracking
 error (:func:`flmgen.sdre.paper_weights`), ``R = 2``; the ``sdre`` case in the
 continuous loop (LSODA), the filter cases in the sampled loop at 10 kHz (the
-closed-loop poles reach ~4.6e3 rad/s in the first milliseconds; 4 kHz
-diverges, 5 kHz is accurate to ~1e-2 N m in torque); filter design W = 0.5,
+closed-loop poles reach ~4.6e3 rad/s in the first milliseconds; 3 kHz
+diverges, 5 kHz is off by ~0.1 N m in torque, see ``bench/bench_sampling.py``);
+filter design W = 0.5,
 V = diag(0.1, 0.3, 1.5); true noise :class:`flmgen.kalman.TrueNoise`; seed 0.
 
 With a model loaded with ``backend="c"`` and ``solver="fast"`` every case runs
