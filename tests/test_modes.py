@@ -15,9 +15,12 @@ import numpy as np
 import pytest
 import scipy.integrate as si
 import scipy.linalg as sl
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from derive import modes
 from derive.modes import exact_frequencies_hz, modal_data, shape_values
+from derive.params import load_params
 from flmgen.errors import ParameterError
 
 CANTILEVER_ROOTS = [1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467]
@@ -162,3 +165,16 @@ def test_hub_exact_reproduces_first_n_frequencies(table1, n):
 def test_bad_mode_requests(table1, n, family, words):
     with pytest.raises(ParameterError, match=words):
         modal_data(table1, family, n)
+
+
+@settings(max_examples=8, deadline=None, derandomize=True)
+@given(log_hub=st.floats(-6.0, 1.0), length=st.floats(0.3, 2.0), width=st.floats(1e-3, 1e-2))
+def test_hub_exact_matches_the_determinant_for_other_beams(log_hub, length, width):
+    """Across hub inertias of seven decades and other beams: the 2-mode hub-exact model's
+    linearised frequencies equal the roots of the boundary-condition determinant."""
+    p = dataclasses.replace(load_params(), hub_inertia=10.0**log_hub, length=length, width=width,
+                            second_moment=0.019 * width**3 / 12)
+    eta = p.hub_inertia / (p.rho_a * p.length**3)
+    u = np.array(determinant_roots(eta, 2))
+    hz = u**2 * np.sqrt(p.ei / p.rho_a) / p.length**2 / (2 * np.pi)
+    assert np.allclose(_linear_frequencies(modal_data(p, "hub-exact", 2)), hz, rtol=1e-8)
