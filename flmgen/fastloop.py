@@ -60,15 +60,17 @@ _LIBS: dict = {}
 
 
 def _library(folder: Path, name: str, ns: int):
-    key = (str(folder), name)
+    """The compiled loop for this model, keyed by the library's content hash (a
+    regenerated model gets a new library)."""
+    csrc = Path(str(resources.files("flmgen.csrc")))
+    source = folder / f"{name}.c"
+    if not source.is_file():
+        raise ModelError(f"{folder} has no C source {source.name}; the fast path needs a generated model")
+    path = build_shared([source, csrc / "care.c", csrc / "fastloop.c"], f"{name}_fastloop",
+                        flags=("-std=c99", "-O2", f"-DCARE_NMAX={ns}"), include_dirs=[csrc])
+    key = str(path)
     if key not in _LIBS:
-        csrc = Path(str(resources.files("flmgen.csrc")))
-        source = folder / f"{name}.c"
-        if not source.is_file():
-            raise ModelError(f"{folder} has no C source {source.name}; the fast path needs a generated model")
-        path = build_shared([source, csrc / "care.c", csrc / "fastloop.c"], f"{name}_fastloop",
-                            flags=("-std=c99", "-O2", f"-DCARE_NMAX={ns}"), include_dirs=[csrc])
-        lib = ctypes.CDLL(str(path))
+        lib = ctypes.CDLL(key)
         lib.fl_run_sampled.restype = ctypes.c_int
         lib.fl_run_sampled.argtypes = [ctypes.POINTER(_Config), F_FN, SDC_FN, ctypes.c_void_p,
                                        ctypes.POINTER(_Output)]
