@@ -11,7 +11,7 @@ FRESH  := .cache/generated-check
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: all venv generate check-generated test demo bench install-check clean
+.PHONY: all venv generate check-generated test lint demo bench install-check clean
 
 all: test
 
@@ -40,6 +40,9 @@ check-generated: $(STAMP)
 
 test: $(STAMP) check-generated
 	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 # The paper's Section 6 scenario on the derived default model (reference path:
 # NumPy model, continuous loop for sdre, 10 kHz sampled loop with the filters),

@@ -5,14 +5,15 @@ from __future__ import annotations
 import json
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-from derive.description import build_description, generator_fingerprint, input_hash
-from derive.emit import render, write_atomically
-from derive.modes import validate_modes
-from derive.params import BeamParams, load_params
+from flmgen.derive.description import build_description, generator_fingerprint, input_hash
+from flmgen.derive.emit import render, write_atomically
+from flmgen.derive.modes import validate_modes
+from flmgen.derive.params import BeamParams, load_params
+
 from flmgen.errors import FlmgenError, ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -1,9 +1,9 @@
 """The model description: the one serialised intermediate between derivation and code.
 
-:func:`build_description` runs the derivation (:mod:`derive.lagrange`,
-:mod:`derive.sdc`) and binds the modal constants (:mod:`derive.modes`), giving a
+:func:`build_description` runs the derivation (:mod:`flmgen.derive.lagrange`,
+:mod:`flmgen.derive.sdc`) and binds the modal constants (:mod:`flmgen.derive.modes`), giving a
 JSON-ready dict with sorted keys. Templates render only from it
-(:mod:`derive.emit`), and its ``input_hash`` (parameters, mode family, mode count
+(:mod:`flmgen.derive.emit`), and its ``input_hash`` (parameters, mode family, mode count
 and the generator's fingerprint) decides whether a derivation can be reused.
 """
 
@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 import mpmath
 import sympy as sp
+from flmgen.derive.lagrange import derive_equations, make_symbols, state_names
+from flmgen.derive.modes import ModalData, modal_data
+from flmgen.derive.params import UNITS, BeamParams
+from flmgen.derive.sdc import numerators
 
 import flmgen
-from derive.lagrange import derive_equations, make_symbols, state_names
-from derive.modes import ModalData, modal_data
-from derive.params import UNITS, BeamParams
-from derive.sdc import numerators
 
 FORMAT_VERSION = 1
 
@@ -58,7 +58,7 @@ def input_hash(params: BeamParams, family: str, n_modes: int, fingerprint: str) 
 
 
 def constant_values(md: ModalData, params: BeamParams) -> dict[str, float]:
-    """Values of the symbols of :mod:`derive.lagrange` for this beam."""
+    """Values of the symbols of :mod:`flmgen.derive.lagrange` for this beam."""
     n = md.n_modes
     values = {"I_H": params.hub_inertia, "J_B": md.j_rigid - params.hub_inertia, "L": params.length}
     for i in range(1, n + 1):

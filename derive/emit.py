@@ -15,10 +15,10 @@ from pathlib import Path
 
 import jinja2
 import sympy as sp
+from flmgen.derive.description import dumps, parse_expressions
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from derive.description import dumps, parse_expressions
 from flmgen.atomic import atomic_folder
 
 #: (template, output file pattern) pairs rendered for every model.

@@ -1,8 +1,8 @@
 """Euler-Lagrange assumed-modes derivation (paper eq. 1-8), symbolic in sympy.
 
 The derivation is independent of the numbers: it is done once per mode count
-in terms of named modal constants, which :mod:`derive.description` later binds
-to the values of :mod:`derive.modes`:
+in terms of named modal constants, which :mod:`flmgen.derive.description` later binds
+to the values of :mod:`flmgen.derive.modes`:
 
 ==========  ===========================================  ========
 symbol      meaning                                      unit

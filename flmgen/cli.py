@@ -1,31 +1,20 @@
 """The ``flmgen`` command line: click parses, the library works.
 
-Library errors (:class:`flmgen.errors.FlmgenError`) become a one-line message on
-stderr and exit status 2; click's own usage errors also exit with 2.
+Every subcommand lives in its own module and reports errors through
+:mod:`flmgen.clierrors` (library errors: one line and exit status 2; click's
+own usage errors also exit with 2; anything else one ``internal error:`` line
+and exit status 1). Imports go one way: this module imports the subcommands,
+never the reverse.
 """
 
 from __future__ import annotations
 
-import functools
-import sys
-
 import click
 
-from flmgen.errors import FlmgenError
-
-
-def library_errors(func):
-    """Turn a :class:`FlmgenError` raised by *func* into ``error: ...`` and exit 2."""
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except FlmgenError as exc:
-            click.echo(f"error: {exc}", err=True)
-            sys.exit(2)
-
-    return wrapper
+from flmgen.derive_cli import check, derive
+from flmgen.paper.audit_cli import audit_paper
+from flmgen.paper.compare_cli import compare_paper
+from flmgen.simulate_cli import simulate
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -34,18 +23,6 @@ def main() -> None:
     """Derive flexible-link manipulator models and run SDRE control on them."""
 
 
-# --- subcommands -----------------------------------------------------------
-# Each lives in its own module; register it here with one line.
-from flmgen.derive_cli import check, derive  # noqa: E402
-
-main.add_command(derive)
-main.add_command(check)
-
-from flmgen.paper.audit_cli import audit_paper  # noqa: E402
-main.add_command(audit_paper)
-
-from flmgen.simulate_cli import simulate  # noqa: E402
-main.add_command(simulate)
-
-from flmgen.paper.compare_cli import compare_paper  # noqa: E402
-main.add_command(compare_paper)
+# Register each subcommand with one line.
+for _command in (derive, check, simulate, audit_paper, compare_paper):
+    main.add_command(_command)

@@ -18,6 +18,7 @@ import numpy as np
 
 from flmgen.cbuild import build_shared
 from flmgen.errors import ModelError
+from flmgen.modimport import import_numpy_module
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
@@ -125,6 +126,4 @@ class CModule:
 
 def c_backend(folder: Path, name: str) -> CModule:
     """Backend loader for :data:`flmgen.model.BACKENDS` (key ``"c"``)."""
-    from flmgen.model import _numpy_backend
-
-    return CModule(folder, name, _numpy_backend(folder, name))
+    return CModule(folder, name, import_numpy_module(folder, name))

@@ -7,7 +7,7 @@ import time
 
 import click
 
-from flmgen.cli import library_errors
+from flmgen.clierrors import library_errors
 
 FAMILIES = ("clamped-free", "hub-exact")
 
@@ -26,7 +26,7 @@ FAMILIES = ("clamped-free", "hub-exact")
 @library_errors
 def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
     """Derive an N-mode model and emit its NumPy module and model description."""
-    from derive.api import derive_model
+    from flmgen.derive.api import derive_model
 
     t0 = time.perf_counter()
 

@@ -13,19 +13,17 @@ attributes and functions as the NumPy module.
 
 from __future__ import annotations
 
-import hashlib
 import importlib
-import importlib.util
 import os
-import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from flmgen.errors import ModelError
+from flmgen.modimport import import_numpy_module
 
 #: Attributes every generated module must define.
 REQUIRED_ATTRIBUTES = (
@@ -48,27 +46,6 @@ REQUIRED_ATTRIBUTES = (
 PAPER_NAME = "paper"
 
 
-def _numpy_backend(folder: Path, name: str) -> ModuleType:
-    """Import ``folder/name.py`` under a module name unique to its path and content."""
-    source = folder / f"{name}.py"
-    if not source.is_file():
-        raise ModelError(f"{folder} is not a generated model folder: {source.name} is missing")
-    digest = hashlib.sha256(str(source.resolve()).encode() + source.read_bytes()).hexdigest()[:16]
-    modname = f"flmgen._generated_{name}_{digest}"
-    if modname in sys.modules:
-        return sys.modules[modname]
-    spec = importlib.util.spec_from_file_location(modname, source)
-    if spec is None or spec.loader is None:  # pragma: no cover - defensive
-        raise ModelError(f"cannot import {source}")
-    module = importlib.util.module_from_spec(spec)
-    try:
-        spec.loader.exec_module(module)
-    except Exception as exc:  # a broken generated file: report which one
-        raise ModelError(f"importing {source} failed: {type(exc).__name__}: {exc}") from exc
-    sys.modules[modname] = module
-    return module
-
-
 def _c_backend(folder: Path, name: str) -> Any:
     """The compiled backend (:mod:`flmgen.cmodel`), imported on first use."""
     try:
@@ -80,8 +57,7 @@ def _c_backend(folder: Path, name: str) -> Any:
 
 #: Backend registry: name -> loader ``(folder, name) -> module-like object``
 #: following the generated-module contract.
-BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": _numpy_backend, "c": _c_backend}
-
+BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": import_numpy_module, "c": _c_backend}
 
 
 def search_dirs() -> list[Path]:
@@ -144,7 +120,7 @@ def _resolve(name_or_path: str | os.PathLike) -> Path:
     )
 
 
-def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy") -> "Model":
+def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy") -> Model:
     """Load a generated model.
 
     Parameters
@@ -203,7 +179,7 @@ class Model:
     module: Any = field(repr=False, compare=False)
 
     @classmethod
-    def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> "Model":
+    def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> Model:
         """Wrap *module* after checking it follows the contract."""
         missing = [a for a in REQUIRED_ATTRIBUTES if not hasattr(module, a)]
         if missing:

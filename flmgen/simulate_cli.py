@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from flmgen.cli import library_errors
+from flmgen.clierrors import library_errors
 
 
 @click.command()
@@ -61,7 +61,9 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
                                item_show_func=lambda c: c) as bar:
             done = {"n": 0}
 
-            def progress(c, frac, _order={k: i for i, k in enumerate(cases)}):
+            def progress(c, frac, _order=None):
+                if _order is None:
+                    _order = {k: i for i, k in enumerate(cases)}
                 target = int(1000 * (_order[c] + frac))
                 if target > done["n"]:
                     bar.update(target - done["n"], current_item=c)

@@ -32,6 +32,6 @@ def flm2_hub():
 
 @pytest.fixture(scope="session")
 def table1():
-    from derive.params import load_params
+    from flmgen.derive.params import load_params
 
     return load_params()

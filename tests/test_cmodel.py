@@ -6,8 +6,8 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import GENERATED, ROOT
+
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_executable, build_shared
 

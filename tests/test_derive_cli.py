@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from flmgen.derive.params import default_params_text
 
-from derive.params import default_params_text
 from flmgen.cli import main
 
 
@@ -85,9 +85,9 @@ def test_failed_regeneration_keeps_the_old_model(tmp_path, monkeypatch):
     res, _ = _run(["derive", "--modes", "1", "--out", str(tmp_path / "gen")], tmp_path)
     assert res.exit_code == 0
     before = (tmp_path / "gen" / "flm1" / "flm1.py").read_bytes()
-    import derive.emit as emit
-
     import builtins
+
+    import flmgen.derive.emit as emit
 
     calls = []
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
-
 from conftest import GENERATED
+
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_shared
 from flmgen.embedded import EmbeddedSDRE

@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import scipy.integrate as si
 import sympy as sp
-
 from conftest import GENERATED, import_generated
-from derive.api import derive_model
-from derive.description import parse_expressions
+from flmgen.derive.api import derive_model
+from flmgen.derive.description import parse_expressions
 
 
 def _random_states(rng, n, count):

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import sympy as sp
 import sympy.physics.mechanics as me
-
-from derive.lagrange import christoffel_matrix, derive_equations
+from flmgen.derive.lagrange import christoffel_matrix, derive_equations
 
 
 def test_second_derivation_route_agrees():

@@ -8,11 +8,10 @@ import types
 
 import numpy as np
 import pytest
+from conftest import GENERATED
 
 from flmgen.errors import ModelError
 from flmgen.model import BACKENDS, Model, load_model
-
-from conftest import GENERATED
 
 
 def test_load_by_name_and_by_path_agree():

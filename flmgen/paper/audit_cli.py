@@ -6,7 +6,7 @@ import json
 
 import click
 
-from flmgen.cli import library_errors
+from flmgen.clierrors import library_errors
 
 
 @click.command("audit-paper")

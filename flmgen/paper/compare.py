@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 from flmgen.errors import ParameterError
 
@@ -140,9 +140,8 @@ def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
 
 def write_comparison(models: dict, runs: dict, scenario, out: Path, figures: bool = True) -> dict:
     """Write the comparison folder *out* (see the module docstring); return the combined metrics."""
-    from flmgen.scenario import write_outputs
-
     from flmgen.atomic import atomic_folder
+    from flmgen.scenario import write_outputs
 
     with atomic_folder(out) as tmp:
         for name, model in models.items():

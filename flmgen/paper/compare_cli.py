@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from flmgen.cli import library_errors
+from flmgen.clierrors import library_errors
 
 
 @click.command("compare-paper")
@@ -30,7 +30,9 @@ def compare_paper(derived: str, case: str, duration: float, out: Path, no_figure
     from flmgen.paper.compare import format_comparison, run_comparison, write_comparison
     from flmgen.scenario import Scenario, expand_cases
 
-    def progress(name, c, frac, _seen=set()):
+    def progress(name, c, frac, _seen=None):
+        if _seen is None:
+            _seen = set()
         if (name, c) not in _seen:
             _seen.add((name, c))
             click.echo(f"running {c} on {name} ...", err=True)

@@ -23,12 +23,12 @@ import hashlib
 import json
 import re
 import tomllib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Iterable, Mapping
 
 from flmgen.errors import ParameterError
 
@@ -78,16 +78,16 @@ class Poly:
         self.terms: dict[Monomial, float] = {m: float(c) for m, c in (terms or {}).items() if c != 0.0}
 
     @classmethod
-    def const(cls, value: float) -> "Poly":
+    def const(cls, value: float) -> Poly:
         return cls({ONE: value})
 
     @classmethod
-    def var(cls, name: str) -> "Poly":
+    def var(cls, name: str) -> Poly:
         mono = [0] * len(VARIABLES)
         mono[VARIABLES.index(name)] = 1
         return cls({tuple(mono): 1.0})
 
-    def __add__(self, other: "Poly | float") -> "Poly":
+    def __add__(self, other: Poly | float) -> Poly:
         other = other if isinstance(other, Poly) else Poly.const(other)
         out = dict(self.terms)
         for m, c in other.terms.items():
@@ -96,13 +96,13 @@ class Poly:
 
     __radd__ = __add__
 
-    def __neg__(self) -> "Poly":
+    def __neg__(self) -> Poly:
         return Poly({m: -c for m, c in self.terms.items()})
 
-    def __sub__(self, other: "Poly | float") -> "Poly":
+    def __sub__(self, other: Poly | float) -> Poly:
         return self + (-other if isinstance(other, Poly) else -float(other))
 
-    def __mul__(self, other: "Poly | float") -> "Poly":
+    def __mul__(self, other: Poly | float) -> Poly:
         if not isinstance(other, Poly):
             return Poly({m: c * float(other) for m, c in self.terms.items()})
         out: dict[Monomial, float] = {}
@@ -114,7 +114,7 @@ class Poly:
 
     __rmul__ = __mul__
 
-    def diff(self, name: str) -> "Poly":
+    def diff(self, name: str) -> Poly:
         """Partial derivative with respect to variable *name*."""
         i = VARIABLES.index(name)
         out: dict[Monomial, float] = {}
@@ -125,7 +125,7 @@ class Poly:
                 out[tuple(mm)] = out.get(tuple(mm), 0.0) + c * m[i]
         return Poly(out)
 
-    def divide_by(self, name: str) -> "Poly":
+    def divide_by(self, name: str) -> Poly:
         """Exact division by the variable *name* (every term must contain it)."""
         i = VARIABLES.index(name)
         out = {}
@@ -285,7 +285,7 @@ class Transcription:
         """Table 1 as SI floats (keys as :data:`TABLE1_KEYS`)."""
         return {k: self.value(f"table1.{k}") for k in TABLE1_KEYS}
 
-    def replace(self, key: str, text: str) -> "Transcription":
+    def replace(self, key: str, text: str) -> Transcription:
         """A copy with the printed number *key* replaced by *text* (for perturbations and tests)."""
         if key not in self.numbers:
             raise ParameterError(f"no printed number {key!r}")
@@ -298,7 +298,7 @@ class Transcription:
             source_hash=f"{self.source_hash}+{key}={text}", source=self.source, raw=self.raw,
         )
 
-    def with_value(self, key: str, value: float) -> "Transcription":
+    def with_value(self, key: str, value: float) -> Transcription:
         """A copy with the number *key* set to *value*, keeping its printed precision."""
         old = self.numbers[key]
         nums = dict(self.numbers)
