@@ -15,16 +15,17 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from _timing import median_time  # noqa: E402
 
+from flmgen.care_policy import resolve_solver  # noqa: E402
 from flmgen.kalman import SDREKalmanFilter  # noqa: E402
 from flmgen.loops import run_continuous  # noqa: E402
 from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import Scenario, resolve_solver, run_case  # noqa: E402
+from flmgen.scenario import Scenario, run_case  # noqa: E402
 from flmgen.sdre import SDRERegulator  # noqa: E402
 
 
 def main() -> None:
     model = load_model("flm2")
-    solvers = ["scipy"] + (["fast"] if resolve_solver("auto") == "fast" else [])
+    solvers = ["scipy"] + (["fast"] if resolve_solver("auto") == "auto" else [])
     rng = np.random.default_rng(0)
     states = [rng.uniform(-1, 1, 6) * np.array([1.5, 3.0, 0.03, 1.0, 0.002, 0.2]) for _ in range(50)]
     x_ref = np.zeros(6)

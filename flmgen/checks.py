@@ -127,3 +127,41 @@ def check_model(model, samples: int = 100, seed: int = 0, alpha: float = 1.0,
     return CheckReport(samples, float(alpha), float(ctrl), bool(ctrl > PBH_TOL),
                        {m: float(v) for m, v in obs.items()},
                        {m: bool(v > PBH_TOL) for m, v in obs.items()})
+
+
+@dataclass
+class PointwiseChecks:
+    """Worst pointwise margins seen along a run (sampled every ``check_every_s``).
+
+    At the state the controller uses (the estimate in the filter cases):
+    controllability of ``(A(x), B(x))`` and observability of ``(F(x), H)`` by
+    :func:`pbh_margin`, and the fastest closed-loop pole ``|eig(A - B K)|``.
+    """
+
+    ctrb_min_margin: float = np.inf
+    obsv_min_margin: float = np.inf
+    fastest_pole: float = 0.0
+    samples: int = 0
+
+    def update(self, model, x: np.ndarray, alpha: float = 1.0, gain: np.ndarray | None = None,
+               h: np.ndarray | None = None) -> None:
+        a, b = model.sdc(x, alpha)
+        self.ctrb_min_margin = min(self.ctrb_min_margin, pbh_margin(a, b))
+        if h is not None:
+            self.obsv_min_margin = min(self.obsv_min_margin, pbh_margin(a, h, dual=True))
+        if gain is not None:
+            pole = float(np.abs(np.linalg.eigvals(a - np.outer(b, gain))).max())
+            self.fastest_pole = max(self.fastest_pole, pole)
+        self.samples += 1
+
+    def as_dict(self) -> dict:
+        out = {"ctrb_worst_condition": _inv(self.ctrb_min_margin), "pointwise_samples": self.samples}
+        if np.isfinite(self.obsv_min_margin):
+            out["obsv_worst_condition"] = _inv(self.obsv_min_margin)
+        if self.fastest_pole > 0:
+            out["fastest_closed_loop_pole_rad_s"] = self.fastest_pole
+        return out
+
+
+def _inv(m: float) -> float:
+    return float(1.0 / m) if m > 0 else float("inf")

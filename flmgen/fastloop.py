@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.cbuild import build_shared
+from flmgen.checks import PointwiseChecks
 from flmgen.errors import ModelError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
 from flmgen.loops import LoopOptions, Run
-from flmgen.sdre import PointwiseChecks
 
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -119,7 +119,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     opts = options
     if model.folder is None:
         raise ModelError(f"model {model.name!r} has no generated folder with C sources; the fast path needs one")
-    if regulator.care.fallback != "hold" or (estimator is not None and estimator.care.fallback != "hold"):
+    if regulator.fallback != "hold" or (estimator is not None and estimator.fallback != "hold"):
         raise ParameterError("the fast path supports the 'hold' CARE fallback only")
     if estimator is not None and estimator.alpha != regulator.alpha:
         raise ParameterError("the fast path uses one SDC parameterisation for regulator and filter")

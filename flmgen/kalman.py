@@ -1,90 +1,35 @@
-"""SDRE Kalman filter (paper Section 4, eqs. 17-22) and the measurement cases.
+"""SDRE Kalman filter (paper Section 4, eqs. 17-22), the Python reference implementation.
 
 The estimate follows eq. 20,
 ``xhat' = F(xhat) xhat + G(xhat) u + k_f(xhat) (y - H xhat)``, with
 ``k_f = Gamma H^T V^-1`` and ``Gamma`` the stabilising solution of the filter
 Riccati equation (21) ``F Gamma + Gamma F^T - Gamma H^T V^-1 H Gamma + K W K^T = 0``,
-solved as the CARE ``(F^T, H^T, K W K^T, V)`` with the same validation and
-fallback as the regulator (:class:`flmgen.sdre.CareGain`).
+solved as the CARE ``(F^T, H^T, K W K^T, V)`` with the validation, fallback
+and first-step policies of :mod:`flmgen.care_policy`.
 
-Measurement cases (``H`` selects states, so ``h(x) = H x`` exactly):
+Integration (the same in the compiled step ``NAME_kf_step``): at each sample
+the gain is computed once at the estimate and held, with the measurement,
+over the stages of the integrator (one classical RK4 step per sample in
+:func:`flmgen.loops.run_sampled`), so one filter CARE is solved per sample.
 
-``kf-hub``
-    the hub angle theta alone (hub encoder);
-``kf-full``
-    theta and every modal coordinate delta_1..delta_N (encoder plus strain
-    gauges calibrated to modal coordinates). For the paper's 2-mode model
-    this is (theta, delta1, delta2) with its V = diag(0.1, 0.3, 1.5); for
-    N != 2 modes the design V is 0.1 for theta, 0.3 for delta1 and 1.5 for
-    every further delta_i.
-
-These are the filter's *design* covariances; the noise actually injected into
-the simulated plant and sensors is :class:`TrueNoise`.
+The measurement cases and the design covariances are in :mod:`flmgen.design`;
+the noise actually injected into the simulated plant and sensors is
+:class:`TrueNoise`. The filter is an immutable design; each run owns a
+:class:`FilterData` (:meth:`SDREKalmanFilter.new_data`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from flmgen.care_policy import CarePolicy, CareState, SolveFn
+from flmgen.design import CASES, FilterDesign, measured_indices, paper_design, selection_matrix
 from flmgen.errors import ParameterError
-from flmgen.sdre import CareGain
+from flmgen.sdre import finite_vector
 
-CASES = ("kf-hub", "kf-full")
-NOISE_INPUTS = ("input", "identity")
-
-
-def measured_indices(n_modes: int, case: str) -> tuple[int, ...]:
-    """State indices measured in *case* (see module docstring)."""
-    if case == "kf-hub":
-        return (0,)
-    if case == "kf-full":
-        return (0,) + tuple(2 + 2 * i for i in range(n_modes))
-    raise ParameterError(f"unknown measurement case {case!r}; use one of {CASES}")
-
-
-def selection_matrix(n_states: int, indices: tuple[int, ...]) -> np.ndarray:
-    """``H`` (len(indices), n_states) picking *indices* out of the state."""
-    h = np.zeros((len(indices), n_states))
-    h[np.arange(len(indices)), indices] = 1.0
-    return h
-
-
-@dataclass(frozen=True)
-class FilterDesign:
-    """Design covariances of eq. 22 and the process-noise weight ``K`` of eq. 17.
-
-    Parameters
-    ----------
-    w : float
-        Process-noise intensity ``W`` (paper: 0.5). With ``noise_input="input"``
-        the noise is a hub-torque disturbance, units N^2 m^2 s.
-    v : ndarray, shape (n_y,)
-        Diagonal of the measurement-noise intensity ``V`` (paper: 0.1, 0.3, 1.5;
-        rad^2 s for theta, m^2 s for delta_i).
-    noise_input : {"input", "identity"}
-        The paper's ``K``: ``"input"`` (default) is ``K(xhat) = g(xhat)``, the
-        process noise entering where the torque does (eq. 17 with a scalar w);
-        ``"identity"`` is ``K = I`` with ``W = w I`` on every state.
-    """
-
-    w: float
-    v: np.ndarray
-    noise_input: str = "input"
-
-    def __post_init__(self) -> None:
-        if self.noise_input not in NOISE_INPUTS:
-            raise ParameterError(f"noise_input must be one of {NOISE_INPUTS}, got {self.noise_input!r}")
-        if not self.w > 0 or np.any(np.asarray(self.v) <= 0):
-            raise ParameterError("filter design covariances W and V must be positive")
-
-
-def paper_design(n_modes: int, case: str, w: float = 0.5, noise_input: str = "input") -> FilterDesign:
-    """Section 6.2's W = 0.5 and V = diag(0.1, 0.3, 1.5) restricted/extended to *case*."""
-    idx = measured_indices(n_modes, case)
-    v = [0.1] + [0.3 if i == 0 else 1.5 for i in range(len(idx) - 1)]
-    return FilterDesign(w=w, v=np.array(v), noise_input=noise_input)
+__all__ = ["CASES", "NO_NOISE", "FilterData", "SDREKalmanFilter", "TrueNoise", "measured_indices", "paper_design"]
 
 
 @dataclass(frozen=True)
@@ -113,8 +58,9 @@ class TrueNoise:
     delta_std: float = 5e-5
 
     def __post_init__(self) -> None:
-        if min(self.torque_psd, self.hub_angle_std, self.delta_std) < 0:
-            raise ParameterError("noise levels must be >= 0")
+        vals = (self.torque_psd, self.hub_angle_std, self.delta_std)
+        if not all(np.isfinite(v) and v >= 0 for v in vals):
+            raise ParameterError(f"noise levels must be finite and >= 0, got {vals}")
 
     def sensor_std(self, indices: tuple[int, ...]) -> np.ndarray:
         """Per-sample standard deviation of each measured state."""
@@ -124,69 +70,98 @@ class TrueNoise:
 NO_NOISE = TrueNoise(0.0, 0.0, 0.0)
 
 
+@dataclass
+class FilterData:
+    """Per-run state of an :class:`SDREKalmanFilter`: the CARE state and the held gain."""
+
+    care: CareState
+    gain: np.ndarray | None = None
+    last_how: str = ""
+
+    @property
+    def stats(self):
+        return self.care.stats
+
+
+@dataclass(frozen=True, eq=False)
 class SDREKalmanFilter:
-    """The SDRE Kalman filter of eqs. 20-21 for a measurement case.
+    """The SDRE Kalman filter of eqs. 20-21 for a measurement case (immutable design).
 
     Parameters
     ----------
     model : flmgen.model.Model
     case : {"kf-hub", "kf-full"}
     design : FilterDesign, optional
-        Default :func:`paper_design`.
-    solver, fallback : see :class:`flmgen.sdre.CareGain`.
+        Default :func:`flmgen.design.paper_design`.
+    solver, fallback : see :mod:`flmgen.care_policy`.
     alpha : float
         SDC parameterisation for ``F(xhat)``.
     """
 
-    def __init__(
-        self,
-        model,
-        case: str,
-        design: FilterDesign | None = None,
-        solver: str = "scipy",
-        fallback: str = "hold",
-        alpha: float = 1.0,
-    ) -> None:
-        self.model = model
-        self.case = case
-        self.indices = measured_indices(model.n_modes, case)
-        self.h = selection_matrix(model.n_states, self.indices)
-        self.design = design if design is not None else paper_design(model.n_modes, case)
-        if len(self.design.v) != len(self.indices):
-            raise ParameterError(f"V has {len(self.design.v)} entries, case {case} measures {len(self.indices)}")
-        self.v = np.diag(np.asarray(self.design.v, dtype=float))
-        self.v_inv = np.diag(1.0 / np.asarray(self.design.v, dtype=float))
-        self.alpha = alpha
-        self.care = CareGain(solver, fallback)
-        self._ht = self.h.T.copy()
-        self._last_gain: np.ndarray | None = None
+    model: object
+    case: str
+    design: FilterDesign | None = None
+    solver: str | SolveFn = "scipy"
+    fallback: str = "hold"
+    alpha: float = 1.0
+    indices: tuple = field(init=False)
+    h: np.ndarray = field(init=False, repr=False)
+    v: np.ndarray = field(init=False, repr=False)
+    v_inv: np.ndarray = field(init=False, repr=False)
+    policy: CarePolicy = field(init=False, repr=False)
 
-    @property
-    def stats(self):
-        return self.care.stats
+    def __post_init__(self) -> None:
+        model = self.model
+        indices = measured_indices(model.n_modes, self.case)
+        design = self.design if self.design is not None else paper_design(model.n_modes, self.case)
+        if len(design.v) != len(indices):
+            raise ParameterError(f"V has {len(design.v)} entries, case {self.case} measures {len(indices)}")
+        if not np.isfinite(self.alpha):
+            raise ParameterError(f"alpha must be finite, got {self.alpha!r}")
+        h = selection_matrix(model.n_states, indices)
+        v = np.diag(np.asarray(design.v, dtype=float))
+        for name, value in (("indices", indices), ("design", design), ("h", h), ("v", v),
+                            ("v_inv", np.diag(1.0 / np.asarray(design.v, dtype=float))),
+                            ("policy", CarePolicy(self.solver, self.fallback))):
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            object.__setattr__(self, name, value)
+
+    def new_data(self, warm_start: bool = True) -> FilterData:
+        """A fresh per-run workspace (no gain yet, zero counters)."""
+        return FilterData(self.policy.new_state(warm_start))
 
     def process_cov(self, xhat: np.ndarray) -> np.ndarray:
         """``K W K^T`` at *xhat* (n_states, n_states)."""
         if self.design.noise_input == "identity":
             return self.design.w * np.eye(self.model.n_states)
-        k = self.model.g(xhat)
+        k = np.asarray(self.model.g(xhat), dtype=float)
         return self.design.w * np.outer(k, k)
 
-    def gain(self, xhat: np.ndarray) -> np.ndarray:
-        """Filter gain ``k_f(xhat) = Gamma H^T V^-1`` (n_states, n_y), eq. 20-21."""
+    def gain(self, xhat: np.ndarray, data: FilterData | None = None) -> np.ndarray:
+        """Filter gain ``k_f(xhat) = Gamma H^T V^-1`` (n_states, n_y), eq. 20-21.
+
+        Without *data* the gain is computed from scratch (a fresh workspace).
+        """
+        xhat = finite_vector(xhat, self.model.n_states, "the estimate xhat")
+        data = data if data is not None else self.new_data(warm_start=False)
         f, _ = self.model.sdc(xhat, self.alpha)
         qf = self.process_cov(xhat)
+        ht = self.h.T
 
         def initial():
             f0, _ = self.model.linearize()
-            return f0.T, self._ht, self.process_cov(np.zeros(self.model.n_states)), self.v
+            return np.asarray(f0).T, ht, self.process_cov(np.zeros(self.model.n_states)), self.v
 
-        gamma, held = self.care.solve(f.T, self._ht, qf, self.v, initial, r_inv=self.v_inv)
-        if held and self._last_gain is not None:
-            return self._last_gain
-        self._last_gain = gamma @ self._ht @ self.v_inv
-        return self._last_gain
+        gamma, how = data.care.solve(np.asarray(f).T, ht, qf, self.v, initial, r_inv=self.v_inv)
+        data.last_how = how
+        if how == "held" and data.gain is not None:
+            return data.gain
+        data.gain = gamma @ ht @ self.v_inv
+        return data.gain
 
     def derivative(self, xhat: np.ndarray, u: float, y: np.ndarray, kf: np.ndarray) -> np.ndarray:
         """Right-hand side of eq. 20 with the gain *kf* (held over a sample)."""
+        if not (np.isfinite(u) and np.all(np.isfinite(y))):
+            raise ParameterError(f"the filter got a non-finite torque or measurement (u = {u!r}, y = {y!r})")
         return self.model.f(xhat, u) + kf @ (y - xhat[list(self.indices)])

@@ -40,9 +40,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from threadpoolctl import threadpool_limits
 
+from flmgen.care_policy import care_totals
+from flmgen.checks import PointwiseChecks
 from flmgen.errors import ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
-from flmgen.sdre import PointwiseChecks, SDRERegulator
+from flmgen.sdre import SDRERegulator
 
 Progress = Callable[[float], None]
 
@@ -110,7 +112,7 @@ class Run:
 def _fastest_pole(model, regulator: SDRERegulator, x: np.ndarray, x_ref: np.ndarray) -> float:
     try:
         a, b = model.sdc(x, regulator.alpha)
-        k = regulator.gain(x, x_ref)
+        k = regulator.gain(x, x_ref)  # a fresh solve, outside the run's counters
         return float(np.abs(np.linalg.eigvals(a - np.outer(b, k))).max())
     except Exception:  # only used for a message
         return float("nan")
@@ -137,18 +139,12 @@ def _rk4(fun, z, h):
     return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def _collect_stats(regulator, estimator, checks) -> dict:
-    st = regulator.stats.as_dict("sdre_care")
-    if estimator is not None:
-        st.update(estimator.stats.as_dict("filter_care"))
-    st["care_solves"] = regulator.stats.solves + (estimator.stats.solves if estimator else 0)
-    st["care_failures"] = regulator.stats.failures + (estimator.stats.failures if estimator else 0)
-    st["care_fallbacks"] = (regulator.stats.held + regulator.stats.regularized) + (
-        estimator.stats.held + estimator.stats.regularized if estimator else 0
-    )
-    last = regulator.stats.last_failure or (estimator.stats.last_failure if estimator else "")
-    if last:
-        st["care_last_failure"] = last
+def _collect_stats(reg_data, est_data, checks) -> dict:
+    """The run's CARE counters (schema of :mod:`flmgen.care_policy`) and pointwise checks."""
+    stats = {"sdre": reg_data.stats}
+    if est_data is not None:
+        stats["filter"] = est_data.stats
+    st = care_totals(stats)
     st.update(checks.as_dict())
     return st
 
@@ -225,6 +221,8 @@ def run_sampled(
             f"Raise the control rate (--control-rate, "
             f"e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}; 10 kHz is validated for the paper's scenario)."
         )
+    reg_data = regulator.new_data()
+    est_data = estimator.new_data() if has_f else None
     gain = kf = None
     w = 0.0
     y = np.zeros(len(idx))
@@ -253,9 +251,9 @@ def run_sampled(
             if has_f:
                 y = x[idx] + sens_std * rng.standard_normal(len(idx))
             if k % opts.gain_every == 0:
-                gain = regulator.gain(xhat, x_ref)
+                gain = regulator.gain(xhat, x_ref, reg_data)
                 if has_f:
-                    kf = estimator.gain(xhat)
+                    kf = estimator.gain(xhat, est_data)
             u = -float(gain @ (xhat - x_ref))
             if opts.u_max is not None:
                 u = min(max(u, -opts.u_max), opts.u_max)
@@ -301,7 +299,7 @@ def run_sampled(
         xhat=xh_rec,
         y=y_rec,
         measured=tuple(idx),
-        stats=_collect_stats(regulator, estimator, checks),
+        stats=_collect_stats(reg_data, est_data, checks),
         wall_s=wall,
     )
 
@@ -334,22 +332,26 @@ def run_continuous(
     z0 = np.concatenate([x, xhat]) if has_f else x
     checks = PointwiseChecks()
     state = {"last": -1}
+    # Per-run workspaces without warm starts: an adaptive integrator needs a
+    # right-hand side that is a function of the state, not of the solve history.
+    reg_data = regulator.new_data(warm_start=False)
+    est_data = estimator.new_data(warm_start=False) if has_f else None
 
     def control(zz):
         xs = zz[:ns]
         xh = zz[ns:] if has_f else xs
-        u = regulator.control(xh, x_ref)
+        u = regulator.control(xh, x_ref, reg_data)
         if opts.u_max is not None:
             u = min(max(u, -opts.u_max), opts.u_max)
         return u, xs, xh
 
     def rhs(t, zz):
-        u, xs, xh = control(zz)
         if not np.all(np.isfinite(zz)):
             raise SimulationError(f"the continuous loop diverged at t = {t:.4g} s: the state became non-finite")
+        u, xs, xh = control(zz)
         if not has_f:
             return model.f(xs, u)
-        kf = estimator.gain(xh)
+        kf = estimator.gain(xh, est_data)
         return np.concatenate([model.f(xs, u), estimator.derivative(xh, u, xs[idx], kf)])
 
     def prog(t, zz):  # used as an event only to report progress; never triggers
@@ -363,37 +365,29 @@ def run_continuous(
     n_rec = int(round(duration * opts.record_rate_hz)) + 1
     t_eval = np.linspace(0.0, duration, n_rec)
     wall0 = time.perf_counter()
-    cares = [regulator.care] + ([estimator.care] if has_f else [])
-    warm = [c.warm_start for c in cares]
-    for c in cares:
-        c.warm_start = False
-    try:
-        with threadpool_limits(limits=1):
-            sol = solve_ivp(rhs, (0.0, duration), z0, method=opts.method, t_eval=t_eval, rtol=opts.rtol,
-                            atol=opts.atol, events=prog if progress is not None else None)
-            if sol.status != 0:
-                raise SimulationError(
-                    f"the continuous loop stopped at t = {sol.t[-1] if sol.t.size else 0:.4g} s: {sol.message}. "
-                    "Try another method (Radau, BDF), looser tolerances, or the sampled loop."
-                )
-            z = sol.y.T
-            u = np.empty(n_rec)
-            for j in range(n_rec):
-                u[j], xs, xh = control(z[j])
-                _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
-                                lambda: "Check the weights and the model (no sampling rate to raise here).")
-            step = max(1, int(round(opts.check_every_s * opts.record_rate_hz)))
-            for j in range(0, n_rec, step):
-                xc = z[j, ns:] if has_f else z[j, :ns]
-                checks.update(model, xc, regulator.alpha, regulator.gain(xc, x_ref), estimator.h if has_f else None)
-    finally:
-        for c, w in zip(cares, warm):
-            c.warm_start = w
+    with threadpool_limits(limits=1):
+        sol = solve_ivp(rhs, (0.0, duration), z0, method=opts.method, t_eval=t_eval, rtol=opts.rtol,
+                        atol=opts.atol, events=prog if progress is not None else None)
+        if sol.status != 0:
+            raise SimulationError(
+                f"the continuous loop stopped at t = {sol.t[-1] if sol.t.size else 0:.4g} s: {sol.message}. "
+                "Try another method (Radau, BDF), looser tolerances, or the sampled loop."
+            )
+        z = sol.y.T
+        u = np.empty(n_rec)
+        for j in range(n_rec):
+            u[j], xs, xh = control(z[j])
+            _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
+                            lambda: "Check the weights and the model (no sampling rate to raise here).")
+        step = max(1, int(round(opts.check_every_s * opts.record_rate_hz)))
+        for j in range(0, n_rec, step):
+            xc = z[j, ns:] if has_f else z[j, :ns]
+            checks.update(model, xc, regulator.alpha, regulator.gain(xc, x_ref), estimator.h if has_f else None)
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
     x_rec = z[:, :ns]
-    stats = _collect_stats(regulator, estimator, checks)
+    stats = _collect_stats(reg_data, est_data, checks)
     stats["rhs_evaluations"] = int(sol.nfev)
     return Run(
         case=case,

@@ -10,14 +10,14 @@ Cases
     the same with the hub angle and the modal coordinates measured (6.2 (ii)).
 
 Defaults (validated on the derived 2-mode model ``flm2``): Q on the tracking
-error (:func:`flmgen.sdre.paper_weights`), ``R = 2``; the ``sdre`` case in the
+error (:func:`flmgen.design.paper_weights`), ``R = 2``; the ``sdre`` case in the
 continuous loop (LSODA), the filter cases in the sampled loop at 10 kHz (the
 closed-loop poles reach ~4.6e3 rad/s in the first milliseconds; 3 kHz
 diverges, 5 kHz is off by ~0.1 N m in torque, see ``bench/bench_sampling.py``);
 filter design W = 0.5,
 V = diag(0.1, 0.3, 1.5); true noise :class:`flmgen.kalman.TrueNoise`; seed 0.
 
-With a model loaded with ``backend="c"`` and ``solver="fast"`` every case runs
+With a model loaded with ``backend="c"`` and ``solver="fast"`` (or ``"auto"``) every case runs
 in the sampled loop entirely in compiled code (:mod:`flmgen.fastloop`), which
 agrees with the Python sampled loop to rounding.
 """
@@ -33,11 +33,13 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.atomic import atomic_folder
-from flmgen.errors import CompilerError, ParameterError, SimulationError
-from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise, paper_design
+from flmgen.care_policy import resolve_solver
+from flmgen.design import paper_design, paper_weights
+from flmgen.errors import ParameterError, SimulationError
+from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.loops import LoopOptions, Run, run_continuous, run_sampled
 from flmgen.metrics import run_metrics
-from flmgen.sdre import SDRERegulator, paper_weights
+from flmgen.sdre import SDRERegulator
 
 CASES = ("sdre", "kf-hub", "kf-full")
 LOOPS = ("auto", "sampled", "continuous")
@@ -58,9 +60,10 @@ class Scenario:
     weights_on : {"error", "state"}
         Where Section 6.1's betas are evaluated.
     solver : {"auto", "scipy", "fast"}
-        CARE solver; "auto" = "fast" (the C solver) if it builds, else "scipy".
+        CARE solver; "auto" = the C solver with a scipy retry of any solve it
+        cannot certify, or scipy alone (said once on stderr) without a compiler.
     fallback : {"hold", "regularize", "raise"}
-        CARE failure handling (:class:`flmgen.sdre.CareGain`).
+        CARE failure handling (:mod:`flmgen.care_policy`).
     loop : {"auto", "sampled", "continuous"}
         "auto": continuous for "sdre", sampled for the filter cases (noise
         needs sensor samples). "continuous" runs the filter cases noise-free.
@@ -69,7 +72,7 @@ class Scenario:
     filter_w : float
         The filter's design process-noise intensity W (paper 0.5).
     noise_input : {"input", "identity"}
-        The paper's K in eq. 17 (see :class:`flmgen.kalman.FilterDesign`).
+        The paper's K in eq. 17 (see :class:`flmgen.design.FilterDesign`).
     """
 
     reference: float = 1.57
@@ -98,19 +101,6 @@ class Scenario:
         return d
 
 
-def resolve_solver(solver: str) -> str:
-    """``"auto"`` -> ``"fast"`` if the C CARE solver loads and solves, else ``"scipy"``."""
-    if solver != "auto":
-        return solver
-    try:
-        from flmgen.riccati import solve_care
-
-        _, status = solve_care(-np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(1))
-        return "fast" if int(status) == 0 else "scipy"
-    except (ImportError, CompilerError, OSError):
-        return "scipy"
-
-
 def expand_cases(case: str) -> tuple[str, ...]:
     """``"all"`` -> every case; otherwise validate one case name."""
     if case == "all":
@@ -133,7 +123,7 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
         design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input)
         est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
     loop = scenario.loop
-    compiled = getattr(model, "backend", "numpy") == "c" and solver == "fast"
+    compiled = getattr(model, "backend", "numpy") == "c" and solver in ("fast", "auto")
     if loop == "auto":
         # The compiled path runs every case in the sampled loop, entirely in C.
         loop = "sampled" if compiled or case != "sdre" else "continuous"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from flmgen.errors import ParameterError
 from flmgen.kalman import SDREKalmanFilter, TrueNoise, measured_indices, paper_design
@@ -45,8 +46,9 @@ def test_filter_riccati_residual_and_stable_error_dynamics(model, case):
     rng = np.random.default_rng(4)
     for _ in range(4):
         xh = rng.uniform(-1, 1, 6) * np.array([1.5, 3.0, 0.03, 1.0, 0.002, 0.2])
-        k = kf.gain(xh)
-        gamma = kf.care.last_p
+        data = kf.new_data()
+        k = kf.gain(xh, data)
+        gamma = data.care.last_p
         f, _ = model.sdc(xh)
         g = model.g(xh)
         h, v = kf.h, kf.v
@@ -59,9 +61,9 @@ def test_filter_riccati_residual_and_stable_error_dynamics(model, case):
 
 @pytest.fixture(scope="module")
 def noisy_runs(model):
-    from flmgen.scenario import resolve_solver
+    from flmgen.care_policy import resolve_solver
 
-    solver = resolve_solver("auto")  # the C solver if it builds (5x faster), else scipy
+    solver = resolve_solver("auto")  # the C solver (scipy retry) if it builds, else scipy
     runs = {}
     for case in ("kf-hub", "kf-full"):
         reg = SDRERegulator(model, solver=solver)
@@ -101,20 +103,20 @@ def test_same_seed_same_numbers(model):
 
 
 def test_filter_care_failure_is_counted_and_held(model, monkeypatch):
-    est = SDREKalmanFilter(model, "kf-hub", fallback="hold")
-    good = est.care.solve_fn
     calls = {"n": 0}
 
     def flaky(a, b, q, r, p0=None):
         calls["n"] += 1
         if calls["n"] % 3 == 0:
             raise np.linalg.LinAlgError("simulated Hamiltonian eigenvalue on the imaginary axis")
-        return good(a, b, q, r, p0)
+        return scipy.linalg.solve_continuous_are(a, b, q, r)
 
-    est.care.solve_fn = flaky
+    est = SDREKalmanFilter(model, "kf-hub", fallback="hold", solver=flaky)
     run = run_sampled(model, SDRERegulator(model), x_ref(), 0.01, estimator=est, noise=TrueNoise(),
                       options=FAST_OPTS, case="kf-hub")
     st = run.stats
     assert st["filter_care_failures"] == st["filter_care_held"] > 0
     assert st["care_failures"] == st["filter_care_failures"] + st["sdre_care_failures"]
+    held = st["filter_care_held"] + st["sdre_care_held"] + st["sdre_care_initial"] + st["filter_care_initial"]
+    assert st["care_fallbacks"] == held
     assert np.all(np.isfinite(run.xhat))

@@ -112,7 +112,7 @@ def test_torque_saturation_and_gain_hold_options(model):
     reg = SDRERegulator(model)
     run = run_sampled(model, reg, ref, 0.02, options=LoopOptions(u_max=1.0, gain_every=4, record_rate_hz=5000.0))
     assert np.abs(run.u).max() == pytest.approx(1.0)
-    assert reg.stats.solves == len(range(0, 201, 4))  # 10 kHz, gains every 4th of 201 samples
+    assert run.stats["sdre_care_solves"] == len(range(0, 201, 4))  # 10 kHz, gains every 4th of 201 samples
 
 
 def test_same_seed_same_scenario_numbers(model):

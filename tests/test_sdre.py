@@ -1,4 +1,5 @@
-"""The SDRE regulator (flmgen/sdre.py): CARE validation, weights, failure handling."""
+"""The SDRE regulator (flmgen/sdre.py) and the CARE policy (flmgen/care_policy.py): validation, weights,
+failure handling, per-run data."""
 
 from __future__ import annotations
 
@@ -6,9 +7,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from flmgen.care_policy import CarePolicy, check_care, resolve_solver
+from flmgen.checks import pbh_margin
+from flmgen.design import Weights, paper_weights
 from flmgen.errors import ParameterError, RiccatiError
 from flmgen.model import load_model
-from flmgen.sdre import CareGain, SDRERegulator, Weights, check_care, paper_weights, pbh_margin
+from flmgen.sdre import SDRERegulator
 
 SOLVERS = ["scipy", "fast"]
 
@@ -27,9 +31,7 @@ def sample_states(n=6, seed=1):
 def _solver_or_skip(name):
     if name == "fast":
         pytest.importorskip("flmgen.riccati")
-        from flmgen.scenario import resolve_solver
-
-        if resolve_solver("auto") != "fast":
+        if resolve_solver("auto") != "auto":
             pytest.skip("the C CARE solver is not available here")
 
 
@@ -37,19 +39,20 @@ def _solver_or_skip(name):
 def test_care_residual_and_hurwitz_at_sample_states(model, solver):
     _solver_or_skip(solver)
     reg = SDRERegulator(model, solver=solver)
+    data = reg.new_data()
     x_ref = np.zeros(6)
     x_ref[0] = 1.57
     for x in sample_states():
-        k = reg.gain(x, x_ref)
+        k = reg.gain(x, x_ref, data)
         a, b = model.sdc(x)
         q = np.diag(reg.weights.q_diag(x, x_ref))
-        p = reg.care.last_p
+        p = data.care.last_p
         # independent residual of eq. 16 and closed-loop spectrum
         res = p @ a + a.T @ p - np.outer(p @ b, b @ p) / 2.0 + q
         assert np.abs(res).max() <= 1e-8 * np.abs(p @ a).max()
         np.testing.assert_allclose(k, b @ p / 2.0, rtol=1e-12)
         assert np.linalg.eigvals(a - np.outer(b, k)).real.max() < 0
-    assert reg.stats.failures == 0
+    assert data.stats.failures == 0 and data.stats.solves == 6
 
 
 def test_paper_weights_pattern_for_n_modes():
@@ -100,22 +103,22 @@ def _failing(after):
 
 
 def test_hold_fallback_keeps_last_gain_and_counts(model):
-    reg = SDRERegulator(model, fallback="hold")
-    reg.care.solve_fn = _failing(after=1)
+    reg = SDRERegulator(model, fallback="hold", solver=_failing(after=1))
+    data = reg.new_data()
     x_ref = np.zeros(6)
     x_ref[0] = 1.57
     xs = sample_states(3)
-    k0 = reg.gain(xs[0], x_ref)
-    k1 = reg.gain(xs[1], x_ref)
-    k2 = reg.gain(xs[2], x_ref)
+    k0 = reg.gain(xs[0], x_ref, data)
+    k1 = reg.gain(xs[1], x_ref, data)
+    k2 = reg.gain(xs[2], x_ref, data)
     np.testing.assert_array_equal(k0, k1)
     np.testing.assert_array_equal(k0, k2)
-    assert reg.stats.solves == 3 and reg.stats.failures == 2 and reg.stats.held == 2
-    assert "simulated failure" in reg.stats.last_failure
+    st = data.stats
+    assert st.solves == 3 and st.failures == 2 and st.held == 2 and st.fallbacks == 2
+    assert "simulated failure" in st.last_failure
 
 
 def test_hold_at_first_step_uses_the_linearisation(model):
-    reg = SDRERegulator(model, fallback="hold")
     fails_once = {"n": 0}
 
     def solve(a, b, q, r, p0=None):
@@ -124,13 +127,54 @@ def test_hold_at_first_step_uses_the_linearisation(model):
             return np.full_like(q, np.nan)  # a silent-NaN solver must not leak
         return scipy.linalg.solve_continuous_are(a, b, q, r)
 
-    reg.care.solve_fn = solve
-    k = reg.gain(sample_states(1)[0], np.zeros(6))
-    assert np.all(np.isfinite(k)) and reg.stats.failures == 1 and reg.stats.held == 1
+    reg = SDRERegulator(model, fallback="hold", solver=solve)
+    data = reg.new_data()
+    x = sample_states(1)[0]
+    k = reg.gain(x, np.zeros(6), data)
+    assert np.all(np.isfinite(k)) and data.stats.failures == 1 and data.stats.initial == 1
+    assert data.last_how == "initial"
+    # the gain is the origin linearisation's: R^-1 B(0)^T P0 with P0 from (A(0), B(0), Q(x), R)
+    a0, b0 = model.linearize()
+    q = np.diag(reg.weights.q_diag(x, np.zeros(6)))
+    p0 = scipy.linalg.solve_continuous_are(a0, b0.reshape(-1, 1), q, np.array([[2.0]]))
+    np.testing.assert_allclose(k, b0 @ p0 / 2.0, rtol=1e-10)
+
+
+def test_no_gain_at_all_raises(model):
+    reg = SDRERegulator(model, fallback="hold", solver=_failing(after=0))
+    with pytest.raises(RiccatiError, match="no gain to hold"):
+        reg.gain(np.zeros(6), np.zeros(6), reg.new_data())
+
+
+def test_non_finite_state_or_reference_is_an_error_not_a_nan_torque(model):
+    for fallback in ("hold", "regularize"):
+        reg = SDRERegulator(model, fallback=fallback)
+        data = reg.new_data()
+        good = np.zeros(6)
+        reg.control(sample_states(1)[0], good, data)  # a gain is held from here on
+        for bad in (np.nan, np.inf, -np.inf):
+            x = good.copy()
+            x[2] = bad
+            with pytest.raises(ParameterError, match="finite"):
+                reg.control(x, good, data)
+            with pytest.raises(ParameterError, match="finite"):
+                reg.control(good, x, data)
+        with pytest.raises(ParameterError, match="shape"):
+            reg.control(np.zeros(5), good, data)
+
+
+def test_designs_are_immutable_and_runs_own_their_data(model):
+    reg = SDRERegulator(model)
+    with pytest.raises(AttributeError):
+        reg.alpha = 0.0
+    with pytest.raises(ValueError):
+        reg.weights.base[0] = 5.0
+    d1, d2 = reg.new_data(), reg.new_data()
+    reg.gain(sample_states(1)[0], np.zeros(6), d1)
+    assert d1.stats.solves == 1 and d2.stats.solves == 0 and d2.care.last_p is None
 
 
 def test_regularize_fallback_retries_with_bigger_q(model):
-    reg = SDRERegulator(model, fallback="regularize")
     seen = []
 
     def solve(a, b, q, r, p0=None):
@@ -139,22 +183,40 @@ def test_regularize_fallback_retries_with_bigger_q(model):
             raise ValueError("simulated failure")
         return scipy.linalg.solve_continuous_are(a, b, q, r)
 
-    reg.care.solve_fn = solve
-    k = reg.gain(sample_states(1)[0], np.zeros(6))
+    reg = SDRERegulator(model, fallback="regularize", solver=solve)
+    data = reg.new_data()
+    k = reg.gain(sample_states(1)[0], np.zeros(6), data)
     assert np.all(np.isfinite(k))
-    assert reg.stats.failures == 1 and reg.stats.regularized == 1 and reg.stats.held == 0
+    assert data.stats.failures == 1 and data.stats.regularized == 1 and data.stats.held == 0
     assert np.all(np.diag(seen[1]) > np.diag(seen[0]))
 
 
 def test_raise_fallback(model):
-    reg = SDRERegulator(model, fallback="raise")
-    reg.care.solve_fn = _failing(after=0)
+    reg = SDRERegulator(model, fallback="raise", solver=_failing(after=0))
     with pytest.raises(RiccatiError, match="CARE failed"):
         reg.gain(np.zeros(6), np.zeros(6))
     with pytest.raises(ParameterError):
-        CareGain(fallback="pray")
+        CarePolicy(fallback="pray")
     with pytest.raises(ParameterError):
-        CareGain(solver="magic")
+        CarePolicy(solver="magic")
+
+
+def test_auto_retries_a_failed_fast_solve_with_scipy(model, monkeypatch):
+    _solver_or_skip("fast")
+    from flmgen import riccati
+
+    real = riccati.CareSolver.solve
+
+    def broken(self, *a, **k):
+        p, status, info = real(self, *a, return_info=True)
+        return None, riccati.CareStatus.SINGULAR, info
+
+    reg = SDRERegulator(model, solver="auto")
+    data = reg.new_data()
+    monkeypatch.setattr(riccati.CareSolver, "solve", broken)
+    k = reg.gain(sample_states(1)[0], np.zeros(6), data)
+    assert np.all(np.isfinite(k))
+    assert data.stats.failures == 1 and data.stats.retried == 1 and data.last_how == "retried"
 
 
 def test_pbh_margin_detects_uncontrollable_pair():
