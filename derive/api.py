@@ -13,7 +13,6 @@ from flmgen.derive.description import build_description, generator_fingerprint, 
 from flmgen.derive.emit import render, write_atomically
 from flmgen.derive.modes import validate_modes
 from flmgen.derive.params import BeamParams, load_params
-
 from flmgen.errors import FlmgenError, ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -62,7 +61,11 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
                  family: str = "clamped-free", name: str | None = None,
                  out_dir: str | Path = "generated", force: bool = False,
                  progress: Callable[[str], None] | None = None) -> DeriveResult:
-    """Derive a model and write ``out_dir/name/{name.py, model.json}``.
+    """Derive a model and write the folder ``out_dir/name/``.
+
+    The folder holds ``name.py`` (NumPy module), ``name.h``/``name.c`` (C
+    module), ``name_sdre.h``/``name_sdre.c`` (embedded SDRE step) with the CARE
+    solver, and ``model.json`` (the description every file is rendered from).
 
     Parameters
     ----------

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import mpmath
 import sympy as sp
+
+import flmgen
 from flmgen.derive.lagrange import derive_equations, make_symbols, state_names
 from flmgen.derive.modes import ModalData, modal_data
 from flmgen.derive.params import UNITS, BeamParams
 from flmgen.derive.sdc import numerators
-
-import flmgen
 
 FORMAT_VERSION = 1
 

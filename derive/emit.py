@@ -15,11 +15,12 @@ from pathlib import Path
 
 import jinja2
 import sympy as sp
-from flmgen.derive.description import dumps, parse_expressions
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from flmgen.atomic import atomic_folder
+from flmgen.derive.description import dumps, parse_expressions
+from flmgen.derive.regen import regenerate_command
 
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
@@ -207,12 +208,6 @@ def c_context(desc: dict) -> dict:
         },
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
     }
-
-
-def regenerate_command(desc: dict) -> str:
-    """The CLI call that regenerates this model (parameters given by hash)."""
-    return (f"flmgen derive --modes {desc['n_modes']} --shapes {desc['mode_family']} "
-            f"--name {desc['name']} --params <file with params hash {desc['params_hash'][:16]}>")
 
 
 def _environment() -> jinja2.Environment:

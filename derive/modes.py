@@ -35,8 +35,8 @@ from functools import lru_cache
 
 import mpmath
 import numpy as np
-from flmgen.derive.params import BeamParams
 
+from flmgen.derive.params import BeamParams
 from flmgen.errors import ParameterError
 
 FAMILIES = ("clamped-free", "hub-exact")

@@ -29,8 +29,8 @@ exact factorisation for every alpha because the identity is linear in N.
 from __future__ import annotations
 
 import sympy as sp
-from flmgen.derive.lagrange import Equations
 
+from flmgen.derive.lagrange import Equations
 from flmgen.errors import DerivationError
 
 PARAMETERISATIONS = ("christoffel", "paper")

@@ -3,8 +3,10 @@
 ``flmgen.load_model(name, backend="c")`` compiles ``NAME.c`` (cached by a hash
 of the sources, flags and compiler, see :mod:`flmgen.cbuild`), loads it with
 ctypes and returns a module-like object: ``f``, ``sdc``, ``mass_matrix``,
-``output``, ``tip_deflection`` and ``energy`` run in C; the rest (constants,
-``g``, ``coriolis_*``, ``mode_shapes``) comes from the NumPy module beside it.
+``output``, ``tip_deflection`` and ``energy`` run in C; the constants and the
+functions without a C version (``g``, ``stiffness``, ``coriolis_*``,
+``mode_shapes``, ``deflection``) are bound explicitly from the NumPy module
+beside it, as :mod:`flmgen.contract` lists them (no attribute forwarding).
 Batches (N_STATES, K) are looped in Python over the trailing axis.
 """
 
@@ -17,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from flmgen.cbuild import build_shared
+from flmgen.contract import CONSTANTS, GENERATED_EXTRAS
 from flmgen.errors import ModelError
 from flmgen.modimport import import_numpy_module
 
@@ -44,6 +47,10 @@ class CModule:
         if not source.is_file():
             raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
         self._np = numpy_module
+        # The contract's constants and the functions without a C version, bound explicitly.
+        for item in (*CONSTANTS, "g", "stiffness", "coriolis_vector", "coriolis_matrix", *GENERATED_EXTRAS):
+            if hasattr(numpy_module, item):
+                setattr(self, item, getattr(numpy_module, item))
         self.library_path = build_shared([source], name)
         lib = ctypes.CDLL(str(self.library_path))
         ns, nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
@@ -64,10 +71,6 @@ class CModule:
             fn.restype = ctypes.c_double
             self._scalar[what] = fn
         self.lib = lib
-
-    def __getattr__(self, item: str) -> Any:
-        # Constants and the functions without a C version come from the NumPy module.
-        return getattr(self._np, item)
 
     def _columns(self, x, size: int):
         x = np.asarray(x, dtype=float)
@@ -121,6 +124,7 @@ class CModule:
         return self._scalar_call("energy", x)
 
     def linearize(self):
+        """(A0, B0) at the origin, in C."""
         return self.sdc(np.zeros(self._ns))
 
 

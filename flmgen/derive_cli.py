@@ -8,6 +8,7 @@ import time
 import click
 
 from flmgen.clierrors import library_errors
+from flmgen.errors import ParameterError
 
 FAMILIES = ("clamped-free", "hub-exact")
 
@@ -21,14 +22,34 @@ FAMILIES = ("clamped-free", "hub-exact")
 @click.option("--name", default=None, help="Model name (default flm<N>, flm<N>_hub for hub-exact).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="generated", show_default=True,
               help="Output folder; the model goes to OUT/NAME/.")
+@click.option("--from", "from_file", type=click.Path(dir_okay=False), default=None,
+              help="Regenerate from a model's model.json (its parameters, shapes, modes and name); "
+                   "the model goes back to the folder that holds it unless --out is given.")
 @click.option("--force", is_flag=True, help="Derive again even when model.json is up to date.")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the files written.")
 @library_errors
-def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
-    """Derive an N-mode model and emit its NumPy module and model description."""
+def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet):
+    """Derive an N-mode model: its NumPy module, C module, embedded SDRE step and model.json.
+
+    Writes OUT/NAME/ (see the README for the files) and prints the natural
+    frequencies of the linearised model next to the exact hub-beam ones.
+    """
     from flmgen.derive.api import derive_model
 
     t0 = time.perf_counter()
+    if from_file is not None:
+        from flmgen.derive.regen import read_inputs
+
+        ctx = click.get_current_context()
+        for opt in ("n_modes", "params_file", "shapes"):
+            if ctx.get_parameter_source(opt) is not click.core.ParameterSource.DEFAULT:
+                raise ParameterError(f"--from gives the parameters, shapes and modes; do not combine it with "
+                                     f"--{opt.replace('_file', '').replace('n_', '').replace('_', '-')}")
+        inputs = read_inputs(from_file)
+        n_modes, params_file, shapes = inputs["n_modes"], inputs["params"], inputs["family"]
+        name = name or inputs["name"]
+        if ctx.get_parameter_source("out_dir") is click.core.ParameterSource.DEFAULT:
+            out_dir = inputs["out_dir"]
 
     def progress(msg: str) -> None:
         if not quiet:

@@ -1,14 +1,14 @@
 """Load a generated model and wrap it in an immutable :class:`Model`.
 
 A generated model is a folder ``NAME/`` holding ``NAME.py`` (the NumPy module
-emitted by ``flmgen derive``, see the module contract in the README) and
+emitted by ``flmgen derive``, following :mod:`flmgen.contract`) and
 ``model.json``. :func:`load_model` finds it by path or by name, imports the
 module from its file, and returns a :class:`Model` exposing the contract's
 attributes and functions under snake-case names.
 
 Backends plug in through :data:`BACKENDS`: a backend is a callable
-``(folder: Path, name: str) -> module-like`` returning an object with the same
-attributes and functions as the NumPy module.
+``(folder: Path, name: str) -> module-like`` returning an object that follows
+:class:`flmgen.contract.ModelModule`.
 """
 
 from __future__ import annotations
@@ -22,25 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from flmgen.contract import check_module
 from flmgen.errors import ModelError
 from flmgen.modimport import import_numpy_module
-
-#: Attributes every generated module must define.
-REQUIRED_ATTRIBUTES = (
-    "N_MODES",
-    "N_STATES",
-    "STATE_NAMES",
-    "PARAMS",
-    "NATURAL_FREQUENCIES_HZ",
-    "f",
-    "g",
-    "sdc",
-    "output",
-    "tip_deflection",
-    "energy",
-    "mass_matrix",
-    "linearize",
-)
 
 #: The special name that loads the paper's printed model (``flmgen.paper.model``).
 PAPER_NAME = "paper"
@@ -130,7 +114,8 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
         name looked up as ``DIR/NAME`` for DIR in :func:`search_dirs`. The name
         ``"paper"`` loads the paper's printed model (``flmgen.paper.model``).
     backend : str
-        A key of :data:`BACKENDS` (``"numpy"``; ``"c"`` once available).
+        A key of :data:`BACKENDS`: ``"numpy"`` (the generated NumPy module) or
+        ``"c"`` (the generated C, compiled and cached; :mod:`flmgen.cmodel`).
 
     Returns
     -------
@@ -159,7 +144,7 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
 
 @dataclass(frozen=True)
 class Model:
-    """Immutable view of a generated model module (the contract in the README).
+    """Immutable view of a model module (the contract of :mod:`flmgen.contract`).
 
     State ``x = [theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m,
     m/s); input ``u`` = hub torque (N m). Every function accepts one state
@@ -181,16 +166,9 @@ class Model:
     @classmethod
     def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> Model:
         """Wrap *module* after checking it follows the contract."""
-        missing = [a for a in REQUIRED_ATTRIBUTES if not hasattr(module, a)]
-        if missing:
-            raise ModelError(f"model {name!r} lacks {', '.join(missing)} (not a generated flmgen module?)")
+        check_module(module, name)
         n_modes, n_states = int(module.N_MODES), int(module.N_STATES)
         names = tuple(module.STATE_NAMES)
-        if n_states != 2 * n_modes + 2 or len(names) != n_states:
-            raise ModelError(
-                f"model {name!r} is inconsistent: N_MODES={n_modes}, N_STATES={n_states}, "
-                f"{len(names)} state names"
-            )
         return cls(
             name=name,
             n_modes=n_modes,
@@ -198,8 +176,8 @@ class Model:
             state_names=names,
             params=dict(module.PARAMS),
             natural_frequencies_hz=tuple(float(v) for v in module.NATURAL_FREQUENCIES_HZ),
-            source_hash=str(getattr(module, "SOURCE_HASH", "")),
-            mode_family=str(getattr(module, "MODE_FAMILY", "")),
+            source_hash=module.SOURCE_HASH,
+            mode_family=module.MODE_FAMILY,
             backend=backend,
             folder=folder,
             module=module,

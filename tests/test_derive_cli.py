@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from flmgen.derive.params import default_params_text
 
 from flmgen.cli import main
+from flmgen.derive.params import default_params_text
 
 
 def _run(args, cwd: Path):
@@ -113,3 +113,32 @@ def test_reuse_by_hash(tmp_path):
     res2, _ = _run(["derive", "--modes", "1", "--out", str(tmp_path / "gen")], tmp_path)
     assert "derived in" in res1.output and "reused derivation" in res2.output
     assert "files unchanged" in res2.output
+
+
+def test_regenerate_line_in_the_header_runs_as_written(tmp_path, monkeypatch):
+    """The "Regenerate instead" command of a generated header reproduces the model byte for byte."""
+    import shlex
+
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    gen = tmp_path / "gen"
+    res = CliRunner().invoke(main, ["derive", "--modes", "1", "--shapes", "hub-exact", "--name", "arm",
+                                    "--out", str(gen), "-q"])
+    assert res.exit_code == 0, res.output
+    before = {p.name: p.read_bytes() for p in (gen / "arm").iterdir()}
+    header = (gen / "arm" / "arm.py").read_text().splitlines()
+    line = header[header.index(next(h for h in header if "Regenerate instead" in h)) + 1]
+    command = line.lstrip("# ").split("   (")[0]
+    assert command == "flmgen derive --from arm/model.json"
+    monkeypatch.chdir(gen)
+    res = CliRunner().invoke(main, shlex.split(command)[1:] + ["--force", "-q"])
+    assert res.exit_code == 0, res.output
+    after = {p.name: p.read_bytes() for p in (gen / "arm").iterdir()}
+    assert after == before
+    res = CliRunner().invoke(main, ["derive", "--from", "arm/model.json", "--modes", "3"])
+    assert res.exit_code == 2 and "do not combine" in res.output
+    (gen / "bad.json").write_text("{}")
+    res = CliRunner().invoke(main, ["derive", "--from", "bad.json"])
+    assert res.exit_code == 2 and "lacks" in res.output

@@ -10,6 +10,7 @@ import pytest
 import scipy.integrate as si
 import sympy as sp
 from conftest import GENERATED, import_generated
+
 from flmgen.derive.api import derive_model
 from flmgen.derive.description import parse_expressions
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sympy as sp
 import sympy.physics.mechanics as me
+
 from flmgen.derive.lagrange import christoffel_matrix, derive_equations
 
 

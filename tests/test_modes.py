@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 import scipy.integrate as si
 import scipy.linalg as sl
-from flmgen.derive import modes
-from flmgen.derive.modes import exact_frequencies_hz, modal_data, shape_values
-from flmgen.derive.params import load_params
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flmgen.derive import modes
+from flmgen.derive.modes import exact_frequencies_hz, modal_data, shape_values
+from flmgen.derive.params import load_params
 from flmgen.errors import ParameterError
 
 CANTILEVER_ROOTS = [1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467]

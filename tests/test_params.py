@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from flmgen.derive.params import BeamParams, load_params, params_from_mapping
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flmgen.derive.params import BeamParams, load_params, params_from_mapping
 from flmgen.errors import FlmgenError, ParameterError
 
 GOOD = {

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+
 from flmgen.derive.lagrange import derive_equations
 from flmgen.derive.sdc import numerators, paper_numerator, prove_numerator
-
 from flmgen.errors import DerivationError
 
 

@@ -1,0 +1,113 @@
+"""The model-module contract, written once.
+
+Every model the runtime uses -- a generated NumPy module ``NAME.py``, the
+compiled backend :class:`flmgen.cmodel.CModule` and the paper's printed model
+:mod:`flmgen.paper.model` -- provides what :class:`ModelModule` lists. The
+templates emit exactly this, :func:`check_module` checks it when a model is
+loaded, and the tests check every backend and the paper preset against it.
+
+State ``x = [theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m,
+m/s), coordinates ``q = [theta, delta_1, ...]``, input ``u`` = hub torque
+(N m). Every function takes one state ``(N_STATES,)`` or a batch
+``(N_STATES, K)``, vectorised over the trailing axis.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+from flmgen.errors import ModelError
+
+#: Constants every model module defines, with their types.
+CONSTANTS: dict[str, type] = {
+    "N_MODES": int,
+    "N_STATES": int,
+    "N_COORDS": int,
+    "STATE_NAMES": tuple,
+    "STATE_UNITS": tuple,
+    "PARAMS": dict,
+    "NATURAL_FREQUENCIES_HZ": tuple,
+    "SOURCE_HASH": str,
+    "MODE_FAMILY": str,
+}
+
+#: Functions every model module defines (see :class:`ModelModule`).
+FUNCTIONS: tuple[str, ...] = (
+    "f", "g", "sdc", "mass_matrix", "stiffness", "coriolis_vector", "coriolis_matrix",
+    "output", "tip_deflection", "energy", "linearize",
+)
+
+#: What generated modules add (the paper's printed model has no mode shapes).
+GENERATED_EXTRAS: tuple[str, ...] = (
+    "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
+)
+
+
+@runtime_checkable
+class ModelModule(Protocol):
+    """What a model module provides (shapes for one state; batches add a trailing K axis)."""
+
+    N_MODES: int  #: number of assumed modes N
+    N_STATES: int  #: 2 N + 2
+    N_COORDS: int  #: N + 1
+    STATE_NAMES: tuple  #: ("theta", "theta_dot", "delta1", "delta1_dot", ...)
+    STATE_UNITS: tuple  #: ("rad", "rad/s", "m", "m/s", ...)
+    PARAMS: dict  #: physical parameters (SI)
+    NATURAL_FREQUENCIES_HZ: tuple  #: flexible frequencies of the model linearised at rest (Hz)
+    SOURCE_HASH: str  #: hash of what the model was made from
+    MODE_FAMILY: str  #: "clamped-free", "hub-exact" or "paper-printed"
+
+    def f(self, x: Any, u: Any = 0.0) -> Any:
+        """``f(x) + g(x) u``, (N_STATES,) (paper eq. 11)."""
+
+    def g(self, x: Any) -> Any:
+        """Input vector ``g(x)``, (N_STATES,)."""
+
+    def sdc(self, x: Any, alpha: float = 1.0) -> tuple:
+        """``(A (N_STATES, N_STATES), B (N_STATES,))`` with ``A x + B u == f(x, u)`` exactly."""
+
+    def mass_matrix(self, q: Any) -> Any:
+        """``M(q)``, (N_COORDS, N_COORDS), symmetric positive definite."""
+
+    def stiffness(self) -> Any:
+        """``K``, (N_COORDS, N_COORDS)."""
+
+    def coriolis_vector(self, x: Any) -> Any:
+        """``h(q, q')``, (N_COORDS,)."""
+
+    def coriolis_matrix(self, x: Any) -> Any:
+        """``C(q, q')`` with ``C q' = h``, (N_COORDS, N_COORDS)."""
+
+    def output(self, x: Any) -> Any:
+        """``y = theta + v(L)/L`` (rad), paper eq. (9)."""
+
+    def tip_deflection(self, x: Any) -> Any:
+        """``v(L)`` in the hub frame (m)."""
+
+    def energy(self, x: Any) -> Any:
+        """``T + V`` (J)."""
+
+    def linearize(self) -> tuple:
+        """``(A0, B0)``, the Jacobians at the origin."""
+
+
+def check_module(module: Any, name: str) -> None:
+    """Raise :class:`ModelError` unless *module* follows :class:`ModelModule`.
+
+    Checks presence, the constants' types and the dimensions' consistency
+    (``N_STATES = 2 N_MODES + 2``, ``N_COORDS = N_MODES + 1``, one name and one
+    unit per state).
+    """
+    missing = [a for a in (*CONSTANTS, *FUNCTIONS) if not hasattr(module, a)]
+    if missing:
+        raise ModelError(f"model {name!r} lacks {', '.join(missing)} (not a flmgen model module?)")
+    wrong = [a for a, t in CONSTANTS.items() if not isinstance(getattr(module, a), t)]
+    wrong += [a for a in FUNCTIONS if not callable(getattr(module, a))]
+    if wrong:
+        raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
+    n, ns, nq = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS)
+    if ns != 2 * n + 2 or nq != n + 1 or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
+        raise ModelError(
+            f"model {name!r} is inconsistent: N_MODES={n}, N_STATES={ns}, N_COORDS={nq}, "
+            f"{len(module.STATE_NAMES)} state names, {len(module.STATE_UNITS)} units"
+        )
