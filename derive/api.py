@@ -3,20 +3,29 @@
 from __future__ import annotations
 
 import json
+import keyword
 import re
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from flmgen.derive.description import build_description, generator_fingerprint, input_hash
-from flmgen.derive.emit import render, write_atomically
+from flmgen.derive.description import build_description, generator_fingerprint, input_hash, validate_description
+from flmgen.derive.emit import TARGETS, VERBATIM, render, write_atomically
 from flmgen.derive.modes import validate_modes
 from flmgen.derive.params import BeamParams, load_params
 
 from flmgen.errors import FlmgenError, ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: longest accepted model name (it prefixes every C symbol and file name)
+NAME_MAX = 64
+#: third-party modules a model name must not shadow (the generated NAME.py is importable as NAME)
+SHADOWED = frozenset({"numpy", "scipy", "sympy", "mpmath", "flmgen", "matplotlib", "click", "jinja2",
+                      "threadpoolctl", "pytest", "hypothesis", "setuptools", "pip", "markupsafe"})
+#: suffixes of the generated companion files and cached libraries
+RESERVED_SUFFIXES = ("_sdre", "_care", "_fastloop")
 
 
 @dataclass(frozen=True)
@@ -52,10 +61,71 @@ def default_name(n_modes: int, family: str) -> str:
 
 
 def validate_name(name: str) -> str:
-    """A model name must be a C / Python identifier (it prefixes the C symbols)."""
-    if not isinstance(name, str) or not _NAME.match(name):
+    """Check a model name; return it unchanged.
+
+    A model name must be a C / Python identifier of at most :data:`NAME_MAX`
+    characters (it prefixes the C symbols and names ``NAME.py``). It must not
+    be empty, a Python keyword, the name of a standard-library module or of
+    one in :data:`SHADOWED` (the generated ``NAME.py`` would shadow it for
+    anyone who imports it), the stem of a file copied into every model folder
+    (``care``, in any letter case: ``care.c`` would be overwritten), or end in
+    one of :data:`RESERVED_SUFFIXES` (the companion files ``NAME_sdre.c`` /
+    cached ``NAME_fastloop`` libraries of another model).
+
+    Raises
+    ------
+    ParameterError
+        Naming the rule that the name breaks.
+    """
+    if not isinstance(name, str):
+        raise ParameterError(f"model name must be a string, got {name!r}")
+    if name == "":
+        raise ParameterError("model name (--name) must not be empty")
+    if not _NAME.match(name):
         raise ParameterError(f"model name {name!r} must be an identifier ([A-Za-z_][A-Za-z0-9_]*)")
+    if len(name) > NAME_MAX:
+        raise ParameterError(f"model name {name[:20]!r}... is {len(name)} characters long (at most {NAME_MAX})")
+    if keyword.iskeyword(name) or keyword.issoftkeyword(name):
+        raise ParameterError(f"model name {name!r} is a Python keyword: NAME.py could not be imported")
+    if name in sys.stdlib_module_names or name in SHADOWED:
+        raise ParameterError(f"model name {name!r} would shadow the Python module {name!r} "
+                             "for anyone importing the generated NAME.py; choose another name")
+    stems = {Path(f).stem.lower() for f in VERBATIM}
+    if name.lower() in stems:
+        raise ParameterError(f"model name {name!r} collides with the file {name.lower()}.c copied into "
+                             "every model folder; choose another name")
+    for suffix in RESERVED_SUFFIXES:
+        if name.lower().endswith(suffix):
+            raise ParameterError(f"model name {name!r} ends in {suffix!r}, reserved for generated companion "
+                                 f"files (e.g. NAME{suffix}.c); choose another name")
+    generated = {pattern.format(name=name) for _, pattern in TARGETS} | set(VERBATIM) | {"model.json"}
+    if len(generated) != len(TARGETS) + len(VERBATIM) + 1:
+        raise ParameterError(f"model name {name!r} collides with a generated file name; choose another name")
     return name
+
+
+def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None] | None) -> dict | None:
+    """The description in *path* if it may be reused for (*wanted* input hash, *name*), else None.
+
+    It must parse, have the same input hash and name, and pass
+    :func:`flmgen.derive.description.validate_description` (schema and content
+    hash): a hand-edited or damaged model.json is never reused, it is derived
+    again with a notice.
+    """
+    say = progress or (lambda msg: None)
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        say(f"model.json failed validation (unreadable: {exc}): deriving again")
+        return None
+    if not isinstance(old, dict) or old.get("input_hash") != wanted or old.get("name") != name:
+        return None  # another model or an older generator: an ordinary re-derivation
+    problem = validate_description(old)
+    if problem is not None:
+        say(f"model.json failed validation ({problem}): deriving again")
+        return None
+    say("model.json is up to date (same input hash): derivation reused")
+    return old
 
 
 def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None,
@@ -90,20 +160,14 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
     n_modes, family = validate_modes(n_modes, family)
     if not isinstance(params, BeamParams):
         params = load_params(params)
-    name = validate_name(name or default_name(n_modes, family))
+    name = validate_name(default_name(n_modes, family) if name is None else name)
     folder = Path(out_dir) / name
     wanted = input_hash(params, family, n_modes, generator_fingerprint())
     desc, reused = None, False
     existing = folder / "model.json"
     if not force and existing.is_file():
-        try:
-            old = json.loads(existing.read_text())
-        except (OSError, ValueError):
-            old = None
-        if isinstance(old, dict) and old.get("input_hash") == wanted and old.get("name") == name:
-            desc, reused = old, True
-            if progress:
-                progress("model.json is up to date (same input hash): derivation reused")
+        desc = _reusable(existing, wanted, name, progress)
+        reused = desc is not None
     if desc is None:
         desc = build_description(params, family, n_modes, name, progress)
     if progress:

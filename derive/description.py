@@ -4,7 +4,10 @@
 :mod:`flmgen.derive.sdc`) and binds the modal constants (:mod:`flmgen.derive.modes`), giving a
 JSON-ready dict with sorted keys. Templates render only from it
 (:mod:`flmgen.derive.emit`), and its ``input_hash`` (parameters, mode family, mode count
-and the generator's fingerprint) decides whether a derivation can be reused.
+and the generator's fingerprint) decides whether a derivation can be reused, once
+:func:`validate_description` has checked its schema and its ``content_hash`` (SHA-256
+of the canonical JSON of everything else, :func:`content_hash`): a hand-edited or
+damaged model.json is never reused.
 """
 
 from __future__ import annotations
@@ -135,7 +138,7 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "tip_deflection": str(eqs.tip),
         "energy": str(eqs.energy),
     }
-    return {
+    return with_content_hash({
         "format": FORMAT_VERSION,
         "name": name,
         "generator": {"name": "flmgen", "version": flmgen.__version__, "fingerprint": fingerprint},
@@ -157,7 +160,7 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "exact_frequencies_hz": list(md.exact_hz),
         "sdc_parameterisations": {"alpha=1": "christoffel", "alpha=0": "paper"},
         "expressions": expressions,
-    }
+    })
 
 
 def parse_expressions(desc: dict) -> dict:
@@ -189,3 +192,103 @@ def parse_expressions(desc: dict) -> dict:
 def dumps(desc: dict) -> str:
     """Canonical JSON text of a description (sorted keys, 1-space indent, final newline)."""
     return json.dumps(desc, sort_keys=True, indent=1) + "\n"
+
+
+# --- integrity of a stored description ---------------------------------------------
+#: key -> JSON type(s) every description has (checked by :func:`validate_description`)
+SCHEMA: dict[str, type | tuple[type, ...]] = {
+    "format": int, "name": str, "generator": dict, "input_hash": str, "params": dict,
+    "params_units": dict, "params_hash": str, "mode_family": str, "n_modes": int, "n_coords": int,
+    "n_states": int, "state_names": list, "state_units": dict, "coord_names": list, "input": dict,
+    "modes": list, "constants": dict, "natural_frequencies_hz": list, "exact_frequencies_hz": list,
+    "sdc_parameterisations": dict, "expressions": dict, "content_hash": str,
+}
+
+
+def content_hash(desc: dict) -> str:
+    """SHA-256 of the canonical JSON (sorted keys, no spaces) of *desc* without ``content_hash``."""
+    body = {k: v for k, v in desc.items() if k != "content_hash"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def with_content_hash(desc: dict) -> dict:
+    """*desc* with its ``content_hash`` set (:func:`content_hash`)."""
+    return {**desc, "content_hash": content_hash(desc)}
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v and abs(v) != float("inf")
+
+
+def _strings(rows: object, shape: tuple[int, ...]) -> bool:
+    if len(shape) == 0:
+        return isinstance(rows, str) and rows != ""
+    return isinstance(rows, list) and len(rows) == shape[0] and all(_strings(r, shape[1:]) for r in rows)
+
+
+def _numbers(values: object, count: int) -> bool:
+    return isinstance(values, list) and len(values) == count and all(_is_number(v) for v in values)
+
+
+def validate_description(desc: object) -> str | None:
+    """Why *desc* may not be reused (schema, dimensions, content hash), or None when it may.
+
+    Checks every key of :data:`SCHEMA` and its type, the format version, that
+    the dimensions (states, coordinates, modes, constants, expression
+    matrices) agree with ``n_modes``, that the parameters are valid
+    :class:`BeamParams`, and that ``content_hash`` matches the payload.
+    """
+    if not isinstance(desc, dict):
+        return "not a JSON object"
+    for key, kind in SCHEMA.items():
+        if key not in desc:
+            return f"missing key {key!r}"
+        if not isinstance(desc[key], kind) or isinstance(desc[key], bool):
+            return f"key {key!r} is not a {getattr(kind, '__name__', kind)}"
+    extra = sorted(set(desc) - set(SCHEMA))
+    if extra:
+        return f"unknown key {extra[0]!r}"
+    if desc["format"] != FORMAT_VERSION:
+        return f"format {desc['format']} (this flmgen writes {FORMAT_VERSION})"
+    n = desc["n_modes"]
+    if not 1 <= n <= 64:
+        return f"n_modes = {n}"
+    nq, ns = n + 1, 2 * n + 2
+    if desc["n_coords"] != nq or desc["n_states"] != ns:
+        return "n_coords / n_states disagree with n_modes"
+    if not _strings(desc["state_names"], (ns,)) or sorted(desc["state_units"]) != sorted(desc["state_names"]):
+        return "state_names / state_units do not match n_states"
+    if not _strings(desc["coord_names"], (nq,)):
+        return "coord_names do not match n_coords"
+    modes = desc["modes"]
+    if len(modes) != n or not all(isinstance(m, dict) and _is_number(m.get("beta")) and _numbers(m.get("coeffs"), 5)
+                                  for m in modes):
+        return "modes do not match n_modes"
+    for key in ("natural_frequencies_hz", "exact_frequencies_hz"):
+        if not _numbers(desc[key], n):
+            return f"{key} does not have n_modes finite numbers"
+    wanted = {"I_H", "J_B", "L"} | {f"{p}_{i}" for p in ("S", "TIP") for i in range(1, n + 1)}
+    wanted |= {f"{p}_{i}_{j}" for p in ("M", "K") for i in range(1, n + 1) for j in range(i, n + 1)}
+    if set(desc["constants"]) != wanted or not all(_is_number(v) for v in desc["constants"].values()):
+        return "constants do not match n_modes"
+    try:
+        params = BeamParams(**desc["params"])
+    except (TypeError, ValueError) as exc:
+        return f"params: {exc}"
+    if params.digest() != desc["params_hash"]:
+        return "params_hash does not match params"
+    ex = desc["expressions"]
+    shapes = {"mass_matrix": (nq, nq), "coriolis_vector": (nq,), "coriolis_matrix": (nq, nq),
+              "stiffness": (nq, nq), "output": (), "tip_deflection": (), "energy": ()}
+    for key, shape in shapes.items():
+        if not _strings(ex.get(key), shape):
+            return f"expression {key!r} is missing or has the wrong shape"
+    nums = ex.get("sdc_numerator")
+    if not isinstance(nums, dict) or not nums or not all(_strings(v, (nq, ns)) for v in nums.values()):
+        return "expression 'sdc_numerator' is missing or has the wrong shape"
+    if set(ex) != set(shapes) | {"sdc_numerator"}:
+        return "unknown or missing expressions"
+    if content_hash(desc) != desc["content_hash"]:
+        return "content hash does not match: the file was edited or damaged"
+    return None

@@ -15,6 +15,38 @@ The file (SI units) has two tables::
 Table 1 of the reference paper ships as the default (``flmgen/data/table1.toml``).
 Every problem (unknown or missing key, a non-number, NaN/inf, a non-positive
 value, a malformed file) raises :class:`flmgen.errors.ParameterError` naming it.
+
+Limits
+------
+Hard limits (:class:`BeamParams` itself enforces them, so they also hold for
+Python callers; a violation is a :class:`~flmgen.errors.ParameterError` naming
+the key and the reason):
+
+* every parameter, and the derived rho*A (kg/m), rho*A*L^3 (kg m^2), E*I
+  (N m^2), E*I/L^3 (N/m) and the frequency scale sqrt(E*I/(rho*A))/L^2 (1/s),
+  lies within [1e-60, 1e60] (:data:`MAGNITUDE_LIMIT`). The generated
+  double-precision code multiplies a few of these together; within this box
+  no product over- or underflows, outside it the model would be meaningless;
+* eta = I_H / (rho*A*L^3) <= 1e12 (:data:`ETA_MAX`). Beyond it the hub acts
+  as a clamp and the hub-beam frequency equation
+  ``sin u cosh u - cos u sinh u + eta u^3 (1 + cos u cosh u) = 0`` has no root
+  the 50-digit solver can resolve (it fails near eta = 1e30; 1e12 works for
+  all 12 modes). Use a smaller hub inertia: at eta = 1e12 the model is
+  already a clamped beam to 12 digits.
+
+Soft limits, values that look like a unit mistake (:func:`unit_warnings`;
+:func:`params_from_mapping` issues each as a :class:`ParameterWarning`, the
+command line prints them as ``warning: ...`` and still derives):
+
+* length above 50 m, or a section dimension above 1 m (millimetres?);
+* a section dimension above a tenth of the length (not a slender beam:
+  Euler-Bernoulli theory does not apply);
+* E below 1e8 Pa (MPa or GPa?) or above 1.5e12 Pa (stiffer than diamond);
+* density below 50 kg/m^3 (g/cm^3?) or above 3e4 kg/m^3 (denser than osmium);
+* width above height, or a second moment above height*width^3/4, the most
+  any section inside the width x height box can have about the bending axis
+  (width and height swapped? width is the dimension in the plane of motion;
+  exchanging them moves the frequencies by the factor width/height).
 """
 
 from __future__ import annotations
@@ -22,8 +54,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 import tomllib
-from dataclasses import asdict, dataclass
+import warnings
+from dataclasses import asdict, dataclass, fields
 from importlib import resources
 from pathlib import Path
 
@@ -41,6 +75,17 @@ _SCHEMA: dict[tuple[str, str], tuple[str, bool, str]] = {
 }
 
 UNITS: dict[str, str] = {field: unit for field, _, unit in _SCHEMA.values()}
+#: field name -> the key that names it in the TOML file (and in messages)
+KEYS: dict[str, str] = {field: f"{table}.{key}" for (table, key), (field, _, _) in _SCHEMA.items()}
+
+#: every parameter and the derived magnitudes must lie within [1/LIMIT, LIMIT] (SI)
+MAGNITUDE_LIMIT = 1e60
+#: largest accepted eta = I_H / (rho A L^3)
+ETA_MAX = 1e12
+
+
+class ParameterWarning(UserWarning):
+    """A parameter value that looks like a unit mistake (the derivation still runs)."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +118,16 @@ class BeamParams:
     second_moment: float
     hub_inertia: float
 
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, _number(KEYS[f.name], getattr(self, f.name)))
+        _check_limits(self)
+
+    @property
+    def eta(self) -> float:
+        """Hub-to-beam inertia ratio eta = I_H / (rho A L^3) (dimensionless)."""
+        return math.exp(_log(self.hub_inertia) - _log_rho_a_l3(self))
+
     @property
     def rho_a(self) -> float:
         """Mass per unit length rho*A (kg/m)."""
@@ -94,7 +149,7 @@ class BeamParams:
 
 
 def _number(key: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(f"parameter '{key}' must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
@@ -102,6 +157,94 @@ def _number(key: str, value: object) -> float:
     if value <= 0.0:
         raise ParameterError(f"parameter '{key}' must be positive, got {value!r}")
     return value
+
+
+def _log(value: float) -> float:
+    return math.log(value)
+
+
+def _log_rho_a_l3(p: BeamParams) -> float:
+    return _log(p.density) + _log(p.width) + _log(p.height) + 3 * _log(p.length)
+
+
+def _check_limits(p: BeamParams) -> None:
+    """The hard limits of the module docstring (in logarithms: nothing here overflows)."""
+    lim = math.log(MAGNITUDE_LIMIT)
+    for f in fields(p):
+        value = getattr(p, f.name)
+        if abs(_log(value)) > lim:
+            raise ParameterError(
+                f"parameter '{KEYS[f.name]}' = {value:g} {UNITS[f.name]} is outside [{1 / MAGNITUDE_LIMIT:g}, "
+                f"{MAGNITUDE_LIMIT:g}]: no physical beam has it, and the derived model would over- or underflow "
+                "double precision")
+    log_l, log_ra = _log(p.length), _log(p.density) + _log(p.width) + _log(p.height)
+    log_ei = _log(p.youngs_modulus) + _log(p.second_moment)
+    derived = [
+        ("rho*A", "kg/m", log_ra),
+        ("rho*A*L^3", "kg m^2", log_ra + 3 * log_l),
+        ("E*I", "N m^2", log_ei),
+        ("E*I/L^3", "N/m", log_ei - 3 * log_l),
+        ("the frequency scale sqrt(E*I/(rho*A))/L^2", "1/s", 0.5 * (log_ei - log_ra) - 2 * log_l),
+    ]
+    for what, unit, log_value in derived:
+        if abs(log_value) > lim:
+            raise ParameterError(
+                f"parameters give {what} = {_fmt_log(log_value)} {unit}, outside [{1 / MAGNITUDE_LIMIT:g}, "
+                f"{MAGNITUDE_LIMIT:g}]: the double-precision model would over- or underflow "
+                f"(check the units of {_keys_of(what)})")
+    log_eta = _log(p.hub_inertia) - (log_ra + 3 * log_l)
+    if log_eta > math.log(ETA_MAX):
+        raise ParameterError(
+            f"parameter 'hub.inertia' = {p.hub_inertia:g} kg m^2 is {_fmt_log(log_eta)} times the beam's "
+            f"rho*A*L^3 (at most {ETA_MAX:g}): the hub acts as a clamp and the hub-beam frequency equation "
+            "cannot be solved; use a smaller hub inertia (at 1e12 the model is already a clamped beam)")
+
+
+def _fmt_log(log_value: float) -> str:
+    exponent = log_value / math.log(10.0)
+    e = math.floor(exponent)
+    return f"{10 ** (exponent - e):.3g}e{e:+d}"
+
+
+def _keys_of(what: str) -> str:
+    keys = ["beam.length"]
+    if "rho" in what:
+        keys += ["beam.density", "beam.width", "beam.height"]
+    if "E*I" in what:
+        keys += ["beam.youngs_modulus", "beam.second_moment"]
+    return ", ".join(dict.fromkeys(keys))
+
+
+def unit_warnings(p: BeamParams) -> list[str]:
+    """Messages for values that look like unit mistakes (soft limits of the module docstring)."""
+    out = []
+    if p.length > 50.0:
+        out.append(f"'beam.length' = {p.length:g} m is longer than 50 m: is it in mm? (flmgen uses metres)")
+    for key, value in (("beam.width", p.width), ("beam.height", p.height)):
+        if value > 1.0:
+            out.append(f"'{key}' = {value:g} m is above 1 m: is it in mm? (flmgen uses metres)")
+        elif value > p.length / 10:
+            out.append(f"'{key}' = {value:g} m is more than a tenth of the length {p.length:g} m: "
+                       "not a slender beam, Euler-Bernoulli theory does not apply")
+    if p.youngs_modulus < 1e8:
+        out.append(f"'beam.youngs_modulus' = {p.youngs_modulus:g} Pa is below 1e8 Pa: is it in MPa or GPa? "
+                   "(flmgen uses Pa; aluminium is 71e9)")
+    elif p.youngs_modulus > 1.5e12:
+        out.append(f"'beam.youngs_modulus' = {p.youngs_modulus:g} Pa is stiffer than diamond (1.2e12 Pa)")
+    if p.density < 50.0:
+        out.append(f"'beam.density' = {p.density:g} kg/m^3 is below 50: is it in g/cm^3? "
+                   "(flmgen uses kg/m^3; aluminium is 2710)")
+    elif p.density > 3e4:
+        out.append(f"'beam.density' = {p.density:g} kg/m^3 is denser than any element (osmium 2.26e4)")
+    if p.second_moment > p.height * p.width**3 / 4:
+        out.append(f"'beam.second_moment' = {p.second_moment:g} m^4 exceeds height*width^3/4 = "
+                   f"{p.height * p.width**3 / 4:g} m^4, the most any section inside width x height can have: "
+                   "are width and height swapped? (width is the dimension in the plane of motion)")
+    elif p.width > p.height:
+        out.append(f"'beam.width' = {p.width:g} m exceeds 'beam.height' = {p.height:g} m: the beam is stiffer "
+                   "in the plane of motion than out of it; are width and height swapped? (width is the "
+                   "dimension in the plane of motion)")
+    return out
 
 
 def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
@@ -117,7 +260,13 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
     Raises
     ------
     ParameterError
-        On any unknown, missing, non-numeric, non-finite or non-positive entry.
+        On any unknown, missing, non-numeric, non-finite or non-positive entry,
+        or values outside the hard limits of the module docstring.
+
+    Warns
+    -----
+    ParameterWarning
+        For each value that looks like a unit mistake (:func:`unit_warnings`).
     """
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: expected tables [beam] and [hub]")
@@ -149,7 +298,13 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
                 raise ParameterError(f"{source}: missing parameter '{table}.{key}'")
     if "second_moment" not in values:
         values["second_moment"] = values["height"] * values["width"] ** 3 / 12.0
-    return BeamParams(**values)
+    try:
+        params = BeamParams(**values)
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: {exc}") from None
+    for message in unit_warnings(params):
+        warnings.warn(f"{source}: {message}", ParameterWarning, stacklevel=2)
+    return params
 
 
 def default_params_text() -> str:

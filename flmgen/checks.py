@@ -10,6 +10,8 @@ number near 1e20 and says little). Observability of (A(x), H) is the dual.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +21,30 @@ from flmgen.errors import ParameterError
 MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
 #: A pair is called controllable / observable when the PBH margin exceeds this.
 PBH_TOL = 1e-10
+#: most sample states of one check (each costs a few SVDs; the states are held in memory)
+MAX_SAMPLES = 100_000
+
+
+def validate_check_inputs(samples: object, seed: object, alpha: object) -> tuple[int, int, float]:
+    """Validate the settings of :func:`check_model`; return them as (int, int, float).
+
+    *samples* must be an integer in 1..:data:`MAX_SAMPLES`, *seed* a
+    non-negative integer, *alpha* a finite number (the SDC blend; values
+    outside [0, 1] are still exact factorisations).
+
+    Raises
+    ------
+    ParameterError
+        Naming the option (``--samples``, ``--seed``, ``--alpha``).
+    """
+    if isinstance(samples, bool) or not isinstance(samples, numbers.Integral) or not 1 <= samples <= MAX_SAMPLES:
+        raise ParameterError(f"sample count (--samples) must be an integer between 1 and {MAX_SAMPLES}, "
+                             f"got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ParameterError(f"seed (--seed) must be a non-negative integer, got {seed!r}")
+    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) or not math.isfinite(alpha):
+        raise ParameterError(f"SDC blend alpha (--alpha) must be a finite number, got {alpha!r}")
+    return int(samples), int(seed), float(alpha)
 
 
 def pbh_margin(A: np.ndarray, B: np.ndarray, dual: bool = False) -> float:
@@ -76,8 +102,7 @@ def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
     Box: theta in [-pi, pi] rad, theta_dot in [-5, 5] rad/s, delta_i in
     [-0.02, 0.02] m, delta_i_dot in [-0.02, 0.02] * 2 pi f_i m/s.
     """
-    if count < 1:
-        raise ParameterError(f"sample count must be at least 1, got {count}")
+    count, seed, _ = validate_check_inputs(count, seed, 0.0)
     rng = np.random.default_rng(seed)
     hi = [np.pi, 5.0]
     for f in model.natural_frequencies_hz:
@@ -114,7 +139,14 @@ class CheckReport:
 
 def check_model(model, samples: int = 100, seed: int = 0, alpha: float = 1.0,
                 measurements: tuple[str, ...] = MEASUREMENTS) -> CheckReport:
-    """PBH controllability of (A(x), B(x)) and observability of (A(x), H) at sample states."""
+    """PBH controllability of (A(x), B(x)) and observability of (A(x), H) at sample states.
+
+    Raises
+    ------
+    ParameterError
+        Invalid *samples*, *seed* or *alpha* (:func:`validate_check_inputs`) or measurement set.
+    """
+    samples, seed, alpha = validate_check_inputs(samples, seed, alpha)
     X = sample_states(model, samples, seed)
     Hs = {m: measurement_matrix(model, m) for m in measurements}
     ctrl = np.inf

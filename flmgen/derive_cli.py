@@ -34,12 +34,14 @@ def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
         if not quiet:
             click.echo(f"  [{time.perf_counter() - t0:6.2f} s] {msg}", err=True)
 
-    res = derive_model(n_modes=n_modes, params=params_file, family=shapes, name=name,
+    params = load_params_reporting(params_file)
+    res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name,
                        out_dir=out_dir, force=force, progress=progress)
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
                    f"{d['n_states']} states, source hash {d['input_hash'][:12]}")
+        click.echo("  " + beam_summary(params))
         click.echo("  natural frequencies (linearised model, Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
         click.echo("  exact hub-beam frequencies (Hz):            "
@@ -48,6 +50,27 @@ def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
         click.echo(f"  {state} in {res.seconds:.2f} s; files {'written' if res.changed else 'unchanged'}:")
     for p in res.files:
         click.echo(f"  {p}")
+
+
+def load_params_reporting(path):
+    """Load the beam parameters (:func:`flmgen.derive.params.load_params`); print each unit-mistake
+    warning as ``warning: ...`` on stderr at once (the derivation still runs)."""
+    import warnings
+
+    from flmgen.derive.params import ParameterWarning, load_params
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        params = load_params(path)
+    for w in caught:
+        click.echo(f"warning: {w.message}", err=True)
+    return params
+
+
+def beam_summary(params) -> str:
+    """One line with the section quantities the model uses (a swapped width/height shows here)."""
+    return (f"beam: I = {params.second_moment:.4g} m^4, EI = {params.ei:.4g} N m^2, "
+            f"rho*A = {params.rho_a:.4g} kg/m, eta = I_H/(rho A L^3) = {params.eta:.4g}")
 
 
 @click.command()
@@ -61,9 +84,10 @@ def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
 @library_errors
 def check(model_name, samples, seed, alpha, as_json):
     """Pointwise controllability of (A(x), B(x)) and observability of (A(x), H) at sample states."""
-    from flmgen.checks import check_model
+    from flmgen.checks import check_model, validate_check_inputs
     from flmgen.model import load_model
 
+    validate_check_inputs(samples, seed, alpha)
     model = load_model(model_name)
     rep = check_model(model, samples=samples, seed=seed, alpha=alpha)
     if as_json:

@@ -32,6 +32,8 @@ and what to change.
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -83,10 +85,83 @@ class LoopOptions:
     max_delta_fraction: float = 0.5
 
     def __post_init__(self) -> None:
-        if not (self.control_rate_hz > 0 and self.record_rate_hz > 0 and self.substeps >= 1 and self.gain_every >= 1):
-            raise ParameterError("rates must be > 0, substeps and gain_every >= 1")
+        _real("control rate (--control-rate)", self.control_rate_hz, 0.0, MAX_CONTROL_RATE_HZ, "Hz")
+        _real("record rate (--record-rate)", self.record_rate_hz, 0.0, MAX_CONTROL_RATE_HZ, "Hz")
+        _integer("substeps (--substeps)", self.substeps, 1, MAX_SUBSTEPS)
+        _integer("gain_every", self.gain_every, 1, None)
         if self.record_rate_hz > self.control_rate_hz:
-            raise ParameterError("record rate cannot exceed the control rate")
+            raise ParameterError(f"record rate (--record-rate) {self.record_rate_hz:g} Hz cannot exceed the control "
+                                 f"rate (--control-rate) {self.control_rate_hz:g} Hz")
+        if self.u_max is not None:
+            _real("u_max", self.u_max, 0.0, None, "N m")
+        if not isinstance(self.method, str):
+            raise ParameterError(f"method must be a solve_ivp method name, got {self.method!r}")
+        for what, value in (("rtol", self.rtol), ("atol", self.atol), ("check_every_s", self.check_every_s),
+                            ("max_angle_error", self.max_angle_error),
+                            ("max_delta_fraction", self.max_delta_fraction)):
+            _real(what, value, 0.0, None, "")
+
+
+#: highest accepted control (and record) rate, Hz
+MAX_CONTROL_RATE_HZ = 1e7
+#: most RK4 steps per control sample
+MAX_SUBSTEPS = 1000
+#: longest accepted simulated time, s
+MAX_DURATION_S = 1e6
+#: most recorded samples of a run (the recorded arrays are held in memory)
+MAX_RECORDED = 2_000_000
+
+
+def _real(what: str, value: object, low: float, high: float | None, unit: str) -> float:
+    """*value* as a finite float with low < value <= high, else a ParameterError naming *what*."""
+    unit = f" {unit}" if unit else ""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(f"{what} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f"{what} must be finite, got {v!r}")
+    if not v > low:
+        raise ParameterError(f"{what} must be > {low:g}{unit}, got {v:g}")
+    if high is not None and v > high:
+        raise ParameterError(f"{what} must be at most {high:g}{unit}, got {v:g}")
+    return v
+
+
+def _integer(what: str, value: object, low: int, high: int | None) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(f"{what} must be an integer, got {value!r}")
+    if value < low or (high is not None and value > high):
+        bound = f"between {low} and {high}" if high is not None else f"at least {low}"
+        raise ParameterError(f"{what} must be {bound}, got {value}")
+    return int(value)
+
+
+def check_duration(duration: object, options: LoopOptions) -> float:
+    """Validate a run's *duration* (s) against *options*; return it as a float.
+
+    The duration must be finite, positive and at most :data:`MAX_DURATION_S`;
+    it must hold at least one control sample and give at least two recorded
+    samples (in both loops), and no more than :data:`MAX_RECORDED`.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option (``--duration``, ``--control-rate``, ``--record-rate``).
+    """
+    d = _real("duration (--duration)", duration, 0.0, MAX_DURATION_S, "s")
+    steps = int(round(d * options.control_rate_hz))
+    if steps < 1:
+        raise ParameterError(f"duration (--duration) {d:g} s holds no control sample at --control-rate "
+                             f"{options.control_rate_hz:g} Hz; lengthen the run or raise the rate")
+    rec_every = max(1, int(round(options.control_rate_hz / options.record_rate_hz)))
+    recorded = min(steps // rec_every, int(round(d * options.record_rate_hz))) + 1
+    if recorded < 2:
+        raise ParameterError(f"duration (--duration) {d:g} s gives fewer than 2 recorded samples at --record-rate "
+                             f"{options.record_rate_hz:g} Hz; lengthen the run or raise --record-rate")
+    if max(steps // rec_every, int(round(d * options.record_rate_hz))) + 1 > MAX_RECORDED:
+        raise ParameterError(f"duration (--duration) {d:g} s at --record-rate {options.record_rate_hz:g} Hz records "
+                             f"more than {MAX_RECORDED} samples; lower --record-rate or shorten the run")
+    return d
 
 
 @dataclass

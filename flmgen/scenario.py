@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,12 +37,14 @@ import numpy as np
 from flmgen.atomic import atomic_folder
 from flmgen.errors import CompilerError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise, paper_design
-from flmgen.loops import LoopOptions, Run, run_continuous, run_sampled
+from flmgen.loops import LoopOptions, Run, check_duration, run_continuous, run_sampled
 from flmgen.metrics import run_metrics
 from flmgen.sdre import SDRERegulator, paper_weights
 
 CASES = ("sdre", "kf-hub", "kf-full")
 LOOPS = ("auto", "sampled", "continuous")
+#: largest accepted hub-angle step, rad (about 16 turns)
+MAX_REFERENCE_RAD = 100.0
 
 
 @dataclass(frozen=True)
@@ -85,12 +89,28 @@ class Scenario:
     noise_input: str = "input"
 
     def __post_init__(self) -> None:
-        if self.loop not in LOOPS:
-            raise ParameterError(f"loop must be one of {LOOPS}, got {self.loop!r}")
-        if not self.duration > 0:
-            raise ParameterError(f"duration must be > 0, got {self.duration}")
-        if self.solver not in ("auto", "scipy", "fast"):
-            raise ParameterError(f"solver must be auto, scipy or fast, got {self.solver!r}")
+        for what, value, allowed in (("loop (--loop)", self.loop, LOOPS),
+                                     ("solver (--solver)", self.solver, ("auto", "scipy", "fast")),
+                                     ("weights_on (--weights-on)", self.weights_on, ("error", "state")),
+                                     ("fallback (--fallback)", self.fallback, ("hold", "regularize", "raise")),
+                                     ("noise_input", self.noise_input, ("input", "identity"))):
+            if value not in allowed:
+                raise ParameterError(f"{what} must be one of {', '.join(allowed)}, got {value!r}")
+        if not isinstance(self.options, LoopOptions):
+            raise ParameterError(f"options must be a LoopOptions, got {type(self.options).__name__}")
+        check_duration(self.duration, self.options)
+        ref = self.reference
+        if isinstance(ref, bool) or not isinstance(ref, numbers.Real) or not math.isfinite(ref):
+            raise ParameterError(f"reference (--reference) must be a finite hub angle in rad, got {ref!r}")
+        if abs(ref) > MAX_REFERENCE_RAD:
+            raise ParameterError(f"reference (--reference) must be at most {MAX_REFERENCE_RAD:g} rad in size, "
+                                 f"got {ref:g}")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise ParameterError(f"seed (--seed) must be a non-negative integer, got {seed!r}")
+        w = self.filter_w
+        if isinstance(w, bool) or not isinstance(w, numbers.Real) or not math.isfinite(w) or w < 0:
+            raise ParameterError(f"filter_w must be a finite non-negative intensity, got {w!r}")
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)

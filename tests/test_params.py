@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import pytest
-from flmgen.derive.params import BeamParams, load_params, params_from_mapping
+from flmgen.derive.params import ETA_MAX, BeamParams, ParameterWarning, load_params, params_from_mapping
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -81,10 +82,20 @@ def test_error_hierarchy():
 
 @settings(max_examples=30, deadline=None)
 @given(st.floats(1e-3, 1e3), st.floats(1e-6, 1.0), st.floats(1e-6, 1e2))
-def test_any_positive_numbers_are_accepted(length, width, inertia):
+def test_positive_numbers_are_accepted_unless_the_hub_is_a_clamp(length, width, inertia):
+    """Within the hard limits every positive value is accepted; the only limit these ranges can
+    reach is eta = I_H / (rho A L^3) above ETA_MAX, computed here independently."""
     data = _with("beam", "length", length)
     data["beam"]["width"] = width
     data["hub"]["inertia"] = inertia
-    p = params_from_mapping(data)
-    assert (p.length, p.width, p.hub_inertia) == (length, width, inertia)
-    assert len(p.digest()) == 64
+    eta = inertia / (2710.0 * width * 0.019 * length**3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        if eta > ETA_MAX * (1 + 1e-12):
+            with pytest.raises(ParameterError, match="'hub.inertia'.*clamp"):
+                params_from_mapping(data)
+            return
+        if eta < ETA_MAX * (1 - 1e-12):
+            p = params_from_mapping(data)
+            assert (p.length, p.width, p.hub_inertia) == (length, width, inertia)
+            assert len(p.digest()) == 64
