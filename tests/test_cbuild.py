@@ -143,3 +143,95 @@ def test_care_embeds_as_private_copy(tmp_path):
     s3 = 3**0.5
     assert [float(v) for v in out[:3]] == pytest.approx([s3, 1.0, s3], rel=1e-10)
     assert out[3] == "0"  # the control solution was a good warm start for the dual
+
+
+# --- nothing in the cache is trusted blindly (flmgen issue 8) ----------------------------------
+def _fake_cc(tmp_path, monkeypatch, body: str):
+    """Point $CC at a shell script; *body* runs with $out set to the -o argument."""
+    script = tmp_path / "fakecc"
+    script.write_text('#!/bin/sh\nif [ "$1" = "--version" ]; then echo "fakecc 1.0"; exit 0; fi\n'
+                      'out=""; prev=""\nfor a in "$@"; do [ "$prev" = "-o" ] && out="$a"; prev="$a"; done\n'
+                      + body + "\n")
+    script.chmod(0o755)
+    monkeypatch.setenv("CC", str(script))
+    src = tmp_path / "add.c"
+    src.write_text(ADD_C)
+    return src
+
+
+@pytest.mark.parametrize("body,words", [
+    ('echo "fakecc: pretended to compile" >&2; exit 0', "is empty"),
+    ('echo "fakecc: wrote rubbish"; printf "garbage" > "$out"; exit 0', "not an executable or library"),
+])
+def test_a_compiler_that_lies_is_a_compiler_error_with_its_output(tmp_path, monkeypatch, body, words):
+    src = _fake_cc(tmp_path, monkeypatch, body)
+    cache = tmp_path / "cache"
+    with pytest.raises(CompilerError, match="exited 0 but its output is unusable") as exc:
+        cbuild.build_shared([src], "add", directory=cache)
+    assert words in str(exc.value) and "fakecc: " in str(exc.value)
+    assert list(cache.iterdir()) == []  # nothing cached
+    with pytest.raises(CompilerError, match="exited 0 but its output is unusable"):
+        cbuild.build_executable([src], "add", directory=cache)
+
+
+def test_a_library_without_the_named_symbols_is_rejected(tmp_path, monkeypatch):
+    real = cbuild.find_compiler()[0]
+    src = _fake_cc(tmp_path, monkeypatch, f'exec {real} -shared -fPIC -o "$out" -x c /dev/null')
+    with pytest.raises(CompilerError, match="lacks the symbol"):
+        cbuild.build_shared([src], "add", directory=tmp_path / "cache", symbols=("add",))
+
+
+def _add(path):
+    lib = ctypes.CDLL(str(path))
+    lib.add.restype = ctypes.c_double
+    lib.add.argtypes = [ctypes.c_double, ctypes.c_double]
+    return lib.add(1.5, 2.25)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "empty", "other library"])
+def test_a_damaged_cached_library_is_rebuilt_once(tmp_path, monkeypatch, damage):
+    src = tmp_path / "add.c"
+    src.write_text(ADD_C)
+    cache = tmp_path / "cache"
+    first = cbuild.build_shared([src], "add", directory=cache, symbols=("add",))
+    good = first.read_bytes()
+    if damage == "truncate":
+        first.write_bytes(good[:200])
+    elif damage == "empty":
+        first.write_bytes(b"")
+    else:
+        other = tmp_path / "other.c"
+        other.write_text("double other(void) { return 1.0; }\n")
+        first.write_bytes(cbuild.build_shared([other], "other", directory=tmp_path / "c2").read_bytes())
+    calls = _count_compiles(monkeypatch)
+    again = cbuild.build_shared([src], "add", directory=cache, symbols=("add",))
+    assert again == first and len(calls) == 1
+    assert _add(again) == 3.75
+    cbuild.build_shared([src], "add", directory=cache, symbols=("add",))
+    assert len(calls) == 1  # the repaired entry is reused
+
+
+def test_read_only_cache_falls_back_to_a_private_cache_with_a_notice(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder\n")
+    monkeypatch.setenv("FLMGEN_CACHE", str(blocker / "cache"))  # cannot be created, even as root
+    monkeypatch.setattr(cbuild, "_private_cache", None)
+    src = tmp_path / "add.c"
+    src.write_text(ADD_C)
+    lib = cbuild.build_shared([src], "add", symbols=("add",))
+    assert _add(lib) == 3.75
+    assert not str(lib).startswith(str(blocker))
+    err = capsys.readouterr().err
+    assert err.count("notice: build cache") == 1 and "private temporary cache" in err
+    assert cbuild.build_shared([src], "add") == lib  # reused, no second notice
+    assert capsys.readouterr().err == ""
+    assert blocker.read_text() == "not a folder\n"
+
+
+def test_an_unwritable_explicit_folder_is_a_compiler_error(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    src = tmp_path / "add.c"
+    src.write_text(ADD_C)
+    with pytest.raises(CompilerError, match="cannot write to the build folder"):
+        cbuild.build_shared([src], "add", directory=blocker / "cache")
