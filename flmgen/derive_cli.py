@@ -18,7 +18,8 @@ FAMILIES = ("clamped-free", "hub-exact")
               help="Beam parameter TOML file (default: the paper's Table 1).")
 @click.option("--shapes", type=click.Choice(FAMILIES), default="clamped-free", show_default=True,
               help="Assumed-mode family.")
-@click.option("--name", default=None, help="Model name (default flm<N>, flm<N>_hub for hub-exact).")
+@click.option("--name", default=None,
+              help="Model name, an identifier that shadows no Python module (default flm<N>, flm<N>_hub for hub-exact).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="generated", show_default=True,
               help="Output folder; the model goes to OUT/NAME/.")
 @click.option("--force", is_flag=True, help="Derive again even when model.json is up to date.")
@@ -76,10 +77,10 @@ def beam_summary(params) -> str:
 @click.command()
 @click.option("--model", "model_name", default="flm2", show_default=True,
               help="Generated model name (under generated/) or path to its folder.")
-@click.option("--samples", type=int, default=100, show_default=True, help="Number of sample states.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--samples", type=int, default=100, show_default=True, help="Number of sample states (1..100000).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the sample states (>= 0).")
 @click.option("--alpha", type=float, default=1.0, show_default=True,
-              help="SDC blend: 1 Christoffel, 0 the paper's split.")
+              help="SDC blend (finite): 1 Christoffel, 0 the paper's split.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @library_errors
 def check(model_name, samples, seed, alpha, as_json):

@@ -17,17 +17,17 @@ from flmgen.clierrors import library_errors
               help="Model backend; with --solver fast, 'c' runs the whole closed loop in compiled code.")
 @click.option("--case", default="all", show_default=True,
               type=click.Choice(["sdre", "kf-hub", "kf-full", "all"]), help="Which case(s) to run.")
-@click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s).")
-@click.option("--reference", default=1.57, show_default=True, type=float, help="Hub-angle step (rad).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the simulated noise.")
+@click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s), finite, at most 1e6.")
+@click.option("--reference", default=1.57, show_default=True, type=float, help="Hub-angle step (rad), finite, |step| <= 100.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the simulated noise (>= 0).")
 @click.option("--out", default="results/paper-scenario", show_default=True, type=click.Path(path_type=Path),
               help="Output folder (replaced atomically).")
 @click.option("--loop", default="auto", show_default=True, type=click.Choice(["auto", "sampled", "continuous"]),
               help="auto: continuous for sdre, sampled (noisy sensors) for the filter cases.")
 @click.option("--control-rate", default=10000.0, show_default=True, type=float,
-              help="Sampled loop rate (Hz); below ~5 kHz the paper's weights make the loop diverge.")
-@click.option("--substeps", default=1, show_default=True, type=int, help="RK4 steps per control sample.")
-@click.option("--record-rate", default=500.0, show_default=True, type=float, help="Rate of the CSV rows (Hz).")
+              help="Sampled loop rate (Hz, at most 1e7); below ~5 kHz the paper's weights make the loop diverge.")
+@click.option("--substeps", default=1, show_default=True, type=int, help="RK4 steps per control sample (1..1000).")
+@click.option("--record-rate", default=500.0, show_default=True, type=float, help="Rate of the CSV rows (Hz, at most the control rate).")
 @click.option("--weights-on", default="error", show_default=True, type=click.Choice(["error", "state"]),
               help="Evaluate Section 6.1's Q(x) on the tracking error or on the state.")
 @click.option("--solver", default="auto", show_default=True, type=click.Choice(["auto", "scipy", "fast"]),
