@@ -235,3 +235,22 @@ def test_an_unwritable_explicit_folder_is_a_compiler_error(tmp_path):
     src.write_text(ADD_C)
     with pytest.raises(CompilerError, match="cannot write to the build folder"):
         cbuild.build_shared([src], "add", directory=blocker / "cache")
+
+
+def test_a_truncated_cached_solver_does_not_break_later_runs(tmp_path):
+    """End to end, in fresh processes: the CARE solver's cached library truncated between runs
+    (today: ``OSError: file too short`` on every later run) is rebuilt and solves."""
+    import os
+    import sys
+
+    env = {**os.environ, "FLMGEN_CACHE": str(tmp_path / "cache")}
+    code = ("import numpy as np; from flmgen.riccati import solve_care, library_path; "
+            "P, s = solve_care(-np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(1)); "
+            "print(library_path(), int(s), float(P[0, 0]))")
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    path, status, p00 = first.stdout.split()
+    lib = cbuild.Path(path)
+    lib.write_bytes(lib.read_bytes()[:300])
+    second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert second.returncode == 0, second.stderr
+    assert second.stdout.split() == [path, status, p00] and status == "0"
