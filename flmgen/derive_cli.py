@@ -8,6 +8,7 @@ import time
 import click
 
 from flmgen.clierrors import library_errors
+from flmgen.derive.params import BeamParams
 from flmgen.errors import ParameterError
 
 FAMILIES = ("clamped-free", "hub-exact")
@@ -19,7 +20,8 @@ FAMILIES = ("clamped-free", "hub-exact")
               help="Beam parameter TOML file (default: the paper's Table 1).")
 @click.option("--shapes", type=click.Choice(FAMILIES), default="clamped-free", show_default=True,
               help="Assumed-mode family.")
-@click.option("--name", default=None, help="Model name (default flm<N>, flm<N>_hub for hub-exact).")
+@click.option("--name", default=None,
+              help="Model name, an identifier that shadows no Python module (default flm<N>, flm<N>_hub for hub-exact).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="generated", show_default=True,
               help="Output folder; the model goes to OUT/NAME/.")
 @click.option("--from", "from_file", type=click.Path(dir_okay=False), default=None,
@@ -55,12 +57,14 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
         if not quiet:
             click.echo(f"  [{time.perf_counter() - t0:6.2f} s] {msg}", err=True)
 
-    res = derive_model(n_modes=n_modes, params=params_file, family=shapes, name=name,
+    params = params_file if isinstance(params_file, BeamParams) else load_params_reporting(params_file)
+    res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name,
                        out_dir=out_dir, force=force, progress=progress)
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
                    f"{d['n_states']} states, source hash {d['input_hash'][:12]}")
+        click.echo("  " + beam_summary(params))
         click.echo("  natural frequencies (linearised model, Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
         click.echo("  exact hub-beam frequencies (Hz):            "
@@ -71,20 +75,42 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
         click.echo(f"  {p}")
 
 
+def load_params_reporting(path):
+    """Load the beam parameters (:func:`flmgen.derive.params.load_params`); print each unit-mistake
+    warning as ``warning: ...`` on stderr at once (the derivation still runs)."""
+    import warnings
+
+    from flmgen.derive.params import ParameterWarning, load_params
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        params = load_params(path)
+    for w in caught:
+        click.echo(f"warning: {w.message}", err=True)
+    return params
+
+
+def beam_summary(params) -> str:
+    """One line with the section quantities the model uses (a swapped width/height shows here)."""
+    return (f"beam: I = {params.second_moment:.4g} m^4, EI = {params.ei:.4g} N m^2, "
+            f"rho*A = {params.rho_a:.4g} kg/m, eta = I_H/(rho A L^3) = {params.eta:.4g}")
+
+
 @click.command()
 @click.option("--model", "model_name", default="flm2", show_default=True,
               help="Generated model name (under generated/) or path to its folder.")
-@click.option("--samples", type=int, default=100, show_default=True, help="Number of sample states.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--samples", type=int, default=100, show_default=True, help="Number of sample states (1..100000).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the sample states (>= 0).")
 @click.option("--alpha", type=float, default=1.0, show_default=True,
-              help="SDC blend: 1 Christoffel, 0 the paper's split.")
+              help="SDC blend (finite): 1 Christoffel, 0 the paper's split.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @library_errors
 def check(model_name, samples, seed, alpha, as_json):
     """Pointwise controllability of (A(x), B(x)) and observability of (A(x), H) at sample states."""
-    from flmgen.checks import check_model
+    from flmgen.checks import check_model, validate_check_inputs
     from flmgen.model import load_model
 
+    validate_check_inputs(samples, seed, alpha)
     model = load_model(model_name)
     rep = check_model(model, samples=samples, seed=seed, alpha=alpha)
     if as_json:
