@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import click
 
+from flmgen.animate_cli import animate, modes
 from flmgen.derive_cli import check, derive
 from flmgen.paper.audit_cli import audit_paper
 from flmgen.paper.compare_cli import compare_paper
@@ -24,5 +25,5 @@ def main() -> None:
 
 
 # Register each subcommand with one line.
-for _command in (derive, check, simulate, audit_paper, compare_paper):
+for _command in (derive, check, simulate, audit_paper, compare_paper, animate, modes):
     main.add_command(_command)
