@@ -290,7 +290,8 @@ def make_clip(results: Results, model, fps: float = 20.0, speed: float = 1.0, st
     duration : float, optional
         Simulated time shown (s); default up to the last row.
     exaggerate : float, optional
-        Deflection factor (> 0); default :func:`default_exaggeration`.
+        Deflection factor (> 0); default :func:`default_exaggeration` of the
+        CSV rows inside the clip's time window.
     """
     t0, t1 = float(results.t[0]), float(results.t[-1])
     start = t0 if start is None else float(start)
@@ -303,8 +304,9 @@ def make_clip(results: Results, model, fps: float = 20.0, speed: float = 1.0, st
         end = min(t1, start + float(duration))
     times = frame_times(start, end, fps, speed)
     states, torques = interpolate(results, times)
-    if exaggerate is None:
-        exaggerate = default_exaggeration(model, states, n_points)
+    if exaggerate is None:  # from every CSV row in the window, so it does not depend on fps or speed
+        rows = (results.t >= times[0] - 1e-12) & (results.t <= times[-1] + 1e-12)
+        exaggerate = default_exaggeration(model, np.vstack((results.x[rows], states)), n_points)
     elif not (math.isfinite(exaggerate) and exaggerate > 0):
         raise ParameterError(f"--exaggerate must be > 0, got {exaggerate}")
     return Clip(times=times, states=states, torques=torques, exaggerate=float(exaggerate), fps=float(fps),
@@ -347,12 +349,17 @@ class Scene:
         self.model, self.clip, self.n_points = model, clip, n_points
         self.geoms = [arm_geometry(model, x, n_points, clip.exaggerate) for x in clip.states]
         n_links = len(self.geoms[0].links)
-        self.tips = np.array([g.tip for g in self.geoms])
+        # the tip's trace at the CSV's own resolution: every row inside the clip
+        t0, t1 = float(clip.times[0]), float(clip.times[-1])
+        rows = (results.t >= t0) & (results.t <= t1)
+        self.trace_t = results.t[rows]
+        self.trace_xy = np.array([arm_geometry(model, x, 2, clip.exaggerate).tip for x in results.x[rows]]
+                                 ).reshape(-1, 2)
 
         fig = Figure(figsize=(self.WIDTH_IN, self.HEIGHT_IN), dpi=int(dpi))
         self.fig = fig
         self.canvas = FigureCanvasAgg(fig)
-        box = (0.07, 0.08, 0.54, 0.85)
+        box = (0.09, 0.08, 0.53, 0.85)
         ax = fig.add_axes(box)
         self.ax = ax
         reach = max(float(np.max(np.hypot(*(p - g.hub).T))) for g in self.geoms for p in g.links)
@@ -405,7 +412,10 @@ class Scene:
 
         axu = fig.add_axes((0.72, 0.1, 0.25, 0.22))
         self.axu = axu
-        axu.plot(results.t, results.u, color="C2", lw=0.8)
+        window = (results.t >= t0 - 1e-12) & (results.t <= t1 + 1e-12)
+        axu.plot(results.t[window], results.u[window], color="C2", lw=0.8)
+        if t1 > t0:
+            axu.set_xlim(t0, t1)
         axu.set_title("hub torque u (N m)", fontsize=8)
         axu.tick_params(labelsize=7)
         axu.set_xlabel("t (s)", fontsize=7)
@@ -434,7 +444,9 @@ class Scene:
         root, theta = g.links[0][0], float(x[0])
         length = float(self.model.params.get("length", np.hypot(*(g.links[0][-1] - root))))
         self.rigid.set_data([root[0], root[0] + length * np.cos(theta)], [root[1], root[1] + length * np.sin(theta)])
-        self.trace.set_data(self.tips[: k + 1, 0], self.tips[: k + 1, 1])
+        n = int(np.searchsorted(self.trace_t, self.clip.times[k], side="left"))
+        trace = np.vstack((self.trace_xy[:n], g.tip[None]))
+        self.trace.set_data(trace[:, 0], trace[:, 1])
         self.tip.set_offsets(g.tip[None])
         self.hub.set_center(tuple(g.hub))
         self.joints.set_offsets(g.joints if len(g.joints) else np.zeros((0, 2)))

@@ -7,6 +7,7 @@ The results folders here are written by the tests (a made-up trajectory in the
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -95,8 +96,12 @@ def test_drawn_beam_equals_the_models_deflection_at_that_frame(run_dir):
         local_y = -sn * xy[:, 0] + c * xy[:, 1]
         np.testing.assert_allclose(local_x, s, rtol=0, atol=1e-12)
         np.testing.assert_allclose(local_y / k_fac, model.module.deflection(x_k, s), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(scene.trace.get_xydata()[-1], xy[-1], atol=1e-15)  # the trace ends at the tip
-        assert len(scene.trace.get_xydata()) == k + 1
+        trace = scene.trace.get_xydata()  # the CSV rows in [start, t_k), then the tip now
+        np.testing.assert_allclose(trace[-1], xy[-1], atol=1e-15)
+        assert len(trace) == np.count_nonzero((t >= 0.1 - 1e-9) & (t < tk - 1e-9)) + 1
+        i = int(np.argmin(np.abs(t - 0.1)))  # the first row of the trace: the tip at that CSV row
+        tip0 = (s[-1] + 1j * k_fac * model.tip_deflection(data[i, 2:])) * np.exp(1j * data[i, 2])
+        np.testing.assert_allclose(trace[0], [tip0.real, tip0.imag], atol=1e-12)
         assert scene.stamp.get_text() == f"t = {tk:6.3f} s"
     scene.close()
 
@@ -106,10 +111,12 @@ def test_default_exaggeration_is_round_and_makes_the_motion_visible(run_dir):
     model, _ = results_model(results)
     clip = make_clip(results, model, fps=10, speed=1.0)
     k_fac = clip.exaggerate
+    assert make_clip(results, model, fps=7, speed=0.3).exaggerate == k_fac  # not a matter of frame sampling
     mant = k_fac / 10 ** np.floor(np.log10(k_fac))
     assert np.isclose(mant, 1) or np.isclose(mant, 2) or np.isclose(mant, 5)
     s = np.linspace(0.0, model.params["length"], 61)
-    d = np.array([np.max(np.abs(model.module.deflection(x, s))) for x in clip.states])
+    rows = trajectory(np.arange(0.0, T_END + DT / 2, DT))[:, 2:]  # every CSV row of the window
+    d = np.array([np.max(np.abs(model.module.deflection(x, s))) for x in np.vstack((rows, clip.states))])
     reach = np.max(np.hypot(s, d.max()))
     drawn_med, drawn_max = k_fac * np.median(d), k_fac * d.max()
     assert drawn_med <= 0.1 * reach + 1e-12 and drawn_max <= 0.3 * reach + 1e-12
@@ -152,6 +159,14 @@ def test_hash_mismatch_is_said_and_override_is_used(tmp_path):
     res = invoke("animate", str(run), "--model", "flm2_hub", "--fps", "5", "--duration", "0.2", "--dpi", "30",
                  "--out", str(tmp_path / "b.gif"))
     assert res.exit_code == 0 and "flm2_hub" in res.output
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="no ffmpeg binary on the PATH")
+def test_cli_writes_an_mp4_with_ffmpeg(run_dir, tmp_path):
+    out = tmp_path / "arm.mp4"
+    res = invoke("animate", str(run_dir), "--fps", "10", "--duration", "0.3", "--out", str(out), "--dpi", "40")
+    assert res.exit_code == 0, res.output
+    assert out.stat().st_size > 0 and out.read_bytes()[4:8] == b"ftyp"  # an MP4 (ISO base media) file
 
 
 # --- errors: exit 2 with a clear message --------------------------------------
