@@ -85,7 +85,8 @@ def load_results(folder: str | os.PathLike, case: str = "sdre") -> Results:
     if case not in CASES:
         raise ParameterError(f"unknown case {case!r}; use one of {', '.join(CASES)}")
     if not folder.is_dir():
-        raise ParameterError(f"results folder {folder} does not exist (write one with `flmgen simulate --out`)")
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise ParameterError(f"results folder {folder} {what} (write one with `flmgen simulate --out`)")
     mpath = folder / "metrics.json"
     if not mpath.is_file():
         raise ParameterError(f"{folder} has no metrics.json: not a `flmgen simulate` results folder")

@@ -27,10 +27,10 @@ from flmgen.clierrors import library_errors
               help="Simulated seconds per second of playback (frame k shows t = start + k * speed / fps).")
 @click.option("--start", type=float, default=None, help="First frame time (s). [default: the run's start]")
 @click.option("--duration", type=float, default=None, help="Simulated time to show (s). [default: to the end]")
-@click.option("--points", "n_points", type=click.IntRange(2, 2001), default=61, show_default=True,
+@click.option("--points", "n_points", type=int, default=61, show_default=True,
               help="Points along each link.")
-@click.option("--dpi", type=click.IntRange(20, 400), default=100, show_default=True,
-              help="Resolution (the frame is 7.2 x 4.5 in).")
+@click.option("--dpi", type=int, default=100, show_default=True,
+              help="Resolution, 20..400 (the frame is 7.2 x 4.5 in).")
 @library_errors
 def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, duration, n_points, dpi):
     """Draw the deforming arm of a `flmgen simulate` run, frame by frame, into a GIF or MP4.

@@ -77,7 +77,7 @@ def require_drawable(model) -> None:
 def beam_stations(model, n_points: int) -> np.ndarray:
     """``n_points`` equally spaced stations ``s`` along the beam, 0..L (m), shape (n_points,)."""
     if int(n_points) != n_points or n_points < 2:
-        raise ParameterError(f"n_points must be an integer >= 2, got {n_points}")
+        raise ParameterError(f"points per link (--points) must be an integer >= 2, got {n_points}")
     return np.linspace(0.0, float(model.params["length"]), int(n_points))
 
 

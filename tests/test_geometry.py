@@ -105,7 +105,7 @@ def test_paper_model_cannot_be_drawn():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"x": np.zeros(5)}, "shape"),
-    ({"n_points": 1}, "n_points"),
+    ({"n_points": 1}, "points per link"),
     ({"exaggerate": 0.0}, "exaggeration"),
     ({"exaggerate": float("nan")}, "exaggeration"),
 ])
