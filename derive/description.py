@@ -45,7 +45,7 @@ def generator_fingerprint() -> str:
     for name in sorted(p.name for p in tmpl.iterdir() if p.name.endswith(".j2")):
         digest.update(name.encode() + b"\0" + tmpl.joinpath(name).read_bytes() + b"\0")
     csrc = resources.files("flmgen.csrc")
-    for name in ("care.h", "care.c"):  # copied into every model folder
+    for name in ("care.h", "care.c"):  # every model gets a private, prefixed copy (NAME_care.[ch])
         digest.update(name.encode() + b"\0" + csrc.joinpath(name).read_bytes() + b"\0")
     return digest.hexdigest()
 

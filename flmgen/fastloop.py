@@ -2,15 +2,34 @@
 
 :func:`run_sampled_fast` takes the same arguments as
 :func:`flmgen.loops.run_sampled` and returns the same :class:`flmgen.loops.Run`.
-It runs ``flmgen/csrc/fastloop.c`` compiled together with the model's
-generated ``NAME.c`` and the certified CARE solver (``care.c``, with
-``CARE_NMAX`` set to the model's state count). Noise is drawn in Python from
-the same generator in the same order as the Python loop, so both paths see
-identical noise; they differ only by the Riccati solver's rounding and
-tolerances.
+It is a thin C driver (``flmgen/csrc/fastloop.c``, compiled with
+``-DFL_PREFIX=NAME``) around the model's generated embedded steps, compiled
+together with ``NAME.c`` and ``NAME_sdre.c``: per sample it calls
+``NAME_sdre_control`` at the estimate (``NAME_sdre_control_held`` between
+gain updates when ``gain_every > 1``), integrates the plant by RK4 with the
+torque held, and advances the estimate by ``NAME_kf_step`` (one filter CARE
+at the estimate, the gain, torque and measurement held over the RK4 stages;
+``NAME_kf_propagate`` for further substeps). So what this path measures is
+exactly the code a user embeds. Noise is drawn in Python from the same
+generator in the same order as the Python loop, so both paths see identical
+noise; they differ only by the Riccati solver's rounding and tolerances.
 
-Supported: the "hold" fallback (a failed solve keeps the last gain) and
-weights / filter designs of :mod:`flmgen.sdre` and :mod:`flmgen.kalman`.
+CARE failures follow the one policy of ``NAME_sdre.h`` (and
+:mod:`flmgen.sdre`): optional retry hook (``scipy_retry=True``: scipy's
+solver, certified by the C solver, counted as ``retried``), then the
+fallback -- ``"hold"`` (the last accepted gain; at the first step the gain of
+the CARE at the origin linearisation), ``"regularize"`` (``Q + eps*max|Q|*I``,
+eps in 1e-8, 1e-6, 1e-4, then hold) or ``"raise"`` (the run stops with
+:class:`flmgen.errors.SimulationError` at the first failure). A failure with
+no gain to hold stops the run with SimulationError ("... failed at t = ... s
+and there is no gain to hold").
+
+Metrics (``Run.stats``, the same keys as the Python loop): per equation
+E in {sdre, filter}: ``E_care_solves``, ``E_care_failures``, ``E_care_held``,
+``E_care_initial``, ``E_care_regularized``, ``E_care_retried``,
+``E_care_cold_restarts``, ``E_care_worst_residual``; totals ``care_solves``,
+``care_failures``, ``care_fallbacks`` (held + initial + regularized + retried).
+
 Pointwise controllability / observability checks are evaluated afterwards in
 Python on the recorded estimates (every ``check_every_s``), not inside the loop;
 their gains are solved by the regulator's own solver, outside the C counts.
@@ -25,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.cbuild import build_shared
+from flmgen.embedded import STATUS, STATUS_NAMES, EmbeddedSDRE, load_library
 from flmgen.errors import ModelError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
 from flmgen.loops import LoopOptions, Run
@@ -34,52 +53,48 @@ from flmgen.sdre import PointwiseChecks
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
 _IP = ctypes.POINTER(ctypes.c_int)
-F_FN = ctypes.CFUNCTYPE(None, _DP, _D, _DP)
-SDC_FN = ctypes.CFUNCTYPE(None, _DP, _D, _DP, _DP)
 
 
 class _Config(ctypes.Structure):
-    _fields_ = [("ns", ctypes.c_int), ("n_steps", ctypes.c_int), ("substeps", ctypes.c_int),
-                ("rec_every", ctypes.c_int), ("gain_every", ctypes.c_int), ("dt", _D),
-                ("r", _D), ("alpha", _D), ("q0", _DP), ("q2", _DP), ("weights_on_error", ctypes.c_int),
-                ("x_ref", _DP), ("x0", _DP), ("has_umax", ctypes.c_int), ("u_max", _D),
-                ("has_filter", ctypes.c_int), ("p", ctypes.c_int), ("idx", _IP), ("vdiag", _DP), ("w", _D),
-                ("noise_identity", ctypes.c_int), ("xhat0", _DP), ("noise", _DP),
-                ("has_torque_noise", ctypes.c_int), ("max_angle_error", _D), ("max_delta", _D)]
+    _fields_ = [("n_steps", ctypes.c_int), ("substeps", ctypes.c_int), ("rec_every", ctypes.c_int),
+                ("gain_every", ctypes.c_int), ("dt", _D), ("x_ref", _DP), ("x0", _DP), ("xhat0", _DP),
+                ("has_umax", ctypes.c_int), ("u_max", _D), ("has_filter", ctypes.c_int), ("p", ctypes.c_int),
+                ("idx", _IP), ("noise", _DP), ("has_torque_noise", ctypes.c_int), ("max_angle_error", _D),
+                ("max_delta", _D)]
 
 
 class _Output(ctypes.Structure):
     _fields_ = [("t", _DP), ("u", _DP), ("x", _DP), ("xhat", _DP), ("y", _DP),
-                ("sdre_solves", ctypes.c_long), ("sdre_failures", ctypes.c_long),
-                ("filter_solves", ctypes.c_long), ("filter_failures", ctypes.c_long),
-                ("sdre_fallback_methods", ctypes.c_int), ("filter_fallback_methods", ctypes.c_int),
-                ("worst_residual", _D), ("diverged", ctypes.c_int), ("diverged_at", _D)]
+                ("stop", ctypes.c_int), ("step_status", ctypes.c_int), ("stop_at", _D)]
 
 
-_LIBS: dict = {}
+_LOOPS: dict = {}
 
 
-def _library(folder: Path, name: str, ns: int):
-    """The compiled loop for this model, keyed by the library's content hash (a
-    regenerated model gets a new library)."""
-    csrc = Path(str(resources.files("flmgen.csrc")))
-    source = folder / f"{name}.c"
-    if not source.is_file():
-        raise ModelError(f"{folder} has no C source {source.name}; the fast path needs a generated model")
-    path = build_shared([source, csrc / "care.c", csrc / "fastloop.c"], f"{name}_fastloop",
-                        flags=("-std=c99", "-O2", f"-DCARE_NMAX={ns}"), include_dirs=[csrc])
-    key = str(path)
-    if key not in _LIBS:
-        lib = ctypes.CDLL(key)
-        lib.fl_run_sampled.restype = ctypes.c_int
-        lib.fl_run_sampled.argtypes = [ctypes.POINTER(_Config), F_FN, SDC_FN, ctypes.c_void_p,
-                                       ctypes.POINTER(_Output)]
-        lib.fl_workspace_bytes.restype = ctypes.c_ulong
-        f = ctypes.cast(lib[f"{name}_f"], F_FN)
-        sdc = ctypes.cast(lib[f"{name}_sdc"], SDC_FN)
-        ws = ctypes.create_string_buffer(lib.fl_workspace_bytes())
-        _LIBS[key] = (lib, f, sdc, ws)
-    return _LIBS[key]
+def _library(folder: Path, name: str):
+    """The compiled loop (driver + NAME.c + NAME_sdre.c) of this model, cached by the
+    library's content hash (a regenerated model gets a new library)."""
+    if not (folder / f"{name}.c").is_file():
+        raise ModelError(f"{folder} has no C source {name}.c; the fast path needs a generated model")
+    driver = Path(str(resources.files("flmgen.csrc"))) / "fastloop.c"
+    flags = (f"-DFL_PREFIX={name}", f"-DFL_UPREFIX={name.upper()}", f'-DFL_MODEL_H="{name}.h"',
+             f'-DFL_SDRE_H="{name}_sdre.h"')
+    lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop")
+    key = id(lib.lib)
+    if key not in _LOOPS:
+        fn = lib.lib.fl_run
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.POINTER(_Config), ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                       ctypes.c_void_p, ctypes.POINTER(_Output)]
+        _LOOPS[key] = lib
+    return _LOOPS[key]
+
+
+def _fallback(obj) -> str:
+    fb = getattr(obj, "fallback", None)
+    if fb is None:  # older regulator / filter objects keep it on their CARE helper
+        fb = obj.care.fallback
+    return fb
 
 
 def _p(a: np.ndarray, kind=_DP):
@@ -114,23 +129,57 @@ def _pointwise_checks(model, regulator, estimator, states, x_ref, t, opts: LoopO
 
 def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimator=None, xhat0=None,
                      noise=NO_NOISE, rng=None, options: LoopOptions = LoopOptions(), progress=None,
-                     case: str = "sdre") -> Run:
-    """Compiled equivalent of :func:`flmgen.loops.run_sampled` (see the module docstring)."""
+                     case: str = "sdre", *, scipy_retry: bool = False) -> Run:
+    """Compiled equivalent of :func:`flmgen.loops.run_sampled` (see the module docstring).
+
+    Parameters are those of :func:`flmgen.loops.run_sampled`, plus *scipy_retry*:
+    install scipy's CARE solver as the retry hook of both steps (``--solver auto``).
+
+    Raises
+    ------
+    ModelError
+        The model has no generated C folder.
+    ParameterError
+        A setting the compiled path cannot represent (the message says what to use).
+    SimulationError
+        Divergence, a CARE failure with fallback "raise", or no gain to hold.
+    """
     opts = options
     if model.folder is None:
-        raise ModelError(f"model {model.name!r} has no generated folder with C sources; the fast path needs one")
-    if regulator.care.fallback != "hold" or (estimator is not None and estimator.care.fallback != "hold"):
-        raise ParameterError("the fast path supports the 'hold' CARE fallback only")
-    if estimator is not None and estimator.alpha != regulator.alpha:
-        raise ParameterError("the fast path uses one SDC parameterisation for regulator and filter")
+        raise ModelError(f"model {model.name!r} has no generated folder with C sources; the fast path needs "
+                         "one (load it with backend='c', or use the Python loop: --solver scipy)")
     ns = model.n_states
-    lib, f, sdc, ws = _library(Path(model.folder), model.name, ns)
+    lib = _library(Path(model.folder), model.name)
+    if lib.ns != ns:
+        raise ModelError(f"{model.folder} has {lib.ns} states in its C code, the model {ns}: regenerate it")
+    emb = EmbeddedSDRE(model.folder, library=lib)
+    emb.set_scipy_retry(scipy_retry)
     rng = np.random.default_rng(0) if rng is None else rng
     n_steps = int(round(duration * opts.control_rate_hz))
     rec_every = max(1, int(round(opts.control_rate_hz / opts.record_rate_hz)))
     n_rec = n_steps // rec_every + 1
     has_f = estimator is not None
-    idx = np.array(estimator.indices if has_f else [], dtype=np.intc)
+    w8 = regulator.weights
+    scfg = emb.sdre_config(w8.base, w8.gain, float(w8.r), alpha=float(regulator.alpha), on_error=w8.on == "error",
+                           fallback=_fallback(regulator))
+    if has_f:
+        idx = np.array(estimator.indices, dtype=np.intc)
+        design = estimator.design
+        h = np.asarray(estimator.h, dtype=float)
+        expect = np.zeros((len(idx), ns))
+        expect[np.arange(len(idx)), idx] = 1.0
+        if h.shape != expect.shape or not np.array_equal(h, expect):
+            raise ParameterError("the fast path needs H to select the measured states (estimator.indices); "
+                                 "use the Python loop (--solver scipy) for another H")
+        if design.noise_input == "identity":
+            kcfg = emb.kf_config(h, estimator.v, alpha=float(estimator.alpha), KWKt=float(design.w) * np.eye(ns),
+                                 fallback=_fallback(estimator))
+        else:
+            kcfg = emb.kf_config(h, estimator.v, alpha=float(estimator.alpha), w=float(design.w),
+                                 fallback=_fallback(estimator))
+    else:
+        idx = np.zeros(0, dtype=np.intc)
+        kcfg = emb.paper_kf_config(False)  # unused
     sens_std = noise.sensor_std(tuple(int(i) for i in idx)) if has_f else np.zeros(0)
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
     noise_arr = draw_noise(rng, n_steps, np.asarray(sens_std, dtype=float), torque_std)
@@ -138,22 +187,16 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     x_ref = np.ascontiguousarray(x_ref, dtype=float)
     x0 = np.zeros(ns) if x0 is None else np.ascontiguousarray(x0, dtype=float)
     xhat0 = np.zeros(ns) if xhat0 is None else np.ascontiguousarray(xhat0, dtype=float)
-    w8 = regulator.weights
-    q0 = np.ascontiguousarray(w8.base, dtype=float)
-    q2 = np.ascontiguousarray(w8.gain, dtype=float)
-    vdiag = np.ascontiguousarray(np.diag(estimator.v) if has_f else np.ones(1), dtype=float)
-    keep = (x_ref, x0, xhat0, q0, q2, vdiag, idx, noise_arr)  # alive during the call
+    for nm, arr in (("x_ref", x_ref), ("x0", x0), ("xhat0", xhat0)):
+        if arr.shape != (ns,) or not np.all(np.isfinite(arr)):
+            raise ParameterError(f"{nm} must be a finite vector of {ns} values, got shape {arr.shape}")
+    keep = (x_ref, x0, xhat0, idx, noise_arr)  # alive during the call
 
-    cfg = _Config(ns=ns, n_steps=n_steps, substeps=opts.substeps, rec_every=rec_every,
-                  gain_every=opts.gain_every, dt=1.0 / opts.control_rate_hz, r=float(w8.r),
-                  alpha=float(regulator.alpha), q0=_p(q0), q2=_p(q2),
-                  weights_on_error=int(w8.on == "error"), x_ref=_p(x_ref), x0=_p(x0),
+    cfg = _Config(n_steps=n_steps, substeps=opts.substeps, rec_every=rec_every, gain_every=opts.gain_every,
+                  dt=1.0 / opts.control_rate_hz, x_ref=_p(x_ref), x0=_p(x0), xhat0=_p(xhat0),
                   has_umax=int(opts.u_max is not None), u_max=float(opts.u_max or 0.0),
-                  has_filter=int(has_f), p=len(idx), idx=_p(idx, _IP) if has_f else None, vdiag=_p(vdiag),
-                  w=float(estimator.design.w) if has_f else 0.0,
-                  noise_identity=int(has_f and estimator.design.noise_input == "identity"),
-                  xhat0=_p(xhat0), noise=_p(noise_arr), has_torque_noise=int(torque_std > 0),
-                  max_angle_error=float(opts.max_angle_error),
+                  has_filter=int(has_f), p=len(idx), idx=_p(idx, _IP) if has_f else None, noise=_p(noise_arr),
+                  has_torque_noise=int(torque_std > 0), max_angle_error=float(opts.max_angle_error),
                   max_delta=float(opts.max_delta_fraction * float(model.params.get("length", 1.0))))
     t = np.empty(n_rec)
     u = np.empty(n_rec)
@@ -162,30 +205,44 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     y = np.empty((n_rec, max(len(idx), 1)))
     out = _Output(t=_p(t), u=_p(u), x=_p(x), xhat=_p(xh), y=_p(y))
     wall0 = time.perf_counter()
-    code = lib.fl_run_sampled(ctypes.byref(cfg), f, sdc, ws, ctypes.byref(out))
+    code = lib.lib.fl_run(ctypes.byref(cfg), ctypes.byref(scfg), ctypes.byref(kcfg), emb.sdre_ws, emb.kf_ws,
+                          ctypes.byref(out))
     wall = time.perf_counter() - wall0
     del keep
     if progress is not None:
         progress(1.0)
     if code:
-        what = {1: "the sampled loop", 2: "the filter estimate", 3: "the first Riccati solve"}[code]
-        if code == 3:
-            raise SimulationError(f"{what} failed at t = {out.diverged_at:.4g} s and there is no gain to hold")
-        raise SimulationError(
-            f"{what} diverged at t = {out.diverged_at:.4g} s (state non-finite or outside the envelope). "
-            f"The sampled loop runs at {opts.control_rate_hz:g} Hz; raise the control rate "
-            f"(--control-rate, e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}).")
-    stats = {
-        "sdre_care_solves": int(out.sdre_solves), "sdre_care_failures": int(out.sdre_failures),
-        "filter_care_solves": int(out.filter_solves), "filter_care_failures": int(out.filter_failures),
-        "care_solves": int(out.sdre_solves + out.filter_solves),
-        "care_failures": int(out.sdre_failures + out.filter_failures),
-        "care_fallbacks": int(out.sdre_failures + out.filter_failures),
-        "care_cold_restarts": int(out.sdre_fallback_methods + out.filter_fallback_methods),
-        "care_worst_relative_residual": float(out.worst_residual),
-        "solver": "fast (C closed loop)",
-    }
+        _raise_stop(code, out, opts, _fallback(regulator) if code != 4 else _fallback(estimator))
+    st = emb.stats()
+    stats = {k: v for k, v in st.items() if has_f or not k.startswith("filter_")}
+    eqs = ("sdre", "filter") if has_f else ("sdre",)
+    stats["care_solves"] = sum(st[f"{e}_care_solves"] for e in eqs)
+    stats["care_failures"] = sum(st[f"{e}_care_failures"] for e in eqs)
+    stats["care_fallbacks"] = sum(st[f"{e}_care_{k}"] for e in eqs for k in ("held", "initial", "regularized",
+                                                                              "retried"))
+    stats["solver"] = "fast (C closed loop on NAME_sdre.c)" + (" + scipy retry" if scipy_retry else "")
     stats.update(_pointwise_checks(model, regulator, estimator, xh if has_f else x, x_ref, t, opts))
     return Run(case=case, loop="sampled-c", t=t, u=u, x=x, x_ref=x_ref, state_names=tuple(model.state_names),
                xhat=xh if has_f else None, y=y[:, : len(idx)] if has_f else None, measured=tuple(int(i) for i in idx),
                stats=stats, wall_s=wall)
+
+
+def _raise_stop(code: int, out, opts: LoopOptions, fallback: str) -> None:
+    at = float(out.stop_at)
+    status = int(out.step_status)
+    diverged = (f"The sampled loop runs at {opts.control_rate_hz:g} Hz; raise the control rate "
+                f"(--control-rate, e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}).")
+    if code in (1, 2):
+        what = "the sampled loop" if code == 1 else "the filter estimate"
+        raise SimulationError(f"{what} diverged at t = {at:.4g} s (state non-finite or outside the envelope). "
+                              + diverged)
+    what = "the SDRE Riccati solve" if code == 3 else "the filter Riccati solve"
+    if status == STATUS["NO_GAIN"]:
+        raise SimulationError(f"{what} failed at t = {at:.4g} s and there is no gain to hold")
+    if status == STATUS["FAILED"]:
+        raise SimulationError(f"{what} failed at t = {at:.4g} s (fallback {fallback!r}; use 'hold' or "
+                              "'regularize' to continue with a held or regularised gain)")
+    if status in (STATUS["NAN_INPUT"], STATUS["NONFINITE_RESULT"]):
+        raise SimulationError(f"{what} met a non-finite value at t = {at:.4g} s "
+                              f"({STATUS_NAMES[status]}): the loop diverged. " + diverged)
+    raise SimulationError(f"{what} stopped at t = {at:.4g} s with status {STATUS_NAMES.get(status, status)}")

@@ -9,7 +9,7 @@ from conftest import GENERATED
 
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_shared
-from flmgen.embedded import EmbeddedSDRE
+from flmgen.embedded import STATUS, EmbeddedSDRE
 
 BASE = np.ones(6)
 GAIN = np.array([10.0, 10.0, 100.0, 10.0, 100.0, 10.0])
@@ -68,10 +68,15 @@ def test_failure_holds_the_last_gain_and_never_nan(emb):
     emb.reset()
     x = np.array([0.1, 0.0, 0.001, 0.0, 0.0, 0.0])
     u_good, status = emb.control(good, x, x_ref)
-    assert status == 0
-    nan_cfg = emb.sdre_config(BASE, GAIN, r=float("nan"))
-    u_held, status = emb.control(nan_cfg, x, x_ref)
-    assert status != 0 and np.isfinite(u_held) and np.isclose(u_held, u_good)
+    assert status == STATUS["OK"]
+    # Q = 0 is a valid config, but the rigid-body mode (eigenvalue 0) is then
+    # unobservable on the imaginary axis: no stabilising solution exists.
+    zero_q = emb.sdre_config(np.zeros(6), np.zeros(6), r=2.0)
+    u_held, status = emb.control(zero_q, x, x_ref)
+    assert status == STATUS["HELD"] and np.isclose(u_held, u_good, rtol=1e-14)
     emb.reset()
-    u_none, status = emb.control(nan_cfg, x, x_ref)
-    assert status != 0 and u_none == 0.0
+    u_none, status = emb.control(zero_q, x, x_ref)          # first step: the origin CARE fails too
+    assert status == STATUS["NO_GAIN"] and u_none == 0.0
+    st = emb.stats()
+    assert (st["sdre_care_solves"], st["sdre_care_failures"], st["sdre_care_held"], st["sdre_care_initial"]) == \
+        (1, 1, 0, 0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flmgen import load_model
-from flmgen.errors import ParameterError, SimulationError
+from flmgen.errors import SimulationError
 from flmgen.fastloop import draw_noise, run_sampled_fast
 from flmgen.kalman import SDREKalmanFilter, TrueNoise
 from flmgen.loops import LoopOptions, run_sampled
@@ -49,7 +49,14 @@ def test_fast_loop_agrees_with_python_loop(model, case):
         noise_c, noise_py = c.y - c.x[:, idx], py.y - py.x[:, idx]
         assert np.allclose(noise_c, noise_py, rtol=0, atol=1e-12)   # the very same noise
         assert np.std(noise_py) > 1e-5
-    assert c.stats["care_failures"] == 0 and c.stats["care_worst_relative_residual"] < 1e-9
+    eqs = ("sdre",) if case == "sdre" else ("sdre", "filter")
+    assert c.stats["care_failures"] == 0 and max(c.stats[f"{e}_care_worst_residual"] for e in eqs) < 1e-9
+    # the Python loop computes both gains at every sample k = 0..n_steps; so does the compiled one
+    for e in eqs:
+        assert c.stats[f"{e}_care_solves"] == py.stats[f"{e}_care_solves"] == len(np.arange(0, 0.08, 1e-4)) + 1
+    assert c.stats["care_solves"] == py.stats["care_solves"]
+    print(case, "max |x_c - x_py| =", np.abs(c.x - py.x).max(),
+          "max |xhat_c - xhat_py| =", np.abs(c.xhat - py.xhat).max() if case != "sdre" else 0.0)
 
 
 def test_fast_loop_divergence_is_reported(model):
@@ -57,9 +64,21 @@ def test_fast_loop_divergence_is_reported(model):
         run_sampled_fast(model, SDRERegulator(model), X_REF, 0.2, options=LoopOptions(control_rate_hz=1000.0))
 
 
-def test_fast_loop_rejects_unsupported_fallback(model):
-    with pytest.raises(ParameterError, match="hold"):
-        run_sampled_fast(model, SDRERegulator(model, fallback="regularize"), X_REF, 0.01)
+def test_fast_loop_regularize_fallback_runs_and_matches_hold_when_nothing_fails(model):
+    runs = [run_sampled_fast(model, SDRERegulator(model, fallback=fb), X_REF, 0.01) for fb in ("hold", "regularize")]
+    assert np.array_equal(runs[0].x, runs[1].x)
+    assert runs[1].stats["sdre_care_regularized"] == 0 and runs[1].stats["care_fallbacks"] == 0
+
+
+def test_fast_loop_has_one_metrics_schema(model):
+    run = run_sampled_fast(model, SDRERegulator(model), X_REF, 0.005,
+                           estimator=SDREKalmanFilter(model, "kf-hub"))
+    keys = {f"{e}_care_{k}" for e in ("sdre", "filter") for k in
+            ("solves", "failures", "held", "initial", "regularized", "retried", "cold_restarts", "worst_residual")}
+    keys |= {"care_solves", "care_failures", "care_fallbacks"}
+    assert keys <= set(run.stats)
+    assert run.stats["care_fallbacks"] == sum(run.stats[f"{e}_care_{k}"] for e in ("sdre", "filter")
+                                              for k in ("held", "initial", "regularized", "retried"))
 
 
 def test_simulate_cli_compiled_path(tmp_path):
