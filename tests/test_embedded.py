@@ -80,3 +80,40 @@ def test_failure_holds_the_last_gain_and_never_nan(emb):
     st = emb.stats()
     assert (st["sdre_care_solves"], st["sdre_care_failures"], st["sdre_care_held"], st["sdre_care_initial"]) == \
         (1, 1, 0, 0)
+
+
+def test_two_models_link_into_one_program_and_match_the_python_loop(tmp_path):
+    """examples/two_models.c includes both models' headers in one translation unit,
+    links both embedded steps (each with its private solver) and runs both loops;
+    each final state is compared with flmgen's Python sampled loop (scipy CARE)."""
+    import subprocess
+    from pathlib import Path
+
+    from flmgen.cbuild import build_executable
+    from flmgen.kalman import NO_NOISE, SDREKalmanFilter
+    from flmgen.loops import LoopOptions, run_sampled
+    from flmgen.sdre import SDRERegulator
+
+    root = Path(__file__).resolve().parents[1]
+    names = ("flm2", "flm2_hub")
+    srcs = [root / "examples" / "two_models.c"]
+    for n in names:
+        srcs += [GENERATED / n / f"{n}.c", GENERATED / n / f"{n}_sdre.c"]
+    exe = build_executable(srcs, "two_models", flags=STRICT_FLAGS, include_dirs=[GENERATED / n for n in names],
+                           directory=tmp_path)
+    duration = 0.02
+    out = subprocess.run([str(exe), str(duration)], capture_output=True, text=True, timeout=120, check=True).stdout
+    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines()}
+    x_ref = np.array([1.57, 0, 0, 0, 0, 0])
+    for n in names:
+        model = load_model(n)
+        py = run_sampled(model, SDRERegulator(model), x_ref, duration, estimator=SDREKalmanFilter(model, "kf-full"),
+                         noise=NO_NOISE, options=LoopOptions(record_rate_hz=10000.0))
+        # the C program records after its last RK4 step; the Python loop records sample k = n_steps
+        assert float(rows[(n, "t")][0]) == pytest.approx(py.t[-1])
+        x_c = np.array(rows[(n, "x")], dtype=float)
+        xh_c = np.array(rows[(n, "xhat")], dtype=float)
+        assert np.allclose(x_c, py.x[-1], rtol=0, atol=1e-9), (n, x_c - py.x[-1])
+        assert np.allclose(xh_c, py.xhat[-1], rtol=0, atol=1e-9), (n, xh_c - py.xhat[-1])
+        assert abs(x_c[0]) > 1e-3                                   # the hub moved
+        assert f"{n} counters sdre 200/0 filter 200/0" in out
