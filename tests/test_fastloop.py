@@ -95,3 +95,40 @@ def test_simulate_cli_compiled_path(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     case = metrics["cases"]["kf-full"]
     assert case["loop"] == "sampled-c" and case["care_failures"] == 0 and case["care_solves"] == 2 * 501
+
+
+@pytest.mark.parametrize("opts", [LoopOptions(gain_every=3), LoopOptions(substeps=2, control_rate_hz=5000.0),
+                                  LoopOptions(gain_every=2, substeps=3, u_max=2.0)])
+def test_fast_loop_agrees_with_python_loop_with_held_gains_and_substeps(model, opts):
+    runs = []
+    for runner in (run_sampled, run_sampled_fast):
+        runs.append(runner(model, SDRERegulator(model), X_REF, 0.02, estimator=SDREKalmanFilter(model, "kf-hub"),
+                           noise=TrueNoise(), rng=np.random.default_rng(2), options=opts))
+    py, c = runs
+    assert np.allclose(c.x, py.x, rtol=0, atol=1e-8) and np.allclose(c.xhat, py.xhat, rtol=0, atol=1e-8)
+    assert np.allclose(c.u, py.u, rtol=0, atol=1e-7 * np.abs(py.u).max())
+    assert c.stats["care_solves"] == py.stats["care_solves"]
+
+
+def _zero_q_regulator(fallback):
+    """Q = 0: the rigid-body mode is unobservable, no stabilising CARE solution anywhere."""
+    from types import SimpleNamespace
+
+    w = SimpleNamespace(base=np.zeros(6), gain=np.zeros(6), r=2.0, on="error")
+    return SimpleNamespace(weights=w, alpha=1.0, fallback=fallback)
+
+
+def test_fast_loop_stops_when_there_is_no_gain_to_hold(model):
+    with pytest.raises(SimulationError, match=r"failed at t = 0 s and there is no gain to hold"):
+        run_sampled_fast(model, _zero_q_regulator("hold"), X_REF, 0.01)
+
+
+def test_fast_loop_raise_fallback_stops_at_the_first_failure(model):
+    with pytest.raises(SimulationError, match=r"failed at t = 0 s \(fallback 'raise'"):
+        run_sampled_fast(model, _zero_q_regulator("raise"), X_REF, 0.01)
+
+
+def test_fast_loop_scipy_retry_changes_nothing_when_the_c_solver_succeeds(model):
+    a = run_sampled_fast(model, SDRERegulator(model), X_REF, 0.01)
+    b = run_sampled_fast(model, SDRERegulator(model), X_REF, 0.01, scipy_retry=True)
+    assert np.array_equal(a.x, b.x) and b.stats["sdre_care_retried"] == 0
