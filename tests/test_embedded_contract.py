@@ -310,3 +310,21 @@ def test_paper_initialisers_match_the_python_defaults(emb):
         assert np.array_equal(np.array(k.V[: p * p]).reshape(p, p), np.diag(d.v))
         h = np.array(k.H[: p * NS]).reshape(p, NS)
         assert np.array_equal(h, H3[:p] if full else H3[:1])
+
+
+def test_kf_step_in_place(emb):
+    """xhat_next may alias xhat: same result as out of place; a NaN estimate is not laundered."""
+    kc = _kf(emb)
+    y = H3 @ X
+    ref, st = emb.kf_step(kc, X, 0.2, y, 1e-4)
+    assert st == STATUS["OK"]
+    emb.reset()
+    dp = ctypes.POINTER(ctypes.c_double)
+    buf = X.copy()
+    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), 0.2, y.ctypes.data_as(dp), 1e-4,
+                              emb.kf_ws, buf.ctypes.data_as(dp))
+    assert st == STATUS["OK"] and np.array_equal(buf, ref)
+    buf[1] = np.nan
+    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), 0.2, y.ctypes.data_as(dp), 1e-4,
+                              emb.kf_ws, buf.ctypes.data_as(dp))
+    assert st == STATUS["NAN_INPUT"] and np.array_equal(buf, np.zeros(NS))
