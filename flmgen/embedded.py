@@ -31,6 +31,7 @@ before anything reaches C.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,7 +156,12 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     if missing:
         raise ModelError(f"{folder} lacks {', '.join(missing)}: regenerate it with flmgen derive")
     ns = int(json.loads((folder / "model.json").read_text())["n_states"])
-    path = str(build_shared([*sources, *extra_sources], f"{name}_{stem}", flags=("-std=c99", "-O2", *extra_flags),
+    # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
+    # cache (which hashes sources and headers) would not see an edit to it: its
+    # hash enters the flags.
+    care = hashlib.sha256((folder / f"{name}_care.c").read_bytes()).hexdigest()[:16]
+    path = str(build_shared([*sources, *extra_sources], f"{name}_{stem}",
+                            flags=("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags),
                             include_dirs=[folder]))
     if path in _LIBS:
         return _LIBS[path]

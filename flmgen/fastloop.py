@@ -245,4 +245,8 @@ def _raise_stop(code: int, out, opts: LoopOptions, fallback: str) -> None:
     if status in (STATUS["NAN_INPUT"], STATUS["NONFINITE_RESULT"]):
         raise SimulationError(f"{what} met a non-finite value at t = {at:.4g} s "
                               f"({STATUS_NAMES[status]}): the loop diverged. " + diverged)
+    if status in (STATUS["BAD_CONFIG"], STATUS["BAD_ARGUMENT"]):
+        raise ParameterError(f"{what}: the compiled step rejected its configuration ({STATUS_NAMES[status]}): it "
+                             "needs R > 0, weights >= 0, finite alpha, V symmetric positive definite, W >= 0 "
+                             "(see NAME_sdre.h); fix them, or use the Python loop (--solver scipy)")
     raise SimulationError(f"{what} stopped at t = {at:.4g} s with status {STATUS_NAMES.get(status, status)}")

@@ -132,3 +132,27 @@ def test_fast_loop_scipy_retry_changes_nothing_when_the_c_solver_succeeds(model)
     a = run_sampled_fast(model, SDRERegulator(model), X_REF, 0.01)
     b = run_sampled_fast(model, SDRERegulator(model), X_REF, 0.01, scipy_retry=True)
     assert np.array_equal(a.x, b.x) and b.stats["sdre_care_retried"] == 0
+
+
+def test_fast_loop_reports_a_rejected_config_as_parameter_error(model):
+    from types import SimpleNamespace
+
+    from flmgen.errors import ParameterError
+
+    w = SimpleNamespace(base=np.ones(6), gain=np.ones(6), r=-2.0, on="error")    # R < 0
+    with pytest.raises(ParameterError, match="R > 0"):
+        run_sampled_fast(model, SimpleNamespace(weights=w, alpha=1.0, fallback="hold"), X_REF, 0.01)
+
+
+SCHEMA = {f"{e}_care_{k}" for e in ("sdre", "filter") for k in
+          ("solves", "failures", "held", "initial", "regularized", "retried", "cold_restarts", "worst_residual")}
+SCHEMA |= {"care_solves", "care_failures", "care_fallbacks"}
+
+
+@pytest.mark.xfail(strict=False, reason="the Python loop adopts the schema in the integrator's sdre/kalman refactor")
+def test_python_and_compiled_loops_report_the_same_care_keys(model):
+    runs = [runner(model, SDRERegulator(model), X_REF, 0.002, estimator=SDREKalmanFilter(model, "kf-hub"))
+            for runner in (run_sampled, run_sampled_fast)]
+    py, c = ({k for k in r.stats if k.startswith(("sdre_care", "filter_care", "care_"))} for r in runs)
+    assert SCHEMA <= c
+    assert py == c
