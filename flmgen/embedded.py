@@ -192,6 +192,8 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
         getattr(lib, f"{name}_{which}_set_care_hook").restype = None
         getattr(lib, f"{name}_{which}_stats").argtypes = [ctypes.c_void_p, ctypes.POINTER(StepStats)]
         getattr(lib, f"{name}_{which}_stats").restype = None
+    getattr(lib, f"{name}_sdre_get_gain").restype = ctypes.c_int
+    getattr(lib, f"{name}_sdre_get_gain").argtypes = [ctypes.c_void_p, _DP]
     getattr(lib, f"{name}_sdre_config_paper").restype = sdre_t
     getattr(lib, f"{name}_kf_config_paper").restype = kf_t
     getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int]
@@ -316,6 +318,12 @@ class EmbeddedSDRE:
     def _y(self, cfg, y) -> np.ndarray:
         arr = np.atleast_1d(np.asarray(y))
         return _vector("y", arr, int(cfg.p) if 1 <= cfg.p <= self.ns else None)
+
+    def gain(self) -> np.ndarray | None:
+        """The held controller gain K (NS,) (``u = -K (x - x_ref)``), None before the first gain."""
+        k = np.zeros(self.ns)
+        ok = getattr(self.lib, f"{self.name}_sdre_get_gain")(self.sdre_ws, k.ctypes.data_as(_DP))
+        return k if ok else None
 
     # --- steps --------------------------------------------------------------------
     def control(self, cfg, x, x_ref) -> tuple[float, int]:

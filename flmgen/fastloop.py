@@ -32,7 +32,8 @@ E in {sdre, filter}: ``E_care_solves``, ``E_care_failures``, ``E_care_held``,
 
 Pointwise controllability / observability checks are evaluated afterwards in
 Python on the recorded estimates (every ``check_every_s``), not inside the loop;
-their gains are solved by the regulator's own solver, outside the C counts.
+their gains come from the same embedded step on a fresh workspace, outside the
+run's counts.
 """
 
 from __future__ import annotations
@@ -116,14 +117,19 @@ def draw_noise(rng: np.random.Generator, n_steps: int, sensor_std: np.ndarray, t
     return np.ascontiguousarray(np.concatenate([block, z[n_steps * per:] * sensor_std]))
 
 
-def _pointwise_checks(model, regulator, estimator, states, x_ref, t, opts: LoopOptions) -> dict:
-    """PBH margins and the fastest closed-loop pole at recorded states every ``check_every_s``."""
+def _pointwise_checks(model, emb: EmbeddedSDRE, scfg, alpha: float, h, states, x_ref, t,
+                      opts: LoopOptions) -> dict:
+    """PBH margins and the fastest closed-loop pole at recorded states every ``check_every_s``.
+
+    The gain at each checked state is that of the embedded controller step (a
+    fresh workspace, so the run's counters are untouched)."""
     checks = PointwiseChecks()
     step = max(1, int(round(opts.check_every_s / max(t[1] - t[0], 1e-300)))) if len(t) > 1 else 1
+    emb.reset()
     for k in range(0, len(t), step):
         xk = states[k]
-        checks.update(model, xk, regulator.alpha, regulator.gain(xk, x_ref),
-                      estimator.h if estimator is not None else None)
+        emb.control(scfg, xk, x_ref)
+        checks.update(model, xk, alpha, emb.gain(), h)
     return checks.as_dict()
 
 
@@ -221,7 +227,9 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     stats["care_fallbacks"] = sum(st[f"{e}_care_{k}"] for e in eqs for k in ("held", "initial", "regularized",
                                                                               "retried"))
     stats["solver"] = "fast (C closed loop on NAME_sdre.c)" + (" + scipy retry" if scipy_retry else "")
-    stats.update(_pointwise_checks(model, regulator, estimator, xh if has_f else x, x_ref, t, opts))
+    stats.update(_pointwise_checks(model, emb, scfg, float(regulator.alpha),
+                                   np.asarray(estimator.h, dtype=float) if has_f else None,
+                                   xh if has_f else x, x_ref, t, opts))
     return Run(case=case, loop="sampled-c", t=t, u=u, x=x, x_ref=x_ref, state_names=tuple(model.state_names),
                xhat=xh if has_f else None, y=y[:, : len(idx)] if has_f else None, measured=tuple(int(i) for i in idx),
                stats=stats, wall_s=wall)

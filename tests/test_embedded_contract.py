@@ -328,3 +328,14 @@ def test_kf_step_in_place(emb):
     st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), 0.2, y.ctypes.data_as(dp), 1e-4,
                               emb.kf_ws, buf.ctypes.data_as(dp))
     assert st == STATUS["NAN_INPUT"] and np.array_equal(buf, np.zeros(NS))
+
+
+def test_held_gain_is_readable(emb, model):
+    assert emb.gain() is None
+    cfg = _good(emb)
+    u, st = emb.control(cfg, X, X_REF)
+    a, b = model.sdc(X, 1.0)
+    q = np.diag(np.ones(NS) + paper_weights(2).gain * (X - X_REF) ** 2)
+    k = b @ sl.solve_continuous_are(a, b[:, None], q, np.array([[2.0]])) / 2.0
+    assert st == STATUS["OK"] and np.allclose(emb.gain(), k, rtol=1e-8)
+    assert u == pytest.approx(-emb.gain() @ (X - X_REF), rel=1e-14)
