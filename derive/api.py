@@ -89,10 +89,11 @@ def validate_name(name: str) -> str:
     if name in sys.stdlib_module_names or name in SHADOWED:
         raise ParameterError(f"model name {name!r} would shadow the Python module {name!r} "
                              "for anyone importing the generated NAME.py; choose another name")
-    stems = {Path(f).stem.lower() for f in VERBATIM}
+    stems = {Path(f).stem.lower() for f in VERBATIM} | {"care"}
     if name.lower() in stems:
-        raise ParameterError(f"model name {name!r} collides with the file {name.lower()}.c copied into "
-                             "every model folder; choose another name")
+        raise ParameterError(f"model name {name!r} is reserved: it is the name of the CARE solver whose "
+                             f"private copy (NAME_care.c) and identifiers (care_*) every model folder "
+                             "carries; choose another name")
     for suffix in RESERVED_SUFFIXES:
         if name.lower().endswith(suffix):
             raise ParameterError(f"model name {name!r} ends in {suffix!r}, reserved for generated companion "

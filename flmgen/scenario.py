@@ -151,14 +151,17 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
         run = run_continuous(model, reg, x_ref, scenario.duration, estimator=est, options=scenario.options,
                              progress=progress, case=case)
     else:
+        extra = {}
         if compiled:
             from flmgen.fastloop import run_sampled_fast as sampled
+
+            extra["scipy_retry"] = solver == "auto"
         else:
             sampled = run_sampled
         run = sampled(model, reg, x_ref, scenario.duration, estimator=est,
                       noise=scenario.noise if est is not None else NO_NOISE,
                       rng=np.random.default_rng([scenario.seed, CASES.index(case)]),
-                      options=scenario.options, progress=progress, case=case)
+                      options=scenario.options, progress=progress, case=case, **extra)
     run.stats["solver"] = solver
     return run
 

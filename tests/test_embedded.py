@@ -9,7 +9,7 @@ from conftest import GENERATED
 
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_shared
-from flmgen.embedded import EmbeddedSDRE
+from flmgen.embedded import STATUS, EmbeddedSDRE
 
 BASE = np.ones(6)
 GAIN = np.array([10.0, 10.0, 100.0, 10.0, 100.0, 10.0])
@@ -68,10 +68,52 @@ def test_failure_holds_the_last_gain_and_never_nan(emb):
     emb.reset()
     x = np.array([0.1, 0.0, 0.001, 0.0, 0.0, 0.0])
     u_good, status = emb.control(good, x, x_ref)
-    assert status == 0
-    nan_cfg = emb.sdre_config(BASE, GAIN, r=float("nan"))
-    u_held, status = emb.control(nan_cfg, x, x_ref)
-    assert status != 0 and np.isfinite(u_held) and np.isclose(u_held, u_good)
+    assert status == STATUS["OK"]
+    # Q = 0 is a valid config, but the rigid-body mode (eigenvalue 0) is then
+    # unobservable on the imaginary axis: no stabilising solution exists.
+    zero_q = emb.sdre_config(np.zeros(6), np.zeros(6), r=2.0)
+    u_held, status = emb.control(zero_q, x, x_ref)
+    assert status == STATUS["HELD"] and np.isclose(u_held, u_good, rtol=1e-14)
     emb.reset()
-    u_none, status = emb.control(nan_cfg, x, x_ref)
-    assert status != 0 and u_none == 0.0
+    u_none, status = emb.control(zero_q, x, x_ref)          # first step: the origin CARE fails too
+    assert status == STATUS["NO_GAIN"] and u_none == 0.0
+    st = emb.stats()
+    assert (st["sdre_care_solves"], st["sdre_care_failures"], st["sdre_care_held"], st["sdre_care_initial"]) == \
+        (1, 1, 0, 0)
+
+
+def test_two_models_link_into_one_program_and_match_the_python_loop(tmp_path):
+    """examples/two_models.c includes both models' headers in one translation unit,
+    links both embedded steps (each with its private solver) and runs both loops;
+    each final state is compared with flmgen's Python sampled loop (scipy CARE)."""
+    import subprocess
+    from pathlib import Path
+
+    from flmgen.cbuild import build_executable
+    from flmgen.kalman import NO_NOISE, SDREKalmanFilter
+    from flmgen.loops import LoopOptions, run_sampled
+    from flmgen.sdre import SDRERegulator
+
+    root = Path(__file__).resolve().parents[1]
+    names = ("flm2", "flm2_hub")
+    srcs = [root / "examples" / "two_models.c"]
+    for n in names:
+        srcs += [GENERATED / n / f"{n}.c", GENERATED / n / f"{n}_sdre.c"]
+    exe = build_executable(srcs, "two_models", flags=STRICT_FLAGS, include_dirs=[GENERATED / n for n in names],
+                           directory=tmp_path)
+    duration = 0.02
+    out = subprocess.run([str(exe), str(duration)], capture_output=True, text=True, timeout=120, check=True).stdout
+    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines()}
+    x_ref = np.array([1.57, 0, 0, 0, 0, 0])
+    for n in names:
+        model = load_model(n)
+        py = run_sampled(model, SDRERegulator(model), x_ref, duration, estimator=SDREKalmanFilter(model, "kf-full"),
+                         noise=NO_NOISE, options=LoopOptions(record_rate_hz=10000.0))
+        # the C program records after its last RK4 step; the Python loop records sample k = n_steps
+        assert float(rows[(n, "t")][0]) == pytest.approx(py.t[-1])
+        x_c = np.array(rows[(n, "x")], dtype=float)
+        xh_c = np.array(rows[(n, "xhat")], dtype=float)
+        assert np.allclose(x_c, py.x[-1], rtol=0, atol=1e-9), (n, x_c - py.x[-1])
+        assert np.allclose(xh_c, py.xhat[-1], rtol=0, atol=1e-9), (n, xh_c - py.xhat[-1])
+        assert abs(x_c[0]) > 1e-3                                   # the hub moved
+        assert f"{n} counters sdre 200/0 filter 200/0" in out
