@@ -19,7 +19,7 @@ from flmgen.derive.description import dumps, parse_expressions
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from flmgen.atomic import atomic_folder
+from flmgen.atomic import MARKER, atomic_folder, marker_text
 
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
@@ -237,13 +237,14 @@ def render(desc: dict) -> dict[str, str]:
     csrc = resources.files("flmgen.csrc")
     for name in VERBATIM:
         files[name] = csrc.joinpath(name).read_text()
+    files[MARKER] = marker_text("flmgen derive")  # ownership marker (flmgen.atomic), deterministic
     return files
 
 
 def write_atomically(files: dict[str, str], dest: Path) -> list[Path]:
     """Write *files* into folder *dest*, replacing it whole, never half-written."""
     dest = Path(dest)
-    with atomic_folder(dest) as tmp:
+    with atomic_folder(dest, "flmgen derive") as tmp:
         for name, text in sorted(files.items()):
             with open(tmp / name, "w", newline="\n") as fh:
                 fh.write(text)

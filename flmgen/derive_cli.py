@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import click
@@ -26,7 +27,10 @@ FAMILIES = ("clamped-free", "hub-exact")
 @library_errors
 def derive(n_modes, params_file, shapes, name, out_dir, force, quiet):
     """Derive an N-mode model and emit its NumPy module and model description."""
-    from flmgen.derive.api import derive_model
+    from flmgen.atomic import check_destination
+    from flmgen.derive.api import default_name, derive_model, validate_name
+
+    check_destination(os.path.join(out_dir, validate_name(name or default_name(n_modes, shapes))), "flmgen derive")
 
     t0 = time.perf_counter()
 

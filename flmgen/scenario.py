@@ -198,14 +198,17 @@ def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
     )
 
 
-def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, figures: bool = True) -> dict:
+def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, figures: bool = True,
+                  what: str = "flmgen simulate") -> dict:
     """Write ``<case>.csv``, ``metrics.json`` and the figures into *out* atomically.
 
     Everything is written into a temporary folder next to *out* and moved into
     place at the end (an existing *out* is replaced), so a failed or
     interrupted run never leaves a half-written folder. Returns the metrics.
+    An existing *out* not written by flmgen is refused (:mod:`flmgen.atomic`);
+    *what* names the writer in the folder's marker file.
     """
-    with atomic_folder(out) as tmp:
+    with atomic_folder(out, what) as tmp:
         for case, run in runs.items():
             write_csv(run, tmp / f"{case}.csv")
         metrics = scenario_metrics(model, runs, scenario)

@@ -44,6 +44,9 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     Writes <case>.csv, metrics.json and PNG figures (paper Figures 2-8) into --out
     and prints a table of the metrics.
     """
+    from flmgen.atomic import check_destination
+
+    check_destination(out, "flmgen simulate")  # before any simulation (flmgen.atomic)
     from flmgen.loops import LoopOptions
     from flmgen.model import load_model
     from flmgen.scenario import Scenario, expand_cases, format_table, run_scenario, write_outputs

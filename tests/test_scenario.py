@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from flmgen.atomic import MARKER, marker_text
 from flmgen.errors import SimulationError
 from flmgen.loops import LoopOptions, run_continuous, run_sampled
 from flmgen.metrics import decay_time, overshoot_pct, settling_time
@@ -74,6 +75,7 @@ def test_outputs_are_written_atomically(model, tmp_path, monkeypatch):
     out = tmp_path / "res"
     out.mkdir()
     (out / "stale.txt").write_text("old")
+    (out / MARKER).write_text(marker_text())  # an earlier flmgen output: may be replaced whole
     metrics = write_outputs(model, runs, scen, out)
     assert not (out / "stale.txt").exists()
     header = (out / "kf-full.csv").read_text().splitlines()[0].split(",")

@@ -143,9 +143,9 @@ def write_comparison(models: dict, runs: dict, scenario, out: Path, figures: boo
     from flmgen.atomic import atomic_folder
     from flmgen.scenario import write_outputs
 
-    with atomic_folder(out) as tmp:
+    with atomic_folder(out, "flmgen compare-paper") as tmp:
         for name, model in models.items():
-            write_outputs(model, runs[name], scenario, tmp / name, figures=False)
+            write_outputs(model, runs[name], scenario, tmp / name, figures=False, what="flmgen compare-paper")
         metrics = comparison_metrics(models, runs, scenario)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         (tmp / "metrics.txt").write_text(format_comparison(metrics) + "\n")

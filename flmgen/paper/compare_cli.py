@@ -27,6 +27,9 @@ def compare_paper(derived: str, case: str, duration: float, out: Path, no_figure
     Writes overlaid figures (cmp_<case>.png), metrics.json / metrics.txt and each
     model's CSVs into --out, and prints the metrics table.
     """
+    from flmgen.atomic import check_destination
+
+    check_destination(out, "flmgen compare-paper")  # before any simulation (flmgen.atomic)
     from flmgen.paper.compare import format_comparison, run_comparison, write_comparison
     from flmgen.scenario import Scenario, expand_cases
 
