@@ -68,9 +68,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import ctypes.util
 import errno
 import fnmatch
+import functools
 import json
 import os
 import re
@@ -288,9 +288,11 @@ def _fault(point: str) -> None:
 
 
 def _flock(fd: int, blocking: bool = True) -> bool:
-    """flock(LOCK_EX) *fd*; False if non-blocking and taken. Unsupported locks count as taken-free."""
-    import fcntl
-
+    """flock(LOCK_EX) *fd*; False if non-blocking and taken. Where locks are unsupported: True."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no locking
+        return True
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
     except OSError as exc:
@@ -323,8 +325,7 @@ class _ParentLocks:
             if entry[1] == 0:
                 fd = _open_dir(parent)
                 try:
-                    if os.name == "posix":
-                        _flock(fd)
+                    _flock(fd)
                 except BaseException:
                     os.close(fd)
                     raise
@@ -345,7 +346,12 @@ _PARENT_LOCKS = _ParentLocks()
 # --------------------------------------------------------------------------- removal, swap
 
 def _remove(path: Path) -> None:
-    """Remove flmgen folder *path*, its marker last (a half-removed leftover stays recognisable)."""
+    """Remove flmgen folder *path*, its marker last (a half-removed leftover stays recognisable).
+
+    A legacy folder (no marker) is marked first, for the same reason.
+    """
+    if not (path / MARKER).is_file():
+        (path / MARKER).write_text(marker_text())
     first = True
     for p in sorted(path.iterdir()):
         if p.name == MARKER:
@@ -362,17 +368,25 @@ def _remove(path: Path) -> None:
     path.rmdir()
 
 
-def _exchange(a: Path, b: Path) -> bool:
-    """Atomically exchange *a* and *b* (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+@functools.lru_cache(maxsize=1)
+def _renameat2():
+    """libc's ``renameat2`` (glibc >= 2.28) or None."""
     if not sys.platform.startswith("linux"):
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
-        fn = libc.renameat2
+        fn = ctypes.CDLL(None, use_errno=True).renameat2  # libc is loaded into every CPython
     except (OSError, AttributeError):
-        return False
+        return None
     fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
     fn.restype = ctypes.c_int
+    return fn
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically exchange *a* and *b* (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    fn = _renameat2()
+    if fn is None:
+        return False
     if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
         return True
     err = ctypes.get_errno()

@@ -274,6 +274,23 @@ def test_sigkill_leaves_old_or_new_and_next_run_cleans_up(tmp_path, flags, point
     assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "out"]
 
 
+def test_killed_while_removing_an_unmarked_legacy_folder_is_still_cleaned(tmp_path):
+    """An older flmgen's result folder (no marker) is replaced; a kill half-way through removing it
+    leaves a leftover that the next run still recognises as flmgen's and removes."""
+    dest = tmp_path / "out"
+    dest.mkdir()
+    (dest / "metrics.json").write_text(json.dumps({"model": {}, "scenario": {}, "cases": {}}))
+    for name in ("sdre.csv", "sdre_extra.csv"):  # sort after metrics.json, which goes first
+        (dest / name).write_text("old")
+    killed = _write(dest, "new", fault="removing-old")
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert _version(dest) == "new"
+    (left,) = [p for p in tmp_path.iterdir() if p.name != "out"]
+    assert "metrics.json" not in {p.name for p in left.iterdir()}  # half removed
+    assert _write(dest, "third").returncode == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and _version(dest) == "third"
+
+
 def test_fault_points_cover_the_swap():
     from flmgen.atomic import FAULT_POINTS
 
