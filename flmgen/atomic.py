@@ -323,19 +323,23 @@ class _ParentLocks:
             entry = self._locks.setdefault(key, [threading.RLock(), 0, None])
         with entry[0]:
             if entry[1] == 0:
-                fd = _open_dir(parent)
                 try:
-                    _flock(fd)
-                except BaseException:
-                    os.close(fd)
-                    raise
+                    fd = _open_dir(parent)
+                except OSError:  # e.g. a write-only drop folder: no lock rather than no output
+                    fd = None
+                if fd is not None:
+                    try:
+                        _flock(fd)
+                    except BaseException:
+                        os.close(fd)
+                        raise
                 entry[2] = fd
             entry[1] += 1
             try:
                 yield
             finally:
                 entry[1] -= 1
-                if entry[1] == 0:
+                if entry[1] == 0 and entry[2] is not None:
                     os.close(entry[2])  # closing releases the flock
                     entry[2] = None
 
