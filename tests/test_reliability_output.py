@@ -351,3 +351,35 @@ def test_concurrent_writers_all_succeed_and_leave_one_version(tmp_path, flags):
     assert [rc for rc, _ in results] == [0] * n, results
     assert _version(dest) in {f"v{i}" for i in range(n)}
     assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
+
+
+def test_threads_and_nested_writes_in_one_process(tmp_path):
+    """Threads writing one destination are serialised too; a write nested inside another's temporary
+    folder (as compare-paper does) reuses the lock instead of deadlocking."""
+    import threading
+
+    from flmgen.atomic import MARKER, atomic_folder
+
+    dest = tmp_path / "out"
+    errors = []
+
+    def write(i):
+        try:
+            with atomic_folder(dest, "test writer") as tmp:
+                with atomic_folder(tmp / "sub", "test writer") as inner:
+                    (inner / "c.txt").write_text(f"t{i}")
+                for name in ("a.txt", "b.txt"):
+                    (tmp / name).write_text(f"t{i}")
+        except Exception as exc:  # noqa: BLE001 - collected and asserted below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=write, args=(i,)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert not errors and not any(t.is_alive() for t in threads)
+    assert (dest / "sub" / MARKER).is_file()
+    (dest / "sub" / MARKER).unlink()  # the nested folder is marked as well; _version expects one marker
+    assert _version(dest) in {f"t{i}" for i in range(6)}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
