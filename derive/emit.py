@@ -19,7 +19,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from flmgen.atomic import atomic_folder
+from flmgen.atomic import MARKER, atomic_folder, marker_text
 from flmgen.derive.description import dumps, parse_expressions
 from flmgen.derive.regen import regenerate_command
 
@@ -303,13 +303,14 @@ def render(desc: dict) -> dict[str, str]:
     for name in VERBATIM:
         files[name] = csrc.joinpath(name).read_text()
     files.update(private_solver(desc["name"], desc["n_states"]))
+    files[MARKER] = marker_text("flmgen derive")  # ownership marker (flmgen.atomic), deterministic
     return files
 
 
 def write_atomically(files: dict[str, str], dest: Path) -> list[Path]:
     """Write *files* into folder *dest*, replacing it whole, never half-written."""
     dest = Path(dest)
-    with atomic_folder(dest) as tmp:
+    with atomic_folder(dest, "flmgen derive") as tmp:
         for name, text in sorted(files.items()):
             with open(tmp / name, "w", newline="\n") as fh:
                 fh.write(text)

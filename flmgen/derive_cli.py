@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import click
@@ -52,6 +53,13 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
         name = name or inputs["name"]
         if ctx.get_parameter_source("out_dir") is click.core.ParameterSource.DEFAULT:
             out_dir = inputs["out_dir"]
+    from flmgen.atomic import check_destination
+    from flmgen.derive.api import default_name, validate_name
+    from flmgen.derive.modes import validate_modes
+
+    n_modes, shapes = validate_modes(n_modes, shapes)
+    check_destination(os.path.join(out_dir, validate_name(default_name(n_modes, shapes) if name is None else name)),
+                      "flmgen derive")
 
     def progress(msg: str) -> None:
         if not quiet:
