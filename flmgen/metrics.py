@@ -32,8 +32,110 @@ def overshoot_pct(y: np.ndarray, start: float, target: float) -> float:
     return float(max(0.0, beyond.max()) * 100.0)
 
 
-def decay_time(t: np.ndarray, d: np.ndarray, fraction: float = 0.02) -> float:
-    """Time after which ``|d|`` stays below *fraction* of its peak (s)."""
+#: Defaults of :func:`decay_time`: 2 % of the peak, 5 x the steady-state RMS,
+#: the steady state measured over the last quarter of the record.
+DECAY_FRACTION = 0.02
+DECAY_NOISE_MULTIPLE = 5.0
+DECAY_TAIL = 0.25
+
+
+def noise_floor(d: np.ndarray, tail: float = DECAY_TAIL) -> tuple[float, bool]:
+    """Steady-state RMS of *d* over the last *tail* fraction of the record.
+
+    Parameters
+    ----------
+    d : ndarray, shape (K,)
+        A recorded signal (e.g. a modal coordinate, m).
+    tail : float
+        Fraction of the record (at its end) taken as the steady state, in (0, 1).
+
+    Returns
+    -------
+    (rms, steady) : (float, bool)
+        The RMS of the tail (units of *d*), and whether the tail looks steady:
+        the RMS of its first half is at most 1.5 times that of its second half
+        (a signal still decaying faster than that within the tail has not
+        reached its floor yet).
+    """
+    n = len(d)
+    k = max(4, int(round(tail * n)))
+    if n < k:
+        return 0.0, False
+    seg = np.asarray(d[n - k:], dtype=float)
+    first, second = seg[: k // 2], seg[k // 2:]
+    r1, r2 = float(np.sqrt(np.mean(first**2))), float(np.sqrt(np.mean(second**2)))
+    return float(np.sqrt(np.mean(seg**2))), r1 <= 1.5 * r2
+
+
+def decay_band(d: np.ndarray, fraction: float = DECAY_FRACTION, noise_multiple: float = DECAY_NOISE_MULTIPLE,
+               tail: float = DECAY_TAIL) -> float:
+    """Half-width of the band that :func:`decay_time` waits for ``|d|`` to stay in (units of *d*).
+
+    ``max(fraction * peak, noise_multiple * floor)`` with ``floor`` the
+    steady-state RMS of :func:`noise_floor` when the tail is steady, else
+    ``fraction * peak``. ``inf`` when that noise band exceeds 10 % of the peak
+    (the transient is not clearly above its steady level: an oscillation that
+    does not decay within the record, or noise with no transient above it).
+    """
+    peak = float(np.abs(d).max()) if len(d) else 0.0
+    band = fraction * peak
+    floor, steady = noise_floor(d, tail)
+    if steady and noise_multiple * floor > band:
+        if noise_multiple * floor > 0.1 * peak:
+            return float("inf")
+        band = noise_multiple * floor
+    return band
+
+
+def decay_time(t: np.ndarray, d: np.ndarray, fraction: float = DECAY_FRACTION,
+               noise_multiple: float = DECAY_NOISE_MULTIPLE, tail: float = DECAY_TAIL) -> float:
+    """Time after which ``|d|`` stays inside the decay band to the end of the record (s).
+
+    The band (:func:`decay_band`) is the larger of *fraction* of the peak of
+    ``|d|`` and *noise_multiple* times the steady-state RMS measured over the
+    last *tail* of the record, so measurement/process noise that keeps a
+    decayed mode jittering (the filter cases) does not count as vibration:
+    a 2 % band alone is crossed by the noise long after the transient died out.
+
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+        Sample times, s.
+    d : ndarray, shape (K,)
+        The signal (e.g. a modal coordinate delta_i, m).
+    fraction, noise_multiple, tail : float
+        See above (defaults 0.02, 5, 0.25).
+
+    Returns
+    -------
+    float
+        The decay time (s); ``t[0]`` if ``|d|`` never leaves the band, ``0.0``
+        for an identically zero signal, and ``inf`` (``null`` in metrics.json,
+        ``-`` in the tables) when the signal does not decay within the run: it
+        is outside the band at the last sample, or its steady level is not
+        clearly below its peak (see :func:`decay_band`).
+    """
+    mag = np.abs(d)
+    peak = mag.max()
+    if peak == 0:
+        return 0.0
+    band = decay_band(d, fraction, noise_multiple, tail)
+    if not np.isfinite(band):
+        return float("inf")
+    above = np.nonzero(mag > band)[0]
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return float("inf")
+    return float(t[above[-1] + 1])
+
+
+def decay_time_2pct(t: np.ndarray, d: np.ndarray, fraction: float = DECAY_FRACTION) -> float:
+    """The former definition: time after which ``|d|`` stays below *fraction* of its peak (s).
+
+    Kept for comparison (tests, benchmarks); it counts noise crossings of the
+    band as vibration.
+    """
     mag = np.abs(d)
     peak = mag.max()
     if peak == 0:
@@ -53,8 +155,11 @@ def run_metrics(run, model=None) -> dict:
 
     Keys: ``settling_time_s`` (2 % band of the reference hub angle),
     ``overshoot_pct``, ``peak_torque_Nm``, ``peak_delta_m`` and
-    ``vibration_decay_s`` (per mode: time after which ``|delta_i|`` stays below
-    2 % of its peak), ``peak_tip_deflection_m`` (if *model* given), and in the
+    ``vibration_decay_s`` (per mode: :func:`decay_time`, the time after which
+    ``|delta_i|`` stays within the larger of 2 % of its peak and 5 x its
+    steady-state RMS; ``inf``, i.e. ``null`` in JSON, when it does not decay
+    within the run), ``vibration_band_m`` (that band per mode, m),
+    ``peak_tip_deflection_m`` (if *model* given), and in the
     filter cases ``estimation_rms`` (per state) and ``measurement_rms`` (raw
     sensor error per measured state), plus the run's CARE counters, pointwise
     check results and ``wall_s``.
@@ -71,6 +176,7 @@ def run_metrics(run, model=None) -> dict:
         "peak_torque_Nm": float(np.abs(run.u).max()),
         "peak_delta_m": {names[2 + 2 * i]: float(np.abs(x[:, 2 + 2 * i]).max()) for i in range(n_modes)},
         "vibration_decay_s": {names[2 + 2 * i]: decay_time(t, x[:, 2 + 2 * i]) for i in range(n_modes)},
+        "vibration_band_m": {names[2 + 2 * i]: decay_band(x[:, 2 + 2 * i]) for i in range(n_modes)},
     }
     if model is not None:
         out["peak_tip_deflection_m"] = float(np.abs(model.tip_deflection(x.T)).max())
