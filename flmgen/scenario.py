@@ -37,7 +37,7 @@ from flmgen.errors import CompilerError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise, paper_design
 from flmgen.loops import LoopOptions, Run, run_continuous, run_sampled
 from flmgen.metrics import run_metrics
-from flmgen.sdre import SDRERegulator, paper_weights
+from flmgen.sdre import SDRERegulator, Weights, paper_weights
 
 CASES = ("sdre", "kf-hub", "kf-full")
 LOOPS = ("auto", "sampled", "continuous")
@@ -70,6 +70,9 @@ class Scenario:
         The filter's design process-noise intensity W (paper 0.5).
     noise_input : {"input", "identity"}
         The paper's K in eq. 17 (see :class:`flmgen.kalman.FilterDesign`).
+    weights : flmgen.sdre.Weights, optional
+        The SDRE weights ``Q(z)``, ``R``; default (None) Section 6.1's,
+        ``paper_weights(n_modes, on=weights_on)`` (:meth:`weights_for`).
     """
 
     reference: float = 1.57
@@ -83,6 +86,14 @@ class Scenario:
     noise: TrueNoise = field(default_factory=TrueNoise)
     filter_w: float = 0.5
     noise_input: str = "input"
+    weights: Weights | None = None
+
+    def weights_for(self, model) -> Weights:
+        """The SDRE weights of this scenario on *model* (ParameterError if their size does not fit)."""
+        w = self.weights if self.weights is not None else paper_weights(model.n_modes, on=self.weights_on)
+        if len(w.base) != model.n_states or len(w.gain) != model.n_states:
+            raise ParameterError(f"the weights have {len(w.base)} states, model {model.name!r} has {model.n_states}")
+        return w
 
     def __post_init__(self) -> None:
         if self.loop not in LOOPS:
@@ -95,6 +106,9 @@ class Scenario:
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["noise"] = {k: float(v) for k, v in d["noise"].items()}
+        w = self.weights
+        d["weights"] = None if w is None else {"r": float(w.r), "on": w.on, "q0": [float(v) for v in w.base],
+                                               "q2": [float(v) for v in w.gain]}
         return d
 
 
@@ -124,7 +138,7 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
     """Run one case of the scenario on *model* and return the recorded :class:`Run`."""
     expand_cases(case)
     solver = resolve_solver(scenario.solver)
-    weights = paper_weights(model.n_modes, on=scenario.weights_on)
+    weights = scenario.weights_for(model)
     reg = SDRERegulator(model, weights, solver=solver, fallback=scenario.fallback)
     x_ref = np.zeros(model.n_states)
     x_ref[0] = scenario.reference
@@ -182,7 +196,9 @@ def _jsonable(obj):
 
 
 def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
-    """The ``metrics.json`` document: model, settings, and :func:`run_metrics` per case."""
+    """The ``metrics.json`` document: model, settings, the SDRE weights used, and :func:`run_metrics` per case."""
+    from flmgen.weights_file import weights_to_dict
+
     return _jsonable(
         {
             "model": {
@@ -193,6 +209,7 @@ def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
                 "natural_frequencies_hz": list(model.natural_frequencies_hz),
             },
             "scenario": scenario.as_dict(),
+            "weights": weights_to_dict(scenario.weights_for(model), model.state_names),
             "cases": {case: run_metrics(run, model) for case, run in runs.items()},
         }
     )
@@ -256,4 +273,10 @@ def format_table(metrics: dict) -> str:
             )
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+    table = "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+    return table + "\n" + TABLE_NOTE
+
+
+#: Printed under :func:`format_table`.
+TABLE_NOTE = ("decay s: time after which |delta_i| stays within the larger of 2 % of its peak and 5 x its "
+              "steady-state rms;\n'-' = never settled / does not decay within the run (null in metrics.json).")

@@ -42,3 +42,31 @@ def test_compare_needs_two_models():
 
     with pytest.raises(ParameterError):
         run_comparison(("paper", "paper"), ("sdre",))
+
+
+def test_compare_on_the_compiled_path_matches_the_reference_path(tmp_path):
+    """--backend c --solver fast runs both models (the paper preset through its C transcription) in the
+    compiled loop; the same sampled scenario on the reference path gives the same metrics."""
+    out = tmp_path / "c"
+    res = CliRunner().invoke(main, ["compare-paper", "--case", "kf-full", "--duration", "0.05", "--backend", "c",
+                                    "--solver", "fast", "--out", str(out), "--no-figures", "-q"])
+    assert res.exit_code == 0, res.output
+    fast = json.loads((out / "metrics.json").read_text())["models"]
+    assert {m["cases"]["kf-full"]["loop"] for m in fast.values()} == {"sampled-c"}
+    assert fast["paper"]["model"]["backend"] == "c"
+    from flmgen.paper.compare import run_comparison
+    from flmgen.scenario import Scenario
+
+    models, runs = run_comparison(("paper", "flm2"), ("kf-full",), Scenario(duration=0.05, solver="fast"))
+    for name in ("paper", "flm2"):
+        assert runs[name]["kf-full"].loop == "sampled"
+        assert fast[name]["cases"]["kf-full"]["peak_torque_Nm"] == pytest.approx(
+            float(abs(runs[name]["kf-full"].u).max()), rel=1e-9)
+    assert "[1] time after which |delta_i| stays within" in res.output
+
+
+def test_compare_rejects_an_unknown_backend():
+    from flmgen.paper.compare import run_comparison
+
+    with pytest.raises(ParameterError, match="backend"):
+        run_comparison(("paper", "flm2"), ("sdre",), backend="fortran")

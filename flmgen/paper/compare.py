@@ -33,12 +33,30 @@ ROWS = (
     ("peak |v(L)| (mm)", "peak_tip_deflection_m", None, "mm"),
     ("peak |delta_1| (mm, own normalisation)", "peak_delta_m", "delta1", "mm"),
     ("peak |delta_2| (mm, own normalisation)", "peak_delta_m", "delta2", "mm"),
-    ("delta_1 decay to 2 % (s)", "vibration_decay_s", "delta1", "{:.3f}"),
-    ("delta_2 decay to 2 % (s)", "vibration_decay_s", "delta2", "{:.3f}"),
+    ("delta_1 decay (s) [1]", "vibration_decay_s", "delta1", "{:.3f}"),
+    ("delta_2 decay (s) [1]", "vibration_decay_s", "delta2", "{:.3f}"),
     ("estimation rms theta (rad)", "estimation_rms", "theta", "{:.2e}"),
     ("CARE solves / failures", "care_solves", None, "care"),
     ("wall time (s)", "wall_s", None, "{:.1f}"),
 )
+#: Printed under the table.
+NOTES = ("[1] time after which |delta_i| stays within the larger of 2 % of its peak and 5 x its steady-state "
+         "rms (flmgen.metrics.decay_time); '-' = it does not decay within the run (null in metrics.json).")
+BACKENDS = ("numpy", "c")
+
+
+def load_for_comparison(name: str, backend: str = "numpy"):
+    """Load model *name* with *backend*; the ``paper`` preset with ``"c"`` is its C transcription
+    (:func:`flmgen.paper.compiled.compiled_paper_model`)."""
+    from flmgen.model import load_model
+
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if name == PAPER and backend == "c":
+        from flmgen.paper.compiled import compiled_paper_model
+
+        return compiled_paper_model(load_model(PAPER))
+    return load_model(name, backend=backend)
 
 
 def run_comparison(
@@ -46,20 +64,33 @@ def run_comparison(
     cases: Sequence[str] = ("sdre", "kf-hub", "kf-full"),
     scenario=None,
     progress: Callable[[str, str, float], None] | None = None,
+    backend: str = "numpy",
 ) -> tuple[dict, dict]:
     """Run *cases* of the scenario on each of *models*.
+
+    Parameters
+    ----------
+    models : sequence of str
+        Model names (at least two, different); ``"paper"`` is the printed model.
+    cases : sequence of str
+    scenario : flmgen.scenario.Scenario, optional
+        Its ``solver`` picks the CARE solver; with ``solver="fast"`` and
+        ``backend="c"`` every case runs in the compiled closed loop.
+    progress : callable(model, case, fraction), optional
+    backend : {"numpy", "c"}
+        Backend of every model (the paper preset's "c" backend is its C
+        transcription, :mod:`flmgen.paper.compiled`).
 
     Returns
     -------
     (models, runs) : dict name -> :class:`flmgen.model.Model`, dict name -> {case: Run}
     """
-    from flmgen.model import load_model
     from flmgen.scenario import Scenario, run_scenario
 
     scenario = scenario or Scenario()
     if len(set(models)) != len(models) or len(models) < 2:
         raise ParameterError(f"compare at least two different models, got {list(models)}")
-    loaded = {name: load_model(name) for name in models}
+    loaded = {name: load_for_comparison(name, backend) for name in models}
     runs = {}
     for name, model in loaded.items():
         cb = (lambda case, frac, n=name: progress(n, case, frac)) if progress else None
@@ -102,17 +133,29 @@ def format_comparison(metrics: dict) -> str:
         if any(cell != "-" for cell in row[1:]):
             rows.append(row)
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
-                     for r in rows)
+    table = "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+                      for r in rows)
+    return table + "\n" + NOTES
 
 
 def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
-    import matplotlib
+    """Six panels of both models overlaid (see the module docstring), written to *path*.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn like :mod:`flmgen.figures`: matplotlib's object API, a fixed layout,
+    series decimated to the pixel resolution, :func:`flmgen.figures.write_png`.
+    """
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), dpi=110, sharex=True)
+    from flmgen.figures import decimate, write_png
+
+    dpi = 110
+    fig = Figure(figsize=(13, 6.4), dpi=dpi)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3, sharex=True, gridspec_kw={"left": 0.05, "right": 0.99, "bottom": 0.08,
+                                                        "top": 0.90, "wspace": 0.22, "hspace": 0.16})
+    columns = int(np.ceil(axes[0, 0].get_position().width * 13 * dpi))
     panels = [
         ("hub torque u (N m)", lambda m, r: r.u),
         ("hub angle theta (rad)", lambda m, r: r.x[:, 0]),
@@ -126,16 +169,16 @@ def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
         for k, (name, model) in enumerate(models.items()):
             run = runs[name][case]
             label = f"{name} ({'printed eq. 10' if name == PAPER else model.mode_family})"
-            ax.plot(run.t, get(model, run), ls=styles[k % len(styles)], lw=1.2, label=label)
+            ax.plot(*decimate(run.t, np.asarray(get(model, run)), 2 * columns), ls=styles[k % len(styles)], lw=1.2,
+                    label=label)
         ax.set_title(title, fontsize=9)
         ax.grid(True, alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("time t (s)")
-    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[0, 0].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"Section 6 scenario, case {case}: printed model vs derived model", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    fig.canvas.draw()
+    write_png(path, np.asarray(fig.canvas.buffer_rgba()))
 
 
 def write_comparison(models: dict, runs: dict, scenario, out: Path, figures: bool = True) -> dict:
