@@ -44,20 +44,32 @@ test: $(STAMP) check-generated
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-# The paper's Section 6 scenario on the derived default model (reference path:
-# NumPy model, continuous loop for sdre, 10 kHz sampled loop with the filters),
-# the same on the compiled fast path, the audit of the paper's printed model, and
-# the printed model side by side with the derived one.
+# The paper's Section 6 scenario on the derived default model, every case in the
+# compiled closed loop (C model, C CARE, 10 kHz sampled loop with the filters);
+# two cross-checks against the Python reference path (the kf-full case for 0.1 s
+# in the Python sampled loop with scipy's CARE: same loop, same noise, must agree
+# to 1e-6; the sdre case for 8 s in the continuous LSODA loop: differs by the
+# 10 kHz zero-order hold, below 1e-2); the audit of the paper's printed model;
+# the printed model side by side with the derived one (both compiled).
+REF := $(DEMO)/reference-check
 demo: $(STAMP)
 	mkdir -p $(DEMO)
 	$(BIN)/flmgen derive --modes 2
 	$(BIN)/flmgen check --model flm2 | tee $(DEMO)/check-flm2.txt
-	$(BIN)/flmgen simulate --case all --out $(DEMO)/paper-scenario
-	$(BIN)/flmgen simulate --case all --backend c --solver fast --out $(DEMO)/paper-scenario-c
+	$(BIN)/flmgen simulate --case all --backend c --solver fast --out $(DEMO)/paper-scenario
+	mkdir -p $(REF)
+	$(BIN)/flmgen simulate --case kf-full --loop sampled --solver scipy --duration 0.1 --no-figures -q \
+	  --out $(REF)/kf-full-python-sampled > /dev/null
+	$(BIN)/flmgen simulate --case sdre --loop continuous --no-figures -q --out $(REF)/sdre-continuous > /dev/null
+	$(BIN)/python -m flmgen.crosscheck $(REF)/kf-full-python-sampled/kf-full.csv $(DEMO)/paper-scenario/kf-full.csv \
+	  --tol 1e-6 | tee $(REF)/kf-full.txt | tail -n 1
+	$(BIN)/python -m flmgen.crosscheck $(REF)/sdre-continuous/sdre.csv $(DEMO)/paper-scenario/sdre.csv \
+	  --tol 1e-2 | tee $(REF)/sdre.txt | tail -n 1
 	$(BIN)/flmgen audit-paper > $(DEMO)/audit-paper.txt && $(BIN)/flmgen audit-paper --json > $(DEMO)/audit-paper.json
 	@tail -n 1 $(DEMO)/audit-paper.txt
-	$(BIN)/flmgen compare-paper --out $(DEMO)/paper-vs-derived
-	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json), paper-scenario-c/,"
+	$(BIN)/flmgen compare-paper --backend c --solver fast --out $(DEMO)/paper-vs-derived
+	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
+	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
 	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt"
 
 bench: $(STAMP)
