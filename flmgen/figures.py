@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +123,7 @@ class _Canvas:
         else:
             self.ax.xaxis.set_label_coords(0.5, -0.105)
         self.inset = self.ax.inset_axes([0.56, 0.56, 0.41, 0.33])
-        self.inset.tick_params(labelsize=6, pad=1.5)
+        self.inset.tick_params(labelsize=6, pad=1.5, labelleft=False)
         from matplotlib.ticker import MaxNLocator
 
         self.inset.xaxis.set_major_locator(MaxNLocator(3))
@@ -168,25 +169,34 @@ class _Canvas:
         return ax.plot(td, yd, **style)
 
     def zoom(self, series: list[tuple[np.ndarray, np.ndarray, dict]], span: float) -> None:
-        """Show the first *span* seconds of *series* ((t, y, style) each) in the inset."""
+        """Show the first *span* seconds of *series* ((t, y, style) each) in the inset.
+
+        The inset zooms in time only: it keeps the amplitude scale of the main
+        axes (set in :meth:`save`), so it needs no y tick labels of its own.
+        """
         ins = self.inset
         ins.set_visible(True)
         for t, y, style in series:
             keep = t <= t[0] + span
             self.plot(ins, t[keep], y[keep], **{**style, "lw": min(style.get("lw", 1.0), 0.9)})
         ins.set_xlim(t[0], t[0] + span)
-        ins.relim()
-        ins.autoscale_view(scalex=False)
-        ins.set_title(f"zoom: first {span:g} s", fontsize=7, pad=2)
+        ins.set_title(f"zoom: first {span:g} s (same y scale)", fontsize=7, pad=2)
 
-    def save(self, path: Path) -> None:
+    def save(self, path: Path, writer=None) -> None:
+        """Draw and write *path*; with *writer* ``(path, rgba)`` the PNG is left to it."""
         for a in (self.ax, self.ax_err):
             if a is not None:
                 a.relim()
                 a.autoscale_view()
                 self._place_ylabel(a)
+        if self.inset.get_visible():  # a zoom in time: same amplitude scale as the main axes
+            self.inset.set_ylim(self.ax.get_ylim())
         self.fig.canvas.draw()
-        write_png(path, np.asarray(self.fig.canvas.buffer_rgba()))
+        rgba = np.asarray(self.fig.canvas.buffer_rgba())
+        if writer is None:
+            write_png(path, rgba)
+        else:  # the canvas is redrawn for the next figure: hand over a copy
+            writer(path, rgba.copy())
 
 
 def write_png(path: Path, rgba: np.ndarray, level: int = 3) -> None:
@@ -219,7 +229,7 @@ def _cycles(freqs, run, mode: int) -> float:
     return float(freqs[mode - 1]) * float(run.t[-1] - run.t[0])
 
 
-def _sdre_figures(sd, out: Path, tag: str, freqs) -> list[Path]:
+def _sdre_figures(sd, out: Path, tag: str, freqs, writer=None) -> list[Path]:
     """Figures 2-5 (the ``sdre`` case) on one reused single-panel figure."""
     written: list[Path] = []
     one = _Canvas(two_panels=False)
@@ -227,13 +237,13 @@ def _sdre_figures(sd, out: Path, tag: str, freqs) -> list[Path]:
     one.start(f"Control input (SDRE){tag}", "hub torque u (N m)")
     one.plot(one.ax, sd.t, sd.u, color=COLORS["sdre"])
     written.append(out / "fig2_control_input.png")
-    one.save(written[-1])
+    one.save(written[-1], writer)
     one.start(f"Hub angle (SDRE){tag}", "hub angle theta (rad)")
     one.plot(one.ax, sd.t, sd.x[:, 0], color=COLORS["sdre"], label="theta")
     one.ax.axhline(sd.x_ref[0], color="k", ls=":", lw=1, label="reference")
     one.ax.legend(loc="lower right")
     written.append(out / "fig3_hub_angle.png")
-    one.save(written[-1])
+    one.save(written[-1], writer)
     for i, num in ((1, 4), (2, 5)):
         if i > n_modes:
             continue
@@ -243,11 +253,11 @@ def _sdre_figures(sd, out: Path, tag: str, freqs) -> list[Path]:
         if _cycles(freqs, sd, i) > INSET_MIN_CYCLES:
             one.zoom([(sd.t, sd.x[:, 2 * i], style)], INSET_SPAN_S)
         written.append(out / f"fig{num}_mode{i}.png")
-        one.save(written[-1])
+        one.save(written[-1], writer)
     return written
 
 
-def _kf_figures(kf: dict, out: Path, tag: str, freqs) -> list[Path]:
+def _kf_figures(kf: dict, out: Path, tag: str, freqs, writer=None) -> list[Path]:
     """Figures 6-8 (the filter cases overlaid) on one reused two-panel figure."""
     written: list[Path] = []
     two = _Canvas(two_panels=True)
@@ -279,7 +289,7 @@ def _kf_figures(kf: dict, out: Path, tag: str, freqs) -> list[Path]:
         if two.ax_err.lines:
             two.ax_err.legend(loc="upper right", fontsize=6)
         written.append(out / f"fig{num}_kf_{stem}.png")
-        two.save(written[-1])
+        two.save(written[-1], writer)
     return written
 
 
@@ -306,5 +316,14 @@ def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
     freqs = tuple(float(f) for f in getattr(model, "natural_frequencies_hz", ()) or ()) if model is not None else ()
     sd = runs.get("sdre")
     kf = {c: runs[c] for c in ("kf-hub", "kf-full") if c in runs}
-    written = _sdre_figures(sd, out, tag, freqs) if sd is not None else []
-    return written + (_kf_figures(kf, out, tag, freqs) if kf else [])
+    # PNG encoding (numpy and zlib, which release the GIL) overlaps the drawing of the next figure.
+    jobs = []
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        def writer(path, rgba):
+            jobs.append(pool.submit(write_png, path, rgba))
+
+        written = _sdre_figures(sd, out, tag, freqs, writer) if sd is not None else []
+        written += _kf_figures(kf, out, tag, freqs, writer) if kf else []
+    for job in jobs:
+        job.result()  # re-raises a failed write
+    return written
