@@ -89,6 +89,14 @@ def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
     return t[idx], y[idx]
 
 
+def _tick_label_points() -> float:
+    """Size of the y tick labels (matplotlib's rc setting), points."""
+    import matplotlib
+    from matplotlib.font_manager import FontProperties
+
+    return FontProperties(size=matplotlib.rcParams["ytick.labelsize"]).get_size_in_points()
+
+
 class _Canvas:
     """One reusable figure: a response axes, optionally an error axes below, and a zoom inset."""
 
@@ -159,7 +167,7 @@ class _Canvas:
         lo, hi = ax.get_ylim()
         locs = [v for v in axis.get_major_locator()() if min(lo, hi) <= v <= max(lo, hi)]
         labels = axis.get_major_formatter().format_ticks(locs) if locs else [""]
-        size_px = axis.get_ticklabels()[0].get_fontsize() * DPI / 72.0 if axis.get_ticklabels() else 10 * DPI / 72
+        size_px = _tick_label_points() * DPI / 72.0
         width = max(sum(_ADVANCE.get(ch, 0.65) for ch in text) for text in labels) * size_px
         axes_px = ax.get_position().width * self.fig.get_figwidth() * DPI
         axis.set_label_coords(-(width + 15.0) / axes_px, 0.5)
