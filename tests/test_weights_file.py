@@ -71,3 +71,15 @@ def test_parse_vector_option():
     for bad in ("", "a", "theta=1,2", "theta=x"):
         with pytest.raises(ParameterError):
             parse_vector_option(bad, "--x")
+
+
+def test_scenario_refuses_weights_of_another_size():
+    from flmgen.model import load_model
+    from flmgen.scenario import Scenario
+
+    model = load_model("flm2")
+    with pytest.raises(ParameterError, match="the weights have 4 states"):
+        Scenario(weights=paper_weights(1)).weights_for(model)
+    assert Scenario(weights=paper_weights(2, r=0.5)).weights_for(model).r == 0.5
+    assert Scenario().as_dict()["weights"] is None
+    assert Scenario(weights=paper_weights(2, r=0.5)).as_dict()["weights"]["r"] == 0.5
