@@ -9,6 +9,12 @@ on the ``paper`` preset (eq. 10 as printed) and on a derived model (default
 * ``cmp_<case>.png``: u, theta, y = theta + v(L)/L (eq. 9), v(L), delta_1, delta_2
   of both models overlaid.
 
+With ``backend="c"`` and a scenario with ``solver="fast"`` every case of both
+models runs in the compiled closed loop (:mod:`flmgen.fastloop`); the printed
+model, which has no generated folder, goes through its C transcription
+(:mod:`flmgen.paper.compiled`). The default ``backend="numpy"`` is the Python
+reference path.
+
 The modal coordinates of the two models are not comparable one to one: the
 printed model's shapes have phi_i(L) < 0 and an unstated normalisation (see
 ``flmgen audit-paper``), so the tip deflection v(L) and the output y are the
