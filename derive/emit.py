@@ -228,13 +228,9 @@ def c_context(desc: dict) -> dict:
     base = numpy_context(desc, ex)
     return {
         **base,
-        "prefix": desc["name"],
-        "uprefix": desc["name"].upper(),
-        "step_status": STEP_STATUS,
-        "paper": _paper_settings(desc),
+        **step_context(desc),
         # exactly-zero constants were substituted away; C would flag them unused
         "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0],
-        "guard": desc["name"].upper() + "_H",
         "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
         "cblocks": {
             "mass": _block(flat("M", M, nq, True), pq),
@@ -248,6 +244,41 @@ def c_context(desc: dict) -> dict:
         },
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
     }
+
+
+def step_context(desc: dict) -> dict:
+    """What the embedded-step templates (``c_sdre.*.j2``) and ``c_chol.c.j2`` print.
+
+    Needs only ``name``, ``n_states``, ``n_modes``, ``state_names``,
+    ``state_units`` (a dict by name), ``input_hash`` and ``generator.version`` of
+    a description, so a hand-written C model (the paper preset,
+    :mod:`flmgen.paper.compiled`) gets the same step as a generated one.
+    """
+    return {
+        "d": desc,
+        "prefix": desc["name"],
+        "uprefix": desc["name"].upper(),
+        "guard": desc["name"].upper() + "_H",
+        "ns": desc["n_states"],
+        "state_names": desc["state_names"],
+        "state_units": [desc["state_units"][s] for s in desc["state_names"]],
+        "step_status": STEP_STATUS,
+        "paper": _paper_settings(desc),
+    }
+
+
+def render_embedded_step(desc: dict) -> dict[str, str]:
+    """``{NAME_sdre.h, NAME_sdre.c, NAME_care.h, NAME_care.c, NAME_chol.inc}`` for a C model
+    that provides ``NAME_f`` and ``NAME_sdc`` (see :func:`step_context`). ``NAME_chol.inc``
+    holds the Cholesky kernels ``NAME_sdre.c`` needs, for the model's C file to include."""
+    env = _environment()
+    ctx = step_context(desc)
+    name = desc["name"]
+    files = {f"{name}_sdre.h": env.get_template("c_sdre.h.j2").render(**ctx),
+             f"{name}_sdre.c": env.get_template("c_sdre.c.j2").render(**ctx),
+             f"{name}_chol.inc": env.get_template("c_chol.c.j2").render(**ctx)}
+    files.update(private_solver(name, desc["n_states"]))
+    return files
 
 
 def private_solver(name: str, ns: int) -> dict[str, str]:

@@ -12,10 +12,9 @@ import scipy.linalg as sl
 from conftest import GENERATED
 
 from flmgen import load_model
+from flmgen.design import paper_design, paper_weights
 from flmgen.embedded import RETRY_FN, STATUS, EmbeddedSDRE, load_library
 from flmgen.errors import ParameterError
-from flmgen.kalman import paper_design
-from flmgen.sdre import paper_weights
 
 NS = 6
 X = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02])
