@@ -43,7 +43,7 @@ __all__ = [
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 #: largest state dimension of the compiled solver (CARE_NMAX of care.h)
-NMAX = 16
+NMAX = 26
 _FLAGS = ("-std=c99", "-O2", f"-DCARE_NMAX={NMAX}")
 
 
@@ -80,6 +80,7 @@ class CareInfo:
     factorizations: int  #: LU factorisations of the Lyapunov operator
     sign_iterations: int  #: matrix-sign iterations
     residual: float  #: relative residual, see :func:`relative_residual`
+    balanced_residual: float = float("nan")  #: the same measure in the solver's balanced coordinates
 
     @property
     def fallback(self) -> bool:
@@ -96,6 +97,7 @@ class _InfoC(ctypes.Structure):
         ("factorizations", ctypes.c_int),
         ("sign_iterations", ctypes.c_int),
         ("residual", ctypes.c_double),
+        ("balanced_residual", ctypes.c_double),
     ]
 
 
@@ -237,7 +239,8 @@ class CareSolver:
     def _info_record(self) -> CareInfo:
         i = self._info
         return CareInfo(CareStatus(i.status), CareMethod(i.method), CareStatus(i.warm_status),
-                        i.iterations, i.factorizations, i.sign_iterations, i.residual)
+                        i.iterations, i.factorizations, i.sign_iterations, i.residual,
+                        i.balanced_residual)
 
     def solve(self, A, B, Q, R, P0=None, *, return_info: bool = False):
         """:func:`solve_care` on this solver's workspace (same arguments and results)."""
@@ -396,9 +399,12 @@ def relative_residual(A, B, Q, R, P) -> float:
     n = A.shape[0]
     B = np.asarray(B, dtype=float).reshape(n, -1)
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    G = B @ np.linalg.solve(R, B.T)
+    P = np.asarray(P, dtype=float)
     AtP = A.T @ P
-    PGP = P @ G @ P
+    PB = P @ B
+    # P G P as the rank-m product (P B) R^-1 (P B)^T: forming G = B R^-1 B^T first
+    # loses accuracy to cancellation when P is large (cond(P) >> 1)
+    PGP = PB @ np.linalg.solve(R, PB.T)
     res = AtP + AtP.T - PGP + Q
     scale = np.linalg.norm(Q) + 2 * np.linalg.norm(AtP) + np.linalg.norm(PGP)
     return float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))

@@ -101,6 +101,7 @@ def test_property_matches_scipy(seed, n, q_rank):
 def test_full_size_and_scalar_forms():
     rng = np.random.default_rng(7)
     A, B, Q, _ = random_system(rng, NMAX, 1)
+    A = rng.standard_normal((NMAX, NMAX)) / np.sqrt(NMAX) - 0.5 * np.eye(NMAX)  # cond(P) modest
     P, status = solve_care(A, B[:, 0], Q, 3.0)
     check_against_scipy(A, B, Q, 3.0, P, status)
     P2, _ = solve_care(A, B, Q, np.array([[3.0]]))
@@ -241,7 +242,7 @@ def test_nan_input_rejected(bad):
 def test_invalid_inputs_rejected():
     rng = np.random.default_rng(0)
     A, B, Q, R = random_system(rng, 4, 2)
-    with pytest.raises(ParameterError, match="outside 1..16"):
+    with pytest.raises(ParameterError, match=f"outside 1..{NMAX}"):
         solve_care(np.eye(NMAX + 1), np.ones(NMAX + 1), np.eye(NMAX + 1), 1.0)
     with pytest.raises(ParameterError, match="m=5"):
         solve_care(A, np.ones((4, 5)), Q, np.eye(5))

@@ -388,7 +388,7 @@ static int certify(care_workspace *ws, int n, care_info *info)
 static int iterate(care_workspace *ws, int n, int m, const double *A, const double *B,
                    int force_fresh, int allow_inaccurate, care_info *info)
 {
-    int it, fresh, i;
+    int it, fresh, i, stall = 0;
     double r = evaluate(ws, n, m, A, B, ws->P), rn;
     if (force_fresh)
         ws->lu_n = 0;
@@ -424,7 +424,7 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                 return CARE_NOT_STABILISABLE;
         }
         memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
-        if (fresh && rn > 0.5 * r && rn <= CARE_ACCEPT_TOL) {
+        if (fresh && rn > 0.5 * r && (rn <= CARE_ACCEPT_TOL || (rn < 1e-6 && ++stall >= 3))) {
             r = rn; /* rounding floor reached */
             break;
         }
@@ -575,6 +575,7 @@ CARE_API void care_workspace_init(care_workspace *ws)
         ws->magic = CARE_WS_MAGIC;
         ws->lu_n = 0;
         ws->idx_n = 0;
+        ws->bal_n = 0;
     }
 }
 
@@ -636,17 +637,134 @@ static int prepare(care_workspace *ws, int n, int m, const double *A, const doub
     return CARE_OK;
 }
 
+/*
+ * Symplectic balancing of the Hamiltonian H = [A, -G; -Q, -A^T] (Benner's
+ * variant of Parlett-Reinsch, as scipy's solve_continuous_are does): balance
+ * |H| with its diagonal removed by powers of two, t (2n), then impose the
+ * symplectic form diag(D, D^-1), d_i = 2^round((log2 t_{n+i} - log2 t_i) / 2).
+ * Reads the ORIGINAL A and the original G, Q, obtained from ws->G, ws->Q
+ * (which are scaled by `cur`, NULL = unscaled; exact, powers of two).
+ * Writes d (n).
+ */
+static void balance(care_workspace *ws, int n, const double *A, const double *cur, double *d)
+{
+    const int N = 2 * n;
+    double *M = ws->Z, *t = ws->vec;
+    int i, j, sweep, changed = 1;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            const double s = cur ? cur[i] * cur[j] : 1.0;
+            M[i * N + j] = (i == j) ? 0.0 : fabs(A[i * n + j]);
+            M[i * N + n + j] = fabs(ws->G[i * n + j]) / s;
+            M[(n + i) * N + j] = fabs(ws->Q[i * n + j]) * s;
+            M[(n + i) * N + n + j] = (i == j) ? 0.0 : fabs(A[j * n + i]);
+        }
+    for (i = 0; i < N; i++)
+        t[i] = 1.0;
+    for (sweep = 0; sweep < 40 && changed; sweep++) {
+        changed = 0;
+        for (i = 0; i < N; i++) {
+            double c = 0.0, r = 0.0, g, f = 1.0, s;
+            for (j = 0; j < N; j++) {
+                c += M[j * N + i];
+                r += M[i * N + j];
+            }
+            if (!(c > 0.0) || !(r > 0.0) || !isfinite(c) || !isfinite(r))
+                continue;
+            s = c + r;
+            g = r / 2.0;
+            while (c < g && f < 1e150) {
+                f *= 2.0;
+                c *= 4.0;
+            }
+            g = r * 2.0;
+            while (c >= g && f > 1e-150) {
+                f /= 2.0;
+                c /= 4.0;
+            }
+            if ((c + r) / f < 0.95 * s) {
+                changed = 1;
+                t[i] *= f;
+                for (j = 0; j < N; j++) {
+                    M[i * N + j] /= f;
+                    M[j * N + i] *= f;
+                }
+            }
+        }
+    }
+    for (i = 0; i < n; i++) {
+        int ei, en, k;
+        (void)frexp(t[i], &ei);
+        (void)frexp(t[n + i], &en);
+        k = en - ei; /* log2 of t_{n+i}/t_i */
+        k = (k >= 0) ? (k + 1) / 2 : -((1 - k) / 2);
+        if (k > 300)
+            k = 300;
+        if (k < -300)
+            k = -300;
+        /* H' = S H S^-1, S = diag(1/t): the state block is scaled by d = sqrt(t_{n+i}/t_i) */
+        d[i] = ldexp(1.0, k);
+    }
+}
+
+/*
+ * Move ws->Q, ws->G, ws->BRi from the scaling dold (NULL = unscaled) to dnew
+ * and write As = D A D^-1, Bs = D B (all exact: powers of two).
+ */
+static void set_scaling(care_workspace *ws, int n, int m, const double *A, const double *B,
+                        const double *dold, const double *dnew)
+{
+    int i, j;
+    for (i = 0; i < n; i++) {
+        const double ri = dold ? dnew[i] / dold[i] : dnew[i];
+        for (j = 0; j < n; j++) {
+            const double rj = dold ? dnew[j] / dold[j] : dnew[j];
+            ws->Q[i * n + j] /= ri * rj;
+            ws->G[i * n + j] *= ri * rj;
+            ws->As[i * n + j] = A[i * n + j] * (dnew[i] / dnew[j]);
+        }
+        for (j = 0; j < m; j++) {
+            ws->BRi[i * m + j] *= ri;
+            ws->Bs[i * m + j] = B[i * m + j] * dnew[i];
+        }
+    }
+}
+
+/* relative residual in the ORIGINAL coordinates from the scaled Ric, AtP, PGP,
+   Q of evaluate() (Ric = D Ric' D etc., exact) */
+static double original_residual(const care_workspace *ws, int n)
+{
+    int i, j;
+    double nr = 0.0, na = 0.0, ng = 0.0, nq = 0.0, scale;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            const double s = ws->d[i] * ws->d[j];
+            const double a = ws->AtP[i * n + j] * s, r = ws->Ric[i * n + j] * s;
+            const double g = ws->PGP[i * n + j] * s, q = ws->Q[i * n + j] * s;
+            na += a * a;
+            nr += r * r;
+            ng += g * g;
+            nq += q * q;
+        }
+    scale = sqrt(nq) + 2.0 * sqrt(na) + sqrt(ng);
+    if (!isfinite(nr) || !isfinite(scale))
+        return HUGE_VAL;
+    if (scale > 0.0)
+        return sqrt(nr) / scale;
+    return nr > 0.0 ? HUGE_VAL : 0.0;
+}
+
 CARE_API int care_solve(int n, int m, const double *A, const double *B,
                         const double *Q, const double *R, const double *P0,
                         double *P, care_workspace *ws, care_info *info)
 {
     care_info local;
-    int st, i, j;
+    int st, i, j, same;
     if (!info)
         info = &local;
     memset(info, 0, sizeof(*info));
     info->method = CARE_METHOD_COLD;
-    info->residual = HUGE_VAL;
+    info->residual = info->balanced_residual = HUGE_VAL;
     if (n < 1 || n > CARE_NMAX || m < 1 || m > n || !A || !B || !Q || !R || !P || !ws)
         return info->status = CARE_BAD_SIZE;
     if (ws->magic != CARE_WS_MAGIC)
@@ -657,26 +775,51 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         return info->status = st;
 
     if (P0 && all_finite(n * n, P0)) {
+        /* warm start in the scaling of the previous call (its factorisation is kept) */
+        if (ws->bal_n != n) {
+            balance(ws, n, A, NULL, ws->d);
+            ws->bal_n = n;
+            ws->lu_n = 0;
+        }
+        set_scaling(ws, n, m, A, B, NULL, ws->d);
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
-                ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]);
-        st = iterate(ws, n, m, A, B, 0, 0, info);
+                ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
+        st = iterate(ws, n, m, ws->As, ws->Bs, 0, 0, info);
         if (st == CARE_OK) {
             info->method = CARE_METHOD_WARM;
             goto done;
         }
         info->method = CARE_METHOD_FALLBACK;
         info->warm_status = st;
+        /* fresh balancing of this problem */
+        balance(ws, n, A, ws->d, ws->d2);
+        for (i = 0, same = 1; i < n; i++)
+            same &= ws->d2[i] == ws->d[i];
+        if (!same) {
+            set_scaling(ws, n, m, A, B, ws->d, ws->d2);
+            memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
+        }
+    } else {
+        balance(ws, n, A, NULL, ws->d);
+        ws->bal_n = n;
+        set_scaling(ws, n, m, A, B, NULL, ws->d);
     }
-    st = sign_start(ws, n, A, info);
+    ws->lu_n = 0;
+    st = sign_start(ws, n, ws->As, info);
     if (st != CARE_OK)
         return info->status = st;
-    st = iterate(ws, n, m, A, B, 1, 1, info);
+    st = iterate(ws, n, m, ws->As, ws->Bs, 1, 1, info);
     if (st != CARE_OK)
         return info->status = st;
 done:
-    memcpy(P, ws->P, (size_t)n * (size_t)n * sizeof(double));
-    return info->status = (info->residual <= CARE_ACCEPT_TOL) ? CARE_OK : CARE_INACCURATE;
+    /* evaluate() is current at ws->P (certify does not change it) */
+    info->balanced_residual = info->residual;
+    info->residual = original_residual(ws, n);
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++)
+            P[i * n + j] = ws->P[i * n + j] * (ws->d[i] * ws->d[j]);
+    return info->status = (info->balanced_residual <= CARE_ACCEPT_TOL) ? CARE_OK : CARE_INACCURATE;
 }
 
 CARE_API int care_solve_filter(int n, int p, const double *A, const double *H,

@@ -62,7 +62,7 @@
 #include <stddef.h>
 
 #ifndef CARE_NMAX
-#define CARE_NMAX 16
+#define CARE_NMAX 26
 #endif
 #if CARE_NMAX < 1 || CARE_NMAX > 64
 #error "CARE_NMAX must be between 1 and 64"
@@ -108,6 +108,7 @@ typedef struct care_info {
     int factorizations;  /* LU factorisations of the Lyapunov operator */
     int sign_iterations; /* matrix-sign iterations (0 unless a cold start ran) */
     double residual;     /* ||Ric(P)||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F) */
+    double balanced_residual; /* the same measure in the balanced coordinates */
 } care_info;
 
 typedef struct care_workspace {
@@ -128,6 +129,11 @@ typedef struct care_workspace {
     double BRi[CARE_NMAX * CARE_NMAX], PB[CARE_NMAX * CARE_NMAX];
     double Kt[CARE_NMAX * CARE_NMAX], Rc[CARE_NMAX * CARE_NMAX];
     double At[CARE_NMAX * CARE_NMAX], Bt[CARE_NMAX * CARE_NMAX], Px[CARE_NMAX * CARE_NMAX];
+    /* balancing: the solver works on A' = D A D^-1, B' = D B, Q' = D^-1 Q D^-1,
+       P' = D^-1 P D^-1 with D = diag(d), d_i powers of two (exact scaling) */
+    int bal_n;                                  /* n the stored d was computed for, 0 = none */
+    double d[CARE_NMAX], d2[CARE_NMAX];
+    double As[CARE_NMAX * CARE_NMAX], Bs[CARE_NMAX * CARE_NMAX];
     /* cold start (2n x 2n Hamiltonian) */
     double Z[4 * CARE_NMAX * CARE_NMAX], Zi[4 * CARE_NMAX * CARE_NMAX];
     double Zlu[4 * CARE_NMAX * CARE_NMAX];
