@@ -385,16 +385,35 @@ static int certify(care_workspace *ws, int n, care_info *info)
  * CARE_NOT_STABILISABLE (not stabilising / certificate failed),
  * CARE_SINGULAR, CARE_NO_CONVERGENCE.
  */
+static double original_residual(const care_workspace *ws, int n);
+
+/* the larger of the balanced residual r (evaluate()'s) and the original one */
+static double control_residual(const care_workspace *ws, int n, double r)
+{
+    const double ro = original_residual(ws, n);
+    return (ro > r || ro != ro) ? ro : r;
+}
+
+/*
+ * Newton / chord iteration from ws->P (symmetric, balanced coordinates).  The
+ * iteration runs until both the balanced and the original relative residual
+ * are <= CARE_TOL, or their rounding floor is reached.  On CARE_OK, ws->P is
+ * the certified solution and info->residual its BALANCED relative residual
+ * (above CARE_ACCEPT_TOL only if allow_inaccurate).  Failure codes:
+ * CARE_NOT_STABILISABLE (not stabilising / certificate failed),
+ * CARE_SINGULAR, CARE_NO_CONVERGENCE.
+ */
 static int iterate(care_workspace *ws, int n, int m, const double *A, const double *B,
                    int force_fresh, int allow_inaccurate, care_info *info)
 {
     int it, fresh, i, stall = 0;
-    double r = evaluate(ws, n, m, A, B, ws->P), rn;
+    double r = evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
         ws->lu_n = 0;
     if (!(r < HUGE_VAL))
         return CARE_NOT_STABILISABLE;
-    for (it = 0; it < CARE_MAXIT && r > CARE_TOL; it++) {
+    rc = control_residual(ws, n, r);
+    for (it = 0; it < CARE_MAXIT && rc > CARE_TOL; it++) {
         fresh = 0;
         if (ws->lu_n != n) {
             info->factorizations++;
@@ -409,14 +428,15 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);
+        rcn = (rn < HUGE_VAL) ? control_residual(ws, n, rn) : HUGE_VAL;
         if (!fresh) {
-            if (!(rn <= 0.5 * r) && !(rn <= CARE_TOL)) {
+            if (!(rcn <= 0.5 * rc) && !(rcn <= CARE_TOL)) {
                 /* stale factorisation useless: rebuild at P, redo as a Newton step */
                 ws->lu_n = 0;
                 r = evaluate(ws, n, m, A, B, ws->P);
                 continue;
             }
-            if (!(rn <= CARE_CHORD_RATE * r) && rn > CARE_TOL)
+            if (!(rcn <= CARE_CHORD_RATE * rc) && rcn > CARE_TOL)
                 ws->lu_n = 0; /* keep the step, refactorise at the new iterate */
         } else {
             /* Newton step: Pn >= 0 is necessary for Acl(P) Hurwitz */
@@ -424,11 +444,14 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                 return CARE_NOT_STABILISABLE;
         }
         memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
-        if (fresh && rn > 0.5 * r && (rn <= CARE_ACCEPT_TOL || (rn < 1e-6 && ++stall >= 3))) {
+        if (fresh && rcn > 0.5 * rc &&
+            ((rn <= CARE_ACCEPT_TOL && (rcn <= CARE_ACCEPT_TOL || ++stall >= 2)) ||
+             (rcn < 1e-6 && ++stall >= 3))) {
             r = rn; /* rounding floor reached */
             break;
         }
         r = rn;
+        rc = rcn;
     }
     info->residual = r;
     if (r > CARE_ACCEPT_TOL && !allow_inaccurate)
