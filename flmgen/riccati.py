@@ -19,6 +19,7 @@ the warm start does not stabilise. It never returns NaN: on failure ``P`` is
 from __future__ import annotations
 
 import ctypes
+import sys
 import threading
 from dataclasses import dataclass
 from enum import IntEnum
@@ -112,6 +113,7 @@ _INPUT_ERRORS = {
     CareStatus.BAD_R: "R must be symmetric positive definite",
 }
 _STATUS = tuple(CareStatus)
+_METHOD = tuple(CareMethod)
 
 
 def library_path() -> Path:
@@ -164,6 +166,64 @@ class _Library:
 
 _LIB: _Library | None = None
 _LIB_LOCK = threading.Lock()
+_EXT: object = None  # the loaded extension module, False if unavailable, None = not tried
+_EXT_LOCK = threading.Lock()
+
+
+def extension_path() -> Path:
+    """Build (or find in the cache) the CPython extension of the per-call path; return its path.
+
+    ``flmgen/csrc/care_ext.c`` compiled against this interpreter's and NumPy's
+    headers (both enter the cache key through the flags).
+
+    Raises
+    ------
+    CompilerError
+        No compiler, no Python headers, or a failed compilation.
+    """
+    import sysconfig
+
+    from flmgen.cbuild import build_shared
+
+    include = sysconfig.get_paths().get("include")
+    if not include or not (Path(include) / "Python.h").is_file():
+        from flmgen.errors import CompilerError
+
+        raise CompilerError(f"Python.h not found (include dir {include!r}); install the Python headers")
+    flags = [*_FLAGS, "-fno-strict-aliasing",
+             f"-DFLMGEN_PYTAG={sys.implementation.cache_tag}_{np.__version__}"]
+    libs = ["-lm"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
+    return build_shared([CSRC / "care_ext.c"], "care_ext", flags=flags,
+                        include_dirs=[include, np.get_include()], libs=libs)
+
+
+def _extension():
+    """The compiled extension module, or None when it cannot be built or loaded (ctypes is used)."""
+    global _EXT
+    if _EXT is None:
+        with _EXT_LOCK:
+            if _EXT is None:
+                _EXT = _load_extension()
+    return _EXT or None
+
+
+def _load_extension():
+    import importlib.machinery
+    import importlib.util
+
+    from flmgen.errors import CompilerError
+
+    try:
+        path = str(extension_path())
+        loader = importlib.machinery.ExtensionFileLoader("_care_ext", path)
+        spec = importlib.util.spec_from_file_location("_care_ext", path, loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (CompilerError, ImportError, OSError):
+        return False
+    if mod.nmax() != NMAX or mod.workspace_bytes() != _library().ws_bytes:
+        return False
+    return mod
 
 
 def _library() -> _Library:
@@ -175,17 +235,26 @@ def _library() -> _Library:
     return _LIB
 
 
+def _real_array(X, name: str) -> np.ndarray:
+    """*X* as a float64 array; complex or non-numeric input is a ParameterError."""
+    try:
+        X = np.asarray(X)
+        if np.iscomplexobj(X):
+            raise ParameterError(
+                f"CARE matrices must be real: {name} is complex (dtype {X.dtype}); "
+                "this solver does not solve complex Riccati equations")
+        return X.astype(float, copy=False)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"CARE matrices must be real numeric arrays: {name}: {exc}") from exc
+
+
 def _check_shapes(A, B, Q, R, P0):
     """The one place where shapes are validated; values are checked in C."""
-    try:
-        A = np.asarray(A, dtype=float)
-        B = np.asarray(B, dtype=float)
-        Q = np.asarray(Q, dtype=float)
-        R = np.asarray(R, dtype=float)
-        if P0 is not None:
-            P0 = np.asarray(P0, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"CARE matrices must be real numeric arrays: {exc}") from exc
+    A, B, Q, R = (_real_array(X, name) for X, name in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
+    if P0 is not None:
+        P0 = _real_array(P0, "P0")
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise ParameterError(f"A must be square (n, n), got shape {A.shape}")
     n = A.shape[0]
@@ -235,6 +304,8 @@ class CareSolver:
         self._info_addr = ctypes.addressof(self._info)
         self._bufs: dict[tuple[int, int], _Buffers] = {}
         self._lock = threading.Lock()
+        ext = _extension()
+        self._ext = ext.solve if ext is not None else None
 
     def _info_record(self) -> CareInfo:
         i = self._info
@@ -244,6 +315,29 @@ class CareSolver:
 
     def solve(self, A, B, Q, R, P0=None, *, return_info: bool = False):
         """:func:`solve_care` on this solver's workspace (same arguments and results)."""
+        ext = self._ext
+        if ext is None:
+            return self._solve_ctypes(A, B, Q, R, P0, return_info)
+        # fast path: float64 C-contiguous arrays of valid shapes go to C as they are;
+        # anything else comes back NotImplemented and is validated/converted here
+        with self._lock:
+            out = ext(self._ws_addr, A, B, Q, R, P0, return_info)
+        if out is NotImplemented:
+            A, B, Q, R, P0, _, _ = _check_shapes(A, B, Q, R, P0)
+            A, B, Q, R = (np.ascontiguousarray(X) for X in (A, B, Q, R))
+            if P0 is not None:
+                P0 = np.ascontiguousarray(P0)
+            with self._lock:
+                out = ext(self._ws_addr, A, B, Q, R, P0, return_info)
+        st, P, info = out
+        if st in _INPUT_ERRORS:
+            _raise_for_input(st)
+        if return_info:
+            return P, _STATUS[st], CareInfo(_STATUS[info[0]], _METHOD[info[1]], _STATUS[info[2]],
+                                            *info[3:])
+        return P, _STATUS[st]
+
+    def _solve_ctypes(self, A, B, Q, R, P0, return_info):
         A, B, Q, R, P0, n, m = _check_shapes(A, B, Q, R, P0)
         b = self._bufs.get((n, m))
         if b is None:
