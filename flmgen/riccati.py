@@ -190,7 +190,11 @@ def extension_path() -> Path:
         from flmgen.errors import CompilerError
 
         raise CompilerError(f"Python.h not found (include dir {include!r}); install the Python headers")
-    flags = [*_FLAGS, "-fno-strict-aliasing",
+    import hashlib
+
+    # care.c is #included, not compiled as a source: key the cache on its content
+    care_c = hashlib.sha256((CSRC / "care.c").read_bytes()).hexdigest()[:16]
+    flags = [*_FLAGS, "-fno-strict-aliasing", f"-DFLMGEN_CARE_C={care_c}",
              f"-DFLMGEN_PYTAG={sys.implementation.cache_tag}_{np.__version__}"]
     libs = ["-lm"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
     return build_shared([CSRC / "care_ext.c"], "care_ext", flags=flags,

@@ -32,6 +32,9 @@
  */
 #include <math.h>
 #include <string.h>
+#ifdef CARE_DEBUG
+#include <stdio.h>
+#endif
 
 #include "care.h"
 
@@ -429,6 +432,9 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);
         rcn = (rn < HUGE_VAL) ? control_residual(ws, n, rn) : HUGE_VAL;
+#ifdef CARE_DEBUG
+        fprintf(stderr, "it %d fresh %d r %.2e rc %.2e -> rn %.2e rcn %.2e\n", it, fresh, r, rc, rn, rcn);
+#endif
         if (!fresh) {
             if (!(rcn <= 0.5 * rc) && !(rcn <= CARE_TOL)) {
                 /* stale factorisation useless: rebuild at P, redo as a Newton step */
@@ -444,21 +450,26 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                 return CARE_NOT_STABILISABLE;
         }
         memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
-        if (fresh && rcn > 0.5 * rc &&
-            ((rn <= CARE_ACCEPT_TOL && (rcn <= CARE_ACCEPT_TOL || ++stall >= 2)) ||
-             (rcn < 1e-6 && ++stall >= 3))) {
-            r = rn; /* rounding floor reached */
-            break;
+        if (fresh && rcn > 0.5 * rc) {
+            /* a Newton step that does not halve the residual: rounding floor */
+            if (rcn <= CARE_ACCEPT_TOL || (rcn < 1e-6 && ++stall >= 3)) {
+                r = rn;
+                rc = rcn;
+                break;
+            }
+        } else {
+            stall = 0;
         }
         r = rn;
         rc = rcn;
     }
-    info->residual = r;
-    if (r > CARE_ACCEPT_TOL && !allow_inaccurate)
+    info->balanced_residual = r;
+    info->residual = rc;
+    if (rc > CARE_ACCEPT_TOL && !allow_inaccurate)
         return CARE_NO_CONVERGENCE;
     if (!certify(ws, n, info))
-        return r > CARE_ACCEPT_TOL ? CARE_NO_CONVERGENCE : CARE_NOT_STABILISABLE;
-    return CARE_OK; /* care_solve reports CARE_INACCURATE if r > CARE_ACCEPT_TOL */
+        return rc > CARE_ACCEPT_TOL ? CARE_NO_CONVERGENCE : CARE_NOT_STABILISABLE;
+    return CARE_OK; /* care_solve reports CARE_INACCURATE if rc > CARE_ACCEPT_TOL */
 }
 
 /* ------------------------------------------------------------------------ */
@@ -813,16 +824,26 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
             info->method = CARE_METHOD_WARM;
             goto done;
         }
-        info->method = CARE_METHOD_FALLBACK;
-        info->warm_status = st;
-        /* fresh balancing of this problem */
+        /* the stored scaling may not suit this problem: balance it afresh and,
+           if that changes the scaling, retry the warm start once */
         balance(ws, n, A, ws->d, ws->d2);
         for (i = 0, same = 1; i < n; i++)
             same &= ws->d2[i] == ws->d[i];
         if (!same) {
             set_scaling(ws, n, m, A, B, ws->d, ws->d2);
             memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
+            ws->lu_n = 0;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++)
+                    ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
+            st = iterate(ws, n, m, ws->As, ws->Bs, 1, 0, info);
+            if (st == CARE_OK) {
+                info->method = CARE_METHOD_WARM;
+                goto done;
+            }
         }
+        info->method = CARE_METHOD_FALLBACK;
+        info->warm_status = st;
     } else {
         balance(ws, n, A, NULL, ws->d);
         ws->bal_n = n;
@@ -836,13 +857,11 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
     if (st != CARE_OK)
         return info->status = st;
 done:
-    /* evaluate() is current at ws->P (certify does not change it) */
-    info->balanced_residual = info->residual;
-    info->residual = original_residual(ws, n);
     for (i = 0; i < n; i++)
         for (j = 0; j < n; j++)
             P[i * n + j] = ws->P[i * n + j] * (ws->d[i] * ws->d[j]);
-    return info->status = (info->balanced_residual <= CARE_ACCEPT_TOL) ? CARE_OK : CARE_INACCURATE;
+    return info->status = (info->residual <= CARE_ACCEPT_TOL && info->balanced_residual <= CARE_ACCEPT_TOL)
+                              ? CARE_OK : CARE_INACCURATE;
 }
 
 CARE_API int care_solve_filter(int n, int p, const double *A, const double *H,
