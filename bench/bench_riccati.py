@@ -96,22 +96,129 @@ def trajectory(f, sdc, rate, duration):
     return np.array(As), np.array(Bs), np.array(Qs)
 
 
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def interleaved(fns, repeats):
+    """Time every fn once per round, *repeats* rounds (load spikes hit all methods alike).
+
+    Returns (median seconds per fn, median over rounds of t_fns[0] / t_fn) -- the
+    ratios are formed within a round, so a busy machine shifts both sides.
+    """
+    times = np.zeros((repeats, len(fns)))
+    for r in range(repeats):
+        for j, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[r, j] = time.perf_counter() - t0
+    return np.median(times, axis=0), np.median(times[:, :1] / times, axis=0)
+
+
+def beam_sdc(n_modes):
+    """Christoffel SDC x -> (A, B) of the default beam with *n_modes* clamped-free modes,
+    assembled from flmgen.derive.modes.modal_data (no symbolic derivation)."""
+    from flmgen.derive.modes import modal_data
+    from flmgen.derive.params import load_params
+
+    md = modal_data(load_params(None), "clamped-free", n_modes)
+    S, Mm, Kk, J, N = np.array(md.s), np.array(md.m), np.array(md.k), md.j_rigid, n_modes
+    ns = 2 * N + 2
+
+    def sdc(x):
+        thd, d, dd = x[1], x[2::2], x[3::2]
+        Md = Mm @ d
+        M = np.zeros((N + 1, N + 1))
+        M[0, 0] = J + d @ Md
+        M[0, 1:] = M[1:, 0] = S
+        M[1:, 1:] = Mm
+        rhs = np.zeros((N + 1, ns + 1))
+        rhs[0, 1] = -Md @ dd
+        rhs[0, 3::2] = -Md * thd
+        rhs[1:, 1] = Md * thd
+        rhs[1:, 2:ns:2] = -Kk
+        rhs[0, ns] = 1.0
+        z = np.linalg.solve(M, rhs)
+        A = np.zeros((ns, ns))
+        A[0::2, 1::2] = np.eye(N + 1)
+        A[1::2] = z[:, :ns]
+        B = np.zeros(ns)
+        B[1::2] = z[:, ns]
+        return A, B
+
+    w = np.sqrt(np.diag(Kk) / np.diag(Mm))
+    return sdc, w
+
+
+def size_table(modes, steps, repeats):
+    """Per-size cost: controller CAREs along a smooth seeded hub-step path of *steps* states."""
+    print(f"\nper-size cost (default beam, controller CARE, paper Q, R = 2; {steps} states along a "
+          f"smooth seeded hub step, median of {repeats}, us per solve)")
+    print(f"{'n':>3s} {'scipy':>9s} {'C seq warm':>11s} {'Py warm':>9s} {'Py cold':>9s} "
+          f"{'warm x':>7s} {'cold x':>7s} {'fact/solve':>10s} {'ws kB':>6s}"
+          "   (x: speed-up of the Python per-call path vs scipy)")
+    from flmgen.riccati import _library
+
+    rng = np.random.default_rng(1)
+    for N in modes:
+        sdc, w = beam_sdc(N)
+        ns = 2 * N + 2
+        amp = 2e-3 / np.arange(1, N + 1) ** 2
+        ph = rng.uniform(0, 2 * np.pi, N)
+        x_ref = np.zeros(ns)
+        x_ref[0] = np.pi / 2
+        g = np.full(ns, 10.0)
+        g[2::2] = 100.0
+        As, Bs, Qs = [], [], []
+        for k in range(steps):
+            s = k / steps
+            x = np.zeros(ns)
+            x[0], x[1] = 0.5 * s, 2.0 * np.sin(np.pi * s)
+            x[2::2] = amp * np.sin(ph + 40 * s) * s
+            x[3::2] = amp * w * np.cos(ph + 40 * s) * s
+            A, B = sdc(x)
+            e = x - x_ref
+            As.append(A)
+            Bs.append(B[:, None])
+            Qs.append(np.diag(1.0 + g * e * e))
+        A3, B3, Q3 = np.array(As), np.array(Bs), np.array(Qs)
+        R = np.array([[R_WEIGHT]])
+        cold_idx = range(0, steps, max(1, steps // 5))
+
+        def run_scipy():
+            for k in cold_idx:
+                scipy.linalg.solve_continuous_are(A3[k], B3[k], Q3[k], R)
+
+        def run_seq():
+            return solve_care_sequence(A3, B3, Q3, R)
+
+        def run_call():
+            P = None
+            for k in range(steps):
+                P, _ = solve_care(A3[k], B3[k], Q3[k], R, P)
+
+        def run_cold():
+            for k in cold_idx:
+                solve_care(A3[k], B3[k], Q3[k], R)
+
+        t, rt = interleaved([run_scipy, run_seq, run_call, run_cold], repeats)
+        nc = len(cold_idx)
+        ts, tq, tc, tcold = t[0] / nc, t[1] / steps, t[2] / steps, t[3] / nc
+        rt = rt * np.array([nc, steps, steps, nc]) / nc
+        _, info = run_seq()
+        if np.any(info["status"] != 0):
+            raise SystemExit(f"n={ns}: a fast solve failed")
+        print(f"{ns:3d} {ts * 1e6:9.1f} {tq * 1e6:11.1f} {tc * 1e6:9.1f} {tcold * 1e6:9.1f} "
+              f"{rt[2]:6.1f}x {rt[3]:6.1f}x {info['factorizations'].mean():10.2f} "
+              f"{_library().ws_bytes / 1024:6.0f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate", type=float, default=5000.0, help="control rate, Hz")
     ap.add_argument("--duration", type=float, default=1.0, help="simulated time, s")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--scipy-every", type=int, default=5,
                     help="time scipy on every k-th matrix (it is slow)")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[2, 6, 8, 12], metavar="N",
+                    help="also time n = 2N + 2 states for these mode counts (none: skip)")
+    ap.add_argument("--size-steps", type=int, default=200, help="states per size")
     args = ap.parse_args()
 
     name, f, sdc = load_sdc()
@@ -138,10 +245,12 @@ def main() -> None:
     def run_cold():
         return [solve_care(A[k], B[k], Q[k], R_WEIGHT)[0] for k in sub]
 
-    t_scipy = median_time(run_scipy, args.repeats) / len(sub)
-    t_seq = median_time(run_seq, args.repeats) / K
-    t_call = median_time(run_call, args.repeats) / K
-    t_cold = median_time(run_cold, args.repeats) / len(sub)
+    # one round = each method once; per-call times: scipy/cold per sub-sampled solve
+    counts = np.array([len(sub), K, K, len(sub)])
+    t, ratio = interleaved([run_scipy, run_seq, run_call, run_cold], args.repeats)
+    per = t / counts
+    ratio = ratio * counts / counts[0]  # per-solve speed-up vs scipy, median over rounds
+    t_scipy, t_seq, t_call, t_cold = per
 
     P_sc = run_scipy()
     P_seq, info = run_seq()
@@ -160,24 +269,31 @@ def main() -> None:
         return res, dk
 
     rows = [
-        ("scipy solve_continuous_are", t_scipy, accuracy(P_sc, sub)),
-        ("fast, C sequence (warm, extrap.)", t_seq, accuracy([P_seq[k] for k in sub], sub)),
-        ("fast, Python per call (warm)", t_call, accuracy([P_call[k] for k in sub], sub)),
-        ("fast, Python per call (cold)", t_cold, accuracy(P_cold, sub)),
+        ("scipy solve_continuous_are", t_scipy, ratio[0], accuracy(P_sc, sub)),
+        ("fast, C sequence (warm, extrap.)", t_seq, ratio[1], accuracy([P_seq[k] for k in sub], sub)),
+        ("fast, Python per call (warm)", t_call, ratio[2], accuracy([P_call[k] for k in sub], sub)),
+        ("fast, Python per call (cold)", t_cold, ratio[3], accuracy(P_cold, sub)),
     ]
     max_res_all = max(relative_residual(A[k], B[k], Q[k], R_WEIGHT, P_seq[k]) for k in range(K))
     print(f"CARE per SDRE step, {name}: n=6, m=1, {K} steps at {args.rate:g} Hz "
-          f"(scipy and cold timed on every {args.scipy_every}th), median of {args.repeats}; "
-          f"numpy {np.__version__}, scipy {scipy.__version__}")
+          f"(scipy and cold timed on every {args.scipy_every}th), median of {args.repeats} "
+          f"interleaved rounds; numpy {np.__version__}, scipy {scipy.__version__}, "
+          f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     print(f"{'method':32s} {'us/solve':>10s} {'vs scipy':>9s} {'max rel.res':>12s} "
           f"{'max rel. dK':>12s}")
-    for label, t, (res, dk) in rows:
+    for label, tm, rt, (res, dk) in rows:
         dk_s = "-" if label.startswith("scipy") else f"{dk:.1e}"
-        print(f"{label:32s} {t * 1e6:10.2f} {t_scipy / t:8.1f}x {res:12.1e} {dk_s:>12s}")
+        print(f"{label:32s} {tm * 1e6:10.2f} {rt:8.1f}x {res:12.1e} {dk_s:>12s}")
+    print("(us/solve: median over rounds; vs scipy: median over rounds of the within-round ratio)")
     print(f"C sequence over all {K} steps: max rel. residual {max_res_all:.1e}, "
           f"mean Newton/chord steps {info['iterations'].mean():.2f}, "
           f"LU factorisations {int(info['factorizations'].sum())}, "
           f"fallbacks {int(np.sum(info['method'] == 2))}")
+    from flmgen.riccati import _extension
+
+    print(f"per-call path: {'CPython extension' if _extension() is not None else 'ctypes'}")
+    if args.sizes:
+        size_table(args.sizes, args.size_steps, max(3, args.repeats // 2))
 
 
 if __name__ == "__main__":

@@ -610,6 +610,7 @@ CARE_API void care_workspace_init(care_workspace *ws)
         ws->lu_n = 0;
         ws->idx_n = 0;
         ws->bal_n = 0;
+        ws->hist_n = ws->hist_count = 0;
     }
 }
 
@@ -793,7 +794,8 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
                         double *P, care_workspace *ws, care_info *info)
 {
     care_info local;
-    int st, i, j, same;
+    int st, i, j, same, hc;
+    size_t nn;
     if (!info)
         info = &local;
     memset(info, 0, sizeof(*info));
@@ -803,6 +805,9 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         return info->status = CARE_BAD_SIZE;
     if (ws->magic != CARE_WS_MAGIC)
         care_workspace_init(ws);
+    hc = ws->hist_count; /* history survives only a successful call */
+    ws->hist_count = 0;
+    nn = (size_t)n * (size_t)n;
     build_index(ws, n);
     st = prepare(ws, n, m, A, B, Q, R);
     if (st != CARE_OK)
@@ -819,6 +824,20 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
                 ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
+        if (hc >= 2 && ws->hist_n == n && memcmp(P0, ws->Ph1, nn * sizeof(double)) == 0) {
+            /* P0 is the last solution of this workspace, the one before it is known:
+               start from the better of P0 and the extrapolation 2 P1 - P2 */
+            double r0 = evaluate(ws, n, m, ws->As, ws->Bs, ws->P), rx;
+            r0 = (r0 < HUGE_VAL) ? control_residual(ws, n, r0) : HUGE_VAL;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++)
+                    ws->Pn[i * n + j] = (2.0 * ws->Ph1[i * n + j] - ws->Ph2[i * n + j]) /
+                                        (ws->d[i] * ws->d[j]);
+            rx = evaluate(ws, n, m, ws->As, ws->Bs, ws->Pn);
+            rx = (rx < HUGE_VAL) ? control_residual(ws, n, rx) : HUGE_VAL;
+            if (rx < r0)
+                memcpy(ws->P, ws->Pn, nn * sizeof(double));
+        }
         st = iterate(ws, n, m, ws->As, ws->Bs, 0, 0, info);
         if (st == CARE_OK) {
             info->method = CARE_METHOD_WARM;
@@ -860,8 +879,19 @@ done:
     for (i = 0; i < n; i++)
         for (j = 0; j < n; j++)
             P[i * n + j] = ws->P[i * n + j] * (ws->d[i] * ws->d[j]);
-    return info->status = (info->residual <= CARE_ACCEPT_TOL && info->balanced_residual <= CARE_ACCEPT_TOL)
-                              ? CARE_OK : CARE_INACCURATE;
+    st = (info->residual <= CARE_ACCEPT_TOL && info->balanced_residual <= CARE_ACCEPT_TOL)
+             ? CARE_OK : CARE_INACCURATE;
+    if (st == CARE_OK) {
+        if (hc >= 1 && ws->hist_n == n) {
+            memcpy(ws->Ph2, ws->Ph1, nn * sizeof(double));
+            ws->hist_count = 2;
+        } else {
+            ws->hist_count = 1;
+        }
+        memcpy(ws->Ph1, P, nn * sizeof(double));
+        ws->hist_n = n;
+    }
+    return info->status = st;
 }
 
 CARE_API int care_solve_filter(int n, int p, const double *A, const double *H,

@@ -134,6 +134,10 @@ typedef struct care_workspace {
     int bal_n;                                  /* n the stored d was computed for, 0 = none */
     double d[CARE_NMAX], d2[CARE_NMAX];
     double As[CARE_NMAX * CARE_NMAX], Bs[CARE_NMAX * CARE_NMAX];
+    /* the last two solutions returned (consecutive CARE_OK calls), for the
+       warm-start predictor 2 P1 - P2 when P0 is exactly P1 */
+    int hist_n, hist_count;
+    double Ph1[CARE_NMAX * CARE_NMAX], Ph2[CARE_NMAX * CARE_NMAX];
     /* cold start (2n x 2n Hamiltonian) */
     double Z[4 * CARE_NMAX * CARE_NMAX], Zi[4 * CARE_NMAX * CARE_NMAX];
     double Zlu[4 * CARE_NMAX * CARE_NMAX];
