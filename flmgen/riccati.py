@@ -9,11 +9,20 @@ for the stabilising :math:`P = P^T \\ge 0`, and the dual filter equation of the
 SDRE Kalman filter (Section 4) :math:`A P + P A^T - P H^T R^{-1} H P + Q = 0`.
 The C library is compiled on first use with :mod:`flmgen.cbuild` (cached).
 
-The solver warm-starts Newton-Kleinman from ``P0`` (typically the previous
-SDRE step), certifies the result (P > 0 and -(Acl^T P + P Acl) > 0 prove the
-closed loop Hurwitz), and falls back to a matrix-sign-function cold start when
-the warm start does not stabilise. It never returns NaN: on failure ``P`` is
-``None`` and the status says why.
+The solver balances the problem (exact power-of-two symplectic scaling),
+warm-starts Newton-Kleinman from ``P0`` (typically the previous SDRE step),
+certifies the result (P > 0 and -(Acl^T P + P Acl) > 0 prove the closed loop
+Hurwitz), and falls back to a matrix-sign-function cold start when the warm
+start does not stabilise. It never returns NaN: on failure ``P`` is ``None``
+and the status says why. Every model ``flmgen derive`` can produce fits
+(:data:`NMAX` = 26 states, N <= 12 modes).
+
+Per call, :meth:`CareSolver.solve` (and :func:`solve_care`) hand float64,
+C-contiguous arrays of valid shapes straight to C through a small CPython
+extension (``csrc/care_ext.c``, built in the same cache as the library);
+other inputs (lists, other dtypes, non-contiguous arrays, wrong shapes) go
+through :func:`_check_shapes` first, so the checks are the same on both paths.
+Without a compiler for the extension (no Python headers) ctypes is used.
 """
 
 from __future__ import annotations
@@ -443,8 +452,8 @@ def solve_care(A, B, Q, R, P0=None, *, return_info: bool = False):
     Raises
     ------
     ParameterError
-        Wrong shapes, sizes beyond :data:`NMAX`, non-finite entries, Q not
-        symmetric PSD, R not SPD.
+        Wrong shapes, sizes beyond :data:`NMAX`, complex or non-numeric input,
+        non-finite entries, Q not symmetric PSD, R not SPD.
     """
     return (_DEFAULT or _default()).solve(A, B, Q, R, P0, return_info=return_info)
 
@@ -491,7 +500,21 @@ def solve_care_sequence(A, B, Q, R, P0=None):
 def relative_residual(A, B, Q, R, P) -> float:
     """||A^T P + P A - P G P + Q||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F), G = B R^-1 B^T.
 
-    The measure reported in :attr:`CareInfo.residual`, computed here in NumPy.
+    The project's one definition of the CARE residual: the measure reported in
+    :attr:`CareInfo.residual` (computed there in C, here in NumPy).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n,) or (n, m)
+    Q : array_like, shape (n, n)
+    R : float or array_like, shape (m, m)
+    P : array_like, shape (n, n)
+
+    Returns
+    -------
+    float
+        Dimensionless; 0 for an exact solution.
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]

@@ -24,6 +24,12 @@
  * instead and Y > 0 certifies.  A certified P with a small residual is the
  * unique stabilising solution.
  *
+ * Balancing: everything below runs on the balanced problem A' = D A D^-1,
+ * B' = D B, Q' = D^-1 Q D^-1 (G' = D G D, P' = D^-1 P D^-1), D = diag(d) with
+ * powers of two from balance(); floating-point products commute exactly with
+ * such a scaling, so Ric(P) = D Ric'(P') D is obtained from the balanced
+ * quantities without rounding (original_residual()).
+ *
  * Cold start: matrix sign function of the Hamiltonian H = [A, -G; -Q, -A^T]
  * with determinant scaling, Z <- (mu Z + (mu Z)^-1)/2; the stable invariant
  * subspace [I; P] spans ker(sign(H) + I), so P solves the 2n x n least-squares

@@ -12,32 +12,53 @@
  * P (n x n).  1 <= m <= n <= CARE_NMAX.
  *
  * Algorithm (see care.c for details):
+ *   0. balancing: the problem is solved in the coordinates of a symplectic
+ *      diagonal scaling of the Hamiltonian (Benner's variant of Parlett-Reinsch,
+ *      as scipy's solve_continuous_are): A' = D A D^-1, B' = D B, Q' = D^-1 Q D^-1,
+ *      P = D P' D with d_i powers of two, so the scaling is exact.  This is what
+ *      makes stiff models (modal stiffnesses 1e8 against unit kinematic rows)
+ *      solvable.  A warm start reuses the previous call's D (and factorisation);
+ *      if it fails, D is recomputed for this problem and the warm start retried
+ *      once before the cold start;
  *   1. warm start (P0 != NULL): Newton-Kleinman steps, written as corrections
  *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P in the packed
  *      n(n+1)/2 Kronecker basis, LU with partial pivoting.  The factorisation
  *      is kept in the workspace and reused (chord steps) across iterations and
  *      calls while each step still cuts the residual ~30-fold; along a slowly
- *      varying SDRE trajectory most solves need no factorisation at all;
+ *      varying SDRE trajectory most solves need no factorisation at all.  When
+ *      P0 is bit-identical to the last solution this workspace returned and the
+ *      one before it is known (two consecutive CARE_OK calls), the iteration
+ *      starts from the better (smaller residual) of P0 and 2 P0 - P_prev;
  *   2. a fresh Newton step from P must give Pn >= 0, otherwise A - B K(P) is
  *      not Hurwitz and the warm start is rejected;
  *   3. the result is CERTIFIED, however it was found: P > 0 and
  *      W = -(Acl^T P + P Acl) > 0 (Cholesky) prove Acl = A - B R^-1 B^T P
  *      Hurwitz by Lyapunov's theorem, so P is the unique stabilising solution
  *      (when W is singular, e.g. Q singular, a second Lyapunov solve with
- *      right-hand side I certifies instead);
+ *      right-hand side I certifies instead); congruence by D preserves both;
  *   4. if the warm start is rejected (not stabilising, no convergence, failed
  *      certificate) or P0 == NULL: cold start by the matrix sign function of
- *      the Hamiltonian with determinant scaling, then Newton polishing and the
- *      same certificate.
- *   Iteration stops at relative residual CARE_TOL (1e-12); CARE_OK needs
- *   <= CARE_ACCEPT_TOL (1e-10).  The relative residual is
- *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T.
+ *      the balanced Hamiltonian with determinant scaling, then Newton polishing
+ *      and the same certificate.
+ *   The relative residual is
+ *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T
+ *   (flmgen.riccati.relative_residual).  Iteration stops when it is <= CARE_TOL
+ *   (1e-12) both in the original and in the balanced coordinates, or when a
+ *   Newton step no longer halves it (rounding floor); CARE_OK needs both
+ *   <= CARE_ACCEPT_TOL (1e-10).  info.residual is the original-coordinate one.
+ *
+ * Cost (double, x86-64 -O2, measured by bench/bench_riccati.py): the
+ * factorisation of the (n(n+1)/2)^2 Lyapunov operator is O(n^6/24); per SDRE
+ * step along the paper's trajectory (warm) about 3-5 us at n = 6, 0.1 ms at
+ * n = 14, 0.3 ms at n = 18 and 2-5 ms at n = 26 (cold: 30 us, 0.4 ms, 1 ms,
+ * 5-12 ms).
  *
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
- *   CARE_NMAX   largest state dimension (default 16); sizeof(care_workspace)
- *               is about 12 kB for CARE_NMAX 6 and 210 kB for 16 (dominated
- *               by the (n(n+1)/2)^2 Lyapunov factorisation).
+ *   CARE_NMAX   largest state dimension (default 26, every model flmgen derive
+ *               can produce: N <= 12 modes); sizeof(care_workspace) is about
+ *               14 kB for CARE_NMAX 6, 140 kB for 14, 320 kB for 18 and 1.1 MB
+ *               for 26 (dominated by the (n(n+1)/2)^2 Lyapunov factorisation).
  *   CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define CARE_API
  *               static` and `#include "care.c"` to embed a private copy
@@ -76,7 +97,8 @@
 
 /* Status codes (returned, and stored in care_info.status). */
 enum care_status {
-    CARE_OK = 0,               /* converged, certified, residual <= CARE_ACCEPT_TOL */
+    CARE_OK = 0,               /* converged, certified, residual (original and balanced)
+                                  <= CARE_ACCEPT_TOL */
     CARE_BAD_SIZE = 1,         /* n, m outside 1 <= m <= n <= CARE_NMAX, or a NULL pointer */
     CARE_NAN_INPUT = 2,        /* a non-finite entry in A, B, Q or R */
     CARE_BAD_Q = 3,            /* Q not symmetric positive semidefinite */
@@ -88,8 +110,8 @@ enum care_status {
     CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function or Newton) */
     CARE_SINGULAR = 7,         /* a linear system of the cold start was singular (Hamiltonian
                                   eigenvalue on or near the imaginary axis) */
-    CARE_INACCURATE = 8        /* certified stabilising, but residual > CARE_ACCEPT_TOL;
-                                  P is written */
+    CARE_INACCURATE = 8        /* certified stabilising, but a residual > CARE_ACCEPT_TOL
+                                  (rounding floor); P is written */
 };
 #define CARE_N_STATUS 9
 
@@ -108,7 +130,8 @@ typedef struct care_info {
     int factorizations;  /* LU factorisations of the Lyapunov operator */
     int sign_iterations; /* matrix-sign iterations (0 unless a cold start ran) */
     double residual;     /* ||Ric(P)||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F) */
-    double balanced_residual; /* the same measure in the balanced coordinates */
+    double balanced_residual; /* the same measure in the solver's balanced coordinates
+                                 (appended; flmgen >= this version) */
 } care_info;
 
 typedef struct care_workspace {
