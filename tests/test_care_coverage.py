@@ -272,3 +272,12 @@ def test_extension_and_ctypes_paths_agree():
             s.solve(A, B, Q, -R)
         with pytest.raises(ParameterError, match="shape"):
             s.solve(A, B, np.eye(3), R)
+
+
+def test_every_derivable_model_fits_the_compiled_solver():
+    # `flmgen derive` allows N <= MAX_MODES; the solver must take n = 2N + 2 (so that
+    # --solver auto/fast never refuses a model that scipy can run)
+    assert 2 * MAX_MODES + 2 <= NMAX
+    from flmgen.riccati import _library
+
+    assert _library().lib.care_nmax() == NMAX

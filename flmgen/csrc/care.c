@@ -71,6 +71,11 @@
 #ifndef CARE_CHORD_RATE
 #define CARE_CHORD_RATE 0.03
 #endif
+/* ... at n = 6; it grows with n(n+1)/2 up to CARE_CHORD_RATE_MAX (the cost of a
+   factorisation grows like (n(n+1)/2)^3, that of a chord step like its square) */
+#ifndef CARE_CHORD_RATE_MAX
+#define CARE_CHORD_RATE_MAX 0.3
+#endif
 #define CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
 #define CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
 #define CARE_SIGN_TOL 1e-12
@@ -348,41 +353,53 @@ static double evaluate(care_workspace *ws, int n, int m, const double *restrict 
  */
 static int certify(care_workspace *ws, int n, care_info *info)
 {
-    int i, j, k, it;
+    int i, j, k, it, attempt;
     for (i = 0; i < n; i++)
         for (j = 0; j < n; j++)
             ws->W[i * n + j] = 2.0 * ws->PGP[i * n + j] - ws->AtP[i * n + j] - ws->AtP[j * n + i];
     if (chol(n, ws->W, 0.0, CARE_CERT_RTOL, ws->L) && chol(n, ws->P, 0.0, CARE_CERT_RTOL, ws->L))
         return 1;
-    /* singular W (e.g. Q singular): Acl^T Y + Y Acl = -I, Y > 0 iff Hurwitz */
+    /* singular W (e.g. Q singular): Acl^T Y + Y Acl = -I, Y > 0 iff Hurwitz.
+       Any Y with ||Acl^T Y + Y Acl + I||_F < 1/4 and Y > 0 proves it, so the
+       stored (chord) factorisation is tried first, with iterative refinement;
+       a fresh one only if that does not converge. */
     if (!is_psd(n, ws->P, ws->L))
         return 0;
-    info->factorizations++;
-    if (!lyap_factor(ws, n, ws->Acl))
-        return 0;
-    for (i = 0; i < n * n; i++)
-        ws->Pn[i] = 0.0;
-    for (i = 0; i < n; i++)
-        ws->Pn[i * n + i] = -1.0;
-    lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
-    /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
-    for (it = 0; it < 4; it++) {
-        double e = 0.0;
-        if (!all_finite(n * n, ws->Pn))
-            return 0;
-        for (i = 0; i < n; i++)
-            for (j = 0; j < n; j++) {
-                double s = (i == j) ? 1.0 : 0.0;
-                for (k = 0; k < n; k++)
-                    s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
-                ws->W[i * n + j] = -s;
-                e += s * s;
-            }
-        if (sqrt(e) < 0.25)
-            return chol(n, ws->Pn, 0.0, CARE_CERT_RTOL, ws->L);
-        lyap_apply_inverse(ws, n, ws->W, ws->W);
+    for (attempt = (ws->lu_n == n) ? 0 : 1; attempt < 2; attempt++) {
+        double eprev = HUGE_VAL;
+        if (attempt == 1) {
+            info->factorizations++;
+            if (!lyap_factor(ws, n, ws->Acl))
+                return 0;
+        }
         for (i = 0; i < n * n; i++)
-            ws->Pn[i] += ws->W[i];
+            ws->Pn[i] = 0.0;
+        for (i = 0; i < n; i++)
+            ws->Pn[i * n + i] = -1.0;
+        lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
+        /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
+        for (it = 0; it < (attempt ? 4 : 10); it++) {
+            double e = 0.0;
+            if (!all_finite(n * n, ws->Pn))
+                break;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++) {
+                    double s = (i == j) ? 1.0 : 0.0;
+                    for (k = 0; k < n; k++)
+                        s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
+                    ws->W[i * n + j] = -s;
+                    e += s * s;
+                }
+            e = sqrt(e);
+            if (e < 0.25)
+                return chol(n, ws->Pn, 0.0, CARE_CERT_RTOL, ws->L);
+            if (!(e < 0.9 * eprev))
+                break; /* refinement not contracting */
+            eprev = e;
+            lyap_apply_inverse(ws, n, ws->W, ws->W);
+            for (i = 0; i < n * n; i++)
+                ws->Pn[i] += ws->W[i];
+        }
     }
     return 0;
 }
@@ -416,6 +433,12 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                    int force_fresh, int allow_inaccurate, care_info *info)
 {
     int it, fresh, i, stall = 0;
+    /* a factorisation costs about n(n+1)/3 chord steps: the larger n, the weaker
+       the contraction a chord step may have before refactorising pays off */
+    const double ns = 0.5 * n * (n + 1);
+    const double chord_rate = (ns <= 21.0) ? CARE_CHORD_RATE
+                              : (CARE_CHORD_RATE * ns / 21.0 < CARE_CHORD_RATE_MAX
+                                     ? CARE_CHORD_RATE * ns / 21.0 : CARE_CHORD_RATE_MAX);
     double r = evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
         ws->lu_n = 0;
@@ -448,7 +471,7 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                 r = evaluate(ws, n, m, A, B, ws->P);
                 continue;
             }
-            if (!(rcn <= CARE_CHORD_RATE * rc) && rcn > CARE_TOL)
+            if (!(rcn <= chord_rate * rc) && rcn > CARE_TOL)
                 ws->lu_n = 0; /* keep the step, refactorise at the new iterate */
         } else {
             /* Newton step: Pn >= 0 is necessary for Acl(P) Hurwitz */
