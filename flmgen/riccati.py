@@ -375,16 +375,16 @@ class CareSolver:
 
     def solve_filter(self, A, H, Q, R, P0=None, *, return_info: bool = False):
         """:func:`solve_filter_are` on this solver's workspace."""
-        H = np.asarray(H, dtype=float)
-        return self.solve(np.asarray(A, dtype=float).T, H.T, Q, R, P0, return_info=return_info)
+        H = _real_array(H, "H")
+        return self.solve(_real_array(A, "A").T, H.T, Q, R, P0, return_info=return_info)
 
     def solve_sequence(self, A, B, Q, R, P0=None):
         """:func:`solve_care_sequence` on this solver's workspace."""
-        A = np.ascontiguousarray(A, dtype=float)
+        A = np.ascontiguousarray(_real_array(A, "A"))
         if A.ndim != 3 or A.shape[1] != A.shape[2] or A.shape[0] < 1:
             raise ParameterError(f"A must have shape (K, n, n) with K >= 1, got {A.shape}")
         K = A.shape[0]
-        B, Q, R = (np.asarray(X, dtype=float) for X in (B, Q, R))
+        B, Q, R = (_real_array(X, name) for X, name in ((B, "B"), (Q, "Q"), (R, "R")))
         per = {"B": B.ndim == 3, "Q": Q.ndim == 3, "R": R.ndim == 3}
         for name, X in (("B", B), ("Q", Q), ("R", R)):
             if per[name] and X.shape[0] != K:
@@ -394,7 +394,7 @@ class CareSolver:
         Bc = np.ascontiguousarray(B.reshape((K, n, m) if per["B"] else (n, m)))
         Qc = np.ascontiguousarray(Q)
         Rc = np.ascontiguousarray(R.reshape((K, m, m) if per["R"] else (m, m)))
-        p0 = None if P0 is None else np.ascontiguousarray(P0, dtype=float)
+        p0 = None if P0 is None else np.ascontiguousarray(_real_array(P0, "P0"))
         P = np.zeros((K, n, n))
         info = np.zeros(K, dtype=INFO_DTYPE)
         with self._lock:

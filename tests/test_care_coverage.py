@@ -24,7 +24,15 @@ from flmgen.derive.modes import MAX_MODES, modal_data
 from flmgen.derive.params import load_params, params_from_mapping
 
 from flmgen.errors import ParameterError
-from flmgen.riccati import NMAX, CareSolver, CareStatus, relative_residual, solve_care
+from flmgen.riccati import (
+    NMAX,
+    CareSolver,
+    CareStatus,
+    relative_residual,
+    solve_care,
+    solve_care_sequence,
+    solve_filter_are,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -226,6 +234,10 @@ def test_complex_input_is_a_parameter_error(which):
         solve_care(args["A"], args["B"], args["Q"], args["R"], P0=args["P0"])
     with pytest.raises(ParameterError, match="complex"):
         solve_care(A, B, Q, 2.0 + 1e-3j)
+    with pytest.raises(ParameterError, match="complex"):
+        solve_filter_are(A + 0j, B.T, Q, R)
+    with pytest.raises(ParameterError, match="complex"):
+        solve_care_sequence(np.array([A]) * (1 + 0j), B, Q, R)
 
 
 def test_every_input_form_gives_the_same_solution():
