@@ -293,3 +293,32 @@ def test_every_derivable_model_fits_the_compiled_solver():
     from flmgen.riccati import _library
 
     assert _library().lib.care_nmax() == NMAX
+
+
+def test_threads_sharing_a_solver_get_correct_results():
+    # the extension releases the GIL for n > 8; the solver's lock keeps its workspace private
+    import threading
+
+    rng = np.random.default_rng(3)
+    n = 12
+    A = rng.standard_normal((n, n)) / np.sqrt(n) - 0.5 * np.eye(n)
+    B = rng.standard_normal((n, 2))
+    Q, R = np.eye(n), np.eye(2)
+    problems = [(A + 0.05 * k * np.eye(n), B, Q, R) for k in range(6)]
+    expected = [scipy.linalg.solve_continuous_are(*p) for p in problems]
+    solver = CareSolver()
+    errors = []
+
+    def work(seed):
+        order = np.random.default_rng(seed).permutation(60) % 6
+        for k in order:
+            P, status = solver.solve(*problems[k])
+            if status != CareStatus.OK or not np.allclose(P, expected[k], rtol=1e-9, atol=1e-9):
+                errors.append((seed, int(k), status))
+
+    threads = [threading.Thread(target=work, args=(s,)) for s in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors

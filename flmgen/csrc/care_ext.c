@@ -108,10 +108,19 @@ static PyObject *care_ext_solve(PyObject *self, PyObject *const *args, Py_ssize_
     Pout = (PyArrayObject *)PyArray_SimpleNew(2, dims, NPY_DOUBLE);
     if (!Pout)
         return NULL;
-    st = care_solve((int)n, (int)m, (const double *)PyArray_DATA(A),
-                    (const double *)PyArray_DATA(B), (const double *)PyArray_DATA(Q), rp,
-                    P0 ? (const double *)PyArray_DATA(P0) : NULL, (double *)PyArray_DATA(Pout),
-                    (care_workspace *)wsp, &info);
+    {
+        const double *a = (const double *)PyArray_DATA(A), *b = (const double *)PyArray_DATA(B);
+        const double *q = (const double *)PyArray_DATA(Q);
+        const double *p0 = P0 ? (const double *)PyArray_DATA(P0) : NULL;
+        double *p = (double *)PyArray_DATA(Pout);
+        if (n > 8) { /* long solves let other threads run (the caller holds the solver's lock) */
+            Py_BEGIN_ALLOW_THREADS
+            st = care_solve((int)n, (int)m, a, b, q, rp, p0, p, (care_workspace *)wsp, &info);
+            Py_END_ALLOW_THREADS
+        } else {
+            st = care_solve((int)n, (int)m, a, b, q, rp, p0, p, (care_workspace *)wsp, &info);
+        }
+    }
     if (st != CARE_OK && st != CARE_INACCURATE) {
         Py_DECREF(Pout);
         Pout = NULL;
