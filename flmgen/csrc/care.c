@@ -892,16 +892,25 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         }
         info->method = CARE_METHOD_FALLBACK;
         info->warm_status = st;
+        ws->lu_n = 0;
     } else {
-        balance(ws, n, A, NULL, ws->d);
+        /* cold start.  A stored factorisation (same n, same scaling) is kept as
+           the chord preconditioner of the polish: along a trajectory solved
+           without warm starts it is that of a nearby problem (a useless one is
+           detected by the residual test and rebuilt; the certificate decides) */
+        balance(ws, n, A, NULL, ws->d2);
+        for (i = 0, same = (ws->bal_n == n); i < n && same; i++)
+            same = ws->d2[i] == ws->d[i];
+        if (!same)
+            ws->lu_n = 0;
+        memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
         ws->bal_n = n;
         set_scaling(ws, n, m, A, B, NULL, ws->d);
     }
-    ws->lu_n = 0;
     st = sign_start(ws, n, ws->As, info);
     if (st != CARE_OK)
         return info->status = st;
-    st = iterate(ws, n, m, ws->As, ws->Bs, 1, 1, info);
+    st = iterate(ws, n, m, ws->As, ws->Bs, 0, 1, info);
     if (st != CARE_OK)
         return info->status = st;
 done:
