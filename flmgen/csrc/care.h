@@ -39,7 +39,9 @@
  *   4. if the warm start is rejected (not stabilising, no convergence, failed
  *      certificate) or P0 == NULL: cold start by the matrix sign function of
  *      the balanced Hamiltonian with determinant scaling, then Newton polishing
- *      and the same certificate.
+ *      (a stored factorisation of the same n and scaling serves as its chord
+ *      preconditioner, so cold solves along a trajectory seldom factorise) and
+ *      the same certificate.
  *   The relative residual is
  *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T
  *   (flmgen.riccati.relative_residual).  Iteration stops when it is <= CARE_TOL
@@ -47,11 +49,13 @@
  *   Newton step no longer halves it (rounding floor); CARE_OK needs both
  *   <= CARE_ACCEPT_TOL (1e-10).  info.residual is the original-coordinate one.
  *
- * Cost (double, x86-64 -O2, measured by bench/bench_riccati.py): the
- * factorisation of the (n(n+1)/2)^2 Lyapunov operator is O(n^6/24); per SDRE
- * step along the paper's trajectory (warm) about 3-5 us at n = 6, 0.1 ms at
- * n = 14, 0.3 ms at n = 18 and 2-5 ms at n = 26 (cold: 30 us, 0.4 ms, 1 ms,
- * 5-12 ms).
+ * Cost (double, x86-64 -O2, bench/bench_riccati.py on a loaded 2-core
+ * machine): the factorisation of the (n(n+1)/2)^2 Lyapunov operator is
+ * O(n^6/12) flops (about 5 ms at n = 26), a chord step O(n^4/4); the chord
+ * rate grows with n so that warm solves along a trajectory factorise for
+ * fewer than 1 in 10 steps at n >= 14.  Warm per SDRE step: about 3-9 us at
+ * n = 6, 0.1-0.25 ms at n = 14, 0.3-0.6 ms at n = 18, 1.3-2.5 ms at n = 26;
+ * a cold start (52 x 52 sign function) about 1.2-2 ms at n = 26.
  *
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
