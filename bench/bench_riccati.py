@@ -1,6 +1,7 @@
 """Per-step CARE solve along an SDRE trajectory: fast certified solver vs scipy.
 
-Run:  python bench/bench_riccati.py [--rate HZ] [--duration S] [--repeats N]
+Run:  OPENBLAS_NUM_THREADS=1 python bench/bench_riccati.py [--rate HZ] [--duration S]
+      [--repeats N] [--sizes N ...]
 
 The matrices are those of the paper's SDRE step response (Section 6.1: hub
 step 0 -> 90 deg, Q(e) = diag(1 + g_i e_i^2) with g = 10 for angles/rates and
@@ -16,6 +17,16 @@ fast solver are then timed on the same matrices (medians over repeats):
   loop (the embedded/compiled path);
 * fast, per call   : flmgen.riccati.solve_care(A, B, Q, R, P_prev) from Python;
 * fast, cold       : solve_care without warm start (sign function + polish).
+
+The methods are timed in interleaved rounds (each method once per round, median
+over rounds); "vs scipy" is the median over rounds of the within-round ratio, so
+load on a shared machine affects both sides alike.
+
+--sizes N... adds a per-size table (n = 2N + 2 states, default N = 2, 6, 8, 12,
+i.e. n = 6, 14, 18, 26): controller CAREs of the default beam (SDC assembled
+from flmgen.derive.modes.modal_data) along a smooth seeded hub-step path; warm
+(C sequence and Python per call) and cold, LU factorisations per solve and the
+workspace size of the Python library (CARE_NMAX = riccati.NMAX).
 """
 
 from __future__ import annotations

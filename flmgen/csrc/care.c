@@ -430,7 +430,7 @@ static double control_residual(const care_workspace *ws, int n, double r)
  * CARE_SINGULAR, CARE_NO_CONVERGENCE.
  */
 static int iterate(care_workspace *ws, int n, int m, const double *A, const double *B,
-                   int force_fresh, int allow_inaccurate, care_info *info)
+                   int force_fresh, int allow_inaccurate, double r_current, care_info *info)
 {
     int it, fresh, i, stall = 0;
     /* a factorisation costs about n(n+1)/3 chord steps: the larger n, the weaker
@@ -439,7 +439,8 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
     const double chord_rate = (ns <= 21.0) ? CARE_CHORD_RATE
                               : (CARE_CHORD_RATE * ns / 21.0 < CARE_CHORD_RATE_MAX
                                      ? CARE_CHORD_RATE * ns / 21.0 : CARE_CHORD_RATE_MAX);
-    double r = evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
+    /* r_current >= 0: evaluate() is already current at ws->P with that residual */
+    double r = (r_current >= 0.0) ? r_current : evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
         ws->lu_n = 0;
     if (!(r < HUGE_VAL))
@@ -779,17 +780,23 @@ static void set_scaling(care_workspace *ws, int n, int m, const double *A, const
                         const double *dold, const double *dnew)
 {
     int i, j;
+    double *ratio = ws->vec, *rinv = ws->vec + n; /* vec has >= 2n entries (free here) */
     for (i = 0; i < n; i++) {
-        const double ri = dold ? dnew[i] / dold[i] : dnew[i];
+        ratio[i] = dold ? dnew[i] / dold[i] : dnew[i];
+        rinv[i] = 1.0 / ratio[i]; /* all exact: powers of two */
+    }
+    for (i = 0; i < n; i++) {
+        const double ri = ratio[i], qi = rinv[i], di = dnew[i];
+        double *restrict q = ws->Q + i * n, *restrict g = ws->G + i * n, *restrict as = ws->As + i * n;
+        const double *restrict a = A + i * n;
         for (j = 0; j < n; j++) {
-            const double rj = dold ? dnew[j] / dold[j] : dnew[j];
-            ws->Q[i * n + j] /= ri * rj;
-            ws->G[i * n + j] *= ri * rj;
-            ws->As[i * n + j] = A[i * n + j] * (dnew[i] / dnew[j]);
+            q[j] *= qi * rinv[j];
+            g[j] *= ri * ratio[j];
+            as[j] = dold ? a[j] * (di / dnew[j]) : a[j] * (di * rinv[j]);
         }
         for (j = 0; j < m; j++) {
             ws->BRi[i * m + j] *= ri;
-            ws->Bs[i * m + j] = B[i * m + j] * dnew[i];
+            ws->Bs[i * m + j] = B[i * m + j] * di;
         }
     }
 }
@@ -824,6 +831,7 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
 {
     care_info local;
     int st, i, j, same, hc;
+    double r_cur = -1.0;
     size_t nn;
     if (!info)
         info = &local;
@@ -856,18 +864,20 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
         if (hc >= 2 && ws->hist_n == n && memcmp(P0, ws->Ph1, nn * sizeof(double)) == 0) {
             /* P0 is the last solution of this workspace, the one before it is known:
                start from the better of P0 and the extrapolation 2 P1 - P2 */
-            double r0 = evaluate(ws, n, m, ws->As, ws->Bs, ws->P), rx;
+            double r0 = evaluate(ws, n, m, ws->As, ws->Bs, ws->P), rx, rxb;
             r0 = (r0 < HUGE_VAL) ? control_residual(ws, n, r0) : HUGE_VAL;
             for (i = 0; i < n; i++)
                 for (j = 0; j < n; j++)
                     ws->Pn[i * n + j] = (2.0 * ws->Ph1[i * n + j] - ws->Ph2[i * n + j]) /
                                         (ws->d[i] * ws->d[j]);
-            rx = evaluate(ws, n, m, ws->As, ws->Bs, ws->Pn);
-            rx = (rx < HUGE_VAL) ? control_residual(ws, n, rx) : HUGE_VAL;
-            if (rx < r0)
+            rxb = evaluate(ws, n, m, ws->As, ws->Bs, ws->Pn);
+            rx = (rxb < HUGE_VAL) ? control_residual(ws, n, rxb) : HUGE_VAL;
+            if (rx < r0) {
                 memcpy(ws->P, ws->Pn, nn * sizeof(double));
+                r_cur = rxb; /* evaluate() is current at the new ws->P */
+            }
         }
-        st = iterate(ws, n, m, ws->As, ws->Bs, 0, 0, info);
+        st = iterate(ws, n, m, ws->As, ws->Bs, 0, 0, r_cur, info);
         if (st == CARE_OK) {
             info->method = CARE_METHOD_WARM;
             goto done;
@@ -884,7 +894,7 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
             for (i = 0; i < n; i++)
                 for (j = 0; j < n; j++)
                     ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
-            st = iterate(ws, n, m, ws->As, ws->Bs, 1, 0, info);
+            st = iterate(ws, n, m, ws->As, ws->Bs, 1, 0, -1.0, info);
             if (st == CARE_OK) {
                 info->method = CARE_METHOD_WARM;
                 goto done;
@@ -910,7 +920,7 @@ CARE_API int care_solve(int n, int m, const double *A, const double *B,
     st = sign_start(ws, n, ws->As, info);
     if (st != CARE_OK)
         return info->status = st;
-    st = iterate(ws, n, m, ws->As, ws->Bs, 0, 1, info);
+    st = iterate(ws, n, m, ws->As, ws->Bs, 0, 1, -1.0, info);
     if (st != CARE_OK)
         return info->status = st;
 done:
