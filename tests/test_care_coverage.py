@@ -322,3 +322,37 @@ def test_threads_sharing_a_solver_get_correct_results():
     for t in threads:
         t.join()
     assert not errors
+
+
+def test_reported_residual_is_relative_residual(tmp_path):
+    # info.residual (computed in C from the balanced quantities) is the same measure as
+    # flmgen.riccati.relative_residual, checked away from the rounding floor: a build that
+    # stops at once accepts a perturbed warm start, whose residual is ~1e-5.
+    import ctypes
+
+    from flmgen.cbuild import build_shared
+    from flmgen.riccati import CSRC, _InfoC
+
+    path = build_shared([CSRC / "care.c"], "care_loose", directory=tmp_path,
+                        flags=("-std=c99", "-O2", "-DCARE_NMAX=26", "-DCARE_TOL=1e-2",
+                               "-DCARE_ACCEPT_TOL=1"))
+    lib = ctypes.CDLL(str(path))
+    ws = ctypes.create_string_buffer(lib.care_workspace_bytes())
+    vp = ctypes.c_void_p
+    sdc = sdc_of(modal("stiff"), 4)  # badly scaled: the balancing is far from the identity
+    rng = np.random.default_rng(2)
+    for name, A, B, Q, R in problems(sdc, trajectory(modal("stiff"), 4)[2], 4):
+        Ps = scipy.linalg.solve_continuous_are(A, B, Q, R)
+        E = rng.standard_normal(Ps.shape)
+        P0 = Ps * (1 + 1e-5 * (E + E.T))
+        A, B, Q, R, P0 = (np.ascontiguousarray(X, dtype=float) for X in (A, B, Q, R, P0))
+        P = np.full_like(P0, np.nan)
+        info = _InfoC()
+        n, m = B.shape
+        st = lib.care_solve(n, m, vp(A.ctypes.data), vp(B.ctypes.data), vp(Q.ctypes.data),
+                            vp(R.ctypes.data), vp(P0.ctypes.data), vp(P.ctypes.data), ws,
+                            ctypes.byref(info))
+        assert st == CareStatus.OK and info.iterations == 0, name
+        rr = relative_residual(A, B, Q, R, P)
+        assert 1e-8 < rr < 1e-2, name
+        assert info.residual == pytest.approx(rr, rel=1e-6), name

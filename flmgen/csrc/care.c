@@ -494,7 +494,7 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
         rc = rcn;
     }
     info->balanced_residual = r;
-    info->residual = rc;
+    info->residual = original_residual(ws, n); /* evaluate() is current at ws->P */
     if (rc > CARE_ACCEPT_TOL && !allow_inaccurate)
         return CARE_NO_CONVERGENCE;
     if (!certify(ws, n, info))
