@@ -131,7 +131,19 @@ static PyObject *care_ext_solve(PyObject *self, PyObject *const *args, Py_ssize_
                              info.factorizations, info.sign_iterations, info.residual,
                              info.balanced_residual);
     }
-    return Py_BuildValue("(iNO)", st, Pout ? (PyObject *)Pout : Py_NewRef(Py_None), Py_None);
+    {
+        PyObject *t = PyTuple_New(3), *code = PyLong_FromLong(st);
+        if (!t || !code) {
+            Py_XDECREF(t);
+            Py_XDECREF(code);
+            Py_XDECREF(Pout);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, 0, code);
+        PyTuple_SET_ITEM(t, 1, Pout ? (PyObject *)Pout : Py_NewRef(Py_None));
+        PyTuple_SET_ITEM(t, 2, Py_NewRef(Py_None));
+        return t;
+    }
 }
 
 static PyObject *care_ext_nmax(PyObject *self, PyObject *unused)
