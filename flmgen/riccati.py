@@ -9,16 +9,26 @@ for the stabilising :math:`P = P^T \\ge 0`, and the dual filter equation of the
 SDRE Kalman filter (Section 4) :math:`A P + P A^T - P H^T R^{-1} H P + Q = 0`.
 The C library is compiled on first use with :mod:`flmgen.cbuild` (cached).
 
-The solver warm-starts Newton-Kleinman from ``P0`` (typically the previous
-SDRE step), certifies the result (P > 0 and -(Acl^T P + P Acl) > 0 prove the
-closed loop Hurwitz), and falls back to a matrix-sign-function cold start when
-the warm start does not stabilise. It never returns NaN: on failure ``P`` is
-``None`` and the status says why.
+The solver balances the problem (exact power-of-two symplectic scaling),
+warm-starts Newton-Kleinman from ``P0`` (typically the previous SDRE step),
+certifies the result (P > 0 and -(Acl^T P + P Acl) > 0 prove the closed loop
+Hurwitz), and falls back to a matrix-sign-function cold start when the warm
+start does not stabilise. It never returns NaN: on failure ``P`` is ``None``
+and the status says why. Every model ``flmgen derive`` can produce fits
+(:data:`NMAX` = 26 states, N <= 12 modes).
+
+Per call, :meth:`CareSolver.solve` (and :func:`solve_care`) hand float64,
+C-contiguous arrays of valid shapes straight to C through a small CPython
+extension (``csrc/care_ext.c``, built in the same cache as the library);
+other inputs (lists, other dtypes, non-contiguous arrays, wrong shapes) go
+through :func:`_check_shapes` first, so the checks are the same on both paths.
+Without a compiler for the extension (no Python headers) ctypes is used.
 """
 
 from __future__ import annotations
 
 import ctypes
+import sys
 import threading
 from dataclasses import dataclass
 from enum import IntEnum
@@ -43,7 +53,7 @@ __all__ = [
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 #: largest state dimension of the compiled solver (CARE_NMAX of care.h)
-NMAX = 16
+NMAX = 26
 _FLAGS = ("-std=c99", "-O2", f"-DCARE_NMAX={NMAX}")
 
 
@@ -80,6 +90,7 @@ class CareInfo:
     factorizations: int  #: LU factorisations of the Lyapunov operator
     sign_iterations: int  #: matrix-sign iterations
     residual: float  #: relative residual, see :func:`relative_residual`
+    balanced_residual: float = float("nan")  #: the same measure in the solver's balanced coordinates
 
     @property
     def fallback(self) -> bool:
@@ -96,6 +107,7 @@ class _InfoC(ctypes.Structure):
         ("factorizations", ctypes.c_int),
         ("sign_iterations", ctypes.c_int),
         ("residual", ctypes.c_double),
+        ("balanced_residual", ctypes.c_double),
     ]
 
 
@@ -110,6 +122,7 @@ _INPUT_ERRORS = {
     CareStatus.BAD_R: "R must be symmetric positive definite",
 }
 _STATUS = tuple(CareStatus)
+_METHOD = tuple(CareMethod)
 
 
 def library_path() -> Path:
@@ -162,6 +175,68 @@ class _Library:
 
 _LIB: _Library | None = None
 _LIB_LOCK = threading.Lock()
+_EXT: object = None  # the loaded extension module, False if unavailable, None = not tried
+_EXT_LOCK = threading.Lock()
+
+
+def extension_path() -> Path:
+    """Build (or find in the cache) the CPython extension of the per-call path; return its path.
+
+    ``flmgen/csrc/care_ext.c`` compiled against this interpreter's and NumPy's
+    headers (both enter the cache key through the flags).
+
+    Raises
+    ------
+    CompilerError
+        No compiler, no Python headers, or a failed compilation.
+    """
+    import sysconfig
+
+    from flmgen.cbuild import build_shared
+
+    include = sysconfig.get_paths().get("include")
+    if not include or not (Path(include) / "Python.h").is_file():
+        from flmgen.errors import CompilerError
+
+        raise CompilerError(f"Python.h not found (include dir {include!r}); install the Python headers")
+    import hashlib
+
+    # care.c is #included, not compiled as a source: key the cache on its content
+    care_c = hashlib.sha256((CSRC / "care.c").read_bytes()).hexdigest()[:16]
+    flags = [*_FLAGS, "-fno-strict-aliasing", f"-DFLMGEN_CARE_C={care_c}",
+             f"-DFLMGEN_PYTAG={sys.implementation.cache_tag}_{np.__version__}"]
+    libs = ["-lm"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
+    return build_shared([CSRC / "care_ext.c"], "care_ext", flags=flags,
+                        include_dirs=[include, np.get_include()], libs=libs)
+
+
+def _extension():
+    """The compiled extension module, or None when it cannot be built or loaded (ctypes is used)."""
+    global _EXT
+    if _EXT is None:
+        with _EXT_LOCK:
+            if _EXT is None:
+                _EXT = _load_extension()
+    return _EXT or None
+
+
+def _load_extension():
+    import importlib.machinery
+    import importlib.util
+
+    from flmgen.errors import CompilerError
+
+    try:
+        path = str(extension_path())
+        loader = importlib.machinery.ExtensionFileLoader("_care_ext", path)
+        spec = importlib.util.spec_from_file_location("_care_ext", path, loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (CompilerError, ImportError, OSError):
+        return False
+    if mod.nmax() != NMAX or mod.workspace_bytes() != _library().ws_bytes:
+        return False
+    return mod
 
 
 def _library() -> _Library:
@@ -173,17 +248,26 @@ def _library() -> _Library:
     return _LIB
 
 
+def _real_array(X, name: str) -> np.ndarray:
+    """*X* as a float64 array; complex or non-numeric input is a ParameterError."""
+    try:
+        X = np.asarray(X)
+        if np.iscomplexobj(X):
+            raise ParameterError(
+                f"CARE matrices must be real: {name} is complex (dtype {X.dtype}); "
+                "this solver does not solve complex Riccati equations")
+        return X.astype(float, copy=False)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"CARE matrices must be real numeric arrays: {name}: {exc}") from exc
+
+
 def _check_shapes(A, B, Q, R, P0):
     """The one place where shapes are validated; values are checked in C."""
-    try:
-        A = np.asarray(A, dtype=float)
-        B = np.asarray(B, dtype=float)
-        Q = np.asarray(Q, dtype=float)
-        R = np.asarray(R, dtype=float)
-        if P0 is not None:
-            P0 = np.asarray(P0, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"CARE matrices must be real numeric arrays: {exc}") from exc
+    A, B, Q, R = (_real_array(X, name) for X, name in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
+    if P0 is not None:
+        P0 = _real_array(P0, "P0")
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise ParameterError(f"A must be square (n, n), got shape {A.shape}")
     n = A.shape[0]
@@ -233,14 +317,40 @@ class CareSolver:
         self._info_addr = ctypes.addressof(self._info)
         self._bufs: dict[tuple[int, int], _Buffers] = {}
         self._lock = threading.Lock()
+        ext = _extension()
+        self._ext = ext.solve if ext is not None else None
 
     def _info_record(self) -> CareInfo:
         i = self._info
         return CareInfo(CareStatus(i.status), CareMethod(i.method), CareStatus(i.warm_status),
-                        i.iterations, i.factorizations, i.sign_iterations, i.residual)
+                        i.iterations, i.factorizations, i.sign_iterations, i.residual,
+                        i.balanced_residual)
 
     def solve(self, A, B, Q, R, P0=None, *, return_info: bool = False):
         """:func:`solve_care` on this solver's workspace (same arguments and results)."""
+        ext = self._ext
+        if ext is None:
+            return self._solve_ctypes(A, B, Q, R, P0, return_info)
+        # fast path: float64 C-contiguous arrays of valid shapes go to C as they are;
+        # anything else comes back NotImplemented and is validated/converted here
+        with self._lock:
+            out = ext(self._ws_addr, A, B, Q, R, P0, return_info)
+        if out is NotImplemented:
+            A, B, Q, R, P0, _, _ = _check_shapes(A, B, Q, R, P0)
+            A, B, Q, R = (np.ascontiguousarray(X) for X in (A, B, Q, R))
+            if P0 is not None:
+                P0 = np.ascontiguousarray(P0)
+            with self._lock:
+                out = ext(self._ws_addr, A, B, Q, R, P0, return_info)
+        st, P, info = out
+        if st in _INPUT_ERRORS:
+            _raise_for_input(st)
+        if return_info:
+            return P, _STATUS[st], CareInfo(_STATUS[info[0]], _METHOD[info[1]], _STATUS[info[2]],
+                                            *info[3:])
+        return P, _STATUS[st]
+
+    def _solve_ctypes(self, A, B, Q, R, P0, return_info):
         A, B, Q, R, P0, n, m = _check_shapes(A, B, Q, R, P0)
         b = self._bufs.get((n, m))
         if b is None:
@@ -265,16 +375,16 @@ class CareSolver:
 
     def solve_filter(self, A, H, Q, R, P0=None, *, return_info: bool = False):
         """:func:`solve_filter_are` on this solver's workspace."""
-        H = np.asarray(H, dtype=float)
-        return self.solve(np.asarray(A, dtype=float).T, H.T, Q, R, P0, return_info=return_info)
+        H = _real_array(H, "H")
+        return self.solve(_real_array(A, "A").T, H.T, Q, R, P0, return_info=return_info)
 
     def solve_sequence(self, A, B, Q, R, P0=None):
         """:func:`solve_care_sequence` on this solver's workspace."""
-        A = np.ascontiguousarray(A, dtype=float)
+        A = np.ascontiguousarray(_real_array(A, "A"))
         if A.ndim != 3 or A.shape[1] != A.shape[2] or A.shape[0] < 1:
             raise ParameterError(f"A must have shape (K, n, n) with K >= 1, got {A.shape}")
         K = A.shape[0]
-        B, Q, R = (np.asarray(X, dtype=float) for X in (B, Q, R))
+        B, Q, R = (_real_array(X, name) for X, name in ((B, "B"), (Q, "Q"), (R, "R")))
         per = {"B": B.ndim == 3, "Q": Q.ndim == 3, "R": R.ndim == 3}
         for name, X in (("B", B), ("Q", Q), ("R", R)):
             if per[name] and X.shape[0] != K:
@@ -284,7 +394,7 @@ class CareSolver:
         Bc = np.ascontiguousarray(B.reshape((K, n, m) if per["B"] else (n, m)))
         Qc = np.ascontiguousarray(Q)
         Rc = np.ascontiguousarray(R.reshape((K, m, m) if per["R"] else (m, m)))
-        p0 = None if P0 is None else np.ascontiguousarray(P0, dtype=float)
+        p0 = None if P0 is None else np.ascontiguousarray(_real_array(P0, "P0"))
         P = np.zeros((K, n, n))
         info = np.zeros(K, dtype=INFO_DTYPE)
         with self._lock:
@@ -342,8 +452,8 @@ def solve_care(A, B, Q, R, P0=None, *, return_info: bool = False):
     Raises
     ------
     ParameterError
-        Wrong shapes, sizes beyond :data:`NMAX`, non-finite entries, Q not
-        symmetric PSD, R not SPD.
+        Wrong shapes, sizes beyond :data:`NMAX`, complex or non-numeric input,
+        non-finite entries, Q not symmetric PSD, R not SPD.
     """
     return (_DEFAULT or _default()).solve(A, B, Q, R, P0, return_info=return_info)
 
@@ -390,15 +500,32 @@ def solve_care_sequence(A, B, Q, R, P0=None):
 def relative_residual(A, B, Q, R, P) -> float:
     """||A^T P + P A - P G P + Q||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F), G = B R^-1 B^T.
 
-    The measure reported in :attr:`CareInfo.residual`, computed here in NumPy.
+    The project's one definition of the CARE residual: the measure reported in
+    :attr:`CareInfo.residual` (computed there in C, here in NumPy).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n,) or (n, m)
+    Q : array_like, shape (n, n)
+    R : float or array_like, shape (m, m)
+    P : array_like, shape (n, n)
+
+    Returns
+    -------
+    float
+        Dimensionless; 0 for an exact solution.
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     B = np.asarray(B, dtype=float).reshape(n, -1)
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    G = B @ np.linalg.solve(R, B.T)
+    P = np.asarray(P, dtype=float)
     AtP = A.T @ P
-    PGP = P @ G @ P
+    PB = P @ B
+    # P G P as the rank-m product (P B) R^-1 (P B)^T: forming G = B R^-1 B^T first
+    # loses accuracy to cancellation when P is large (cond(P) >> 1)
+    PGP = PB @ np.linalg.solve(R, PB.T)
     res = AtP + AtP.T - PGP + Q
     scale = np.linalg.norm(Q) + 2 * np.linalg.norm(AtP) + np.linalg.norm(PGP)
     return float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
