@@ -77,8 +77,15 @@ class CareCheck:
 
 
 def care_residual(a: np.ndarray, b: np.ndarray, q: np.ndarray, r_inv: np.ndarray, p: np.ndarray):
-    """``(residual, K)``: the relative residual of :func:`flmgen.riccati.relative_residual`
-    and the gain ``K = R^-1 B^T P`` (m, n), computed once for both."""
+    """``(residual, K, Ric)``: THE relative CARE residual of the project,
+
+    ``||A^T P + P A - P G P + Q||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F)``,
+    ``G = B R^-1 B^T`` (the C solver's ``care_info.residual``,
+    :func:`flmgen.riccati.relative_residual`), with ``P G P`` formed as the
+    rank-m product ``(P B) R^-1 (P B)^T`` (forming G first loses digits when
+    cond(P) >> 1); also the gain ``K = R^-1 B^T P`` (m, n) and the residual
+    matrix, computed once for all three.
+    """
     atp = a.T @ p
     pb = p @ b
     kt = r_inv @ pb.T

@@ -516,16 +516,10 @@ def relative_residual(A, B, Q, R, P) -> float:
     float
         Dimensionless; 0 for an exact solution.
     """
+    from flmgen.care_policy import care_residual  # the one implementation (numpy only)
+
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     B = np.asarray(B, dtype=float).reshape(n, -1)
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    P = np.asarray(P, dtype=float)
-    AtP = A.T @ P
-    PB = P @ B
-    # P G P as the rank-m product (P B) R^-1 (P B)^T: forming G = B R^-1 B^T first
-    # loses accuracy to cancellation when P is large (cond(P) >> 1)
-    PGP = PB @ np.linalg.solve(R, PB.T)
-    res = AtP + AtP.T - PGP + Q
-    scale = np.linalg.norm(Q) + 2 * np.linalg.norm(AtP) + np.linalg.norm(PGP)
-    return float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
+    return care_residual(A, B, np.asarray(Q, dtype=float), np.linalg.inv(R), np.asarray(P, dtype=float))[0]

@@ -15,14 +15,15 @@ model generated/flm2.
 from __future__ import annotations
 
 import importlib.util
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg
-from flmgen.derive.modes import MAX_MODES, modal_data
-from flmgen.derive.params import load_params, params_from_mapping
 
+from flmgen.derive.modes import MAX_MODES, modal_data
+from flmgen.derive.params import ParameterWarning, load_params, params_from_mapping
 from flmgen.errors import ParameterError
 from flmgen.riccati import (
     NMAX,
@@ -56,7 +57,9 @@ def beam_params(beam):
     if spec is None:
         return load_params(None)
     geometry, hub = spec
-    return params_from_mapping({"beam": dict(geometry), "hub": {"inertia": hub}}, beam)
+    with warnings.catch_warnings():  # the stiff beam is wide in the plane of motion on purpose
+        warnings.simplefilter("ignore", ParameterWarning)
+        return params_from_mapping({"beam": dict(geometry), "hub": {"inertia": hub}}, beam)
 
 
 _MODAL: dict = {}

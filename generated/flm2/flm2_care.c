@@ -27,6 +27,12 @@
  * instead and Y > 0 certifies.  A certified P with a small residual is the
  * unique stabilising solution.
  *
+ * Balancing: everything below runs on the balanced problem A' = D A D^-1,
+ * B' = D B, Q' = D^-1 Q D^-1 (G' = D G D, P' = D^-1 P D^-1), D = diag(d) with
+ * powers of two from balance(); floating-point products commute exactly with
+ * such a scaling, so Ric(P) = D Ric'(P') D is obtained from the balanced
+ * quantities without rounding (original_residual()).
+ *
  * Cold start: matrix sign function of the Hamiltonian H = [A, -G; -Q, -A^T]
  * with determinant scaling, Z <- (mu Z + (mu Z)^-1)/2; the stable invariant
  * subspace [I; P] spans ker(sign(H) + I), so P solves the 2n x n least-squares
@@ -35,6 +41,9 @@
  */
 #include <math.h>
 #include <string.h>
+#ifdef FLM2_CARE_DEBUG
+#include <stdio.h>
+#endif
 
 #include "flm2_care.h"
 
@@ -64,6 +73,11 @@
 /* required residual reduction of a chord step, else refactorise */
 #ifndef FLM2_CARE_CHORD_RATE
 #define FLM2_CARE_CHORD_RATE 0.03
+#endif
+/* ... at n = 6; it grows with n(n+1)/2 up to FLM2_CARE_CHORD_RATE_MAX (the cost of a
+   factorisation grows like (n(n+1)/2)^3, that of a chord step like its square) */
+#ifndef FLM2_CARE_CHORD_RATE_MAX
+#define FLM2_CARE_CHORD_RATE_MAX 0.3
 #endif
 #define FLM2_CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
 #define FLM2_CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
@@ -342,41 +356,53 @@ static double evaluate(flm2_care_workspace *ws, int n, int m, const double *rest
  */
 static int certify(flm2_care_workspace *ws, int n, flm2_care_info *info)
 {
-    int i, j, k, it;
+    int i, j, k, it, attempt;
     for (i = 0; i < n; i++)
         for (j = 0; j < n; j++)
             ws->W[i * n + j] = 2.0 * ws->PGP[i * n + j] - ws->AtP[i * n + j] - ws->AtP[j * n + i];
     if (chol(n, ws->W, 0.0, FLM2_CARE_CERT_RTOL, ws->L) && chol(n, ws->P, 0.0, FLM2_CARE_CERT_RTOL, ws->L))
         return 1;
-    /* singular W (e.g. Q singular): Acl^T Y + Y Acl = -I, Y > 0 iff Hurwitz */
+    /* singular W (e.g. Q singular): Acl^T Y + Y Acl = -I, Y > 0 iff Hurwitz.
+       Any Y with ||Acl^T Y + Y Acl + I||_F < 1/4 and Y > 0 proves it, so the
+       stored (chord) factorisation is tried first, with iterative refinement;
+       a fresh one only if that does not converge. */
     if (!is_psd(n, ws->P, ws->L))
         return 0;
-    info->factorizations++;
-    if (!lyap_factor(ws, n, ws->Acl))
-        return 0;
-    for (i = 0; i < n * n; i++)
-        ws->Pn[i] = 0.0;
-    for (i = 0; i < n; i++)
-        ws->Pn[i * n + i] = -1.0;
-    lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
-    /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
-    for (it = 0; it < 4; it++) {
-        double e = 0.0;
-        if (!all_finite(n * n, ws->Pn))
-            return 0;
-        for (i = 0; i < n; i++)
-            for (j = 0; j < n; j++) {
-                double s = (i == j) ? 1.0 : 0.0;
-                for (k = 0; k < n; k++)
-                    s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
-                ws->W[i * n + j] = -s;
-                e += s * s;
-            }
-        if (sqrt(e) < 0.25)
-            return chol(n, ws->Pn, 0.0, FLM2_CARE_CERT_RTOL, ws->L);
-        lyap_apply_inverse(ws, n, ws->W, ws->W);
+    for (attempt = (ws->lu_n == n) ? 0 : 1; attempt < 2; attempt++) {
+        double eprev = HUGE_VAL;
+        if (attempt == 1) {
+            info->factorizations++;
+            if (!lyap_factor(ws, n, ws->Acl))
+                return 0;
+        }
         for (i = 0; i < n * n; i++)
-            ws->Pn[i] += ws->W[i];
+            ws->Pn[i] = 0.0;
+        for (i = 0; i < n; i++)
+            ws->Pn[i * n + i] = -1.0;
+        lyap_apply_inverse(ws, n, ws->Pn, ws->Pn);
+        /* E = Acl^T Y + Y Acl + I must be small against I; refine if needed */
+        for (it = 0; it < (attempt ? 4 : 10); it++) {
+            double e = 0.0;
+            if (!all_finite(n * n, ws->Pn))
+                break;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++) {
+                    double s = (i == j) ? 1.0 : 0.0;
+                    for (k = 0; k < n; k++)
+                        s += ws->Acl[k * n + i] * ws->Pn[k * n + j] + ws->Pn[i * n + k] * ws->Acl[k * n + j];
+                    ws->W[i * n + j] = -s;
+                    e += s * s;
+                }
+            e = sqrt(e);
+            if (e < 0.25)
+                return chol(n, ws->Pn, 0.0, FLM2_CARE_CERT_RTOL, ws->L);
+            if (!(e < 0.9 * eprev))
+                break; /* refinement not contracting */
+            eprev = e;
+            lyap_apply_inverse(ws, n, ws->W, ws->W);
+            for (i = 0; i < n * n; i++)
+                ws->Pn[i] += ws->W[i];
+        }
     }
     return 0;
 }
@@ -388,16 +414,42 @@ static int certify(flm2_care_workspace *ws, int n, flm2_care_info *info)
  * FLM2_CARE_NOT_STABILISABLE (not stabilising / certificate failed),
  * FLM2_CARE_SINGULAR, FLM2_CARE_NO_CONVERGENCE.
  */
-static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const double *B,
-                   int force_fresh, int allow_inaccurate, flm2_care_info *info)
+static double original_residual(const flm2_care_workspace *ws, int n);
+
+/* the larger of the balanced residual r (evaluate()'s) and the original one */
+static double control_residual(const flm2_care_workspace *ws, int n, double r)
 {
-    int it, fresh, i;
-    double r = evaluate(ws, n, m, A, B, ws->P), rn;
+    const double ro = original_residual(ws, n);
+    return (ro > r || ro != ro) ? ro : r;
+}
+
+/*
+ * Newton / chord iteration from ws->P (symmetric, balanced coordinates).  The
+ * iteration runs until both the balanced and the original relative residual
+ * are <= FLM2_CARE_TOL, or their rounding floor is reached.  On FLM2_CARE_OK, ws->P is
+ * the certified solution and info->residual its BALANCED relative residual
+ * (above FLM2_CARE_ACCEPT_TOL only if allow_inaccurate).  Failure codes:
+ * FLM2_CARE_NOT_STABILISABLE (not stabilising / certificate failed),
+ * FLM2_CARE_SINGULAR, FLM2_CARE_NO_CONVERGENCE.
+ */
+static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const double *B,
+                   int force_fresh, int allow_inaccurate, double r_current, flm2_care_info *info)
+{
+    int it, fresh, i, stall = 0;
+    /* a factorisation costs about n(n+1)/3 chord steps: the larger n, the weaker
+       the contraction a chord step may have before refactorising pays off */
+    const double ns = 0.5 * n * (n + 1);
+    const double chord_rate = (ns <= 21.0) ? FLM2_CARE_CHORD_RATE
+                              : (FLM2_CARE_CHORD_RATE * ns / 21.0 < FLM2_CARE_CHORD_RATE_MAX
+                                     ? FLM2_CARE_CHORD_RATE * ns / 21.0 : FLM2_CARE_CHORD_RATE_MAX);
+    /* r_current >= 0: evaluate() is already current at ws->P with that residual */
+    double r = (r_current >= 0.0) ? r_current : evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
         ws->lu_n = 0;
     if (!(r < HUGE_VAL))
         return FLM2_CARE_NOT_STABILISABLE;
-    for (it = 0; it < FLM2_CARE_MAXIT && r > FLM2_CARE_TOL; it++) {
+    rc = control_residual(ws, n, r);
+    for (it = 0; it < FLM2_CARE_MAXIT && rc > FLM2_CARE_TOL; it++) {
         fresh = 0;
         if (ws->lu_n != n) {
             info->factorizations++;
@@ -412,14 +464,18 @@ static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);
+        rcn = (rn < HUGE_VAL) ? control_residual(ws, n, rn) : HUGE_VAL;
+#ifdef FLM2_CARE_DEBUG
+        fprintf(stderr, "it %d fresh %d r %.2e rc %.2e -> rn %.2e rcn %.2e\n", it, fresh, r, rc, rn, rcn);
+#endif
         if (!fresh) {
-            if (!(rn <= 0.5 * r) && !(rn <= FLM2_CARE_TOL)) {
+            if (!(rcn <= 0.5 * rc) && !(rcn <= FLM2_CARE_TOL)) {
                 /* stale factorisation useless: rebuild at P, redo as a Newton step */
                 ws->lu_n = 0;
                 r = evaluate(ws, n, m, A, B, ws->P);
                 continue;
             }
-            if (!(rn <= FLM2_CARE_CHORD_RATE * r) && rn > FLM2_CARE_TOL)
+            if (!(rcn <= chord_rate * rc) && rcn > FLM2_CARE_TOL)
                 ws->lu_n = 0; /* keep the step, refactorise at the new iterate */
         } else {
             /* Newton step: Pn >= 0 is necessary for Acl(P) Hurwitz */
@@ -427,18 +483,26 @@ static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const
                 return FLM2_CARE_NOT_STABILISABLE;
         }
         memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
-        if (fresh && rn > 0.5 * r && rn <= FLM2_CARE_ACCEPT_TOL) {
-            r = rn; /* rounding floor reached */
-            break;
+        if (fresh && rcn > 0.5 * rc) {
+            /* a Newton step that does not halve the residual: rounding floor */
+            if (rcn <= FLM2_CARE_ACCEPT_TOL || (rcn < 1e-6 && ++stall >= 3)) {
+                r = rn;
+                rc = rcn;
+                break;
+            }
+        } else {
+            stall = 0;
         }
         r = rn;
+        rc = rcn;
     }
-    info->residual = r;
-    if (r > FLM2_CARE_ACCEPT_TOL && !allow_inaccurate)
+    info->balanced_residual = r;
+    info->residual = original_residual(ws, n); /* evaluate() is current at ws->P */
+    if (rc > FLM2_CARE_ACCEPT_TOL && !allow_inaccurate)
         return FLM2_CARE_NO_CONVERGENCE;
     if (!certify(ws, n, info))
-        return r > FLM2_CARE_ACCEPT_TOL ? FLM2_CARE_NO_CONVERGENCE : FLM2_CARE_NOT_STABILISABLE;
-    return FLM2_CARE_OK; /* flm2_care_solve reports FLM2_CARE_INACCURATE if r > FLM2_CARE_ACCEPT_TOL */
+        return rc > FLM2_CARE_ACCEPT_TOL ? FLM2_CARE_NO_CONVERGENCE : FLM2_CARE_NOT_STABILISABLE;
+    return FLM2_CARE_OK; /* flm2_care_solve reports FLM2_CARE_INACCURATE if rc > FLM2_CARE_ACCEPT_TOL */
 }
 
 /* ------------------------------------------------------------------------ */
@@ -578,6 +642,8 @@ FLM2_CARE_API void flm2_care_workspace_init(flm2_care_workspace *ws)
         ws->magic = FLM2_CARE_WS_MAGIC;
         ws->lu_n = 0;
         ws->idx_n = 0;
+        ws->bal_n = 0;
+        ws->hist_n = ws->hist_count = 0;
     }
 }
 
@@ -639,47 +705,244 @@ static int prepare(flm2_care_workspace *ws, int n, int m, const double *A, const
     return FLM2_CARE_OK;
 }
 
+/*
+ * Symplectic balancing of the Hamiltonian H = [A, -G; -Q, -A^T] (Benner's
+ * variant of Parlett-Reinsch, as scipy's solve_continuous_are does): balance
+ * |H| with its diagonal removed by powers of two, t (2n), then impose the
+ * symplectic form diag(D, D^-1), d_i = 2^round((log2 t_{n+i} - log2 t_i) / 2).
+ * Reads the ORIGINAL A and the original G, Q, obtained from ws->G, ws->Q
+ * (which are scaled by `cur`, NULL = unscaled; exact, powers of two).
+ * Writes d (n).
+ */
+static void balance(flm2_care_workspace *ws, int n, const double *A, const double *cur, double *d)
+{
+    const int N = 2 * n;
+    double *M = ws->Z, *t = ws->vec;
+    int i, j, sweep, changed = 1;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            const double s = cur ? cur[i] * cur[j] : 1.0;
+            M[i * N + j] = (i == j) ? 0.0 : fabs(A[i * n + j]);
+            M[i * N + n + j] = fabs(ws->G[i * n + j]) / s;
+            M[(n + i) * N + j] = fabs(ws->Q[i * n + j]) * s;
+            M[(n + i) * N + n + j] = (i == j) ? 0.0 : fabs(A[j * n + i]);
+        }
+    for (i = 0; i < N; i++)
+        t[i] = 1.0;
+    for (sweep = 0; sweep < 40 && changed; sweep++) {
+        changed = 0;
+        for (i = 0; i < N; i++) {
+            double c = 0.0, r = 0.0, g, f = 1.0, s;
+            for (j = 0; j < N; j++) {
+                c += M[j * N + i];
+                r += M[i * N + j];
+            }
+            if (!(c > 0.0) || !(r > 0.0) || !isfinite(c) || !isfinite(r))
+                continue;
+            s = c + r;
+            g = r / 2.0;
+            while (c < g && f < 1e150) {
+                f *= 2.0;
+                c *= 4.0;
+            }
+            g = r * 2.0;
+            while (c >= g && f > 1e-150) {
+                f /= 2.0;
+                c /= 4.0;
+            }
+            if ((c + r) / f < 0.95 * s) {
+                changed = 1;
+                t[i] *= f;
+                for (j = 0; j < N; j++) {
+                    M[i * N + j] /= f;
+                    M[j * N + i] *= f;
+                }
+            }
+        }
+    }
+    for (i = 0; i < n; i++) {
+        int ei, en, k;
+        (void)frexp(t[i], &ei);
+        (void)frexp(t[n + i], &en);
+        k = en - ei; /* log2 of t_{n+i}/t_i */
+        k = (k >= 0) ? (k + 1) / 2 : -((1 - k) / 2);
+        if (k > 300)
+            k = 300;
+        if (k < -300)
+            k = -300;
+        /* H' = S H S^-1, S = diag(1/t): the state block is scaled by d = sqrt(t_{n+i}/t_i) */
+        d[i] = ldexp(1.0, k);
+    }
+}
+
+/*
+ * Move ws->Q, ws->G, ws->BRi from the scaling dold (NULL = unscaled) to dnew
+ * and write As = D A D^-1, Bs = D B (all exact: powers of two).
+ */
+static void set_scaling(flm2_care_workspace *ws, int n, int m, const double *A, const double *B,
+                        const double *dold, const double *dnew)
+{
+    int i, j;
+    double *ratio = ws->vec, *rinv = ws->vec + n; /* vec has >= 2n entries (free here) */
+    for (i = 0; i < n; i++) {
+        ratio[i] = dold ? dnew[i] / dold[i] : dnew[i];
+        rinv[i] = 1.0 / ratio[i]; /* all exact: powers of two */
+    }
+    for (i = 0; i < n; i++) {
+        const double ri = ratio[i], qi = rinv[i], di = dnew[i];
+        double *restrict q = ws->Q + i * n, *restrict g = ws->G + i * n, *restrict as = ws->As + i * n;
+        const double *restrict a = A + i * n;
+        for (j = 0; j < n; j++) {
+            q[j] *= qi * rinv[j];
+            g[j] *= ri * ratio[j];
+            as[j] = dold ? a[j] * (di / dnew[j]) : a[j] * (di * rinv[j]);
+        }
+        for (j = 0; j < m; j++) {
+            ws->BRi[i * m + j] *= ri;
+            ws->Bs[i * m + j] = B[i * m + j] * di;
+        }
+    }
+}
+
+/* relative residual in the ORIGINAL coordinates from the scaled Ric, AtP, PGP,
+   Q of evaluate() (Ric = D Ric' D etc., exact) */
+static double original_residual(const flm2_care_workspace *ws, int n)
+{
+    int i, j;
+    double nr = 0.0, na = 0.0, ng = 0.0, nq = 0.0, scale;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            const double s = ws->d[i] * ws->d[j];
+            const double a = ws->AtP[i * n + j] * s, r = ws->Ric[i * n + j] * s;
+            const double g = ws->PGP[i * n + j] * s, q = ws->Q[i * n + j] * s;
+            na += a * a;
+            nr += r * r;
+            ng += g * g;
+            nq += q * q;
+        }
+    scale = sqrt(nq) + 2.0 * sqrt(na) + sqrt(ng);
+    if (!isfinite(nr) || !isfinite(scale))
+        return HUGE_VAL;
+    if (scale > 0.0)
+        return sqrt(nr) / scale;
+    return nr > 0.0 ? HUGE_VAL : 0.0;
+}
+
 FLM2_CARE_API int flm2_care_solve(int n, int m, const double *A, const double *B,
                         const double *Q, const double *R, const double *P0,
                         double *P, flm2_care_workspace *ws, flm2_care_info *info)
 {
     flm2_care_info local;
-    int st, i, j;
+    int st, i, j, same, hc;
+    double r_cur = -1.0;
+    size_t nn;
     if (!info)
         info = &local;
     memset(info, 0, sizeof(*info));
     info->method = FLM2_CARE_METHOD_COLD;
-    info->residual = HUGE_VAL;
+    info->residual = info->balanced_residual = HUGE_VAL;
     if (n < 1 || n > FLM2_CARE_NMAX || m < 1 || m > n || !A || !B || !Q || !R || !P || !ws)
         return info->status = FLM2_CARE_BAD_SIZE;
     if (ws->magic != FLM2_CARE_WS_MAGIC)
         flm2_care_workspace_init(ws);
+    hc = ws->hist_count; /* history survives only a successful call */
+    ws->hist_count = 0;
+    nn = (size_t)n * (size_t)n;
     build_index(ws, n);
     st = prepare(ws, n, m, A, B, Q, R);
     if (st != FLM2_CARE_OK)
         return info->status = st;
 
     if (P0 && all_finite(n * n, P0)) {
+        /* warm start in the scaling of the previous call (its factorisation is kept) */
+        if (ws->bal_n != n) {
+            balance(ws, n, A, NULL, ws->d);
+            ws->bal_n = n;
+            ws->lu_n = 0;
+        }
+        set_scaling(ws, n, m, A, B, NULL, ws->d);
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
-                ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]);
-        st = iterate(ws, n, m, A, B, 0, 0, info);
+                ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
+        if (hc >= 2 && ws->hist_n == n && memcmp(P0, ws->Ph1, nn * sizeof(double)) == 0) {
+            /* P0 is the last solution of this workspace, the one before it is known:
+               start from the better of P0 and the extrapolation 2 P1 - P2 */
+            double r0 = evaluate(ws, n, m, ws->As, ws->Bs, ws->P), rx, rxb;
+            r0 = (r0 < HUGE_VAL) ? control_residual(ws, n, r0) : HUGE_VAL;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++)
+                    ws->Pn[i * n + j] = (2.0 * ws->Ph1[i * n + j] - ws->Ph2[i * n + j]) /
+                                        (ws->d[i] * ws->d[j]);
+            rxb = evaluate(ws, n, m, ws->As, ws->Bs, ws->Pn);
+            rx = (rxb < HUGE_VAL) ? control_residual(ws, n, rxb) : HUGE_VAL;
+            if (rx < r0) {
+                memcpy(ws->P, ws->Pn, nn * sizeof(double));
+                r_cur = rxb; /* evaluate() is current at the new ws->P */
+            }
+        }
+        st = iterate(ws, n, m, ws->As, ws->Bs, 0, 0, r_cur, info);
         if (st == FLM2_CARE_OK) {
             info->method = FLM2_CARE_METHOD_WARM;
             goto done;
         }
+        /* the stored scaling may not suit this problem: balance it afresh and,
+           if that changes the scaling, retry the warm start once */
+        balance(ws, n, A, ws->d, ws->d2);
+        for (i = 0, same = 1; i < n; i++)
+            same &= ws->d2[i] == ws->d[i];
+        if (!same) {
+            set_scaling(ws, n, m, A, B, ws->d, ws->d2);
+            memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
+            ws->lu_n = 0;
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++)
+                    ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
+            st = iterate(ws, n, m, ws->As, ws->Bs, 1, 0, -1.0, info);
+            if (st == FLM2_CARE_OK) {
+                info->method = FLM2_CARE_METHOD_WARM;
+                goto done;
+            }
+        }
         info->method = FLM2_CARE_METHOD_FALLBACK;
         info->warm_status = st;
+        ws->lu_n = 0;
+    } else {
+        /* cold start.  A stored factorisation (same n, same scaling) is kept as
+           the chord preconditioner of the polish: along a trajectory solved
+           without warm starts it is that of a nearby problem (a useless one is
+           detected by the residual test and rebuilt; the certificate decides) */
+        balance(ws, n, A, NULL, ws->d2);
+        for (i = 0, same = (ws->bal_n == n); i < n && same; i++)
+            same = ws->d2[i] == ws->d[i];
+        if (!same)
+            ws->lu_n = 0;
+        memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
+        ws->bal_n = n;
+        set_scaling(ws, n, m, A, B, NULL, ws->d);
     }
-    st = sign_start(ws, n, A, info);
+    st = sign_start(ws, n, ws->As, info);
     if (st != FLM2_CARE_OK)
         return info->status = st;
-    st = iterate(ws, n, m, A, B, 1, 1, info);
+    st = iterate(ws, n, m, ws->As, ws->Bs, 0, 1, -1.0, info);
     if (st != FLM2_CARE_OK)
         return info->status = st;
 done:
-    memcpy(P, ws->P, (size_t)n * (size_t)n * sizeof(double));
-    return info->status = (info->residual <= FLM2_CARE_ACCEPT_TOL) ? FLM2_CARE_OK : FLM2_CARE_INACCURATE;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++)
+            P[i * n + j] = ws->P[i * n + j] * (ws->d[i] * ws->d[j]);
+    st = (info->residual <= FLM2_CARE_ACCEPT_TOL && info->balanced_residual <= FLM2_CARE_ACCEPT_TOL)
+             ? FLM2_CARE_OK : FLM2_CARE_INACCURATE;
+    if (st == FLM2_CARE_OK) {
+        if (hc >= 1 && ws->hist_n == n) {
+            memcpy(ws->Ph2, ws->Ph1, nn * sizeof(double));
+            ws->hist_count = 2;
+        } else {
+            ws->hist_count = 1;
+        }
+        memcpy(ws->Ph1, P, nn * sizeof(double));
+        ws->hist_n = n;
+    }
+    return info->status = st;
 }
 
 FLM2_CARE_API int flm2_care_solve_filter(int n, int p, const double *A, const double *H,

@@ -17,32 +17,57 @@
  * P (n x n).  1 <= m <= n <= FLM2_HUB_CARE_NMAX.
  *
  * Algorithm (see care.c for details):
+ *   0. balancing: the problem is solved in the coordinates of a symplectic
+ *      diagonal scaling of the Hamiltonian (Benner's variant of Parlett-Reinsch,
+ *      as scipy's solve_continuous_are): A' = D A D^-1, B' = D B, Q' = D^-1 Q D^-1,
+ *      P = D P' D with d_i powers of two, so the scaling is exact.  This is what
+ *      makes stiff models (modal stiffnesses 1e8 against unit kinematic rows)
+ *      solvable.  A warm start reuses the previous call's D (and factorisation);
+ *      if it fails, D is recomputed for this problem and the warm start retried
+ *      once before the cold start;
  *   1. warm start (P0 != NULL): Newton-Kleinman steps, written as corrections
  *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P in the packed
  *      n(n+1)/2 Kronecker basis, LU with partial pivoting.  The factorisation
  *      is kept in the workspace and reused (chord steps) across iterations and
  *      calls while each step still cuts the residual ~30-fold; along a slowly
- *      varying SDRE trajectory most solves need no factorisation at all;
+ *      varying SDRE trajectory most solves need no factorisation at all.  When
+ *      P0 is bit-identical to the last solution this workspace returned and the
+ *      one before it is known (two consecutive FLM2_HUB_CARE_OK calls), the iteration
+ *      starts from the better (smaller residual) of P0 and 2 P0 - P_prev;
  *   2. a fresh Newton step from P must give Pn >= 0, otherwise A - B K(P) is
  *      not Hurwitz and the warm start is rejected;
  *   3. the result is CERTIFIED, however it was found: P > 0 and
  *      W = -(Acl^T P + P Acl) > 0 (Cholesky) prove Acl = A - B R^-1 B^T P
  *      Hurwitz by Lyapunov's theorem, so P is the unique stabilising solution
  *      (when W is singular, e.g. Q singular, a second Lyapunov solve with
- *      right-hand side I certifies instead);
+ *      right-hand side I certifies instead); congruence by D preserves both;
  *   4. if the warm start is rejected (not stabilising, no convergence, failed
  *      certificate) or P0 == NULL: cold start by the matrix sign function of
- *      the Hamiltonian with determinant scaling, then Newton polishing and the
- *      same certificate.
- *   Iteration stops at relative residual FLM2_HUB_CARE_TOL (1e-12); FLM2_HUB_CARE_OK needs
- *   <= FLM2_HUB_CARE_ACCEPT_TOL (1e-10).  The relative residual is
- *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T.
+ *      the balanced Hamiltonian with determinant scaling, then Newton polishing
+ *      (a stored factorisation of the same n and scaling serves as its chord
+ *      preconditioner, so cold solves along a trajectory seldom factorise) and
+ *      the same certificate.
+ *   The relative residual is
+ *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T
+ *   (flmgen.riccati.relative_residual).  Iteration stops when it is <= FLM2_HUB_CARE_TOL
+ *   (1e-12) both in the original and in the balanced coordinates, or when a
+ *   Newton step no longer halves it (rounding floor); FLM2_HUB_CARE_OK needs both
+ *   <= FLM2_HUB_CARE_ACCEPT_TOL (1e-10).  info.residual is the original-coordinate one.
+ *
+ * Cost (double, x86-64 -O2, bench/bench_riccati.py on a loaded 2-core
+ * machine): the factorisation of the (n(n+1)/2)^2 Lyapunov operator is
+ * O(n^6/12) flops (about 5 ms at n = 26), a chord step O(n^4/4); the chord
+ * rate grows with n so that warm solves along a trajectory factorise for
+ * fewer than 1 in 10 steps at n >= 14.  Warm per SDRE step: about 3-9 us at
+ * n = 6, 0.1-0.25 ms at n = 14, 0.3-0.6 ms at n = 18, 1.3-2.5 ms at n = 26;
+ * a cold start (52 x 52 sign function) about 1.2-2 ms at n = 26.
  *
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
- *   FLM2_HUB_CARE_NMAX   largest state dimension (default 16); sizeof(flm2_hub_care_workspace)
- *               is about 12 kB for FLM2_HUB_CARE_NMAX 6 and 210 kB for 16 (dominated
- *               by the (n(n+1)/2)^2 Lyapunov factorisation).
+ *   FLM2_HUB_CARE_NMAX   largest state dimension (default 26, every model flmgen derive
+ *               can produce: N <= 12 modes); sizeof(flm2_hub_care_workspace) is about
+ *               14 kB for FLM2_HUB_CARE_NMAX 6, 140 kB for 14, 320 kB for 18 and 1.1 MB
+ *               for 26 (dominated by the (n(n+1)/2)^2 Lyapunov factorisation).
  *   FLM2_HUB_CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define FLM2_HUB_CARE_API
  *               static` and `#include "care.c"` to embed a private copy
@@ -67,7 +92,7 @@
 #include <stddef.h>
 
 #ifndef FLM2_HUB_CARE_NMAX
-#define FLM2_HUB_CARE_NMAX 16
+#define FLM2_HUB_CARE_NMAX 26
 #endif
 #if FLM2_HUB_CARE_NMAX < 1 || FLM2_HUB_CARE_NMAX > 64
 #error "FLM2_HUB_CARE_NMAX must be between 1 and 64"
@@ -81,7 +106,8 @@
 
 /* Status codes (returned, and stored in flm2_hub_care_info.status). */
 enum flm2_hub_care_status {
-    FLM2_HUB_CARE_OK = 0,               /* converged, certified, residual <= FLM2_HUB_CARE_ACCEPT_TOL */
+    FLM2_HUB_CARE_OK = 0,               /* converged, certified, residual (original and balanced)
+                                  <= FLM2_HUB_CARE_ACCEPT_TOL */
     FLM2_HUB_CARE_BAD_SIZE = 1,         /* n, m outside 1 <= m <= n <= FLM2_HUB_CARE_NMAX, or a NULL pointer */
     FLM2_HUB_CARE_NAN_INPUT = 2,        /* a non-finite entry in A, B, Q or R */
     FLM2_HUB_CARE_BAD_Q = 3,            /* Q not symmetric positive semidefinite */
@@ -93,8 +119,8 @@ enum flm2_hub_care_status {
     FLM2_HUB_CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function or Newton) */
     FLM2_HUB_CARE_SINGULAR = 7,         /* a linear system of the cold start was singular (Hamiltonian
                                   eigenvalue on or near the imaginary axis) */
-    FLM2_HUB_CARE_INACCURATE = 8        /* certified stabilising, but residual > FLM2_HUB_CARE_ACCEPT_TOL;
-                                  P is written */
+    FLM2_HUB_CARE_INACCURATE = 8        /* certified stabilising, but a residual > FLM2_HUB_CARE_ACCEPT_TOL
+                                  (rounding floor); P is written */
 };
 #define FLM2_HUB_CARE_N_STATUS 9
 
@@ -113,6 +139,8 @@ typedef struct flm2_hub_care_info {
     int factorizations;  /* LU factorisations of the Lyapunov operator */
     int sign_iterations; /* matrix-sign iterations (0 unless a cold start ran) */
     double residual;     /* ||Ric(P)||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F) */
+    double balanced_residual; /* the same measure in the solver's balanced coordinates
+                                 (appended; flmgen >= this version) */
 } flm2_hub_care_info;
 
 typedef struct flm2_hub_care_workspace {
@@ -133,6 +161,15 @@ typedef struct flm2_hub_care_workspace {
     double BRi[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], PB[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     double Kt[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Rc[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     double At[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Bt[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Px[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
+    /* balancing: the solver works on A' = D A D^-1, B' = D B, Q' = D^-1 Q D^-1,
+       P' = D^-1 P D^-1 with D = diag(d), d_i powers of two (exact scaling) */
+    int bal_n;                                  /* n the stored d was computed for, 0 = none */
+    double d[FLM2_HUB_CARE_NMAX], d2[FLM2_HUB_CARE_NMAX];
+    double As[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Bs[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
+    /* the last two solutions returned (consecutive FLM2_HUB_CARE_OK calls), for the
+       warm-start predictor 2 P1 - P2 when P0 is exactly P1 */
+    int hist_n, hist_count;
+    double Ph1[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Ph2[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     /* cold start (2n x 2n Hamiltonian) */
     double Z[4 * FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Zi[4 * FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     double Zlu[4 * FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
