@@ -1,0 +1,152 @@
+"""The independent references of tests/physics_refs.py checked on their own.
+
+Each reference is held to a published number, a closed-form limit or a second
+independent method (determinant vs finite elements, Rayleigh-Ritz vs finite
+elements), so the model tests in test_physics_models.py compare against
+something that is itself verified.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from physics_refs import (
+    CANTILEVER_ROOTS,
+    EI,
+    RHO_A,
+    TABLE1,
+    bracket_roots,
+    cantilever_tip_mass_eq,
+    determinant_roots,
+    fe_eigenvalues,
+    fe_frequencies_hz,
+    freq_scale,
+    payload_ratios,
+    pendulum_frequency,
+    quadratic_eigenvalues,
+    southwell,
+)
+
+from flmgen.derive.modes import exact_frequencies_hz
+from flmgen.derive.params import load_params
+
+PAYLOAD = dict(tip_mass=0.1, tip_inertia=1e-4)
+
+
+def hz(u):
+    return np.asarray(u) ** 2 * freq_scale() / (2 * np.pi)
+
+
+def test_determinant_without_payload_is_todays_hub_beam_equation():
+    eta, _, _ = payload_ratios()
+    assert np.allclose(hz(determinant_roots(eta, n=6)), exact_frequencies_hz(load_params(), 6), rtol=1e-12)
+
+
+def test_locked_determinant_is_the_cantilever():
+    assert np.allclose(determinant_roots(0.0, n=4, locked=True), CANTILEVER_ROOTS, rtol=1e-12)
+    # a huge hub acts as a clamp
+    assert np.allclose(determinant_roots(1e9, n=3), CANTILEVER_ROOTS[:3], rtol=1e-8)
+
+
+@pytest.mark.parametrize("mu,jay", [(0.5, 0.0), (1.0, 0.0), (0.3, 0.02), (2.0, 0.1)])
+def test_classical_tip_mass_equation_matches_the_locked_determinant(mu, jay):
+    classical = bracket_roots(lambda u: cantilever_tip_mass_eq(u, mu, jay), 4)
+    assert np.allclose(determinant_roots(0.0, mu, jay, 4, locked=True), classical, rtol=1e-12)
+
+
+def test_classical_tip_mass_published_root():
+    # cantilever carrying a tip mass equal to its own mass: beta_1 L = 1.2479 (textbook tables)
+    assert bracket_roots(lambda u: cantilever_tip_mass_eq(u, 1.0), 1)[0] == pytest.approx(1.24792, abs=1e-5)
+
+
+def test_finite_elements_match_the_payload_determinant_and_converge():
+    eta, mu, jay = payload_ratios(**PAYLOAD)
+    exact = hz(determinant_roots(eta, mu, jay, 4))
+    errors = [np.max(abs(fe_frequencies_hz(4, n_el=n, **PAYLOAD) / exact - 1)) for n in (6, 12, 24)]
+    assert errors[2] < 3e-5
+    # Hermite cubics: frequency error ~ h^4
+    assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10
+    # locked hub with payload: the classical equation
+    locked = hz(bracket_roots(lambda u: cantilever_tip_mass_eq(u, mu, jay), 3))
+    assert np.allclose(fe_frequencies_hz(3, n_el=24, locked=True, **PAYLOAD), locked, rtol=1e-5)
+
+
+def test_southwell_coefficients():
+    u0, kappa = southwell(n_terms=12, n_modes=3)
+    assert np.allclose(u0, CANTILEVER_ROOTS[:3], rtol=1e-7)
+    assert kappa[0] == pytest.approx(1.193, abs=5e-4)  # textbook first flapwise coefficient
+    # independent check: finite elements with the centrifugal tension, hub locked, small spin
+    spin = 0.5
+    w0 = fe_eigenvalues(n_el=24, locked=True)[:3]
+    flap = (fe_eigenvalues(n_el=24, locked=True, spin=spin, inplane=False)[:3] - w0) / spin**2
+    inplane = (fe_eigenvalues(n_el=24, locked=True, spin=spin, inplane=True)[:3] - w0) / spin**2
+    assert np.allclose(flap, kappa, rtol=1e-4)
+    assert np.allclose(inplane, kappa - 1, rtol=1e-4)
+    assert inplane[0] == pytest.approx(0.193, abs=5e-4)
+
+
+def test_cantilever_coordinate_loses_its_stiffness_at_20_65_rad_s():
+    # without foreshortening the in-plane hub-locked stiffness is K - Omega^2 M: zero at Omega = omega_1
+    omega1 = CANTILEVER_ROOTS[0] ** 2 * freq_scale()
+    assert omega1 == pytest.approx(20.65, abs=5e-3)
+    w2 = fe_eigenvalues(n_el=24, locked=True, spin=omega1, foreshortening=False)
+    assert abs(w2[0]) < 1e-6 * omega1**2
+    # with foreshortening the same spin stiffens instead
+    assert fe_eigenvalues(n_el=24, locked=True, spin=omega1)[0] > omega1**2
+
+
+def test_hanging_beam_converges_and_has_the_pendulum_limit():
+    runs = [fe_frequencies_hz(3, n_el=n, gravity=9.81, **PAYLOAD) for n in (6, 12, 24)]
+    assert np.max(abs(runs[1] / runs[2] - 1)) < np.max(abs(runs[0] / runs[2] - 1)) / 10
+    assert np.max(abs(runs[1] / runs[2] - 1)) < 1e-4
+    pend = pendulum_frequency(**PAYLOAD) / (2 * np.pi)
+    # a flexible pendulum swings a little slower than the rigid one, a stiff one like it
+    assert runs[2][0] < pend and runs[2][0] == pytest.approx(pend, rel=1e-3)
+    stiff = fe_frequencies_hz(1, n_el=8, ei=EI * 1e3, gravity=9.81, **PAYLOAD)[0]
+    assert stiff == pytest.approx(pend, rel=1e-6)
+    # tension raises every flexible frequency above the gravity-free one
+    free = fe_frequencies_hz(3, n_el=24, **PAYLOAD)
+    assert np.all(runs[2][1:] > free[:2])
+
+
+def test_pendulum_formula_for_a_point_mass():
+    # massless rod, tiny hub: the simple pendulum sqrt(g / L)
+    w = pendulum_frequency(length=2.0, rho_a=1e-12, hub_inertia=1e-12, tip_mass=1.0, g=9.81)
+    assert w == pytest.approx(np.sqrt(9.81 / 2.0), rel=1e-9)
+
+
+def test_inverted_beam_is_unstable():
+    w2 = fe_eigenvalues(n_el=12, gravity=-9.81, **PAYLOAD)
+    assert w2[0] < 0 and np.all(w2[1:] > 0)
+    # the rigid inverted pendulum diverges at sqrt(m g l_c / J_O); flexibility makes it a little faster
+    rigid = pendulum_frequency(**PAYLOAD)
+    assert np.sqrt(-w2[0]) > rigid and np.sqrt(-w2[0]) == pytest.approx(rigid, rel=2e-3)
+
+
+def test_quadratic_eigenvalues_of_a_damped_oscillator():
+    m, d, k = 2.0, 0.3, 50.0
+    lam = quadratic_eigenvalues([[m]], [[d]], [[k]])
+    wd = np.sqrt(4 * m * k - d * d) / (2 * m)
+    assert np.allclose(sorted(lam, key=lambda z: z.imag), [-d / (2 * m) - 1j * wd, -d / (2 * m) + 1j * wd],
+                       rtol=1e-13)
+    over = quadratic_eigenvalues([[1.0]], [[10.0]], [[1.0]])
+    assert np.allclose(sorted(over.real), sorted([-5 - np.sqrt(24), -5 + np.sqrt(24)]), rtol=1e-12)
+
+
+def test_proportional_damping_ratios():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(3, 3))
+    M = a @ a.T + 3 * np.eye(3)
+    b = rng.normal(size=(3, 3))
+    K = b @ b.T + np.eye(3)
+    c = 0.01
+    lam = quadratic_eigenvalues(M, c * K, K)
+    w = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+    up = lam[lam.imag > 0]
+    assert np.allclose(np.sort(abs(up)), w, rtol=1e-12)
+    assert np.allclose(-up.real / abs(up), c * abs(up) / 2, rtol=1e-10)
+
+
+def test_table1_constants():
+    assert RHO_A == pytest.approx(TABLE1["density"] * 0.0032 * 0.019)
+    assert EI == pytest.approx(71e9 * 5.253e-11)
