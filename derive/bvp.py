@@ -137,12 +137,15 @@ def payload_raw_coeffs(u, eta, mu, jay):
 def payload_roots(eta, mu, jay, n: int) -> list:
     """First *n* positive roots u_i = beta_i L of G (mp numbers, at the caller's precision).
 
-    Bracketing on a 0.01 grid in u, then the Illinois method, like
-    :mod:`flmgen.derive.modes`.
+    Bracketing on a 0.05 grid in u, then the Illinois method to 1e-45, like
+    :mod:`flmgen.derive.modes` (whose grid is 0.01; the roots are the same,
+    the grid only has to be finer than their spacing, which is above 1 in u
+    for every payload: consecutive roots interlace with those of the clamped
+    and the pinned problem).
     """
     from flmgen.derive.modes import _roots
 
-    return _roots(payload_equation(eta, mu, jay), n)
+    return _roots(payload_equation(eta, mu, jay), n, step=0.05)
 
 
 def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n: int):
