@@ -287,3 +287,36 @@ def quadratic_eigenvalues(M, D, K) -> np.ndarray:
     B = np.block([[eye, zero], [zero, M]])
     lam = sl.eig(A, B, right=False)
     return lam[np.lexsort((lam.real, lam.imag))]
+
+
+def fe_ritz_eigenvalues(n_modes: int, family: str = "hub-exact", **kwargs) -> np.ndarray:
+    """omega^2 of :func:`fe_model` projected onto what an N-mode assumed-modes model spans.
+
+    The basis is the rigid rotation Y = s plus, for ``hub-exact``, the first
+    *n_modes* flexible eigenvectors of the same hub-beam-payload model without
+    spin and gravity, or, for ``clamped-free``, the first *n_modes* eigenvectors
+    of the bare cantilever (hub locked, no payload). This is the Rayleigh-Ritz
+    model the assumed-modes derivation builds, up to the finite-element
+    discretisation of the basis, so it isolates the modal truncation error.
+    Hub free only (``locked`` is not accepted).
+    """
+    n_el = kwargs.get("n_el", 24)
+    base = {k: v for k, v in kwargs.items() if k not in ("spin", "inplane", "gravity", "foreshortening")}
+    M, K = fe_model(**kwargs)
+    size = M.shape[0] + 1
+    nodes = np.linspace(0.0, kwargs.get("length", TABLE1["length"]), n_el + 1)
+    rigid = np.empty(size)
+    rigid[0::2], rigid[1::2] = nodes, 1.0
+    if family == "hub-exact":
+        M0, K0 = fe_model(**base)
+        _, V = sl.eigh(K0, M0)
+        flex = V[:, 1:n_modes + 1]
+    elif family == "clamped-free":
+        cant = {k: v for k, v in base.items() if k not in ("tip_mass", "tip_inertia")}
+        Mc, Kc = fe_model(locked=True, **cant)
+        _, V = sl.eigh(Kc, Mc)
+        flex = np.vstack([np.zeros((1, n_modes)), V[:, :n_modes]])  # theta = Y_0' = 0
+    else:
+        raise ValueError(family)
+    B = np.column_stack([rigid[1:], flex])  # reduced dofs drop Y_0
+    return np.sort(sl.eigh(B.T @ K @ B, B.T @ M @ B, eigvals_only=True))

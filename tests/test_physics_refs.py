@@ -20,6 +20,7 @@ from physics_refs import (
     determinant_roots,
     fe_eigenvalues,
     fe_frequencies_hz,
+    fe_ritz_eigenvalues,
     freq_scale,
     payload_ratios,
     pendulum_frequency,
@@ -150,3 +151,30 @@ def test_proportional_damping_ratios():
 def test_table1_constants():
     assert RHO_A == pytest.approx(TABLE1["density"] * 0.0032 * 0.019)
     assert EI == pytest.approx(71e9 * 5.253e-11)
+
+
+@pytest.mark.parametrize("which,family", [("flm2", "clamped-free"), ("flm2_hub", "hub-exact")])
+@pytest.mark.parametrize("spin", [0.0, 10.0])
+def test_fe_ritz_reproduces_todays_models_about_a_steady_spin(request, which, family, spin):
+    """The committed models (no foreshortening) linearised by central differences about a steady spin.
+
+    Their flexible frequencies are those of the finite-element model projected
+    on the same shapes (the frame softening -Omega^2 int rho A v^2, no tension):
+    this ties the finite-element reference to today's derivation.
+    """
+    mod = request.getfixturevalue(which)
+    n = mod.N_MODES
+    x0 = np.zeros(2 * n + 2)
+    x0[1] = spin
+    A = np.zeros((x0.size, x0.size))
+    for k in range(x0.size):
+        e = np.zeros(x0.size)
+        e[k] = 1e-6 * max(1.0, abs(x0[k]))
+        A[:, k] = (mod.f(x0 + e, 0.0) - mod.f(x0 - e, 0.0)) / (2 * e[k])
+    M = mod.mass_matrix(x0[0::2])
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(M, -M @ A[1::2, 0::2])).real)
+    ref = fe_ritz_eigenvalues(n, family, n_el=24, spin=spin, foreshortening=False)
+    w2, ref = np.delete(w2, np.argmin(abs(w2))), np.delete(ref, np.argmin(abs(ref)))
+    assert np.allclose(np.sqrt(w2), np.sqrt(ref), rtol=1e-5)
+    if spin:  # the frame softening lowers them
+        assert np.all(w2 < np.delete(np.sort(fe_ritz_eigenvalues(n, family, n_el=24)), 0))
