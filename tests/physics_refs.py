@@ -320,3 +320,42 @@ def fe_ritz_eigenvalues(n_modes: int, family: str = "hub-exact", **kwargs) -> np
         raise ValueError(family)
     B = np.column_stack([rigid[1:], flex])  # reduced dofs drop Y_0
     return np.sort(sl.eigh(B.T @ K @ B, B.T @ M @ B, eigvals_only=True))
+
+
+def _report() -> None:  # pragma: no cover - ``python tests/physics_refs.py`` prints the reference numbers
+    pay = dict(tip_mass=0.1, tip_inertia=1e-4)
+    to_hz = freq_scale() / (2 * np.pi)
+    eta, mu, jay = payload_ratios(**pay)
+    print(f"Table 1 beam, payload 0.1 kg / 1e-4 kg m^2: eta={eta:.6g} mu={mu:.6g} jay={jay:.6g}")
+    print("hub-beam, no payload (Hz):       ", np.round(determinant_roots(eta, n=4) ** 2 * to_hz, 4))
+    print("hub-beam-payload (Hz):           ", np.round(determinant_roots(eta, mu, jay, 4) ** 2 * to_hz, 4))
+    print("hub locked, no payload (Hz):     ", np.round(np.array(CANTILEVER_ROOTS) ** 2 * to_hz, 4))
+    print("hub locked, payload (Hz):        ",
+          np.round(np.array(bracket_roots(lambda u: cantilever_tip_mass_eq(u, mu, jay), 4)) ** 2 * to_hz, 4))
+    print("FE (24 el) hub-beam-payload (Hz):", np.round(fe_frequencies_hz(4, n_el=24, **pay), 4))
+    for fam in ("hub-exact", "clamped-free"):
+        for n in (2, 4, 8):
+            w = np.sqrt(fe_ritz_eigenvalues(n, fam, n_el=32, **pay)[1:5]) / (2 * np.pi)
+            print(f"  {fam} N={n} Ritz (Hz):", np.round(w[:min(n, 4)], 4))
+    u0, kappa = southwell(12, 4)
+    print("Southwell flapwise kappa:        ", np.round(kappa, 4), " in-plane kappa-1:", np.round(kappa - 1, 4))
+    print(f"cantilever omega_1 (no-foreshortening critical spin): {CANTILEVER_ROOTS[0] ** 2 * freq_scale():.4f} rad/s")
+    for spin in (5.0, 10.0, 20.0):
+        for fs in (True, False):
+            for p, label in ((pay, "payload"), ({}, "bare")):
+                print(f"spin {spin:4.1f} rad/s hub free, foreshortening={fs!s:5}, {label:7} (Hz):",
+                      np.round(fe_frequencies_hz(3, n_el=24, spin=spin, foreshortening=fs, **p), 4))
+            print(f"spin {spin:4.1f} rad/s hub locked, foreshortening={fs!s:5}, bare    (Hz):",
+                  np.round(fe_frequencies_hz(3, n_el=24, spin=spin, foreshortening=fs, locked=True), 4))
+    for fs in (True, False):
+        for p, label in ((pay, "payload"), ({}, "bare")):
+            hang = [fe_frequencies_hz(4, n_el=n, gravity=9.81, foreshortening=fs, **p) for n in (12, 24)]
+            inv = fe_eigenvalues(n_el=24, gravity=-9.81, foreshortening=fs, **p)[0]
+            print(f"hanging g=9.81 foreshortening={fs!s:5} {label:7} FE12/FE24 (Hz):", np.round(hang[0], 5),
+                  np.round(hang[1], 5), f" inverted lambda={np.sqrt(-inv):.5f} 1/s")
+    print(f"rigid pendulum payload: {pendulum_frequency(**pay) / (2 * np.pi):.5f} Hz, "
+              f"bare: {pendulum_frequency() / (2 * np.pi):.5f} Hz")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _report()
