@@ -322,6 +322,71 @@ def fe_ritz_eigenvalues(n_modes: int, family: str = "hub-exact", **kwargs) -> np
     return np.sort(sl.eigh(B.T @ K @ B, B.T @ M @ B, eigvals_only=True))
 
 
+def fe_static(theta: float, g: float = 9.81, foreshortening: bool = True, n_el: int = 24, length=TABLE1["length"],
+              rho_a=RHO_A, ei=EI, tip_mass=0.0, basis=None):
+    """Static sag and holding torque of the link held at hub angle *theta* in the vertical plane.
+
+    theta from the downward vertical, v along the direction of increasing
+    theta (so the sag is negative for 0 < theta < pi). With the axial
+    shortening u_f(s) = 1/2 int_0^s v'^2 in the kinematics the gravity
+    potential is
+    V_g = -g [int rho A ((s - u_f) cos theta - v sin theta) ds + m_p ((L - u_f(L)) cos theta - v(L) sin theta)],
+    so the deflection solves (K + g cos theta G~) v = -g sin theta F with
+    G~ = int (rho A (L - s) + m_p) N' N'^T, F = int rho A N + m_p N(L)
+    (without ``foreshortening``: G~ = 0, u_f = 0), and the holding torque is
+    tau = dV_g/dtheta = g [sin theta (rho A L^2/2 + m_p L - 1/2 v^T G~ v)
+    + cos theta (int rho A v + m_p v(L))]. Hermite cubics, hub clamped.
+
+    Parameters
+    ----------
+    basis : ndarray, (2 n_el, k), optional
+        Restrict v to these vectors of clamped-root dofs (a Ritz solution, see
+        :func:`hub_exact_basis`), as a k-mode model does.
+
+    Returns
+    -------
+    v_tip : float
+        v(L) (m).
+    tau : float
+        Hub torque holding the link (N m).
+    """
+    L = length
+    M, K, Gt = fe_matrices(n_el, L, rho_a, ei, lambda s: rho_a * (L - s) + tip_mass)
+    # consistent load of rho A on the Hermite shape functions, plus the payload weight at the tip
+    h = L / n_el
+    F = np.zeros(M.shape[0])
+    for e in range(n_el):
+        F[2 * e:2 * e + 4] += rho_a * np.array([h / 2, h * h / 12, h / 2, -h * h / 12])
+    F[-2] += tip_mass
+    keep = slice(2, None)  # v(0) = v'(0) = 0
+    K, Gt, F = K[keep, keep], Gt[keep, keep], F[keep]
+    if not foreshortening:
+        Gt = np.zeros_like(Gt)
+    A = K + g * np.cos(theta) * Gt
+    b = -g * np.sin(theta) * F
+    if basis is None:
+        v = np.linalg.solve(A, b)
+    else:
+        v = basis @ np.linalg.solve(basis.T @ A @ basis, basis.T @ b)
+    tau = g * (np.sin(theta) * (rho_a * L * L / 2 + tip_mass * L - 0.5 * v @ Gt @ v) + np.cos(theta) * (F @ v))
+    return float(v[-2]), float(tau)
+
+
+def hub_exact_basis(n_modes: int, n_el: int = 24, **kwargs) -> np.ndarray:
+    """Elastic parts v_i = Y_i - s Y_i'(0) of the first flexible FE eigenvectors, clamped-root dofs (2 n_el, n).
+
+    *kwargs* go to :func:`fe_model` (hub inertia, payload); no spin, no gravity.
+    """
+    M0, K0 = fe_model(n_el=n_el, **kwargs)
+    _, V = sl.eigh(K0, M0)
+    Y = np.vstack([np.zeros((1, V.shape[1])), V])[:, 1:n_modes + 1]  # restore Y_0 = 0
+    nodes = np.linspace(0.0, kwargs.get("length", TABLE1["length"]), n_el + 1)
+    v = Y.copy()
+    v[0::2] -= np.outer(nodes, Y[1])
+    v[1::2] -= Y[1]
+    return v[2:]
+
+
 def _report() -> None:  # pragma: no cover - ``python tests/physics_refs.py`` prints the reference numbers
     pay = dict(tip_mass=0.1, tip_inertia=1e-4)
     to_hz = freq_scale() / (2 * np.pi)
@@ -353,6 +418,12 @@ def _report() -> None:  # pragma: no cover - ``python tests/physics_refs.py`` pr
             inv = fe_eigenvalues(n_el=24, gravity=-9.81, foreshortening=fs, **p)[0]
             print(f"hanging g=9.81 foreshortening={fs!s:5} {label:7} FE12/FE24 (Hz):", np.round(hang[0], 5),
                   np.round(hang[1], 5), f" inverted lambda={np.sqrt(-inv):.5f} 1/s")
+    for fs in (True, False):
+        for theta in (np.pi / 3, np.pi / 2):
+            tip, tau = fe_static(theta, foreshortening=fs, tip_mass=0.1)
+            tip4, tau4 = fe_static(theta, foreshortening=fs, tip_mass=0.1, basis=hub_exact_basis(4, **pay))
+            print(f"static theta={theta:.4f} foreshortening={fs!s:5} payload: v(L)={tip:.6f} m tau={tau:.6f} N m;"
+                  f" 4 hub-exact modes: v(L)={tip4:.6f} tau={tau4:.6f}")
     print(f"rigid pendulum payload: {pendulum_frequency(**pay) / (2 * np.pi):.5f} Hz, "
               f"bare: {pendulum_frequency() / (2 * np.pi):.5f} Hz")
 

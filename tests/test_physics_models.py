@@ -29,7 +29,9 @@ from physics_refs import (
     fe_eigenvalues,
     fe_frequencies_hz,
     fe_ritz_eigenvalues,
+    fe_static,
     freq_scale,
+    hub_exact_basis,
     payload_ratios,
     quadratic_eigenvalues,
     southwell,
@@ -260,3 +262,27 @@ def test_kelvin_voigt_is_proportional(model):
     w = abs(up)
     assert np.allclose(-up.real / w, KV * w / 2, rtol=1e-8)
     assert np.allclose(np.sort(w) / (2 * np.pi), exact_payload_hz(N), rtol=1e-8)
+
+
+@pytest.mark.parametrize("name,fs", [("hang_fs", True), ("hang", False)])
+@pytest.mark.parametrize("theta_ref", [np.pi / 3, np.pi / 2])
+def test_gravity_equilibrium_sag_and_holding_torque(model, name, fs, theta_ref):
+    """equilibrium(theta_ref) against the finite-element statics at the same hub angle.
+
+    The reference takes the model's hub angle x_eq[0] (theta_ref itself when
+    theta_ref is the hub angle); the sag is compared with the FE solution in
+    the span of the same 4 hub-exact shapes (tight) and with the full FE
+    solution (the 4-mode static truncation is about 0.15 % at the tip).
+    """
+    mod = model(name)
+    x_eq, u_eq = mod.equilibrium(theta_ref)
+    x_eq = np.asarray(x_eq, dtype=float)
+    assert np.max(abs(np.asarray(mod.f(x_eq, float(u_eq))))) < 1e-9
+    assert np.max(abs(x_eq[1::2])) == 0.0  # at rest
+    theta = x_eq[0]
+    tip = float(mod.tip_deflection(x_eq))
+    ritz = fe_static(theta, foreshortening=fs, tip_mass=0.1, basis=hub_exact_basis(N, **PAYLOAD))
+    assert tip == pytest.approx(ritz[0], rel=1e-4)
+    assert float(u_eq) == pytest.approx(ritz[1], rel=1e-5)
+    full = fe_static(theta, foreshortening=fs, tip_mass=0.1)
+    assert tip == pytest.approx(full[0], rel=3e-3) and float(u_eq) == pytest.approx(full[1], rel=5e-4)

@@ -21,7 +21,9 @@ from physics_refs import (
     fe_eigenvalues,
     fe_frequencies_hz,
     fe_ritz_eigenvalues,
+    fe_static,
     freq_scale,
+    hub_exact_basis,
     payload_ratios,
     pendulum_frequency,
     quadratic_eigenvalues,
@@ -178,3 +180,27 @@ def test_fe_ritz_reproduces_todays_models_about_a_steady_spin(request, which, fa
     assert np.allclose(np.sqrt(w2), np.sqrt(ref), rtol=1e-5)
     if spin:  # the frame softening lowers them
         assert np.all(w2 < np.delete(np.sort(fe_ritz_eigenvalues(n, family, n_el=24)), 0))
+
+
+def test_static_sag_of_the_horizontal_link():
+    # theta = pi/2: the textbook cantilever under its weight and a tip weight, v(L) = -(q L^4 / 8 + P L^3 / 3) / EI
+    L, m_p, g = TABLE1["length"], 0.1, 9.81
+    tip_ref = -(RHO_A * g * L**4 / 8 + m_p * g * L**3 / 3) / EI
+    rigid_tau = g * (RHO_A * L * L / 2 + m_p * L)
+    tip, tau = fe_static(np.pi / 2, g=g, foreshortening=False, n_el=4, tip_mass=m_p)
+    assert tip == pytest.approx(tip_ref, rel=1e-12)  # Hermite cubics are nodally exact for a uniform load
+    assert tau == pytest.approx(rigid_tau, rel=1e-14)  # the sag has no moment arm about a vertical line
+    # with the shortening the arm is s - u_f: tau drops by g/2 int (rho A (L - s) + m_p) v'^2
+    tip, tau_fs = fe_static(np.pi / 2, g=g, n_el=24, tip_mass=m_p)
+    assert tip == pytest.approx(tip_ref, rel=1e-12)
+    L_s = np.linspace(0, L, 4001)
+    slope = -(RHO_A * g * (L_s**3 / 6 - L * L_s**2 / 2 + L * L * L_s / 2) + m_p * g * (L * L_s - L_s**2 / 2)) / EI
+    drop = g / 2 * np.trapezoid((RHO_A * (L - L_s) + m_p) * slope**2, L_s)
+    assert rigid_tau - tau_fs == pytest.approx(drop, rel=1e-6)
+
+
+def test_static_sag_converges_and_four_modes_are_close():
+    runs = [fe_static(np.pi / 3, n_el=n, tip_mass=0.1) for n in (6, 24)]
+    assert np.allclose(runs[0], runs[1], rtol=1e-6)
+    four = fe_static(np.pi / 3, n_el=24, tip_mass=0.1, basis=hub_exact_basis(4, **PAYLOAD))
+    assert np.allclose(four, runs[1], rtol=3e-3) and abs(four[0]) < abs(runs[1][0])  # Ritz is stiffer
