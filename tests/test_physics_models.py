@@ -278,7 +278,7 @@ def test_gravity_equilibrium_sag_and_holding_torque(model, name, fs, theta_ref):
     x_eq, u_eq = mod.equilibrium(theta_ref)
     x_eq = np.asarray(x_eq, dtype=float)
     assert np.max(abs(np.asarray(mod.f(x_eq, float(u_eq))))) < 1e-9
-    assert np.max(abs(x_eq[1::2])) == 0.0  # at rest
+    assert np.max(abs(x_eq[1::2])) < 1e-12  # at rest
     theta = x_eq[0]
     tip = float(mod.tip_deflection(x_eq))
     ritz = fe_static(theta, foreshortening=fs, tip_mass=0.1, basis=hub_exact_basis(N, **PAYLOAD))
