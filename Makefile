@@ -50,13 +50,16 @@ lint: $(STAMP)
 # in the Python sampled loop with scipy's CARE: same loop, same noise, must agree
 # to 1e-6; the sdre case for 8 s in the continuous LSODA loop: differs by the
 # 10 kHz zero-order hold, below 1e-2); the audit of the paper's printed model;
-# the printed model side by side with the derived one (both compiled).
+# the printed model side by side with the derived one (both compiled); an
+# animation of the arm and the mode-shape figure.
 REF := $(DEMO)/reference-check
 demo: $(STAMP)
 	mkdir -p $(DEMO)
 	$(BIN)/flmgen derive --modes 2
 	$(BIN)/flmgen check --model flm2 | tee $(DEMO)/check-flm2.txt
 	$(BIN)/flmgen simulate --case all --backend c --solver fast --out $(DEMO)/paper-scenario
+	$(BIN)/flmgen animate $(DEMO)/paper-scenario --duration 3 --fps 10 --out $(DEMO)/arm-paper-scenario.gif
+	$(BIN)/flmgen modes --model flm2 --model flm2_hub --out $(DEMO)/modes.png > $(DEMO)/modes.txt
 	mkdir -p $(REF)
 	$(BIN)/flmgen simulate --case kf-full --loop sampled --solver scipy --duration 0.1 --no-figures -q \
 	  --out $(REF)/kf-full-python-sampled > /dev/null
@@ -70,7 +73,8 @@ demo: $(STAMP)
 	$(BIN)/flmgen compare-paper --backend c --solver fast --out $(DEMO)/paper-vs-derived
 	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
 	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
-	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt"
+	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt,"
+	@echo "  arm-paper-scenario.gif (3 s of the sdre case), modes.png / modes.txt (mode shapes and frequencies)"
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
