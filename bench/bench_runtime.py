@@ -34,13 +34,14 @@ def main() -> None:
     for solver in solvers:
         reg = SDRERegulator(model, solver=solver)
         kf = SDREKalmanFilter(model, "kf-full", solver=solver)
+        reg_data, kf_data = reg.new_data(), kf.new_data()  # one run's workspaces (warm starts)
         it = iter(range(10**9))
 
         def reg_gain():
-            reg.gain(states[next(it) % 50], x_ref)
+            reg.gain(states[next(it) % 50], x_ref, reg_data)
 
         def kf_gain():
-            kf.gain(states[next(it) % 50])
+            kf.gain(states[next(it) % 50], kf_data)
 
         rows.append(("SDRE gain (CARE + checks)", solver, median_time(reg_gain, 5, 200), "us/call"))
         rows.append(("Kalman gain kf-full", solver, median_time(kf_gain, 5, 200), "us/call"))
