@@ -51,7 +51,7 @@ class CModule:
         for item in (*CONSTANTS, "g", "stiffness", "coriolis_vector", "coriolis_matrix", *GENERATED_EXTRAS):
             if hasattr(numpy_module, item):
                 setattr(self, item, getattr(numpy_module, item))
-        self.library_path = build_shared([source], name)
+        self.library_path = build_shared([source], name, symbols=(f"{name}_f", f"{name}_sdc", f"{name}_mass_matrix"))
         lib = ctypes.CDLL(str(self.library_path))
         ns, nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
         self._ns, self._nq = ns, nq

@@ -143,7 +143,8 @@ class Library:
 _LIBS: dict[str, Library] = {}
 
 
-def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str = "sdre") -> Library:
+def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str = "sdre",
+                 extra_symbols=()) -> Library:
     """Compile (cached) and load a model's embedded steps; check the struct layouts and status names.
 
     *extra_sources* / *extra_flags* are compiled in too (the fast loop's driver).
@@ -162,7 +163,8 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     care = hashlib.sha256((folder / f"{name}_care.c").read_bytes()).hexdigest()[:16]
     path = str(build_shared([*sources, *extra_sources], f"{name}_{stem}",
                             flags=("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags),
-                            include_dirs=[folder]))
+                            include_dirs=[folder],
+                            symbols=(f"{name}_sdre_control", f"{name}_kf_step", f"{name}_sdre_sizes", *extra_symbols)))
     if path in _LIBS:
         return _LIBS[path]
     lib = ctypes.CDLL(path)

@@ -80,7 +80,7 @@ def _library(folder: Path, name: str):
     driver = Path(str(resources.files("flmgen.csrc"))) / "fastloop.c"
     flags = (f"-DFL_PREFIX={name}", f"-DFL_UPREFIX={name.upper()}", f'-DFL_MODEL_H="{name}.h"',
              f'-DFL_SDRE_H="{name}_sdre.h"')
-    lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop")
+    lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop", extra_symbols=("fl_run",))
     key = id(lib.lib)
     if key not in _LOOPS:
         fn = lib.lib.fl_run

@@ -263,6 +263,7 @@ def run_sampled(
     Run
     """
     opts = options
+    check_duration(duration, opts)
     ns = model.n_states
     x_ref = np.asarray(x_ref, dtype=float)
     x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
@@ -398,6 +399,7 @@ def run_continuous(
     ``options.record_rate_hz`` (the torque recomputed at the recorded states).
     """
     opts = options
+    check_duration(duration, opts)
     ns = model.n_states
     x_ref = np.asarray(x_ref, dtype=float)
     x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)

@@ -129,7 +129,8 @@ def library_path() -> Path:
     """Build (or find in the cache) the solver library and return its path."""
     from flmgen.cbuild import build_shared
 
-    return build_shared([CSRC / "care.c"], "care", flags=_FLAGS)
+    return build_shared([CSRC / "care.c"], "care", flags=_FLAGS,
+                        symbols=("care_solve", "care_solve_packed", "care_solve_sequence", "care_workspace_bytes"))
 
 
 class _Buffers:

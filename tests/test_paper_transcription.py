@@ -21,7 +21,9 @@ from flmgen.paper.transcription import (
     parse_number,
 )
 
-PAPER = Path("/work/shared/paper/sdre-kalman-flm.txt")
+#: the paper's text, where the workplace provides it beside the repository (the tests
+#: that read it are skipped elsewhere)
+PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "sdre-kalman-flm.txt"
 
 
 @pytest.fixture(scope="module")

@@ -103,3 +103,18 @@ def test_compare_paper_numbers():
     assert (f"peak tip deflection {1e3 * mp['peak_tip_deflection_m']:.1f} mm (paper) against "
             f"{1e3 * md['peak_tip_deflection_m']:.1f} mm (derived)") in text
     assert np.isclose(mp["settling_time_s"], md["settling_time_s"], atol=0.01)
+
+
+def test_the_paper_is_cited_by_title_not_by_a_path_outside_the_repository():
+    """A clone has no ../shared: README, data files and sources cite the paper by its title."""
+    root = Path(__file__).resolve().parents[1]
+    assert "Vibration Control of Flexible Link Manipulator Using SDRE Controller and Kalman Filtering" in " ".join(README.split())
+    bad = []
+    for folder in ("flmgen", "derive", "templates", "generated", "bench", "examples"):
+        for path in (root / folder).rglob("*"):
+            if path.is_file() and path.suffix in {".py", ".toml", ".md", ".j2", ".c", ".h", ".json", ".txt"}:
+                if "shared/paper" in path.read_text(errors="replace"):
+                    bad.append(str(path.relative_to(root)))
+    if "shared/paper" in README or "shared/paper" in (root / "pyproject.toml").read_text():
+        bad.append("README.md or pyproject.toml")
+    assert not bad, f"files citing the paper by a path outside the repository: {bad}"

@@ -61,7 +61,7 @@ PARAMS = {
     "hub_inertia": 5.8598e-4,
 }
 #: SHA-256 of flmgen/paper/printed.toml (checked by tests/test_paper_model.py).
-SOURCE_HASH = "3a446f8f56baac651c92eb34e10b84061c4e5d8ae3ee7fdb1fcfe534689efe2a"
+SOURCE_HASH = "5dbbbd13bd6805b524eaebe721cc5044928bb1f348fb6118c7a567a010c56c6e"
 MODE_FAMILY = "paper-printed"
 
 # --- eq. (10) as printed ------------------------------------------------------
