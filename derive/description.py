@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -22,10 +23,11 @@ import mpmath
 import sympy as sp
 
 import flmgen
-from flmgen.derive.lagrange import derive_equations, make_symbols, state_names
+from flmgen.derive.lagrange import Features, derive_equations, feature_constant_names, make_symbols, state_names
 from flmgen.derive.modes import ModalData, modal_data
-from flmgen.derive.params import UNITS, BeamParams
-from flmgen.derive.sdc import numerators
+from flmgen.derive.params import BeamParams
+from flmgen.errors import DerivationError
+from flmgen.derive.sdc import equilibrium_symbols, gravity_gamma, numerators, sinc
 
 FORMAT_VERSION = 1
 
@@ -55,8 +57,10 @@ def generator_fingerprint() -> str:
 
 def input_hash(params: BeamParams, family: str, n_modes: int, fingerprint: str) -> str:
     """Hash of everything the generated model depends on."""
-    text = json.dumps({"params": params.as_dict(), "family": family, "n_modes": n_modes,
-                       "generator": fingerprint}, sort_keys=True)
+    body = {"params": params.as_dict(), "family": family, "n_modes": n_modes, "generator": fingerprint}
+    if any(params.features.values()):
+        body["features"] = params.features
+    text = json.dumps(body, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -70,16 +74,36 @@ def constant_values(md: ModalData, params: BeamParams) -> dict[str, float]:
         for j in range(i, n + 1):
             values[f"M_{i}_{j}"] = md.m[i - 1][j - 1]
             values[f"K_{i}_{j}"] = md.k[i - 1][j - 1]
+    feats = Features(**params.features)
+    wanted = set(feature_constant_names(n, feats))
+    extra = {"MP": params.payload_mass, "JP": params.payload_inertia, "GRAV": params.gravity,
+             "SR": md.rho_a * params.length**2 / 2}
+    for i in range(1, n + 1):
+        extra[f"SLOPE_{i}"] = md.slope[i - 1]
+        extra[f"S0_{i}"] = md.s0[i - 1]
+        for j in range(i, n + 1):
+            extra[f"FS_{i}_{j}"] = md.fs[i - 1][j - 1]
+            extra[f"G_{i}_{j}"] = md.g_cent[i - 1][j - 1]
+            extra[f"TG_{i}_{j}"] = md.tg[i - 1][j - 1]
+            if feats.damping == "kelvin_voigt":
+                extra[f"D_{i}_{j}"] = params.kelvin_voigt * md.k[i - 1][j - 1]
+        if feats.damping == "modal":
+            extra[f"D_{i}_{i}"] = 2.0 * params.damping_ratios[i - 1] * math.sqrt(
+                md.k[i - 1][i - 1] * md.m[i - 1][i - 1])
+    for name in sorted(wanted):
+        values[name] = float(extra[name])
     return values
 
 
-def linearised_frequencies_hz(md: ModalData) -> tuple[float, ...]:
+def linearised_frequencies_hz(md: ModalData, params: BeamParams | None = None) -> tuple[float, ...]:
     """Flexible natural frequencies (Hz) of the model linearised at rest.
 
     With theta free (no stiffness) they are the roots of
     det(K_dd - w^2 (M_dd - S S^T / J)) = 0; computed in 50-digit arithmetic so
     the numbers are platform-independent.
     """
+    if params is not None and (params.payload_mass or params.payload_inertia or params.gravity):
+        return _linearised_with_features(md, params)
     n = md.n_modes
     with mpmath.workdps(50):
         J = mpmath.mpf(md.j_rigid)
@@ -96,6 +120,60 @@ def linearised_frequencies_hz(md: ModalData) -> tuple[float, ...]:
         eig = mpmath.eigsy(S, eigvals_only=True)
         w2 = sorted(eig[i] for i in range(n))
         return tuple(float(mpmath.sqrt(v) / (2 * mpmath.pi)) for v in w2)
+
+
+def _linearised_with_features(md: ModalData, params: BeamParams) -> tuple[float, ...]:
+    """Flexible frequencies (Hz) at rest (hanging, with gravity) with payload and gravity (50 digits).
+
+    Mass matrix at rest: [[J + m_p L^2 + J_p, (S + m_p L TIP + J_p SLOPE)^T], [., M + m_p TIP TIP^T +
+    J_p SLOPE SLOPE^T]]; stiffness: K_dd, plus about the hanging state the gravity Hessian
+    g [[rho A L^2/2 + m_p L, (S0 + m_p TIP)^T], [., TG + m_p FS (foreshortening only)]].
+    Without gravity theta is free and is condensed out; with gravity its zero frequency is kept
+    out only when it is zero (never: the pendulum mode is reported first).
+    """
+    n = md.n_modes
+    mp_, jp = params.payload_mass or 0.0, params.payload_inertia or 0.0
+    with mpmath.workdps(50):
+        f = mpmath.mpf
+        L = f(params.length)
+        nq = n + 1
+        M = mpmath.matrix(nq, nq)
+        K = mpmath.matrix(nq, nq)
+        M[0, 0] = f(md.j_rigid) + f(mp_) * L**2 + f(jp)
+        for i in range(n):
+            M[0, i + 1] = M[i + 1, 0] = f(md.s[i]) + f(mp_) * L * f(md.tip[i]) + f(jp) * f(md.slope[i])
+            for j in range(n):
+                M[i + 1, j + 1] = (f(md.m[i][j]) + f(mp_) * f(md.tip[i]) * f(md.tip[j])
+                                   + f(jp) * f(md.slope[i]) * f(md.slope[j]))
+                K[i + 1, j + 1] = f(md.k[i][j])
+        if params.gravity:
+            g = f(params.gravity)
+            K[0, 0] = g * (f(md.rho_a) * L**2 / 2 + f(mp_) * L)
+            for i in range(n):
+                K[0, i + 1] = K[i + 1, 0] = g * (f(md.s0[i]) + f(mp_) * f(md.tip[i]))
+                if params.foreshortening:
+                    for j in range(n):
+                        K[i + 1, j + 1] += g * (f(md.tg[i][j]) + f(mp_) * f(md.fs[i][j]))
+        else:
+            # condense the free theta: M_eff = M_dd - m m^T / M_00
+            Mc = mpmath.matrix(n, n)
+            Kc = mpmath.matrix(n, n)
+            for i in range(n):
+                for j in range(n):
+                    Mc[i, j] = M[i + 1, j + 1] - M[0, i + 1] * M[0, j + 1] / M[0, 0]
+                    Kc[i, j] = K[i + 1, j + 1]
+            M, K = Mc, Kc
+        Lc = mpmath.cholesky(M)
+        Li = mpmath.inverse(Lc)
+        S = Li * K * Li.T
+        S = (S + S.T) / 2
+        eig = mpmath.eigsy(S, eigvals_only=True)
+        w2 = sorted(eig[i] for i in range(S.rows))
+        if params.gravity:
+            # n + 1 oscillation frequencies; the lowest (the pendulum mode) is left out, so the
+            # tuple holds the n flexible ones like without gravity
+            w2 = w2[1:]
+        return tuple(float(mpmath.sqrt(max(v, 0)) / (2 * mpmath.pi)) for v in w2)
 
 
 def _matrix_strings(m: sp.Matrix) -> list[list[str]]:
@@ -121,9 +199,12 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
     say("mode shapes and modal integrals (50-digit)")
     md = modal_data(params, family, n_modes)
     say("Euler-Lagrange equations")
-    eqs = derive_equations(n_modes)
+    feats = Features(**params.features)
+    eqs = derive_equations(n_modes, feats)
     say("SDC factorisations and their proof")
     nums = numerators(eqs)
+    say("Jacobians and equilibrium")
+    extra = feature_expressions(eqs)
     names = state_names(n_modes)
     units = {}
     for k, nm in enumerate(names):
@@ -137,6 +218,8 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "output": str(eqs.output),
         "tip_deflection": str(eqs.tip),
         "energy": str(eqs.energy),
+        **{k: (_matrix_strings(v) if isinstance(v, sp.MatrixBase) and v.shape[1] > 1 else
+               [str(e) for e in v] if isinstance(v, sp.MatrixBase) else str(v)) for k, v in extra.items()},
     }
     return with_content_hash({
         "format": FORMAT_VERSION,
@@ -144,7 +227,8 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "generator": {"name": "flmgen", "version": flmgen.__version__, "fingerprint": fingerprint},
         "input_hash": input_hash(params, family, n_modes, fingerprint),
         "params": params.as_dict(),
-        "params_units": dict(UNITS),
+        "params_units": params.units(),
+        "features": params.features,
         "params_hash": params.digest(),
         "mode_family": family,
         "n_modes": n_modes,
@@ -156,18 +240,72 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "input": {"name": "tau", "unit": "N m", "acts_on": "theta"},
         "modes": [{"beta": sh.beta, "coeffs": list(sh.coeffs)} for sh in md.shapes],
         "constants": constant_values(md, params),
-        "natural_frequencies_hz": list(linearised_frequencies_hz(md)),
+        "natural_frequencies_hz": list(linearised_frequencies_hz(md, params)),
         "exact_frequencies_hz": list(md.exact_hz),
         "sdc_parameterisations": {"alpha=1": "christoffel", "alpha=0": "paper"},
         "expressions": expressions,
     })
 
 
+#: expressions added for the optional physics and the Jacobians: name -> shape kind
+#: ("q": (NQ,), "qq": (NQ, NQ), "qx": (NQ, NS), "n": (N,), "nn": (N, N), "2": (2,), "": scalar)
+FEATURE_EXPRESSIONS = {"damping": "qq", "gravity_force": "q", "gravity_gamma": "qq", "tip_position": "2",
+                       "jacobian_rhs": "qx", "mass_derivative_qdd": "qq", "equilibrium_matrix": "nn",
+                       "equilibrium_vector": "n", "equilibrium_torque": ""}
+
+
+def feature_expressions(eqs) -> dict:
+    """Damping, gravity force and its divided differences, tip position, Jacobian parts, equilibrium.
+
+    * jacobian_rhs = d r / d x with r = -h - K q - D q' - F(q) (the acceleration numerator);
+    * mass_derivative_qdd[i, k] = sum_j dM_ij/dq_k qdd_j (qdd the accelerations' symbols), so that
+      d qdd / dx = M^-1 (d r/dx - [mass_derivative_qdd on the position columns]);
+    * equilibrium: dV/d delta = K_dd delta + F_delta(theta_e, delta) = 0 is linear in delta:
+      equilibrium_matrix(theta_eq) delta = equilibrium_vector(theta_eq); the holding torque is
+      equilibrium_torque = F_theta(theta_eq, delta_eq).
+    """
+    syms = eqs.syms
+    n = syms.n
+    nq = n + 1
+    q, qd = sp.Matrix(syms.q), sp.Matrix(syms.qd)
+    r = -eqs.h - eqs.K * q - eqs.D * qd - eqs.F
+    jac = r.jacobian(sp.Matrix(syms.x)).applyfunc(sp.expand)
+    dmq = sp.zeros(nq, nq)
+    for k in range(nq):
+        col = (eqs.M.diff(syms.q[k]) * sp.Matrix(syms.qdd)).applyfunc(sp.expand)
+        for i in range(nq):
+            dmq[i, k] = col[i]
+    qe = equilibrium_symbols(eqs)
+    at_eq = dict(zip(syms.q, qe))
+    force = (eqs.K * q + eqs.F)[1:, 0]
+    force_eq = force.xreplace({syms.q[0]: qe[0]})
+    deltas = sp.Matrix(syms.q[1:])
+    emat = force_eq.jacobian(deltas).applyfunc(sp.expand)
+    evec = (-force_eq.xreplace({d: 0 for d in syms.q[1:]})).applyfunc(sp.expand)
+    if (emat * deltas - evec - force_eq).applyfunc(sp.expand) != sp.zeros(n, 1):
+        raise DerivationError("the static equilibrium equations are not linear in delta")
+    gam = gravity_gamma(eqs) if eqs.features.gravity else sp.zeros(nq, nq)
+    return {
+        "damping": eqs.D,
+        "gravity_force": eqs.F,
+        "gravity_gamma": gam,
+        "tip_position": eqs.tip_position.applyfunc(sp.expand),
+        "jacobian_rhs": jac,
+        "mass_derivative_qdd": dmq,
+        "equilibrium_matrix": emat,
+        "equilibrium_vector": evec,
+        "equilibrium_torque": sp.expand(eqs.F[0].xreplace(at_eq)),
+    }
+
+
 def parse_expressions(desc: dict) -> dict:
     """Rebuild the sympy expressions of a description (inverse of the str() above)."""
-    syms = make_symbols(desc["n_modes"])
-    table = {str(s): s for s in syms.x + syms.q + syms.qd}
+    feats = Features(**desc.get("features", {}))
+    syms = make_symbols(desc["n_modes"], feats)
+    table = {str(s): s for s in syms.x + syms.q + syms.qd + syms.qdd}
+    table.update({f"{s.name}_eq": sp.Symbol(f"{s.name}_eq", real=True) for s in syms.q})
     table.update({name: s for name, s in syms.constants.items()})
+    table["sinc"] = sinc
 
     def parse(text: str) -> sp.Expr:
         return sp.parse_expr(text, local_dict=table)
@@ -186,6 +324,10 @@ def parse_expressions(desc: dict) -> dict:
         "output": parse(ex["output"]),
         "tip_deflection": parse(ex["tip_deflection"]),
         "energy": parse(ex["energy"]),
+        "features": feats,
+        **{k: (matrix(ex[k]) if kind in ("qq", "qx", "nn") else
+               sp.Matrix([parse(e) for e in ex[k]]) if kind else parse(ex[k]))
+           for k, kind in FEATURE_EXPRESSIONS.items()},
     }
 
 
@@ -201,7 +343,7 @@ SCHEMA: dict[str, type | tuple[type, ...]] = {
     "params_units": dict, "params_hash": str, "mode_family": str, "n_modes": int, "n_coords": int,
     "n_states": int, "state_names": list, "state_units": dict, "coord_names": list, "input": dict,
     "modes": list, "constants": dict, "natural_frequencies_hz": list, "exact_frequencies_hz": list,
-    "sdc_parameterisations": dict, "expressions": dict, "content_hash": str,
+    "sdc_parameterisations": dict, "expressions": dict, "content_hash": str, "features": dict,
 }
 
 
@@ -270,10 +412,17 @@ def validate_description(desc: object) -> str | None:
             return f"{key} does not have n_modes finite numbers"
     wanted = {"I_H", "J_B", "L"} | {f"{p}_{i}" for p in ("S", "TIP") for i in range(1, n + 1)}
     wanted |= {f"{p}_{i}_{j}" for p in ("M", "K") for i in range(1, n + 1) for j in range(i, n + 1)}
+    try:
+        feats = Features(**desc["features"])
+    except TypeError as exc:
+        return f"features: {exc}"
+    wanted |= set(feature_constant_names(n, feats))
     if set(desc["constants"]) != wanted or not all(_is_number(v) for v in desc["constants"].values()):
         return "constants do not match n_modes"
     try:
         params = BeamParams(**desc["params"])
+        if params.features != desc["features"]:
+            return "features do not match params"
     except (TypeError, ValueError) as exc:
         return f"params: {exc}"
     if params.digest() != desc["params_hash"]:
@@ -287,7 +436,11 @@ def validate_description(desc: object) -> str | None:
     nums = ex.get("sdc_numerator")
     if not isinstance(nums, dict) or not nums or not all(_strings(v, (nq, ns)) for v in nums.values()):
         return "expression 'sdc_numerator' is missing or has the wrong shape"
-    if set(ex) != set(shapes) | {"sdc_numerator"}:
+    kinds = {"q": (nq,), "qq": (nq, nq), "qx": (nq, ns), "n": (n,), "nn": (n, n), "2": (2,), "": ()}
+    for key, kind in FEATURE_EXPRESSIONS.items():
+        if not _strings(ex.get(key), kinds[kind]):
+            return f"expression {key!r} is missing or has the wrong shape"
+    if set(ex) != set(shapes) | {"sdc_numerator"} | set(FEATURE_EXPRESSIONS):
         return "unknown or missing expressions"
     if content_hash(desc) != desc["content_hash"]:
         return "content hash does not match: the file was edited or damaged"

@@ -52,7 +52,18 @@ class Block:
 
 
 class _PyPrinter(PythonCodePrinter):
-    """Plain Python arithmetic (the expressions are polynomials in named symbols)."""
+    """Plain Python arithmetic (polynomials in named symbols; NumPy sin/cos and the module's _sinc)."""
+
+    def _print_sin(self, expr):
+        return f"np.sin({self._print(expr.args[0])})"
+
+    def _print_cos(self, expr):
+        return f"np.cos({self._print(expr.args[0])})"
+
+    def _print_Function(self, expr):
+        if expr.func.__name__ == "sinc":
+            return f"_sinc({self._print(expr.args[0])})"
+        return super()._print_Function(expr)
 
     def _print_Pow(self, expr, rational=False):
         base, exp = expr.as_base_exp()
@@ -71,6 +82,11 @@ class _CPrinter(C99CodePrinter):
 
     def _print_Symbol(self, expr):
         return self._slots.get(expr.name, expr.name)
+
+    def _print_Function(self, expr):
+        if expr.func.__name__ == "sinc":
+            return f"sinc_({self._print(expr.args[0])})"
+        return super()._print_Function(expr)
 
     def _print_Pow(self, expr):
         base, exp = expr.as_base_exp()
@@ -129,7 +145,7 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
     M, K = ex["mass_matrix"], ex["stiffness"]
     nq = M.shape[0]
     q = sp.Matrix(syms.q)
-    nrhs = (-ex["coriolis_vector"] - K * q).applyfunc(sp.expand)
+    nrhs = _rhs(ex)
     sym_pairs = [(i, j) for i in range(nq) for j in range(i + 1, nq)]
 
     dyn = _block(_entries("M", M, True) + [(f"r[{i}]", nrhs[i]) for i in range(nq)], pr)
@@ -146,6 +162,8 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "output": _block([("y", ex["output"])], pr, skip_zero=False),
         "tip": _block([("v", ex["tip_deflection"])], pr, skip_zero=False),
         "energy": _block([("e", ex["energy"])], pr, skip_zero=False),
+        **_feature_blocks(ex, pr, lambda name, m, cols=None, symmetric=False: _entries(name, m, symmetric),
+                          lambda i: f"[{i}]"),
     }
     consts = desc["constants"]
     n = desc["n_modes"]
@@ -169,7 +187,62 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "blocks": blocks,
         "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
         "regen": regenerate_command(desc),
+        "eq_names": [f"{nm}_eq" for nm in desc["state_names"]],
+        "qdd_names": [str(v) for v in syms.qdd],
+        "has_gravity": bool(ex["features"].gravity),
+        "symmetry": "none" if ex["features"].gravity else "rotation",
+        "features_repr": repr(dict(sorted(desc.get("features", {}).items()))),
+        "eq_delta_names": [f"{nm}_eq" for nm in desc["state_names"][2::2]],
     }
+
+
+def _rhs(ex: dict) -> sp.Matrix:
+    """r = -h - K q [- D q'] [- F(q)]: the numerator of the accelerations (terms only when present)."""
+    syms = ex["syms"]
+    r = -ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q)
+    D = ex["damping"]
+    if any(e != 0 for e in D):
+        r = r - D * sp.Matrix(syms.qd)
+    if any(e != 0 for e in ex["gravity_force"]):
+        r = r - ex["gravity_force"]
+    return r.applyfunc(sp.expand)
+
+
+def _about_numerator(ex: dict, which: str) -> sp.Matrix:
+    """The sdc_about numerator: velocity columns as in sdc, position columns -K - Gamma(q, q_eq)."""
+    N = ex["sdc_numerator"][which].copy()
+    nq = N.shape[0]
+    for r in range(nq):
+        for k in range(nq):
+            N[r, 2 * k] = -ex["stiffness"][r, k] - ex["gravity_gamma"][r, k]
+    return N
+
+
+def _feature_blocks(ex: dict, pr, entries, idx) -> dict:
+    """Blocks of the functions added with the optional physics (jacobian, equilibrium, ...).
+
+    *entries(name, matrix, cols, symmetric)* names the matrix entries (NumPy [i, j] or C flat),
+    *idx(i)* a vector entry.
+    """
+    syms = ex["syms"]
+    nq = len(syms.q)
+    ns = len(syms.x)
+    n = nq - 1
+    blocks = {
+        "damping": _block(entries("D", ex["damping"], nq), pr, prefix="w"),
+        "jacobian": _block(entries("J", ex["jacobian_rhs"], ns)
+                           + entries("Dm", ex["mass_derivative_qdd"], nq), pr, prefix="w"),
+        "tip_position": _block([(f"p{idx(0)}", ex["tip_position"][0]), (f"p{idx(1)}", ex["tip_position"][1])],
+                               pr, prefix="w", skip_zero=False),
+        "equilibrium": _block(entries("Ae", ex["equilibrium_matrix"], n)
+                              + [(f"be{idx(i)}", ex["equilibrium_vector"][i]) for i in range(n)], pr, prefix="w"),
+        "equilibrium_torque": _block([("ue", ex["equilibrium_torque"])], pr, prefix="w", skip_zero=False),
+    }
+    if ex["features"].gravity:
+        blocks["sdc_about"] = _block(entries("M", ex["mass_matrix"], nq, True)
+                                     + entries("N1", _about_numerator(ex, "christoffel"), ns)
+                                     + entries("N2", _about_numerator(ex, "paper"), ns), pr, prefix="w")
+    return blocks
 
 
 def c_context(desc: dict) -> dict:
@@ -180,9 +253,11 @@ def c_context(desc: dict) -> dict:
     x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
     q_slots = {s.name: f"q[{i}]" for i, s in enumerate(syms.q)}
     px, pq = _CPrinter(x_slots), _CPrinter(q_slots)
+    # the added functions: x[], x_eq[] (xe), the accelerations qdd[] and theta_ref
+    all_slots = {**x_slots, **{f"{s.name}_eq": f"xe[{i}]" for i, s in enumerate(syms.x)},
+                 **{s.name: f"qdd[{i}]" for i, s in enumerate(syms.qdd)}}
     M = ex["mass_matrix"]
-    q = sp.Matrix(syms.q)
-    nrhs = (-ex["coriolis_vector"] - ex["stiffness"] * q).applyfunc(sp.expand)
+    nrhs = _rhs(ex)
 
     def flat(name, m, cols, symmetric=False):
         return [(f"{name}[{i * cols + j}]", m[i, j]) for i in range(m.shape[0]) for j in range(m.shape[1])
@@ -205,6 +280,9 @@ def c_context(desc: dict) -> dict:
             "output": _block([("y", ex["output"])], px, skip_zero=False),
             "tip": _block([("v", ex["tip_deflection"])], px, skip_zero=False),
             "energy": _block([("e", ex["energy"])], px, skip_zero=False),
+            **_feature_blocks(ex, _CPrinter(all_slots),
+                              lambda name, m, cols, symmetric=False: flat(name, m, cols, symmetric),
+                              lambda i: f"[{i}]"),
         },
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
     }

@@ -91,6 +91,16 @@ class ModalData:
     exact_hz : tuple of float
         First N nonzero exact hub-beam natural frequencies (Hz), from the
         frequency equation above (independent of the family).
+    slope : tuple of float, (N,)
+        phi_i'(L) (1/m).
+    s0 : tuple of float, (N,)
+        rho A integral phi_i ds (kg).
+    fs : tuple of tuple, (N, N)
+        integral phi_i' phi_j' ds (1/m).
+    g_cent : tuple of tuple, (N, N)
+        rho A integral (L^2 - s^2)/2 phi_i' phi_j' ds (kg m), centrifugal stiffening.
+    tg : tuple of tuple, (N, N)
+        rho A integral (L - s) phi_i' phi_j' ds (kg), gravitational tension.
     """
 
     family: str
@@ -106,6 +116,28 @@ class ModalData:
     beta: tuple[float, ...]
     shapes: tuple[ModeShape, ...]
     exact_hz: tuple[float, ...]
+    slope: tuple[float, ...] = ()
+    s0: tuple[float, ...] = ()
+    fs: tuple[tuple[float, ...], ...] = ()
+    g_cent: tuple[tuple[float, ...], ...] = ()
+    tg: tuple[tuple[float, ...], ...] = ()
+
+
+def hub_payload_shapes_available() -> bool:
+    """Whether :mod:`flmgen.derive.bvp` (hub-beam-payload eigenfunctions) is installed."""
+    try:
+        from flmgen.derive import bvp  # noqa: F401
+    except ImportError:
+        return False
+    return hasattr(bvp, "hub_payload_shapes")
+
+
+def _hub_payload_modal_data(params: BeamParams, n_modes: int) -> ModalData:
+    """hub-exact shapes with a payload: the eigenfunctions of the hub-beam-payload BVP (derive/bvp.py)."""
+    if not hub_payload_shapes_available():
+        raise ParameterError("hub-exact shapes with a payload: not available yet")
+    from flmgen.derive.bvp import hub_payload_shapes
+    return hub_payload_shapes(params, n_modes)
 
 
 def validate_modes(n_modes: object, family: object = "clamped-free") -> tuple[int, str]:
@@ -217,6 +249,11 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
     ModalData
     """
     n_modes, family = validate_modes(n_modes, family)
+    if params.damping_ratios is not None and len(params.damping_ratios) != n_modes:
+        raise ParameterError(f"parameter 'damping.modal_ratios' has {len(params.damping_ratios)} entries, "
+                             f"the model has {n_modes} mode(s): give exactly one ratio per mode")
+    if family == "hub-exact" and (params.payload_mass or params.payload_inertia):
+        return _hub_payload_modal_data(params, n_modes)
     with mpmath.workdps(_DPS):
         L = mpmath.mpf(params.length)
         rho_a = mpmath.mpf(params.density) * mpmath.mpf(params.width) * mpmath.mpf(params.height)
@@ -227,7 +264,7 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
         nodes = [((x + 1) * L / 2, w * L / 2) for x, w in _gl_nodes(_GL_DEGREE)]
         xs = [x for x, _ in nodes]
         ws = [w for _, w in nodes]
-        coeffs, betas, phi, phi2 = [], [], [], []
+        coeffs, betas, phi, phi2, phi1 = [], [], [], [], []
         for u in us:
             beta = u / L
             raw = _raw_coeffs(family, u, eta)
@@ -240,6 +277,7 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
             betas.append(beta)
             phi.append([scale * v for v in v0])
             phi2.append([_shape_mp(cf, beta, L, x, 2) for x in xs])
+            phi1.append([_shape_mp(cf, beta, L, x, 1) for x in xs])
 
         def integral(f, g):
             return mpmath.fsum(w * a * b for w, a, b in zip(ws, f, g))
@@ -249,6 +287,17 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
         k_int = [[ei * integral(phi2[i], phi2[j]) for j in range(n_modes)] for i in range(n_modes)]
         tips = [_shape_mp(coeffs[i], betas[i], L, L, 0) for i in range(n_modes)]
         j_rigid = mpmath.mpf(params.hub_inertia) + rho_a * L**3 / 3
+        slope = [_shape_mp(coeffs[i], betas[i], L, L, 1) for i in range(n_modes)]
+        s0 = [rho_a * mpmath.fsum(w * p for w, p in zip(ws, ph)) for ph in phi]
+
+        def weighted(weight):
+            wv = [w * weight(x) for w, x in zip(ws, xs)]
+            return [[mpmath.fsum(a * b * c for a, b, c in zip(wv, phi1[i], phi1[j])) for j in range(n_modes)]
+                    for i in range(n_modes)]
+
+        fs = weighted(lambda x: 1)
+        g_cent = weighted(lambda x: rho_a * (L**2 - x**2) / 2)
+        tg = weighted(lambda x: rho_a * (L - x))
 
         scale_hz = mpmath.sqrt(ei / rho_a) / L**2 / (2 * mpmath.pi)
         exact = tuple(float(u**2 * scale_hz) for u in _roots(_hub_eq(eta), n_modes))
@@ -267,6 +316,11 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
             beta=tuple(float(b) for b in betas),
             shapes=tuple(ModeShape(float(b), tuple(float(c) for c in cf)) for b, cf in zip(betas, coeffs)),
             exact_hz=exact,
+            slope=tuple(float(v) for v in slope),
+            s0=tuple(float(v) for v in s0),
+            fs=_chop(fs),
+            g_cent=_chop(g_cent),
+            tg=_chop(tg),
         )
 
 

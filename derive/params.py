@@ -12,6 +12,19 @@ The file (SI units) has two tables::
     [hub]
     inertia = 5.8598e-4       # kg m^2
 
+Optional tables (all absent: exactly the model of the plain file)::
+
+    [payload]                 # rigid body fixed to the beam tip
+    mass = 0.1                # kg (>= 0), a point mass at s = L
+    inertia = 1e-4            # kg m^2 (>= 0) about the tip, turning with theta + v'(L)
+    [damping]                 # on the modal rates only (never on theta_dot); at most one of:
+    modal_ratios = [0.01, 0.01]   # zeta_i >= 0, exactly N entries: D_ii = 2 zeta_i sqrt(K_ii M_ii)
+    kelvin_voigt = 1.5e-3     # s (>= 0): D = c K_dd
+    [gravity]                 # hub axis horizontal, link in the vertical plane
+    g = 9.81                  # m/s^2 (> 0); theta from the downward vertical (0 hangs)
+    [options]
+    foreshortening = true     # second-order axial shortening (stiffening); default false
+
 Table 1 of the reference paper ships as the default (``flmgen/data/table1.toml``).
 Every problem (unknown or missing key, a non-number, NaN/inf, a non-positive
 value, a malformed file) raises :class:`flmgen.errors.ParameterError` naming it.
@@ -74,9 +87,23 @@ _SCHEMA: dict[tuple[str, str], tuple[str, bool, str]] = {
     ("hub", "inertia"): ("hub_inertia", True, "kg m^2"),
 }
 
+#: optional tables: (table, key) -> (field name, unit, kind); kind "nonneg", "positive", "ratios", "bool"
+_OPTIONAL: dict[tuple[str, str], tuple[str, str, str]] = {
+    ("payload", "mass"): ("payload_mass", "kg", "nonneg"),
+    ("payload", "inertia"): ("payload_inertia", "kg m^2", "nonneg"),
+    ("damping", "modal_ratios"): ("damping_ratios", "1", "ratios"),
+    ("damping", "kelvin_voigt"): ("kelvin_voigt", "s", "nonneg"),
+    ("gravity", "g"): ("gravity", "m/s^2", "positive"),
+    ("options", "foreshortening"): ("foreshortening", "", "bool"),
+}
+
 UNITS: dict[str, str] = {field: unit for field, _, unit in _SCHEMA.values()}
+#: units of the optional fields (reported only when present)
+OPTIONAL_UNITS: dict[str, str] = {field: unit for field, unit, _ in _OPTIONAL.values()}
 #: field name -> the key that names it in the TOML file (and in messages)
 KEYS: dict[str, str] = {field: f"{table}.{key}" for (table, key), (field, _, _) in _SCHEMA.items()}
+KEYS.update({field: f"{table}.{key}" for (table, key), (field, _, _) in _OPTIONAL.items()})
+_OPTIONAL_KIND: dict[str, str] = {field: kind for field, _, kind in _OPTIONAL.values()}
 
 #: every parameter and the derived magnitudes must lie within [1/LIMIT, LIMIT] (SI)
 MAGNITUDE_LIMIT = 1e60
@@ -108,6 +135,16 @@ class BeamParams:
         Area moment I about the bending axis (m^4).
     hub_inertia : float
         Hub inertia I_H (kg m^2).
+    payload_mass, payload_inertia : float or None
+        Tip payload mass m_p (kg) and its inertia J_p about the tip (kg m^2); None when absent.
+    damping_ratios : tuple of float or None
+        Modal damping ratios zeta_i (one per assumed mode), or None.
+    kelvin_voigt : float or None
+        Kelvin-Voigt retardation time c (s): D = c K_dd; None when absent.
+    gravity : float or None
+        Gravitational acceleration g (m/s^2) in the plane of motion; None: horizontal plane.
+    foreshortening : bool
+        Second-order axial shortening in the kinematics (default False).
     """
 
     length: float
@@ -117,11 +154,38 @@ class BeamParams:
     density: float
     second_moment: float
     hub_inertia: float
+    payload_mass: float | None = None
+    payload_inertia: float | None = None
+    damping_ratios: tuple[float, ...] | None = None
+    kelvin_voigt: float | None = None
+    gravity: float | None = None
+    foreshortening: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _number(KEYS[f.name], getattr(self, f.name)))
+            kind = _OPTIONAL_KIND.get(f.name)
+            value = getattr(self, f.name)
+            if kind is None:
+                object.__setattr__(self, f.name, _number(KEYS[f.name], value))
+            elif kind == "bool":
+                if not isinstance(value, bool):
+                    raise ParameterError(f"parameter '{KEYS[f.name]}' must be true or false, got {value!r}")
+            elif value is not None:
+                object.__setattr__(self, f.name, _optional_value(KEYS[f.name], value, kind))
+        if self.damping_ratios is not None and self.kelvin_voigt is not None:
+            raise ParameterError("parameters 'damping.modal_ratios' and 'damping.kelvin_voigt' exclude each "
+                                 "other: give at most one kind of damping")
         _check_limits(self)
+
+    @property
+    def features(self) -> dict:
+        """Which optional physics is on: payload_mass, payload_inertia, damping, gravity, foreshortening."""
+        damping = "modal" if self.damping_ratios is not None else (
+            "kelvin_voigt" if self.kelvin_voigt is not None else None)
+        return {"payload_mass": self.payload_mass is not None,
+                "payload_inertia": self.payload_inertia is not None,
+                "damping": damping, "gravity": self.gravity is not None,
+                "foreshortening": bool(self.foreshortening)}
 
     @property
     def eta(self) -> float:
@@ -139,8 +203,17 @@ class BeamParams:
         return self.youngs_modulus * self.second_moment
 
     def as_dict(self) -> dict[str, float]:
-        """The parameters as a plain dict (SI)."""
-        return asdict(self)
+        """The parameters as a plain dict (SI); optional ones only when present (a list for the ratios)."""
+        out = {}
+        for k, v in asdict(self).items():
+            if k in _OPTIONAL_KIND and (v is None or v is False):
+                continue
+            out[k] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    def units(self) -> dict[str, str]:
+        """Unit of every entry of :meth:`as_dict`."""
+        return {k: UNITS.get(k, OPTIONAL_UNITS.get(k, "")) for k in self.as_dict()}
 
     def digest(self) -> str:
         """SHA-256 of the canonical JSON of the parameters (exact float reprs)."""
@@ -159,6 +232,29 @@ def _number(key: str, value: object) -> float:
     return value
 
 
+def _optional_value(key: str, value: object, kind: str):
+    if kind == "ratios":
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise ParameterError(f"parameter '{key}' must be a list of numbers, got {value!r}")
+        items = list(value)
+        if not items:
+            raise ParameterError(f"parameter '{key}' must not be empty")
+        return tuple(_optional_value(key, v, "nonneg") for v in items)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(f"parameter '{key}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"parameter '{key}' must be finite, got {value!r}")
+    if kind == "positive" and value <= 0.0:
+        raise ParameterError(f"parameter '{key}' must be positive, got {value!r}")
+    if value < 0.0:
+        raise ParameterError(f"parameter '{key}' must not be negative, got {value!r}")
+    if value != 0.0 and abs(_log(value)) > math.log(MAGNITUDE_LIMIT):
+        raise ParameterError(f"parameter '{key}' = {value:g} is outside [{1 / MAGNITUDE_LIMIT:g}, "
+                             f"{MAGNITUDE_LIMIT:g}]")
+    return value
+
+
 def _log(value: float) -> float:
     return math.log(value)
 
@@ -171,6 +267,8 @@ def _check_limits(p: BeamParams) -> None:
     """The hard limits of the module docstring (in logarithms: nothing here overflows)."""
     lim = math.log(MAGNITUDE_LIMIT)
     for f in fields(p):
+        if f.name in _OPTIONAL_KIND:
+            continue
         value = getattr(p, f.name)
         if abs(_log(value)) > lim:
             raise ParameterError(
@@ -271,10 +369,11 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: expected tables [beam] and [hub]")
     tables = {t for t, _ in _SCHEMA}
+    optional_tables = {t for t, _ in _OPTIONAL}
     for table in data:
-        if table not in tables:
+        if table not in tables | optional_tables:
             raise ParameterError(
-                f"{source}: unknown table [{table}] (expected {', '.join(sorted(tables))})"
+                f"{source}: unknown table [{table}] (expected {', '.join(sorted(tables | optional_tables))})"
             )
     values: dict[str, float] = {}
     for table in sorted(tables):
@@ -298,6 +397,27 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
                 raise ParameterError(f"{source}: missing parameter '{table}.{key}'")
     if "second_moment" not in values:
         values["second_moment"] = values["height"] * values["width"] ** 3 / 12.0
+    for table in sorted(optional_tables):
+        if table not in data:
+            continue
+        section = data[table]
+        if not isinstance(section, dict):
+            raise ParameterError(f"{source}: [{table}] must be a table")
+        known = {k for t, k in _OPTIONAL if t == table}
+        for key in section:
+            if key not in known:
+                raise ParameterError(
+                    f"{source}: unknown parameter '{table}.{key}' (known: {', '.join(sorted(known))})")
+        if table == "gravity" and "g" not in section:
+            raise ParameterError(f"{source}: missing parameter 'gravity.g'")
+        for key, value in section.items():
+            field, _, kind = _OPTIONAL[(table, key)]
+            try:
+                values[field] = (value if kind == "bool" else _optional_value(f"{table}.{key}", value, kind))
+            except ParameterError as exc:
+                raise ParameterError(f"{source}: {exc}") from None
+            if kind == "bool" and not isinstance(value, bool):
+                raise ParameterError(f"{source}: parameter '{table}.{key}' must be true or false, got {value!r}")
     try:
         params = BeamParams(**values)
     except ParameterError as exc:
