@@ -26,8 +26,8 @@ import flmgen
 from flmgen.derive.lagrange import Features, derive_equations, feature_constant_names, make_symbols, state_names
 from flmgen.derive.modes import ModalData, modal_data
 from flmgen.derive.params import BeamParams
-from flmgen.errors import DerivationError
 from flmgen.derive.sdc import equilibrium_symbols, gravity_gamma, numerators, sinc
+from flmgen.errors import DerivationError
 
 FORMAT_VERSION = 1
 
@@ -218,8 +218,8 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "output": str(eqs.output),
         "tip_deflection": str(eqs.tip),
         "energy": str(eqs.energy),
-        **{k: (_matrix_strings(v) if isinstance(v, sp.MatrixBase) and v.shape[1] > 1 else
-               [str(e) for e in v] if isinstance(v, sp.MatrixBase) else str(v)) for k, v in extra.items()},
+        **{k: (_matrix_strings(v) if FEATURE_EXPRESSIONS[k] in ("qq", "qx", "nn") else
+               [str(e) for e in v] if FEATURE_EXPRESSIONS[k] else str(v)) for k, v in extra.items()},
     }
     return with_content_hash({
         "format": FORMAT_VERSION,

@@ -144,7 +144,6 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
     pr = _PyPrinter()
     M, K = ex["mass_matrix"], ex["stiffness"]
     nq = M.shape[0]
-    q = sp.Matrix(syms.q)
     nrhs = _rhs(ex)
     sym_pairs = [(i, j) for i in range(nq) for j in range(i + 1, nq)]
 

@@ -48,11 +48,11 @@ from __future__ import annotations
 
 import sympy as sp
 
-#: the sinc function sin(z)/z (sinc(0) = 1) as an opaque sympy function (emitted with its series near 0)
-sinc = sp.Function("sinc", real=True)
-
 from flmgen.derive.lagrange import Equations
 from flmgen.errors import DerivationError
+
+#: the sinc function sin(z)/z (sinc(0) = 1) as an opaque sympy function (emitted with its series near 0)
+sinc = sp.Function("sinc", real=True)
 
 PARAMETERISATIONS = ("christoffel", "paper")
 

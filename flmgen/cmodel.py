@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from flmgen.cbuild import build_shared
-from flmgen.contract import CONSTANTS, GENERATED_EXTRAS
+from flmgen.contract import C_EXTRAS, CONSTANTS, GENERATED_EXTRAS
 from flmgen.errors import ModelError
 from flmgen.modimport import import_numpy_module
 
@@ -49,6 +49,8 @@ class CModule:
         self._np = numpy_module
         # The contract's constants and the functions without a C version, bound explicitly.
         for item in (*CONSTANTS, "g", "stiffness", "coriolis_vector", "coriolis_matrix", *GENERATED_EXTRAS):
+            if item in C_EXTRAS:
+                continue
             if hasattr(numpy_module, item):
                 setattr(self, item, getattr(numpy_module, item))
         self.library_path = build_shared([source], name)
@@ -70,6 +72,18 @@ class CModule:
             fn.argtypes = [_DOUBLE_P]
             fn.restype = ctypes.c_double
             self._scalar[what] = fn
+        self._has_extras = hasattr(numpy_module, "jacobian")
+        if self._has_extras:
+            p2 = [_DOUBLE_P, _DOUBLE_P]
+            for what, args, res in (("jacobian", [_DOUBLE_P, ctypes.c_double, *p2], None),
+                                    ("linearize", [_DOUBLE_P, ctypes.c_double, *p2], None),
+                                    ("equilibrium", [ctypes.c_double, _DOUBLE_P, _DOUBLE_P], ctypes.c_int),
+                                    ("sdc_about", [_DOUBLE_P, _DOUBLE_P, ctypes.c_double, *p2], None),
+                                    ("tip_position", p2, None), ("damping", [_DOUBLE_P], None)):
+                fn = lib[f"{name}_{what}"]
+                fn.argtypes = args
+                fn.restype = res
+                setattr(self, f"_c_{what}", fn)
         self.lib = lib
 
     def _columns(self, x, size: int):
@@ -123,9 +137,82 @@ class CModule:
     def energy(self, x):
         return self._scalar_call("energy", x)
 
-    def linearize(self):
-        """(A0, B0) at the origin, in C."""
-        return self.sdc(np.zeros(self._ns))
+    def _require_extras(self, what: str) -> None:
+        if not self._has_extras:
+            raise ModelError(f"this model has no {what} (generated before it was added): regenerate it")
+
+    def _pairs(self, fn, x, *args):
+        """Run a C function returning (A (NS, NS), B (NS)) over the columns of x."""
+        x, cols = self._columns(x, self._ns)
+        A = np.empty((len(cols), self._ns, self._ns))
+        B = np.empty((len(cols), self._ns))
+        for k, xk in enumerate(cols):
+            fn(_ptr(xk), *[a(k) for a in args], _ptr(A[k]), _ptr(B[k]))
+        if x.ndim == 1:
+            return A[0], B[0]
+        return np.moveaxis(A, 0, -1).copy(), B.T.copy()
+
+    def jacobian(self, x, u=0.0):
+        """(df/dx, df/du) at (x, u), in C; see the NumPy module."""
+        self._require_extras("jacobian")
+        x = np.asarray(x, dtype=float)
+        us = np.broadcast_to(np.asarray(u, dtype=float), (1 if x.ndim == 1 else x.shape[-1],))
+        return self._pairs(self._c_jacobian, x, lambda k: float(us[k]))
+
+    def linearize(self, x0=None, u0=0.0):
+        """(A, B), the Jacobians at (x0, u0) (None: the origin), in C."""
+        if not self._has_extras:
+            if x0 is not None or u0 != 0.0:
+                self._require_extras("linearize(x0, u0)")
+            return self.sdc(np.zeros(self._ns))
+        A = np.empty((self._ns, self._ns))
+        B = np.empty(self._ns)
+        if x0 is None:
+            self._c_linearize(None, float(u0), _ptr(A), _ptr(B))
+        else:
+            x0 = np.ascontiguousarray(finite_state(x0, self._ns))
+            self._c_linearize(_ptr(x0), float(u0), _ptr(A), _ptr(B))
+        return A, B
+
+    def sdc_about(self, x, x_eq, alpha=1.0):
+        """SDC of the error dynamics about x_eq, in C; see the NumPy module."""
+        self._require_extras("sdc_about")
+        xe = np.ascontiguousarray(finite_state(x_eq, self._ns))
+        return self._pairs(lambda xp, a, A, B: self._c_sdc_about(xp, _ptr(xe), a, A, B), x,
+                           lambda k: float(alpha))
+
+    def equilibrium(self, theta_ref):
+        """(x_eq, u_eq) at hub angle theta_ref, in C; see the NumPy module."""
+        self._require_extras("equilibrium")
+        xe = np.empty(self._ns)
+        ue = np.zeros(1)
+        if self._c_equilibrium(float(theta_ref), _ptr(xe), _ptr(ue)) != 0:
+            raise ModelError(f"no static equilibrium at theta_ref = {theta_ref}: singular static stiffness")
+        return xe, float(ue[0])
+
+    def tip_position(self, x):
+        """Inertial tip position (2[, K]) (m), in C; see the NumPy module."""
+        self._require_extras("tip_position")
+        x, cols = self._columns(x, self._ns)
+        out = np.empty((len(cols), 2))
+        for k, xk in enumerate(cols):
+            self._c_tip_position(_ptr(xk), _ptr(out[k]))
+        return out[0] if x.ndim == 1 else out.T.copy()
+
+    def damping(self):
+        """Damping matrix D (N_COORDS, N_COORDS), in C."""
+        self._require_extras("damping")
+        D = np.empty((self._nq, self._nq))
+        self._c_damping(_ptr(D))
+        return D
+
+
+def finite_state(x, size: int) -> np.ndarray:
+    """*x* as a float vector of *size* entries (ValueError otherwise)."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (size,):
+        raise ValueError(f"expected shape ({size},), got {x.shape}")
+    return x
 
 
 def c_backend(folder: Path, name: str) -> CModule:

@@ -40,7 +40,12 @@ FUNCTIONS: tuple[str, ...] = (
 #: What generated modules add (the paper's printed model has no mode shapes).
 GENERATED_EXTRAS: tuple[str, ...] = (
     "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
+    "N_INPUTS", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
+    "jacobian", "equilibrium", "sdc_about", "tip_position", "damping",
 )
+
+#: Generated extras that the compiled backend runs in C (the rest it binds from the NumPy module).
+C_EXTRAS: tuple[str, ...] = ("jacobian", "equilibrium", "sdc_about", "tip_position", "damping")
 
 
 @runtime_checkable
@@ -88,7 +93,8 @@ class ModelModule(Protocol):
         """``T + V`` (J)."""
 
     def linearize(self) -> tuple:
-        """``(A0, B0)``, the Jacobians at the origin."""
+        """``(A0, B0)``, the Jacobians at the origin (generated modules: ``linearize(x0=None, u0=0.0)``,
+        the Jacobians at any state and input)."""
 
 
 def check_module(module: Any, name: str) -> None:

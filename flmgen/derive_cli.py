@@ -65,9 +65,12 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
                    f"{d['n_states']} states, source hash {d['input_hash'][:12]}")
         click.echo("  " + beam_summary(params))
+        for line in physics_summary(params):
+            click.echo("  " + line)
         click.echo("  natural frequencies (linearised model, Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
-        click.echo("  exact hub-beam frequencies (Hz):            "
+        click.echo("  exact hub-beam frequencies (Hz):            " if params.payload_mass is None
+                   and params.payload_inertia is None else "  exact hub-beam frequencies, no payload (Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["exact_frequencies_hz"]))
         state = "reused derivation" if res.reused else "derived"
         click.echo(f"  {state} in {res.seconds:.2f} s; files {'written' if res.changed else 'unchanged'}:")
@@ -88,6 +91,27 @@ def load_params_reporting(path):
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)
     return params
+
+
+def physics_summary(params) -> list[str]:
+    """Lines naming the optional physics the model uses (payload, damping, gravity, stiffening)."""
+    out = []
+    if params.payload_mass is not None or params.payload_inertia is not None:
+        out.append(f"payload: mass {params.payload_mass or 0.0:g} kg at the tip, inertia "
+                   f"{params.payload_inertia or 0.0:g} kg m^2 about the tip")
+    if params.damping_ratios is not None:
+        out.append("damping: modal ratios " + ", ".join(f"{z:g}" for z in params.damping_ratios)
+                   + " (D_ii = 2 zeta_i sqrt(K_ii M_ii))")
+    elif params.kelvin_voigt is not None:
+        out.append(f"damping: Kelvin-Voigt c = {params.kelvin_voigt:g} s (D = c K)")
+    if params.gravity is not None:
+        out.append(f"gravity: g = {params.gravity:g} m/s^2, vertical plane, theta from the downward vertical")
+    if params.foreshortening:
+        out.append("stiffening: foreshortening on (centrifugal"
+                   + (" and gravitational tension" if params.gravity is not None else "") + " terms)")
+    elif params.gravity is not None:
+        out.append("stiffening: off (gravity to first order in delta, no tension stiffening)")
+    return out
 
 
 def beam_summary(params) -> str:

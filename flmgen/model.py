@@ -212,9 +212,60 @@ class Model:
         """Inertia matrix ``M(q)`` (eq. 8), ``q = [theta, delta_1..N]``."""
         return self.module.mass_matrix(q)
 
-    def linearize(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(A0, B0)``, the linearisation at the origin."""
-        return self.module.linearize()
+    def linearize(self, x0: np.ndarray | None = None, u0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)``, the Jacobians of ``f + g u`` at ``(x0, u0)``; ``x0 = None`` is the origin.
+
+        Models without emitted Jacobians (the paper preset, older generated modules) only
+        linearise at the origin.
+        """
+        if x0 is None and u0 == 0.0:
+            return self.module.linearize()
+        if not self.has_jacobian:
+            raise ModelError(f"model {self.name!r} linearises only at the origin (no emitted Jacobians)")
+        return self.module.linearize(x0, u0)
+
+    @property
+    def has_jacobian(self) -> bool:
+        """Whether the module emits the Jacobians (``jacobian``, ``linearize(x0, u0)``)."""
+        return hasattr(self.module, "jacobian")
+
+    @property
+    def symmetry(self) -> str:
+        """``"rotation"`` (theta does not enter the dynamics) or ``"none"`` (gravity)."""
+        return str(getattr(self.module, "SYMMETRY", "rotation"))
+
+    @property
+    def has_gravity(self) -> bool:
+        """Whether the link moves in a vertical plane."""
+        return bool(getattr(self.module, "HAS_GRAVITY", False))
+
+    @property
+    def tracks_equilibrium(self) -> bool:
+        """Whether the model provides ``equilibrium`` and ``sdc_about`` (tracking about the equilibrium)."""
+        return hasattr(self.module, "equilibrium") and hasattr(self.module, "sdc_about")
+
+    def jacobian(self, x: np.ndarray, u: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """``(df/dx (n_states, n_states), df/du (n_states,))`` at ``(x, u)``."""
+        if not self.has_jacobian:
+            raise ModelError(f"model {self.name!r} has no emitted Jacobians")
+        return self.module.jacobian(x, u)
+
+    def equilibrium(self, theta_ref: float) -> tuple[np.ndarray, float]:
+        """Static equilibrium at hub angle *theta_ref* (rad): ``(x_eq, u_eq)`` (holding torque, N m).
+
+        Without gravity (or for models without it) ``([theta_ref, 0, ...], 0.0)``.
+        """
+        if hasattr(self.module, "equilibrium"):
+            return self.module.equilibrium(theta_ref)
+        x_eq = np.zeros(self.n_states)
+        x_eq[0] = float(theta_ref)
+        return x_eq, 0.0
+
+    def sdc_about(self, x: np.ndarray, x_eq: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """SDC of the error dynamics: ``f(x) + g(x)(u_eq + v) == A (x - x_eq) + B v``."""
+        if hasattr(self.module, "sdc_about"):
+            return self.module.sdc_about(x, x_eq, alpha)
+        return self.module.sdc(x, alpha)
 
     # --- checks -------------------------------------------------------------
     def theta_enters_dynamics(self, samples: int = 8, seed: int = 0, rtol: float = 1e-9) -> bool:
@@ -244,9 +295,27 @@ class Model:
         return False
 
     def require_theta_free(self) -> None:
-        """Raise :class:`ModelError` if theta enters the dynamics (see above)."""
-        if self.theta_enters_dynamics():
-            raise ModelError(
-                f"model {self.name!r}: f or sdc depend on theta (x[0]), so regulating x - x_ref "
-                "is not exact; the SDRE tracking law here requires a theta-free model"
-            )
+        """Check the model against its declared ``SYMMETRY``; raise :class:`ModelError` if it is false.
+
+        ``"rotation"``: theta must not enter ``f`` / ``sdc`` (checked numerically, as the tracking
+        law regulates ``x - x_ref``). ``"none"``: the model must provide ``equilibrium`` and
+        ``sdc_about`` and theta must indeed enter the dynamics (a model declaring no symmetry
+        that has one is mislabelled).
+        """
+        enters = self.theta_enters_dynamics()
+        if self.symmetry == "rotation":
+            if enters:
+                raise ModelError(
+                    f"model {self.name!r}: f or sdc depend on theta (x[0]), so regulating x - x_ref "
+                    "is not exact; the SDRE tracking law here requires a theta-free model "
+                    "(or one declaring SYMMETRY = 'none' with equilibrium and sdc_about)"
+                )
+        elif self.symmetry == "none":
+            if not self.tracks_equilibrium:
+                raise ModelError(f"model {self.name!r} declares SYMMETRY = 'none' but provides no "
+                                 "equilibrium / sdc_about to track about")
+            if not enters:
+                raise ModelError(f"model {self.name!r} declares SYMMETRY = 'none' but theta does not "
+                                 "enter its dynamics: the declaration is false")
+        else:
+            raise ModelError(f"model {self.name!r}: unknown SYMMETRY {self.symmetry!r}")

@@ -7,6 +7,13 @@ evaluation, with ``(A, B) = model.sdc(x)`` and ``Q = diag(q0 + q2 z^2)``
 exact because theta does not enter the dynamics (checked on the model by
 :meth:`flmgen.model.Model.require_theta_free`).
 
+With gravity (a model declaring ``SYMMETRY = "none"``) the hub step goes to the
+static equilibrium ``(x_eq, u_eq) = model.equilibrium(x_ref[0])`` (the beam's
+sag and the holding torque, cached per reference in the run's
+:class:`RegulatorData`): ``(A, B) = model.sdc_about(x, x_eq)`` factors the
+error dynamics exactly, ``Q`` is evaluated on ``z = x - x_eq`` and the torque is
+``u = u_eq - K(x) (x - x_eq)`` (feed-forward plus feedback).
+
 The regulator is an immutable design; each run owns a :class:`RegulatorData`
 (warm start, held gain, counters) made by :meth:`SDRERegulator.new_data`.
 CARE validation, the fallback and first-step policies and the counters are
@@ -33,6 +40,8 @@ class RegulatorData:
     care: CareState
     gain: np.ndarray | None = None
     last_how: str = ""
+    #: x_ref (as a tuple) -> (x_eq, u_eq), for models tracking about an equilibrium
+    equilibria: dict = field(default_factory=dict)
 
     @property
     def stats(self):
@@ -109,15 +118,23 @@ class SDRERegulator:
         x = finite_vector(x, ns, "the state x")
         x_ref = finite_vector(x_ref, ns, "the reference x_ref")
         data = data if data is not None else self.new_data(warm_start=False)
-        a, b = self.model.sdc(x, self.alpha)
+        if self.about_equilibrium:
+            x_eq, u_eq = self.equilibrium(x_ref, data)
+            a, b = self.model.sdc_about(x, x_eq, self.alpha)
+            qd = self.weights.q_diag(x, x_eq)
+        else:
+            a, b = self.model.sdc(x, self.alpha)
+            qd = self.weights.q_diag(x, x_ref)
         b = np.asarray(b, dtype=float).reshape(-1, 1)
-        qd = self.weights.q_diag(x, x_ref)
         q = np.diag(qd)
         r = self.r_matrix
         origin = {}
 
         def initial():
-            a0, b0 = self.model.linearize()
+            if self.about_equilibrium:
+                a0, b0 = self.model.linearize(x_eq, u_eq) if self.model.has_jacobian else (a, b)
+            else:
+                a0, b0 = self.model.linearize()
             origin["b"] = np.asarray(b0, dtype=float).reshape(-1, 1)
             return a0, origin["b"], q, r
 
@@ -132,10 +149,31 @@ class SDRERegulator:
         data.gain = k
         return k
 
+    @property
+    def about_equilibrium(self) -> bool:
+        """Whether the law works about the model's static equilibrium (gravity: ``SYMMETRY = "none"``)."""
+        return self.model.symmetry == "none" and self.model.tracks_equilibrium
+
+    def equilibrium(self, x_ref: np.ndarray, data: RegulatorData | None = None) -> tuple[np.ndarray, float]:
+        """``(x_eq, u_eq)`` for the reference (``model.equilibrium(x_ref[0])``, cached in *data*)."""
+        key = tuple(float(v) for v in x_ref)
+        cache = data.equilibria if data is not None else {}
+        if key not in cache:
+            x_eq, u_eq = self.model.equilibrium(key[0])
+            cache[key] = (np.asarray(x_eq, dtype=float), float(u_eq))
+        return cache[key]
+
     def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
-        """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15."""
+        """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15; about an equilibrium
+        ``u = u_eq - K(x)(x - x_eq)``."""
+        if data is None:
+            data = self.new_data(warm_start=False)
         k = self.gain(x, x_ref, data)
-        u = -float(k @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
+        if self.about_equilibrium:
+            x_eq, u_eq = self.equilibrium(finite_vector(x_ref, self.model.n_states, "the reference x_ref"), data)
+            u = u_eq - float(k @ (np.asarray(x, dtype=float) - x_eq))
+        else:
+            u = -float(k @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
         if not np.isfinite(u):
             raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
         return u

@@ -57,8 +57,8 @@ def test_bad_values_name_the_key(table, key, value, words):
 
 
 def test_unknown_and_missing_tables():
-    with pytest.raises(ParameterError, match=r"unknown table \[payload\]"):
-        params_from_mapping({**GOOD, "payload": {"mass": 1.0}})
+    with pytest.raises(ParameterError, match=r"unknown table \[tip_load\]"):
+        params_from_mapping({**GOOD, "tip_load": {"mass": 1.0}})
     with pytest.raises(ParameterError, match=r"missing table \[hub\]"):
         params_from_mapping({"beam": GOOD["beam"]})
 
