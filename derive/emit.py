@@ -178,7 +178,7 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "state_units": [desc["state_units"][s] for s in desc["state_names"]],
         "coord_names": desc["coord_names"],
         "const_lines": const_lines,
-        "params": [(k, repr(float(params[k])), units[k]) for k in sorted(params)],
+        "params": [(k, _param_repr(params[k]), units[k]) for k in sorted(params)],
         "freqs": [repr(float(f)) for f in desc["natural_frequencies_hz"]],
         "exact_freqs": [repr(float(f)) for f in desc["exact_frequencies_hz"]],
         "modes": [(repr(float(m["beta"])), [repr(float(c)) for c in m["coeffs"]]) for m in desc["modes"]],
@@ -193,6 +193,15 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "features_repr": repr(dict(sorted(desc.get("features", {}).items()))),
         "eq_delta_names": [f"{nm}_eq" for nm in desc["state_names"][2::2]],
     }
+
+
+def _param_repr(value) -> str:
+    """A parameter as Python source: floats as repr(float), lists of floats, booleans."""
+    if isinstance(value, bool):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "(" + "".join(f"{float(v)!r}, " for v in value) + ")"
+    return repr(float(value))
 
 
 def _rhs(ex: dict) -> sp.Matrix:
