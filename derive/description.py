@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -298,6 +299,10 @@ def feature_expressions(eqs) -> dict:
     }
 
 
+_SAFE = re.compile(r"[A-Za-z0-9_ +\-*/().]*")
+_INT = re.compile(r"(?<![A-Za-z0-9_.])(\d+)(?![A-Za-z0-9_.])")
+
+
 def parse_expressions(desc: dict) -> dict:
     """Rebuild the sympy expressions of a description (inverse of the str() above)."""
     feats = Features(**desc.get("features", {}))
@@ -307,7 +312,14 @@ def parse_expressions(desc: dict) -> dict:
     table.update({name: s for name, s in syms.constants.items()})
     table["sinc"] = sinc
 
+    namespace = {**table, "sin": sp.sin, "cos": sp.cos, "Integer": sp.Integer, "__builtins__": {}}
+
     def parse(text: str) -> sp.Expr:
+        # What sympy.parse_expr does for this restricted grammar (names from the table, integer
+        # literals as sympy Integers, * / + - ** and calls of sin, cos, sinc), without its tokenizer:
+        # much faster on the long expressions of big models. Anything else goes to parse_expr.
+        if _SAFE.fullmatch(text):
+            return sp.sympify(eval(_INT.sub(r"Integer(\1)", text), namespace))  # noqa: S307
         return sp.parse_expr(text, local_dict=table)
 
     def matrix(rows) -> sp.Matrix:
