@@ -281,3 +281,38 @@ def test_sdre_reaches_the_gravity_equilibrium(tmp_path_factory):
     assert sol.success
     xf = sol.y[:, -1]
     assert abs(xf[0] - 0.5) < 1e-4 and np.max(np.abs(xf - x_eq)) < 1e-4
+
+
+def test_simulate_runs_on_a_vertical_plane_model(tmp_path_factory, tmp_path):
+    _, folder = _model(tmp_path_factory, "c3", **COMBOS["c3"])
+    res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--backend", "numpy", "--case", "sdre",
+                                    "--duration", "0.2", "--reference", "0.5", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 0, res.output
+    assert "settle s" in res.output and (tmp_path / "r" / "metrics.json").is_file()
+    # the compiled closed loop does not track about the equilibrium yet: refused, not wrong
+    res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--backend", "c", "--solver", "fast",
+                                    "--case", "sdre", "--duration", "0.2", "--out", str(tmp_path / "c")])
+    assert res.exit_code == 2 and "gravity" in res.output
+
+
+def test_hub_exact_with_payload_is_either_exact_or_refused(tmp_path):
+    from flmgen.derive.modes import hub_payload_shapes_available, modal_data
+    from flmgen.errors import ParameterError
+
+    p = _params(**PAYLOAD)
+    if hub_payload_shapes_available():
+        assert modal_data(p, "hub-exact", 2).n_modes == 2
+    else:
+        with pytest.raises(ParameterError, match="hub-exact shapes with a payload"):
+            modal_data(p, "hub-exact", 2)
+
+
+def test_models_without_the_new_functions_keep_working():
+    paper = load_model("paper")
+    A0, B0 = paper.linearize()
+    assert A0.shape == (6, 6)
+    x_eq, u_eq = paper.equilibrium(0.3)
+    assert x_eq[0] == 0.3 and np.all(x_eq[1:] == 0) and u_eq == 0.0
+    with pytest.raises(Exception, match="only at the origin"):
+        paper.linearize(np.ones(6))
+    paper.require_theta_free()  # declared (implicitly) rotation symmetric, and it is
