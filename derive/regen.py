@@ -53,6 +53,14 @@ def read_inputs(path: str | Path) -> dict:
                  if fields[k] is not None},
         "hub": {"inertia": fields["hub_inertia"]} if fields["hub_inertia"] is not None else {},
     }
+    # the optional tables (issue 10), only when present
+    optional = {"payload": {"mass": "payload_mass", "inertia": "payload_inertia"},
+                "damping": {"modal_ratios": "damping_ratios", "kelvin_voigt": "kelvin_voigt"},
+                "gravity": {"g": "gravity"}, "options": {"foreshortening": "foreshortening"}}
+    for table, keys in optional.items():
+        section = {key: raw[field] for key, field in keys.items() if field in raw}
+        if section:
+            mapping[table] = section
     params = params_from_mapping(mapping, f"{p} (params)")
     return {"name": desc["name"], "n_modes": desc["n_modes"], "family": desc["mode_family"], "params": params,
             "out_dir": p.resolve().parent.parent}

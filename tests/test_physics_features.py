@@ -316,3 +316,11 @@ def test_models_without_the_new_functions_keep_working():
     with pytest.raises(Exception, match="only at the origin"):
         paper.linearize(np.ones(6))
     paper.require_theta_free()  # declared (implicitly) rotation symmetric, and it is
+
+
+def test_regenerating_from_model_json_keeps_the_physics(tmp_path_factory, tmp_path):
+    _, folder = _model(tmp_path_factory, "damped_modal", **PAYLOAD, **GRAVITY, **FORE, damping_ratios=(0.02, 0.05))
+    res = CliRunner().invoke(main, ["derive", "--from", str(folder / "model.json"), "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 0, res.output
+    for f in folder.iterdir():
+        assert (tmp_path / folder.name / f.name).read_text() == f.read_text(), f.name
