@@ -37,7 +37,12 @@ FUNCTIONS: tuple[str, ...] = (
     "output", "tip_deflection", "energy", "linearize",
 )
 
-#: What generated modules add (the paper's printed model has no mode shapes).
+#: What generated modules add (the paper's printed model has no mode shapes). Since issue 10:
+#: ``N_INPUTS`` (1), ``HAS_GRAVITY``, ``SYMMETRY`` ("rotation" or "none"), ``FEATURES`` (dict),
+#: ``jacobian(x, u=0.0) -> (df/dx, df/du)``, ``linearize(x0=None, u0=0.0)`` (the Jacobians at any
+#: state and input), ``equilibrium(theta_ref) -> (x_eq, u_eq)``, ``sdc_about(x, x_eq, alpha=1.0)
+#: -> (A, B)`` with ``f(x) + g(x)(u_eq + v) == A (x - x_eq) + B v``, ``tip_position(x) -> (2[, K])``
+#: and ``damping() -> D (N_COORDS, N_COORDS)``.
 GENERATED_EXTRAS: tuple[str, ...] = (
     "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
     "N_INPUTS", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
