@@ -57,7 +57,10 @@ def run_metrics(run, model=None) -> dict:
     2 % of its peak), ``peak_tip_deflection_m`` (if *model* given), and in the
     filter cases ``estimation_rms`` (per state) and ``measurement_rms`` (raw
     sensor error per measured state), plus the run's CARE counters, pointwise
-    check results and ``wall_s``.
+    check results and ``wall_s``. For a model with gravity (``symmetry == "none"``) the
+    vibration decay is measured about the static equilibrium of the reference
+    (``delta_i - delta_i_eq``: the beam settles to its sag, not to zero), and
+    ``equilibrium`` records that sag and the holding torque.
     """
     t, x = run.t, run.x
     theta_ref = float(run.x_ref[0])
@@ -72,6 +75,12 @@ def run_metrics(run, model=None) -> dict:
         "peak_delta_m": {names[2 + 2 * i]: float(np.abs(x[:, 2 + 2 * i]).max()) for i in range(n_modes)},
         "vibration_decay_s": {names[2 + 2 * i]: decay_time(t, x[:, 2 + 2 * i]) for i in range(n_modes)},
     }
+    if model is not None and getattr(model, "symmetry", "rotation") == "none":
+        x_eq, u_eq = model.equilibrium(theta_ref)
+        out["equilibrium"] = {"u_eq_Nm": float(u_eq),
+                              **{names[2 + 2 * i]: float(x_eq[2 + 2 * i]) for i in range(n_modes)}}
+        out["vibration_decay_s"] = {names[2 + 2 * i]: decay_time(t, x[:, 2 + 2 * i] - x_eq[2 + 2 * i])
+                                    for i in range(n_modes)}
     if model is not None:
         out["peak_tip_deflection_m"] = float(np.abs(model.tip_deflection(x.T)).max())
     if run.xhat is not None:

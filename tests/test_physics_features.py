@@ -289,6 +289,12 @@ def test_simulate_runs_on_a_vertical_plane_model(tmp_path_factory, tmp_path):
                                     "--duration", "0.2", "--reference", "0.5", "--out", str(tmp_path / "r")])
     assert res.exit_code == 0, res.output
     assert "settle s" in res.output and (tmp_path / "r" / "metrics.json").is_file()
+    import json
+
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())["cases"]["sdre"]
+    x_eq, u_eq = load_model(folder).equilibrium(0.5)
+    assert metrics["equilibrium"]["u_eq_Nm"] == pytest.approx(u_eq, rel=1e-12)
+    assert metrics["equilibrium"]["delta1"] == pytest.approx(x_eq[2], rel=1e-12)
     # the compiled closed loop does not track about the equilibrium yet: refused, not wrong
     res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--backend", "c", "--solver", "fast",
                                     "--case", "sdre", "--duration", "0.2", "--out", str(tmp_path / "c")])
