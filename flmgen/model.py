@@ -272,7 +272,8 @@ class Model:
         """Whether ``f`` or ``sdc`` depend on ``x[0]`` (checked numerically).
 
         Evaluates ``f`` and ``A, B = sdc(x)`` at *samples* seeded random states
-        and again with ``theta`` shifted by several values; any relative change
+        and again with ``theta`` shifted by several values (skipping a state where ``f`` is
+        not finite, outside the model's validity); any relative change
         above *rtol* means theta enters the dynamics, in which case regulating
         ``x - x_ref`` (the SDRE tracking law) is not exact.
         """
@@ -284,6 +285,10 @@ class Model:
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
             u = float(rng.uniform(-1.0, 1.0))
             f0 = self.f(x, u)
+            if not np.all(np.isfinite(f0)):
+                # outside the model's validity (with foreshortening the second-order kinetic energy
+                # is positive definite only for moderate deflections): no evidence either way
+                continue
             a0, b0 = self.sdc(x)
             for shift in (0.7, -2.3, 10.0):
                 xs = x.copy()

@@ -330,3 +330,19 @@ def test_regenerating_from_model_json_keeps_the_physics(tmp_path_factory, tmp_pa
     assert res.exit_code == 0, res.output
     for f in folder.iterdir():
         assert (tmp_path / folder.name / f.name).read_text() == f.read_text(), f.name
+
+
+def test_fast_loop_agrees_on_a_payload_damped_model(tmp_path_factory):
+    from flmgen.fastloop import run_sampled_fast
+    from flmgen.kalman import TrueNoise
+    from flmgen.loops import run_sampled
+    from flmgen.sdre import SDRERegulator
+
+    _, folder = _model(tmp_path_factory, "payload_damped", **PAYLOAD, **FORE, damping_ratios=(0.01, 0.01))
+    model = load_model(folder, "c")
+    x_ref = np.array([1.57, 0, 0, 0, 0, 0])
+    runs = [runner(model, SDRERegulator(model), x_ref, 0.05, noise=TrueNoise(), rng=np.random.default_rng(9),
+                   case="sdre") for runner in (run_sampled, run_sampled_fast)]
+    py, c = runs
+    assert np.allclose(c.x, py.x, rtol=0, atol=1e-8)
+    assert np.allclose(c.u, py.u, rtol=0, atol=1e-7 * np.abs(py.u).max())
