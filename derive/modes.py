@@ -91,6 +91,16 @@ class ModalData:
     exact_hz : tuple of float
         First N nonzero exact hub-beam natural frequencies (Hz), from the
         frequency equation above (independent of the family).
+    slope : tuple of float, (N,)
+        phi_i'(L) (1/m).
+    s0 : tuple of float, (N,)
+        rho A integral phi_i ds (kg).
+    fs : tuple of tuple, (N, N)
+        integral phi_i' phi_j' ds (1/m).
+    g_cent : tuple of tuple, (N, N)
+        rho A integral (L^2 - s^2)/2 phi_i' phi_j' ds (kg m), centrifugal stiffening.
+    tg : tuple of tuple, (N, N)
+        rho A integral (L - s) phi_i' phi_j' ds (kg), gravitational tension.
     """
 
     family: str
@@ -106,6 +116,11 @@ class ModalData:
     beta: tuple[float, ...]
     shapes: tuple[ModeShape, ...]
     exact_hz: tuple[float, ...]
+    slope: tuple[float, ...] = ()
+    s0: tuple[float, ...] = ()
+    fs: tuple[tuple[float, ...], ...] = ()
+    g_cent: tuple[tuple[float, ...], ...] = ()
+    tg: tuple[tuple[float, ...], ...] = ()
 
 
 def validate_modes(n_modes: object, family: object = "clamped-free") -> tuple[int, str]:
@@ -217,20 +232,39 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
     ModalData
     """
     n_modes, family = validate_modes(n_modes, family)
+    if params.damping_ratios is not None and len(params.damping_ratios) != n_modes:
+        raise ParameterError(f"parameter 'damping.modal_ratios' has {len(params.damping_ratios)} entries, "
+                             f"the model has {n_modes} mode(s): give exactly one ratio per mode")
+    payload = bool(params.payload_mass or params.payload_inertia)
     with mpmath.workdps(_DPS):
         L = mpmath.mpf(params.length)
         rho_a = mpmath.mpf(params.density) * mpmath.mpf(params.width) * mpmath.mpf(params.height)
         ei = mpmath.mpf(params.youngs_modulus) * mpmath.mpf(params.second_moment)
         eta = mpmath.mpf(params.hub_inertia) / (rho_a * L**3)
-        func = _clamped_free_eq if family == "clamped-free" else _hub_eq(eta)
-        us = _roots(func, n_modes)
+        if payload:
+            # the exact frequencies and, for hub-exact shapes, the shapes are those of the
+            # hub-beam-payload boundary value problem (flmgen.derive.bvp)
+            from flmgen.derive.bvp import payload_raw_coeffs, payload_roots, ratios
+
+            _, mu, jay = ratios(params.length, rho_a, params.hub_inertia, params.payload_mass or 0.0,
+                                params.payload_inertia or 0.0)
+            exact_roots = payload_roots(eta, mu, jay, n_modes)
+        else:
+            exact_roots = None
+        if family == "clamped-free":
+            us = _roots(_clamped_free_eq, n_modes)
+        elif payload:
+            us = exact_roots
+        else:
+            us = _roots(_hub_eq(eta), n_modes)
         nodes = [((x + 1) * L / 2, w * L / 2) for x, w in _gl_nodes(_GL_DEGREE)]
         xs = [x for x, _ in nodes]
         ws = [w for _, w in nodes]
-        coeffs, betas, phi, phi2 = [], [], [], []
+        coeffs, betas, phi, phi2, phi1 = [], [], [], [], []
         for u in us:
             beta = u / L
-            raw = _raw_coeffs(family, u, eta)
+            raw = payload_raw_coeffs(u, eta, mu, jay) if (payload and family == "hub-exact") \
+                else _raw_coeffs(family, u, eta)
             v0 = [_shape_mp(raw, beta, L, x, 0) for x in xs]
             norm = mpmath.sqrt(mpmath.fsum(w * v * v for w, v in zip(ws, v0)) / L)
             tip = _shape_mp(raw, beta, L, L, 0)
@@ -240,6 +274,7 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
             betas.append(beta)
             phi.append([scale * v for v in v0])
             phi2.append([_shape_mp(cf, beta, L, x, 2) for x in xs])
+            phi1.append([_shape_mp(cf, beta, L, x, 1) for x in xs])
 
         def integral(f, g):
             return mpmath.fsum(w * a * b for w, a, b in zip(ws, f, g))
@@ -249,9 +284,20 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
         k_int = [[ei * integral(phi2[i], phi2[j]) for j in range(n_modes)] for i in range(n_modes)]
         tips = [_shape_mp(coeffs[i], betas[i], L, L, 0) for i in range(n_modes)]
         j_rigid = mpmath.mpf(params.hub_inertia) + rho_a * L**3 / 3
+        slope = [_shape_mp(coeffs[i], betas[i], L, L, 1) for i in range(n_modes)]
+        s0 = [rho_a * mpmath.fsum(w * p for w, p in zip(ws, ph)) for ph in phi]
+
+        def weighted(weight):
+            wv = [w * weight(x) for w, x in zip(ws, xs)]
+            return [[mpmath.fsum(a * b * c for a, b, c in zip(wv, phi1[i], phi1[j])) for j in range(n_modes)]
+                    for i in range(n_modes)]
+
+        fs = weighted(lambda x: 1)
+        g_cent = weighted(lambda x: rho_a * (L**2 - x**2) / 2)
+        tg = weighted(lambda x: rho_a * (L - x))
 
         scale_hz = mpmath.sqrt(ei / rho_a) / L**2 / (2 * mpmath.pi)
-        exact = tuple(float(u**2 * scale_hz) for u in _roots(_hub_eq(eta), n_modes))
+        exact = tuple(float(u**2 * scale_hz) for u in (exact_roots if payload else _roots(_hub_eq(eta), n_modes)))
 
         return ModalData(
             family=family,
@@ -267,6 +313,11 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
             beta=tuple(float(b) for b in betas),
             shapes=tuple(ModeShape(float(b), tuple(float(c) for c in cf)) for b, cf in zip(betas, coeffs)),
             exact_hz=exact,
+            slope=tuple(float(v) for v in slope),
+            s0=tuple(float(v) for v in s0),
+            fs=_chop(fs),
+            g_cent=_chop(g_cent),
+            tg=_chop(tg),
         )
 
 

@@ -142,3 +142,15 @@ def test_regenerate_line_in_the_header_runs_as_written(tmp_path, monkeypatch):
     (gen / "bad.json").write_text("{}")
     res = CliRunner().invoke(main, ["derive", "--from", "bad.json"])
     assert res.exit_code == 2 and "lacks" in res.output
+
+
+def test_derive_prints_both_frequency_lines_with_their_numbers(tmp_path):
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    res = CliRunner().invoke(main, ["derive", "--modes", "2", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    lines = {ln.split(":")[0].strip(): ln.split(":", 1)[1].strip() for ln in res.output.splitlines() if ":" in ln}
+    assert lines["natural frequencies (linearised model, Hz)"] == "13.4042, 36.6882"
+    assert lines["exact hub-beam frequencies (Hz)"] == "13.3909, 35.3159"
