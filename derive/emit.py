@@ -350,6 +350,7 @@ def step_context(desc: dict) -> dict:
         "state_units": [desc["state_units"][s] for s in desc["state_names"]],
         "step_status": STEP_STATUS,
         "paper": _paper_settings(desc),
+        "has_gravity": bool((desc.get("features") or {}).get("gravity")),
     }
 
 

@@ -330,7 +330,7 @@ def run_sampled(
                 gain = regulator.gain(xhat, x_ref, reg_data)
                 if has_f:
                     kf = estimator.gain(xhat, est_data)
-            u = -float(gain @ (xhat - x_ref))
+            u = regulator.torque(gain, xhat, x_ref, reg_data)
             if opts.u_max is not None:
                 u = min(max(u, -opts.u_max), opts.u_max)
             if k % check_every == 0:

@@ -158,10 +158,6 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
         est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
     loop = scenario.loop
     compiled = getattr(model, "backend", "numpy") == "c" and solver in ("fast", "auto")
-    if compiled and getattr(model, "symmetry", "rotation") != "rotation":
-        raise ParameterError(
-            f"model {model.name!r} has gravity (theta enters the dynamics): the compiled closed loop does "
-            "not track about its equilibrium yet; run it on the reference path (--backend numpy)")
     if loop == "auto":
         # The compiled path runs every case in the sampled loop, entirely in C.
         loop = "sampled" if compiled or case != "sdre" else "continuous"

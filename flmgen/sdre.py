@@ -163,12 +163,9 @@ class SDRERegulator:
             cache[key] = (np.asarray(x_eq, dtype=float), float(u_eq))
         return cache[key]
 
-    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
-        """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15; about an equilibrium
-        ``u = u_eq - K(x)(x - x_eq)``."""
-        if data is None:
-            data = self.new_data(warm_start=False)
-        k = self.gain(x, x_ref, data)
+    def torque(self, k: np.ndarray, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
+        """The torque of the law with gain *k* (held or fresh): ``u = -k (x - x_ref)``, or about an
+        equilibrium ``u = u_eq - k (x - x_eq)`` (N m)."""
         if self.about_equilibrium:
             x_eq, u_eq = self.equilibrium(finite_vector(x_ref, self.model.n_states, "the reference x_ref"), data)
             u = u_eq - float(k @ (np.asarray(x, dtype=float) - x_eq))
@@ -177,3 +174,10 @@ class SDRERegulator:
         if not np.isfinite(u):
             raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
         return u
+
+    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
+        """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15; about an equilibrium
+        ``u = u_eq - K(x)(x - x_eq)``."""
+        if data is None:
+            data = self.new_data(warm_start=False)
+        return self.torque(self.gain(x, x_ref, data), x, x_ref, data)

@@ -295,10 +295,11 @@ def test_simulate_runs_on_a_vertical_plane_model(tmp_path_factory, tmp_path):
     x_eq, u_eq = load_model(folder).equilibrium(0.5)
     assert metrics["equilibrium"]["u_eq_Nm"] == pytest.approx(u_eq, rel=1e-12)
     assert metrics["equilibrium"]["delta1"] == pytest.approx(x_eq[2], rel=1e-12)
-    # the compiled closed loop does not track about the equilibrium yet: refused, not wrong
+    # the compiled closed loop tracks about the same equilibrium
     res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--backend", "c", "--solver", "fast",
-                                    "--case", "sdre", "--duration", "0.2", "--out", str(tmp_path / "c")])
-    assert res.exit_code == 2 and "gravity" in res.output
+                                    "--case", "sdre", "--duration", "0.2", "--reference", "0.5", "--no-figures",
+                                    "--out", str(tmp_path / "c")])
+    assert res.exit_code == 0, res.output
 
 
 def test_hub_exact_with_payload_reproduces_the_exact_frequencies(tmp_path_factory):
@@ -344,3 +345,40 @@ def test_fast_loop_agrees_on_a_payload_damped_model(tmp_path_factory):
     py, c = runs
     assert np.allclose(c.x, py.x, rtol=0, atol=1e-8)
     assert np.allclose(c.u, py.u, rtol=0, atol=1e-7 * np.abs(py.u).max())
+
+
+@pytest.mark.parametrize("case", ["sdre", "kf-hub"])
+def test_fast_loop_agrees_on_a_vertical_plane_model(tmp_path_factory, case):
+    """The embedded step (compiled path) tracks about the gravity equilibrium exactly as the Python
+    reference path does (u = u_eq - K (x - x_eq), A from sdc_about, Q on x - x_eq)."""
+    from flmgen.fastloop import run_sampled_fast
+    from flmgen.kalman import SDREKalmanFilter, TrueNoise
+    from flmgen.loops import run_sampled
+    from flmgen.sdre import SDRERegulator
+
+    _, folder = _model(tmp_path_factory, "c7", **COMBOS["c7"])
+    model = load_model(folder, "c")
+    x_ref = np.zeros(model.n_states)
+    x_ref[0] = 0.8
+    est = None if case == "sdre" else SDREKalmanFilter(model, case)
+    runs = [runner(model, SDRERegulator(model), x_ref, 0.05, estimator=est, noise=TrueNoise(),
+                   rng=np.random.default_rng(3), case=case) for runner in (run_sampled, run_sampled_fast)]
+    py, c = runs
+    assert np.allclose(c.x, py.x, rtol=0, atol=1e-8)
+    assert np.allclose(c.u, py.u, rtol=0, atol=1e-7 * np.abs(py.u).max())
+
+
+def test_compiled_vertical_plane_step_reaches_the_equilibrium_without_steady_state_error(tmp_path_factory):
+    from flmgen.fastloop import run_sampled_fast
+    from flmgen.sdre import SDRERegulator
+
+    _, folder = _model(tmp_path_factory, "c7", **COMBOS["c7"])
+    model = load_model(folder, "c")
+    x_ref = np.zeros(model.n_states)
+    x_ref[0] = 1.2
+    run = run_sampled_fast(model, SDRERegulator(model), x_ref, 6.0)
+    x_eq, u_eq = model.equilibrium(1.2)
+    assert abs(run.x[-1, 0] - 1.2) < 2e-3                      # no steady-state error in the hub angle
+    assert np.allclose(run.x[-1, 2::2], x_eq[2::2], rtol=0, atol=2e-5)  # the beam settles at its static sag
+    assert run.u[-1] == pytest.approx(u_eq, rel=2e-3)         # holding torque
+    assert abs(u_eq) > 0.3                                     # (gravity really is acting)

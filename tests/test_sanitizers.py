@@ -36,11 +36,20 @@ GAIN = (10.0, 10.0, 100.0, 10.0, 100.0, 10.0)
 EPS = (1e-8, 1e-6, 1e-4)
 
 
-@pytest.fixture(scope="module", params=["flm2", "flm2_hub"])
+@pytest.fixture(scope="module", params=["flm2", "flm2_hub", "vertical"])
 def harness(request, tmp_path_factory):
     name = request.param
-    folder = GENERATED / name
     tmp = tmp_path_factory.mktemp("san")
+    if name == "vertical":  # a vertical-plane model: the step tracks about the gravity equilibrium
+        from flmgen.derive.api import derive_model
+        from flmgen.derive.params import params_from_mapping
+
+        text = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9,
+                         "density": 2710.0}, "hub": {"inertia": 5.8598e-4}, "payload": {"mass": 0.1},
+                "gravity": {"g": 9.81}, "options": {"foreshortening": True}}
+        folder = derive_model(2, params_from_mapping(text, "vertical"), name=name, out_dir=tmp / "gen").folder
+    else:
+        folder = GENERATED / name
     probe = tmp / "probe.c"
     probe.write_text("int main(void) { return 0; }\n")
     try:
