@@ -23,8 +23,8 @@ over rounds); "vs scipy" is the median over rounds of the within-round ratio, so
 load on a shared machine affects both sides alike.
 
 --sizes N... adds a per-size table (n = 2N + 2 states, default N = 2, 6, 8, 12,
-i.e. n = 6, 14, 18, 26): controller CAREs of the default beam (SDC assembled
-from flmgen.derive.modes.modal_data) along a smooth seeded hub-step path; warm
+i.e. n = 6, 14, 18, 26): controller CAREs of the default beam (the SDC of its
+derived N-mode model) along a smooth seeded hub-step path; warm
 (C sequence and Python per call) and cold, LU factorisations per solve and the
 workspace size of the Python library (CARE_NMAX = riccati.NMAX).
 """
@@ -123,38 +123,18 @@ def interleaved(fns, repeats):
 
 
 def beam_sdc(n_modes):
-    """Christoffel SDC x -> (A, B) of the default beam with *n_modes* clamped-free modes,
-    assembled from flmgen.derive.modes.modal_data (no symbolic derivation)."""
-    from flmgen.derive.modes import modal_data
-    from flmgen.derive.params import load_params
+    """The Christoffel SDC x -> (A, B) of the default beam with *n_modes* clamped-free modes (the
+    generated NumPy module, derived once into .cache/bench-riccati) and its modal frequencies (rad/s)."""
+    from flmgen.derive.api import derive_model
+    from flmgen.model import load_model
 
-    md = modal_data(load_params(None), "clamped-free", n_modes)
-    S, Mm, Kk, J, N = np.array(md.s), np.array(md.m), np.array(md.k), md.j_rigid, n_modes
-    ns = 2 * N + 2
-
-    def sdc(x):
-        thd, d, dd = x[1], x[2::2], x[3::2]
-        Md = Mm @ d
-        M = np.zeros((N + 1, N + 1))
-        M[0, 0] = J + d @ Md
-        M[0, 1:] = M[1:, 0] = S
-        M[1:, 1:] = Mm
-        rhs = np.zeros((N + 1, ns + 1))
-        rhs[0, 1] = -Md @ dd
-        rhs[0, 3::2] = -Md * thd
-        rhs[1:, 1] = Md * thd
-        rhs[1:, 2:ns:2] = -Kk
-        rhs[0, ns] = 1.0
-        z = np.linalg.solve(M, rhs)
-        A = np.zeros((ns, ns))
-        A[0::2, 1::2] = np.eye(N + 1)
-        A[1::2] = z[:, :ns]
-        B = np.zeros(ns)
-        B[1::2] = z[:, ns]
-        return A, B
-
+    out = Path(__file__).resolve().parents[1] / ".cache" / "bench-riccati"
+    model = load_model(derive_model(n_modes, None, name=f"beam{n_modes}", out_dir=out).folder)
+    mod = model.module
+    Kk = np.array(mod.stiffness())[1:, 1:]
+    Mm = np.array(mod.mass_matrix(np.zeros(n_modes + 1)))[1:, 1:]
     w = np.sqrt(np.diag(Kk) / np.diag(Mm))
-    return sdc, w
+    return (lambda x: mod.sdc(x)), w
 
 
 def size_table(modes, steps, repeats):
