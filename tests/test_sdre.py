@@ -224,3 +224,21 @@ def test_pbh_margin_detects_uncontrollable_pair():
     assert pbh_margin(a, np.array([1.0, 0.0])) < 1e-12
     assert pbh_margin(a, np.array([1.0, 1.0])) > 1e-3
     assert pbh_margin(a, np.array([[0.0, 1.0]]), dual=True) < 1e-12
+
+
+def test_auto_without_a_compiler_is_scipy_and_says_so_once(model, monkeypatch, capsys, tmp_path):
+    from flmgen import care_policy, riccati
+
+    monkeypatch.setattr(care_policy, "_FAST_OK", [])
+    monkeypatch.setattr(care_policy, "_NOTICE_SAID", set())
+    monkeypatch.setattr(riccati, "_LIB", None)
+    monkeypatch.setattr(riccati, "_DEFAULT", None)
+    monkeypatch.setattr(riccati, "_EXT", None, raising=False)
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setenv("FLMGEN_CACHE", str(tmp_path / "empty-cache"))  # nothing cached to reuse
+    assert resolve_solver("auto") == "scipy"
+    assert resolve_solver("auto") == "scipy"
+    err = capsys.readouterr().err
+    assert err.count("notice:") == 1 and "using scipy" in err
+    reg = SDRERegulator(model, solver="auto")
+    assert np.all(np.isfinite(reg.gain(np.zeros(6), np.zeros(6), reg.new_data())))
