@@ -79,7 +79,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
         label = ("exact hub-beam frequencies" if params.payload_mass is None and params.payload_inertia is None
                  else "exact hub-beam-payload frequencies") + (", no gravity" if params.gravity else "")
-        label = f"{label} (Hz): ".ljust(45)
+        label = f"{label} (Hz): ".ljust(44)
         click.echo("  " + label + ", ".join(f"{f:.4f}" for f in d["exact_frequencies_hz"]))
         state = "reused derivation" if res.reused else "derived"
         click.echo(f"  {state} in {res.seconds:.2f} s; files {'written' if res.changed else 'unchanged'}:")
