@@ -13,6 +13,7 @@ import click
 
 from flmgen.animate_cli import animate, modes
 from flmgen.derive_cli import check, derive
+from flmgen.export_cli import export_fmu
 from flmgen.paper.audit_cli import audit_paper
 from flmgen.paper.compare_cli import compare_paper
 from flmgen.simulate_cli import simulate
@@ -25,5 +26,5 @@ def main() -> None:
 
 
 # Register each subcommand with one line.
-for _command in (derive, check, simulate, audit_paper, compare_paper, animate, modes):
+for _command in (derive, check, simulate, audit_paper, compare_paper, animate, modes, export_fmu):
     main.add_command(_command)
