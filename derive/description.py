@@ -48,7 +48,8 @@ def generator_fingerprint() -> str:
     tmpl = resources.files("flmgen.templates")
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
-    for name in sorted(p.name for p in tmpl.iterdir() if p.name.endswith(".j2")):
+    # fmu_*.j2 are rendered by flmgen export-fmu, never by a derivation: they are not part of the generator
+    for name in sorted(p.name for p in tmpl.iterdir() if p.name.endswith(".j2") and not p.name.startswith("fmu_")):
         digest.update(name.encode() + b"\0" + tmpl.joinpath(name).read_bytes() + b"\0")
     csrc = resources.files("flmgen.csrc")
     for name in ("care.h", "care.c"):  # every model gets a private, prefixed copy (NAME_care.[ch])

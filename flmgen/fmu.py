@@ -85,7 +85,7 @@ _BASE = {
     "m/s2": {"m": 1, "s": -2}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1},
     "N m": {"kg": 1, "m": 2, "s": -2}, "N m s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "kg/m^3": {"kg": 1, "m": -3}, "kg m^2": {"kg": 1, "m": 2}, "m^4": {"m": 4}, "Pa": {"kg": 1, "m": -1, "s": -2},
-    "kg": {"kg": 1}, "Hz": {"s": -1}, "s": {"s": 1}, "1/s": {"s": -1}, "N s/m": {"kg": 1, "s": -1},
+    "kg": {"kg": 1}, "m/s^2": {"m": 1, "s": -2}, "Hz": {"s": -1}, "s": {"s": 1}, "1/s": {"s": -1}, "N s/m": {"kg": 1, "s": -1},
 }
 
 
@@ -164,6 +164,37 @@ def _unit_definitions(root: ET.Element, units: list[str]) -> None:
         e = ET.SubElement(ud, "Unit", name=u)
         if u in _BASE:
             ET.SubElement(e, "BaseUnit", **{k: str(v) for k, v in sorted(_BASE[u].items())})
+
+
+def _documented_params(meta: dict) -> list[tuple[str, float, str]]:
+    """(name, value, unit) of every numeric model parameter, sorted; a list parameter
+    (e.g. ``damping_ratios``) gives ``name_1``, ``name_2``, ...; absent (None) ones are left out."""
+    units = meta.get("params_units", {})
+    out = []
+    for k, v in sorted(meta.get("params", {}).items()):
+        vals = v if isinstance(v, (list, tuple)) else [v]
+        for i, item in enumerate(vals):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                continue
+            out.append((f"{k}_{i + 1}" if isinstance(v, (list, tuple)) else k, float(item), units.get(k, "")))
+    return out
+
+
+def _check_target(target: Path) -> None:
+    """Refuse to replace a file flmgen did not write (an existing FMU of flmgen is replaced)."""
+    if not target.exists() and not target.is_symlink():
+        return
+    if target.is_symlink() or not target.is_file():
+        raise ParameterError(f"{target} exists and is not a regular file; remove it or choose another --out")
+    try:
+        with zipfile.ZipFile(target) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+        ours = root.get("generationTool", "").startswith("flmgen ")
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        ours = False
+    if not ours:
+        raise ParameterError(f"{target} exists and was not written by flmgen export-fmu; "
+                             "remove it or choose another --out")
 
 
 def _der_unit(u: str) -> str:
@@ -388,8 +419,7 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     ident = f"{name}_closed_loop" if controller else name
     ns = model.n_states
     dy, dtip = _output_gradients(meta)
-    params = [(k, float(v), meta.get("params_units", {}).get(k, "")) for k, v in sorted(meta["params"].items())
-              if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    params = _documented_params(meta)
     if controller:
         vr = {"x0": 0, "xhat0": ns, "ref": 2 * ns, "u": 2 * ns + 1, "y": 2 * ns + 2, "tip": 2 * ns + 3,
               "rate": 2 * ns + 4, "par0": 2 * ns + 5, "status": 0}
@@ -411,8 +441,7 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
 
     out = Path(out_dir)
     target = out / f"{ident}.fmu"
-    if target.exists() and not target.is_file():
-        raise ParameterError(f"{target} exists and is not a file")
+    _check_target(target)
     with tempfile.TemporaryDirectory(prefix="flmgen-fmu-") as tmp:
         stage = Path(tmp) / "src"
         stage.mkdir()
@@ -432,6 +461,7 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise ParameterError(f"cannot create the output folder {out}: {exc.strerror or exc}") from exc
+        _check_target(target)  # again, just before the replace
         fd, part = tempfile.mkstemp(prefix=f".{ident}-", suffix=".fmu.tmp", dir=out)
         os.close(fd)
         try:

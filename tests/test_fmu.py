@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_shared, find_compiler
-from flmgen.errors import CompilerError
+from flmgen.errors import CompilerError, ParameterError
 
 fmpy = pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
 try:
@@ -217,3 +217,70 @@ def test_cli_without_a_compiler_is_an_error(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, ["export-fmu", "--model", str(GENERATED / "flm2"), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "no C compiler" in res.output
     assert not (tmp_path / "o").exists()
+
+
+FEATURES_TOML = """
+[beam]
+length = 0.9
+width = 0.0032
+height = 0.019
+youngs_modulus = 71e9
+density = 2710.0
+second_moment = 5.253e-11
+
+[hub]
+inertia = 5.8598e-4
+
+[payload]
+mass = 0.1
+inertia = 1e-4
+
+[damping]
+modal_ratios = [0.01, 0.02]
+
+[gravity]
+g = 9.81
+"""
+
+
+def test_a_model_with_payload_damping_and_gravity(tmp_path):
+    """Every feature on (the closed loop then tracks about the gravity equilibrium inside the embedded step)."""
+    from flmgen.derive.api import derive_model
+
+    toml = tmp_path / "feat.toml"
+    toml.write_text(FEATURES_TOML)
+    folder = derive_model(n_modes=2, params=toml, family="hub-exact", name="feat2", out_dir=tmp_path / "gen").folder
+    plant = export_fmu(folder, tmp_path / "out")
+    loop = export_fmu(folder, tmp_path / "out", controller=True)
+    assert validate_fmu(str(plant)) == [] and validate_fmu(str(loop)) == []
+    with zipfile.ZipFile(plant) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    sv = {v.get("name"): v for v in root.iter("ScalarVariable")}
+    assert float(sv["params.damping_ratios_2"].find("Real").get("start")) == 0.02
+    assert float(sv["params.payload_mass"].find("Real").get("start")) == 0.1
+
+    model = load_model(folder)
+    names = list(model.state_names)
+    res = simulate_fmu(str(plant), stop_time=0.05, output_interval=1e-3, relative_tolerance=1e-10,
+                       start_values={"tau": 0.2}, output=names)
+    ref = solve_ivp(lambda t, x: model.f(x, 0.2), (0.0, 0.05), np.zeros(len(names)), method="DOP853", rtol=1e-12,
+                    atol=1e-15, t_eval=res["time"]).y.T
+    x = np.array([res[n] for n in names]).T
+    assert np.all(np.abs(x - ref).max(axis=0) <= 1e-6 * np.abs(ref).max(axis=0))
+
+    run = run_case(load_model(folder, backend="c"), "sdre", Scenario(solver="fast", duration=0.5))
+    res = simulate_fmu(str(loop), stop_time=0.5, output_interval=2e-3, output=["theta", "u"])
+    assert np.allclose(res["theta"], run.x[:, 0], rtol=0, atol=1e-9)
+    assert np.allclose(res["u"], run.u, rtol=0, atol=1e-9)
+
+
+def test_a_file_flmgen_did_not_write_is_never_replaced(tmp_path):
+    mine = tmp_path / "flm2.fmu"
+    mine.write_text("not an FMU")
+    with pytest.raises(ParameterError, match="not written by flmgen"):
+        export_fmu(GENERATED / "flm2", tmp_path)
+    assert mine.read_text() == "not an FMU"
+    mine.unlink()
+    first = export_fmu(GENERATED / "flm2", tmp_path)
+    assert export_fmu(GENERATED / "flm2", tmp_path) == first  # its own FMU is replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flm2.fmu"]  # no temporary file left
