@@ -37,8 +37,14 @@ generated C and written atomically (temporary file in the output folder, then
     measurements, estimate starting at 0); the plant by one RK4 step of ``dt``
     with ``u`` held -- exactly the per-sample calls of flmgen's compiled closed
     loop (:mod:`flmgen.fastloop`, ``substeps = 1``). ``fmi2DoStep`` accepts
-    whole multiples of the control period only. Integer local
-    ``sdre_status`` is the last step status (``NAME_sdre.h``).
+    whole multiples of the control period only (``canHandleVariableCommunicationStepSize``
+    is false; the default experiment's step is a multiple). With a filter the
+    estimate is exposed as locals ``<state>_hat``. Integer local
+    ``sdre_status`` is the status of the last embedded step (controller or
+    filter, codes of ``NAME_sdre.h``); a step whose status is not OK, HELD or
+    INITIAL makes ``fmi2DoStep`` return ``fmi2Error`` (logged), as flmgen's
+    compiled loop stops there. A step that moves ``theta_ref`` between
+    communication points solves the CARE again at the same state.
 
 Both carry ``sources/`` (the wrapper ``IDENT_fmi2.c``, rendered from
 ``templates/fmu_model.c.j2``, the model's C files, and the FMI 2.0 headers

@@ -284,3 +284,14 @@ def test_a_file_flmgen_did_not_write_is_never_replaced(tmp_path):
     first = export_fmu(GENERATED / "flm2", tmp_path)
     assert export_fmu(GENERATED / "flm2", tmp_path) == first  # its own FMU is replaced
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flm2.fmu"]  # no temporary file left
+
+
+def test_without_fmpy_the_export_says_pip_install_fmpy(tmp_path, monkeypatch):
+    import sys
+
+    from flmgen.cli import main
+
+    monkeypatch.setitem(sys.modules, "fmpy", None)  # import fmpy -> ImportError
+    res = CliRunner().invoke(main, ["export-fmu", "--model", str(GENERATED / "flm2"), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "pip install fmpy" in res.output
+    assert not (tmp_path / "o").exists()
