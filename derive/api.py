@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flmgen.derive.description import build_description, generator_fingerprint, input_hash, validate_description
-from flmgen.derive.emit import TARGETS, VERBATIM, render, write_atomically
+from flmgen.derive.emit import TARGETS, render, write_atomically
 from flmgen.derive.modes import validate_modes
 from flmgen.derive.params import BeamParams, load_params
 from flmgen.errors import FlmgenError, ParameterError
@@ -89,8 +89,7 @@ def validate_name(name: str) -> str:
     if name in sys.stdlib_module_names or name in SHADOWED:
         raise ParameterError(f"model name {name!r} would shadow the Python module {name!r} "
                              "for anyone importing the generated NAME.py; choose another name")
-    stems = {Path(f).stem.lower() for f in VERBATIM} | {"care"}
-    if name.lower() in stems:
+    if name.lower() == "care":
         raise ParameterError(f"model name {name!r} is reserved: it is the name of the CARE solver whose "
                              f"private copy (NAME_care.c) and identifiers (care_*) every model folder "
                              "carries; choose another name")
@@ -98,8 +97,8 @@ def validate_name(name: str) -> str:
         if name.lower().endswith(suffix):
             raise ParameterError(f"model name {name!r} ends in {suffix!r}, reserved for generated companion "
                                  f"files (e.g. NAME{suffix}.c); choose another name")
-    generated = {pattern.format(name=name) for _, pattern in TARGETS} | set(VERBATIM) | {"model.json"}
-    if len(generated) != len(TARGETS) + len(VERBATIM) + 1:
+    generated = {pattern.format(name=name) for _, pattern in TARGETS} | {"model.json"}
+    if len(generated) != len(TARGETS) + 1:
         raise ParameterError(f"model name {name!r} collides with a generated file name; choose another name")
     return name
 

@@ -33,8 +33,6 @@ TARGETS: list[tuple[str, str]] = [
 ]
 #: Solver sources of flmgen/csrc from which every model gets its own private,
 #: prefixed copy (``NAME_care.h``, ``NAME_care.c``, see :func:`private_solver`).
-#: Nothing is copied verbatim any more.
-VERBATIM: tuple[str, ...] = ()
 SOLVER_SOURCES: tuple[str, ...] = ("care.h", "care.c")
 
 _CARE_LOWER = re.compile(r"\bcare_")
@@ -417,9 +415,6 @@ def render(desc: dict) -> dict[str, str]:
     files = {"model.json": dumps(desc)}
     for template, pattern in TARGETS:
         files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
-    csrc = resources.files("flmgen.csrc")
-    for name in VERBATIM:
-        files[name] = csrc.joinpath(name).read_text()
     files.update(private_solver(desc["name"], desc["n_states"]))
     files[MARKER] = marker_text("flmgen derive")  # ownership marker (flmgen.atomic), deterministic
     return files

@@ -91,10 +91,6 @@ def _library(folder: Path, name: str):
     return _LOOPS[key]
 
 
-def _fallback(obj) -> str:
-    return obj.fallback
-
-
 def _p(a: np.ndarray, kind=_DP):
     return a.ctypes.data_as(kind)
 
@@ -164,7 +160,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     has_f = estimator is not None
     w8 = regulator.weights
     scfg = emb.sdre_config(w8.base, w8.gain, float(w8.r), alpha=float(regulator.alpha), on_error=w8.on == "error",
-                           fallback=_fallback(regulator))
+                           fallback=regulator.fallback)
     if has_f:
         idx = np.array(estimator.indices, dtype=np.intc)
         design = estimator.design
@@ -176,10 +172,10 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                                  "use the Python loop (--solver scipy) for another H")
         if design.noise_input == "identity":
             kcfg = emb.kf_config(h, estimator.v, alpha=float(estimator.alpha), KWKt=float(design.w) * np.eye(ns),
-                                 fallback=_fallback(estimator))
+                                 fallback=estimator.fallback)
         else:
             kcfg = emb.kf_config(h, estimator.v, alpha=float(estimator.alpha), w=float(design.w),
-                                 fallback=_fallback(estimator))
+                                 fallback=estimator.fallback)
     else:
         idx = np.zeros(0, dtype=np.intc)
         kcfg = emb.paper_kf_config(False)  # unused
@@ -215,7 +211,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     if progress is not None:
         progress(1.0)
     if code:
-        _raise_stop(code, out, opts, _fallback(regulator) if code != 4 else _fallback(estimator))
+        _raise_stop(code, out, opts, regulator.fallback if code != 4 else estimator.fallback)
     st = emb.stats()
     stats = {k: v for k, v in st.items() if has_f or not k.startswith("filter_")}
     eqs = ("sdre", "filter") if has_f else ("sdre",)
