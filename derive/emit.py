@@ -218,16 +218,39 @@ STEP_STATUS: tuple[tuple[int, str, str], ...] = (
 REGULARIZE_EPS: tuple[float, ...] = (1e-8, 1e-6, 1e-4)
 
 
+def _step_layout(desc: dict) -> tuple[int, list[int], list[list[int]]]:
+    """``(n_inputs, joint_states, link_mode_states)`` of a description: its ``n_inputs``,
+    ``joint_states`` and ``link_mode_states`` if given, else read off the state names
+    (``theta*`` joint angles; ``delta*`` modal displacements, grouped per link by the
+    ``delta<link>_<k>`` names of a chain; one link for a single-link model)."""
+    names = list(desc["state_names"])
+    nu = int(desc.get("n_inputs", 1))
+    joints = desc.get("joint_states")
+    if joints is None:
+        joints = [i for i, nm in enumerate(names) if nm.startswith("theta") and not nm.endswith("_dot")]
+    links = desc.get("link_mode_states")
+    if links is None:
+        modes = [i for i, nm in enumerate(names) if nm.startswith("delta") and not nm.endswith("_dot")]
+        if nu == 1:
+            links = [modes]
+        else:
+            links = [[i for i in modes if names[i].startswith(f"delta{k + 1}_")] for k in range(nu)]
+    return nu, [int(i) for i in joints], [[int(i) for i in link] for link in links]
+
+
 def _paper_settings(desc: dict) -> dict:
     """Section 6's weights and filter design for the C initialisers (mirrors
-    flmgen.sdre.paper_weights and flmgen.kalman.paper_design; a test checks it)."""
-    ns, n = desc["n_states"], desc["n_modes"]
-    q2 = [100.0 if (i >= 2 and i % 2 == 0) else 10.0 for i in range(ns)]
-    idx = [0] + [2 + 2 * i for i in range(n)]
-    v = [0.1] + [0.3 if i == 0 else 1.5 for i in range(n)]
+    flmgen.sdre.paper_weights and flmgen.kalman.paper_design, joint by joint and link by
+    link for several inputs; a test checks it)."""
+    ns = desc["n_states"]
+    _, joints, links = _step_layout(desc)
+    modes = [i for link in links for i in link]
+    q2 = [100.0 if i in modes else 10.0 for i in range(ns)]
+    idx = joints + modes
+    v = [0.1] * len(joints) + [0.3 if k == 0 else 1.5 for link in links for k in range(len(link))]
     return {"r": repr(2.0), "q0": [repr(1.0)] * ns, "q2": [repr(q) for q in q2],
             "eps": [repr(e) for e in REGULARIZE_EPS], "kf_full_idx": idx, "kf_full_v": [repr(x) for x in v],
-            "w": repr(0.5)}
+            "kf_hub_p": len(joints), "w": repr(0.5)}
 
 
 def _param_repr(value) -> str:
@@ -336,9 +359,22 @@ def step_context(desc: dict) -> dict:
     Needs only ``name``, ``n_states``, ``n_modes``, ``state_names``,
     ``state_units`` (a dict by name), ``input_hash`` and ``generator.version`` of
     a description, so a hand-written C model (the paper preset,
-    :mod:`flmgen.paper.compiled`) gets the same step as a generated one.
+    :mod:`flmgen.paper.compiled`) gets the same step as a generated one; with
+    several inputs also ``n_inputs`` (and optionally ``joint_states``,
+    ``link_mode_states``, else read off the state names). For ``n_inputs`` = NU > 1
+    the step calls the chain signatures ``NAME_f(x, u[NU], xdot)`` and
+    ``NAME_sdc(x, alpha, A, B[NS*NU])``; one input renders exactly the single-link step.
     """
+    nu, joints, _ = _step_layout(desc)
+    has_gravity = bool((desc.get("features") or {}).get("gravity"))
+    if nu < 1 or len(joints) != nu:
+        raise ValueError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
+    if nu > 1 and has_gravity:
+        raise ValueError(f"model {desc['name']!r}: the embedded step supports gravity for one input only")
     return {
+        "nu": nu,
+        "u_param": "double u" if nu == 1 else f"const double u[{nu}]",
+        "u_arg": "double u" if nu == 1 else "const double *u",
         "d": desc,
         "prefix": desc["name"],
         "uprefix": desc["name"].upper(),
@@ -348,7 +384,7 @@ def step_context(desc: dict) -> dict:
         "state_units": [desc["state_units"][s] for s in desc["state_names"]],
         "step_status": STEP_STATUS,
         "paper": _paper_settings(desc),
-        "has_gravity": bool((desc.get("features") or {}).get("gravity")),
+        "has_gravity": has_gravity,
     }
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flmgen.errors import ParameterError
+from flmgen.layout import closed_loop_matrix
 
 MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
 #: A pair is called controllable / observable when the PBH margin exceeds this.
@@ -182,7 +183,7 @@ class PointwiseChecks:
         if h is not None:
             self.obsv_min_margin = min(self.obsv_min_margin, pbh_margin(a, h, dual=True))
         if gain is not None:
-            pole = float(np.abs(np.linalg.eigvals(a - np.outer(b, gain))).max())
+            pole = float(np.abs(np.linalg.eigvals(closed_loop_matrix(a, b, gain))).max())
             self.fastest_pole = max(self.fastest_pole, pole)
         self.samples += 1
 

@@ -117,7 +117,8 @@ def check_module(module: Any, name: str) -> None:
     if wrong:
         raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
     n, ns, nq = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS)
-    if ns != 2 * n + 2 or nq != n + 1 or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
+    nl = int(getattr(module, "N_LINKS", 1))  # a chain: one joint angle per link
+    if ns != 2 * n + 2 * nl or nq != n + nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
         raise ModelError(
             f"model {name!r} is inconsistent: N_MODES={n}, N_STATES={ns}, N_COORDS={nq}, "
             f"{len(module.STATE_NAMES)} state names, {len(module.STATE_UNITS)} units"

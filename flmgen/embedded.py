@@ -24,6 +24,11 @@ The contract of the C steps (written in ``NAME_sdre.h``):
 * the filter is integrated by :meth:`EmbeddedSDRE.kf_step`: one filter CARE
   at ``xhat``, the gain, ``u`` and ``y`` held over one classical RK4 step.
 
+Several inputs (``n_inputs`` = NU > 1 in ``model.json``, a chain): ``cfg.r`` holds
+one weight per joint torque (R = diag(r)), :meth:`EmbeddedSDRE.control` returns
+``u`` as an (NU,) array, the filter steps take ``u`` (NU,) and
+:meth:`EmbeddedSDRE.gain` is (NU, NS). One input keeps the scalar forms.
+
 Wrong shapes, dtypes or config types raise :class:`flmgen.errors.ParameterError`
 before anything reaches C.
 """
@@ -96,11 +101,11 @@ def _scipy_retry(ctx, n, m, a, b, q, r, p) -> int:
 SCIPY_RETRY = RETRY_FN(_scipy_retry)
 
 
-def structs(ns: int):
-    """ctypes mirrors of ``NAME_sdre_config`` and ``NAME_kf_config`` for *ns* states."""
+def structs(ns: int, nu: int = 1):
+    """ctypes mirrors of ``NAME_sdre_config`` and ``NAME_kf_config`` for *ns* states, *nu* inputs."""
 
     class SdreConfig(ctypes.Structure):
-        _fields_ = [("r", _D), ("q0", _D * ns), ("q2", _D * ns), ("alpha", _D), ("weights_on_error", ctypes.c_int),
+        _fields_ = [("r", _D if nu == 1 else _D * nu), ("q0", _D * ns), ("q2", _D * ns), ("alpha", _D), ("weights_on_error", ctypes.c_int),
                     ("fallback", ctypes.c_int), ("regularize_eps", _D * 3)]
 
     class KfConfig(ctypes.Structure):
@@ -138,6 +143,7 @@ class Library:
     SdreConfig: type
     KfConfig: type
     sizes: tuple[int, ...]
+    nu: int = 1
 
 
 _LIBS: dict[str, Library] = {}
@@ -156,7 +162,9 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     missing = [p.name for p in needed if not p.is_file()]
     if missing:
         raise ModelError(f"{folder} lacks {', '.join(missing)}: regenerate it with flmgen derive")
-    ns = int(json.loads((folder / "model.json").read_text())["n_states"])
+    desc = json.loads((folder / "model.json").read_text())
+    ns = int(desc["n_states"])
+    nu = int(desc.get("n_inputs", 1))
     # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.
@@ -170,7 +178,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     lib = ctypes.CDLL(path)
     sizes_fn = getattr(lib, f"{name}_sdre_sizes")
     sizes_fn.restype, sizes_fn.argtypes = ctypes.c_ulong, [ctypes.c_int]
-    sdre_t, kf_t = structs(ns)
+    sdre_t, kf_t = structs(ns, nu)
     sizes = tuple(int(sizes_fn(i)) for i in range(5))
     if (sizes[0], sizes[2], sizes[4]) != (ctypes.sizeof(sdre_t), ctypes.sizeof(kf_t), ctypes.sizeof(StepStats)):
         raise ModelError(f"{name}_sdre struct layout differs from this flmgen version: regenerate the model")
@@ -178,12 +186,13 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     names.restype, names.argtypes = ctypes.c_char_p, [ctypes.c_int]
     if any(names(code).decode() != label for label, code in STATUS.items()):
         raise ModelError(f"{name}_sdre status codes differ from this flmgen version: regenerate the model")
+    ut = _D if nu == 1 else _DP  # the filter's torque argument
     for fn, args in {
         "sdre_control": [ctypes.c_void_p, _DP, _DP, ctypes.c_void_p, _DP],
         "sdre_control_held": [ctypes.c_void_p, _DP, _DP, ctypes.c_void_p, _DP],
-        "kf_derivative": [ctypes.c_void_p, _DP, _D, _DP, ctypes.c_void_p, _DP],
-        "kf_step": [ctypes.c_void_p, _DP, _D, _DP, _D, ctypes.c_void_p, _DP],
-        "kf_propagate": [ctypes.c_void_p, _DP, _D, _DP, _D, ctypes.c_void_p, _DP],
+        "kf_derivative": [ctypes.c_void_p, _DP, ut, _DP, ctypes.c_void_p, _DP],
+        "kf_step": [ctypes.c_void_p, _DP, ut, _DP, _D, ctypes.c_void_p, _DP],
+        "kf_propagate": [ctypes.c_void_p, _DP, ut, _DP, _D, ctypes.c_void_p, _DP],
     }.items():
         f = getattr(lib, f"{name}_{fn}")
         f.restype, f.argtypes = ctypes.c_int, args
@@ -199,7 +208,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     getattr(lib, f"{name}_sdre_config_paper").restype = sdre_t
     getattr(lib, f"{name}_kf_config_paper").restype = kf_t
     getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int]
-    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes)
+    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes, nu)
     return out
 
 
@@ -216,13 +225,14 @@ class EmbeddedSDRE:
 
     def __init__(self, folder: str | Path, library: Library | None = None):
         L = library if library is not None else load_library(folder)
-        self.name, self.ns, self.lib = L.name, L.ns, L.lib
+        self.name, self.ns, self.lib, self.nu = L.name, L.ns, L.lib, L.nu
         self._SdreConfig, self._KfConfig = L.SdreConfig, L.KfConfig
         self.sdre_ws = ctypes.create_string_buffer(L.sizes[1])
         self.kf_ws = ctypes.create_string_buffer(L.sizes[3])
         self._fn = {k: getattr(self.lib, f"{self.name}_{k}") for k in
                     ("sdre_control", "sdre_control_held", "kf_derivative", "kf_step", "kf_propagate")}
         self._u = ctypes.c_double()
+        self._uv = np.zeros(self.nu)
         self._retry = False
         self.reset()
 
@@ -250,9 +260,11 @@ class EmbeddedSDRE:
         return out
 
     # --- configs ------------------------------------------------------------------
-    def sdre_config(self, base, gain, r: float, alpha: float = 1.0, on_error: bool = True,
+    def sdre_config(self, base, gain, r, alpha: float = 1.0, on_error: bool = True,
                     fallback: str = "hold", eps=REGULARIZE_EPS):
         """Controller config: ``Q(z) = diag(base + gain z^2)``, ``R = r``, flmgen's *fallback* name.
+
+        With several inputs *r* is a number (``R = r I``) or one value per input (``R = diag(r)``).
 
         Values are copied as given (the C step validates them on every call and
         returns BAD_CONFIG); only shapes and types are checked here.
@@ -263,7 +275,12 @@ class EmbeddedSDRE:
         if fallback not in FALLBACK_CODES:
             raise ParameterError(f"unknown fallback {fallback!r}; use one of {tuple(FALLBACK_CODES)}")
         cfg = self._SdreConfig()
-        cfg.r, cfg.alpha = _scalar("r", r), _scalar("alpha", alpha)
+        if self.nu == 1:
+            cfg.r = _scalar("r", r)
+        else:
+            rv = np.asarray(r)
+            cfg.r[:] = (np.full(self.nu, _scalar("r", r)) if rv.ndim == 0 else _vector("r", rv, self.nu)).tolist()
+        cfg.alpha = _scalar("alpha", alpha)
         cfg.weights_on_error = int(bool(on_error))
         cfg.fallback = FALLBACK_CODES[fallback]
         cfg.q0[:] = base.tolist()
@@ -322,38 +339,57 @@ class EmbeddedSDRE:
         return _vector("y", arr, int(cfg.p) if 1 <= cfg.p <= self.ns else None)
 
     def gain(self) -> np.ndarray | None:
-        """The held controller gain K (NS,) (``u = -K (x - x_ref)``), None before the first gain."""
-        k = np.zeros(self.ns)
+        """The held controller gain K (NS,) ((NU, NS) for several inputs; ``u = -K (x - x_ref)``),
+        None before the first gain."""
+        k = np.zeros(self.ns * self.nu)
         ok = getattr(self.lib, f"{self.name}_sdre_get_gain")(self.sdre_ws, k.ctypes.data_as(_DP))
-        return k if ok else None
+        if not ok:
+            return None
+        return k if self.nu == 1 else k.reshape(self.nu, self.ns)
+
+    def _u_out(self):
+        return ctypes.byref(self._u) if self.nu == 1 else self._uv.ctypes.data_as(_DP)
+
+    def _u_value(self):
+        return self._u.value if self.nu == 1 else self._uv.copy()
+
+    def _u_in(self, u):
+        """The filter's torque argument: a float (one input) or a checked (NU,) array pointer."""
+        if self.nu == 1:
+            return _scalar("u", u), None
+        arr = _vector("u", np.atleast_1d(np.asarray(u)), self.nu)
+        return arr.ctypes.data_as(_DP), arr
 
     # --- steps --------------------------------------------------------------------
-    def control(self, cfg, x, x_ref) -> tuple[float, int]:
-        """One controller step (CARE at *x*): ``(u, status)``, u in N m."""
+    def control(self, cfg, x, x_ref) -> tuple[float | np.ndarray, int]:
+        """One controller step (CARE at *x*): ``(u, status)``, u in N m ((NU,) for several inputs)."""
         self._check_cfg(cfg, self._SdreConfig)
         x, x_ref = _vector("x", x, self.ns), _vector("x_ref", x_ref, self.ns)
         status = self._fn["sdre_control"](ctypes.byref(cfg), x.ctypes.data_as(_DP), x_ref.ctypes.data_as(_DP),
-                                          self.sdre_ws, ctypes.byref(self._u))
-        return self._u.value, status
+                                          self.sdre_ws, self._u_out())
+        return self._u_value(), status
 
-    def control_held(self, cfg, x, x_ref) -> tuple[float, int]:
+    def control_held(self, cfg, x, x_ref) -> tuple[float | np.ndarray, int]:
         """``u = -K (x - x_ref)`` with the held gain (no CARE): ``(u, status)``."""
         self._check_cfg(cfg, self._SdreConfig)
         x, x_ref = _vector("x", x, self.ns), _vector("x_ref", x_ref, self.ns)
         status = self._fn["sdre_control_held"](ctypes.byref(cfg), x.ctypes.data_as(_DP),
-                                               x_ref.ctypes.data_as(_DP), self.sdre_ws, ctypes.byref(self._u))
-        return self._u.value, status
+                                               x_ref.ctypes.data_as(_DP), self.sdre_ws, self._u_out())
+        return self._u_value(), status
 
-    def kf_derivative(self, cfg, xhat, u: float, y) -> tuple[np.ndarray, int]:
-        """One filter evaluation (a filter CARE at *xhat*): ``(xhat_dot (NS,), status)``."""
+    def kf_derivative(self, cfg, xhat, u, y) -> tuple[np.ndarray, int]:
+        """One filter evaluation (a filter CARE at *xhat*): ``(xhat_dot (NS,), status)``; *u* (NU,) for
+        several inputs."""
         self._check_cfg(cfg, self._KfConfig)
         xhat, y = _vector("xhat", xhat, self.ns), self._y(cfg, y)
         out = np.empty(self.ns)
-        status = self._fn["kf_derivative"](ctypes.byref(cfg), xhat.ctypes.data_as(_DP), _scalar("u", u),
+        uarg, keep = self._u_in(u)
+        status = self._fn["kf_derivative"](ctypes.byref(cfg), xhat.ctypes.data_as(_DP), uarg,
                                            y.ctypes.data_as(_DP), self.kf_ws, out.ctypes.data_as(_DP))
+        del keep
         return out, status
 
-    def kf_step(self, cfg, xhat, u: float, y, dt: float, held: bool = False) -> tuple[np.ndarray, int]:
+    def kf_step(self, cfg, xhat, u, y, dt: float, held: bool = False) -> tuple[np.ndarray, int]:
         """One RK4 step of eq. 20 of *dt* s, the gain solved once at *xhat* (or the held one if *held*).
 
         Returns ``(xhat_next (NS,), status)``.
@@ -362,6 +398,8 @@ class EmbeddedSDRE:
         xhat, y = _vector("xhat", xhat, self.ns), self._y(cfg, y)
         out = np.empty(self.ns)
         fn = self._fn["kf_propagate" if held else "kf_step"]
-        status = fn(ctypes.byref(cfg), xhat.ctypes.data_as(_DP), _scalar("u", u), y.ctypes.data_as(_DP),
+        uarg, keep = self._u_in(u)
+        status = fn(ctypes.byref(cfg), xhat.ctypes.data_as(_DP), uarg, y.ctypes.data_as(_DP),
                     _scalar("dt", dt), self.kf_ws, out.ctypes.data_as(_DP))
+        del keep
         return out, status

@@ -30,6 +30,11 @@ E in {sdre, filter}: ``E_care_solves``, ``E_care_failures``, ``E_care_held``,
 ``E_care_cold_restarts``, ``E_care_worst_residual``; totals ``care_solves``,
 ``care_failures``, ``care_fallbacks`` (held + initial + regularized + retried).
 
+Several inputs (a chain, :mod:`flmgen.layout`): the driver is compiled with
+``-DFL_NU=NU``; torques, saturation, torque noise (NU values per sample, after
+the sensor values, as the Python loop draws them) and ``Run.u`` (K, NU) are per
+joint, and the envelope covers every joint angle and every link's modes.
+
 Pointwise controllability / observability checks are evaluated afterwards in
 Python on the recorded estimates (every ``check_every_s``), not inside the loop;
 their gains come from the same embedded step on a fresh workspace, outside the
@@ -49,6 +54,7 @@ from flmgen.checks import PointwiseChecks
 from flmgen.embedded import STATUS, STATUS_NAMES, EmbeddedSDRE, load_library
 from flmgen.errors import ModelError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
+from flmgen.layout import model_layout
 from flmgen.loops import LoopOptions, Run
 
 _D = ctypes.c_double
@@ -61,7 +67,8 @@ class _Config(ctypes.Structure):
                 ("gain_every", ctypes.c_int), ("dt", _D), ("x_ref", _DP), ("x0", _DP), ("xhat0", _DP),
                 ("has_umax", ctypes.c_int), ("u_max", _D), ("has_filter", ctypes.c_int), ("p", ctypes.c_int),
                 ("idx", _IP), ("noise", _DP), ("has_torque_noise", ctypes.c_int), ("max_angle_error", _D),
-                ("max_delta", _D)]
+                ("max_delta", _D), ("n_joints", ctypes.c_int), ("n_modes", ctypes.c_int), ("joints", _IP),
+                ("modes", _IP)]
 
 
 class _Output(ctypes.Structure):
@@ -72,7 +79,7 @@ class _Output(ctypes.Structure):
 _LOOPS: dict = {}
 
 
-def _library(folder: Path, name: str):
+def _library(folder: Path, name: str, n_inputs: int = 1):
     """The compiled loop (driver + NAME.c + NAME_sdre.c) of this model, cached by the
     library's content hash (a regenerated model gets a new library)."""
     if not (folder / f"{name}.c").is_file():
@@ -80,6 +87,8 @@ def _library(folder: Path, name: str):
     driver = Path(str(resources.files("flmgen.csrc"))) / "fastloop.c"
     flags = (f"-DFL_PREFIX={name}", f"-DFL_UPREFIX={name.upper()}", f'-DFL_MODEL_H="{name}.h"',
              f'-DFL_SDRE_H="{name}_sdre.h"')
+    if n_inputs > 1:
+        flags += (f"-DFL_NU={int(n_inputs)}",)
     lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop", extra_symbols=("fl_run",))
     key = id(lib.lib)
     if key not in _LOOPS:
@@ -95,17 +104,18 @@ def _p(a: np.ndarray, kind=_DP):
     return a.ctypes.data_as(kind)
 
 
-def draw_noise(rng: np.random.Generator, n_steps: int, sensor_std: np.ndarray, torque_std: float) -> np.ndarray:
+def draw_noise(rng: np.random.Generator, n_steps: int, sensor_std: np.ndarray, torque_std: float,
+               n_inputs: int = 1) -> np.ndarray:
     """Pre-scaled noise in the order :func:`flmgen.loops.run_sampled` draws it.
 
-    Per step k < n_steps: the sensor values (if any), then the torque value (if
-    torque_std > 0); at k = n_steps the sensor values only.
+    Per step k < n_steps: the sensor values (if any), then the torque values (one per input,
+    if torque_std > 0); at k = n_steps the sensor values only.
     """
     p = len(sensor_std)
     has_w = torque_std > 0
-    per = p + int(has_w)
+    per = p + n_inputs * int(has_w)
     z = rng.standard_normal(n_steps * per + p)
-    scale = np.concatenate([sensor_std, [torque_std] if has_w else []])
+    scale = np.concatenate([sensor_std, [torque_std] * n_inputs if has_w else []])
     block = (z[: n_steps * per].reshape(n_steps, per) * scale).ravel()
     return np.ascontiguousarray(np.concatenate([block, z[n_steps * per:] * sensor_std]))
 
@@ -148,9 +158,12 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
         raise ModelError(f"model {model.name!r} has no generated folder with C sources; the fast path needs "
                          "one (load it with backend='c', or use the Python loop: --solver scipy)")
     ns = model.n_states
-    lib = _library(Path(model.folder), model.name)
-    if lib.ns != ns:
-        raise ModelError(f"{model.folder} has {lib.ns} states in its C code, the model {ns}: regenerate it")
+    lay = model_layout(model)
+    nu = lay.n_inputs
+    lib = _library(Path(model.folder), model.name, nu)
+    if lib.ns != ns or lib.nu != nu:
+        raise ModelError(f"{model.folder} has {lib.ns} states and {lib.nu} inputs in its C code, the model {ns} and "
+                         f"{nu}: regenerate it")
     emb = EmbeddedSDRE(model.folder, library=lib)
     emb.set_scipy_retry(scipy_retry)
     rng = np.random.default_rng(0) if rng is None else rng
@@ -159,7 +172,8 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     n_rec = n_steps // rec_every + 1
     has_f = estimator is not None
     w8 = regulator.weights
-    scfg = emb.sdre_config(w8.base, w8.gain, float(w8.r), alpha=float(regulator.alpha), on_error=w8.on == "error",
+    r = float(w8.r) if nu == 1 else w8.r_vector(nu)
+    scfg = emb.sdre_config(w8.base, w8.gain, r, alpha=float(regulator.alpha), on_error=w8.on == "error",
                            fallback=regulator.fallback)
     if has_f:
         idx = np.array(estimator.indices, dtype=np.intc)
@@ -179,9 +193,9 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     else:
         idx = np.zeros(0, dtype=np.intc)
         kcfg = emb.paper_kf_config(False)  # unused
-    sens_std = noise.sensor_std(tuple(int(i) for i in idx)) if has_f else np.zeros(0)
+    sens_std = noise.sensor_std(tuple(int(i) for i in idx), lay.joint_states) if has_f else np.zeros(0)
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
-    noise_arr = draw_noise(rng, n_steps, np.asarray(sens_std, dtype=float), torque_std)
+    noise_arr = draw_noise(rng, n_steps, np.asarray(sens_std, dtype=float), torque_std, nu)
 
     x_ref = np.ascontiguousarray(x_ref, dtype=float)
     x0 = np.zeros(ns) if x0 is None else np.ascontiguousarray(x0, dtype=float)
@@ -189,16 +203,20 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     for nm, arr in (("x_ref", x_ref), ("x0", x0), ("xhat0", xhat0)):
         if arr.shape != (ns,) or not np.all(np.isfinite(arr)):
             raise ParameterError(f"{nm} must be a finite vector of {ns} values, got shape {arr.shape}")
-    keep = (x_ref, x0, xhat0, idx, noise_arr)  # alive during the call
+    joints = np.array(lay.joint_states, dtype=np.intc)
+    modes = np.array(lay.mode_states if lay.mode_states else (0,), dtype=np.intc)
+    keep = (x_ref, x0, xhat0, idx, noise_arr, joints, modes)  # alive during the call
 
     cfg = _Config(n_steps=n_steps, substeps=opts.substeps, rec_every=rec_every, gain_every=opts.gain_every,
                   dt=1.0 / opts.control_rate_hz, x_ref=_p(x_ref), x0=_p(x0), xhat0=_p(xhat0),
                   has_umax=int(opts.u_max is not None), u_max=float(opts.u_max or 0.0),
                   has_filter=int(has_f), p=len(idx), idx=_p(idx, _IP) if has_f else None, noise=_p(noise_arr),
                   has_torque_noise=int(torque_std > 0), max_angle_error=float(opts.max_angle_error),
-                  max_delta=float(opts.max_delta_fraction * float(model.params.get("length", 1.0))))
+                  max_delta=float(opts.max_delta_fraction * float(model.params.get("length", 1.0))),
+                  n_joints=len(lay.joint_states), n_modes=len(lay.mode_states), joints=_p(joints, _IP),
+                  modes=_p(modes, _IP))
     t = np.empty(n_rec)
-    u = np.empty(n_rec)
+    u = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
     x = np.empty((n_rec, ns))
     xh = np.empty((n_rec, ns)) if has_f else np.empty((1, ns))
     y = np.empty((n_rec, max(len(idx), 1)))

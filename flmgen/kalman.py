@@ -27,6 +27,7 @@ import numpy as np
 from flmgen.care_policy import CarePolicy, CareState, SolveFn
 from flmgen.design import CASES, FilterDesign, measured_indices, paper_design, selection_matrix
 from flmgen.errors import ParameterError
+from flmgen.layout import Layout, model_layout
 from flmgen.sdre import finite_vector
 
 __all__ = ["CASES", "NO_NOISE", "FilterData", "SDREKalmanFilter", "TrueNoise", "measured_indices", "paper_design"]
@@ -62,9 +63,10 @@ class TrueNoise:
         if not all(np.isfinite(v) and v >= 0 for v in vals):
             raise ParameterError(f"noise levels must be finite and >= 0, got {vals}")
 
-    def sensor_std(self, indices: tuple[int, ...]) -> np.ndarray:
-        """Per-sample standard deviation of each measured state."""
-        return np.array([self.hub_angle_std if i == 0 else self.delta_std for i in indices])
+    def sensor_std(self, indices: tuple[int, ...], angle_states: tuple[int, ...] = (0,)) -> np.ndarray:
+        """Per-sample standard deviation of each measured state; *angle_states* are the encoders'
+        states (the joint angles, :attr:`flmgen.layout.Layout.joint_states`), the rest strain gauges."""
+        return np.array([self.hub_angle_std if i in angle_states else self.delta_std for i in indices])
 
 
 NO_NOISE = TrueNoise(0.0, 0.0, 0.0)
@@ -91,6 +93,9 @@ class SDREKalmanFilter:
     ----------
     model : flmgen.model.Model
     case : {"kf-hub", "kf-full"}
+        For a chain (:mod:`flmgen.layout`): kf-hub measures every joint angle, kf-full also every
+        link's modal displacements; the process noise enters with the joint torques, ``K = G(xhat)``
+        (NS, NU), ``K W K^T = w G G^T``.
     design : FilterDesign, optional
         Default :func:`flmgen.design.paper_design`.
     solver, fallback : see :mod:`flmgen.care_policy`.
@@ -109,11 +114,15 @@ class SDREKalmanFilter:
     v: np.ndarray = field(init=False, repr=False)
     v_inv: np.ndarray = field(init=False, repr=False)
     policy: CarePolicy = field(init=False, repr=False)
+    layout: Layout = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         model = self.model
-        indices = measured_indices(model.n_modes, self.case)
-        design = self.design if self.design is not None else paper_design(model.n_modes, self.case)
+        layout = model_layout(model)
+        object.__setattr__(self, "layout", layout)
+        lay = layout if layout.multi else None
+        indices = measured_indices(model.n_modes, self.case, lay)
+        design = self.design if self.design is not None else paper_design(model.n_modes, self.case, layout=lay)
         if len(design.v) != len(indices):
             raise ParameterError(f"V has {len(design.v)} entries, case {self.case} measures {len(indices)}")
         if not np.isfinite(self.alpha):
@@ -136,6 +145,9 @@ class SDREKalmanFilter:
         if self.design.noise_input == "identity":
             return self.design.w * np.eye(self.model.n_states)
         k = np.asarray(self.model.g(xhat), dtype=float)
+        if self.layout.multi:
+            k = k.reshape(self.model.n_states, self.layout.n_inputs)
+            return self.design.w * (k @ k.T)
         return self.design.w * np.outer(k, k)
 
     def gain(self, xhat: np.ndarray, data: FilterData | None = None) -> np.ndarray:
@@ -160,8 +172,8 @@ class SDREKalmanFilter:
         data.gain = gamma @ ht @ self.v_inv
         return data.gain
 
-    def derivative(self, xhat: np.ndarray, u: float, y: np.ndarray, kf: np.ndarray) -> np.ndarray:
-        """Right-hand side of eq. 20 with the gain *kf* (held over a sample)."""
-        if not (np.isfinite(u) and np.all(np.isfinite(y))):
+    def derivative(self, xhat: np.ndarray, u: float | np.ndarray, y: np.ndarray, kf: np.ndarray) -> np.ndarray:
+        """Right-hand side of eq. 20 with the gain *kf* (held over a sample); *u* (n_inputs,) for a chain."""
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
             raise ParameterError(f"the filter got a non-finite torque or measurement (u = {u!r}, y = {y!r})")
         return self.model.f(xhat, u) + kf @ (y - xhat[list(self.indices)])

@@ -24,6 +24,11 @@ Continuous loop (:func:`run_continuous`)
     solver): the reference the sampled loop is validated against, and the
     default for the noise-free ``sdre`` case (8 s in ~3 s with the C CARE).
 
+Several inputs (a chain, :mod:`flmgen.layout`): the torque is a vector
+(``Run.u`` (K, NU)), the torque disturbance is drawn per joint (NU values per
+sample, after the sensor values), and the envelope covers every joint angle
+and every link's modes.
+
 A run whose state leaves a sane envelope (non-finite, hub error above
 ``max_angle_error``, a modal coordinate above ``max_delta_fraction`` of the
 beam length) stops with :class:`flmgen.errors.SimulationError` saying when,
@@ -46,6 +51,7 @@ from flmgen.care_policy import care_totals
 from flmgen.checks import PointwiseChecks
 from flmgen.errors import ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
+from flmgen.layout import Layout, closed_loop_matrix, model_layout
 from flmgen.sdre import SDRERegulator
 
 Progress = Callable[[float], None]
@@ -173,7 +179,7 @@ class Run:
     case: str
     loop: str
     t: np.ndarray  # (K,) s
-    u: np.ndarray  # (K,) N m
+    u: np.ndarray  # (K,) N m; (K, n_inputs) for several inputs
     x: np.ndarray  # (K, n_states) true state
     x_ref: np.ndarray  # (n_states,)
     state_names: tuple[str, ...]
@@ -188,20 +194,24 @@ def _fastest_pole(model, regulator: SDRERegulator, x: np.ndarray, x_ref: np.ndar
     try:
         a, b = model.sdc(x, regulator.alpha)
         k = regulator.gain(x, x_ref)  # a fresh solve, outside the run's counters
-        return float(np.abs(np.linalg.eigvals(a - np.outer(b, k))).max())
+        return float(np.abs(np.linalg.eigvals(closed_loop_matrix(a, b, k))).max())
     except Exception:  # only used for a message
         return float("nan")
 
 
-def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str]) -> None:
+def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str],
+                    layout: Layout | None = None) -> None:
     length = float(model.params.get("length", 1.0))
+    lay = layout if layout is not None else model_layout(model)
+    joints, modes = list(lay.joint_states), list(lay.mode_states)
     bad = None
     if not np.all(np.isfinite(x)):
         bad = "the state became non-finite"
-    elif abs(x[0] - x_ref[0]) > opts.max_angle_error:
-        bad = f"the hub angle error reached {abs(x[0] - x_ref[0]):.3g} rad"
-    elif np.abs(x[2::2]).max() > opts.max_delta_fraction * length:
-        bad = f"a modal coordinate reached {np.abs(x[2::2]).max():.3g} m"
+    elif np.abs(x[joints] - x_ref[joints]).max() > opts.max_angle_error:
+        what_angle = "hub angle" if not lay.multi else "joint angle"
+        bad = f"the {what_angle} error reached {np.abs(x[joints] - x_ref[joints]).max():.3g} rad"
+    elif modes and np.abs(x[modes]).max() > opts.max_delta_fraction * length:
+        bad = f"a modal coordinate reached {np.abs(x[modes]).max():.3g} m"
     if bad:
         raise SimulationError(f"{what} diverged at t = {t:.4g} s: {bad}. {advice()}")
 
@@ -265,6 +275,9 @@ def run_sampled(
     opts = options
     check_duration(duration, opts)
     ns = model.n_states
+    lay = model_layout(model)
+    nu = lay.n_inputs
+    joints = np.array(lay.joint_states)
     x_ref = np.asarray(x_ref, dtype=float)
     x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
     rng = np.random.default_rng(0) if rng is None else rng
@@ -277,11 +290,11 @@ def run_sampled(
     has_f = estimator is not None
     idx = list(estimator.indices) if has_f else []
     xhat = (np.zeros(ns) if xhat0 is None else np.array(xhat0, dtype=float)) if has_f else x
-    sens_std = noise.sensor_std(tuple(idx)) if has_f else np.zeros(0)
+    sens_std = noise.sensor_std(tuple(idx), lay.joint_states) if has_f else np.zeros(0)
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
 
     t_rec = np.empty(n_rec)
-    u_rec = np.empty(n_rec)
+    u_rec = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
     x_rec = np.empty((n_rec, ns))
     xh_rec = np.empty((n_rec, ns)) if has_f else None
     y_rec = np.empty((n_rec, len(idx))) if has_f else None
@@ -300,7 +313,7 @@ def run_sampled(
     reg_data = regulator.new_data()
     est_data = estimator.new_data() if has_f else None
     gain = kf = None
-    w = 0.0
+    w = 0.0 if nu == 1 else np.zeros(nu)
     y = np.zeros(len(idx))
     wall0 = time.perf_counter()
     last_prog = -1
@@ -332,7 +345,7 @@ def run_sampled(
                     kf = estimator.gain(xhat, est_data)
             u = regulator.torque(gain, xhat, x_ref, reg_data)
             if opts.u_max is not None:
-                u = min(max(u, -opts.u_max), opts.u_max)
+                u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
             if k % check_every == 0:
                 checks.update(model, xhat, regulator.alpha, gain, estimator.h if has_f else None)
             if k % rec_every == 0:
@@ -345,17 +358,25 @@ def run_sampled(
                     y_rec[j] = y
             if k == n_steps:
                 break
-            w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
+            if nu == 1:
+                w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
+            else:
+                w = torque_std * rng.standard_normal(nu) if torque_std > 0 else np.zeros(nu)
             for _ in range(opts.substeps):
                 z = _rk4(lambda zz: fun(zz, u, w, y, kf), z, h)
-            if not (np.isfinite(z).all() and np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error):
-                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
+            if nu == 1:
+                angle_ok = np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error
+            else:
+                angle_ok = np.abs(z[joints] - x_ref[joints]).max() <= opts.max_angle_error and (
+                    not has_f or np.abs(z[ns + joints] - x_ref[joints]).max() <= opts.max_angle_error)
+            if not (np.isfinite(z).all() and angle_ok):
+                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
                 if has_f:
-                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
+                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
             if k % 64 == 0:  # modal coordinates move slowly; check them every 64 samples
-                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
+                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
                 if has_f:
-                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
+                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
             if progress is not None:
                 pct = (100 * k) // n_steps
                 if pct != last_prog:
@@ -401,6 +422,8 @@ def run_continuous(
     opts = options
     check_duration(duration, opts)
     ns = model.n_states
+    lay = model_layout(model)
+    nu = lay.n_inputs
     x_ref = np.asarray(x_ref, dtype=float)
     x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
     has_f = estimator is not None
@@ -419,7 +442,7 @@ def run_continuous(
         xh = zz[ns:] if has_f else xs
         u = regulator.control(xh, x_ref, reg_data)
         if opts.u_max is not None:
-            u = min(max(u, -opts.u_max), opts.u_max)
+            u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
         return u, xs, xh
 
     def rhs(t, zz):
@@ -451,11 +474,11 @@ def run_continuous(
                 "Try another method (Radau, BDF), looser tolerances, or the sampled loop."
             )
         z = sol.y.T
-        u = np.empty(n_rec)
+        u = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
         for j in range(n_rec):
             u[j], xs, xh = control(z[j])
             _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
-                            lambda: "Check the weights and the model (no sampling rate to raise here).")
+                            lambda: "Check the weights and the model (no sampling rate to raise here).", lay)
         step = max(1, int(round(opts.check_every_s * opts.record_rate_hz)))
         for j in range(0, n_rec, step):
             xc = z[j, ns:] if has_f else z[j, :ns]

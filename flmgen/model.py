@@ -283,7 +283,8 @@ class Model:
         scale[2::2], scale[3::2] = 0.02, 1.0
         for _ in range(samples):
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
-            u = float(rng.uniform(-1.0, 1.0))
+            nu = int(getattr(self.module, "N_INPUTS", 1))
+            u = float(rng.uniform(-1.0, 1.0)) if nu == 1 else rng.uniform(-1.0, 1.0, nu)
             f0 = self.f(x, u)
             if not np.all(np.isfinite(f0)):
                 # outside the model's validity (with foreshortening the second-order kinetic energy

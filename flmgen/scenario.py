@@ -39,6 +39,7 @@ from flmgen.care_policy import resolve_solver
 from flmgen.design import Weights, paper_design, paper_weights
 from flmgen.errors import ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
+from flmgen.layout import model_layout
 from flmgen.loops import LoopOptions, Run, check_duration, run_continuous, run_sampled
 from flmgen.metrics import run_metrics
 from flmgen.sdre import SDRERegulator
@@ -55,8 +56,10 @@ class Scenario:
 
     Parameters
     ----------
-    reference : float
-        Hub-angle step, rad (paper: 1.57).
+    reference : float or tuple of float
+        Hub-angle step, rad (paper: 1.57); for a model with several joints
+        (:mod:`flmgen.layout`) one step per joint angle, in joint order
+        (:meth:`reference_for`).
     duration : float
         Simulated time, s.
     seed : int
@@ -82,7 +85,7 @@ class Scenario:
         ``paper_weights(n_modes, on=weights_on)`` (:meth:`weights_for`).
     """
 
-    reference: float = 1.57
+    reference: float | tuple[float, ...] = 1.57
     duration: float = 8.0
     seed: int = 0
     weights_on: str = "error"
@@ -97,7 +100,9 @@ class Scenario:
 
     def weights_for(self, model) -> Weights:
         """The SDRE weights of this scenario on *model* (ParameterError if their size does not fit)."""
-        w = self.weights if self.weights is not None else paper_weights(model.n_modes, on=self.weights_on)
+        lay = model_layout(model)
+        w = self.weights if self.weights is not None else paper_weights(
+            model.n_modes, on=self.weights_on, layout=lay if lay.multi else None)
         if len(w.base) != model.n_states or len(w.gain) != model.n_states:
             raise ParameterError(f"the weights have {len(w.base)} states, model {model.name!r} has {model.n_states}")
         return w
@@ -113,18 +118,44 @@ class Scenario:
         if not isinstance(self.options, LoopOptions):
             raise ParameterError(f"options must be a LoopOptions, got {type(self.options).__name__}")
         check_duration(self.duration, self.options)
-        ref = self.reference
-        if isinstance(ref, bool) or not isinstance(ref, numbers.Real) or not math.isfinite(ref):
-            raise ParameterError(f"reference (--reference) must be a finite hub angle in rad, got {ref!r}")
-        if abs(ref) > MAX_REFERENCE_RAD:
-            raise ParameterError(f"reference (--reference) must be at most {MAX_REFERENCE_RAD:g} rad in size, "
-                                 f"got {ref:g}")
+        refs = self.reference if isinstance(self.reference, (tuple, list)) else (self.reference,)
+        if isinstance(self.reference, list):
+            object.__setattr__(self, "reference", tuple(self.reference))
+        if not refs:
+            raise ParameterError("reference (--reference) needs at least one angle")
+        for ref in refs:
+            if isinstance(ref, bool) or not isinstance(ref, numbers.Real) or not math.isfinite(ref):
+                raise ParameterError(f"reference (--reference) must be a finite hub angle in rad, got {ref!r}")
+            if abs(ref) > MAX_REFERENCE_RAD:
+                raise ParameterError(f"reference (--reference) must be at most {MAX_REFERENCE_RAD:g} rad in size, "
+                                     f"got {ref:g}")
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
             raise ParameterError(f"seed (--seed) must be a non-negative integer, got {seed!r}")
         w = self.filter_w
         if isinstance(w, bool) or not isinstance(w, numbers.Real) or not math.isfinite(w) or w < 0:
             raise ParameterError(f"filter_w must be a finite non-negative intensity, got {w!r}")
+
+    def reference_for(self, model) -> tuple[float, ...]:
+        """One reference angle per joint of *model* (rad); a single value fits a single joint only.
+
+        Raises
+        ------
+        ParameterError
+            Naming ``--reference`` when the count differs from the model's joints.
+        """
+        refs = self.reference if isinstance(self.reference, tuple) else (self.reference,)
+        joints = model_layout(model).joint_states
+        if len(refs) != len(joints):
+            raise ParameterError(f"reference (--reference) needs {len(joints)} angle(s), one per joint of model "
+                                 f"{model.name!r}, got {len(refs)}")
+        return tuple(float(r) for r in refs)
+
+    def x_ref_for(self, model) -> np.ndarray:
+        """The reference state: the joint angles of :meth:`reference_for`, every other state 0."""
+        x_ref = np.zeros(model.n_states)
+        x_ref[list(model_layout(model).joint_states)] = self.reference_for(model)
+        return x_ref
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -149,12 +180,13 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
     expand_cases(case)
     solver = resolve_solver(scenario.solver)
     weights = scenario.weights_for(model)
+    x_ref = scenario.x_ref_for(model)
     reg = SDRERegulator(model, weights, solver=solver, fallback=scenario.fallback)
-    x_ref = np.zeros(model.n_states)
-    x_ref[0] = scenario.reference
+    lay = model_layout(model)
     est = None
     if case != "sdre":
-        design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input)
+        design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input,
+                              layout=lay if lay.multi else None)
         est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
     loop = scenario.loop
     compiled = getattr(model, "backend", "numpy") == "c" and solver in ("fast", "auto")

@@ -14,6 +14,15 @@ sag and the holding torque, cached per reference in the run's
 error dynamics exactly, ``Q`` is evaluated on ``z = x - x_eq`` and the torque is
 ``u = u_eq - K(x) (x - x_eq)`` (feed-forward plus feedback).
 
+Several inputs (a chain with ``N_INPUTS = NU > 1`` joint torques,
+:mod:`flmgen.layout`): ``B(x)`` is (NS, NU), ``R = diag(r)`` (NU, NU), the
+gain ``K = R^-1 B^T P`` is (NU, NS) and the torque ``u`` (NU,). Tracking by
+regulating ``x - x_ref`` is exact when the columns of ``A(x)`` of the joint
+angles vanish (no stiffness or gravity on the joints; checked once on the
+model by :func:`check_joint_columns`), since then ``A(x) x_ref = 0`` for a
+reference that only sets joint angles. One input keeps the scalar forms
+(K (NS,), u float).
+
 The regulator is an immutable design; each run owns a :class:`RegulatorData`
 (warm start, held gain, counters) made by :meth:`SDRERegulator.new_data`.
 CARE validation, the fallback and first-step policies and the counters are
@@ -30,7 +39,8 @@ import numpy as np
 
 from flmgen.care_policy import CarePolicy, CareState, SolveFn
 from flmgen.design import Weights, paper_weights
-from flmgen.errors import ParameterError
+from flmgen.errors import ModelError, ParameterError
+from flmgen.layout import Layout, model_layout
 
 
 @dataclass
@@ -61,6 +71,29 @@ def finite_vector(v, size: int, what: str) -> np.ndarray:
     return arr
 
 
+def check_joint_columns(model, layout: Layout, alpha: float = 1.0, samples: int = 8, seed: int = 0,
+                        rtol: float = 1e-12) -> None:
+    """Raise :class:`ModelError` unless the joint-angle columns of ``A(x)`` vanish at seeded sample states.
+
+    That makes ``A(x) (x - x_ref) = A(x) x`` for every reference setting only joint angles, so the
+    SDRE law on the tracking error is exact (the multi-input counterpart of
+    :meth:`flmgen.model.Model.require_theta_free`).
+    """
+    rng = np.random.default_rng(seed)
+    scale = np.full(model.n_states, 1.0)
+    scale[list(layout.mode_states)] = 0.02
+    for _ in range(samples):
+        x = rng.uniform(-1.0, 1.0, model.n_states) * scale
+        a, _ = model.sdc(x, alpha)
+        a = np.asarray(a, dtype=float)
+        if not np.all(np.isfinite(a)):
+            continue
+        cols = a[:, list(layout.joint_states)]
+        if np.abs(cols).max() > rtol * (1.0 + np.abs(a).max()):
+            raise ModelError(f"model {model.name!r}: the SDC A(x) has nonzero joint-angle columns, so regulating "
+                             "x - x_ref is not exact for a joint-angle reference")
+
+
 @dataclass(frozen=True, eq=False)
 class SDRERegulator:
     """The SDRE state-feedback law of eqs. 15-16, ``u = -K(x) (x - x_ref)`` (immutable design).
@@ -86,12 +119,20 @@ class SDRERegulator:
     alpha: float = 1.0
     check_theta: bool = True
     policy: CarePolicy = field(init=False, repr=False)
+    layout: Layout = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        layout = model_layout(self.model)
+        object.__setattr__(self, "layout", layout)
         if self.check_theta:
             self.model.require_theta_free()
+            if layout.multi:
+                check_joint_columns(self.model, layout, float(self.alpha) if np.isfinite(self.alpha) else 1.0)
+        if layout.multi and self.model.symmetry != "rotation":
+            raise ParameterError("tracking about a gravity equilibrium is supported for one input only")
         if self.weights is None:
-            object.__setattr__(self, "weights", paper_weights(self.model.n_modes))
+            object.__setattr__(self, "weights", paper_weights(self.model.n_modes, layout=layout))
+        self.weights.r_vector(layout.n_inputs)  # R fits the inputs
         if len(self.weights.base) != self.model.n_states:
             raise ParameterError(f"weights have {len(self.weights.base)} entries, "
                                  f"model has {self.model.n_states} states")
@@ -100,15 +141,23 @@ class SDRERegulator:
         object.__setattr__(self, "policy", CarePolicy(self.solver, self.fallback))
 
     @property
+    def n_inputs(self) -> int:
+        return self.layout.n_inputs
+
+    @property
     def r_matrix(self) -> np.ndarray:
-        return np.array([[float(self.weights.r)]])
+        """``R`` (NU, NU)."""
+        if not self.layout.multi:
+            return np.array([[float(self.weights.r)]])
+        return np.diag(self.weights.r_vector(self.n_inputs))
 
     def new_data(self, warm_start: bool = True) -> RegulatorData:
         """A fresh per-run workspace (no gain yet, zero counters)."""
         return RegulatorData(self.policy.new_state(warm_start))
 
     def gain(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> np.ndarray:
-        """Feedback gain ``K(x) = R^-1 B^T P`` (shape (n_states,)), P from eq. 16 at *x*.
+        """Feedback gain ``K(x) = R^-1 B^T P``, P from eq. 16 at *x*: shape (n_states,) for one
+        input, (n_inputs, n_states) for several.
 
         With *data* (a run's workspace) the solve is warm-started and a failure
         falls back as the policy says; without it the gain is computed from
@@ -125,9 +174,11 @@ class SDRERegulator:
         else:
             a, b = self.model.sdc(x, self.alpha)
             qd = self.weights.q_diag(x, x_ref)
-        b = np.asarray(b, dtype=float).reshape(-1, 1)
+        nu = self.n_inputs
+        b = np.asarray(b, dtype=float).reshape(-1, nu)
         q = np.diag(qd)
         r = self.r_matrix
+        r_inv = 1.0 / r if nu == 1 else np.diag(1.0 / np.diag(r))
         origin = {}
 
         def initial():
@@ -135,15 +186,18 @@ class SDRERegulator:
                 a0, b0 = self.model.linearize(x_eq, u_eq) if self.model.has_jacobian else (a, b)
             else:
                 a0, b0 = self.model.linearize()
-            origin["b"] = np.asarray(b0, dtype=float).reshape(-1, 1)
+            origin["b"] = np.asarray(b0, dtype=float).reshape(-1, nu)
             return a0, origin["b"], q, r
 
-        p, how = data.care.solve(a, b, q, r, initial, q_min=float(qd.min()), r_inv=1.0 / r)
+        p, how = data.care.solve(a, b, q, r, initial, q_min=float(qd.min()), r_inv=r_inv)
         data.last_how = how
         if how == "held" and data.gain is not None:
             return data.gain
         bb = origin["b"] if how == "initial" else b
-        k = (bb.T @ p).ravel() / float(self.weights.r)
+        if nu == 1:
+            k = (bb.T @ p).ravel() / float(self.weights.r)
+        else:
+            k = (bb.T @ p) / np.diag(r)[:, None]
         if not np.all(np.isfinite(k)):  # cannot happen for a validated P; never let it through
             raise ParameterError(f"the SDRE gain is not finite at x = {x}")
         data.gain = k
@@ -163,9 +217,15 @@ class SDRERegulator:
             cache[key] = (np.asarray(x_eq, dtype=float), float(u_eq))
         return cache[key]
 
-    def torque(self, k: np.ndarray, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
+    def torque(self, k: np.ndarray, x: np.ndarray, x_ref: np.ndarray,
+               data: RegulatorData | None = None) -> float | np.ndarray:
         """The torque of the law with gain *k* (held or fresh): ``u = -k (x - x_ref)``, or about an
-        equilibrium ``u = u_eq - k (x - x_eq)`` (N m)."""
+        equilibrium ``u = u_eq - k (x - x_eq)`` (N m); a float for one input, (n_inputs,) for several."""
+        if self.layout.multi:
+            u = -(np.asarray(k, dtype=float) @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
+            if not np.all(np.isfinite(u)):
+                raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
+            return u
         if self.about_equilibrium:
             x_eq, u_eq = self.equilibrium(finite_vector(x_ref, self.model.n_states, "the reference x_ref"), data)
             u = u_eq - float(k @ (np.asarray(x, dtype=float) - x_eq))
@@ -175,9 +235,9 @@ class SDRERegulator:
             raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
         return u
 
-    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float:
+    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float | np.ndarray:
         """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15; about an equilibrium
-        ``u = u_eq - K(x)(x - x_eq)``."""
+        ``u = u_eq - K(x)(x - x_eq)``; (n_inputs,) joint torques for several inputs."""
         if data is None:
             data = self.new_data(warm_start=False)
         return self.torque(self.gain(x, x_ref, data), x, x_ref, data)

@@ -17,6 +17,11 @@
  * Noise is supplied pre-drawn and scaled by the caller. The workspaces are
  * the caller's (initialised, optionally with a retry hook), so the counters
  * are read from them afterwards. C99, no malloc.
+ *
+ * Several inputs: compile with -DFL_NU=NU (default 1) for a model whose f and steps take
+ * u[NU] (a chain): the torque, its saturation, the torque noise (NU values per step,
+ * after the sensor values) and the records (n_rec*NU) are per joint; the envelope
+ * checks every joint angle (cfg->joints) and every modal displacement (cfg->modes).
  */
 #include <math.h>
 #include <stddef.h>
@@ -33,6 +38,15 @@
 #include FL_SDRE_H
 
 #define NS FL(_SDRE_NS)
+#ifndef FL_NU
+#define FL_NU 1
+#endif
+/* the torque as the model functions and filter steps take it: a double for one input, u[NU] else */
+#if FL_NU == 1
+#define FL_U(u) ((u)[0])
+#else
+#define FL_U(u) (u)
+#endif
 
 typedef struct fl_config {
     int n_steps, substeps, rec_every, gain_every;
@@ -47,39 +61,43 @@ typedef struct fl_config {
     const double *noise;
     int has_torque_noise;
     double max_angle_error, max_delta; /* divergence envelope */
+    int n_joints, n_modes;                /* envelope: joint-angle and modal-displacement state indices */
+    const int *joints, *modes;
 } fl_config;
 
 typedef struct fl_output {
-    double *t, *u, *x, *xhat, *y; /* records: n_rec, n_rec*ns, n_rec*ns, n_rec*p */
+    double *t, *u, *x, *xhat, *y; /* records: n_rec, n_rec*NU, n_rec*ns, n_rec*ns, n_rec*p */
     int stop;        /* 0 finished; 1 plant diverged, 2 estimate diverged, 3 controller step, 4 filter step */
     int step_status; /* the step status that stopped the loop (stop 3, 4) */
     double stop_at;  /* s */
 } fl_output;
 
 int fl_ns(void) { return NS; }
+int fl_nu(void) { return FL_NU; }
 
 static int fl_outside(const fl_config *c, const double *x)
 {
     int i;
     for (i = 0; i < NS; ++i)
         if (!isfinite(x[i])) return 1;
-    if (fabs(x[0] - c->x_ref[0]) > c->max_angle_error) return 1;
-    for (i = 2; i < NS; i += 2)
-        if (fabs(x[i]) > c->max_delta) return 1;
+    for (i = 0; i < c->n_joints; ++i)
+        if (fabs(x[c->joints[i]] - c->x_ref[c->joints[i]]) > c->max_angle_error) return 1;
+    for (i = 0; i < c->n_modes; ++i)
+        if (fabs(x[c->modes[i]]) > c->max_delta) return 1;
     return 0;
 }
 
-static void fl_plant_rk4(double *x, double u, double h)
+static void fl_plant_rk4(double *x, const double *u, double h)
 {
     double k1[NS], k2[NS], k3[NS], k4[NS], t[NS];
     int i;
-    FL(_f)(x, u, k1);
+    FL(_f)(x, FL_U(u), k1);
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k1[i];
-    FL(_f)(t, u, k2);
+    FL(_f)(t, FL_U(u), k2);
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k2[i];
-    FL(_f)(t, u, k3);
+    FL(_f)(t, FL_U(u), k3);
     for (i = 0; i < NS; ++i) t[i] = x[i] + h * k3[i];
-    FL(_f)(t, u, k4);
+    FL(_f)(t, FL_U(u), k4);
     for (i = 0; i < NS; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
@@ -114,21 +132,24 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
     }
     for (k = 0; k <= c->n_steps; ++k) {
         const int due = k % c->gain_every == 0;
-        double u = 0.0, w = 0.0;
+        double u[FL_NU], w[FL_NU], uw[FL_NU];
         const double *est = c->has_filter ? xh : x;
+        for (j = 0; j < FL_NU; ++j) u[j] = w[j] = 0.0;
         for (j = 0; j < p; ++j) y[j] = x[c->idx[j]] + *noise++;
-        status = due ? FL(_sdre_control)(sc, est, c->x_ref, sws, &u) : FL(_sdre_control_held)(sc, est, c->x_ref, sws, &u);
+        status = due ? FL(_sdre_control)(sc, est, c->x_ref, sws, u) : FL(_sdre_control_held)(sc, est, c->x_ref, sws, u);
         if (!fl_gain_applied(status)) return fl_stop(out, 3, status, k * c->dt);
-        if (c->has_umax) u = u > c->u_max ? c->u_max : (u < -c->u_max ? -c->u_max : u);
+        if (c->has_umax)
+            for (j = 0; j < FL_NU; ++j) u[j] = u[j] > c->u_max ? c->u_max : (u[j] < -c->u_max ? -c->u_max : u[j]);
         /* the filter gain of this sample (also at the last sample, as the Python loop computes it) */
         if (c->has_filter) {
-            status = due ? FL(_kf_step)(kc, xh, u, y, h, kws, xn) : FL(_kf_propagate)(kc, xh, u, y, h, kws, xn);
+            status = due ? FL(_kf_step)(kc, xh, FL_U(u), y, h, kws, xn)
+                         : FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
             if (!fl_gain_applied(status)) return fl_stop(out, 4, status, k * c->dt);
         }
         if (k % c->rec_every == 0) {
             const int r = k / c->rec_every;
             out->t[r] = k * c->dt;
-            out->u[r] = u;
+            for (j = 0; j < FL_NU; ++j) out->u[r * FL_NU + j] = u[j];
             for (i = 0; i < NS; ++i) out->x[r * NS + i] = x[i];
             if (c->has_filter) {
                 for (i = 0; i < NS; ++i) out->xhat[r * NS + i] = xh[i];
@@ -136,11 +157,13 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
             }
         }
         if (k == c->n_steps) break;
-        if (c->has_torque_noise) w = *noise++;
+        if (c->has_torque_noise)
+            for (j = 0; j < FL_NU; ++j) w[j] = *noise++;
+        for (j = 0; j < FL_NU; ++j) uw[j] = u[j] + w[j];
         for (s = 0; s < c->substeps; ++s) {
-            fl_plant_rk4(x, u + w, h);
+            fl_plant_rk4(x, uw, h);
             if (c->has_filter && s > 0) {
-                status = FL(_kf_propagate)(kc, xh, u, y, h, kws, xn);
+                status = FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
                 if (!fl_gain_applied(status)) return fl_stop(out, 4, status, (k + (double)s / c->substeps) * c->dt);
             }
             if (c->has_filter)

@@ -3,12 +3,13 @@
  * from stdin and checks the contract of NAME_sdre.h on every call (built by
  * tests/test_sanitizers.py with -fsanitize=address,undefined).
  *
- * Compile with -DH_PREFIX=name -DH_UPREFIX=NAME -DH_SDRE_H='"name_sdre.h"'.
+ * Compile with -DH_PREFIX=name -DH_UPREFIX=NAME -DH_SDRE_H='"name_sdre.h"' (and -DH_NU=NU
+ * for a model with NU > 1 inputs: r and u are then NU values each).
  * Each record starts with an op code:
  *   0 sdre_control, 1 sdre_control_held:
- *       r alpha weights_on_error fallback eps[3] q0[NS] q2[NS] x[NS] x_ref[NS]
+ *       r[NU] alpha weights_on_error fallback eps[3] q0[NS] q2[NS] x[NS] x_ref[NS]
  *   2 kf_derivative, 3 kf_step, 4 kf_propagate:
- *       p alpha noise_on_input w fallback eps[3] H[NS*NS] V[NS*NS] KWKt[NS*NS] xhat[NS] u y[NS] dt
+ *       p alpha noise_on_input w fallback eps[3] H[NS*NS] V[NS*NS] KWKt[NS*NS] xhat[NS] u[NU] y[NS] dt
  *   5 re-initialise both workspaces
  * y is copied into a heap buffer of exactly p values (1 if p is out of
  * range), so any read past p is caught by AddressSanitizer.
@@ -29,6 +30,16 @@
 #include H_SDRE_H
 
 #define NS P(_SDRE_NS)
+#ifndef H_NU
+#define H_NU 1
+#endif
+#if H_NU == 1
+#define H_R(c) (&(c).r)
+#define H_UARG(u) ((u)[0])
+#else
+#define H_R(c) ((c).r)
+#define H_UARG(u) (u)
+#endif
 
 static int read_d(double *v)
 {
@@ -90,36 +101,38 @@ int main(void)
     while (read_i(&op)) {
         if (op == 0 || op == 1) {
             P(_sdre_config) c;
-            double x[NS], xr[NS], u = 12345.0;
-            int st;
+            double x[NS], xr[NS], u[H_NU];
+            int st, j;
+            for (j = 0; j < H_NU; ++j) u[j] = 12345.0;
             memset(&c, 0, sizeof c);
-            if (!read_d(&c.r) || !read_d(&c.alpha) || !read_i(&c.weights_on_error) || !read_i(&c.fallback)
+            if (!read_n(H_NU, H_R(c)) || !read_d(&c.alpha) || !read_i(&c.weights_on_error) || !read_i(&c.fallback)
                 || !read_n(U(_N_REGULARIZE), c.regularize_eps) || !read_n(NS, c.q0) || !read_n(NS, c.q2)
                 || !read_n(NS, x) || !read_n(NS, xr))
                 fail("truncated record", op, -1);
-            st = op == 0 ? P(_sdre_control)(&c, x, xr, &sws, &u) : P(_sdre_control_held)(&c, x, xr, &sws, &u);
-            check(op, st, finite_n(NS, x) && finite_n(NS, xr), 1, &u);
-            if (st != U(_STEP_OK) && st != U(_STEP_HELD) && st != U(_STEP_INITIAL) && u != 0.0)
-                fail("u != 0 on a failure status", op, st);
+            st = op == 0 ? P(_sdre_control)(&c, x, xr, &sws, u) : P(_sdre_control_held)(&c, x, xr, &sws, u);
+            check(op, st, finite_n(NS, x) && finite_n(NS, xr), H_NU, u);
+            for (j = 0; j < H_NU; ++j)
+                if (st != U(_STEP_OK) && st != U(_STEP_HELD) && st != U(_STEP_INITIAL) && u[j] != 0.0)
+                    fail("u != 0 on a failure status", op, st);
         } else if (op >= 2 && op <= 4) {
             P(_kf_config) c;
-            double xh[NS], yfull[NS], out[NS], u, dt, *y;
+            double xh[NS], yfull[NS], out[NS], u[H_NU], dt, *y;
             int st, ny, i;
             memset(&c, 0, sizeof c);
             if (!read_i(&c.p) || !read_d(&c.alpha) || !read_i(&c.noise_on_input) || !read_d(&c.w)
                 || !read_i(&c.fallback) || !read_n(U(_N_REGULARIZE), c.regularize_eps)
                 || !read_n(NS * NS, c.H) || !read_n(NS * NS, c.V) || !read_n(NS * NS, c.KWKt)
-                || !read_n(NS, xh) || !read_d(&u) || !read_n(NS, yfull) || !read_d(&dt))
+                || !read_n(NS, xh) || !read_n(H_NU, u) || !read_n(NS, yfull) || !read_d(&dt))
                 fail("truncated record", op, -1);
             ny = (c.p >= 1 && c.p <= NS) ? c.p : 1;
             y = (double *)malloc(sizeof(double) * (size_t)ny);
             if (!y) fail("out of memory", op, -1);
             for (i = 0; i < ny; ++i) y[i] = yfull[i];
             for (i = 0; i < NS; ++i) out[i] = 12345.0;
-            if (op == 2) st = P(_kf_derivative)(&c, xh, u, y, &kws, out);
-            else if (op == 3) st = P(_kf_step)(&c, xh, u, y, dt, &kws, out);
-            else st = P(_kf_propagate)(&c, xh, u, y, dt, &kws, out);
-            check(op, st, finite_n(NS, xh) && isfinite(u) && finite_n(ny, y), NS, out);
+            if (op == 2) st = P(_kf_derivative)(&c, xh, H_UARG(u), y, &kws, out);
+            else if (op == 3) st = P(_kf_step)(&c, xh, H_UARG(u), y, dt, &kws, out);
+            else st = P(_kf_propagate)(&c, xh, H_UARG(u), y, dt, &kws, out);
+            check(op, st, finite_n(NS, xh) && finite_n(H_NU, u) && finite_n(ny, y), NS, out);
             if (op == 2 && st != U(_STEP_OK) && st != U(_STEP_HELD) && st != U(_STEP_INITIAL))
                 for (i = 0; i < NS; ++i)
                     if (out[i] != 0.0) fail("xhat_dot != 0 on a failure status", op, st);

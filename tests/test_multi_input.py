@@ -1,0 +1,440 @@
+"""Several inputs (issue 11) checked against an independent result: two single-link models.
+
+The "pair" (tests/pair_model.py) is two copies of the committed generated/flm2 side by
+side, presented in a 2-link chain's state ordering with two joint torques. The copies
+do not interact, so with the paper's (diagonal) weights every NU = 2 computation must
+decompose into two single-link ones: the SDRE gain into the two single-link gains in
+blocks, the closed loop with references (r1, r2) into two single-link loops with r1
+and r2 -- on the Python path and on the compiled path (the NU = 2 embedded step and
+fast loop) -- and the compiled NU = 2 loop must agree with the Python loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import GENERATED
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from pair_model import PERM, make_module, write_c_folder
+
+from flmgen.care_policy import care_residual
+from flmgen.design import measured_indices, paper_design, paper_weights
+from flmgen.embedded import RETRY_FN, STATUS, EmbeddedSDRE
+from flmgen.errors import ModelError, ParameterError
+from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
+from flmgen.layout import Layout, model_layout
+from flmgen.loops import LoopOptions, run_continuous, run_sampled
+from flmgen.model import Model, load_model
+from flmgen.scenario import Scenario, run_case
+from flmgen.sdre import SDRERegulator
+
+REFS = (1.57, -0.785)
+
+
+@pytest.fixture(scope="module")
+def pair_module():
+    return make_module()
+
+
+@pytest.fixture(scope="module")
+def pair_folder(pair_module, tmp_path_factory):
+    return write_c_folder(tmp_path_factory.mktemp("pair"), pair_module)
+
+
+@pytest.fixture(scope="module")
+def pair(pair_module):
+    return Model.from_module(pair_module, name="pair", folder=None, backend="numpy")
+
+
+@pytest.fixture(scope="module")
+def pair_c(pair_module, pair_folder):
+    return Model.from_module(pair_module, name="pair", folder=pair_folder, backend="c")
+
+
+@pytest.fixture(scope="module")
+def single():
+    return load_model("flm2")
+
+
+def _x_ref(r1, r2):
+    x = np.zeros(12)
+    x[0], x[2] = r1, r2
+    return x
+
+
+def _state(rng):
+    x = rng.normal(size=12) * np.array([0.5, 2.0] * 2 + [0.01, 0.5] * 4)
+    return x
+
+
+# --- layout, weights, design ------------------------------------------------------------
+def test_layout_of_a_single_link_module_falls_back_to_one_joint(single, pair):
+    assert model_layout(single) == Layout(1, (0,), ((2, 4),))
+    lay = model_layout(pair)
+    assert (lay.n_inputs, lay.joint_states, lay.link_mode_states) == (2, (0, 2), ((4, 6), (8, 10)))
+    assert lay.mode_states == (4, 6, 8, 10) and lay.multi
+
+
+def test_a_layout_that_does_not_fit_the_state_is_refused(pair_module):
+    import types
+
+    bad = types.SimpleNamespace(**{**vars(pair_module), "JOINT_STATES": (0, 4)})
+    with pytest.raises(ModelError, match="layout"):
+        model_layout(bad)
+    bad = types.SimpleNamespace(**{**vars(pair_module), "N_INPUTS": 3})
+    with pytest.raises(ModelError, match="layout"):
+        model_layout(bad)
+
+
+def test_paper_weights_and_filter_design_per_joint_and_link(pair, single):
+    lay = model_layout(pair)
+    w2, w1 = paper_weights(pair.n_modes, layout=lay), paper_weights(single.n_modes)
+    for p in PERM:  # every state of the pair weighted as its single-link counterpart
+        assert np.array_equal(w2.base[p], w1.base) and np.array_equal(w2.gain[p], w1.gain)
+    assert np.array_equal(w2.r_vector(2), [2.0, 2.0])
+    for case in ("kf-hub", "kf-full"):
+        idx2 = measured_indices(pair.n_modes, case, lay)
+        v2 = dict(zip(idx2, paper_design(pair.n_modes, case, layout=lay).v))
+        idx1 = measured_indices(single.n_modes, case)
+        v1 = dict(zip(idx1, paper_design(single.n_modes, case).v))
+        for p in PERM:
+            assert {int(p[i]): v for i, v in v1.items()} == {i: v2[i] for i in map(int, p[list(idx1)])}
+        assert len(idx2) == 2 * len(idx1)
+    assert TrueNoise().sensor_std((0, 2, 4), (0, 2)).tolist() == [TrueNoise().hub_angle_std] * 2 + [5e-5]
+
+
+def test_per_input_r_must_fit_the_inputs(pair):
+    from flmgen.design import Weights
+
+    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    with pytest.raises(ParameterError, match="R has 3 entries"):
+        SDRERegulator(pair, Weights(w.base, w.gain, r=(1.0, 2.0, 3.0)))
+    with pytest.raises(ParameterError, match="R must be positive"):
+        Weights(w.base, w.gain, r=(1.0, -2.0))
+
+
+# --- the SDRE gain ------------------------------------------------------------------------
+@pytest.mark.parametrize("solver", ["scipy", "fast"])
+def test_the_two_input_gain_is_the_two_single_link_gains_in_blocks(pair, single, solver):
+    rng = np.random.default_rng(3)
+    reg2, reg1 = SDRERegulator(pair, solver=solver), SDRERegulator(single, solver=solver)
+    for _ in range(5):
+        x, xr = _state(rng), _x_ref(*rng.uniform(-2, 2, 2))
+        data = reg2.new_data(warm_start=False)
+        k = reg2.gain(x, xr, data)
+        assert k.shape == (2, 12)
+        for j, p in enumerate(PERM):
+            kj = reg1.gain(x[p], xr[p])
+            assert np.abs(k[j, p] - kj).max() <= 1e-9 * np.abs(kj).max()
+            other = np.setdiff1d(np.arange(12), p)
+            assert np.abs(k[j, other]).max() <= 1e-9 * np.abs(kj).max()
+        a, b = pair.sdc(x)
+        q = np.diag(reg2.weights.q_diag(x, xr))
+        res, kt, _ = care_residual(a, b, q, np.diag([0.5, 0.5]), data.care.last_p)
+        assert res < 1e-10 and np.allclose(kt, k, rtol=0, atol=1e-12 * np.abs(k).max())
+        u = reg2.torque(k, x, xr)
+        assert u.shape == (2,)
+        for j, p in enumerate(PERM):
+            assert u[j] == pytest.approx(reg1.control(x[p], xr[p]), rel=1e-9)
+
+
+def test_a_diagonal_r_per_joint_scales_each_joint_as_a_single_link_r(pair, single):
+    from flmgen.design import Weights
+
+    w2 = paper_weights(pair.n_modes, layout=model_layout(pair))
+    reg2 = SDRERegulator(pair, Weights(w2.base, w2.gain, r=(0.5, 8.0)))
+    x, xr = _state(np.random.default_rng(5)), _x_ref(*REFS)
+    k = reg2.gain(x, xr)
+    for j, (p, r) in enumerate(zip(PERM, (0.5, 8.0))):
+        kj = SDRERegulator(single, paper_weights(single.n_modes, r=r)).gain(x[p], xr[p])
+        assert np.abs(k[j, p] - kj).max() <= 1e-9 * np.abs(kj).max()
+
+
+# --- closed loops: the pair equals two single-link loops ----------------------------------
+OPTS = LoopOptions(control_rate_hz=10000.0, record_rate_hz=1000.0)
+
+
+def _pair_vs_singles(run2, runs1, rtol=1e-8):
+    for j, (p, r1) in enumerate(zip(PERM, runs1)):
+        scale = np.abs(r1.x).max(axis=0) + 1e-12
+        assert np.all(np.abs(run2.x[:, p] - r1.x) <= rtol * scale + 1e-15)
+        assert np.abs(run2.u[:, j] - r1.u).max() <= rtol * np.abs(r1.u).max()
+        if r1.xhat is not None:
+            assert np.all(np.abs(run2.xhat[:, p] - r1.xhat) <= rtol * (np.abs(r1.xhat).max(axis=0) + 1e-12) + 1e-15)
+
+
+@pytest.mark.parametrize("case", ["sdre", "kf-hub"])
+def test_python_sampled_loop_of_the_pair_equals_two_single_link_loops(pair, single, case):
+    reg2, reg1 = SDRERegulator(pair, solver="fast"), SDRERegulator(single, solver="fast")
+    est2 = SDREKalmanFilter(pair, case, solver="fast") if case != "sdre" else None
+    est1 = SDREKalmanFilter(single, case, solver="fast") if case != "sdre" else None
+    xhat0 = np.zeros(12)
+    xhat0[[1, 3]] = 0.05, -0.02  # a wrong initial estimate, so the filter works
+    run2 = run_sampled(pair, reg2, _x_ref(*REFS), 0.03, estimator=est2, xhat0=xhat0, options=OPTS, case=case)
+    runs1 = [run_sampled(single, reg1, _x_ref(*REFS)[p], 0.03, estimator=est1, xhat0=xhat0[p], options=OPTS,
+                         case=case) for p in PERM]
+    assert run2.u.shape == (len(run2.t), 2)
+    _pair_vs_singles(run2, runs1)
+
+
+@pytest.mark.parametrize("case", ["sdre", "kf-hub", "kf-full"])
+def test_compiled_loop_of_the_pair_equals_two_single_link_compiled_loops(pair_c, case):
+    single_c = load_model(GENERATED / "flm2", backend="c")
+    sc2 = Scenario(reference=REFS, duration=0.5, solver="fast", noise=NO_NOISE)
+    run2 = run_case(pair_c, case, sc2)
+    assert run2.loop == "sampled-c" and run2.u.shape == (len(run2.t), 2)
+    runs1 = [run_case(single_c, case, Scenario(reference=r, duration=0.5, solver="fast", noise=NO_NOISE))
+             for r in REFS]
+    _pair_vs_singles(run2, runs1)
+    assert run2.stats["sdre_care_failures"] == 0
+
+
+@pytest.mark.parametrize("case", ["sdre", "kf-full"])
+def test_compiled_two_input_loop_agrees_with_the_python_loop_with_the_same_noise(pair, pair_c, case):
+    sc = Scenario(reference=REFS, duration=0.02, solver="fast", loop="sampled",
+                  noise=TrueNoise(torque_psd=1e-6))  # torque noise on both joints, sensor noise
+    run_py, run_c = run_case(pair, case, sc), run_case(pair_c, case, sc)
+    assert run_py.loop == "sampled" and run_c.loop == "sampled-c"
+    assert np.abs(run_py.x - run_c.x).max() <= 1e-8 * np.abs(run_py.x).max()
+    assert np.abs(run_py.u - run_c.u).max() <= 1e-8 * np.abs(run_py.u).max()
+    if case != "sdre":
+        assert np.abs(run_py.xhat - run_c.xhat).max() <= 1e-8 * np.abs(run_py.xhat).max()
+        assert np.abs(run_py.y - run_c.y).max() <= 1e-12
+
+
+def test_continuous_loop_of_the_pair_runs_with_two_torques(pair, single):
+    reg2 = SDRERegulator(pair, solver="fast")
+    opts = LoopOptions(record_rate_hz=1000.0)
+    run2 = run_continuous(pair, reg2, _x_ref(*REFS), 0.02, options=opts)
+    run1 = run_continuous(single, SDRERegulator(single, solver="fast"), _x_ref(*REFS)[PERM[1]], 0.02, options=opts)
+    assert run2.u.shape == (len(run2.t), 2)
+    # different adaptive steps for the 12- and 6-state systems: equal to the integrator's tolerance only
+    assert np.abs(run2.x[:, PERM[1]] - run1.x).max() <= 1e-3 * np.abs(run1.x).max()
+
+
+# --- the embedded NU = 2 step -------------------------------------------------------------
+@pytest.fixture(scope="module")
+def emb(pair_folder):
+    return EmbeddedSDRE(pair_folder)
+
+
+def test_embedded_two_input_step_matches_the_python_gain_and_paper_configs(emb, pair, single):
+    reg = SDRERegulator(pair, solver="scipy")
+    w = reg.weights
+    cfg = emb.sdre_config(w.base, w.gain, w.r)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x, xr = _state(rng), _x_ref(*REFS)
+        emb.reset()
+        u, status = emb.control(cfg, x, xr)
+        k = reg.gain(x, xr)
+        assert status == STATUS["OK"] and u.shape == (2,)
+        assert np.abs(emb.gain() - k).max() <= 1e-9 * np.abs(k).max()
+        assert np.allclose(u, reg.torque(k, x, xr), rtol=1e-9, atol=0)
+        u_held, status = emb.control_held(cfg, x + 0.01, xr)
+        assert status == STATUS["OK"] and np.allclose(u_held, -emb.gain() @ (x + 0.01 - xr), rtol=1e-12)
+    pc = emb.paper_sdre_config()
+    assert list(pc.r) == [2.0, 2.0] and list(pc.q2) == list(w.gain) and list(pc.q0) == list(w.base)
+    lay = model_layout(pair)
+    for full, case in ((0, "kf-hub"), (1, "kf-full")):
+        kc = emb.paper_kf_config(full)
+        idx = measured_indices(pair.n_modes, case, lay)
+        assert kc.p == len(idx)
+        h = np.array(kc.H[: kc.p * 12]).reshape(kc.p, 12)
+        assert [int(np.argmax(r)) for r in h] == list(idx)
+        v = np.array(kc.V[: kc.p * kc.p]).reshape(kc.p, kc.p)
+        assert np.array_equal(np.diag(v), paper_design(pair.n_modes, case, layout=lay).v)
+
+
+def test_embedded_filter_step_matches_the_python_filter(emb, pair):
+    est = SDREKalmanFilter(pair, "kf-full", solver="scipy")
+    cfg = emb.kf_config(est.h, est.v, w=est.design.w)
+    rng = np.random.default_rng(11)
+    xh, u = _state(rng), np.array([0.7, -0.3])
+    y = xh[list(est.indices)] + 1e-3
+    emb.reset()
+    xdot, status = emb.kf_derivative(cfg, xh, u, y)
+    kf = est.gain(xh)
+    assert status == STATUS["OK"]
+    ref = est.derivative(xh, u, y, kf)
+    assert np.abs(xdot - ref).max() <= 1e-9 * np.abs(ref).max()
+    with pytest.raises(ParameterError, match="u must have shape"):
+        emb.kf_step(cfg, xh, 0.5, y, 1e-4)
+
+
+def test_embedded_two_input_step_keeps_its_contract_on_bad_input(emb, pair):
+    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    good = emb.sdre_config(w.base, w.gain, w.r)
+    x, xr = _state(np.random.default_rng(2)), _x_ref(*REFS)
+    emb.reset()
+    assert emb.control(good, x, xr)[1] == STATUS["OK"]
+    for bad_x in (np.nan, np.inf, -np.inf):
+        xb = x.copy()
+        xb[3] = bad_x
+        u, status = emb.control(good, xb, xr)
+        assert status == STATUS["NAN_INPUT"] and np.array_equal(u, [0.0, 0.0])
+    for r in ((2.0, 0.0), (np.nan, 2.0), (2.0, -1.0), (np.inf, 2.0)):
+        u, status = emb.control(emb.sdre_config(w.base, w.gain, r), x, xr)
+        assert status == STATUS["BAD_CONFIG"] and np.array_equal(u, [0.0, 0.0])
+    xb = x.copy()
+    k = emb.gain()
+    i = int(np.argmax(np.abs(k[1])))
+    assert abs(k[1, i]) > 1.0
+    xb[i] = 1.7e308  # finite input, overflowing torque of joint 2: never a non-finite output
+    u, status = emb.control_held(good, xb, xr)
+    assert status == STATUS["NONFINITE_RESULT"] and np.array_equal(u, [0.0, 0.0])
+    est = SDREKalmanFilter(pair, "kf-hub")
+    kc = emb.kf_config(est.h, est.v, w=0.5)
+    y = x[[0, 2]]
+    assert emb.kf_step(kc, x, np.zeros(2), y, 1e-4)[1] == STATUS["OK"]
+    out, status = emb.kf_step(kc, x, np.array([0.0, np.nan]), y, 1e-4)
+    assert status == STATUS["NAN_INPUT"] and np.array_equal(out, x)
+    out, status = emb.kf_derivative(kc, x, np.array([np.inf, 0.0]), y)
+    assert status == STATUS["NAN_INPUT"] and np.array_equal(out, np.zeros(12))
+
+
+def test_the_retry_hook_is_offered_the_two_input_problem(emb, pair):
+    seen = []
+
+    def hook(ctx, n, m, a, b, q, r, p):
+        seen.append((n, m, np.ctypeslib.as_array(r, (m * m,)).copy()))
+        return 1  # decline: the step falls back
+
+    fn = RETRY_FN(hook)
+    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    cfg = emb.sdre_config(np.zeros(12), np.zeros(12), (0.5, 3.0))  # Q = 0: no stabilising solution
+    emb.reset()
+    emb.lib.pair_sdre_set_care_hook(emb.sdre_ws, fn, None)
+    u, status = emb.control(cfg, _state(np.random.default_rng(1)), _x_ref(*REFS))
+    assert seen and seen[0][0] == 12 and seen[0][1] == 2
+    assert np.array_equal(seen[0][2], [0.5, 0.0, 0.0, 3.0])
+    assert status in (STATUS["NO_GAIN"], STATUS["INITIAL"]) and np.all(np.isfinite(u))
+    emb.set_scipy_retry(False)
+    del w
+
+
+# --- the NU = 2 step under the sanitizers, and a property test ------------------------------
+SAN = ("-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+       "-fno-sanitize-recover=all")
+SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, 1.7976931348623157e308, np.nan, np.inf, -np.inf, 5e-324)
+
+
+@pytest.fixture(scope="module")
+def harness(pair_folder, tmp_path_factory):
+    from test_sanitizers import HERE
+
+    from flmgen.cbuild import build_executable
+    from flmgen.errors import CompilerError
+
+    tmp = tmp_path_factory.mktemp("san_pair")
+    probe = tmp / "probe.c"
+    probe.write_text("int main(void) { return 0; }\n")
+    try:
+        exe = build_executable([probe], "san_probe", flags=SAN, directory=tmp)
+        subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
+    except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
+        pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
+    flags = (*SAN, "-DH_PREFIX=pair", "-DH_UPREFIX=PAIR", '-DH_SDRE_H="pair_sdre.h"', "-DH_NU=2")
+    return build_executable([HERE / "csrc" / "step_harness.c", pair_folder / "pair.c", pair_folder / "pair_sdre.c"],
+                            "pair_step_harness", flags=flags, include_dirs=[pair_folder], directory=tmp)
+
+
+def _f(v) -> str:
+    return repr(float(v))
+
+
+X0 = np.array([0.3, 0.5, -0.2, 0.1, 0.002, 0.01, -0.001, 0.02, 0.001, -0.01, 0.0005, 0.01])
+GAIN = tuple(paper_weights(4, layout=Layout(2, (0, 2), ((4, 6), (8, 10)))).gain)
+
+
+def sdre_rec(op=0, r=(2.0, 2.0), alpha=1.0, woe=1, fallback=0, q0=(1.0,) * 12, q2=GAIN, x=X0, x_ref=None):
+    x_ref = _x_ref(*REFS) if x_ref is None else x_ref
+    vals = [*r, alpha, woe, fallback, 1e-8, 1e-6, 1e-4, *q0, *q2, *x, *x_ref]
+    return " ".join([str(op)] + [_f(v) for v in vals])
+
+
+def kf_rec(op=3, p=2, u=(0.2, -0.1), xhat=X0, y=None, dt=1e-4, noi=1):
+    h = np.zeros((12, 12))
+    for i, j in enumerate([0, 2, 4, 6, 8, 10][:max(0, min(p, 6))]):
+        h[i, j] = 1.0
+    pp = max(1, min(p, 12))
+    v = np.zeros(144)
+    v[: pp * pp] = np.diag(np.linspace(0.1, 1.5, pp)).ravel()
+    y = X0[[0, 2, 4, 6, 8, 10, 1, 3, 5, 7, 9, 11]] if y is None else y
+    vals = [p, 1.0, noi, 0.5, 0, 1e-8, 1e-6, 1e-4, *h.ravel(), *v, *(0.5 * np.eye(12)).ravel(), *xhat, *u, *y, dt]
+    return " ".join([str(op)] + [_f(v) for v in vals])
+
+
+def _run(exe, records):
+    import os
+
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    proc = subprocess.run([str(exe)], input="\n".join(records) + "\n", capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert proc.returncode == 0, f"harness failed (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr[-4000:]}"
+    assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr[-4000:]
+    return proc.stdout
+
+
+def test_two_input_step_sweep_under_the_sanitizers(harness):
+    recs = []
+    for v in SPECIALS:
+        for i in range(12):
+            x = X0.copy()
+            x[i] = v
+            for op in (0, 1):
+                recs += ["5", sdre_rec(op, x=x), sdre_rec(0), sdre_rec(op, x=x, fallback=2)]
+            for op in (2, 3, 4):
+                recs += ["5", kf_rec(op, xhat=x), kf_rec(3), kf_rec(op, xhat=x, p=6, noi=0)]
+        for op in (0, 1):
+            recs += [sdre_rec(op, r=(v, 2.0)), sdre_rec(op, r=(2.0, v)), sdre_rec(op, alpha=v)]
+        for op in (2, 3, 4):
+            recs += [kf_rec(op, u=(v, 0.0)), kf_rec(op, u=(0.0, v)), kf_rec(op, dt=v)]
+    for p in (0, -1, 13, 100):
+        recs.append(kf_rec(3, p=p))
+    out = _run(harness, recs)
+    assert out.strip() == f"ok {sum(1 for r in recs if r != '5')}"
+
+
+anyfloat = st.one_of(st.sampled_from(SPECIALS), st.floats(width=64),
+                     st.floats(allow_nan=False, allow_infinity=False, width=64).map(lambda v: v * 1e-3))
+vec = st.lists(anyfloat, min_size=12, max_size=12)
+
+
+@st.composite
+def records(draw):
+    out = []
+    for _ in range(draw(st.integers(1, 6))):
+        kind = draw(st.integers(0, 5))
+        if kind <= 1:
+            out.append(sdre_rec(kind, r=(draw(anyfloat), draw(anyfloat)), fallback=draw(st.integers(-1, 3)),
+                                x=np.array(draw(vec)), x_ref=np.array(draw(vec))))
+        elif kind <= 4:
+            out.append(kf_rec(kind, p=draw(st.integers(-1, 7)), u=(draw(anyfloat), draw(anyfloat)),
+                              xhat=np.array(draw(vec)), dt=draw(st.one_of(st.just(1e-4), anyfloat))))
+        else:
+            out.append("5")
+        if draw(st.booleans()):
+            out += [sdre_rec(0), kf_rec(3)]
+    return out
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                 HealthCheck.too_slow])
+@given(recs=records())
+def test_two_input_step_random_calls_under_the_sanitizers(harness, recs):
+    assert _run(harness, recs).startswith("ok ")
+
+
+def test_the_two_input_step_compiles_cleanly_with_warnings_as_errors(pair_folder, tmp_path):
+    from flmgen.cbuild import build_shared
+
+    build_shared([pair_folder / "pair.c", pair_folder / "pair_sdre.c"], "pair_strict",
+                 flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"), include_dirs=[pair_folder],
+                 symbols=("pair_sdre_control",))
+    assert ctypes.sizeof(ctypes.c_double) == 8
