@@ -22,6 +22,7 @@ from sympy.printing.pycode import PythonCodePrinter
 from flmgen.atomic import MARKER, atomic_folder, marker_text
 from flmgen.derive.description import dumps, parse_expressions
 from flmgen.derive.regen import regenerate_command
+from flmgen.errors import ParameterError
 
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
@@ -224,7 +225,7 @@ def _step_layout(desc: dict) -> tuple[int, list[int], list[list[int]]]:
     (``theta*`` joint angles; ``delta*`` modal displacements, grouped per link by the
     ``delta<link>_<k>`` names of a chain; one link for a single-link model)."""
     names = list(desc["state_names"])
-    nu = int(desc.get("n_inputs", 1))
+    nu = int(desc.get("n_inputs", desc.get("n_links", 1)))
     joints = desc.get("joint_states")
     if joints is None:
         joints = [i for i, nm in enumerate(names) if nm.startswith("theta") and not nm.endswith("_dot")]
@@ -368,9 +369,9 @@ def step_context(desc: dict) -> dict:
     nu, joints, _ = _step_layout(desc)
     has_gravity = bool((desc.get("features") or {}).get("gravity"))
     if nu < 1 or len(joints) != nu:
-        raise ValueError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
+        raise ParameterError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
     if nu > 1 and has_gravity:
-        raise ValueError(f"model {desc['name']!r}: the embedded step supports gravity for one input only")
+        raise ParameterError(f"model {desc['name']!r}: the embedded step supports gravity for one input only")
     return {
         "nu": nu,
         "u_param": "double u" if nu == 1 else f"const double u[{nu}]",

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flmgen.errors import ParameterError
-from flmgen.layout import closed_loop_matrix
+from flmgen.layout import closed_loop_matrix, model_layout
 
 MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
 #: A pair is called controllable / observable when the PBH margin exceeds this.
@@ -78,22 +78,20 @@ def measurement_matrix(model, which: str) -> np.ndarray:
 
     ``hub``: theta. ``hub-modes``: theta and every delta_i (paper Section 6.2
     case (ii)). ``output``: y = theta + v(L)/L (eq. 9). ``tip``: v(L).
-    The linear maps are read off the model at unit states.
+    The linear maps are read off the model at unit states. For a chain
+    (:mod:`flmgen.layout`): every joint angle, then every link's modes; one
+    output / tip deflection row per link.
     """
     ns = model.n_states
-    if which == "hub":
-        H = np.zeros((1, ns))
-        H[0, 0] = 1.0
-        return H
-    if which == "hub-modes":
-        H = np.zeros((1 + model.n_modes, ns))
-        H[0, 0] = 1.0
-        for i in range(model.n_modes):
-            H[1 + i, 2 + 2 * i] = 1.0
+    lay = model_layout(model)
+    if which in ("hub", "hub-modes"):
+        idx = lay.joint_states + (lay.mode_states if which == "hub-modes" else ())
+        H = np.zeros((len(idx), ns))
+        H[np.arange(len(idx)), idx] = 1.0
         return H
     if which in ("output", "tip"):
         fun = model.output if which == "output" else model.tip_deflection
-        return np.asarray(fun(np.eye(ns)), dtype=float).reshape(1, ns)
+        return np.asarray(fun(np.eye(ns)), dtype=float).reshape(-1, ns)
     raise ParameterError(f"unknown measurement set {which!r} (choose from {', '.join(MEASUREMENTS)})")
 
 
@@ -101,14 +99,20 @@ def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
     """The origin plus *count* - 1 seeded random states, (N_STATES, count).
 
     Box: theta in [-pi, pi] rad, theta_dot in [-5, 5] rad/s, delta_i in
-    [-0.02, 0.02] m, delta_i_dot in [-0.02, 0.02] * 2 pi f_i m/s.
+    [-0.02, 0.02] m, delta_i_dot in [-0.02, 0.02] * 2 pi f_i m/s (f_i the i-th
+    natural frequency; for a chain every joint angle and rate, and the modes in
+    state order).
     """
     count, seed, _ = validate_check_inputs(count, seed, 0.0)
     rng = np.random.default_rng(seed)
-    hi = [np.pi, 5.0]
-    for f in model.natural_frequencies_hz:
-        hi += [0.02, 0.02 * 2 * np.pi * f]
-    hi = np.array(hi)
+    lay = model_layout(model)
+    hi = np.zeros(model.n_states)
+    hi[list(lay.joint_states)] = np.pi
+    hi[list(lay.joint_rate_states)] = 5.0
+    freqs = tuple(model.natural_frequencies_hz)
+    for k, i in enumerate(lay.mode_states):
+        f = freqs[k] if k < len(freqs) else (freqs[-1] if freqs else 0.0)
+        hi[i], hi[i + 1] = 0.02, 0.02 * 2 * np.pi * f
     X = rng.uniform(-1.0, 1.0, size=(count, model.n_states)) * hi
     X[0] = 0.0
     return X.T

@@ -164,7 +164,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
         raise ModelError(f"{folder} lacks {', '.join(missing)}: regenerate it with flmgen derive")
     desc = json.loads((folder / "model.json").read_text())
     ns = int(desc["n_states"])
-    nu = int(desc.get("n_inputs", 1))
+    nu = int(desc.get("n_inputs", desc.get("n_links", 1)))  # as flmgen.derive.emit.step_context
     # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.

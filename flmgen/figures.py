@@ -324,6 +324,11 @@ def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
     freqs = tuple(float(f) for f in getattr(model, "natural_frequencies_hz", ()) or ()) if model is not None else ()
     sd = runs.get("sdre")
     kf = {c: runs[c] for c in ("kf-hub", "kf-full") if c in runs}
+    if any(np.ndim(r.u) == 2 for r in runs.values()):
+        from flmgen.metrics import _run_layout
+
+        lay = _run_layout(next(iter(runs.values())), model)
+        return _chain_figures(sd, kf, out, tag, lay)
     # PNG encoding (numpy and zlib, which release the GIL) overlaps the drawing of the next figure.
     jobs = []
     with ThreadPoolExecutor(max_workers=1) as pool:
@@ -334,4 +339,61 @@ def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
         written += _kf_figures(kf, out, tag, freqs, writer) if kf else []
     for job in jobs:
         job.result()  # re-raises a failed write
+    return written
+
+
+def _chain_figures(sd, kf: dict, out: Path, tag: str, lay) -> list[Path]:
+    """Figures of a run with several inputs (a chain), per joint and per link.
+
+    ``sdre``: ``sdre_torque_joint<j>.png`` (torque of joint j), ``sdre_angle_joint<j>.png``
+    (joint angle j and its reference), ``sdre_link<l>_mode<k>.png`` (delta_lk); the filter
+    cases overlaid (with the estimation error below): ``kf_angle_joint<j>.png``,
+    ``kf_link<l>_mode<k>.png``. No zoom insets.
+    """
+    written: list[Path] = []
+    if sd is not None:
+        names = sd.state_names
+        one = _Canvas(two_panels=False)
+        for j, i in enumerate(lay.joint_states):
+            one.start(f"Torque of joint {j + 1} (SDRE){tag}", f"joint torque u_{j + 1} (N m)")
+            one.plot(one.ax, sd.t, np.asarray(sd.u)[:, j], color=COLORS["sdre"])
+            written.append(out / f"sdre_torque_joint{j + 1}.png")
+            one.save(written[-1])
+            one.start(f"Joint angle {j + 1} (SDRE){tag}", f"joint angle {names[i]} (rad)")
+            one.plot(one.ax, sd.t, sd.x[:, i], color=COLORS["sdre"], label=names[i])
+            one.ax.axhline(sd.x_ref[i], color="k", ls=":", lw=1, label="reference")
+            one.ax.legend(loc="lower right")
+            written.append(out / f"sdre_angle_joint{j + 1}.png")
+            one.save(written[-1])
+        for link, modes in enumerate(lay.link_mode_states):
+            for k, i in enumerate(modes):
+                one.start(f"Link {link + 1}, mode {k + 1} of vibration (SDRE){tag}",
+                          f"modal coordinate {names[i]} (m)")
+                one.plot(one.ax, sd.t, sd.x[:, i], color=COLORS["sdre"])
+                written.append(out / f"sdre_link{link + 1}_mode{k + 1}.png")
+                one.save(written[-1])
+    if kf:
+        any_run = next(iter(kf.values()))
+        names = any_run.state_names
+        two = _Canvas(two_panels=True)
+        panels = [(i, f"Joint angle {j + 1} (Kalman filter based SDRE)", f"joint angle {names[i]} (rad)",
+                   f"kf_angle_joint{j + 1}") for j, i in enumerate(lay.joint_states)]
+        panels += [(i, f"Link {link + 1}, mode {k + 1} of vibration (Kalman filter based SDRE)",
+                    f"modal coordinate {names[i]} (m)", f"kf_link{link + 1}_mode{k + 1}")
+                   for link, modes in enumerate(lay.link_mode_states) for k, i in enumerate(modes)]
+        for col, title, ylabel, stem in panels:
+            two.start(title + tag, ylabel)
+            for case, run in kf.items():
+                style = {"lw": 2.0, "alpha": 0.7} if case == "kf-hub" else {"lw": 1.0, "ls": "--"}
+                two.plot(two.ax, run.t, run.x[:, col], label=LABELS[case], color=COLORS[case], **style)
+                if run.xhat is not None:
+                    two.plot(two.ax_err, run.t, run.xhat[:, col] - run.x[:, col], color=COLORS[case], lw=0.8,
+                             label=case)
+            if col in lay.joint_states:
+                two.ax.axhline(any_run.x_ref[col], color="k", ls=":", lw=1, label="reference")
+            two.ax.legend(loc="lower right", fontsize=7)
+            if two.ax_err.lines:
+                two.ax_err.legend(loc="upper right", fontsize=6)
+            written.append(out / f"{stem}.png")
+            two.save(written[-1])
     return written

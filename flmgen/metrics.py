@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flmgen.layout import Layout, model_layout
+
 
 def settling_time(t: np.ndarray, y: np.ndarray, target: float, band: float = 0.02) -> float:
     """First time after which ``|y - target| <= band * |target|`` holds to the end (s).
@@ -166,7 +168,11 @@ def run_metrics(run, model=None) -> dict:
     vibration decay is measured about the static equilibrium of the reference
     (``delta_i - delta_i_eq``: the beam settles to its sag, not to zero), and
     ``equilibrium`` records that sag and the holding torque.
+
+    Several inputs (``run.u`` (K, NU), a chain): see :func:`chain_metrics`.
     """
+    if np.ndim(run.u) == 2:
+        return chain_metrics(run, model)
     t, x = run.t, run.x
     theta_ref = float(run.x_ref[0])
     names = run.state_names
@@ -189,6 +195,79 @@ def run_metrics(run, model=None) -> dict:
                                     for i in range(n_modes)}
     if model is not None:
         out["peak_tip_deflection_m"] = float(np.abs(model.tip_deflection(x.T)).max())
+    if run.xhat is not None:
+        err = rms(run.xhat - x)
+        out["estimation_rms"] = {n: float(e) for n, e in zip(names, err)}
+        meas = rms(run.y - x[:, list(run.measured)])
+        out["measurement_rms"] = {names[i]: float(e) for i, e in zip(run.measured, meas)}
+    out.update(run.stats)
+    out["wall_s"] = float(run.wall_s)
+    return out
+
+
+def _run_layout(run, model) -> Layout:
+    """The layout of *run*'s model: from *model* if given, else read off the state names
+    (``theta*`` joint angles, ``delta<link>_<k>`` modal displacements)."""
+    if model is not None:
+        return model_layout(model)
+    names = run.state_names
+    joints = tuple(i for i, nm in enumerate(names) if nm.startswith("theta") and not nm.endswith("_dot"))
+    modes = [i for i, nm in enumerate(names) if nm.startswith("delta") and not nm.endswith("_dot")]
+    links = tuple(tuple(i for i in modes if names[i].startswith(f"delta{k + 1}_")) for k in range(len(joints)))
+    return Layout(len(joints), joints, links)
+
+
+def chain_metrics(run, model=None) -> dict:
+    """Metrics of a run with several inputs (a chain), JSON-ready.
+
+    Schema (``metrics.json``, per case):
+
+    ``joints``
+        per joint angle name (``theta1``, ...): ``reference_rad``, ``settling_time_s`` (2 % band
+        of its step), ``overshoot_pct``, ``final_theta_rad``, ``peak_torque_Nm`` (of that joint's
+        torque);
+    ``links``
+        per link (``"1"``, ``"2"``, ...): ``peak_delta_m``, ``vibration_decay_s`` and
+        ``vibration_band_m`` per mode of the link (:func:`decay_time`, :func:`decay_band`), and
+        ``peak_tip_deflection_m`` (``|v_i(L_i)|`` from the model's ``tip_deflection``, if *model*);
+    the single-link keys summarised over the joints and links
+        ``settling_time_s`` (the slowest joint; inf/null if one never settles), ``overshoot_pct``
+        and ``peak_torque_Nm`` (the largest), ``peak_delta_m`` / ``vibration_decay_s`` /
+        ``vibration_band_m`` over every mode by state name, ``peak_tip_deflection_m`` (the largest);
+    plus ``loop``, ``estimation_rms`` / ``measurement_rms`` in the filter cases, the run's
+    counters and ``wall_s`` as for one input.
+    """
+    t, x, u = run.t, run.x, np.asarray(run.u)
+    names = run.state_names
+    lay = _run_layout(run, model)
+    joints: dict = {}
+    for j, i in enumerate(lay.joint_states):
+        ref = float(run.x_ref[i])
+        joints[names[i]] = {"reference_rad": ref, "settling_time_s": settling_time(t, x[:, i], ref),
+                            "overshoot_pct": overshoot_pct(x[:, i], float(x[0, i]), ref),
+                            "final_theta_rad": float(x[-1, i]), "peak_torque_Nm": float(np.abs(u[:, j]).max())}
+    links: dict = {}
+    tip = np.abs(np.asarray(model.tip_deflection(x.T))).reshape(lay.n_links, -1) if model is not None else None
+    for k, modes in enumerate(lay.link_mode_states):
+        entry = {"peak_delta_m": {names[i]: float(np.abs(x[:, i]).max()) for i in modes},
+                 "vibration_decay_s": {names[i]: decay_time(t, x[:, i]) for i in modes},
+                 "vibration_band_m": {names[i]: decay_band(x[:, i]) for i in modes}}
+        if tip is not None:
+            entry["peak_tip_deflection_m"] = float(tip[k].max())
+        links[str(k + 1)] = entry
+    out: dict = {
+        "loop": run.loop,
+        "settling_time_s": max(v["settling_time_s"] for v in joints.values()),
+        "overshoot_pct": max(v["overshoot_pct"] for v in joints.values()),
+        "peak_torque_Nm": max(v["peak_torque_Nm"] for v in joints.values()),
+        "peak_delta_m": {k: v for link in links.values() for k, v in link["peak_delta_m"].items()},
+        "vibration_decay_s": {k: v for link in links.values() for k, v in link["vibration_decay_s"].items()},
+        "vibration_band_m": {k: v for link in links.values() for k, v in link["vibration_band_m"].items()},
+        "joints": joints,
+        "links": links,
+    }
+    if tip is not None:
+        out["peak_tip_deflection_m"] = float(tip.max())
     if run.xhat is not None:
         err = rms(run.xhat - x)
         out["estimation_rms"] = {n: float(e) for n, e in zip(names, err)}

@@ -161,7 +161,8 @@ class Scenario:
         d = dataclasses.asdict(self)
         d["noise"] = {k: float(v) for k, v in d["noise"].items()}
         w = self.weights
-        d["weights"] = None if w is None else {"r": float(w.r), "on": w.on, "q0": [float(v) for v in w.base],
+        d["weights"] = None if w is None else {"r": float(w.r) if isinstance(w.r, float) else [float(v) for v in w.r],
+                                               "on": w.on, "q0": [float(v) for v in w.base],
                                                "q2": [float(v) for v in w.gain]}
         return d
 
@@ -214,9 +215,12 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
 
 # --- output ----------------------------------------------------------------------
 def run_table(run: Run) -> tuple[list[str], np.ndarray]:
-    """CSV header and rows of *run*: ``t, u, <states>, [<state>_hat ...]``."""
-    header = ["t", "u", *run.state_names]
-    cols = [run.t[:, None], run.u[:, None], run.x]
+    """CSV header and rows of *run*: ``t, u, <states>, [<state>_hat ...]``; with several inputs
+    ``t, u1, .., uNU, <states>, ...`` (one torque column per joint)."""
+    u = np.asarray(run.u)
+    u_names = ["u"] if u.ndim == 1 else [f"u{j + 1}" for j in range(u.shape[1])]
+    header = ["t", *u_names, *run.state_names]
+    cols = [run.t[:, None], u.reshape(len(run.t), -1), run.x]
     if run.xhat is not None:
         header += [f"{n}_hat" for n in run.state_names]
         cols.append(run.xhat)
@@ -240,6 +244,15 @@ def _jsonable(obj):
     return obj
 
 
+def _layout_keys(model) -> dict:
+    """``n_inputs``, ``joint_states``, ``link_mode_states`` for a model with several inputs (none for one)."""
+    lay = model_layout(model)
+    if not lay.multi:
+        return {}
+    return {"n_inputs": lay.n_inputs, "joint_states": list(lay.joint_states),
+            "link_mode_states": [list(v) for v in lay.link_mode_states]}
+
+
 def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
     """The ``metrics.json`` document: model, settings, the SDRE weights used, and :func:`run_metrics` per case."""
     from flmgen.weights_file import weights_to_dict
@@ -252,6 +265,7 @@ def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
                 "source_hash": model.source_hash,
                 "backend": model.backend,
                 "natural_frequencies_hz": list(model.natural_frequencies_hz),
+                **_layout_keys(model),
             },
             "scenario": scenario.as_dict(),
             "weights": weights_to_dict(scenario.weights_for(model), model.state_names),
@@ -306,7 +320,8 @@ def format_table(metrics: dict) -> str:
     ]
     for case, m in metrics["cases"].items():
         decay = "/".join("-" if v is None else f"{v:.2f}" for v in m["vibration_decay_s"].values())
-        est = m.get("estimation_rms", {}).get("theta")
+        est_rms = m.get("estimation_rms", {})
+        est = est_rms.get("theta", est_rms.get(next(iter(m.get("joints", {})), "theta")))
         settle = m["settling_time_s"]
         rows.append(
             (

@@ -18,7 +18,9 @@ from flmgen.clierrors import library_errors
 @click.option("--case", default="all", show_default=True,
               type=click.Choice(["sdre", "kf-hub", "kf-full", "all"]), help="Which case(s) to run.")
 @click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s), finite, at most 1e6.")
-@click.option("--reference", default=1.57, show_default=True, type=float, help="Hub-angle step (rad), finite, |step| <= 100.")
+@click.option("--reference", default="1.57", show_default=True, metavar="RAD[,RAD...]",
+              help="Hub-angle step (rad), finite, |step| <= 100; for a chain one step per joint, comma-separated "
+                   "(e.g. 1.57,-0.785).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the simulated noise (>= 0).")
 @click.option("--out", default=None, type=click.Path(path_type=Path),
               help="Output folder, replaced whole (flmgen marks its folders; a non-empty folder without the mark is "
@@ -68,8 +70,9 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     options = LoopOptions(control_rate_hz=control_rate, substeps=substeps, record_rate_hz=record_rate)
     model = load_model(model_name, backend=backend)
     weights = _weights(model, weights_on, weights_file, weights_r, weights_q0, weights_q2)
-    scenario = Scenario(reference=reference, duration=duration, seed=seed, weights_on=weights_on, solver=solver,
-                        fallback=fallback, loop=loop, options=options, weights=weights)
+    scenario = Scenario(reference=parse_reference(reference), duration=duration, seed=seed, weights_on=weights_on,
+                        solver=solver, fallback=fallback, loop=loop, options=options, weights=weights)
+    scenario.reference_for(model)  # one angle per joint, before any run
     if quiet:
         runs = run_scenario(model, cases, scenario)
     elif not sys.stderr.isatty():
@@ -100,6 +103,25 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
                f"{'' if no_figures else ' and figures'} to {out}")
 
 
+def parse_reference(text: str) -> float | tuple[float, ...]:
+    """``--reference``: one number (a float) or comma-separated numbers (a tuple, one per joint).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--reference`` when an entry is not a number (range checks: :class:`flmgen.scenario.Scenario`).
+    """
+    from flmgen.errors import ParameterError
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise ParameterError(f"reference (--reference) must be a number or comma-separated numbers (one per "
+                             f"joint), got {text!r}") from None
+    return values[0] if len(values) == 1 else values
+
+
 def default_out(model_name: str) -> Path:
     """``results/<model name>``: the last component of a model folder path, or the name itself."""
     name = Path(str(model_name)).name or "model"
@@ -113,7 +135,10 @@ def _weights(model, weights_on, weights_file, weights_r, weights_q0, weights_q2)
 
     if weights_file is None and weights_r is None and weights_q0 is None and weights_q2 is None:
         return None
-    base = paper_weights(model.n_modes, on=weights_on)
+    from flmgen.layout import model_layout
+
+    lay = model_layout(model)
+    base = paper_weights(model.n_modes, on=weights_on, layout=lay if lay.multi else None)
     names = model.state_names
     w = load_weights(weights_file, names, base) if weights_file is not None else base
     if click.get_current_context().get_parameter_source("weights_on") == click.core.ParameterSource.COMMANDLINE:

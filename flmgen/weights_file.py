@@ -148,6 +148,6 @@ def _parse_float(s: str, where: str) -> float:
 
 def weights_to_dict(w: Weights, state_names: Sequence[str]) -> dict:
     """JSON-ready ``{"r", "on", "q0": {state: v}, "q2": {state: v}}``."""
-    return {"r": float(w.r), "on": w.on,
+    return {"r": float(w.r) if isinstance(w.r, float) else [float(v) for v in w.r], "on": w.on,
             "q0": {n: float(v) for n, v in zip(state_names, w.base)},
             "q2": {n: float(v) for n, v in zip(state_names, w.gain)}}

@@ -438,3 +438,149 @@ def test_the_two_input_step_compiles_cleanly_with_warnings_as_errors(pair_folder
                  flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"), include_dirs=[pair_folder],
                  symbols=("pair_sdre_control",))
     assert ctypes.sizeof(ctypes.c_double) == 8
+
+
+# --- scenario, metrics, figures and the CLI -----------------------------------------------
+@pytest.fixture(scope="module")
+def compiled_runs(pair_c):
+    """The sdre case on the compiled path, 5 s: the pair with (r1, r2) and flm2 with r1 and with r2."""
+    single_c = load_model(GENERATED / "flm2", backend="c")
+    run2 = run_case(pair_c, "sdre", Scenario(reference=REFS, duration=5.0, solver="fast"))
+    runs1 = [run_case(single_c, "sdre", Scenario(reference=r, duration=5.0, solver="fast")) for r in REFS]
+    return single_c, run2, runs1
+
+
+def test_per_joint_and_per_link_metrics_equal_the_single_link_metrics(pair_c, compiled_runs):
+    from flmgen.metrics import run_metrics
+
+    single_c, run2, runs1 = compiled_runs
+    m2 = run_metrics(run2, pair_c)
+    assert list(m2["joints"]) == ["theta1", "theta2"] and list(m2["links"]) == ["1", "2"]
+    for j, (name, r1) in enumerate(zip(("theta1", "theta2"), runs1)):
+        m1 = run_metrics(r1, single_c)
+        joint, link = m2["joints"][name], m2["links"][str(j + 1)]
+        assert joint["reference_rad"] == REFS[j]
+        assert np.isfinite(m1["settling_time_s"])  # 5 s is enough for the paper's weights
+        for key in ("settling_time_s", "overshoot_pct", "final_theta_rad", "peak_torque_Nm"):
+            assert joint[key] == pytest.approx(m1[key], rel=1e-7, abs=1e-12), key
+        for k, mode in enumerate(("delta1", "delta2")):
+            pair_mode = f"delta{j + 1}_{k + 1}"
+            assert link["peak_delta_m"][pair_mode] == pytest.approx(m1["peak_delta_m"][mode], rel=1e-7)
+            assert link["vibration_decay_s"][pair_mode] == pytest.approx(m1["vibration_decay_s"][mode], rel=1e-7)
+        assert link["peak_tip_deflection_m"] == pytest.approx(m1["peak_tip_deflection_m"], rel=1e-7)
+    assert m2["settling_time_s"] == max(v["settling_time_s"] for v in m2["joints"].values())
+    assert m2["peak_torque_Nm"] == max(v["peak_torque_Nm"] for v in m2["joints"].values())
+    assert set(m2["vibration_decay_s"]) == {"delta1_1", "delta1_2", "delta2_1", "delta2_2"}
+
+
+def test_chain_figures_per_joint_and_per_link(pair_c, compiled_runs, tmp_path):
+    from flmgen.figures import write_figures
+
+    _, run2, _ = compiled_runs
+    kf = run_case(pair_c, "kf-hub", Scenario(reference=REFS, duration=0.1, solver="fast"))
+    paths = write_figures({"sdre": run2, "kf-hub": kf}, tmp_path, pair_c)
+    names = [p.name for p in paths]
+    assert names[:4] == ["sdre_torque_joint1.png", "sdre_angle_joint1.png", "sdre_torque_joint2.png",
+                         "sdre_angle_joint2.png"]
+    assert "sdre_link2_mode2.png" in names and "kf_angle_joint2.png" in names and "kf_link1_mode1.png" in names
+    assert len(names) == 4 + 4 + 2 + 4 and all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_a_reference_count_that_does_not_fit_the_joints_is_refused(pair, single):
+    with pytest.raises(ParameterError, match=r"--reference.*2 angle"):
+        run_case(pair, "sdre", Scenario(reference=1.57, duration=0.01))
+    with pytest.raises(ParameterError, match=r"--reference.*1 angle"):
+        run_case(single, "sdre", Scenario(reference=(1.0, 2.0), duration=0.01))
+    with pytest.raises(ParameterError, match="--reference"):
+        Scenario(reference=(1.0, float("nan")))
+    assert np.array_equal(Scenario(reference=REFS).x_ref_for(pair), _x_ref(*REFS))
+
+
+def _pair_numpy_folder(pair_folder):
+    """The pair folder with a pair.py that builds the module (so load_model can import it by path)."""
+    from pathlib import Path
+
+    tests = Path(__file__).resolve().parent
+    (pair_folder / "pair.py").write_text(
+        f"import sys\nsys.path.insert(0, {str(tests)!r})\nfrom pair_model import make_module as _make\n"
+        "globals().update(vars(_make()))\n")
+    return pair_folder
+
+
+def test_simulate_cli_runs_a_two_joint_model_with_one_reference_per_joint(pair_folder, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    folder = _pair_numpy_folder(pair_folder)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--reference", "1.57,-0.785", "--case",
+                                    "all", "--duration", "0.01", "--loop", "sampled", "--solver", "fast",
+                                    "--record-rate", "1000", "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["scenario"]["reference"] == [1.57, -0.785] and doc["model"]["n_inputs"] == 2
+    assert doc["cases"]["kf-full"]["joints"]["theta2"]["reference_rad"] == -0.785
+    assert (out / "sdre.csv").read_text().splitlines()[0].startswith("t,u1,u2,theta1,theta1_dot,theta2")
+    assert (out / "kf_link2_mode2.png").is_file() and not (out / "fig2_control_input.png").exists()
+    for ref, n in (("1.57", 2), ("1,2,3", 2)):
+        res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--reference", ref, "--duration", "0.01",
+                                        "--out", str(tmp_path / "bad"), "-q"])
+        assert res.exit_code == 2 and "error:" in res.output and "--reference" in res.output, res.output
+        assert f"needs {n} angle" in res.output and not (tmp_path / "bad").exists()
+
+
+def test_simulate_cli_refuses_two_references_for_a_single_link_and_a_non_number(tmp_path):
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    for ref in ("1.57,-0.785", "abc", "1.57,"):
+        res = CliRunner().invoke(main, ["simulate", "--reference", ref, "--duration", "0.01", "--out",
+                                        str(tmp_path / "o"), "-q"])
+        assert res.exit_code == 2 and res.output.startswith("error:") and "--reference" in res.output, res.output
+        assert "Traceback" not in res.output and not (tmp_path / "o").exists()
+
+
+def test_pointwise_checks_of_the_pair(pair, single):
+    from flmgen.checks import check_model, measurement_matrix, sample_states
+
+    X = sample_states(pair, 4, seed=1)
+    assert X.shape == (12, 4) and np.abs(X[[0, 2]]).max() <= np.pi and np.abs(X[[4, 6, 8, 10]]).max() <= 0.02
+    h = measurement_matrix(pair, "hub-modes")
+    assert [int(np.argmax(r)) for r in h] == [0, 2, 4, 6, 8, 10]
+    assert measurement_matrix(pair, "tip").shape == (2, 12)
+    rep2, rep1 = check_model(pair, samples=4), check_model(single, samples=4)
+    assert rep2.controllable_everywhere and rep1.controllable_everywhere
+    # the hub-frame tip sensors of both links cannot observe the joint angles (nothing depends on them)
+    assert rep2.observable_everywhere["hub"] and not rep2.observable_everywhere["tip"]
+    assert rep1.observable_everywhere == rep2.observable_everywhere
+
+
+@pytest.mark.parametrize("name", ["flm2", "flm2_hub"])
+def test_one_input_step_renders_exactly_the_committed_files(name):
+    """The NU > 1 branches of the step templates leave a single-link model's step byte for byte as committed."""
+    import json
+
+    from flmgen.derive.emit import render_embedded_step, step_context
+
+    folder = GENERATED / name
+    desc = json.loads((folder / "model.json").read_text())
+    assert step_context(desc)["nu"] == 1
+    files = render_embedded_step(desc)
+    for fname in (f"{name}_sdre.c", f"{name}_sdre.h", f"{name}_care.c", f"{name}_care.h"):
+        assert files[fname] == (folder / fname).read_text(), fname
+
+
+def test_the_step_refuses_gravity_with_several_inputs(pair_module):
+    from pair_model import description
+
+    from flmgen.derive.emit import step_context
+
+    desc = {**description(pair_module), "features": {"gravity": True}}
+    with pytest.raises(ValueError, match="gravity for one input only"):
+        step_context(desc)
+    ctx = step_context(description(pair_module))
+    assert ctx["nu"] == 2 and ctx["paper"]["kf_full_idx"] == [0, 2, 4, 6, 8, 10] and ctx["paper"]["kf_hub_p"] == 2
