@@ -6,7 +6,7 @@ the modal displacements, ``R = 2``, evaluated on the tracking error. A file
 (``flmgen simulate --weights FILE``) overrides any of them::
 
     [weights]
-    r = 0.5                      # R, 1/(N m)^2, > 0
+    r = 0.5                      # R, 1/(N m)^2, > 0 (a chain: a list, one per joint torque, R = diag(r))
     on = "error"                 # or "state": what z is
     q0 = [1, 1, 1, 1, 1, 1]      # one value per state, in the model's state order, > 0
     q2 = {delta1 = 400.0}        # or per state by name (the others keep their default), >= 0
@@ -88,7 +88,12 @@ def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights
     unknown = sorted(set(doc) - set(KEYS))
     if unknown:
         raise ParameterError(f"{source}: unknown key(s) {', '.join(unknown)}; use {', '.join(KEYS)}")
-    r = _number(doc["r"], f"{source}.r", positive=True) if "r" in doc else base.r
+    if "r" in doc and isinstance(doc["r"], (list, tuple)):  # one R per joint torque (a chain): R = diag(r)
+        if not doc["r"]:
+            raise ParameterError(f"{source}.r must be a number or a non-empty list (one per input)")
+        r = tuple(_number(v, f"{source}.r[{i}]", positive=True) for i, v in enumerate(doc["r"]))
+    else:
+        r = _number(doc["r"], f"{source}.r", positive=True) if "r" in doc else base.r
     on = doc.get("on", base.on)
     if on not in WEIGHT_ON:
         raise ParameterError(f"{source}.on must be one of {', '.join(WEIGHT_ON)}, got {on!r}")

@@ -584,3 +584,25 @@ def test_the_step_refuses_gravity_with_several_inputs(pair_module):
         step_context(desc)
     ctx = step_context(description(pair_module))
     assert ctx["nu"] == 2 and ctx["paper"]["kf_full_idx"] == [0, 2, 4, 6, 8, 10] and ctx["paper"]["kf_hub_p"] == 2
+
+
+def test_saturation_and_held_gains_agree_between_the_compiled_and_python_two_input_loops(pair, pair_c):
+    opts = LoopOptions(control_rate_hz=10000.0, record_rate_hz=1000.0, u_max=1.0, gain_every=3)
+    sc = Scenario(reference=REFS, duration=0.02, solver="fast", loop="sampled", options=opts)
+    run_py, run_c = run_case(pair, "kf-hub", sc), run_case(pair_c, "kf-hub", sc)
+    assert np.abs(run_py.u).max() == 1.0 and np.any(np.abs(run_py.u[:, 1]) < 1.0)  # both joints saturate at times
+    assert np.abs(run_py.x - run_c.x).max() <= 1e-8 * np.abs(run_py.x).max()
+    assert np.abs(run_py.u - run_c.u).max() <= 1e-8
+
+
+def test_a_weights_file_may_give_one_r_per_joint(pair, tmp_path):
+    from flmgen.weights_file import load_weights
+
+    path = tmp_path / "w.toml"
+    path.write_text("[weights]\nr = [0.5, 8.0]\n")
+    base = paper_weights(pair.n_modes, layout=model_layout(pair))
+    w = load_weights(path, pair.state_names, base)
+    assert np.array_equal(w.r_vector(2), [0.5, 8.0])
+    path.write_text("[weights]\nr = [0.5, -8.0]\n")
+    with pytest.raises(ParameterError, match=r"r\[1\]"):
+        load_weights(path, pair.state_names, base)
