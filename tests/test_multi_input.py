@@ -206,14 +206,21 @@ def test_compiled_two_input_loop_agrees_with_the_python_loop_with_the_same_noise
         assert np.abs(run_py.y - run_c.y).max() <= 1e-12
 
 
-def test_continuous_loop_of_the_pair_runs_with_two_torques(pair, single):
+@pytest.mark.parametrize("case", ["sdre", "kf-hub"])
+def test_continuous_loop_of_the_pair_runs_with_two_torques(pair, single, case):
     reg2 = SDRERegulator(pair, solver="fast")
+    est2 = SDREKalmanFilter(pair, case, solver="fast") if case != "sdre" else None
+    est1 = SDREKalmanFilter(single, case, solver="fast") if case != "sdre" else None
     opts = LoopOptions(record_rate_hz=1000.0)
-    run2 = run_continuous(pair, reg2, _x_ref(*REFS), 0.02, options=opts)
-    run1 = run_continuous(single, SDRERegulator(single, solver="fast"), _x_ref(*REFS)[PERM[1]], 0.02, options=opts)
+    xhat0 = np.zeros(12)
+    xhat0[3] = 0.02
+    run2 = run_continuous(pair, reg2, _x_ref(*REFS), 0.02, estimator=est2, xhat0=xhat0, options=opts)
+    run1 = run_continuous(single, SDRERegulator(single, solver="fast"), _x_ref(*REFS)[PERM[1]], 0.02,
+                          estimator=est1, xhat0=xhat0[PERM[1]], options=opts)
     assert run2.u.shape == (len(run2.t), 2)
     # different adaptive steps for the 12- and 6-state systems: equal to the integrator's tolerance only
     assert np.abs(run2.x[:, PERM[1]] - run1.x).max() <= 1e-3 * np.abs(run1.x).max()
+    assert np.abs(run2.u[:, 1] - run1.u).max() <= 1e-3 * np.abs(run1.u).max()
 
 
 # --- the embedded NU = 2 step -------------------------------------------------------------
