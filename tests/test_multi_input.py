@@ -219,8 +219,8 @@ def test_continuous_loop_of_the_pair_runs_with_two_torques(pair, single, case):
                           estimator=est1, xhat0=xhat0[PERM[1]], options=opts)
     assert run2.u.shape == (len(run2.t), 2)
     # different adaptive steps for the 12- and 6-state systems: equal to the integrator's tolerance only
-    assert np.abs(run2.x[:, PERM[1]] - run1.x).max() <= 1e-3 * np.abs(run1.x).max()
-    assert np.abs(run2.u[:, 1] - run1.u).max() <= 1e-3 * np.abs(run1.u).max()
+    assert np.abs(run2.x[:, PERM[1]] - run1.x).max() <= 1e-4 * np.abs(run1.x).max()
+    assert np.abs(run2.u[:, 1] - run1.u).max() <= 1e-4 * np.abs(run1.u).max()
 
 
 # --- the embedded NU = 2 step -------------------------------------------------------------
