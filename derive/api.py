@@ -54,9 +54,9 @@ class DeriveResult:
     seconds: float
 
 
-def default_name(n_modes: int, family: str) -> str:
-    """``flm<N>`` for clamped-free shapes, ``flm<N>_hub`` for hub-exact ones."""
-    return f"flm{n_modes}" + ("" if family == "clamped-free" else "_hub")
+def default_name(n_modes: int, family: str, parametric: bool = False) -> str:
+    """``flm<N>`` for clamped-free shapes, ``flm<N>_hub`` for hub-exact ones, ``flm<N>p`` parametric."""
+    return f"flm{n_modes}" + ("" if family == "clamped-free" else "_hub") + ("p" if parametric else "")
 
 
 def validate_name(name: str) -> str:
@@ -130,7 +130,7 @@ def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None
 def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None,
                  family: str = "clamped-free", name: str | None = None,
                  out_dir: str | Path = "generated", force: bool = False,
-                 progress: Callable[[str], None] | None = None) -> DeriveResult:
+                 progress: Callable[[str], None] | None = None, parametric: bool = False) -> DeriveResult:
     """Derive a model and write the folder ``out_dir/name/``.
 
     The folder holds ``name.py`` (NumPy module), ``name.h``/``name.c`` (C
@@ -151,6 +151,10 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
         Derive again even if model.json's input hash matches.
     progress : callable, optional
         Receives stage messages.
+    parametric : bool
+        Emit a parametric model (:mod:`flmgen.derive.parametric`): the physical parameters are
+        run-time arguments (``params=None`` in NumPy, ``NAME_params`` / ``NAME_consts`` in C),
+        *params* their defaults; default name ``flm<N>p``. Clamped-free shapes only.
 
     Raises
     ------
@@ -161,18 +165,22 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
     """
     t0 = time.perf_counter()
     n_modes, family = validate_modes(n_modes, family)
+    if parametric:
+        from flmgen.derive.parametric import check_family
+
+        check_family(family)
     if not isinstance(params, BeamParams):
         params = load_params(params)
-    name = validate_name(default_name(n_modes, family) if name is None else name)
+    name = validate_name(default_name(n_modes, family, parametric) if name is None else name)
     folder = Path(out_dir) / name
-    wanted = input_hash(params, family, n_modes, generator_fingerprint())
+    wanted = input_hash(params, family, n_modes, generator_fingerprint(), parametric)
     desc, reused = None, False
     existing = folder / "model.json"
     if not force and existing.is_file():
         desc = _reusable(existing, wanted, name, progress)
         reused = desc is not None
     if desc is None:
-        desc = build_description(params, family, n_modes, name, progress)
+        desc = build_description(params, family, n_modes, name, progress, parametric=parametric)
     if progress:
         progress("common subexpressions and rendering")
     files = render(desc)

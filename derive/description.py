@@ -57,11 +57,13 @@ def generator_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def input_hash(params: BeamParams, family: str, n_modes: int, fingerprint: str) -> str:
+def input_hash(params: BeamParams, family: str, n_modes: int, fingerprint: str, parametric: bool = False) -> str:
     """Hash of everything the generated model depends on."""
     body = {"params": params.as_dict(), "family": family, "n_modes": n_modes, "generator": fingerprint}
     if any(params.features.values()):
         body["features"] = params.features
+    if parametric:
+        body["parametric"] = True
     text = json.dumps(body, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -183,7 +185,7 @@ def _matrix_strings(m: sp.Matrix) -> list[list[str]]:
 
 
 def build_description(params: BeamParams, family: str, n_modes: int, name: str,
-                      progress: Callable[[str], None] | None = None) -> dict:
+                      progress: Callable[[str], None] | None = None, parametric: bool = False) -> dict:
     """Derive the model and return its description (JSON-ready, see module docstring).
 
     Parameters
@@ -195,8 +197,18 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         Model name (module and C prefix).
     progress : callable, optional
         Called with a short message at each stage.
+    parametric : bool
+        Add the ``parametric`` section (:mod:`flmgen.derive.parametric`): the parameters become
+        run-time arguments of the generated code, *params* their defaults (clamped-free only).
     """
     say = progress or (lambda msg: None)
+    extra_section = {}
+    if parametric:
+        from flmgen.derive.parametric import check_family, parametric_section
+
+        check_family(family)
+        say("dimensionless modal table (50-digit)")
+        extra_section["parametric"] = parametric_section(params, family, n_modes)
     fingerprint = generator_fingerprint()
     say("mode shapes and modal integrals (50-digit)")
     md = modal_data(params, family, n_modes)
@@ -227,7 +239,7 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "format": FORMAT_VERSION,
         "name": name,
         "generator": {"name": "flmgen", "version": flmgen.__version__, "fingerprint": fingerprint},
-        "input_hash": input_hash(params, family, n_modes, fingerprint),
+        "input_hash": input_hash(params, family, n_modes, fingerprint, parametric),
         "params": params.as_dict(),
         "params_units": params.units(),
         "features": params.features,
@@ -246,6 +258,7 @@ def build_description(params: BeamParams, family: str, n_modes: int, name: str,
         "exact_frequencies_hz": list(md.exact_hz),
         "sdc_parameterisations": {"alpha=1": "christoffel", "alpha=0": "paper"},
         "expressions": expressions,
+        **extra_section,
     })
 
 
@@ -401,7 +414,7 @@ def validate_description(desc: object) -> str | None:
             return f"missing key {key!r}"
         if not isinstance(desc[key], kind) or isinstance(desc[key], bool):
             return f"key {key!r} is not a {getattr(kind, '__name__', kind)}"
-    extra = sorted(set(desc) - set(SCHEMA))
+    extra = sorted(set(desc) - set(SCHEMA) - {"parametric"})
     if extra:
         return f"unknown key {extra[0]!r}"
     if desc["format"] != FORMAT_VERSION:
@@ -455,6 +468,12 @@ def validate_description(desc: object) -> str | None:
             return f"expression {key!r} is missing or has the wrong shape"
     if set(ex) != set(shapes) | {"sdc_numerator"} | set(FEATURE_EXPRESSIONS):
         return "unknown or missing expressions"
+    par = desc.get("parametric")
+    if par is not None and not (isinstance(par, dict) and isinstance(par.get("params"), list)
+                                and isinstance(par.get("formulas"), dict)
+                                and isinstance(par.get("structural_zeros"), list)
+                                and set(par["formulas"]) == set(desc["constants"])):
+        return "the parametric section is malformed"
     if content_hash(desc) != desc["content_hash"]:
         return "content hash does not match: the file was edited or damaged"
     return None

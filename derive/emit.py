@@ -138,7 +138,10 @@ def _expressions(desc: dict) -> dict:
     syms = ex["syms"]
     # Constants that are exactly zero (orthogonal modes) are substituted, so the
     # generated code carries no dead terms.
-    zeros = {syms.constants[k]: 0 for k, v in desc["constants"].items() if v == 0.0}
+    # A parametric model drops only the constants that are zero for every parameter set.
+    par = desc.get("parametric")
+    zero_names = par["structural_zeros"] if par else [k for k, v in desc["constants"].items() if v == 0.0]
+    zeros = {syms.constants[k]: 0 for k in zero_names}
     return {k: _subs(v, zeros) for k, v in ex.items()}
 
 
@@ -174,7 +177,12 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
     const_lines = [(k, repr(float(consts[k]))) for k in sorted(consts)]
     params = desc["params"]
     units = desc["params_units"]
+    par = desc.get("parametric")
+    if par:
+        params = {p["name"]: p["default"] for p in par["params"]}
+        units = {p["name"]: p["unit"] for p in par["params"]}
     return {
+        **_numpy_parametric(desc, blocks, sorted(consts)),
         "d": desc,
         "n": n,
         "nq": nq,
@@ -216,6 +224,41 @@ STEP_STATUS: tuple[tuple[int, str, str], ...] = (
 )
 #: Regularisation steps of the "regularize" fallback (Q + eps*max|Q|*I), as flmgen.sdre.
 REGULARIZE_EPS: tuple[float, ...] = (1e-8, 1e-6, 1e-4)
+
+
+def _numpy_parametric(desc: dict, blocks: dict, const_names: list[str]) -> dict:
+    """Signature suffixes, per-function constants prologues and the parameter code (parametric models).
+
+    For a fixed model every string is empty, so its module renders exactly as before.
+    ``ps``: the extra parameter of every function; ``pa``: passing it on; ``pro``: the line(s)
+    binding the constants a function body uses (locals shadowing the module's default constants).
+    """
+    par = desc.get("parametric")
+    names = ("dynamics", "mass", "stiffness", "coriolis_vector", "coriolis_matrix", "sdc", "jacobian", "damping",
+             "equilibrium", "sdc_about", "tip_position", "output", "tip", "energy", "mode_shapes")
+    if not par:
+        return {"ps": "", "pa": "", "pak": "", "pro": dict.fromkeys(names, ""), "param_block": ""}
+    from flmgen.derive.parametric import numpy_source
+
+    known = set(const_names)
+
+    def used(*blks) -> list[str]:
+        text = " ".join(code for b in blks for pair in (b.temps + b.outputs) for code in pair)
+        return sorted(known & set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", text)))
+
+    def prologue(*blks) -> str:
+        u = used(*blks)
+        if not u:
+            return ""
+        return ("    _k = _consts(params)\n    " + ", ".join(u) + ", = " + ", ".join(f'_k["{k}"]' for k in u)
+                + "\n")
+
+    pro = {k: prologue(blocks[k]) for k in names if k in blocks and k != "equilibrium"}
+    pro["equilibrium"] = prologue(blocks["equilibrium"], blocks["equilibrium_torque"])
+    pro.setdefault("sdc_about", "")
+    pro["mode_shapes"] = "    L, MODE_SHAPES = _shapes_at(params)\n"
+    return {"ps": ", params=None", "pa": ", params", "pak": ", params=params", "pro": pro,
+            "param_block": numpy_source(par, desc["n_modes"])}
 
 
 def _paper_settings(desc: dict) -> dict:
@@ -293,8 +336,11 @@ def c_context(desc: dict) -> dict:
     ex = _expressions(desc)
     syms = ex["syms"]
     ns, nq = desc["n_states"], desc["n_coords"]
-    x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
-    q_slots = {s.name: f"q[{i}]" for i, s in enumerate(syms.q)}
+    par = desc.get("parametric")
+    # parametric: the constants are fields of the caller's NAME_consts *c
+    c_slots = {k: f"c->{k}" for k in desc["constants"]} if par else {}
+    x_slots = {**c_slots, **{s.name: f"x[{i}]" for i, s in enumerate(syms.x)}}
+    q_slots = {**c_slots, **{s.name: f"q[{i}]" for i, s in enumerate(syms.q)}}
     px, pq = _CPrinter(x_slots), _CPrinter(q_slots)
     # the added functions: x[], x_eq[] (xe), the accelerations qdd[] and theta_ref
     all_slots = {**x_slots, **{f"{s.name}_eq": f"xe[{i}]" for i, s in enumerate(syms.x)},
@@ -311,7 +357,8 @@ def c_context(desc: dict) -> dict:
         **base,
         **step_context(desc),
         # exactly-zero constants were substituted away; C would flag them unused
-        "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0],
+        "c_const_lines": [] if par else [(k, v) for k, v in base["const_lines"] if float(v) != 0.0],
+        **_c_parametric(desc),
         "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
         "cblocks": {
             "mass": _block(flat("M", M, nq, True), pq),
@@ -328,6 +375,23 @@ def c_context(desc: dict) -> dict:
         },
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
     }
+
+
+def _c_parametric(desc: dict) -> dict:
+    """C insertions of a parametric model (all empty for a fixed model, which renders as before).
+
+    ``cps``: the first parameter of every model function (``const NAME_consts *c, ``); ``cpa``:
+    passing it on; ``cpro``: the prologue that marks it used; ``c_param_decls`` / ``c_param_defs``:
+    the parameter types and functions (:mod:`flmgen.derive.parametric`).
+    """
+    par = desc.get("parametric")
+    if not par:
+        return {"cps": "", "cpa": "", "cpro": "", "c_param_decls": "", "c_param_defs": ""}
+    from flmgen.derive.parametric import c_definitions, c_types
+
+    name, n = desc["name"], desc["n_modes"]
+    return {"cps": f"const {name}_consts *c, ", "cpa": "c, ", "cpro": "    (void)c;\n",
+            "c_param_decls": c_types(par, name, n), "c_param_defs": c_definitions(par, name, n)}
 
 
 def step_context(desc: dict) -> dict:
@@ -349,6 +413,42 @@ def step_context(desc: dict) -> dict:
         "step_status": STEP_STATUS,
         "paper": _paper_settings(desc),
         "has_gravity": bool((desc.get("features") or {}).get("gravity")),
+        "step_par": _step_parametric(desc),
+    }
+
+
+def _step_parametric(desc: dict) -> dict:
+    """Insertions of the embedded step for a parametric model (all empty for a fixed model).
+
+    Each config struct gets ``NAME_params params`` (validated by ``NAME_params_check`` on every
+    call, a failure is BAD_CONFIG); each workspace keeps the constants built from the last
+    parameters (rebuilt only when they change) and passes them to the model functions.
+    """
+    keys = ("include", "cfg_field", "ws_field", "helpers", "paper", "sdre_check", "kf_check", "mc")
+    if not desc.get("parametric"):
+        return dict.fromkeys(keys, "")
+    name, up = desc["name"], desc["name"].upper()
+    gravity = bool((desc.get("features") or {}).get("gravity"))
+    call = "sd_params(&cfg->params, &ws->params_used, &ws->consts, &ws->have_consts)"
+    return {
+        "include": f'#include "{name}.h"\n',
+        "cfg_field": f"    {name}_params params;      /* the model's parameters ({name}.h), validated on every call */\n",
+        "ws_field": (f"    {name}_params params_used;  /* the parameters ws->consts were built from */\n"
+                     f"    {name}_consts consts;\n    int have_consts;\n"),
+        "helpers": (f"\n/* Validate the config's parameters (every call); rebuild the workspace's constants when they\n"
+                    f" * changed. Returns -1 (invalid), 0 (unchanged) or 1 (rebuilt). */\n"
+                    f"static int sd_params(const {name}_params *p, {name}_params *used, {name}_consts *c, int *have)\n"
+                    f"{{\n    if ({name}_params_check(p) != {up}_PARAMS_OK) return -1;\n"
+                    f"    if (*have && memcmp(p, used, sizeof *p) == 0) return 0;\n"
+                    f"    (void){name}_consts_init(p, c);\n    *used = *p;\n    *have = 1;\n    return 1;\n}}\n"),
+        "paper": f"    c.params = {name}_params_default();\n",
+        "sdre_check": (f"    {{\n        const int changed = {call};\n"
+                       f"        if (changed < 0) return {up}_STEP_BAD_CONFIG;\n"
+                       + ("        if (changed > 0) ws->have_eq = 0; /* the equilibrium depends on them */\n"
+                          if gravity else "")
+                       + "    }\n"),
+        "kf_check": f"    if ({call} < 0) return {up}_STEP_BAD_CONFIG;\n",
+        "mc": "&ws->consts, ",
     }
 
 

@@ -23,7 +23,8 @@ def read_inputs(path: str | Path) -> dict:
     Returns
     -------
     dict
-        ``{"name", "n_modes", "family", "params" (BeamParams), "out_dir" (the folder above the model's)}``
+        ``{"name", "n_modes", "family", "params" (BeamParams), "out_dir" (the folder above the model's),
+        "parametric" (bool)}``
 
     Raises
     ------
@@ -63,7 +64,7 @@ def read_inputs(path: str | Path) -> dict:
             mapping[table] = section
     params = params_from_mapping(mapping, f"{p} (params)")
     return {"name": desc["name"], "n_modes": desc["n_modes"], "family": desc["mode_family"], "params": params,
-            "out_dir": p.resolve().parent.parent}
+            "out_dir": p.resolve().parent.parent, "parametric": "parametric" in desc}
 
 
 def regenerate_command(desc: dict) -> str:

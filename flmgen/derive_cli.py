@@ -29,9 +29,12 @@ FAMILIES = ("clamped-free", "hub-exact")
               help="Regenerate from a model's model.json (its parameters, shapes, modes and name); "
                    "the model goes back to the folder that holds it unless --out is given.")
 @click.option("--force", is_flag=True, help="Derive again even when model.json is up to date.")
+@click.option("--parametric", is_flag=True,
+              help="Physical parameters as run-time arguments (defaults: --params); clamped-free shapes only; "
+                   "default name flm<N>p.")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the files written.")
 @library_errors
-def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet):
+def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet, parametric):
     """Derive an N-mode model: its NumPy module, C module, embedded SDRE step and model.json.
 
     Writes OUT/NAME/ (see the README for the files) and prints the natural
@@ -51,6 +54,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
         inputs = read_inputs(from_file)
         n_modes, params_file, shapes = inputs["n_modes"], inputs["params"], inputs["family"]
         name = name or inputs["name"]
+        parametric = parametric or inputs["parametric"]
         if ctx.get_parameter_source("out_dir") is click.core.ParameterSource.DEFAULT:
             out_dir = inputs["out_dir"]
     from flmgen.atomic import check_destination
@@ -58,8 +62,12 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
     from flmgen.derive.modes import validate_modes
 
     n_modes, shapes = validate_modes(n_modes, shapes)
-    check_destination(os.path.join(out_dir, validate_name(default_name(n_modes, shapes) if name is None else name)),
-                      "flmgen derive")
+    if parametric:
+        from flmgen.derive.parametric import check_family
+
+        check_family(shapes)
+    check_destination(os.path.join(out_dir, validate_name(default_name(n_modes, shapes, parametric)
+                                                          if name is None else name)), "flmgen derive")
 
     def progress(msg: str) -> None:
         if not quiet:
@@ -67,11 +75,14 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
 
     params = params_file if isinstance(params_file, BeamParams) else load_params_reporting(params_file)
     res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name,
-                       out_dir=out_dir, force=force, progress=progress)
+                       out_dir=out_dir, force=force, progress=progress, parametric=parametric)
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
                    f"{d['n_states']} states, source hash {d['input_hash'][:12]}")
+        if parametric:
+            click.echo("  parametric: run-time parameters " + ", ".join(p["name"] for p in d["parametric"]["params"])
+                       + " (the numbers below are at the defaults)")
         click.echo("  " + beam_summary(params))
         for line in physics_summary(params):
             click.echo("  " + line)

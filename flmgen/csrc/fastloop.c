@@ -34,6 +34,18 @@
 
 #define NS FL(_SDRE_NS)
 
+/* A parametric model (-DFL_PARAMETRIC): the plant runs on the constants the controller step built
+ * from its config's parameters (sws->consts, rebuilt whenever sc->params change). */
+#ifdef FL_PARAMETRIC
+typedef const FL(_consts) *fl_mc;
+#define FL_MC(sws) (&(sws)->consts)
+#define FL_F(mc, x, u, o) FL(_f)((mc), (x), (u), (o))
+#else
+typedef const void *fl_mc;
+#define FL_MC(sws) NULL
+#define FL_F(mc, x, u, o) ((void)(mc), FL(_f)((x), (u), (o)))
+#endif
+
 typedef struct fl_config {
     int n_steps, substeps, rec_every, gain_every;
     double dt;
@@ -69,17 +81,17 @@ static int fl_outside(const fl_config *c, const double *x)
     return 0;
 }
 
-static void fl_plant_rk4(double *x, double u, double h)
+static void fl_plant_rk4(fl_mc mc, double *x, double u, double h)
 {
     double k1[NS], k2[NS], k3[NS], k4[NS], t[NS];
     int i;
-    FL(_f)(x, u, k1);
+    FL_F(mc, x, u, k1);
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k1[i];
-    FL(_f)(t, u, k2);
+    FL_F(mc, t, u, k2);
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k2[i];
-    FL(_f)(t, u, k3);
+    FL_F(mc, t, u, k3);
     for (i = 0; i < NS; ++i) t[i] = x[i] + h * k3[i];
-    FL(_f)(t, u, k4);
+    FL_F(mc, t, u, k4);
     for (i = 0; i < NS; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
@@ -138,7 +150,7 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
         if (k == c->n_steps) break;
         if (c->has_torque_noise) w = *noise++;
         for (s = 0; s < c->substeps; ++s) {
-            fl_plant_rk4(x, u + w, h);
+            fl_plant_rk4(FL_MC(sws), x, u + w, h);
             if (c->has_filter && s > 0) {
                 status = FL(_kf_propagate)(kc, xh, u, y, h, kws, xn);
                 if (!fl_gain_applied(status)) return fl_stop(out, 4, status, (k + (double)s / c->substeps) * c->dt);
