@@ -96,19 +96,56 @@ def _scipy_retry(ctx, n, m, a, b, q, r, p) -> int:
 SCIPY_RETRY = RETRY_FN(_scipy_retry)
 
 
-def structs(ns: int):
-    """ctypes mirrors of ``NAME_sdre_config`` and ``NAME_kf_config`` for *ns* states."""
+def structs(ns: int, n_params: int = 0):
+    """ctypes mirrors of ``NAME_sdre_config`` and ``NAME_kf_config`` for *ns* states.
+
+    A parametric model's configs end with ``NAME_params params``, a struct of *n_params* doubles.
+    """
+    extra = [("params", _D * n_params)] if n_params else []
 
     class SdreConfig(ctypes.Structure):
         _fields_ = [("r", _D), ("q0", _D * ns), ("q2", _D * ns), ("alpha", _D), ("weights_on_error", ctypes.c_int),
-                    ("fallback", ctypes.c_int), ("regularize_eps", _D * 3)]
+                    ("fallback", ctypes.c_int), ("regularize_eps", _D * 3), *extra]
 
     class KfConfig(ctypes.Structure):
         _fields_ = [("p", ctypes.c_int), ("H", _D * (ns * ns)), ("V", _D * (ns * ns)), ("KWKt", _D * (ns * ns)),
                     ("noise_on_input", ctypes.c_int), ("w", _D), ("alpha", _D), ("fallback", ctypes.c_int),
-                    ("regularize_eps", _D * 3)]
+                    ("regularize_eps", _D * 3), *extra]
 
     return SdreConfig, KfConfig
+
+
+def param_layout(desc: dict) -> tuple[tuple[str, int, tuple[float, ...]], ...]:
+    """``NAME_params`` of a parametric model's description: ``(name, count, defaults)`` per field, in order;
+    ``()`` for a fixed model."""
+    par = desc.get("parametric")
+    if not par:
+        return ()
+    out = []
+    for p in par["params"]:
+        d = p["default"]
+        vals = tuple(float(v) for v in d) if isinstance(d, list) else (float(d),)
+        out.append((p["name"], len(vals), vals))
+    return tuple(out)
+
+
+def pack_params(layout, values: dict | None) -> list[float]:
+    """The doubles of ``NAME_params`` for *values* (a dict of the model's PARAMS keys; missing keys take the
+    defaults). Unknown keys or wrong counts are a ParameterError; the values themselves are validated by the
+    C step (``NAME_params_check``: a bad value is BAD_CONFIG)."""
+    values = values or {}
+    names = {nm for nm, _, _ in layout}
+    for key in values:
+        if key not in names:
+            raise ParameterError(f"unknown parameter {key!r} (known: {', '.join(sorted(names))})")
+    out: list[float] = []
+    for name, count, default in layout:
+        v = values.get(name, default)
+        items = list(v) if count > 1 or isinstance(v, (list, tuple, np.ndarray)) else [v]
+        if len(items) != count:
+            raise ParameterError(f"parameter {name!r} must have {count} value(s), got {len(items)}")
+        out += [_scalar(name, z) for z in items]
+    return out
 
 
 def _vector(name: str, a, n: int | None) -> np.ndarray:
@@ -138,6 +175,8 @@ class Library:
     SdreConfig: type
     KfConfig: type
     sizes: tuple[int, ...]
+    #: ``NAME_params`` fields of a parametric model (:func:`param_layout`), () for a fixed one
+    params_layout: tuple = ()
 
 
 _LIBS: dict[str, Library] = {}
@@ -156,7 +195,9 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     missing = [p.name for p in needed if not p.is_file()]
     if missing:
         raise ModelError(f"{folder} lacks {', '.join(missing)}: regenerate it with flmgen derive")
-    ns = int(json.loads((folder / "model.json").read_text())["n_states"])
+    desc = json.loads((folder / "model.json").read_text())
+    ns = int(desc["n_states"])
+    layout = param_layout(desc)
     # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.
@@ -170,7 +211,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     lib = ctypes.CDLL(path)
     sizes_fn = getattr(lib, f"{name}_sdre_sizes")
     sizes_fn.restype, sizes_fn.argtypes = ctypes.c_ulong, [ctypes.c_int]
-    sdre_t, kf_t = structs(ns)
+    sdre_t, kf_t = structs(ns, sum(count for _, count, _ in layout))
     sizes = tuple(int(sizes_fn(i)) for i in range(5))
     if (sizes[0], sizes[2], sizes[4]) != (ctypes.sizeof(sdre_t), ctypes.sizeof(kf_t), ctypes.sizeof(StepStats)):
         raise ModelError(f"{name}_sdre struct layout differs from this flmgen version: regenerate the model")
@@ -199,7 +240,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     getattr(lib, f"{name}_sdre_config_paper").restype = sdre_t
     getattr(lib, f"{name}_kf_config_paper").restype = kf_t
     getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int]
-    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes)
+    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes, layout)
     return out
 
 
@@ -218,6 +259,8 @@ class EmbeddedSDRE:
         L = library if library is not None else load_library(folder)
         self.name, self.ns, self.lib = L.name, L.ns, L.lib
         self._SdreConfig, self._KfConfig = L.SdreConfig, L.KfConfig
+        self.params_layout = L.params_layout
+        self._params = pack_params(self.params_layout, None)
         self.sdre_ws = ctypes.create_string_buffer(L.sizes[1])
         self.kf_ws = ctypes.create_string_buffer(L.sizes[3])
         self._fn = {k: getattr(self.lib, f"{self.name}_{k}") for k in
@@ -249,6 +292,18 @@ class EmbeddedSDRE:
             out.update(st.as_dict(prefix))
         return out
 
+    def set_params(self, values: dict | None) -> None:
+        """A parametric model's parameters (PARAMS keys; None: the defaults), written into every config made
+        afterwards (:meth:`sdre_config`, :meth:`kf_config`, the paper configs). ParameterError for a fixed model."""
+        if not self.params_layout:
+            raise ParameterError(f"model {self.name!r} is not parametric: its parameters are fixed in the code")
+        self._params = pack_params(self.params_layout, values)
+
+    def _with_params(self, cfg):
+        if self.params_layout:
+            cfg.params[:] = self._params
+        return cfg
+
     # --- configs ------------------------------------------------------------------
     def sdre_config(self, base, gain, r: float, alpha: float = 1.0, on_error: bool = True,
                     fallback: str = "hold", eps=REGULARIZE_EPS):
@@ -269,7 +324,7 @@ class EmbeddedSDRE:
         cfg.q0[:] = base.tolist()
         cfg.q2[:] = gain.tolist()
         cfg.regularize_eps[:] = eps.tolist()
-        return cfg
+        return self._with_params(cfg)
 
     def kf_config(self, H, V, alpha: float = 1.0, w: float | None = None, KWKt=None, fallback: str = "hold",
                   eps=REGULARIZE_EPS):
@@ -303,15 +358,15 @@ class EmbeddedSDRE:
             cfg.KWKt[:] = np.asarray(k, dtype=float).ravel().tolist()
         cfg.fallback = FALLBACK_CODES[fallback]
         cfg.regularize_eps[:] = _vector("eps", eps, 3).tolist()
-        return cfg
+        return self._with_params(cfg)
 
     def paper_sdre_config(self):
         """``NAME_sdre_config_paper()``."""
-        return getattr(self.lib, f"{self.name}_sdre_config_paper")()
+        return self._with_params(getattr(self.lib, f"{self.name}_sdre_config_paper")())
 
     def paper_kf_config(self, full: bool = True):
         """``NAME_kf_config_paper(full)`` (kf-full, or kf-hub for full=False)."""
-        return getattr(self.lib, f"{self.name}_kf_config_paper")(int(bool(full)))
+        return self._with_params(getattr(self.lib, f"{self.name}_kf_config_paper")(int(bool(full))))
 
     def _check_cfg(self, cfg, kind):
         if not isinstance(cfg, kind):

@@ -39,6 +39,7 @@ run's counts.
 from __future__ import annotations
 
 import ctypes
+import json
 import time
 from importlib import resources
 from pathlib import Path
@@ -80,6 +81,8 @@ def _library(folder: Path, name: str):
     driver = Path(str(resources.files("flmgen.csrc"))) / "fastloop.c"
     flags = (f"-DFL_PREFIX={name}", f"-DFL_UPREFIX={name.upper()}", f'-DFL_MODEL_H="{name}.h"',
              f'-DFL_SDRE_H="{name}_sdre.h"')
+    if "parametric" in json.loads((folder / "model.json").read_text()):  # the plant runs on the step's constants
+        flags += ("-DFL_PARAMETRIC",)
     lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop", extra_symbols=("fl_run",))
     key = id(lib.lib)
     if key not in _LOOPS:
@@ -153,6 +156,8 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
         raise ModelError(f"{model.folder} has {lib.ns} states in its C code, the model {ns}: regenerate it")
     emb = EmbeddedSDRE(model.folder, library=lib)
     emb.set_scipy_retry(scipy_retry)
+    if lib.params_layout:  # a parametric model runs at the model's parameters (flmgen.paramloop binds them)
+        emb.set_params({k: v for k, v in model.params.items() if any(k == nm for nm, _, _ in lib.params_layout)})
     rng = np.random.default_rng(0) if rng is None else rng
     n_steps = int(round(duration * opts.control_rate_hz))
     rec_every = max(1, int(round(opts.control_rate_hz / opts.record_rate_hz)))
@@ -229,6 +234,18 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
 
 
 def _raise_stop(code: int, out, opts: LoopOptions, fallback: str) -> None:
+    """Raise the error of a stopped run; a SimulationError carries ``kind``: "diverged" (the state or
+    estimate left the envelope or became non-finite) or "care_failed" (no gain to apply)."""
+    try:
+        _raise_stop_message(code, out, opts, fallback)
+    except SimulationError as exc:
+        status = int(out.step_status)
+        exc.kind = "care_failed" if code in (3, 4) and status in (STATUS["NO_GAIN"], STATUS["FAILED"]) \
+            else "diverged"
+        raise
+
+
+def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str) -> None:
     at = float(out.stop_at)
     status = int(out.step_status)
     diverged = (f"The sampled loop runs at {opts.control_rate_hz:g} Hz; raise the control rate "
