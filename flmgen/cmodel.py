@@ -54,7 +54,7 @@ class CModule:
             if hasattr(numpy_module, item):
                 setattr(self, item, getattr(numpy_module, item))
         self.library_path = build_shared([source], name, symbols=(f"{name}_f", f"{name}_sdc", f"{name}_mass_matrix"))
-        lib = ctypes.CDLL(str(self.library_path))
+        lib = _parametric_defaults(ctypes.CDLL(str(self.library_path)), name, numpy_module)
         ns, nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
         self._ns, self._nq = ns, nq
         self._cf = lib[f"{name}_f"]
@@ -205,6 +205,65 @@ class CModule:
         D = np.empty((self._nq, self._nq))
         self._c_damping(_ptr(D))
         return D
+
+
+class _BoundLibrary:
+    """A parametric model's library with every model function bound to the constants at the defaults.
+
+    ``lib[name]`` returns a callable ``(*args) -> fn(&consts, *args)`` whose ``argtypes`` /
+    ``restype`` may be set as for the fixed model's functions (the consts pointer is prepended).
+    """
+
+    class _Fn:
+        def __init__(self, fn, consts):
+            self._fn, self._consts = fn, consts
+
+        @property
+        def argtypes(self):
+            return self._fn.argtypes[1:]
+
+        @argtypes.setter
+        def argtypes(self, args):
+            self._fn.argtypes = [ctypes.c_void_p, *args]
+
+        @property
+        def restype(self):
+            return self._fn.restype
+
+        @restype.setter
+        def restype(self, res):
+            self._fn.restype = res
+
+        def __call__(self, *args):
+            return self._fn(ctypes.addressof(self._consts), *args)
+
+    def __init__(self, lib, consts):
+        self._lib, self._consts = lib, consts
+
+    def __getitem__(self, key):
+        return self._Fn(self._lib[key], self._consts)
+
+
+def _parametric_defaults(lib, name: str, numpy_module: Any):
+    """*lib* itself for a fixed model; for a parametric one (``resolve_params`` in its NumPy module) the
+    library bound to the constants of the defaults (``NAME_consts_init(NAME_params_default())``): the C
+    backend runs a parametric model at its default parameters (:mod:`flmgen.paramloop` runs others)."""
+    if not hasattr(numpy_module, "resolve_params"):
+        return lib
+    n_par = sum(len(v) if isinstance(v, tuple) else 1 for v in numpy_module.PARAMS.values())
+
+    class Params(ctypes.Structure):
+        _fields_ = [("v", ctypes.c_double * n_par)]
+
+    consts = (ctypes.c_double * len(numpy_module.constants()))()
+    default = lib[f"{name}_params_default"]
+    default.restype, default.argtypes = Params, []
+    p = default()
+    init = lib[f"{name}_consts_init"]
+    init.restype, init.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p]
+    if init(ctypes.byref(p), consts) != 0:
+        raise ModelError(f"{name}_consts_init rejected the model's own default parameters: regenerate it")
+    return _BoundLibrary(lib, consts)
 
 
 def finite_state(x, size: int) -> np.ndarray:

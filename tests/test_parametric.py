@@ -270,3 +270,40 @@ def test_c_params_check_statuses(models):
     assert fn(chk(None)).decode() == "NULL"
     # negative damping ratio
     assert fn(cm.consts({"damping_ratios": [0.01, -0.1]})[0]).decode() == "NOT_POSITIVE"
+
+
+def test_c_backend_and_fmu_of_a_parametric_model(models, tmp_path):
+    from flmgen.fmu import export_fmu
+    from flmgen.model import load_model
+
+    folder, pm = models["full"]
+    cm, nm = load_model(folder, backend="c"), load_model(folder)
+    rng = np.random.default_rng(21)
+    for x in _states(rng, pm.N_STATES, 3):  # the C backend runs a parametric model at its defaults
+        _close(cm.f(x, 0.4), pm.f(x, 0.4), "C backend f")
+        _close(cm.sdc(x, 0.5)[0], nm.sdc(x, 0.5)[0], "C backend sdc")
+        _close(cm.jacobian(x, 0.4)[0], pm.jacobian(x, 0.4)[0], "C backend jacobian")
+        _close(cm.energy(x), pm.energy(x), "C backend energy")
+    _close(cm.equilibrium(0.3)[0], pm.equilibrium(0.3)[0], "C backend equilibrium")
+    with pytest.raises(ParameterError, match="parametric"):
+        export_fmu(folder, out_dir=tmp_path)
+
+
+def test_regeneration_from_model_json_is_byte_identical(models, tmp_path):
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+    from flmgen.derive.regen import read_inputs
+
+    folder, _ = models["plain"]
+    assert read_inputs(folder / "model.json")["parametric"] is True
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    res = CliRunner().invoke(main, ["derive", "--from", str(folder / "model.json"), "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 0, res.output
+    after = {p.name: p.read_bytes() for p in (tmp_path / folder.name).iterdir() if p.is_file()}
+    assert after == before
+    # a fixed model at the same parameters has another input hash (never reused for the parametric one)
+    import json
+
+    desc = json.loads(before["model.json"])
+    assert "parametric" in desc and desc["parametric"]["structural_zeros"] == ["K_1_2", "M_1_2"]

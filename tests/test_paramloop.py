@@ -148,3 +148,24 @@ def test_embedded_step_validates_the_parameters_every_call(folders):
         emb.set_params({"colour": 1.0})
     with pytest.raises(ParameterError, match="not parametric"):
         fixed.set_params({})
+
+
+def test_gravity_payload_damping_sample_matches_a_fixed_model(tmp_path):
+    """The vertical-plane step (equilibrium tracking) of a parametric model with every feature."""
+    base = {**TABLE1, "payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81}
+
+    def toml(p):
+        return (_toml(p) + f"[payload]\nmass = {p['payload_mass']!r}\ninertia = {p['payload_inertia']!r}\n"
+                f"[damping]\nmodal_ratios = {list(p['damping_ratios'])!r}\n[gravity]\ng = {p['gravity']!r}\n"
+                "[options]\nforeshortening = true\n")
+
+    (tmp_path / "base.toml").write_text(toml({**base, "damping_ratios": [0.01, 0.01]}))
+    sample = {**base, "length": 0.85, "payload_mass": 0.14, "gravity": 9.7, "damping_ratios": [0.02, 0.005]}
+    (tmp_path / "sample.toml").write_text(toml(sample))
+    pfolder = derive_model(2, params=tmp_path / "base.toml", name="gp", out_dir=tmp_path, parametric=True).folder
+    ffolder = derive_model(2, params=tmp_path / "sample.toml", name="gfix", out_dir=tmp_path).folder
+    change = {k: sample[k] for k in ("length", "payload_mass", "gravity", "damping_ratios")}
+    res = load(pfolder).run(change, case="sdre", duration=0.5, reference=1.0, keep_trajectory=True)
+    model = load_model(ffolder, backend="c")
+    run = run_case(model, "sdre", Scenario(reference=1.0, duration=0.5, seed=0, solver="auto"))
+    _agree(res, run, run_metrics(run, model), rtol=1e-8)
