@@ -298,22 +298,23 @@ def _compute(p):
 
 
 _DEFAULT_CONSTS = _compute(resolve_params())
-_CACHE = [None, None]  # the last params dict given (a copy) and its constants
+#: (a copy of the last params dict given, its constants), replaced as one object (safe with threads)
+_CACHE = [({{}}, _DEFAULT_CONSTS)]
 
 
 def _consts(params):
     """Constants at *params* (None: PARAMS); the last dict's constants are cached."""
     if params is None:
         return _DEFAULT_CONSTS
-    last = _CACHE[0]
+    last, c = _CACHE[0]
     try:
-        same = last is not None and bool(last == params)
+        same = bool(last == params)
     except (TypeError, ValueError):  # e.g. arrays as values: no cache hit
         same = False
     if same:
-        return _CACHE[1]
+        return c
     c = _compute(resolve_params(params))
-    _CACHE[0], _CACHE[1] = dict(params), c
+    _CACHE[0] = (dict(params), c)
     return c
 
 
