@@ -307,3 +307,69 @@ def test_regeneration_from_model_json_is_byte_identical(models, tmp_path):
 
     desc = json.loads(before["model.json"])
     assert "parametric" in desc and desc["parametric"]["structural_zeros"] == ["K_1_2", "M_1_2"]
+
+
+_HARNESS = r"""
+#include <math.h>
+#include <stdio.h>
+#include "P.h"
+#include "P_sdre.h"
+int main(void)
+{
+    P_sdre_workspace ws;
+    P_kf_workspace kws;
+    P_sdre_config c = P_sdre_config_paper();
+    P_kf_config k = P_kf_config_paper(1);
+    double x[6] = {0.1, 0, 1e-3, 0, 0, 0}, xr[6] = {1.0, 0, 0, 0, 0, 0}, u = 1, y[3] = {0.1, 1e-3, 0}, xn[6];
+    int s, i;
+    P_sdre_init(&ws);
+    P_kf_init(&kws);
+    for (i = 0; i < 40; ++i) { /* the parameters change every call: constants and equilibrium rebuilt */
+        c.params.length = 0.8 + 0.005 * i;
+        c.params.gravity = 9.0 + 0.02 * i;
+        k.params = c.params;
+        s = P_sdre_control(&c, x, xr, &ws, &u);
+        if (s != 0 || !isfinite(u)) return 10 + s;
+        s = P_kf_step(&k, x, u, y, 1e-4, &kws, xn);
+        if (s != 0) return 30 + s;
+    }
+    c.params.length = NAN;
+    if (P_sdre_control(&c, x, xr, &ws, &u) != 6 || u != 0.0) return 2;
+    c.params.length = 0.9;
+    c.params.damping_ratios[1] = -1.0;
+    if (P_sdre_control_held(&c, x, xr, &ws, &u) != 6 || u != 0.0) return 3;
+    k.params.gravity = 0.0;
+    if (P_kf_step(&k, x, u, y, 1e-4, &kws, xn) != 6 || xn[2] != x[2]) return 4;
+    c.params.damping_ratios[1] = 0.01;
+    c.params.hub_inertia = 1e300;
+    if (P_sdre_control(&c, x, xr, &ws, &u) != 6) return 5;
+    c.params.hub_inertia = 5.8598e-4;
+    if (P_sdre_control(&c, x, xr, &ws, &u) != 0) return 6;
+    puts("ok");
+    return 0;
+}
+"""
+
+
+def test_parametric_step_under_sanitizers(models, tmp_path):
+    """Parameters changing on every call, and invalid ones, under ASan + UBSan (statuses checked in C)."""
+    import re
+    import shutil
+
+    folder, _ = models["full"]
+    name = folder.name
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    src = tmp_path / "h.c"
+    src.write_text(re.sub(r"\bP(?=[_.])", name, _HARNESS))
+    exe = tmp_path / "h"
+    cmd = [cc, "-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-Wall",
+           "-Wextra", "-Werror", "-pedantic", f"-I{folder}", str(src), str(folder / f"{name}.c"),
+           str(folder / f"{name}_sdre.c"), "-lm", "-o", str(exe)]
+    build = subprocess.run(cmd, capture_output=True, text=True)
+    if build.returncode != 0 and "sanitize" in build.stderr:
+        pytest.skip(f"the compiler cannot build with sanitizers: {build.stderr[:200]}")
+    assert build.returncode == 0, build.stderr
+    r = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr[-2000:])
