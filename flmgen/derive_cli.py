@@ -43,6 +43,8 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
     from flmgen.derive.api import derive_model
 
     t0 = time.perf_counter()
+    from flmgen.derive.api import default_name
+
     if from_file is not None:
         from flmgen.derive.regen import read_inputs
 
@@ -53,12 +55,15 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
                                      f"--{opt.replace('_file', '').replace('n_', '').replace('_', '-')}")
         inputs = read_inputs(from_file)
         n_modes, params_file, shapes = inputs["n_modes"], inputs["params"], inputs["family"]
+        if parametric and not inputs["parametric"] and name is None:
+            # a parametric model made from a fixed one's description gets its own folder (flm<N>p)
+            name = default_name(inputs["n_modes"], inputs["family"], True)
         name = name or inputs["name"]
         parametric = parametric or inputs["parametric"]
         if ctx.get_parameter_source("out_dir") is click.core.ParameterSource.DEFAULT:
             out_dir = inputs["out_dir"]
     from flmgen.atomic import check_destination
-    from flmgen.derive.api import default_name, validate_name
+    from flmgen.derive.api import validate_name
     from flmgen.derive.modes import validate_modes
 
     n_modes, shapes = validate_modes(n_modes, shapes)

@@ -373,3 +373,19 @@ def test_parametric_step_under_sanitizers(models, tmp_path):
     assert build.returncode == 0, build.stderr
     r = subprocess.run([str(exe)], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr[-2000:])
+
+
+def test_parametric_from_a_fixed_models_description_gets_its_own_folder(tmp_path):
+    from click.testing import CliRunner
+
+    from flmgen.cli import main
+
+    fixed = derive_model(1, out_dir=tmp_path).folder
+    before = (fixed / "flm1.py").read_bytes()
+    res = CliRunner().invoke(main, ["derive", "--from", str(fixed / "model.json"), "--parametric", "-q"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "flm1p" / "flm1p.py").is_file() and (fixed / "flm1.py").read_bytes() == before
+    pm = import_numpy_module(tmp_path / "flm1p", "flm1p")
+    x = np.array([0.0, 0.1, 1e-3, 0.0])
+    ref = import_numpy_module(fixed, "flm1")
+    _close(pm.f(x, 0.2), ref.f(x, 0.2), "f at the defaults")
