@@ -92,6 +92,10 @@ def test_diverging_and_invalid_samples_return_a_status(folders):
     assert math.isnan(res["metrics"]["settling_time"])
     res = loop.run({"hub_inertia": 1e-9}, case="kf-hub", duration=0.5)
     assert res["status"] == "diverged"
+    # E = 1e40 Pa: modal frequencies near 1e17 Hz; no CARE (nor the origin's) can be certified
+    res = loop.run({"youngs_modulus": 1e40}, case="sdre", duration=0.05)
+    assert res["status"] == "care_failed" and "no gain to hold" in res["message"]
+    assert res["metrics"]["diverged"] is False and res["metrics"]["care_failures"] is None
     for params, key in (({"length": -0.9}, "length"), ({"lenght": 1.0}, "lenght"),
                         ({"density": float("nan")}, "density"), ({"hub_inertia": 1e12}, "hub_inertia")):
         res = loop.run(params, duration=0.1)
