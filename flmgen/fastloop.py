@@ -44,6 +44,7 @@ run's counts.
 from __future__ import annotations
 
 import ctypes
+import json
 import time
 from importlib import resources
 from pathlib import Path
@@ -89,6 +90,8 @@ def _library(folder: Path, name: str, n_inputs: int = 1):
              f'-DFL_SDRE_H="{name}_sdre.h"')
     if n_inputs > 1:
         flags += (f"-DFL_NU={int(n_inputs)}",)
+    if "parametric" in json.loads((folder / "model.json").read_text()):  # the plant runs on the step's constants
+        flags += ("-DFL_PARAMETRIC",)
     lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop", extra_symbols=("fl_run",))
     key = id(lib.lib)
     if key not in _LOOPS:
@@ -166,6 +169,8 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                          f"{nu}: regenerate it")
     emb = EmbeddedSDRE(model.folder, library=lib)
     emb.set_scipy_retry(scipy_retry)
+    if lib.params_layout:  # a parametric model runs at the model's parameters (flmgen.paramloop binds them)
+        emb.set_params({k: v for k, v in model.params.items() if any(k == nm for nm, _, _ in lib.params_layout)})
     rng = np.random.default_rng(0) if rng is None else rng
     n_steps = int(round(duration * opts.control_rate_hz))
     rec_every = max(1, int(round(opts.control_rate_hz / opts.record_rate_hz)))
@@ -247,6 +252,18 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
 
 
 def _raise_stop(code: int, out, opts: LoopOptions, fallback: str) -> None:
+    """Raise the error of a stopped run; a SimulationError carries ``kind``: "diverged" (the state or
+    estimate left the envelope or became non-finite) or "care_failed" (no gain to apply)."""
+    try:
+        _raise_stop_message(code, out, opts, fallback)
+    except SimulationError as exc:
+        status = int(out.step_status)
+        exc.kind = "care_failed" if code in (3, 4) and status in (STATUS["NO_GAIN"], STATUS["FAILED"]) \
+            else "diverged"
+        raise
+
+
+def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str) -> None:
     at = float(out.stop_at)
     status = int(out.step_status)
     diverged = (f"The sampled loop runs at {opts.control_rate_hz:g} Hz; raise the control rate "
