@@ -17,6 +17,7 @@ from flmgen.export_cli import export_fmu
 from flmgen.paper.audit_cli import audit_paper
 from flmgen.paper.compare_cli import compare_paper
 from flmgen.simulate_cli import simulate
+from flmgen.sweep_cli import sweep
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -26,5 +27,6 @@ def main() -> None:
 
 
 # Register each subcommand with one line.
-for _command in (derive, check, simulate, audit_paper, compare_paper, animate, modes, export_fmu):
+for _command in (derive, check, simulate, audit_paper, compare_paper, animate, modes, export_fmu,
+                 sweep):
     main.add_command(_command)

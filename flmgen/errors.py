@@ -33,3 +33,7 @@ class RiccatiError(FlmgenError, ArithmeticError):
 
 class CompilerError(FlmgenError, OSError):
     """No usable C compiler, or the generated C failed to build."""
+
+
+class DependencyError(FlmgenError, ImportError):
+    """An optional dependency a command needs (e.g. dask.distributed for ``flmgen sweep``) is not installed."""
