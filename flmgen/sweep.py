@@ -920,12 +920,12 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     SweepResult
     """
     require_dask()
-    if workers is not None:
-        _int("--workers", workers, 1, 1024)
+    for what, value, high in (("--workers", workers, 1024), ("--chunk-size", chunk_size, MAX_CHUNK_SIZE)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)
+                                  or not 1 <= value <= high):
+            raise ParameterError(f"{what} must be an integer in [1, {high}], got {value!r}")
     if workers is not None and scheduler is not None:
         raise ParameterError("give either --workers or --scheduler, not both")
-    if chunk_size is not None:
-        _int("--chunk-size", chunk_size, 1, MAX_CHUNK_SIZE)
     say = notice or (lambda msg: None)
     out = Path(out)
     state = prepare_folder(spec, out, restart)
