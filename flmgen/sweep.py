@@ -22,7 +22,7 @@ Spec
     noise_seed = 0            # optional: the same noise for every sample; default one noise seed per sample
     rank_by = "settling_time" # optional: the metric that picks the worst and median samples
     [parameters.youngs_modulus]
-    distribution = "normal"   # mean, std or rel_std, optional lower / upper (a truncated normal)
+    distribution = "normal"   # mean, std or rel_std, optional lower / upper (truncation; default mean -+ 8 std)
     mean = 71e9
     rel_std = 0.05
     [parameters.payload_mass]
@@ -95,7 +95,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.errors import DependencyError, FlmgenError, ParameterError
+from flmgen.errors import DependencyError, FlmgenError, ParameterError, SimulationError
 
 #: scalar model parameters a sweep may vary (derive/params.py names)
 PARAMETER_NAMES = ("length", "width", "height", "youngs_modulus", "density", "second_moment", "hub_inertia",
@@ -140,7 +140,7 @@ class Parameter:
     mean, std : float
         Normal distribution (SI units of the parameter).
     low, high : float
-        Uniform support, or the truncation bounds of a normal (+-inf when absent).
+        Uniform support, or the truncation bounds of a normal (mean -+ 8 std when not given).
     values : tuple of float
         Grid values.
     """
@@ -159,8 +159,8 @@ class Parameter:
 
         if self.kind == "uniform":
             return float(self.low + u * (self.high - self.low))
-        a = ndtr((self.low - self.mean) / self.std) if math.isfinite(self.low) else 0.0
-        b = ndtr((self.high - self.mean) / self.std) if math.isfinite(self.high) else 1.0
+        a = ndtr((self.low - self.mean) / self.std)
+        b = ndtr((self.high - self.mean) / self.std)
         x = float(self.mean + self.std * ndtri(a + u * (b - a)))
         return min(max(x, self.low), self.high)
 
@@ -170,8 +170,7 @@ class Parameter:
         if self.kind == "uniform":
             return {"name": self.name, "distribution": "uniform", "low": self.low, "high": self.high}
         return {"name": self.name, "distribution": "normal", "mean": self.mean, "std": self.std,
-                "lower": None if math.isinf(self.low) else self.low,
-                "upper": None if math.isinf(self.high) else self.high}
+                "lower": self.low, "upper": self.high}
 
 
 @dataclass(frozen=True)
@@ -309,8 +308,9 @@ def _parameter(name: str, table: object) -> Parameter:
                else abs(mean) * _real(f"{key}.rel_std", t["rel_std"], low=0.0, high=10.0, strict_low=True))
         if std <= 0:
             raise ParameterError(f"sweep spec: '{key}' needs a positive standard deviation")
-        lo = _real(f"{key}.lower", t["lower"]) if "lower" in t else -math.inf
-        hi = _real(f"{key}.upper", t["upper"]) if "upper" in t else math.inf
+        # without a bound the normal is cut at 8 standard deviations (a 1e-15 tail), so no draw is infinite
+        lo = _real(f"{key}.lower", t["lower"]) if "lower" in t else mean - 8 * std
+        hi = _real(f"{key}.upper", t["upper"]) if "upper" in t else mean + 8 * std
         if not lo < hi:
             raise ParameterError(f"sweep spec: '{key}' needs lower < upper, got {lo:g}, {hi:g}")
         from scipy.special import ndtr
@@ -318,13 +318,11 @@ def _parameter(name: str, table: object) -> Parameter:
         if float(ndtr((hi - mean) / std) - ndtr((lo - mean) / std)) < 1e-9:
             raise ParameterError(f"sweep spec: '{key}': [lower, upper] = [{lo:g}, {hi:g}] holds almost none of the "
                                  f"normal distribution (mean {mean:g}, std {std:g})")
-        if math.isinf(lo):
-            if mean - 8 * std <= floor:
-                raise ParameterError(f"sweep spec: '{key}' (normal, mean {mean:g}, std {std:g}) reaches values "
-                                     f"{'<= 0' if strict else '< 0'}; add '{key}.lower' (a truncation bound, "
-                                     f"{name} must be {what})")
-        else:
-            check_support(lo, f"{key}.lower")
+        if "lower" not in t and (lo < floor or (strict and lo == floor)):
+            raise ParameterError(f"sweep spec: '{key}' (normal, mean {mean:g}, std {std:g}) reaches values "
+                                 f"{'<= 0' if strict else '< 0'}; add '{key}.lower' (a truncation bound, "
+                                 f"{name} must be {what})")
+        check_support(lo, f"{key}.lower")
         return Parameter(name, "normal", mean=mean, std=std, low=lo, high=hi)
     if "values" in t:
         if "low" in t or "high" in t or "count" in t:
@@ -575,13 +573,17 @@ def _start_folder(spec: SweepSpec, out: Path) -> None:
 def prepare_folder(spec: SweepSpec, out: Path, restart: bool = False) -> str:
     """Make *out* hold this sweep: ``"new"``, ``"resumed"`` or ``"restarted"``.
 
-    Raises ParameterError for a folder flmgen did not write, and for a sweep of
-    another spec unless *restart*.
+    A sweep of the same spec hash is resumed; with *restart* whatever *out*
+    holds (flmgen's) is replaced by an empty sweep. Raises ParameterError for a
+    folder flmgen did not write, and for a sweep of another spec unless *restart*.
     """
     from flmgen.atomic import check_destination
 
     target = check_destination(out, WHAT)
     state = target / "sweep.json"
+    if restart:
+        _start_folder(spec, out)
+        return "restarted"
     if state.is_file() and (target / "chunks").is_dir():
         try:
             old = json.loads(state.read_text())
@@ -589,14 +591,11 @@ def prepare_folder(spec: SweepSpec, out: Path, restart: bool = False) -> str:
             old = {}
         if isinstance(old, dict) and old.get("hash") == spec.hash:
             return "resumed"
-        if not restart:
-            n = len([p for p in (target / "chunks").iterdir() if _CHUNK_RE.match(p.name)])
-            raise ParameterError(
-                f"output folder {out} holds a sweep of another spec (hash {old.get('hash')!r}, this spec "
-                f"{spec.hash!r}; the model, scenario, seeds or parameters differ) with {n} finished chunk(s); "
-                "rerun with --restart to discard them and start over, or give another --out")
-        _start_folder(spec, out)
-        return "restarted"
+        n = len([p for p in (target / "chunks").iterdir() if _CHUNK_RE.match(p.name)])
+        raise ParameterError(
+            f"output folder {out} holds a sweep of another spec (hash {old.get('hash')!r}, this spec "
+            f"{spec.hash!r}; the model, scenario, seeds or parameters differ) with {n} finished chunk(s); "
+            "rerun with --restart to discard them and start over, or give another --out")
     _start_folder(spec, out)
     return "new"
 
@@ -663,7 +662,6 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
         finally:
             client.close()
         return
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # inherited by the worker processes
     import dask
 
     with dask.config.set({"distributed.nanny.pre-spawn-environ.OPENBLAS_NUM_THREADS": "1"}):
@@ -694,19 +692,27 @@ def compute_chunks(spec: SweepSpec, out: Path, chunks: list[tuple[int, int]], cl
         fut = client.submit(run_chunk, str(spec.model_dir), opts, items, pure=False,
                             key=f"flmgen-sweep-{spec.hash[:10]}-{start}-{stop}-{time.monotonic_ns()}")
         futures[fut] = (start, stop)
-    done = 0
+    done, written, failed = 0, 0, []
     try:
-        for n, fut in enumerate(distributed.as_completed(list(futures)), start=1):
+        for fut in distributed.as_completed(list(futures)):
             start, stop = futures[fut]
-            rows = fut.result()
+            try:
+                rows = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker or task: reported once below
+                failed.append(f"samples {start}-{stop - 1}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+                continue
             write_chunk(spec, out, start, stop, rows)
+            written += 1
             done += stop - start
             if progress is not None:
                 progress(done, total, (start, stop))
-            _fault_after(n)
+            _fault_after(written)
     finally:
         for fut in futures:
             fut.cancel()
+    if failed:
+        raise SimulationError(f"{len(failed)} chunk(s) failed on the cluster ({failed[0]}); the {written} finished "
+                              "chunk(s) are kept: rerun the same command to compute only the rest")
     return done
 
 
@@ -967,12 +973,18 @@ def _assemble(spec, out, rows, figures, computed, reused, compute_wall, n_worker
     trajs = {}
     from flmgen import paramloop
 
-    loop = paramloop.load(spec.model_dir) if (worst or median) else None
+    loop = None
+    if worst or median:
+        try:
+            loop = paramloop.load(spec.model_dir)
+        except Exception as exc:  # noqa: BLE001 - the table is complete; only the trajectories are lost
+            summary["trajectory_error"] = f"cannot load the model here: {type(exc).__name__}: {exc}"
     for label, r in (("worst", worst), ("median", median)):
         if r is None:
             summary[label] = None
             continue
-        again = run_sample(loop, r["index"], r["params"], r["seed"], spec.run_options(), keep_trajectory=True)
+        again = (run_sample(loop, r["index"], r["params"], r["seed"], spec.run_options(), keep_trajectory=True)
+                 if loop is not None else {"status": "error", "metrics": {}, "trajectory": None})
         trajs[label] = again.get("trajectory")
         summary[label] = {"index": r["index"], "seed": r["seed"], "status": r["status"], "params": r["params"],
                           "metrics": {k: _json_num(v) if isinstance(v, float) else v for k, v in r["metrics"].items()},

@@ -56,7 +56,7 @@ def _fmt(v) -> str:
               help="Use an existing Dask cluster (e.g. tcp://host:8786); its workers must see the model folder.")
 @click.option("--chunk-size", type=int, default=None,
               help="Samples per task, 1..100000  [default: ceil(sqrt(samples))]")
-@click.option("--restart", is_flag=True, help="Discard a sweep of another spec in --out and start over.")
+@click.option("--restart", is_flag=True, help="Discard what --out holds (e.g. a sweep of another spec) and start over.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
 @library_errors

@@ -23,7 +23,7 @@ import pytest
 from click.testing import CliRunner
 
 from flmgen.cli import main
-from flmgen.errors import ParameterError
+from flmgen.errors import ParameterError, SimulationError
 
 distributed = pytest.importorskip("distributed")
 
@@ -349,6 +349,24 @@ def test_failing_samples_are_rows_with_their_status_never_a_crash(tmp_path, clie
     ok = sorted((float(r["settling_time"]), int(r["index"])) for r in rows if r["status"] == "ok")
     assert s["median"]["index"] == ok[(len(ok) - 1) // 2][1]
     assert s["worst"]["trajectory"] is None and (out / "median.csv").is_file()
+
+
+def test_a_lost_chunk_stops_the_sweep_clearly_and_a_rerun_computes_only_it(tmp_path, client, monkeypatch):
+    real = sw.run_chunk
+
+    def flaky(model_dir, options, items):
+        if items[0][0] == 3:
+            raise OSError("worker lost")
+        return real(model_dir, options, items)
+
+    monkeypatch.setattr(sw, "run_chunk", flaky)
+    spec = sw.load_spec(write_spec(tmp_path, samples=9))
+    with pytest.raises(SimulationError, match=r"1 chunk\(s\) failed on the cluster \(samples 3-5: OSError: worker "
+                                              r"lost\); the 2 finished chunk\(s\) are kept"):
+        sw.run_sweep(spec, tmp_path / "out", client=client, chunk_size=3, figures=False)
+    monkeypatch.setattr(sw, "run_chunk", real)
+    res = sw.run_sweep(spec, tmp_path / "out", client=client, chunk_size=3, figures=False)
+    assert (res.computed, res.reused) == (3, 6)
 
 
 def test_a_diverging_scenario_is_a_table_of_status_rows(tmp_path, client):

@@ -1,0 +1,87 @@
+"""Sweep throughput: samples per second on 1 and 2 local Dask workers, and the scaling efficiency.
+
+Each sample is a 2 s kf-full run of the compiled closed loop (10 kHz, SDRE + SDRE Kalman filter)
+through :func:`flmgen.sweep.compute_chunks` (the same tasks, chunk files and scheduling as
+``flmgen sweep``). Both clusters (one thread per worker process, OPENBLAS_NUM_THREADS=1) are started
+and warmed up (each worker has loaded the compiled library) before any timing; the rounds alternate
+between them; medians over the rounds. Scaling efficiency = rate(2 workers) / (2 x rate(1 worker)).
+
+    python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2, 24, 3
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import logging  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from flmgen import sweep as sw  # noqa: E402
+
+MODEL = sys.argv[1] if len(sys.argv) > 1 else "flm2"
+SAMPLES = int(sys.argv[2]) if len(sys.argv) > 2 else 24
+ROUNDS = int(sys.argv[3]) if len(sys.argv) > 3 else 3
+CHUNK = 4
+
+
+def spec(samples: int) -> sw.SweepSpec:
+    return sw.spec_from_mapping({
+        "model": {"path": MODEL},
+        "scenario": {"case": "kf-full", "duration": 2.0},
+        "sampling": {"samples": samples, "seed": 2026},
+        "parameters": {"youngs_modulus": {"distribution": "normal", "mean": 71e9, "rel_std": 0.05, "lower": 50e9},
+                       "payload_mass": {"distribution": "uniform", "low": 0.0, "high": 0.5},
+                       "hub_inertia": {"distribution": "uniform", "nominal": 5.8598e-4, "rel": 0.1}}})
+
+
+def timed(s: sw.SweepSpec, client) -> float:
+    """Wall time of all samples of *s* (fresh chunk folder)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "chunks").mkdir()
+        t0 = time.perf_counter()
+        n = sw.compute_chunks(s, Path(tmp), sw.plan_chunks(range(s.samples), CHUNK), client)
+        wall = time.perf_counter() - t0
+    assert n == s.samples
+    return wall
+
+
+def main() -> None:
+    import distributed
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+
+    s = spec(SAMPLES)
+    clusters = {n: distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR) for n in (1, 2)}
+    clients = {n: distributed.Client(c) for n, c in clusters.items()}
+    try:
+        warm = spec(2 * CHUNK)
+        for c in clients.values():
+            timed(warm, c)  # every worker loads (and, the first time, builds) the compiled loop
+        walls = {1: [], 2: []}
+        for _ in range(ROUNDS):
+            for n, c in clients.items():
+                walls[n].append(timed(s, c))
+    finally:
+        for c in clients.values():
+            c.close()
+        for c in clusters.values():
+            c.close()
+    rate = {n: SAMPLES / statistics.median(w) for n, w in walls.items()}
+    print(f"sweep of {SAMPLES} samples (kf-full, 2 s each, model {MODEL}), chunks of {CHUNK}, "
+          f"median of {ROUNDS} rounds, {sw.cpu_count()} CPUs")
+    print(f"{'workers':>8} {'median wall (s)':>16} {'samples/s':>10} {'s/sample':>9}")
+    for n in (1, 2):
+        med = statistics.median(walls[n])
+        print(f"{n:>8} {med:>16.2f} {rate[n]:>10.2f} {1 / rate[n]:>9.3f}")
+    print(f"scaling efficiency rate2 / (2 rate1) = {rate[2] / (2 * rate[1]):.2f}")
+
+
+if __name__ == "__main__":
+    main()
