@@ -6,6 +6,10 @@ through :func:`flmgen.sweep.compute_chunks` (the same tasks, chunk files and sch
 and warmed up (each worker has loaded the compiled library) before any timing; the rounds alternate
 between them; medians over the rounds. Scaling efficiency = rate(2 workers) / (2 x rate(1 worker)).
 
+As a baseline for what the machine itself allows (a shared or busy machine does not scale), the
+same samples are also run in 1 and 2 plain worker processes (concurrent.futures, no Dask), in the
+same rounds: the Dask efficiency is to be read against that one.
+
     python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2, 24, 3
 """
 
@@ -51,6 +55,20 @@ def timed(s: sw.SweepSpec, client) -> float:
     return wall
 
 
+def _plain(items: list) -> int:
+    """Run *items* (index, params, seed) in this process (the no-Dask baseline's task)."""
+    rows = sw.run_chunk(str(spec(1).model_dir), spec(1).run_options(), items)
+    return len(rows)
+
+
+def timed_plain(s: sw.SweepSpec, pool, workers: int) -> float:
+    items = [(i, sw.sample_params(s, i), sw.sample_seed(s, i)) for i in range(s.samples)]
+    parts = [items[k::workers] for k in range(workers)]
+    t0 = time.perf_counter()
+    assert sum(pool.map(_plain, parts)) == s.samples
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     import distributed
 
@@ -58,29 +76,42 @@ def main() -> None:
 
     s = spec(SAMPLES)
     clusters = {n: distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=logging.ERROR) for n in (1, 2)}
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) for n in (1, 2)}
     clients = {n: distributed.Client(c) for n, c in clusters.items()}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pools = {n: ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) for n in (1, 2)}
     try:
         warm = spec(2 * CHUNK)
         for c in clients.values():
             timed(warm, c)  # every worker loads (and, the first time, builds) the compiled loop
+        for n, pool in pools.items():
+            timed_plain(spec(2 * n), pool, n)
         walls = {1: [], 2: []}
+        plain = {1: [], 2: []}
         for _ in range(ROUNDS):
             for n, c in clients.items():
                 walls[n].append(timed(s, c))
+                plain[n].append(timed_plain(s, pools[n], n))
     finally:
         for c in clients.values():
             c.close()
         for c in clusters.values():
             c.close()
+        for pool in pools.values():
+            pool.shutdown()
     rate = {n: SAMPLES / statistics.median(w) for n, w in walls.items()}
+    base = {n: SAMPLES / statistics.median(w) for n, w in plain.items()}
     print(f"sweep of {SAMPLES} samples (kf-full, 2 s each, model {MODEL}), chunks of {CHUNK}, "
           f"median of {ROUNDS} rounds, {sw.cpu_count()} CPUs")
-    print(f"{'workers':>8} {'median wall (s)':>16} {'samples/s':>10} {'s/sample':>9}")
+    print(f"{'workers':>8} {'Dask wall (s)':>14} {'samples/s':>10} {'no-Dask wall (s)':>17} {'samples/s':>10}")
     for n in (1, 2):
-        med = statistics.median(walls[n])
-        print(f"{n:>8} {med:>16.2f} {rate[n]:>10.2f} {1 / rate[n]:>9.3f}")
-    print(f"scaling efficiency rate2 / (2 rate1) = {rate[2] / (2 * rate[1]):.2f}")
+        print(f"{n:>8} {statistics.median(walls[n]):>14.2f} {rate[n]:>10.2f} {statistics.median(plain[n]):>17.2f} "
+              f"{base[n]:>10.2f}")
+    print(f"scaling efficiency rate2 / (2 rate1): Dask {rate[2] / (2 * rate[1]):.2f}, "
+          f"plain processes (the machine's own) {base[2] / (2 * base[1]):.2f}")
+    print(f"Dask against plain processes: 1 worker {rate[1] / base[1]:.2f}, 2 workers {rate[2] / base[2]:.2f}")
 
 
 if __name__ == "__main__":

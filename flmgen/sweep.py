@@ -114,6 +114,8 @@ MAX_DURATION_S = 60.0
 MAX_REFERENCE_RAD = 100.0
 MAX_SEED = 2**63 - 1
 PERCENTILES = (5, 25, 50, 75, 95)
+#: how long to try to reach a --scheduler, s
+SCHEDULER_TIMEOUT_S = 10
 #: format of sweep.json and the chunk files
 FORMAT = 1
 WHAT = "flmgen sweep"
@@ -654,7 +656,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
 
     if scheduler is not None:
         try:
-            client = distributed.Client(scheduler, timeout="10s")
+            client = distributed.Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"cannot connect to the Dask scheduler --scheduler {scheduler}: {exc}") from exc
         try:
@@ -666,7 +668,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
 
     with dask.config.set({"distributed.nanny.pre-spawn-environ.OPENBLAS_NUM_THREADS": "1"}):
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR)
+                                           # the HTTP server on a free local port (never a shared default)
+                                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     try:
         with distributed.Client(cluster) as client:
             yield client

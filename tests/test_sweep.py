@@ -77,7 +77,7 @@ def read_table_bytes(data: bytes) -> list[dict]:
 @pytest.fixture(scope="module")
 def client():
     """Two one-thread workers in this process (no process start-up)."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address="127.0.0.1:0") as cl, \
             distributed.Client(cl) as c:
         yield c
 
@@ -367,6 +367,17 @@ def test_a_lost_chunk_stops_the_sweep_clearly_and_a_rerun_computes_only_it(tmp_p
     monkeypatch.setattr(sw, "run_chunk", real)
     res = sw.run_sweep(spec, tmp_path / "out", client=client, chunk_size=3, figures=False)
     assert (res.computed, res.reused) == (3, 6)
+
+
+def test_an_existing_cluster_by_its_scheduler_address(tmp_path, client, monkeypatch):
+    spec = sw.load_spec(write_spec(tmp_path, samples=4))
+    ref = sw.run_sweep(spec, tmp_path / "ref", client=client, figures=False)
+    res = sw.run_sweep(spec, tmp_path / "out", scheduler=client.scheduler.address, figures=False)
+    assert res.computed == 4 and (tmp_path / "out" / "samples.csv").read_bytes() == \
+        (tmp_path / "ref" / "samples.csv").read_bytes() and ref.computed == 4
+    monkeypatch.setattr(sw, "SCHEDULER_TIMEOUT_S", 1)
+    with pytest.raises(ParameterError, match="cannot connect to the Dask scheduler --scheduler tcp://127.0.0.1:9"):
+        sw.run_sweep(spec, tmp_path / "o2", scheduler="tcp://127.0.0.1:9", figures=False)
 
 
 def test_a_diverging_scenario_is_a_table_of_status_rows(tmp_path, client):
