@@ -1004,7 +1004,7 @@ def _assemble(spec, out, rows, figures, computed, reused, compute_wall, n_worker
         for p in sorted((Path(out) / "chunks").iterdir()):
             if _CHUNK_RE.match(p.name):
                 _link_or_copy(p, tmp / "chunks" / p.name)
-        _link_or_copy(Path(out) / "sweep.json", tmp / "sweep.json")
+        (tmp / "sweep.json").write_text(json.dumps(spec.as_dict(), indent=2, sort_keys=True) + "\n")
         write_table(tmp / "samples.csv", header, body)
         write_parquet(tmp / "samples.parquet", header, body)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")

@@ -299,6 +299,7 @@ def test_resume_computes_only_missing_chunks_and_refuses_another_spec(tmp_path, 
     more = sw.load_spec(write_spec(tmp_path, samples=11, name="more.toml"))  # same identity, more samples
     res = sw.run_sweep(more, out, client=client, figures=False)
     assert res.computed == 3 and res.reused == 8
+    assert json.loads((out / "sweep.json").read_text())["samples"] == 11
     assert read_table(out / "samples.csv")[1][:8] == read_table_bytes(first)
     other = sw.load_spec(write_spec(tmp_path, samples=8, seed=99, name="other.toml"))
     with pytest.raises(ParameterError, match="another spec.*--restart"):
