@@ -11,6 +11,7 @@ import csv
 import json
 import math
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -410,13 +411,15 @@ def test_same_table_on_1_and_2_worker_processes_and_resume_after_sigkill(tmp_pat
     killed = cli(spec, "--out", tmp_path / "two", "--workers", 2, "--no-figures", "--chunk-size", 2,
                  env={**env(), "FLMGEN_FAULT_INJECT": "sweep:chunks:3"})
     assert killed.returncode == -9, killed.stderr
-    done = len(list((tmp_path / "two" / "chunks").glob("chunk-*.json")))
-    assert done == 3 and not (tmp_path / "two" / "samples.csv").exists()
+    kept = {tuple(int(v) for v in p.stem.split("-")[1:]) for p in (tmp_path / "two" / "chunks").glob("chunk-*.json")}
+    assert len(kept) == 3 and not (tmp_path / "two" / "samples.csv").exists()
     again = cli(spec, "--out", tmp_path / "two", "--workers", 2, "--no-figures", "--chunk-size", 2)
     assert again.returncode == 0, again.stderr
     assert f"resuming the sweep in {tmp_path / 'two'}: 6 of 16 samples done, 10 to compute" in again.stderr
     assert "computed 10, reused 6" in again.stdout
-    assert "samples 0-1 done" not in again.stderr and again.stderr.count(" done: ") == 5  # one line per chunk
+    ran = {(int(a), int(b) + 1) for a, b in re.findall(r"samples (\d+)-(\d+) done: ", again.stderr)}
+    assert again.stderr.count(" done: ") == 5  # one line per chunk
+    assert ran == {(a, a + 2) for a in range(0, 16, 2)} - kept  # exactly the chunks the killed run had not written
     assert (tmp_path / "two" / "samples.csv").read_bytes() == (tmp_path / "one" / "samples.csv").read_bytes()
 
 
