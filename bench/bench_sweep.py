@@ -10,7 +10,7 @@ As a baseline for what the machine itself allows (a shared or busy machine does 
 same samples are also run in 1 and 2 plain worker processes (concurrent.futures, no Dask), in the
 same rounds: the Dask efficiency is to be read against that one.
 
-    python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2, 24, 3
+    python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2p (else flm2), 24, 3
 """
 
 from __future__ import annotations
@@ -27,8 +27,19 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from flmgen import sweep as sw  # noqa: E402
+from flmgen.errors import ParameterError  # noqa: E402
 
-MODEL = sys.argv[1] if len(sys.argv) > 1 else "flm2"
+
+def _default_model() -> str:
+    """The parametric model flm2p when it exists (``flmgen derive --modes 2 --parametric --name flm2p``), else flm2."""
+    try:
+        sw.resolve_model("flm2p", Path.cwd())
+        return "flm2p"
+    except ParameterError:
+        return "flm2"
+
+
+MODEL = sys.argv[1] if len(sys.argv) > 1 else _default_model()
 SAMPLES = int(sys.argv[2]) if len(sys.argv) > 2 else 24
 ROUNDS = int(sys.argv[3]) if len(sys.argv) > 3 else 3
 CHUNK = 4
