@@ -66,17 +66,16 @@ def timed(s: sw.SweepSpec, client) -> float:
     return wall
 
 
-def _plain(items: list) -> int:
-    """Run *items* (index, params, seed) in this process (the no-Dask baseline's task)."""
-    rows = sw.run_chunk(str(spec(1).model_dir), spec(1).run_options(), items)
-    return len(rows)
+def _plain(job: tuple) -> int:
+    """Run samples start .. stop - 1 of a spec in this process (the no-Dask baseline's task)."""
+    return len(sw.run_chunk(*job))
 
 
 def timed_plain(s: sw.SweepSpec, pool, workers: int) -> float:
-    items = [(i, sw.sample_params(s, i), sw.sample_seed(s, i)) for i in range(s.samples)]
-    parts = [items[k::workers] for k in range(workers)]
+    """The samples of *s* split in *workers* equal ranges over *workers* plain processes."""
+    cuts = [round(k * s.samples / workers) for k in range(workers + 1)]
     t0 = time.perf_counter()
-    assert sum(pool.map(_plain, parts)) == s.samples
+    assert sum(pool.map(_plain, [(s, a, b) for a, b in zip(cuts, cuts[1:])])) == s.samples
     return time.perf_counter() - t0
 
 

@@ -114,25 +114,29 @@ def run_sample(loop, index: int, params: dict, seed: int, options: dict, keep_tr
     return row
 
 
-def run_chunk(model_dir: str, options: dict, items: list) -> list[dict]:
-    """The Dask task: load the runner once (cached per process) and run *items* ``(index, params, seed)``.
+def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
+    """The Dask task: load the runner once (cached per process) and run samples ``start .. stop - 1``.
 
-    *model_dir* is a path (never a library handle): each worker process loads
-    and, on first use, builds the compiled library itself.
+    The task carries the spec (a small value: the model folder's path, never a
+    library handle) and the index range; each worker process draws the samples'
+    parameters and seeds itself (:func:`sample_params`, :func:`sample_seed`) and
+    loads and, on first use, builds the compiled library itself.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from threadpoolctl import threadpool_limits
 
     from flmgen import paramloop
 
+    items = [(i, sample_params(spec, i), sample_seed(spec, i)) for i in range(start, stop)]
     with threadpool_limits(limits=1):
         try:
-            loop = paramloop.load(Path(model_dir))
+            loop = paramloop.load(spec.model_dir)
         except Exception as exc:  # noqa: BLE001 - reported per row
             msg = f"cannot load the model: {type(exc).__name__}: {exc}"
             return [{"index": int(i), "seed": int(s), "params": dict(p), "status": "error", "message": msg,
                      "metrics": {}} for i, p, s in items]
-        return [run_sample(loop, i, p, s, options) for i, p, s in items]
+        return [run_sample(loop, i, p, s, spec.run_options()) for i, p, s in items]
+
 
 # --------------------------------------------------------------------------- output folder state
 
@@ -176,9 +180,10 @@ def prepare_folder(spec: SweepSpec, out: Path, restart: bool = False) -> str:
     if state.is_file() and (target / "chunks").is_dir():
         try:
             old = json.loads(state.read_text())
-        except ValueError:
+        except (OSError, ValueError):
             old = {}
-        if isinstance(old, dict) and old.get("hash") == spec.hash:
+        old = old if isinstance(old, dict) else {}
+        if old.get("hash") == spec.hash:
             return "resumed"
         n = len([p for p in (target / "chunks").iterdir() if _CHUNK_RE.match(p.name)])
         raise ParameterError(
@@ -275,11 +280,9 @@ def compute_chunks(spec: SweepSpec, out: Path, chunks: list[tuple[int, int]], cl
     if progress is not None:
         progress(0, total, None)
     distributed = require_dask()
-    opts = spec.run_options()
     futures = {}
     for start, stop in chunks:
-        items = [(i, sample_params(spec, i), sample_seed(spec, i)) for i in range(start, stop)]
-        fut = client.submit(run_chunk, str(spec.model_dir), opts, items, pure=False,
+        fut = client.submit(run_chunk, spec, start, stop, pure=False,
                             key=f"flmgen-sweep-{spec.hash[:10]}-{start}-{stop}-{time.monotonic_ns()}")
         futures[fut] = (start, stop)
     done, written, failed = 0, 0, []
@@ -304,6 +307,7 @@ def compute_chunks(spec: SweepSpec, out: Path, chunks: list[tuple[int, int]], cl
         raise SimulationError(f"{len(failed)} chunk(s) failed on the cluster ({failed[0]}); the {written} finished "
                               "chunk(s) are kept: rerun the same command to compute only the rest")
     return done
+
 
 def _link_or_copy(src: Path, dst: Path) -> None:
     try:
@@ -370,7 +374,7 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     if state == "resumed":
         say(f"resuming the sweep in {out}: {reused} of {spec.samples} samples done, {len(missing)} to compute")
     elif state == "restarted":
-        say(f"the sweep in {out} had another spec: discarded, starting over")
+        say(f"--restart: {out} starts over")
     computed = 0
     wall0 = time.perf_counter()
     n_workers = None

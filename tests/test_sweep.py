@@ -356,10 +356,10 @@ def test_failing_samples_are_rows_with_their_status_never_a_crash(tmp_path, clie
 def test_a_lost_chunk_stops_the_sweep_clearly_and_a_rerun_computes_only_it(tmp_path, client, monkeypatch):
     real = sw.run_chunk
 
-    def flaky(model_dir, options, items):
-        if items[0][0] == 3:
+    def flaky(spec, start, stop):
+        if start == 3:
             raise OSError("worker lost")
-        return real(model_dir, options, items)
+        return real(spec, start, stop)
 
     monkeypatch.setattr(sw, "run_chunk", flaky)
     spec = sw.load_spec(write_spec(tmp_path, samples=9))
