@@ -31,7 +31,9 @@ distributed = pytest.importorskip("distributed")
 from flmgen import sweep as sw  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-MODEL = ROOT / "generated" / "flm2"
+FLM2 = ROOT / "generated" / "flm2"
+#: the swept model: a parametric one when `flmgen derive --parametric` exists (set by _swept_model), else flm2
+MODEL = FLM2
 
 SPEC = """
 [model]
@@ -57,6 +59,22 @@ distribution = "uniform"
 nominal = 5.8598e-4
 rel = 0.1
 """
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _swept_model(tmp_path_factory):
+    """Sweep a parametric model (`flmgen derive --parametric`) where the derive command offers one."""
+    global MODEL
+    from flmgen.derive_cli import derive
+
+    if any(p.name == "parametric" for p in derive.params):
+        out = tmp_path_factory.mktemp("models")
+        res = CliRunner().invoke(main, ["derive", "--modes", "2", "--parametric", "--name", "flm2p", "--out",
+                                        str(out), "-q"])
+        assert res.exit_code == 0, res.output
+        MODEL = out / "flm2p"
+    yield
+    MODEL = FLM2
 
 
 def write_spec(folder: Path, samples=12, seed=5, duration=0.1, name="spec.toml", text=SPEC) -> Path:
@@ -467,7 +485,7 @@ BUILD = textwrap.dedent("""
 def test_concurrent_first_builds_in_one_cache_are_safe(tmp_path):
     cache, go = tmp_path / "cache", tmp_path / "go"
     e = {**env(), "FLMGEN_CACHE": str(cache)}
-    procs = [subprocess.Popen([sys.executable, "-c", BUILD, str(go), str(MODEL)], stdout=subprocess.PIPE,
+    procs = [subprocess.Popen([sys.executable, "-c", BUILD, str(go), str(FLM2)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=e) for _ in range(2)]
     time.sleep(1.0)  # both are waiting at the start line
     go.touch()
