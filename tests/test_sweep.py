@@ -63,13 +63,15 @@ rel = 0.1
 
 @pytest.fixture(scope="module", autouse=True)
 def _swept_model(tmp_path_factory):
-    """Sweep a parametric model (`flmgen derive --parametric`) where the derive command offers one."""
+    """Sweep a parametric model (`flmgen derive --parametric`, with the example's payload) where the derive
+    command offers one."""
     global MODEL
     from flmgen.derive_cli import derive
 
     if any(p.name == "parametric" for p in derive.params):
         out = tmp_path_factory.mktemp("models")
-        res = CliRunner().invoke(main, ["derive", "--modes", "2", "--parametric", "--name", "flm2p", "--out",
+        res = CliRunner().invoke(main, ["derive", "--modes", "2", "--parametric", "--params",
+                                        str(ROOT / "examples" / "sweep_beam.toml"), "--name", "flm2p", "--out",
                                         str(out), "-q"])
         assert res.exit_code == 0, res.output
         MODEL = out / "flm2p"
