@@ -70,14 +70,25 @@ def write_sweep_figures(out: Path, spec, header: list[str], body: list[list], tr
     if hist:
         nc = min(3, len(hist))
         nr = math.ceil(len(hist) / nc)
-        fig = _figure(3.4 * nc, 2.7 * nr)
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14 / nr, top=1 - 0.12 / nr, wspace=0.3, hspace=0.55)
+        height = 2.7 * nr + 0.4
+        fig = _figure(3.4 * nc, height)
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.45 / height, top=1 - 0.7 / height, wspace=0.3,
+                            hspace=0.7)
         for k, m in enumerate(hist):
             ax = fig.add_subplot(nr, nc, k + 1)
             v, bad = _values(cols[m])
             fin = v[np.isfinite(v)]
             if fin.size:
-                ax.hist(fin, bins=min(30, max(5, int(np.sqrt(fin.size)) + 1)), color="C0", alpha=0.8)
+                lo, hi = float(fin.min()), float(fin.max())
+                if hi - lo <= 1e-9 * max(abs(lo), abs(hi)):  # one value: one bar, readable ticks
+                    half = 0.01 * abs(lo) if lo else 1.0
+                    lo, hi = lo - half, hi + half
+                ax.hist(fin, bins=min(30, max(5, int(np.sqrt(fin.size)) + 1)), range=(lo, hi), color="C0", alpha=0.8)
+            else:
+                ax.text(0.5, 0.5, "no finite value\n(not reached within the run)", ha="center", va="center",
+                        fontsize=8, transform=ax.transAxes)
+                ax.set_yticks([])
+                ax.set_xticks([])
             ax.set_xlabel(_label(m), fontsize=8)
             ax.set_title(f"{fin.size} samples" + (f", {bad} not finite" if bad else ""), fontsize=8)
             ax.tick_params(labelsize=7)
