@@ -3,10 +3,13 @@
 Worst and median
 ----------------
 Samples that ran (status ok, diverged, care_failed) are ordered by the key
-``(severity, rank_by, decay_max, peak_torque)``: severity 2 for diverged, 1 for
-care_failed, 0 for ok; ``decay_max`` the largest ``decay_<k>``; a missing or
-NaN metric counts as +inf; ties go to the lower index. The worst sample has
-the largest key; the median is the lower median of the ok samples in that order.
+``(severity, rank_by, modes not decayed, sum of the finite decay times, peak_torque)``:
+severity 2 for diverged, 1 for care_failed, 0 for ok; "modes not decayed" counts
+the ``decay_<k>`` that are +inf (or NaN); a missing or NaN metric counts as
++inf; ties go to the lower index. So with a run shorter than the settling time
+(every settling_time +inf) the vibration decides. ``rank_by = "decay_max"`` is
+the largest ``decay_<k>``. The worst sample has the largest key; the median is
+the lower median of the ok samples in that order.
 """
 
 from __future__ import annotations
@@ -149,7 +152,10 @@ def _metric(r: dict, name: str) -> float:
 
 def rank_key(r: dict, rank_by: str) -> tuple:
     """The ordering of the module docstring (without the index tie-break)."""
-    return (_SEVERITY[r["status"]], _metric(r, rank_by), _metric(r, "decay_max"), _metric(r, "peak_torque"))
+    decays = [_metric(r, k) for k in r.get("metrics", {}) if re.fullmatch(r"decay_\d+", k)]
+    stuck = sum(1 for v in decays if math.isinf(v))
+    return (_SEVERITY[r["status"]], _metric(r, rank_by), stuck, sum(v for v in decays if math.isfinite(v)),
+            _metric(r, "peak_torque"))
 
 
 def worst_and_median(rows: Sequence[dict], rank_by: str) -> tuple[dict | None, dict | None]:

@@ -299,6 +299,27 @@ def test_summary_percentiles_and_counts_come_from_the_table(tmp_path, client):
     assert f["samples_with_care_failures"] == sum(v > 0 for v in cf)
 
 
+def test_worst_and_median_follow_the_documented_order():
+    inf = math.inf
+
+    def row(i, status="ok", settle=inf, d1=1.0, d2=1.0, torque=5.0):
+        return {"index": i, "status": status, "metrics": {"settling_time": settle, "decay_1": d1, "decay_2": d2,
+                                                          "peak_torque": torque}}
+
+    rows = [row(0, d1=inf, d2=1.87), row(1, d1=inf, d2=inf, torque=1.0), row(2, d1=1.2, d2=1.3),
+            row(3, d1=inf, d2=1.5, torque=9.0), row(4, status="invalid_params", d1=inf, d2=inf)]
+    worst, median = sw.worst_and_median(rows, "settling_time")
+    assert worst["index"] == 1  # two modes not decayed beat one, whatever the torque
+    assert median["index"] == 3  # ok order: 2 (none stuck), 3 (one stuck, 1.5), 0 (one stuck, 1.87), 1
+    rows.append(row(5, status="care_failed", settle=1.0, d1=0.1, d2=0.1))
+    assert sw.worst_and_median(rows, "settling_time")[0]["index"] == 5  # severity first
+    rows.append(row(6, status="diverged", settle=1.0, d1=0.1, d2=0.1))
+    assert sw.worst_and_median(rows, "settling_time")[0]["index"] == 6
+    finite = [row(i, settle=s) for i, s in enumerate([3.0, 1.0, 2.0, 2.0])]
+    worst, median = sw.worst_and_median(finite, "settling_time")
+    assert worst["index"] == 0 and median["index"] == 2  # ties to the lower index
+
+
 def test_percentile_with_infinite_values():
     assert sw.percentile([1.0, 2.0, 3.0, 4.0], 50) == 2.5
     assert sw.percentile([1.0, 2.0, math.inf, math.inf], 50) == math.inf
