@@ -129,6 +129,31 @@ def test_fe_single_link_is_the_exact_pinned_free_beam(payload):
                        fe_chain_frequencies_hz([LINK], [0.7], 3, n_el=16, **payload), rtol=1e-10)
 
 
+@pytest.mark.parametrize("payload", [{}, PAYLOAD])
+def test_fe_perpendicular_elbow_is_two_exact_beams(payload):
+    """At theta_2 = pi/2 the linearised arm splits into two single beams with exact frequency equations.
+
+    Link 2's transverse direction is link 1's axis, along which the inextensible, pinned link 1
+    cannot move: link 2 bends as a pinned beam with root inertia J_h2 and the payload. Link 1's tip
+    moves along link 2's axis, so link 2 (rigid in that direction), the joint mass and the payload
+    ride on it as a point mass; the pin passes no moment, so its tip carries no rotary inertia.
+    """
+    mp, jp = payload.get("payload_mass", 0.0), payload.get("payload_inertia", 0.0)
+    eta = LINK.hub_inertia / (RHO_A * L**3)
+    link2 = first_roots(lambda u: pinned_free_determinant(u, eta, mp / (RHO_A * L), jp / (RHO_A * L**3)), 3)
+    link1 = first_roots(lambda u: pinned_free_determinant(u, eta, (0.5 + RHO_A * L + mp) / (RHO_A * L)), 3)
+    exact = np.sort(to_hz(np.concatenate([link1, link2])))[:4]
+    fe = fe_chain_frequencies_hz(table1_arm(), [0.3, np.pi / 2], 4, n_el=24, **payload)
+    assert np.allclose(fe, exact, rtol=2e-5) and np.all(fe > exact)
+
+
+def test_kane_perpendicular_elbow_contains_the_single_link_model(flm2):
+    """The same split in the assumed-modes model: link 2's block is flm2's (no payload, same shapes)."""
+    f = KaneChain(table1_arm(modes=2)).rest_frequencies_hz([0.0, np.pi / 2])
+    for ref in flm2.NATURAL_FREQUENCIES_HZ:
+        assert np.min(abs(f / ref - 1)) < 1e-10
+
+
 @pytest.mark.parametrize("n_links", [1, 2, 3])
 @pytest.mark.parametrize("axial", [None, 4e6])
 def test_fe_chain_has_one_rigid_mode_per_free_joint(n_links, axial):
