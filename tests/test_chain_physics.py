@@ -24,9 +24,14 @@ from scipy.integrate import solve_ivp
 pytest.importorskip("flmgen.derive.chain", reason="REMOVE-AT-MERGE: chain derivation not on this branch")
 
 PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
-#: modes per link of the convergence model; with the clamped-free basis and 4 modes per link the
-#: Ritz error of the first three frequencies is 0.2 %, 0.2 %, 0.7 % (test_chain_refs measures it on Kane's model)
+#: modes per link of the convergence model (a cost/accuracy choice: 2..6 all work)
 N_FINE = 4
+#: relative tolerance against the FE chain of the first two and of the third flexible frequency,
+#: per N_FINE: about 1.4 x the Ritz error of the clamped-free basis over the elbows 0, pi/4, pi/2
+#: (its free-tip shapes fit link 1's loaded tip slowly). The errors, measured on Kane's model
+#: (`python tests/chain_refs.py`): N=2 1.1 %/12 %, 3 0.44 %/0.96 %, 4 0.18 %/0.74 %, 5 0.11 %/0.40 %,
+#: 6 0.067 %/0.31 %. The derived model itself must equal Kane's to 1e-8 at every N.
+FE_TOL = {2: (1.5e-2, 0.15), 3: (6e-3, 1.3e-2), 4: (2.5e-3, 1e-2), 5: (1.5e-3, 6e-3), 6: (1e-3, 5e-3)}
 ELBOWS = (0.0, np.pi / 4, np.pi / 2)
 
 LINK_TOML = """[[link]]
@@ -144,16 +149,17 @@ def test_rest_frequencies_are_the_ritz_problem_of_kanes_model(arm1, arm_fine, ka
 def test_rest_frequencies_converge_from_above_to_the_finite_elements(arm1, arm_fine, theta2):
     """The first three flexible frequencies against the FE chain (32 elements per link, error < 3e-6).
 
-    Both are Ritz approximations of the same inextensible continuum, so both lie above it; the
-    assumed-modes error is that of the clamped-free basis, whose free-tip shapes on link 1 fit the
-    elbow (joint mass plus link 2) slowly: with 4 modes per link 0.2 %, 0.2 % and 0.7 %.
+    Both are Ritz approximations of the same inextensible continuum, so both lie above it, and
+    the one-mode model above the N_FINE one (its subspace is contained); the tolerance is
+    :data:`FE_TOL`.
     """
     fe = fe_chain_frequencies_hz(table1_arm(), [0.0, theta2], 3, n_el=32, **PAYLOAD)
     coarse = rest_frequencies_hz(arm1, 0.0, theta2)[:2]
     fine = rest_frequencies_hz(arm_fine, 0.0, theta2)[:3]
     assert np.all(coarse > fine[:2]) and np.all(fine > fe * (1 - 1e-7))
-    assert np.allclose(fine[:2], fe[:2], rtol=3e-3)
-    assert fine[2] == pytest.approx(fe[2], rel=1e-2)
+    tol12, tol3 = FE_TOL[N_FINE]
+    assert np.allclose(fine[:2], fe[:2], rtol=tol12)
+    assert fine[2] == pytest.approx(fe[2], rel=tol3)
 
 
 def test_rest_frequencies_ignore_theta1_and_see_theta2_through_cos_squared(arm_fine):
