@@ -24,8 +24,9 @@ from scipy.integrate import solve_ivp
 pytest.importorskip("flmgen.derive.chain", reason="REMOVE-AT-MERGE: chain derivation not on this branch")
 
 PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
-#: modes per link of the convergence model (a cost/accuracy choice: 2..6 all work)
-N_FINE = 4
+#: modes per link of the convergence model: a cost choice (deriving 2 modes per link takes ~40 s,
+#: 4 modes ~12 min); the convergence to 4 modes per link (6 in `python tests/chain_refs.py`) is tested on Kane's model
+N_FINE = 2
 #: relative tolerance against the FE chain of the first two and of the third flexible frequency,
 #: per N_FINE: about 1.4 x the Ritz error of the clamped-free basis over the elbows 0, pi/4, pi/2
 #: (its free-tip shapes fit link 1's loaded tip slowly). The errors, measured on Kane's model
