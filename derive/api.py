@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from flmgen.derive.chain_params import ChainParams
 from flmgen.derive.description import build_description, generator_fingerprint, input_hash, validate_description
 from flmgen.derive.emit import TARGETS, render, write_atomically
 from flmgen.derive.modes import validate_modes
@@ -161,8 +162,10 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
     """
     t0 = time.perf_counter()
     n_modes, family = validate_modes(n_modes, family)
-    if not isinstance(params, BeamParams):
+    if not isinstance(params, (BeamParams, ChainParams)):
         params = load_params(params)
+    if isinstance(params, ChainParams):
+        return _derive_chain(params, n_modes, family, name, out_dir, force, progress, t0)
     name = validate_name(default_name(n_modes, family) if name is None else name)
     folder = Path(out_dir) / name
     wanted = input_hash(params, family, n_modes, generator_fingerprint())
@@ -173,6 +176,41 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
         reused = desc is not None
     if desc is None:
         desc = build_description(params, family, n_modes, name, progress)
+    return _write(desc, folder, reused, progress, t0)
+
+
+def chain_default_name(chain: ChainParams) -> str:
+    """``arm<n>`` for a chain of n links."""
+    return f"arm{chain.n_links}"
+
+
+def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | None, out_dir, force: bool,
+                  progress, t0: float) -> DeriveResult:
+    """derive_model for a serial chain (issue 11): links without ``modes`` get *n_modes*."""
+    from flmgen.derive.chain_description import build_chain_description, chain_input_hash
+
+    if family != "clamped-free":
+        raise ParameterError(f"--shapes {family} is not supported for chains (clamped-free shapes per link)")
+    chain = chain.with_modes(n_modes)
+    for i, link in enumerate(chain.links, 1):
+        if link.damping_ratios is not None and len(link.damping_ratios) != link.modes:
+            raise ParameterError(f"parameter 'link[{i}].modal_ratios' has {len(link.damping_ratios)} entries, "
+                                 f"the link has {link.modes} mode(s): give exactly one ratio per mode")
+    name = validate_name(chain_default_name(chain) if name is None else name)
+    folder = Path(out_dir) / name
+    fingerprint = generator_fingerprint()
+    wanted = chain_input_hash(chain, family, fingerprint)
+    desc, reused = None, False
+    existing = folder / "model.json"
+    if not force and existing.is_file():
+        desc = _reusable(existing, wanted, name, progress)
+        reused = desc is not None
+    if desc is None:
+        desc = build_chain_description(chain, family, name, fingerprint, progress)
+    return _write(desc, folder, reused, progress, t0)
+
+
+def _write(desc: dict, folder: Path, reused: bool, progress, t0: float) -> DeriveResult:
     if progress:
         progress("common subexpressions and rendering")
     files = render(desc)

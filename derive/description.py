@@ -396,6 +396,10 @@ def validate_description(desc: object) -> str | None:
     """
     if not isinstance(desc, dict):
         return "not a JSON object"
+    if desc.get("kind") == "chain":  # a serial chain (issue 11): its own schema
+        from flmgen.derive.chain_description import validate_chain_description
+
+        return validate_chain_description(desc)
     for key, kind in SCHEMA.items():
         if key not in desc:
             return f"missing key {key!r}"

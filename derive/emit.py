@@ -197,6 +197,7 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "symmetry": "none" if ex["features"].gravity else "rotation",
         "features_repr": repr(dict(sorted(desc.get("features", {}).items()))),
         "eq_delta_names": [f"{nm}_eq" for nm in desc["state_names"][2::2]],
+        "link_mode_states": "(" + "".join(f"{2 + 2 * i}, " for i in range(n)) + ")",
     }
 
 
@@ -408,9 +409,29 @@ def _environment() -> jinja2.Environment:
     )
 
 
+#: (template, output file pattern) pairs of a serial chain (issue 11). The embedded SDRE step
+#: (NAME_sdre.[ch], NAME_care.[ch]) is not rendered for chains for now: its templates take one
+#: input (u a scalar), a chain has N_INPUTS = N_LINKS torques as an array; the multi-input step is
+#: wired at the merge with the helper who owns c_sdre.*.j2.
+CHAIN_TARGETS: list[tuple[str, str]] = [
+    ("numpy_chain.py.j2", "{name}.py"),
+    ("c_chain_header.h.j2", "{name}.h"),
+    ("c_chain_source.c.j2", "{name}.c"),
+]
+
+
 def render(desc: dict) -> dict[str, str]:
-    """Render every target of :data:`TARGETS`; returns {file name: text}."""
+    """Render every target of :data:`TARGETS` (:data:`CHAIN_TARGETS` for a chain); returns {file name: text}."""
     env = _environment()
+    if desc.get("kind") == "chain":
+        from flmgen.derive.chain_emit import chain_c_context
+
+        ctx = chain_c_context(desc)
+        files = {"model.json": dumps(desc)}
+        for template, pattern in CHAIN_TARGETS:
+            files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
+        files[MARKER] = marker_text("flmgen derive")
+        return files
     ctx = c_context(desc)
     files = {"model.json": dumps(desc)}
     for template, pattern in TARGETS:

@@ -432,8 +432,11 @@ def default_params_text() -> str:
     return resources.files("flmgen.data").joinpath("table1.toml").read_text()
 
 
-def load_params(path: str | Path | None = None) -> BeamParams:
+def load_params(path: str | Path | None = None):
     """Read and validate a parameter file; ``None`` gives the paper's Table 1.
+
+    Returns a :class:`BeamParams`, or a :class:`flmgen.derive.chain_params.ChainParams`
+    when the file lists ``[[link]]`` tables.
 
     Raises
     ------
@@ -455,4 +458,8 @@ def load_params(path: str | Path | None = None) -> BeamParams:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{source}: malformed TOML: {exc}") from None
+    from flmgen.derive.chain_params import chain_from_mapping, is_chain_mapping
+
+    if is_chain_mapping(data):  # [[link]]: a serial chain (flmgen.derive.chain_params)
+        return chain_from_mapping(data, source)
     return params_from_mapping(data, source)

@@ -47,6 +47,11 @@ def read_inputs(path: str | Path) -> dict:
     raw = desc["params"]
     if not isinstance(raw, dict):
         raise ParameterError(f"--from: {p}: 'params' must be an object")
+    if desc.get("kind") == "chain":  # every link's modes are recorded: --modes does not matter
+        from flmgen.derive.chain_params import chain_from_dict
+
+        return {"name": desc["name"], "n_modes": 1, "family": desc["mode_family"],
+                "params": chain_from_dict(raw, f"{p} (params)"), "out_dir": p.resolve().parent.parent}
     fields = {f: raw.get(f) for f in BeamParams.__dataclass_fields__}
     mapping = {
         "beam": {k: fields[k] for k in ("length", "width", "height", "youngs_modulus", "density", "second_moment")

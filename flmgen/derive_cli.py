@@ -55,32 +55,40 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet)
             out_dir = inputs["out_dir"]
     from flmgen.atomic import check_destination
     from flmgen.derive.api import default_name, validate_name
+    from flmgen.derive.chain_params import ChainParams
     from flmgen.derive.modes import validate_modes
 
     n_modes, shapes = validate_modes(n_modes, shapes)
-    check_destination(os.path.join(out_dir, validate_name(default_name(n_modes, shapes) if name is None else name)),
-                      "flmgen derive")
+    params = (params_file if isinstance(params_file, (BeamParams, ChainParams))
+              else load_params_reporting(params_file))
+    if name is None:
+        name = (f"arm{params.n_links}" if isinstance(params, ChainParams) else default_name(n_modes, shapes))
+    check_destination(os.path.join(out_dir, validate_name(name)), "flmgen derive")
 
     def progress(msg: str) -> None:
         if not quiet:
             click.echo(f"  [{time.perf_counter() - t0:6.2f} s] {msg}", err=True)
 
-    params = params_file if isinstance(params_file, BeamParams) else load_params_reporting(params_file)
     res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name,
                        out_dir=out_dir, force=force, progress=progress)
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
                    f"{d['n_states']} states, source hash {d['input_hash'][:12]}")
-        click.echo("  " + beam_summary(params))
-        for line in physics_summary(params):
-            click.echo("  " + line)
+        if d.get("kind") == "chain":
+            for line in chain_summary(d):
+                click.echo("  " + line)
+        else:
+            click.echo("  " + beam_summary(params))
+            for line in physics_summary(params):
+                click.echo("  " + line)
         click.echo("  natural frequencies (linearised model, Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
-        label = ("exact hub-beam frequencies" if params.payload_mass is None and params.payload_inertia is None
-                 else "exact hub-beam-payload frequencies") + (", no gravity" if params.gravity else "")
-        label = f"{label} (Hz): ".ljust(44)
-        click.echo("  " + label + ", ".join(f"{f:.4f}" for f in d["exact_frequencies_hz"]))
+        if d.get("kind") != "chain":
+            label = ("exact hub-beam frequencies" if params.payload_mass is None and params.payload_inertia is None
+                     else "exact hub-beam-payload frequencies") + (", no gravity" if params.gravity else "")
+            label = f"{label} (Hz): ".ljust(44)
+            click.echo("  " + label + ", ".join(f"{f:.4f}" for f in d["exact_frequencies_hz"]))
         state = "reused derivation" if res.reused else "derived"
         click.echo(f"  {state} in {res.seconds:.2f} s; files {'written' if res.changed else 'unchanged'}:")
     for p in res.files:
@@ -100,6 +108,22 @@ def load_params_reporting(path):
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)
     return params
+
+
+def chain_summary(desc: dict) -> list[str]:
+    """Lines describing a chain's links (modes, section quantities, joint masses, payload)."""
+    out = [f"chain of {desc['n_links']} link(s), modes per link {tuple(desc['modes_per_link'])}, "
+           f"inputs {', '.join(desc['input_names'])} (joint torques)"]
+    for i, link in enumerate(desc["params"]["links"], 1):
+        rho_a = link["density"] * link["width"] * link["height"]
+        extra = f", joint mass {link['joint_mass']:g} kg" if "joint_mass" in link else ""
+        out.append(f"link {i}: L = {link['length']:g} m, EI = {link['youngs_modulus'] * link['second_moment']:.4g} "
+                   f"N m^2, rho*A = {rho_a:.4g} kg/m, J_h = {link['hub_inertia']:g} kg m^2{extra}")
+    p = desc["params"]
+    if "payload_mass" in p or "payload_inertia" in p:
+        out.append(f"payload: mass {p.get('payload_mass', 0.0):g} kg, inertia {p.get('payload_inertia', 0.0):g} "
+                   "kg m^2 at the last tip")
+    return out
 
 
 def physics_summary(params) -> list[str]:
