@@ -274,10 +274,14 @@ def parse_chain_expressions(desc: dict) -> dict:
     table.update(syms.constants)
     namespace = {**table, "sin": sp.sin, "cos": sp.cos, "Integer": sp.Integer, "__builtins__": {}}
 
-    def parse(text: str) -> sp.Expr:
+    def term(text: str) -> sp.Expr:
         if _SAFE.fullmatch(text):
             return sp.sympify(eval(_INT.sub(r"Integer(\1)", text), namespace))  # noqa: S307
         return sp.parse_expr(text, local_dict=table)
+
+    def parse(text: str) -> sp.Expr:
+        # the long expanded sums: one Add of the parsed top-level terms (repeated binary + is quadratic)
+        return sp.Add(*[term(t) for t in _top_level_terms(text)])
 
     def matrix(rows) -> sp.Matrix:
         return sp.Matrix([[parse(e) for e in row] for row in rows])
@@ -302,3 +306,25 @@ def parse_chain_expressions(desc: dict) -> dict:
         "jacobian_rhs": matrix(ex["jacobian_rhs"]),
         "mass_derivative_qdd": matrix(ex["mass_derivative_qdd"]),
     }
+
+
+def _top_level_terms(text: str) -> list[str]:
+    """Split sympy's str() of a sum at its top-level ' + ' / ' - ' (signs kept with the terms)."""
+    out, depth, start, i = [], 0, 0, 0
+    sign = ""
+    n = len(text)
+    while i < n:
+        ch = text[i]
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        elif depth == 0 and ch == " " and i + 2 < n and text[i + 1] in "+-" and text[i + 2] == " ":
+            out.append(sign + text[start:i])
+            sign = "-" if text[i + 1] == "-" else ""
+            i += 3
+            start = i
+            continue
+        i += 1
+    out.append(sign + text[start:])
+    return out

@@ -13,6 +13,30 @@ from flmgen.derive.chain_description import parse_chain_expressions
 from flmgen.derive.regen import regenerate_command
 
 
+class _Blocks:
+    """emit._block with the CSE shared between the NumPy and the C rendering (same expressions, same
+    order: one sympy.cse per generated function, printed twice)."""
+
+    def __init__(self):
+        self._cse: dict = {}
+
+    def __call__(self, targets, printer, prefix: str = "t", skip_zero: bool = True):
+        from flmgen.derive.emit import Block
+
+        exprs = tuple(e for _, e in targets)
+        key = (exprs, prefix)
+        if key not in self._cse:
+            self._cse[key] = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), order="canonical")
+        temps, reduced = self._cse[key]
+        blk = Block()
+        blk.temps = [(str(s), printer.doprint(e)) for s, e in temps]
+        for (target, _), e in zip(targets, reduced):
+            if skip_zero and e == 0:
+                continue
+            blk.outputs.append((target, printer.doprint(e)))
+        return blk
+
+
 def _expressions(desc: dict) -> dict:
     from flmgen.derive.emit import _subs
 
@@ -76,11 +100,12 @@ def _params_repr(desc: dict) -> list[tuple[str, str]]:
     return out
 
 
-def chain_numpy_context(desc: dict, ex: dict | None = None) -> dict:
+def chain_numpy_context(desc: dict, ex: dict | None = None, blocks: _Blocks | None = None) -> dict:
     """Everything the chain NumPy template prints."""
-    from flmgen.derive.emit import _block, _entries, _PyPrinter
+    from flmgen.derive.emit import _entries, _PyPrinter
 
     ex = ex or _expressions(desc)
+    _block = blocks or _Blocks()
     syms = ex["syms"]
     pr = _PyPrinter()
     M, K = ex["mass_matrix"], ex["stiffness"]
@@ -151,9 +176,10 @@ def _used_names(ex: dict) -> set[str]:
 
 def chain_c_context(desc: dict) -> dict:
     """Everything the chain C templates print (row-major, symbols mapped to array slots)."""
-    from flmgen.derive.emit import _block, _CPrinter
+    from flmgen.derive.emit import _CPrinter
 
     ex = _expressions(desc)
+    _block = _Blocks()
     syms = ex["syms"]
     nq = desc["n_coords"]
     x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
@@ -169,7 +195,7 @@ def chain_c_context(desc: dict) -> dict:
         return [(f"{name}[{i * cols + j}]", m[i, j]) for i in range(m.shape[0]) for j in range(cols)
                 if not (symmetric and j < i)]
 
-    base = chain_numpy_context(desc, ex)
+    base = chain_numpy_context(desc, ex, _block)
     return {
         **base,
         "prefix": desc["name"],

@@ -80,19 +80,24 @@ def measurement_matrix(model, which: str) -> np.ndarray:
     The linear maps are read off the model at unit states.
     """
     ns = model.n_states
+    # a serial chain (issue 11): "hub" is every joint angle, the outputs are one per link
+    joints = list(getattr(model.module, "JOINT_STATES", (0,)))
+    nl = len(joints)
     if which == "hub":
-        H = np.zeros((1, ns))
-        H[0, 0] = 1.0
+        H = np.zeros((nl, ns))
+        for r, k in enumerate(joints):
+            H[r, k] = 1.0
         return H
     if which == "hub-modes":
-        H = np.zeros((1 + model.n_modes, ns))
-        H[0, 0] = 1.0
+        H = np.zeros((nl + model.n_modes, ns))
+        for r, k in enumerate(joints):
+            H[r, k] = 1.0
         for i in range(model.n_modes):
-            H[1 + i, 2 + 2 * i] = 1.0
+            H[nl + i, 2 * nl + 2 * i] = 1.0
         return H
     if which in ("output", "tip"):
         fun = model.output if which == "output" else model.tip_deflection
-        return np.asarray(fun(np.eye(ns)), dtype=float).reshape(1, ns)
+        return np.asarray(fun(np.eye(ns)), dtype=float).reshape(-1, ns)
     raise ParameterError(f"unknown measurement set {which!r} (choose from {', '.join(MEASUREMENTS)})")
 
 
@@ -104,7 +109,7 @@ def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
     """
     count, seed, _ = validate_check_inputs(count, seed, 0.0)
     rng = np.random.default_rng(seed)
-    hi = [np.pi, 5.0]
+    hi = [np.pi, 5.0] * int(getattr(model.module, "N_LINKS", 1))
     for f in model.natural_frequencies_hz:
         hi += [0.02, 0.02 * 2 * np.pi * f]
     hi = np.array(hi)

@@ -207,6 +207,127 @@ class CModule:
         return D
 
 
+class CChainModule:
+    """Module-like wrapper over a compiled serial chain (issue 11): u is a vector (N_INPUTS,).
+
+    ``f``, ``g``, ``sdc``, ``jacobian``, ``mass_matrix``, ``output``, ``tip_deflection``,
+    ``tip_position``, ``energy`` and ``damping`` run in C; the rest (constants, ``stiffness``,
+    ``coriolis_*``, ``linearize``'s output matrix, mode shapes) is bound from the NumPy module.
+    """
+
+    _BOUND = ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix", "equilibrium", "mode_shapes",
+              "deflection", "Linearization")
+
+    def __init__(self, folder: Path, name: str, numpy_module: Any):
+        from flmgen.contract import CHAIN_EXTRAS
+
+        source = Path(folder) / f"{name}.c"
+        if not source.is_file():
+            raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
+        self._np = numpy_module
+        for item in (*CONSTANTS, *GENERATED_EXTRAS, *CHAIN_EXTRAS, *self._BOUND):
+            if item in ("jacobian", "tip_position", "damping", "sdc_about"):
+                continue
+            if hasattr(numpy_module, item):
+                setattr(self, item, getattr(numpy_module, item))
+        self.library_path = build_shared([source], name, symbols=(f"{name}_f", f"{name}_sdc", f"{name}_g"))
+        lib = ctypes.CDLL(str(self.library_path))
+        self._ns, self._nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
+        self._nu, self._nl = int(numpy_module.N_INPUTS), int(numpy_module.N_LINKS)
+        d, c = _DOUBLE_P, ctypes.c_double
+        sigs = {"f": [d, d, d], "g": [d, d], "sdc": [d, c, d, d], "jacobian": [d, d, d, d],
+                "mass_matrix": [d, d], "output": [d, d], "tip_deflection": [d, d], "tip_position": [d, d],
+                "damping": [d]}
+        self._c = {}
+        for what, args in sigs.items():
+            fn = lib[f"{name}_{what}"]
+            fn.argtypes = args
+            fn.restype = None
+            self._c[what] = fn
+        self._energy = lib[f"{name}_energy"]
+        self._energy.argtypes = [d]
+        self._energy.restype = ctypes.c_double
+        self.lib = lib
+
+    def _cols(self, x, size: int):
+        x = np.asarray(x, dtype=float)
+        if x.ndim not in (1, 2) or x.shape[0] != size:
+            raise ValueError(f"expected shape ({size},) or ({size}, K), got {x.shape}")
+        if x.ndim == 1:
+            return x, [np.ascontiguousarray(x)]
+        return x, [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
+
+    def _inputs(self, u, count: int) -> list:
+        u = np.zeros(self._nu) if u is None else np.asarray(u, dtype=float)
+        if u.ndim == 0 and self._nu == 1:
+            u = u.reshape(1)
+        if u.ndim not in (1, 2) or u.shape[0] != self._nu:
+            raise ValueError(f"u must have shape ({self._nu},) or ({self._nu}, K), got {u.shape}")
+        if u.ndim == 1:
+            return [np.ascontiguousarray(u)] * count
+        return [np.ascontiguousarray(u[:, k]) for k in range(u.shape[1])]
+
+    def _run(self, what: str, x, shapes: list, *args, size=None):
+        x, cols = self._cols(x, size or self._ns)
+        outs = [np.empty((len(cols),) + s) for s in shapes]
+        for k, xk in enumerate(cols):
+            self._c[what](_ptr(xk), *[a(k) for a in args], *[_ptr(o[k]) for o in outs])
+        if x.ndim == 1:
+            res = [o[0] for o in outs]
+        else:
+            res = [np.moveaxis(o, 0, -1).copy() for o in outs]
+        return res[0] if len(res) == 1 else tuple(res)
+
+    def f(self, x, u=None):
+        """f(x, u) in C; see the NumPy module."""
+        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
+        us = self._inputs(u, n)
+        return self._run("f", x, [(self._ns,)], lambda k: _ptr(us[k]))
+
+    def g(self, x):
+        return self._run("g", x, [(self._ns, self._nu)])
+
+    def sdc(self, x, alpha=1.0):
+        return self._run("sdc", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: float(alpha))
+
+    def sdc_about(self, x, x_eq, alpha=1.0):
+        finite_state(x_eq, self._ns)
+        return self.sdc(x, alpha)
+
+    def jacobian(self, x, u=None):
+        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
+        us = self._inputs(u, n)
+        return self._run("jacobian", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: _ptr(us[k]))
+
+    def linearize(self, x0=None, u0=None):
+        x0 = np.zeros(self._ns) if x0 is None else finite_state(x0, self._ns)
+        A, B = self.jacobian(x0, u0)
+        C = self._np.output_matrix(x0)
+        return self._np.Linearization(A, B, C, np.zeros((C.shape[0], self._nu)))
+
+    def mass_matrix(self, q):
+        return self._run("mass_matrix", q, [(self._nq, self._nq)], size=self._nq)
+
+    def output(self, x):
+        return self._run("output", x, [(self._nl,)])
+
+    def tip_deflection(self, x):
+        return self._run("tip_deflection", x, [(self._nl,)])
+
+    def tip_position(self, x):
+        return self._run("tip_position", x, [(2,)])
+
+    def energy(self, x):
+        x, cols = self._cols(x, self._ns)
+        vals = np.array([self._energy(_ptr(xk)) for xk in cols])
+        return vals[0] if x.ndim == 1 else vals
+
+    def damping(self):
+        D = np.empty((self._nq, self._nq))
+        self._c["damping"](_ptr(D))
+        return D
+
+
 def finite_state(x, size: int) -> np.ndarray:
     """*x* as a float vector of *size* entries (ValueError otherwise)."""
     x = np.asarray(x, dtype=float)
@@ -217,4 +338,7 @@ def finite_state(x, size: int) -> np.ndarray:
 
 def c_backend(folder: Path, name: str) -> CModule:
     """Backend loader for :data:`flmgen.model.BACKENDS` (key ``"c"``)."""
-    return CModule(folder, name, import_numpy_module(folder, name))
+    module = import_numpy_module(folder, name)
+    if hasattr(module, "MODES_PER_LINK"):  # a serial chain: vector inputs
+        return CChainModule(folder, name, module)
+    return CModule(folder, name, module)

@@ -47,6 +47,14 @@ GENERATED_EXTRAS: tuple[str, ...] = (
     "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
     "N_INPUTS", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
     "jacobian", "equilibrium", "sdc_about", "tip_position", "damping",
+    "N_LINKS", "INPUT_NAMES", "JOINT_STATES", "LINK_MODE_STATES",
+)
+
+#: What a serial chain's module (issue 11) adds: u is a vector (N_INPUTS,) = the joint torques,
+#: g(x) and B are (N_STATES, N_INPUTS), output / tip_deflection are (N_LINKS,), linearize returns
+#: Linearization(A, B, C, D) with the rows OUTPUT_NAMES.
+CHAIN_EXTRAS: tuple[str, ...] = (
+    "MODES_PER_LINK", "OUTPUT_NAMES", "LINK_MODE_SHAPES", "output_matrix", "Linearization",
 )
 
 #: Generated extras that the compiled backend runs in C (the rest it binds from the NumPy module).
@@ -117,7 +125,8 @@ def check_module(module: Any, name: str) -> None:
     if wrong:
         raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
     n, ns, nq = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS)
-    if ns != 2 * n + 2 or nq != n + 1 or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
+    links = int(getattr(module, "N_LINKS", 1))  # a serial chain (issue 11) has N_LINKS joint angles
+    if ns != 2 * (n + links) or nq != n + links or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
         raise ModelError(
             f"model {name!r} is inconsistent: N_MODES={n}, N_STATES={ns}, N_COORDS={nq}, "
             f"{len(module.STATE_NAMES)} state names, {len(module.STATE_UNITS)} units"

@@ -225,6 +225,16 @@ class Model:
         return self.module.linearize(x0, u0)
 
     @property
+    def n_inputs(self) -> int:
+        """Number of inputs (1, or N_LINKS joint torques for a serial chain)."""
+        return int(getattr(self.module, "N_INPUTS", 1))
+
+    @property
+    def n_links(self) -> int:
+        """Number of links (1 for a single-link model)."""
+        return int(getattr(self.module, "N_LINKS", 1))
+
+    @property
     def has_jacobian(self) -> bool:
         """Whether the module emits the Jacobians (``jacobian``, ``linearize(x0, u0)``)."""
         return hasattr(self.module, "jacobian")
@@ -283,7 +293,7 @@ class Model:
         scale[2::2], scale[3::2] = 0.02, 1.0
         for _ in range(samples):
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
-            u = float(rng.uniform(-1.0, 1.0))
+            u = float(rng.uniform(-1.0, 1.0)) if self.n_inputs == 1 else rng.uniform(-1.0, 1.0, self.n_inputs)
             f0 = self.f(x, u)
             if not np.all(np.isfinite(f0)):
                 # outside the model's validity (with foreshortening the second-order kinetic energy
