@@ -1,0 +1,68 @@
+"""Chain models derived once per test session (issue 11), shared by the chain test modules."""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from pathlib import Path
+
+from conftest import ROOT, import_generated
+
+LINK = """
+[[link]]
+length = {length}
+width = 0.0032
+height = 0.019
+youngs_modulus = 71e9
+density = 2710.0
+second_moment = 5.253e-11
+hub_inertia = {hub}
+{extra}
+"""
+
+#: a three-link chain with joint masses, a payload and damping on link 2 (modes 1, 1, 1)
+ARM3 = (LINK.format(length=0.5, hub=5.8598e-4, extra="modes = 1")
+        + LINK.format(length=0.4, hub=2e-4, extra="modes = 1\njoint_mass = 0.3\nmodal_ratios = [0.02]")
+        + LINK.format(length=0.3, hub=1e-4, extra="modes = 1\njoint_mass = 0.2")
+        + "[payload]\nmass = 0.05\ninertia = 2e-5\n")
+
+#: one link written as [[link]]: the Table 1 beam with a payload
+ONE = LINK.format(length=0.9, hub=5.8598e-4, extra="modes = 2") + "[payload]\nmass = 0.1\ninertia = 1e-4\n"
+
+
+@functools.lru_cache(maxsize=None)
+def _tmp() -> Path:
+    return Path(tempfile.mkdtemp(prefix="flmgen-chain-tests-"))
+
+
+@functools.lru_cache(maxsize=None)
+def derived(name: str, text: str | None = None, n_modes: int = 2) -> Path:
+    """Derive the chain *text* (None: examples/arm2.toml) as *name*; return its folder."""
+    from flmgen.derive.api import derive_model
+
+    if text is None:
+        path = ROOT / "examples" / "arm2.toml"
+    else:
+        path = _tmp() / f"{name}.toml"
+        path.write_text(text)
+    return derive_model(n_modes=n_modes, params=path, name=name, out_dir=_tmp() / "out").folder
+
+
+def module(name: str, text: str | None = None, n_modes: int = 2):
+    return import_generated(derived(name, text, n_modes))
+
+
+def random_states(mod, count: int, seed: int, scale_q: float = 0.5, scale_d: float = 0.01):
+    """Seeded states (N_STATES, count): joint angles/rates ~ scale_q, deltas ~ scale_d (m), their rates 10x."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(mod.N_STATES, count))
+    for k in mod.JOINT_STATES:
+        X[k] *= 2.0
+        X[k + 1] *= scale_q * 4
+    for states in mod.LINK_MODE_STATES:
+        for k in states:
+            X[k] *= scale_d
+            X[k + 1] *= scale_d * 10
+    return X
