@@ -5,11 +5,17 @@ measured in the same run. Aim (issue 2): N = 2 within 3 s, N = 8 within 30 s.
 Then N = 2 and N = 8 with every optional physics on (issue 10: tip payload,
 Kelvin-Voigt damping, gravity, foreshortening), against the plain model of the
 same N measured in the same run.
+Then serial chains (issue 11, ``[[link]]``): two links x 2 modes (``examples/arm2.toml``) and
+three links x 2 modes (the same links plus a third with a joint mass), derive + emit, against
+the single-link N = 2 model of the same run; wall and child CPU time (on a loaded machine the CPU
+time is the steadier figure). Aim: 2x2 within 15 s, 3x2 within 60 s.
+``python bench/bench_derive.py --chains`` runs only the chain part (with its N = 2 baseline).
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -42,6 +48,50 @@ def wall(n: int, out: str, params: str | None = None) -> float:
     return time.perf_counter() - t0
 
 
+ROOT = Path(__file__).resolve().parents[1]
+THIRD_LINK = """
+[[link]]
+length = 0.6
+width = 0.0032
+height = 0.019
+youngs_modulus = 71e9
+density = 2710.0
+second_moment = 5.253e-11
+hub_inertia = 2e-4
+joint_mass = 0.3
+"""
+
+
+def chain_files(folder: str) -> dict[str, str]:
+    """{label: parameter file} of the benchmarked chains."""
+    arm2 = (ROOT / "examples" / "arm2.toml").read_text()
+    links, payload = arm2.split("[payload]")
+    path3 = Path(folder) / "arm3.toml"
+    path3.write_text(links + THIRD_LINK + "\n[payload]" + payload)
+    return {"2 links x 2 modes": str(ROOT / "examples" / "arm2.toml"), "3 links x 2 modes": str(path3)}
+
+
+def chain_run(params: str, out: str, name: str) -> tuple[float, float]:
+    """(wall, child CPU) seconds of one chain derivation."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([str(FLMGEN), "derive", "--params", params, "--modes", "2", "--name", name, "--force", "-q",
+                    "--out", out], check=True, stdout=subprocess.DEVNULL)
+    wall_s = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall_s, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def chains(out: str, base: float) -> None:
+    print("serial chains (derive + emit, --modes 2):")
+    print(f"{'chain':>18} {'median wall (s)':>16} {'median CPU (s)':>15} {'vs N=2 single':>14}")
+    for k, (label, params) in enumerate(chain_files(out).items()):
+        runs = [chain_run(params, out, f"arm{k + 2}") for _ in range(3)]
+        med = statistics.median(w for w, _ in runs)
+        cpu = statistics.median(c for _, c in runs)
+        print(f"{label:>18} {med:>16.2f} {cpu:>15.2f} {med / base:>13.1f}x")
+
+
 def everything_file(folder: str) -> str:
     from flmgen.derive.params import default_params_text
 
@@ -51,6 +101,12 @@ def everything_file(folder: str) -> str:
 
 
 def main() -> None:
+    if "--chains" in sys.argv[1:]:
+        with tempfile.TemporaryDirectory() as out:
+            base = statistics.median(wall(2, out) for _ in range(3))
+            print(f"single link N = 2: median wall {base:.2f} s")
+            chains(out, base)
+        return
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "pass"], check=True)
@@ -64,6 +120,8 @@ def main() -> None:
         for n in (2, 8):
             times = [wall(n, out, params) for _ in range(3)]
             full.append((n, statistics.median(times), min(times)))
+        chain_base = dict((n, med) for n, med, _ in rows)[2]
+        chains(out, chain_base)
     base = rows[0][1]
     print(f"bare interpreter start: {python:.3f} s")
     print(f"{'N':>3} {'median wall (s)':>16} {'min (s)':>9} {'vs N=1':>8}")

@@ -199,8 +199,22 @@ class _Algebra:
         return any(m[j] for m in p.itermonoms())
 
     def expr(self, p) -> sp.Expr:
-        """The sympy expression of *p* with the placeholders replaced by cos/sin of the angles."""
-        return p.as_expr().xreplace(self.substitutions())
+        """The sympy expression of *p*, collected on the monomials of the variables (q, q', q'', the
+        placeholders, each with its polynomial coefficient in the constants), with the placeholders
+        replaced by cos/sin of the angles. (Collected, the generated code is shorter and its CSE
+        much faster than on the fully expanded sums.)"""
+        nconst = len(self.syms.constants)
+        groups: dict = {}
+        for monom, coeff in p.terms():
+            groups.setdefault(monom[nconst:], {})[monom[:nconst] + (0,) * (len(monom) - nconst)] = coeff
+        sub = self.substitutions()
+        gens = self.R.symbols[nconst:]
+        terms = []
+        for var, parts in sorted(groups.items()):
+            coeff = self.R.from_dict(parts).as_expr()
+            factor = sp.Mul(*[g**e for g, e in zip(gens, var) if e])
+            terms.append(coeff * factor.xreplace(sub))
+        return sp.Add(*terms)
 
     def substitutions(self) -> dict:
         out = {}

@@ -30,12 +30,12 @@ ARM3 = (LINK.format(length=0.5, hub=5.8598e-4, extra="modes = 1")
 ONE = LINK.format(length=0.9, hub=5.8598e-4, extra="modes = 2") + "[payload]\nmass = 0.1\ninertia = 1e-4\n"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _tmp() -> Path:
     return Path(tempfile.mkdtemp(prefix="flmgen-chain-tests-"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def derived(name: str, text: str | None = None, n_modes: int = 2) -> Path:
     """Derive the chain *text* (None: examples/arm2.toml) as *name*; return its folder."""
     from flmgen.derive.api import derive_model
