@@ -254,7 +254,6 @@ class ChainEquations:
     Attributes
     ----------
     syms : ChainSymbols
-    T, V : sympy.Expr
     M, C, K, D : sympy.Matrix (NQ, NQ)
     h : sympy.Matrix (NQ, 1)
     outputs, tips : list of sympy.Expr (n)
@@ -263,11 +262,10 @@ class ChainEquations:
     numerators : dict name -> sympy.Matrix (NQ, NS), proven.
     jacobian_rhs : (NQ, NS); mass_derivative_qdd : (NQ, NQ).
     M_rest : sympy.Matrix (NQ, NQ), M at q = 0 (constants only).
+    energy : sympy.Expr, T + V.
     """
 
     syms: ChainSymbols
-    T: sp.Expr
-    V: sp.Expr
     M: sp.Matrix
     h: sp.Matrix
     C: sp.Matrix
@@ -280,6 +278,7 @@ class ChainEquations:
     jacobian_rhs: sp.Matrix
     mass_derivative_qdd: sp.Matrix
     M_rest: sp.Matrix
+    energy: sp.Expr
 
 
 def _kinetic(syms: ChainSymbols, feats: ChainFeatures, alg: _Algebra):
@@ -451,8 +450,8 @@ def derive_chain(feats: ChainFeatures) -> ChainEquations:
     rest = [(alg.q[k], 0) for k in range(nq)] + [(alg.cos[ab], 1) for ab in alg.pairs] + [
         (alg.sin[ab], 0) for ab in alg.pairs]
     M_rest = sp.Matrix([[M[i][j].subs(rest).as_expr() for j in range(nq)] for i in range(nq)])
-    return ChainEquations(syms=syms, T=alg.expr(T), V=alg.expr(V), M=mat(M), h=sp.Matrix([alg.expr(e) for e in h]),
+    return ChainEquations(syms=syms, M=mat(M), h=sp.Matrix([alg.expr(e) for e in h]),
                           C=mat(C), K=mat(K), D=mat(D), outputs=outputs, tips=tips,
                           tip_position=pos.applyfunc(sp.expand),
                           numerators={"christoffel": mat(N1), "paper": mat(N2)}, jacobian_rhs=mat(jac),
-                          mass_derivative_qdd=mat(dmq), M_rest=M_rest)
+                          mass_derivative_qdd=mat(dmq), M_rest=M_rest, energy=alg.expr(T + V))

@@ -154,7 +154,7 @@ def build_chain_description(chain: ChainParams, family: str, name: str, fingerpr
         "output": [str(e) for e in eqs.outputs],
         "tip_deflection": [str(e) for e in eqs.tips],
         "tip_position": [str(e) for e in eqs.tip_position],
-        "energy": str(sp.expand(eqs.T + eqs.V)),
+        "energy": str(eqs.energy),
         "jacobian_rhs": _strings(eqs.jacobian_rhs),
         "mass_derivative_qdd": _strings(eqs.mass_derivative_qdd),
     }

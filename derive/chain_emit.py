@@ -196,13 +196,14 @@ def chain_c_context(desc: dict) -> dict:
                 if not (symmetric and j < i)]
 
     base = chain_numpy_context(desc, ex, _block)
+    used = _used_names(ex)
     return {
         **base,
         "prefix": desc["name"],
         "uprefix": desc["name"].upper(),
         "guard": desc["name"].upper() + "_H",
         # C would flag unused constants (exactly zero ones were substituted away; link 1 has no w_1 terms)
-        "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0 and k in _used_names(ex)],
+        "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0 and k in used],
         "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
         "cblocks": {

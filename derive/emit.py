@@ -166,6 +166,9 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "output": _block([("y", ex["output"])], pr, skip_zero=False),
         "tip": _block([("v", ex["tip_deflection"])], pr, skip_zero=False),
         "energy": _block([("e", ex["energy"])], pr, skip_zero=False),
+        # linearize()'s C: d[theta, y, v(L)]/dx, constant (the outputs are linear in x)
+        "output_matrix": _block(_entries("Cm", sp.Matrix([syms.q[0], ex["output"], ex["tip_deflection"]]).jacobian(
+            sp.Matrix(syms.x))), pr),
         **_feature_blocks(ex, pr, lambda name, m, cols=None, symmetric=False: _entries(name, m, symmetric),
                           lambda i: f"[{i}]"),
     }

@@ -172,7 +172,10 @@ class CModule:
         else:
             x0 = np.ascontiguousarray(finite_state(x0, self._ns))
             self._c_linearize(_ptr(x0), float(u0), _ptr(A), _ptr(B))
-        return A, B
+        if not hasattr(self._np, "Linearization"):  # generated before issue 12
+            return A, B
+        C = self._np.output_matrix()
+        return self._np.Linearization(A, B[:, None], C, np.zeros((C.shape[0], 1)))
 
     def sdc_about(self, x, x_eq, alpha=1.0):
         """SDC of the error dynamics about x_eq, in C; see the NumPy module."""

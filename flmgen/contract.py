@@ -42,19 +42,23 @@ FUNCTIONS: tuple[str, ...] = (
 #: ``jacobian(x, u=0.0) -> (df/dx, df/du)``, ``linearize(x0=None, u0=0.0)`` (the Jacobians at any
 #: state and input), ``equilibrium(theta_ref) -> (x_eq, u_eq)``, ``sdc_about(x, x_eq, alpha=1.0)
 #: -> (A, B)`` with ``f(x) + g(x)(u_eq + v) == A (x - x_eq) + B v``, ``tip_position(x) -> (2[, K])``
-#: and ``damping() -> D (N_COORDS, N_COORDS)``.
+#: and ``damping() -> D (N_COORDS, N_COORDS)``. Since issues 11/12: ``N_LINKS``, ``INPUT_NAMES``,
+#: ``JOINT_STATES``, ``LINK_MODE_STATES`` (so one runtime treats single links and chains alike) and
+#: ``linearize(x0=None, u0=...) -> Linearization(A, B (N_STATES, N_INPUTS), C, D)`` with the rows
+#: ``OUTPUT_NAMES`` of C and D (``output_matrix(x)`` gives C).
 GENERATED_EXTRAS: tuple[str, ...] = (
     "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
     "N_INPUTS", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
     "jacobian", "equilibrium", "sdc_about", "tip_position", "damping",
     "N_LINKS", "INPUT_NAMES", "JOINT_STATES", "LINK_MODE_STATES",
+    "OUTPUT_NAMES", "Linearization", "output_matrix",
 )
 
 #: What a serial chain's module (issue 11) adds: u is a vector (N_INPUTS,) = the joint torques,
 #: g(x) and B are (N_STATES, N_INPUTS), output / tip_deflection are (N_LINKS,), linearize returns
 #: Linearization(A, B, C, D) with the rows OUTPUT_NAMES.
 CHAIN_EXTRAS: tuple[str, ...] = (
-    "MODES_PER_LINK", "OUTPUT_NAMES", "LINK_MODE_SHAPES", "output_matrix", "Linearization",
+    "MODES_PER_LINK", "LINK_MODE_SHAPES",
 )
 
 #: Generated extras that the compiled backend runs in C (the rest it binds from the NumPy module).

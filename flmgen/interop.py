@@ -54,9 +54,11 @@ def linear_model(model, x0: np.ndarray | None = None, u0: float = 0.0,
             raise ParameterError(f"x0 must be a finite state of shape ({model.n_states},), got {x0!r}")
     if not np.isfinite(u0):
         raise ParameterError(f"u0 must be finite, got {u0!r}")
-    A, B = model.linearize(x0, float(u0))
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float).reshape(model.n_states, -1)
+    lin = model.linearize(x0, float(u0))
+    A = np.asarray(lin.A, dtype=float)
+    B = np.asarray(lin.B, dtype=float).reshape(model.n_states, -1)
+    if tuple(outputs) == model.output_names:  # the module's own C, D (issue 12)
+        return A, B, np.asarray(lin.C, dtype=float), np.asarray(lin.D, dtype=float)
     C = output_matrix(model, outputs)
     return A, B, C, np.zeros((C.shape[0], B.shape[1]))
 

@@ -150,7 +150,7 @@ class SDREKalmanFilter:
         ht = self.h.T
 
         def initial():
-            f0, _ = self.model.linearize()
+            f0 = self.model.linearize()[0]
             return np.asarray(f0).T, ht, self.process_cov(np.zeros(self.model.n_states)), self.v
 
         gamma, how = data.care.solve(np.asarray(f).T, ht, qf, self.v, initial, r_inv=self.v_inv)

@@ -18,7 +18,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -142,6 +142,15 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
     return Model.from_module(module, name=name, folder=folder, backend=backend)
 
 
+class Linearization(NamedTuple):
+    """``x' = A x + B u``, ``y = C x + D u`` about a point; rows of C and D: ``Model.output_names``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
 @dataclass(frozen=True)
 class Model:
     """Immutable view of a model module (the contract of :mod:`flmgen.contract`).
@@ -212,17 +221,35 @@ class Model:
         """Inertia matrix ``M(q)`` (eq. 8), ``q = [theta, delta_1..N]``."""
         return self.module.mass_matrix(q)
 
-    def linearize(self, x0: np.ndarray | None = None, u0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """``(A, B)``, the Jacobians of ``f + g u`` at ``(x0, u0)``; ``x0 = None`` is the origin.
+    def linearize(self, x0: np.ndarray | None = None, u0=0.0) -> Linearization:
+        """``Linearization(A, B (n_states, n_inputs), C, D)``: the Jacobians of ``f + g u`` at
+        ``(x0, u0)`` (``x0 = None`` is the origin) and the output matrices, rows
+        ``output_names``.
 
         Models without emitted Jacobians (the paper preset, older generated modules) only
-        linearise at the origin.
+        linearise at the origin; their C is read off their linear outputs (theta, y, v(L)).
         """
-        if x0 is None and u0 == 0.0:
-            return self.module.linearize()
-        if not self.has_jacobian:
+        if x0 is None and (u0 is None or np.all(np.asarray(u0) == 0.0)):
+            lin = self.module.linearize()
+        elif not self.has_jacobian:
             raise ModelError(f"model {self.name!r} linearises only at the origin (no emitted Jacobians)")
-        return self.module.linearize(x0, u0)
+        else:
+            if self.n_inputs > 1 and np.ndim(u0) == 0 and float(u0) == 0.0:
+                u0 = None  # a chain: zero torques
+            lin = self.module.linearize(x0, u0)
+        if len(lin) == 4:
+            return Linearization(*lin)
+        A, B = lin
+        ns = self.n_states
+        eye = np.eye(ns)
+        C = np.vstack([eye[0], np.asarray(self.module.output(eye), dtype=float).reshape(ns),
+                       np.asarray(self.module.tip_deflection(eye), dtype=float).reshape(ns)])
+        return Linearization(np.asarray(A), np.asarray(B).reshape(ns, -1), C, np.zeros((3, 1)))
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """Rows of :meth:`linearize`'s C and D."""
+        return tuple(getattr(self.module, "OUTPUT_NAMES", ("theta", "output", "tip_deflection")))
 
     @property
     def n_inputs(self) -> int:

@@ -132,9 +132,9 @@ class SDRERegulator:
 
         def initial():
             if self.about_equilibrium:
-                a0, b0 = self.model.linearize(x_eq, u_eq) if self.model.has_jacobian else (a, b)
+                a0, b0 = self.model.linearize(x_eq, u_eq)[:2] if self.model.has_jacobian else (a, b)
             else:
-                a0, b0 = self.model.linearize()
+                a0, b0 = self.model.linearize()[:2]
             origin["b"] = np.asarray(b0, dtype=float).reshape(-1, 1)
             return a0, origin["b"], q, r
 

@@ -3,6 +3,7 @@ regeneration, the C contract, and the single-link modules' new constants."""
 
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -144,3 +145,12 @@ def test_single_link_module_gains_the_chain_constants(tmp_path):
     m = import_generated(derive_model(n_modes=2, name="one2", out_dir=tmp_path).folder)
     assert m.N_LINKS == 1 and m.INPUT_NAMES == ("tau",) and m.JOINT_STATES == (0,)
     assert m.LINK_MODE_STATES == ((2, 4),)
+
+
+def test_flmgen_check_runs_on_a_chain():
+    folder = derived("arm3", ARM3)
+    res = CliRunner().invoke(main, ["check", "--model", str(folder), "--samples", "5", "--json"])
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.output)
+    assert rep["controllability"]["all_controllable"] is True
+    assert set(rep["observability"]) >= {"hub", "output"}

@@ -52,8 +52,11 @@ def test_shapes_for_one_state_and_a_batch(model):
     np.testing.assert_allclose(mod.coriolis_matrix(x) @ x[1::2], mod.coriolis_vector(x), rtol=1e-10, atol=1e-14)
     for fn in (mod.output, mod.tip_deflection, mod.energy):
         assert np.ndim(fn(x)) == 0 and np.shape(fn(X)) == (4,)
-    A0, B0 = mod.linearize()
-    assert A0.shape == (ns, ns) and B0.shape == (ns,)
+    lin = mod.linearize()
+    A0, B0 = lin[0], np.asarray(lin[1])
+    assert A0.shape == (ns, ns) and B0.shape == ((ns, 1) if len(lin) == 4 else (ns,))
+    if len(lin) == 4:  # generated modules: Linearization(A, B, C, D) with the rows OUTPUT_NAMES (issue 12)
+        assert lin.C.shape == (len(mod.OUTPUT_NAMES), ns) and lin.D.shape == (len(mod.OUTPUT_NAMES), 1)
     assert len(mod.NATURAL_FREQUENCIES_HZ) == mod.N_MODES
 
 

@@ -102,7 +102,8 @@ def test_rigid_limit(tmp_path, table1):
     res = derive_model(2, params=stiff, out_dir=tmp_path, name="rigid")
     mod = import_generated(res.folder)
     J = table1.hub_inertia + table1.rho_a * table1.length**3 / 3
-    A0, B0 = mod.linearize()
+    A0, B0 = mod.linearize()[:2]
+    B0 = B0[:, 0]
     for w in (0.5, 2.0, 10.0):                         # well below the (now huge) flexible frequencies
         G = np.linalg.solve(1j * w * np.eye(6) - A0, B0)[0]
         assert np.isclose(G * (-(w**2) * J), 1.0, rtol=1e-6)
@@ -113,7 +114,7 @@ def test_rigid_limit(tmp_path, table1):
 
 def test_linearised_frequencies(flm2, flm2_hub):
     for mod in (flm2, flm2_hub):
-        A0, _ = mod.linearize()
+        A0 = mod.linearize().A
         w = np.sort(np.abs(np.linalg.eigvals(A0).imag))[2::2] / (2 * np.pi)
         assert np.allclose(w, mod.NATURAL_FREQUENCIES_HZ, rtol=1e-9)
     assert np.allclose(flm2_hub.NATURAL_FREQUENCIES_HZ, flm2_hub.EXACT_FREQUENCIES_HZ, rtol=1e-9)

@@ -133,7 +133,8 @@ def test_jacobian_matches_finite_differences(tmp_path_factory, key):
         fdu = (m.f(x, u + 1e-4) - m.f(x, u - 1e-4)) / 2e-4
         assert np.max(np.abs(B - fdu)) < 1e-7 * np.max(np.abs(B))
     # linearize() at the origin equals the SDC there (the old definition)
-    A0, B0 = m.linearize()
+    A0, B0, _, _ = m.linearize()
+    B0 = B0[:, 0]
     As, Bs = m.sdc(np.zeros(m.N_STATES))
     assert np.allclose(A0, As, rtol=1e-12, atol=1e-9) and np.allclose(B0, Bs, rtol=1e-12, atol=1e-12)
 
@@ -148,7 +149,7 @@ def test_rigid_pendulum_limit(tmp_path_factory):
         + PAYLOAD["payload_inertia"]
     expected = np.sqrt(9.81 * first_moment / J)   # sqrt(m g l_c / J), m l_c = first moment
     assert mass > 0
-    A, _ = m.linearize()
+    A = m.linearize().A
     w = np.sort(np.abs(np.linalg.eigvals(A).imag))
     assert abs(w[0] - expected) < 1e-6 * expected
 
@@ -157,9 +158,9 @@ def test_inverted_configuration_is_unstable(tmp_path_factory):
     m, _ = _model(tmp_path_factory, "c3", **COMBOS["c3"])
     x_eq, u_eq = m.equilibrium(np.pi)
     assert abs(u_eq) < 1e-9  # upright: no holding torque
-    A, _ = m.linearize(x_eq, u_eq)
+    A = m.linearize(x_eq, u_eq).A
     assert np.max(np.linalg.eigvals(A).real) > 1.0
-    A0, _ = m.linearize()  # hanging: marginally stable (no damping)
+    A0 = m.linearize().A  # hanging: marginally stable (no damping)
     assert np.max(np.linalg.eigvals(A0).real) < 1e-6
 
 
@@ -216,7 +217,9 @@ def test_plain_model_bit_identical_to_before(tmp_path, name, shapes):
     assert all(np.array_equal(a, b) for a, b in zip(old.sdc(X, 0.3), new.sdc(X, 0.3)))
     assert np.array_equal(old.mass_matrix(X[::2]), new.mass_matrix(X[::2]))
     assert old.PARAMS == new.PARAMS and old.PARAMS_HASH == new.PARAMS_HASH
-    assert all(np.array_equal(a, b) for a, b in zip(old.linearize(), new.linearize()))
+    # linearize() now returns Linearization(A, B (NS, 1), C, D) (issue 12): A, B unchanged
+    lin_old, lin_new = old.linearize(), new.linearize()
+    assert np.array_equal(lin_old[0], lin_new.A) and np.array_equal(lin_old[1], lin_new.B[:, 0])
     # the module changes only by additions
     old_lines, new_lines = old_text.splitlines(), (res.folder / f"{name}.py").read_text().splitlines()
     removed = set(old_lines) - set(new_lines)
@@ -314,8 +317,8 @@ def test_hub_exact_with_payload_reproduces_the_exact_frequencies(tmp_path_factor
 
 def test_models_without_the_new_functions_keep_working():
     paper = load_model("paper")
-    A0, B0 = paper.linearize()
-    assert A0.shape == (6, 6)
+    A0, B0, C0, _ = paper.linearize()  # Linearization (issue 12) even for the paper's printed model
+    assert A0.shape == (6, 6) and B0.shape == (6, 1) and C0.shape == (3, 6)
     x_eq, u_eq = paper.equilibrium(0.3)
     assert x_eq[0] == 0.3 and np.all(x_eq[1:] == 0) and u_eq == 0.0
     with pytest.raises(Exception, match="only at the origin"):

@@ -134,7 +134,8 @@ def test_hold_at_first_step_uses_the_linearisation(model):
     assert np.all(np.isfinite(k)) and data.stats.failures == 1 and data.stats.initial == 1
     assert data.last_how == "initial"
     # the gain is the origin linearisation's: R^-1 B(0)^T P0 with P0 from (A(0), B(0), Q(x), R)
-    a0, b0 = model.linearize()
+    a0, b0 = model.linearize()[:2]  # Linearization(A, B (NS, 1), C, D) since issue 12
+    b0 = np.asarray(b0).reshape(-1)
     q = np.diag(reg.weights.q_diag(x, np.zeros(6)))
     p0 = scipy.linalg.solve_continuous_are(a0, b0.reshape(-1, 1), q, np.array([[2.0]]))
     np.testing.assert_allclose(k, b0 @ p0 / 2.0, rtol=1e-10)
