@@ -126,8 +126,14 @@ def rest_frequencies_hz(M_rest: sp.Matrix, n_links: int, modes: tuple, values: d
         return [float(mpmath.sqrt(max(eig[i], 0)) / (2 * mpmath.pi)) for i in sorted(range(nm), key=lambda i: eig[i])]
 
 
+def _str(e: sp.Expr) -> str:
+    """str(e) with the terms in sympy's own (canonical, compare-based, hash-independent) argument order:
+    2.5x faster than the sorted default on these long sums, and as deterministic."""
+    return sp.sstr(e, order="none")
+
+
 def _strings(m: sp.Matrix) -> list[list[str]]:
-    return [[str(m[i, j]) for j in range(m.shape[1])] for i in range(m.shape[0])]
+    return [[_str(m[i, j]) for j in range(m.shape[1])] for i in range(m.shape[0])]
 
 
 def build_chain_description(chain: ChainParams, family: str, name: str, fingerprint: str,
@@ -146,15 +152,15 @@ def build_chain_description(chain: ChainParams, family: str, name: str, fingerpr
     units = {nm: ("rad", "rad/s")[k % 2] if k < 2 * nl else ("m", "m/s")[k % 2] for k, nm in enumerate(names)}
     expressions = {
         "mass_matrix": _strings(eqs.M),
-        "coriolis_vector": [str(e) for e in eqs.h],
+        "coriolis_vector": [_str(e) for e in eqs.h],
         "coriolis_matrix": _strings(eqs.C),
         "stiffness": _strings(eqs.K),
         "damping": _strings(eqs.D),
         "sdc_numerator": {k: _strings(v) for k, v in eqs.numerators.items()},
-        "output": [str(e) for e in eqs.outputs],
-        "tip_deflection": [str(e) for e in eqs.tips],
-        "tip_position": [str(e) for e in eqs.tip_position],
-        "energy": str(eqs.energy),
+        "output": [_str(e) for e in eqs.outputs],
+        "tip_deflection": [_str(e) for e in eqs.tips],
+        "tip_position": [_str(e) for e in eqs.tip_position],
+        "energy": _str(eqs.energy),
         "jacobian_rhs": _strings(eqs.jacobian_rhs),
         "mass_derivative_qdd": _strings(eqs.mass_derivative_qdd),
     }

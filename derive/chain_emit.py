@@ -37,6 +37,22 @@ class _Blocks:
         return blk
 
 
+#: printer settings of the chain modules: terms in sympy's own argument order (canonical, compare-based,
+#: so deterministic) instead of sorted; printing the long sums is then ~3x faster
+_ORDER = {"order": "none"}
+
+
+def _chain_c_printer(slots: dict):
+    from sympy.printing.c import C99CodePrinter
+
+    from flmgen.derive.emit import _CPrinter
+
+    pr = _CPrinter(slots)
+    C99CodePrinter.__init__(pr, dict(_ORDER))
+    pr._slots = slots
+    return pr
+
+
 def _expressions(desc: dict) -> dict:
     from flmgen.derive.emit import _subs
 
@@ -107,7 +123,7 @@ def chain_numpy_context(desc: dict, ex: dict | None = None, blocks: _Blocks | No
     ex = ex or _expressions(desc)
     _block = blocks or _Blocks()
     syms = ex["syms"]
-    pr = _PyPrinter()
+    pr = _PyPrinter(dict(_ORDER))
     M, K = ex["mass_matrix"], ex["stiffness"]
     nq, ns, nl = desc["n_coords"], desc["n_states"], desc["n_links"]
     r = (-ex["coriolis_vector"] - K * sp.Matrix(syms.q) - ex["damping"] * sp.Matrix(syms.qd)).applyfunc(sp.expand)
@@ -176,8 +192,6 @@ def _used_names(ex: dict) -> set[str]:
 
 def chain_c_context(desc: dict) -> dict:
     """Everything the chain C templates print (row-major, symbols mapped to array slots)."""
-    from flmgen.derive.emit import _CPrinter
-
     ex = _expressions(desc)
     _block = _Blocks()
     syms = ex["syms"]
@@ -185,7 +199,7 @@ def chain_c_context(desc: dict) -> dict:
     x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
     q_slots = {s.name: f"q[{i}]" for i, s in enumerate(syms.q)}
     all_slots = {**x_slots, **{s.name: f"qdd[{i}]" for i, s in enumerate(syms.qdd)}}
-    px, pq, pa = _CPrinter(x_slots), _CPrinter(q_slots), _CPrinter(all_slots)
+    px, pq, pa = _chain_c_printer(x_slots), _chain_c_printer(q_slots), _chain_c_printer(all_slots)
     M = ex["mass_matrix"]
     r = (-ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q)
          - ex["damping"] * sp.Matrix(syms.qd)).applyfunc(sp.expand)
