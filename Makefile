@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # The models committed under generated/, one `flmgen derive` argument list each.
-MODELS := "--modes 2 --name flm2" "--modes 2 --shapes hub-exact --name flm2_hub"
+MODELS := "--modes 2 --name flm2" "--modes 2 --shapes hub-exact --name flm2_hub" "--params examples/arm2.toml --modes 2 --name arm2"
 
 generate: $(STAMP)
 	@for args in $(MODELS); do $(BIN)/flmgen derive -q $$args || exit 1; done

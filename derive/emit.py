@@ -170,6 +170,9 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "output": _block([("y", ex["output"])], pr, skip_zero=False),
         "tip": _block([("v", ex["tip_deflection"])], pr, skip_zero=False),
         "energy": _block([("e", ex["energy"])], pr, skip_zero=False),
+        # linearize()'s C: d[theta, y, v(L)]/dx, constant (the outputs are linear in x)
+        "output_matrix": _block(_entries("Cm", sp.Matrix([syms.q[0], ex["output"], ex["tip_deflection"]]).jacobian(
+            sp.Matrix(syms.x))), pr),
         **_feature_blocks(ex, pr, lambda name, m, cols=None, symmetric=False: _entries(name, m, symmetric),
                           lambda i: f"[{i}]"),
     }
@@ -206,6 +209,7 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "symmetry": "none" if ex["features"].gravity else "rotation",
         "features_repr": repr(dict(sorted(desc.get("features", {}).items()))),
         "eq_delta_names": [f"{nm}_eq" for nm in desc["state_names"][2::2]],
+        "link_mode_states": "(" + "".join(f"{2 + 2 * i}, " for i in range(n)) + ")",
     }
 
 
@@ -254,7 +258,7 @@ def _numpy_parametric(desc: dict, blocks: dict, const_names: list[str]) -> dict:
     """
     par = desc.get("parametric")
     names = ("dynamics", "mass", "stiffness", "coriolis_vector", "coriolis_matrix", "sdc", "jacobian", "damping",
-             "equilibrium", "sdc_about", "tip_position", "output", "tip", "energy", "mode_shapes")
+             "equilibrium", "sdc_about", "tip_position", "output", "tip", "energy", "mode_shapes", "output_matrix")
     if not par:
         return {"ps": "", "pa": "", "pak": "", "pro": dict.fromkeys(names, ""), "param_block": ""}
     from flmgen.derive.parametric import numpy_source
@@ -543,9 +547,34 @@ def _environment() -> jinja2.Environment:
     )
 
 
+#: (template, output file pattern) pairs of a serial chain (issue 11). The embedded SDRE step
+#: (NAME_sdre.[ch], NAME_care.[ch]) is rendered for chains of two or more links (N_INPUTS > 1: the
+#: step's array signatures); a one-link chain takes u as an array (1,), which the one-input step
+#: does not call, so it has none: describe one link with [beam] / [hub] for the embedded step.
+CHAIN_TARGETS: list[tuple[str, str]] = [
+    ("numpy_chain.py.j2", "{name}.py"),
+    ("c_chain_header.h.j2", "{name}.h"),
+    ("c_chain_source.c.j2", "{name}.c"),
+]
+
+
 def render(desc: dict) -> dict[str, str]:
-    """Render every target of :data:`TARGETS`; returns {file name: text}."""
+    """Render every target of :data:`TARGETS` (:data:`CHAIN_TARGETS` for a chain); returns {file name: text}."""
     env = _environment()
+    if desc.get("kind") == "chain":
+        from flmgen.derive.chain_emit import chain_c_context
+
+        ctx = chain_c_context(desc)
+        files = {"model.json": dumps(desc)}
+        for template, pattern in CHAIN_TARGETS:
+            files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
+        if int(desc["n_inputs"]) > 1:
+            step = step_context(desc)
+            for template in ("c_sdre.h.j2", "c_sdre.c.j2"):
+                files[f"{desc['name']}_{template[2:-3]}"] = env.get_template(template).render(**step)
+            files.update(private_solver(desc["name"], desc["n_states"]))
+        files[MARKER] = marker_text("flmgen derive")
+        return files
     ctx = c_context(desc)
     files = {"model.json": dumps(desc)}
     for template, pattern in TARGETS:

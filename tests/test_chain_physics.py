@@ -21,7 +21,6 @@ from chain_refs import KaneChain, fe_chain_frequencies_hz, rigid_two_link_mass_m
 from conftest import import_generated
 from scipy.integrate import solve_ivp
 
-pytest.importorskip("flmgen.derive.chain", reason="REMOVE-AT-MERGE: chain derivation not on this branch")
 
 PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
 #: modes per link of the convergence model: a cost choice (deriving 2 modes per link takes ~40 s,
