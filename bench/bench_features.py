@@ -44,7 +44,7 @@ def main() -> None:
         params = params_from_mapping({**BASE, **extra}, label)
         folder = derive_model(2, params, name=f"feature{i}", out_dir=out).folder
         model = load_model(folder, "c")
-        A, _ = model.linearize()
+        A = model.linearize()[0]
         ev = np.linalg.eigvals(A)
         ev = sorted((e for e in ev if e.imag > 1e-6), key=abs)
         flex = ev[-model.n_modes:]  # with gravity the slowest pair is the pendulum

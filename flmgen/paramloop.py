@@ -105,7 +105,7 @@ def natural_frequencies_hz(bound) -> tuple[float, ...]:
     """
     n = int(bound.N_MODES)
     x_eq, u_eq = bound.equilibrium(0.0)
-    A, _ = bound.linearize(x_eq, u_eq)
+    A = bound.linearize(x_eq, u_eq)[0]
     lam = np.linalg.eigvals(A)
     w = np.sort(np.abs(lam[lam.imag > 1e-9 * max(1.0, float(np.max(np.abs(lam))))]))
     if bound.HAS_GRAVITY:

@@ -119,7 +119,7 @@ def test_regeneration_is_byte_identical(tmp_path):
         res = CliRunner().invoke(main, ["derive", "--params", "a.toml", "--name", "duo", "--out", "g", "-q"])
         assert res.exit_code == 0, res.output
         first = {p.name: p.read_bytes() for p in (tmp_path / "g" / "duo").iterdir()}
-        assert "duo_sdre.c" not in first  # the embedded step is not rendered for chains yet
+        assert {"duo_sdre.c", "duo_sdre.h", "duo_care.c", "duo_care.h"} <= set(first)  # the embedded step, two inputs
         res = CliRunner().invoke(main, ["derive", "--from", "g/duo/model.json", "--force", "-q"])
         assert res.exit_code == 0, res.output
         second = {p.name: p.read_bytes() for p in (tmp_path / "g" / "duo").iterdir()}
