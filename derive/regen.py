@@ -52,7 +52,7 @@ def read_inputs(path: str | Path) -> dict:
         from flmgen.derive.chain_params import chain_from_dict
 
         return {"name": desc["name"], "n_modes": 1, "family": desc["mode_family"],
-                "params": chain_from_dict(raw, f"{p} (params)"), "out_dir": p.resolve().parent.parent}
+                "params": chain_from_dict(raw, f"{p} (params)"), "out_dir": p.resolve().parent.parent, "parametric": False}
     fields = {f: raw.get(f) for f in BeamParams.__dataclass_fields__}
     mapping = {
         "beam": {k: fields[k] for k in ("length", "width", "height", "youngs_modulus", "density", "second_moment")
