@@ -421,6 +421,9 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     if not model.has_jacobian:
         raise ModelError(f"model {name!r} has no jacobian(); regenerate it with this flmgen (flmgen derive --force)")
     meta = json.loads((folder / "model.json").read_text())
+    if meta.get("kind") == "chain":
+        raise ParameterError(f"model {name!r} is a chain of {meta.get('n_links')} links: export-fmu takes single-link "
+                             "models for now (use the chain's C module, NAME.h / NAME.c, directly)")
     if "parametric" in meta:
         raise ParameterError(f"model {name!r} is parametric (flmgen derive --parametric): an FMU has its "
                              "parameters built in; export a model derived at fixed parameters")

@@ -295,3 +295,13 @@ def test_without_fmpy_the_export_says_pip_install_fmpy(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, ["export-fmu", "--model", str(GENERATED / "flm2"), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "pip install fmpy" in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_export_fmu_refuses_a_chain_with_exit_2(tmp_path):
+    """A chain (generated/arm2, two torques) is not exported yet: one error line naming why, exit 2, no file."""
+    from flmgen.cli import main
+
+    res = CliRunner().invoke(main, ["export-fmu", "--model", str(GENERATED / "arm2"), "--out", str(tmp_path / "f")])
+    assert res.exit_code == 2, res.output
+    assert "chain of 2 links" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "f").exists() or not any((tmp_path / "f").iterdir())

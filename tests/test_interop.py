@@ -58,3 +58,36 @@ def test_bad_outputs_and_points_are_parameter_errors(model):
         statespace(model, outputs=("speed",))
     with pytest.raises(ParameterError, match="x0"):
         statespace(model, x0=np.full(model.n_states, np.nan))
+
+
+def test_a_chain_has_its_own_inputs_outputs_and_lqr_gain():
+    """arm2 (two links): inputs tau1, tau2; outputs the module's OUTPUT_NAMES, checked against its own
+    output functions (y_i, tip deflections) and a central difference of tip_position; control.lqr at the
+    origin equals flmgen's two-input SDRE gain there (Q(0), R = 2 I)."""
+    from flmgen.design import paper_weights
+    from flmgen.interop import statespace
+    from flmgen.layout import model_layout
+    from flmgen.sdre import SDRERegulator
+
+    arm = load_model("arm2")
+    sys = statespace(arm)
+    assert sys.input_labels == ["tau1", "tau2"] and sys.output_labels == list(arm.output_names)
+    assert sys.B.shape == (arm.n_states, 2) and np.all(sys.D == 0)
+    np.testing.assert_allclose(sys.B, arm.g(np.zeros(arm.n_states)), rtol=1e-12, atol=1e-14)
+    x = np.random.default_rng(4).normal(size=arm.n_states) * 1e-4
+    y = dict(zip(sys.output_labels, sys.C @ x))
+    np.testing.assert_allclose([y["y1"], y["y2"]], arm.output(x), rtol=1e-9)
+    np.testing.assert_allclose([y["tip_deflection1"], y["tip_deflection2"]], arm.tip_deflection(x), rtol=1e-9)
+    h = 1e-6
+    e = x / np.linalg.norm(x)
+    slope = (arm.module.tip_position(h * e) - arm.module.tip_position(-h * e)) / (2 * h)
+    np.testing.assert_allclose([sys.C[sys.output_labels.index("tip_x")] @ e, sys.C[sys.output_labels.index("tip_y")] @ e],
+                               slope, rtol=1e-6, atol=1e-9)
+    w = paper_weights(arm.n_modes, layout=model_layout(arm))
+    K, _, _ = control.lqr(sys, np.diag(w.base), 2.0 * np.eye(2))
+    k_sdre = SDRERegulator(arm, w, solver="scipy").gain(np.zeros(arm.n_states), np.zeros(arm.n_states))
+    np.testing.assert_allclose(np.asarray(K), k_sdre, rtol=1e-7, atol=1e-9 * np.abs(k_sdre).max())
+    with pytest.raises(ParameterError, match="u0"):
+        statespace(arm, u0=[1.0, 2.0, 3.0])
+    with pytest.raises(ParameterError, match="unknown output"):
+        statespace(arm, outputs=("output",))
