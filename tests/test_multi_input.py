@@ -330,8 +330,11 @@ SAN = ("-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,u
 SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, 1.7976931348623157e308, np.nan, np.inf, -np.inf, 5e-324)
 
 
-@pytest.fixture(scope="module")
-def harness(pair_folder, tmp_path_factory):
+@pytest.fixture(scope="module", params=["pair", "arm2"])
+def harness(request, pair_folder, tmp_path_factory):
+    """The step harness on the pair's step and on the derived two-link chain's (generated/arm2: also 12
+    states, 2 torques, the same layout), under ASan + UBSan."""
+    from conftest import GENERATED
     from test_sanitizers import HERE
 
     from flmgen.cbuild import build_executable
@@ -345,9 +348,11 @@ def harness(pair_folder, tmp_path_factory):
         subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
     except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
         pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
-    flags = (*SAN, "-DH_PREFIX=pair", "-DH_UPREFIX=PAIR", '-DH_SDRE_H="pair_sdre.h"', "-DH_NU=2")
-    return build_executable([HERE / "csrc" / "step_harness.c", pair_folder / "pair.c", pair_folder / "pair_sdre.c"],
-                            "pair_step_harness", flags=flags, include_dirs=[pair_folder], directory=tmp)
+    name = request.param
+    folder = pair_folder if name == "pair" else GENERATED / name
+    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"', "-DH_NU=2")
+    return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
+                            f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
 
 
 def _f(v) -> str:
