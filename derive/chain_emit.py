@@ -21,20 +21,14 @@ class _Blocks:
         self._cse: dict = {}
 
     def __call__(self, targets, printer, prefix: str = "t", skip_zero: bool = True):
-        from flmgen.derive.emit import Block
+        from flmgen.derive.emit import assemble_block
 
         exprs = tuple(e for _, e in targets)
         key = (exprs, prefix)
         if key not in self._cse:
             self._cse[key] = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), order="canonical")
         temps, reduced = self._cse[key]
-        blk = Block()
-        blk.temps = [(str(s), printer.doprint(e)) for s, e in temps]
-        for (target, _), e in zip(targets, reduced):
-            if skip_zero and e == 0:
-                continue
-            blk.outputs.append((target, printer.doprint(e)))
-        return blk
+        return assemble_block(targets, temps, reduced, printer, skip_zero)
 
 
 #: printer settings of the chain modules: terms in sympy's own argument order (canonical, compare-based,

@@ -105,6 +105,11 @@ class _CPrinter(C99CodePrinter):
 def _block(targets: list[tuple[str, sp.Expr]], printer, prefix: str = "t", skip_zero: bool = True) -> Block:
     exprs = [e for _, e in targets]
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(prefix), order="canonical")
+    return assemble_block(targets, temps, reduced, printer, skip_zero)
+
+
+def assemble_block(targets: list[tuple[str, sp.Expr]], temps, reduced, printer, skip_zero: bool = True) -> Block:
+    """The printed :class:`Block` of *targets* from their ``sympy.cse`` result ``(temps, reduced)``."""
     blk = Block()
     blk.temps = [(str(s), printer.doprint(e)) for s, e in temps]
     for (target, _), e in zip(targets, reduced):
