@@ -10,7 +10,7 @@ As a baseline for what the machine itself allows (a shared or busy machine does 
 same samples are also run in 1 and 2 plain worker processes (concurrent.futures, no Dask), in the
 same rounds: the Dask efficiency is to be read against that one.
 
-    python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2p (else flm2), 24, 3
+    python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2p (derived if absent), 24, 3
 """
 
 from __future__ import annotations
@@ -31,23 +31,30 @@ from flmgen.errors import ParameterError  # noqa: E402
 
 
 def _default_model() -> str:
-    """The parametric model flm2p when it exists (``flmgen derive --modes 2 --parametric --name flm2p``), else flm2."""
+    """The parametric model flm2p when it exists (``flmgen derive --modes 2 --parametric --name flm2p``), else
+    derived here from examples/sweep_beam.toml into a temporary folder (a sweep runs on a parametric model
+    with a payload: the spec varies payload_mass)."""
     try:
         sw.resolve_model("flm2p", Path.cwd())
         return "flm2p"
     except ParameterError:
-        return "flm2"
+        from flmgen.derive.api import derive_model
+
+        beam = Path(__file__).resolve().parents[1] / "examples" / "sweep_beam.toml"  # Table 1 with a payload
+        res = derive_model(n_modes=2, params=beam, parametric=True, name="flm2p",
+                           out_dir=tempfile.mkdtemp(prefix="bench_sweep_"))
+        return str(res.folder)
 
 
-MODEL = sys.argv[1] if len(sys.argv) > 1 else _default_model()
+MODEL = sys.argv[1] if len(sys.argv) > 1 and sys.argv[1] else None  # resolved in main()
 SAMPLES = int(sys.argv[2]) if len(sys.argv) > 2 else 24
 ROUNDS = int(sys.argv[3]) if len(sys.argv) > 3 else 3
 CHUNK = 4
 
 
-def spec(samples: int) -> sw.SweepSpec:
+def spec(samples: int, model: str) -> sw.SweepSpec:
     return sw.spec_from_mapping({
-        "model": {"path": MODEL},
+        "model": {"path": model},
         "scenario": {"case": "kf-full", "duration": 2.0},
         "sampling": {"samples": samples, "seed": 2026},
         "parameters": {"youngs_modulus": {"distribution": "normal", "mean": 71e9, "rel_std": 0.05, "lower": 50e9},
@@ -84,7 +91,8 @@ def main() -> None:
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
 
-    s = spec(SAMPLES)
+    model = MODEL or _default_model()
+    s = spec(SAMPLES, model)
     clusters = {n: distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) for n in (1, 2)}
     clients = {n: distributed.Client(c) for n, c in clusters.items()}
@@ -93,11 +101,11 @@ def main() -> None:
 
     pools = {n: ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) for n in (1, 2)}
     try:
-        warm = spec(2 * CHUNK)
+        warm = spec(2 * CHUNK, model)
         for c in clients.values():
             timed(warm, c)  # every worker loads (and, the first time, builds) the compiled loop
         for n, pool in pools.items():
-            timed_plain(spec(2 * n), pool, n)
+            timed_plain(spec(2 * n, model), pool, n)
         walls = {1: [], 2: []}
         plain = {1: [], 2: []}
         for _ in range(ROUNDS):
@@ -113,7 +121,7 @@ def main() -> None:
             pool.shutdown()
     rate = {n: SAMPLES / statistics.median(w) for n, w in walls.items()}
     base = {n: SAMPLES / statistics.median(w) for n, w in plain.items()}
-    print(f"sweep of {SAMPLES} samples (kf-full, 2 s each, model {MODEL}), chunks of {CHUNK}, "
+    print(f"sweep of {SAMPLES} samples (kf-full, 2 s each, model {model}), chunks of {CHUNK}, "
           f"median of {ROUNDS} rounds, {sw.cpu_count()} CPUs")
     print(f"{'workers':>8} {'Dask wall (s)':>14} {'samples/s':>10} {'no-Dask wall (s)':>17} {'samples/s':>10}")
     for n in (1, 2):
