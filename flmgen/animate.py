@@ -1,8 +1,9 @@
 """Animations of a recorded run: the deforming arm, its tip trace, the reference and the hub torque.
 
 Input is a folder written by ``flmgen simulate`` (``<case>.csv`` with header
-``t,u,<state names>[,<state>_hat...]`` and ``metrics.json``, whose ``model``
-entry names the model the run used). Frames are taken at the times
+``t,u,<state names>[,<state>_hat...]``, or ``t,u1,...,uNU,<state names>...``
+for a model with NU inputs such as a chain of links, and ``metrics.json``, whose
+``model`` entry names the model the run used). Frames are taken at the times
 
     t_k = t_start + k * speed / fps,  k = 0, 1, ..., n_frames - 1,
 
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.errors import ModelError, ParameterError
-from flmgen.geometry import arm_geometry, require_drawable
+from flmgen.geometry import arm_geometry, is_chain, link_lengths, require_drawable, rigid_chain
 
 CASES = ("sdre", "kf-hub", "kf-full")
 FORMATS = (".gif", ".mp4")
@@ -49,8 +50,9 @@ class Results:
     case : str
     t : ndarray, (K,)
         Time (s), increasing.
-    u : ndarray, (K,)
-        Hub torque (N m).
+    u : ndarray, (K,) or (K, NU)
+        Hub torque (N m); one column per input (joint torque) when the CSV has
+        ``u1..uNU`` columns.
     x : ndarray, (K, n_states)
         True state, columns in ``state_names`` order.
     state_names : tuple of str
@@ -66,11 +68,24 @@ class Results:
     state_names: tuple
     metrics: dict
 
+    input_names: tuple = ("u",)
+
     @property
     def reference(self) -> float | None:
-        """The hub-angle reference (rad) from ``metrics.json``, or None."""
+        """The hub-angle reference (rad) from ``metrics.json``, or None (also for per-joint references)."""
         ref = self.metrics.get("scenario", {}).get("reference")
-        return None if ref is None else float(ref)
+        return None if ref is None or isinstance(ref, (list, tuple)) else float(ref)
+
+    @property
+    def joint_references(self) -> tuple[float, ...] | None:
+        """The reference angle of every joint (rad), from ``metrics.json``; a scalar reference is ``(ref,)``."""
+        ref = self.metrics.get("scenario", {}).get("reference")
+        if ref is None:
+            return None
+        try:
+            return tuple(float(r) for r in (ref if isinstance(ref, (list, tuple)) else (ref,)))
+        except (TypeError, ValueError):
+            return None
 
 
 def load_results(folder: str | os.PathLike, case: str = "sdre") -> Results:
@@ -109,8 +124,10 @@ def load_results(folder: str | os.PathLike, case: str = "sdre") -> Results:
         data = np.loadtxt(cpath, delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
         raise ParameterError(f"cannot read {cpath}: {exc}") from exc
-    if header[:2] != ["t", "u"] or len(header) < 4:
-        raise ParameterError(f"{cpath}: header must start with 't,u,<state names>', got {','.join(header[:4])}")
+    n_u = _input_columns(header)
+    if header[:1] != ["t"] or n_u == 0 or len(header) < 3 + n_u:
+        raise ParameterError(f"{cpath}: header must start with 't,u,<state names>' or 't,u1,...,uNU,<state names>', "
+                             f"got {','.join(header[:4])}")
     if data.shape[0] < 2 or data.shape[1] != len(header):
         raise ParameterError(f"{cpath}: expected at least 2 rows of {len(header)} columns, got {data.shape}")
     if not np.all(np.isfinite(data)):
@@ -118,9 +135,21 @@ def load_results(folder: str | os.PathLike, case: str = "sdre") -> Results:
     t = data[:, 0]
     if not np.all(np.diff(t) > 0):
         raise ParameterError(f"{cpath}: time column is not increasing")
-    names = tuple(h for h in header[2:] if not h.endswith("_hat"))
+    names = tuple(h for h in header[1 + n_u:] if not h.endswith("_hat"))
     cols = [header.index(n) for n in names]
-    return Results(folder=folder, case=case, t=t, u=data[:, 1], x=data[:, cols], state_names=names, metrics=metrics)
+    u = data[:, 1] if header[1] == "u" else data[:, 1:1 + n_u]
+    return Results(folder=folder, case=case, t=t, u=u, x=data[:, cols], state_names=names, metrics=metrics,
+                   input_names=tuple(header[1:1 + n_u]))
+
+
+def _input_columns(header: list) -> int:
+    """How many input columns follow ``t``: 1 for ``u``, NU for ``u1..uNU``, 0 for neither."""
+    if header[1:2] == ["u"]:
+        return 1
+    n = 0
+    while 1 + n < len(header) and header[1 + n] == f"u{n + 1}":
+        n += 1
+    return n
 
 
 def results_model(results: Results, model_name: str | None = None):
@@ -170,6 +199,11 @@ def results_model(results: Results, model_name: str | None = None):
             f"model {model.name!r} has states {', '.join(model.state_names)} but {results.case}.csv has "
             f"{', '.join(results.state_names)}; pass the run's model with --model"
         )
+    if len(results.input_names) != model.n_inputs:
+        raise ModelError(
+            f"model {model.name!r} has {model.n_inputs} input(s) but {results.case}.csv has "
+            f"{len(results.input_names)} ({', '.join(results.input_names)}); pass the run's model with --model"
+        )
     return model, notes
 
 
@@ -207,8 +241,8 @@ class Clip:
         Frame times (s).
     states : ndarray, (n_frames, n_states)
         The state at each frame (linear interpolation of the CSV rows).
-    torques : ndarray, (n_frames,)
-        Hub torque at each frame (N m).
+    torques : ndarray, (n_frames,) or (n_frames, NU)
+        Hub torque at each frame (N m); one column per joint torque for several inputs.
     exaggerate : float
         Factor on the drawn deflection.
     fps : float
@@ -226,9 +260,11 @@ class Clip:
 
 
 def interpolate(results: Results, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States ``(n, n_states)`` and torques ``(n,)`` at *times* (linear between rows)."""
+    """States ``(n, n_states)`` and torques ``(n,)`` (or ``(n, NU)``) at *times* (linear between rows)."""
     states = np.column_stack([np.interp(times, results.t, results.x[:, j]) for j in range(results.x.shape[1])])
-    return states, np.interp(times, results.t, results.u)
+    if results.u.ndim == 1:
+        return states, np.interp(times, results.t, results.u)
+    return states, np.column_stack([np.interp(times, results.t, results.u[:, j]) for j in range(results.u.shape[1])])
 
 
 def _nice_floor(value: float) -> float:
@@ -365,8 +401,16 @@ class Scene:
         self.ax = ax
         reach = max(float(np.max(np.hypot(*(p - g.hub).T))) for g in self.geoms for p in g.links)
         pts = np.vstack([p for g in self.geoms for p in g.links] + [g.hub[None] for g in self.geoms])
+        self.chain = is_chain(model)
         ref = results.reference
-        if ref is not None:
+        refs = results.joint_references if self.chain else None
+        target = None
+        if refs is not None and len(refs) != model.n_links:
+            refs = None  # a run of another model (--model override): no target to draw
+        if refs is not None:  # the rigid arm at the reference joint angles and its tip
+            target = rigid_chain(model, refs)
+            pts = np.vstack([pts, target])
+        elif ref is not None:
             ray = np.array([[0.0, 0.0], [1.08 * reach * np.cos(ref), 1.08 * reach * np.sin(ref)]])
             pts = np.vstack([pts, ray])
         margin = 0.1 * reach
@@ -387,12 +431,17 @@ class Scene:
         ax.tick_params(labelsize=8)
         ax.set_xlabel("x (m)", fontsize=8)
         ax.set_ylabel("y (m)", fontsize=8)
-        if ref is not None:
+        if target is not None:
+            ax.plot(target[:, 0], target[:, 1], ls="--", color="0.45", lw=1.0, marker="o", ms=2.5,
+                    label="reference " + ", ".join(f"{r:g}" for r in refs) + " rad")
+            ax.plot(target[-1, 0], target[-1, 1], ls="none", marker="x", ms=6, mew=1.5, color="C3",
+                    label="target tip")
+        elif ref is not None:
             ax.plot(ray[:, 0], ray[:, 1], ls="--", color="0.45", lw=1.0, label=f"reference {ref:g} rad")
         (self.rigid,) = ax.plot([], [], ls=":", color="0.55", lw=1.0, label="undeformed")
         (self.trace,) = ax.plot([], [], color="C1", lw=1.0, alpha=0.8, label="tip trace")
         self.links = [ax.plot([], [], color="C0", lw=2.5, solid_capstyle="round",
-                              label="beam" if i == 0 else None)[0] for i in range(n_links)]
+                              label=("links" if n_links > 1 else "beam") if i == 0 else None)[0] for i in range(n_links)]
         hub_r = 0.04 * reach
         self.hub = Circle((0.0, 0.0), hub_r, facecolor="0.3", edgecolor="k", zorder=5)
         ax.add_patch(self.hub)
@@ -414,10 +463,18 @@ class Scene:
         axu = fig.add_axes((0.72, 0.1, 0.25, 0.22))
         self.axu = axu
         window = (results.t >= t0 - 1e-12) & (results.t <= t1 + 1e-12)
-        axu.plot(results.t[window], results.u[window], color="C2", lw=0.8)
+        u_cols = results.u.reshape(len(results.t), -1)
+        names = tuple(getattr(model.module, "INPUT_NAMES", ())) or results.input_names
+        for j in range(u_cols.shape[1]):
+            axu.plot(results.t[window], u_cols[window, j], color=f"C{2 + j}", lw=0.8,
+                     label=names[j] if j < len(names) else f"u{j + 1}")
         if t1 > t0:
             axu.set_xlim(t0, t1)
-        axu.set_title("hub torque u (N m)", fontsize=8)
+        if u_cols.shape[1] > 1:
+            axu.legend(fontsize=6, loc="best", frameon=False, handlelength=1.2)
+            axu.set_title("joint torques (N m)", fontsize=8)
+        else:
+            axu.set_title("hub torque u (N m)", fontsize=8)
         axu.tick_params(labelsize=7)
         axu.set_xlabel("t (s)", fontsize=7)
         axu.grid(True, alpha=0.3)
@@ -442,9 +499,17 @@ class Scene:
         x = self.clip.states[k]
         for line, p in zip(self.links, g.links):
             line.set_data(p[:, 0], p[:, 1])
-        root, theta = g.links[0][0], float(x[0])
-        length = float(self.model.params.get("length", np.hypot(*(g.links[0][-1] - root))))
-        self.rigid.set_data([root[0], root[0] + length * np.cos(theta)], [root[1], root[1] + length * np.sin(theta)])
+        if self.chain:  # each link's undeformed line: from its root along alpha_i, length L_i
+            seg = []
+            for p, a, length in zip(g.links, g.angles, link_lengths(self.model)):
+                seg += [p[0], p[0] + length * np.array([np.cos(a), np.sin(a)]), [np.nan, np.nan]]
+            seg = np.array(seg)
+            self.rigid.set_data(seg[:, 0], seg[:, 1])
+        else:
+            root, theta = g.links[0][0], float(x[0])
+            length = float(self.model.params.get("length", np.hypot(*(g.links[0][-1] - root))))
+            self.rigid.set_data([root[0], root[0] + length * np.cos(theta)],
+                                [root[1], root[1] + length * np.sin(theta)])
         n = int(np.searchsorted(self.trace_t, self.clip.times[k], side="left"))
         trace = np.vstack((self.trace_xy[:n], g.tip[None]))
         self.trace.set_data(trace[:, 0], trace[:, 1])
@@ -454,12 +519,20 @@ class Scene:
         self.payload.set_offsets(g.payload[None] if g.payload is not None else np.zeros((0, 2)))
         t = self.clip.times[k]
         self.stamp.set_text(f"t = {t:6.3f} s")
-        self.angle.set_text(f"theta = {theta:+.4f} rad")
-        if hasattr(self.model.module, "tip_deflection"):
-            v = float(self.model.module.tip_deflection(x))
-            self.tipdef.set_text(f"v(L)  = {1e3 * v:+.3f} mm (true)")
+        if self.chain:
+            joints = [float(x[j]) for j in self.model.module.JOINT_STATES]
+            self.angle.set_text("theta = " + ", ".join(f"{a:+.3f}" for a in joints) + " rad")
+            if hasattr(self.model.module, "tip_deflection"):
+                v = np.atleast_1d(np.asarray(self.model.module.tip_deflection(x), dtype=float))
+                self.tipdef.set_text("v(L)  = " + ", ".join(f"{1e3 * d:+.2f}" for d in v) + " mm (true)")
+        else:
+            self.angle.set_text(f"theta = {float(x[0]):+.4f} rad")
+            if hasattr(self.model.module, "tip_deflection"):
+                v = float(self.model.module.tip_deflection(x))
+                self.tipdef.set_text(f"v(L)  = {1e3 * v:+.3f} mm (true)")
         self.now.set_xdata([t, t])
-        self.udot.set_data([t], [self.clip.torques[k]])
+        torques = np.atleast_1d(self.clip.torques[k])
+        self.udot.set_data(np.full(len(torques), t), torques)
 
     def frame(self, k: int) -> np.ndarray:
         """Frame *k* rendered, (height, width, 4) uint8 RGBA."""
