@@ -12,6 +12,16 @@ Linearised modes
     frame, ``w_k(s) = theta_k s + sum_i phi_i(s) delta_ik``. With theta free
     (no stiffness on it) the first mode is the rigid-body rotation at 0 Hz.
 
+Chains of links (README "Multi-link chains")
+    Assumed shapes ``phi_ik`` of every link, drawn along the chain's arclength
+    ``sigma`` (link i spans ``L_1 + ... + L_{i-1} <= sigma <= ... + L_i``). The
+    linearised modes solve the same eigenproblem about the straight chain at rest
+    (all joint angles 0, joints free, so one rigid-body mode per joint at 0 Hz),
+    ``v = q = [theta_1..theta_n, delta_11.., delta_21.., ...]``; mode k's shape is
+    the first-order transverse displacement of the chain (:func:`chain_mode_deflection`):
+    on link i, ``w_i(s) = Y_i + A_i s + v_i(s)`` with ``Y_1 = 0``, ``A_1 = theta_1``,
+    ``Y_{i+1} = Y_i + A_i L_i + v_i(L_i)``, ``A_{i+1} = A_i + v_i'(L_i) + theta_{i+1}``.
+
 Drawn shapes are scaled to ``max_s |w(s)| = 1`` with a positive tip.
 """
 
@@ -26,6 +36,7 @@ import numpy as np
 
 from flmgen.animate import atomic_file
 from flmgen.errors import ModelError, ParameterError
+from flmgen.geometry import is_chain, link_lengths
 
 #: Eigenvalues ``w^2`` below this fraction of the largest are the rigid-body mode.
 RIGID_TOL = 1e-12
@@ -78,7 +89,7 @@ def linearised_modes(model) -> LinearModes:
     import scipy.linalg
 
     require_shapes(model)
-    n = model.n_modes + 1
+    n = int(getattr(model.module, "N_COORDS", model.n_modes + 1))
     m0 = np.asarray(model.module.mass_matrix(np.zeros(n)), dtype=float)
     k = np.asarray(model.module.stiffness(), dtype=float)
     if m0.shape != (n, n) or k.shape != (n, n):
@@ -115,6 +126,51 @@ def mode_deflection(model, vector, s) -> np.ndarray:
     return vector[0] * s + np.tensordot(vector[1:], phi, axes=(0, 0))
 
 
+def chain_mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarray, np.ndarray]:
+    """First-order transverse displacement of a chain about its straight rest shape (see the module docstring).
+
+    Parameters
+    ----------
+    model : flmgen.model.Model
+        A chain model (``PARAMS["links"]``, ``LINK_MODE_STATES``, ``mode_shapes(s, deriv, link)``).
+    vector : array_like, (N_COORDS,)
+        ``q = [theta_1..theta_n, delta_11.., delta_21.., ...]`` (rad, m).
+    n_points : int
+        Stations per link.
+
+    Returns
+    -------
+    sigma : ndarray, (n_links * n_points,)
+        Arclength along the chain (m); each joint appears twice (end of one link, root of the next).
+    w : ndarray, (n_links * n_points,)
+        Transverse displacement (m per unit of *vector*).
+    """
+    require_shapes(model)
+    module = model.module
+    n_coords = int(module.N_COORDS)
+    vector = np.asarray(vector, dtype=float)
+    if vector.shape != (n_coords,):
+        raise ParameterError(f"mode vector must have shape ({n_coords},), got {vector.shape}")
+    q_of = lambda state: int(state) // 2  # noqa: E731 (x interleaves q and q_dot)
+    y, a, offset = 0.0, 0.0, 0.0
+    sig, ws = [], []
+    for i, length in enumerate(link_lengths(model)):
+        s = np.linspace(0.0, length, int(n_points))
+        d = vector[[q_of(j) for j in module.LINK_MODE_STATES[i]]]
+        if len(d):
+            v = np.tensordot(d, np.asarray(module.mode_shapes(s, 0, i + 1), dtype=float), axes=(0, 0))
+            slope = float(np.tensordot(d, np.asarray(module.mode_shapes(np.array([length]), 1, i + 1)),
+                                       axes=(0, 0))[0])
+        else:
+            v, slope = np.zeros_like(s), 0.0
+        a = a + vector[q_of(module.JOINT_STATES[i])]
+        w = y + a * s + v
+        sig.append(offset + s)
+        ws.append(w)
+        y, a, offset = float(w[-1]), a + slope, offset + length
+    return np.concatenate(sig), np.concatenate(ws)
+
+
 def _unit(w: np.ndarray) -> np.ndarray:
     """*w* scaled to max |w| = 1 with a positive last value (tip)."""
     peak = float(np.max(np.abs(w)))
@@ -124,10 +180,17 @@ def _unit(w: np.ndarray) -> np.ndarray:
     return sign * w / peak
 
 
-def assumed_frequencies_hz(model) -> list[float | None]:
-    """``beta_i^2 sqrt(EI / rho A) / (2 pi)`` per assumed shape (Hz), None where unknown."""
+def assumed_frequencies_hz(model, link: int | None = None) -> list[float | None]:
+    """``beta_i^2 sqrt(EI / rho A) / (2 pi)`` per assumed shape (Hz), None where unknown.
+
+    For a chain, *link* (1-based) picks the link (its ``PARAMS["links"]`` entry and
+    ``LINK_MODE_SHAPES`` row).
+    """
     p = model.params
     shapes = getattr(model.module, "MODE_SHAPES", None)
+    if link is not None:
+        p = model.params["links"][link - 1]
+        shapes = model.module.LINK_MODE_SHAPES[link - 1]
     try:
         ei = float(p["youngs_modulus"]) * float(p["second_moment"])
         rho_a = float(p["density"]) * float(p["width"]) * float(p["height"])
@@ -136,6 +199,8 @@ def assumed_frequencies_hz(model) -> list[float | None]:
         c = None
     if shapes is None:
         return [None] * model.n_modes
+    if link is not None:
+        return [None if c is None else float(beta) ** 2 * c / (2 * np.pi) for beta, _ in shapes]
     return [None if c is None else float(beta) ** 2 * c / (2 * np.pi) for beta, _ in shapes]
 
 
@@ -151,7 +216,7 @@ def frequency_table(models) -> str:
     for model in models:
         lm = linearised_modes(model)
         exact = tuple(getattr(model.module, "EXACT_FREQUENCIES_HZ", ()))
-        if lm.rigid.any():
+        for _ in range(int(np.count_nonzero(lm.rigid))):
             rows.append((model.name, model.mode_family, "rigid", "0", "-", "-"))
         for i, f in enumerate(lm.flexible_hz):
             pub = model.natural_frequencies_hz[i] if i < len(model.natural_frequencies_hz) else None
@@ -198,6 +263,9 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(models), 2, squeeze=False)
     for row, model in enumerate(models):
+        if is_chain(model):
+            _plot_chain_row(model, axes[row], n_points, show_rigid, last=row == len(models) - 1)
+            continue
         length = float(model.params["length"])
         s = np.linspace(0.0, length, n_points)
         ax_a, ax_l = axes[row]
@@ -236,3 +304,53 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
     with atomic_file(out) as tmp:
         fig.savefig(tmp, format="png")
     return out
+
+
+def _plot_chain_row(model, axes, n_points: int, show_rigid: bool, last: bool) -> None:
+    """One row of :func:`plot_modes` for a chain: every link's assumed shapes and the chain's rest modes."""
+    ax_a, ax_l = axes
+    lengths = link_lengths(model)
+    offsets = np.concatenate(([0.0], np.cumsum(lengths)))
+    module = model.module
+    colour = 0
+    for i, length in enumerate(lengths):
+        s = np.linspace(0.0, length, n_points)
+        shapes = module.LINK_MODE_SHAPES[i]
+        freqs = assumed_frequencies_hz(model, link=i + 1)
+        if not shapes:
+            continue
+        phi = np.asarray(module.mode_shapes(s, 0, i + 1), dtype=float)
+        for k, (beta, _) in enumerate(shapes):
+            f = "" if freqs[k] is None else f", f = {freqs[k]:.3f} Hz"
+            ax_a.plot(offsets[i] + s, phi[k], color=f"C{colour % 10}", ls="-" if i % 2 == 0 else "--",
+                      label=f"link {i + 1} phi{k + 1}: beta L = {float(beta) * length:.4f}{f}")
+            colour += 1
+    note = FAMILY_NOTES.get(model.mode_family, "")
+    ax_a.set_title(f"{model.name}: assumed shapes per link, {model.mode_family}" + (f"\n({note})" if note else ""),
+                   fontsize=9)
+    ax_a.set_ylabel("phi_ik(s) (-)")
+    lm = linearised_modes(model)
+    flex = 0
+    rigid = 0
+    for k in range(lm.vectors.shape[1]):
+        sigma, w = chain_mode_deflection(model, lm.vectors[:, k], n_points)
+        w = _unit(w)
+        if lm.rigid[k]:
+            rigid += 1
+            if show_rigid:
+                ax_l.plot(sigma, w, color="0.5", ls=(0, (4, 2 * rigid)), label=f"rigid body {rigid}, 0 Hz")
+            continue
+        flex += 1
+        ax_l.plot(sigma, w, color=f"C{flex - 1}", label=f"mode {flex}: {lm.frequencies_hz[k]:.3f} Hz")
+    ax_l.set_title(f"{model.name}: modes of the chain linearised at rest (straight, joints free)\n"
+                   "transverse w(sigma) along the chain, scaled to max |w| = 1", fontsize=9)
+    ax_l.set_ylabel("w(sigma) (-)")
+    for ax in (ax_a, ax_l):
+        ax.axhline(0.0, color="k", lw=0.6)
+        for joint in offsets[1:-1]:
+            ax.axvline(joint, color="k", lw=0.8, ls=":")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlim(0.0, offsets[-1])
+        ax.legend(fontsize=6, loc="best")
+        if last:
+            ax.set_xlabel("sigma (m) along the chain (dotted: joints)")
