@@ -291,3 +291,133 @@ def test_modes_of_the_paper_model_is_exit_2(tmp_path):
 def test_modes_bad_suffix_is_exit_2(tmp_path):
     res = invoke("modes", "--model", "flm2", "--out", str(tmp_path / "m.jpg"))
     assert res.exit_code == 2 and "must end in .png" in res.output
+
+
+# --- chains of links (generated/arm2, a short compiled closed-loop run) -------
+
+CHAIN_REFS = (1.57, -0.785)
+
+
+@pytest.fixture(scope="module")
+def chain_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("chain") / "arm2-run"
+    res = invoke("simulate", "--model", "arm2", "--reference", ",".join(map(str, CHAIN_REFS)), "--case", "all",
+                 "--backend", "c", "--solver", "fast", "--duration", "0.3", "--no-figures", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_chain_csv_loads_every_joint_torque(chain_run):
+    results = load_results(chain_run, "kf-hub")
+    raw = np.loadtxt(chain_run / "kf-hub.csv", delimiter=",", skiprows=1)
+    header = (chain_run / "kf-hub.csv").read_text().splitlines()[0].split(",")
+    assert results.input_names == ("u1", "u2") and results.u.shape == (len(raw), 2)
+    np.testing.assert_array_equal(results.u, raw[:, [header.index("u1"), header.index("u2")]])
+    assert results.state_names == tuple(load_model("arm2").state_names)  # the _hat columns are not states
+    np.testing.assert_array_equal(results.x[:, 2], raw[:, header.index("theta2")])
+    assert results.joint_references == CHAIN_REFS and results.reference is None
+
+
+def test_chain_scene_draws_links_reference_arm_and_joint_torques(chain_run):
+    results = load_results(chain_run, "sdre")
+    model, notes = results_model(results)
+    assert notes == []
+    clip = make_clip(results, model, fps=20, speed=1.0, exaggerate=5.0, n_points=21)
+    scene = Scene(model, clip, results, n_points=21, dpi=40)
+    mod = model.module
+    deltas = [i for idx in mod.LINK_MODE_STATES for i in idx]
+    for k in (0, len(clip.times) // 2, len(clip.times) - 1):
+        scene.frame(k)
+        x = clip.states[k]
+        xk = x.copy()
+        xk[deltas] *= 5.0  # exaggeration = the chain at 5 x every delta
+        assert len(scene.links) == 2
+        np.testing.assert_allclose(scene.links[1].get_xydata()[-1], mod.tip_position(xk), atol=1e-12)
+        np.testing.assert_allclose(scene.links[1].get_xydata()[0], scene.joints.get_offsets()[0], atol=1e-15)
+        np.testing.assert_allclose(scene.trace.get_xydata()[-1], mod.tip_position(xk), atol=1e-12)
+        np.testing.assert_allclose(scene.udot.get_ydata(), [np.interp(clip.times[k], results.t, results.u[:, j])
+                                                            for j in range(2)], atol=1e-12)
+        assert scene.angle.get_text() == f"theta = {x[0]:+.3f}, {x[2]:+.3f} rad"
+    # the reference: the rigid arm at the reference joint angles, written out here, and its tip
+    L1, L2 = (lp["length"] for lp in model.params["links"])
+    p2 = L1 * np.exp(1j * CHAIN_REFS[0])
+    tip = p2 + L2 * np.exp(1j * sum(CHAIN_REFS))
+    lines = {ln.get_label(): ln for ln in scene.ax.get_lines()}
+    ref = lines["reference 1.57, -0.785 rad"].get_xydata()
+    np.testing.assert_allclose(ref, [[0, 0], [p2.real, p2.imag], [tip.real, tip.imag]], atol=1e-12)
+    np.testing.assert_allclose(lines["target tip"].get_xydata(), [[tip.real, tip.imag]], atol=1e-12)
+    torque_lines = [ln for ln in scene.axu.get_lines() if ln.get_label() in ("tau1", "tau2")]
+    assert len(torque_lines) == 2
+    for j, ln in enumerate(torque_lines):
+        np.testing.assert_array_equal(ln.get_ydata(), results.u[:, j])
+    scene.close()
+
+
+def test_chain_cli_writes_a_gif(chain_run, tmp_path):
+    out = tmp_path / "arm2.gif"
+    res = invoke("animate", str(chain_run), "--fps", "20", "--out", str(out), "--dpi", "40")
+    assert res.exit_code == 0, res.output
+    assert "7 frames" in res.output  # t = 0, 0.05, ..., 0.3 s
+    assert out.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == 7 and im.info["duration"] == 50
+    res = invoke("animate", str(chain_run), "--case", "kf-full", "--fps", "10", "--dpi", "30")
+    assert res.exit_code == 0, res.output
+    with Image.open(chain_run / "animation-kf-full.gif") as im:
+        assert im.n_frames == 4
+
+
+def test_chain_run_with_a_single_link_model_is_exit_2(chain_run, tmp_path):
+    res = invoke("animate", str(chain_run), "--model", "flm2", "--out", str(tmp_path / "a.gif"))
+    assert res.exit_code == 2 and "has states" in res.output and not (tmp_path / "a.gif").exists()
+
+
+def test_chain_rest_modes_are_orthonormal_in_the_chains_own_energy():
+    """The drawn chain modes w(sigma) against the linearised chain energy written out here:
+    T = 1/2 [sum_i rho A_i int w_i'^2 + J_h,i A_i'^2 + m_joint,i w(joint i)'^2 + m_p w_tip'^2
+    + J_p (A_n + v_n'(L_n))'^2] (A_i the link frames' rotations, from the SLOPE constants) is the
+    identity on the M0-normalised modes and sum_i EI_i int w_i''^2 is diag(omega^2)."""
+    from scipy.integrate import simpson
+
+    from flmgen.modeplot import chain_mode_deflection
+
+    model = load_model("arm2")
+    mod, p = model.module, model.params
+    lm = linearised_modes(model)
+    assert lm.rigid.tolist() == [True, True] + [False] * 4  # one rigid mode per free joint
+    np.testing.assert_allclose(lm.flexible_hz, model.natural_frequencies_hz, rtol=1e-9)
+    n, nc = 2001, lm.vectors.shape[0]
+    shapes = np.array([chain_mode_deflection(model, v, n)[1] for v in lm.vectors.T])
+    sigma = chain_mode_deflection(model, lm.vectors[:, 0], n)[0]
+    v = lm.vectors  # q = [theta1, theta2, delta1_1, delta1_2, delta2_1, delta2_2]
+    a1 = v[0]
+    a2 = a1 + mod.SLOPE_1_1 * v[2] + mod.SLOPE_1_2 * v[3] + v[1]
+    tip_slope = a2 + mod.SLOPE_2_1 * v[4] + mod.SLOPE_2_2 * v[5]
+    mass, stiff = np.zeros((nc, nc)), np.zeros((nc, nc))
+    for i, (lp, a) in enumerate(zip(p["links"], (a1, a2))):
+        s = np.linspace(0.0, lp["length"], n)
+        w = shapes[:, i * n:(i + 1) * n]
+        np.testing.assert_allclose(sigma[i * n:(i + 1) * n], s + i * p["links"][0]["length"], atol=1e-15)
+        mass += lp["density"] * lp["width"] * lp["height"] * simpson(w[:, None] * w[None], x=s, axis=-1)
+        mass += lp["hub_inertia"] * np.outer(a, a) + lp.get("joint_mass", 0.0) * np.outer(w[:, 0], w[:, 0])
+        curv = v[[j // 2 for j in mod.LINK_MODE_STATES[i]]].T @ mod.mode_shapes(s, 2, i + 1)
+        stiff += lp["youngs_modulus"] * lp["second_moment"] * simpson(curv[:, None] * curv[None], x=s, axis=-1)
+    mass += p["payload_mass"] * np.outer(shapes[:, -1], shapes[:, -1]) + p["payload_inertia"] * np.outer(
+        tip_slope, tip_slope)
+    np.testing.assert_allclose(mass, np.eye(nc), atol=1e-9)
+    np.testing.assert_allclose(stiff, np.diag((2 * np.pi * lm.frequencies_hz) ** 2), rtol=1e-9, atol=1e-6)
+    # the drawn shape is continuous through the joint
+    np.testing.assert_allclose(shapes[:, n - 1], shapes[:, n], atol=1e-15)
+
+
+def test_modes_cli_on_a_chain_writes_png_and_lists_both_rigid_modes(tmp_path):
+    out = tmp_path / "modes.png"
+    res = invoke("modes", "--model", "arm2", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    assert "internal error" not in res.output
+    rows = [ln.split() for ln in res.output.splitlines() if ln.startswith("arm2")]
+    assert [r[2] for r in rows] == ["rigid", "rigid", "1", "2", "3", "4"]
+    np.testing.assert_allclose([float(r[3]) for r in rows[2:]], load_model("arm2").natural_frequencies_hz,
+                               atol=1e-6)
+    with Image.open(out) as im:
+        assert im.format == "PNG"
