@@ -37,6 +37,8 @@ def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, d
 
     Shows the hub, the deformed beam, the tip's trace, the reference angle, the
     time and the hub torque; the deflection is exaggerated by a printed factor.
+    For a chain of links: every link, the joints, the rigid arm at the reference
+    joint angles with its target tip, and one torque line per joint.
     """
     from flmgen.animate import animate as run
 
@@ -56,7 +58,11 @@ def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, d
 @click.option("--no-rigid", is_flag=True, help="Leave out the rigid-body mode (0 Hz).")
 @library_errors
 def modes(model_names, out, no_rigid):
-    """Plot the assumed mode shapes and the linearised system's modes, and print their frequencies."""
+    """Plot the assumed mode shapes and the linearised system's modes, and print their frequencies.
+
+    For a chain of links: every link's assumed shapes along the chain and the
+    modes of the straight chain at rest (one rigid-body mode per free joint).
+    """
     from flmgen.model import load_model
     from flmgen.modeplot import frequency_table, plot_modes
 
