@@ -73,11 +73,13 @@ demo: $(STAMP)
 	$(BIN)/flmgen compare-paper --backend c --solver fast --out $(DEMO)/paper-vs-derived
 	$(BIN)/flmgen simulate --model arm2 --reference 1.57,-0.785 --case sdre --backend c --solver fast \
 	  --out $(DEMO)/arm2-scenario
+	$(BIN)/flmgen animate $(DEMO)/arm2-scenario --duration 3 --fps 10 --out $(DEMO)/arm2-scenario.gif
 	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
 	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
 	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt,"
 	@echo "  arm-paper-scenario.gif (3 s of the sdre case), modes.png / modes.txt (mode shapes and frequencies),"
-	@echo "  arm2-scenario/ (the two-link chain generated/arm2, a step on each joint, compiled path)"
+	@echo "  arm2-scenario/ (the two-link chain generated/arm2, a step on each joint, compiled path),"
+	@echo "  arm2-scenario.gif (3 s of it)"
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
