@@ -1,7 +1,7 @@
 """The README's deterministic figures are computed again here, so they cannot drift.
 
-Pinned: the frequency table, the audit count, the scenario metrics table and the
-compare-paper numbers quoted in the README. Each number is recomputed from the
+Pinned: the frequency table, the audit count, the scenario metrics table, the
+compare-paper numbers, and the two-link chain's frequency table and scenario figures quoted in the README. Each number is recomputed from the
 models (the scenario on the compiled path, which is what ``make demo`` writes)
 and compared at the precision the README prints.
 """
@@ -118,3 +118,43 @@ def test_the_paper_is_cited_by_title_not_by_a_path_outside_the_repository():
     if "shared/paper" in README or "shared/paper" in (root / "pyproject.toml").read_text():
         bad.append("README.md or pyproject.toml")
     assert not bad, f"files citing the paper by a path outside the repository: {bad}"
+
+
+def test_chain_frequency_table():
+    """The README's rest frequencies of examples/arm2.toml: the FE column from the frame model, the N = 2
+    column from the derived generated/arm2 (eigenvalues of its Jacobian at rest, elbow set), N = 4 and 6
+    from Kane's model (tests/chain_refs.py), and the NATURAL_FREQUENCIES_HZ sentence."""
+    from chain_refs import KaneChain, fe_chain_frequencies_hz, table1_arm
+
+    arm2 = import_generated(GENERATED / "arm2")
+    quoted = ", ".join(f"{f:.4f}" for f in arm2.NATURAL_FREQUENCIES_HZ)
+    assert f"`NATURAL_FREQUENCIES_HZ` = {quoted}" in README.replace("\n", " ")
+    kane = {n: KaneChain(table1_arm(modes=n), 0.1, 1e-4) for n in (4, 6)}
+    for label, th2 in (("0", 0.0), ("π/4", np.pi / 4), ("π/2", np.pi / 2)):
+        fe = fe_chain_frequencies_hz(table1_arm(), [0.0, th2], 3, payload_mass=0.1, payload_inertia=1e-4, n_el=32)
+        x = np.zeros(arm2.N_STATES)
+        x[2] = th2
+        lam = np.linalg.eigvals(arm2.jacobian(x, np.zeros(2))[0])
+        derived = np.sort(np.abs(lam[lam.imag > 1e-6]))[:3] / (2 * np.pi)
+        cells = [", ".join(f"{f:.4f}" for f in v) for v in
+                 (fe, derived, *(kane[n].rest_frequencies_hz([0.0, th2])[:3] for n in (4, 6)))]
+        assert _row(label) == cells
+
+
+def test_chain_scenario_sentence():
+    """The README's arm2 scenario figures (compiled sdre case, 8 s, seed 0, as make demo runs it)."""
+    from flmgen.metrics import run_metrics
+    from flmgen.scenario import Scenario, run_case
+
+    arm = _compiled_or_skip("arm2")
+    run = run_case(arm, "sdre", Scenario(reference=(1.57, -0.785), solver="fast"))
+    m = run_metrics(run, arm)
+    j1, j2 = m["joints"]["theta1"], m["joints"]["theta2"]
+    text = README.replace("\n", " ")
+    assert (f"joint 1 settles (2 %) in {j1['settling_time_s']:.2f} s with {j1['overshoot_pct']:.1f} % overshoot and "
+            f"{j1['peak_torque_Nm']:.2f} N m peak torque") in text
+    assert f"joint 2 in {j2['settling_time_s']:.2f} s without overshoot and {j2['peak_torque_Nm']:.2f} N m" in text
+    assert j2["overshoot_pct"] == 0
+    d1, d2 = m["links"]["1"]["vibration_decay_s"], m["links"]["2"]["vibration_decay_s"]
+    assert (f"link 1's modes decay in {d1['delta1_1']:.2f} / {d1['delta1_2']:.2f} s, link 2's in "
+            f"{d2['delta2_1']:.2f} / {d2['delta2_2']:.2f} s") in text
