@@ -1,8 +1,8 @@
 """The README's deterministic figures are computed again here, so they cannot drift.
 
 Pinned: the frequency table, the audit count, the scenario metrics table, the
-compare-paper numbers, and the two-link chain's frequency table and scenario figures quoted in the README. Each number is recomputed from the
-models (the scenario on the compiled path, which is what ``make demo`` writes)
+compare-paper numbers, and the two-link chain's frequency table and scenario figures
+quoted in the README. Each number is recomputed from the models (the scenario on the compiled path, which is what ``make demo`` writes)
 and compared at the precision the README prints.
 """
 
