@@ -2,8 +2,9 @@
 
 Pinned: the frequency table, the audit count, the scenario metrics table, the
 compare-paper numbers, and the two-link chain's frequency table and scenario figures
-quoted in the README. Each number is recomputed from the models (the scenario on the compiled path, which is what ``make demo`` writes)
-and compared at the precision the README prints.
+quoted in the README. Each number is recomputed from the models (the scenario on the
+compiled path, which is what ``make demo`` writes) and compared at the precision the
+README prints.
 """
 
 from __future__ import annotations
