@@ -178,15 +178,22 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
                                  "with clamped-free shapes")
         return _derive_chain(params, n_modes, family, name, out_dir, force, progress, t0)
     name = validate_name(default_name(n_modes, family, parametric) if name is None else name)
-    folder = Path(out_dir) / name
     wanted = input_hash(params, family, n_modes, generator_fingerprint(), parametric)
+    return _derive_or_reuse(Path(out_dir) / name, wanted, force, progress, t0,
+                            lambda: build_description(params, family, n_modes, name, progress, parametric=parametric))
+
+
+def _derive_or_reuse(folder: Path, wanted: str, force: bool, progress, t0: float,
+                     build: Callable[[], dict]) -> DeriveResult:
+    """Reuse ``folder/model.json`` if it is valid and has the *wanted* input hash (unless *force*),
+    else ``build()`` the description; then render and write the folder."""
     desc, reused = None, False
     existing = folder / "model.json"
     if not force and existing.is_file():
-        desc = _reusable(existing, wanted, name, progress)
+        desc = _reusable(existing, wanted, folder.name, progress)
         reused = desc is not None
     if desc is None:
-        desc = build_description(params, family, n_modes, name, progress, parametric=parametric)
+        desc = build()
     return _write(desc, folder, reused, progress, t0)
 
 
@@ -203,22 +210,10 @@ def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | Non
     if family != "clamped-free":
         raise ParameterError(f"--shapes {family} is not supported for chains (clamped-free shapes per link)")
     chain = chain.with_modes(n_modes)
-    for i, link in enumerate(chain.links, 1):
-        if link.damping_ratios is not None and len(link.damping_ratios) != link.modes:
-            raise ParameterError(f"parameter 'link[{i}].modal_ratios' has {len(link.damping_ratios)} entries, "
-                                 f"the link has {link.modes} mode(s): give exactly one ratio per mode")
     name = validate_name(chain_default_name(chain) if name is None else name)
-    folder = Path(out_dir) / name
     fingerprint = generator_fingerprint()
-    wanted = chain_input_hash(chain, family, fingerprint)
-    desc, reused = None, False
-    existing = folder / "model.json"
-    if not force and existing.is_file():
-        desc = _reusable(existing, wanted, name, progress)
-        reused = desc is not None
-    if desc is None:
-        desc = build_chain_description(chain, family, name, fingerprint, progress)
-    return _write(desc, folder, reused, progress, t0)
+    return _derive_or_reuse(Path(out_dir) / name, chain_input_hash(chain, family, fingerprint), force, progress, t0,
+                            lambda: build_chain_description(chain, family, name, fingerprint, progress))
 
 
 def _write(desc: dict, folder: Path, reused: bool, progress, t0: float) -> DeriveResult:

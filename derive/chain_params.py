@@ -155,9 +155,17 @@ class ChainParams:
                 "damping": "modal" if any(link.damping_ratios is not None for link in self.links) else None}
 
     def with_modes(self, default: int) -> ChainParams:
-        """The chain with every link's ``modes`` set (*default* where absent)."""
-        return replace(self, links=tuple(link if link.modes is not None else replace(link, modes=int(default))
-                                         for link in self.links))
+        """The chain with every link's ``modes`` set (*default* where absent).
+
+        Raises ParameterError if a link's ``modal_ratios`` do not give one ratio per mode.
+        """
+        out = replace(self, links=tuple(link if link.modes is not None else replace(link, modes=int(default))
+                                        for link in self.links))
+        for i, link in enumerate(out.links, 1):
+            if link.damping_ratios is not None and len(link.damping_ratios) != link.modes:
+                raise ParameterError(f"parameter 'link[{i}].modal_ratios' has {len(link.damping_ratios)} entries, "
+                                     f"the link has {link.modes} mode(s): give exactly one ratio per mode")
+        return out
 
     @property
     def modes(self) -> tuple[int, ...]:

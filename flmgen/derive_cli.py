@@ -63,7 +63,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
         if ctx.get_parameter_source("out_dir") is click.core.ParameterSource.DEFAULT:
             out_dir = inputs["out_dir"]
     from flmgen.atomic import check_destination
-    from flmgen.derive.api import validate_name
+    from flmgen.derive.api import chain_default_name, validate_name
     from flmgen.derive.chain_params import ChainParams
     from flmgen.derive.modes import validate_modes
 
@@ -75,7 +75,8 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
     params = (params_file if isinstance(params_file, (BeamParams, ChainParams))
               else load_params_reporting(params_file))
     if name is None:
-        name = (f"arm{params.n_links}" if isinstance(params, ChainParams) else default_name(n_modes, shapes, parametric))
+        name = (chain_default_name(params) if isinstance(params, ChainParams)
+                else default_name(n_modes, shapes, parametric))
     check_destination(os.path.join(out_dir, validate_name(name)), "flmgen derive")
 
     def progress(msg: str) -> None:
