@@ -175,6 +175,7 @@ GOOD = LINK.format(length=0.9, hub=5.8598e-4, extra="") + LINK.format(length=0.9
     (GOOD + "[gravity]\ng = 9.81\n", ["gravity", "not supported for chains"]),
     (GOOD + "[options]\nforeshortening = true\n", ["not supported for chains"]),
     (GOOD.replace("hub_inertia = 0.00058598", "hub_inertia = 1e80", 1), ["link[1].hub_inertia"]),
+    (GOOD.replace("joint_mass = 0.5", "joint_mass = 0.5\nmodal_ratios = [0.01]"), ["link[2].modal_ratios", "2 mode"]),
 ])
 def test_bad_chain_files_exit_2_naming_the_key(tmp_path, text, words):
     path = tmp_path / "arm.toml"
