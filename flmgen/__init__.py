@@ -9,6 +9,7 @@ from flmgen.errors import (  # noqa: F401
     DerivationError,
     FlmgenError,
     ModelError,
+    ModelValidityError,
     ParameterError,
     RiccatiError,
     SimulationError,

@@ -24,7 +24,39 @@ class ModelError(FlmgenError, LookupError):
 
 
 class SimulationError(FlmgenError, RuntimeError):
-    """A closed-loop run diverged or could not proceed."""
+    """A closed-loop run diverged or could not proceed.
+
+    Parameters
+    ----------
+    message : str
+    partial : flmgen.loops.Run, optional
+        The rows a loop recorded up to the stop (``None`` when there were none);
+        ``flmgen simulate`` writes them, marked incomplete in ``metrics.json``.
+    """
+
+    def __init__(self, message: str = "", partial=None):
+        super().__init__(message)
+        self.partial = partial
+
+
+class ModelValidityError(SimulationError):
+    """The state left the model's validity region: the mass matrix M(q) is not positive
+    definite there (its Cholesky factorisation broke down or a pivot fell below the stated
+    relative tolerance), so the model's equations of motion do not hold.
+
+    Parameters
+    ----------
+    message : str
+    state : ndarray (n_states,), optional
+        The state at which M(q) failed.
+    t : float, optional
+        The simulated time (s), when a loop knows it.
+    """
+
+    def __init__(self, message: str = "", state=None, t: float | None = None, partial=None):
+        super().__init__(message, partial)
+        self.state = state
+        self.t = t
 
 
 class RiccatiError(FlmgenError, ArithmeticError):
