@@ -1,7 +1,8 @@
 """How the command line reports errors: one place, imported by every subcommand module.
 
 Library errors (:class:`flmgen.errors.FlmgenError`) become a one-line
-``error: ...`` on stderr and exit status 2. Any other exception is a bug: it
+``error: ...`` on stderr and exit status 2; a run that stopped early after writing
+its rows up to the stop exits with :data:`EXIT_INCOMPLETE` (3). Any other exception is a bug: it
 becomes one line ``internal error: ...`` and exit status 1, with the full
 traceback only when ``FLMGEN_DEBUG=1`` is set. No path ends in a bare
 traceback.
@@ -22,6 +23,9 @@ from flmgen.errors import FlmgenError
 EXIT_USER = 2
 #: exit status of an unexpected internal error
 EXIT_INTERNAL = 1
+#: exit status of a run that stopped before its end (the state left the model's validity region,
+#: diverged, or could not make progress) after its rows up to the stop were written, marked incomplete
+EXIT_INCOMPLETE = 3
 
 
 def library_errors(func):

@@ -32,11 +32,26 @@ and every link's modes.
 A run whose state leaves a sane envelope (non-finite, hub error above
 ``max_angle_error``, a modal coordinate above ``max_delta_fraction`` of the
 beam length) stops with :class:`flmgen.errors.SimulationError` saying when,
-and what to change.
+and what to change (a control rate computed from the loop's linearisation,
+:mod:`flmgen.rate_advice`). A run whose state leaves the model's validity
+region (the mass matrix M(q) not positive definite) stops with
+:class:`flmgen.errors.ModelValidityError`. Either error carries the rows
+recorded up to the stop as ``partial`` (a :class:`Run`).
+
+The continuous loop has an evaluation budget: it may evaluate its right-hand
+side at most :data:`EVALUATIONS_PER_SAMPLE` times per control sample of the
+sampled loop at the same ``--control-rate`` (what that loop's RK4 would use),
+and at least :data:`MIN_EVALUATIONS` times; and it stalls when its last
+:data:`STALL_WINDOW` steps advanced less than that many times
+:data:`STALL_FRACTION` of a control period. A closed loop the adaptive solver
+cannot make progress on (steps shrinking to nothing: stiff, non-smooth, or
+outside the model's validity region) stops with a SimulationError naming the
+step size it reached, instead of running for ever.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import time
@@ -44,15 +59,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
 from threadpoolctl import threadpool_limits
 
 from flmgen.care_policy import care_totals
 from flmgen.checks import PointwiseChecks
-from flmgen.errors import ParameterError, SimulationError
+from flmgen.errors import FlmgenError, ModelValidityError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
-from flmgen.layout import Layout, closed_loop_matrix, model_layout
+from flmgen.layout import Layout, model_layout
+from flmgen.rate_advice import divergence_advice, loop_pieces
 from flmgen.sdre import SDRERegulator
+from flmgen.validity import DEFLECTION_WARN_RATIO, deflection_ratio
 
 Progress = Callable[[float], None]
 
@@ -118,6 +135,15 @@ MAX_SUBSTEPS = 1000
 MAX_DURATION_S = 1e6
 #: most recorded samples of a run (the recorded arrays are held in memory)
 MAX_RECORDED = 2_000_000
+#: the continuous loop's right-hand-side budget per control sample of the sampled loop at the
+#: same rate (its RK4 uses 4 per substep); the paper's scenario needs ~0.06 at 10 kHz
+EVALUATIONS_PER_SAMPLE = 4
+#: the continuous loop's budget is at least this many right-hand-side evaluations
+MIN_EVALUATIONS = 20_000
+#: the continuous loop stalls when its last STALL_WINDOW steps advanced less than STALL_WINDOW times
+#: STALL_FRACTION of the control period (the paper's scenario: its mean step is ~27 control periods)
+STALL_WINDOW = 1000
+STALL_FRACTION = 1e-3
 
 
 def _real(what: str, value: object, low: float, high: float | None, unit: str) -> float:
@@ -189,14 +215,26 @@ class Run:
     stats: dict = field(default_factory=dict)
     wall_s: float = 0.0
 
+    def head(self, n: int) -> Run:
+        """The first *n* recorded samples of this run (a new Run; the arrays are views)."""
+        cut = (lambda a: None if a is None else a[:n])
+        return Run(case=self.case, loop=self.loop, t=self.t[:n], u=self.u[:n], x=self.x[:n], x_ref=self.x_ref,
+                   state_names=self.state_names, xhat=cut(self.xhat), y=cut(self.y), measured=self.measured,
+                   stats=dict(self.stats), wall_s=self.wall_s)
 
-def _fastest_pole(model, regulator: SDRERegulator, x: np.ndarray, x_ref: np.ndarray) -> float:
-    try:
-        a, b = model.sdc(x, regulator.alpha)
-        k = regulator.gain(x, x_ref)  # a fresh solve, outside the run's counters
-        return float(np.abs(np.linalg.eigvals(closed_loop_matrix(a, b, k))).max())
-    except Exception:  # only used for a message
-        return float("nan")
+
+def validity_message(t: float, exc: ModelValidityError) -> str:
+    """``the state left the model's validity region at t = ... s (cause)``: the one wording of that stop."""
+    return f"the state left the model's validity region at t = {t:.4g} s ({exc})"
+
+
+def _stopped(exc: SimulationError, t: float, partial: Run) -> SimulationError:
+    """*exc* as the error a loop raises: a validity failure reworded with its time, the rows recorded
+    so far attached as ``partial``."""
+    if isinstance(exc, ModelValidityError) and exc.t is None:
+        return ModelValidityError(validity_message(t, exc), state=exc.state, t=t, partial=partial)
+    exc.partial = partial
+    return exc
 
 
 def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str],
@@ -299,17 +337,10 @@ def run_sampled(
     xh_rec = np.empty((n_rec, ns)) if has_f else None
     y_rec = np.empty((n_rec, len(idx))) if has_f else None
     checks = PointwiseChecks()
-    x_start = (xhat if has_f else x).copy()
 
     def advice():
-        pole = max(_fastest_pole(model, regulator, x_start, x_ref), checks.fastest_pole)
-        return (
-            f"The sampled loop runs at {opts.control_rate_hz:g} Hz, too slow for the closed loop: its fastest "
-            f"pole is about {pole:.0f} rad/s, and the paper's state-dependent weights raise it several-fold in "
-            f"the first milliseconds of a step (to ~4.6e3 rad/s on the default model). "
-            f"Raise the control rate (--control-rate, "
-            f"e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}; 10 kHz is validated for the paper's scenario)."
-        )
+        return sampled_divergence_advice(model, regulator, estimator, x0, xhat0, x_ref, (k + 1) * dt, opts)
+
     reg_data = regulator.new_data()
     est_data = estimator.new_data() if has_f else None
     gain = kf = None
@@ -332,73 +363,74 @@ def run_sampled(
         def fun(z, u_, w_, y_, kf_):
             return model.f(z, u_ + w_)
 
+    def make_run(n: int, wall_s: float) -> Run:
+        run = Run(case=case, loop="sampled", t=t_rec, u=u_rec, x=x_rec, x_ref=x_ref,
+                  state_names=tuple(model.state_names), xhat=xh_rec, y=y_rec, measured=tuple(idx),
+                  stats=_collect_stats(reg_data, est_data, checks), wall_s=wall_s)
+        return run if n == n_rec else run.head(n)
+
     z = np.concatenate([x, xhat]) if has_f else x.copy()
     with threadpool_limits(limits=1):
-        for k in range(n_steps + 1):
-            x = z[:ns]
-            xhat = z[ns:] if has_f else x
-            if has_f:
-                y = x[idx] + sens_std * rng.standard_normal(len(idx))
-            if k % opts.gain_every == 0:
-                gain = regulator.gain(xhat, x_ref, reg_data)
+        k = 0
+        try:
+            for k in range(n_steps + 1):
+                x = z[:ns]
+                xhat = z[ns:] if has_f else x
                 if has_f:
-                    kf = estimator.gain(xhat, est_data)
-            u = regulator.torque(gain, xhat, x_ref, reg_data)
-            if opts.u_max is not None:
-                u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
-            if k % check_every == 0:
-                checks.update(model, xhat, regulator.alpha, gain, estimator.h if has_f else None)
-            if k % rec_every == 0:
-                j = k // rec_every
-                t_rec[j] = k * dt
-                u_rec[j] = u
-                x_rec[j] = x
-                if has_f:
-                    xh_rec[j] = xhat
-                    y_rec[j] = y
-            if k == n_steps:
-                break
-            if nu == 1:
-                w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
-            else:
-                w = torque_std * rng.standard_normal(nu) if torque_std > 0 else np.zeros(nu)
-            for _ in range(opts.substeps):
-                z = _rk4(lambda zz: fun(zz, u, w, y, kf), z, h)
-            if nu == 1:
-                angle_ok = np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error
-            else:
-                angle_ok = np.abs(z[joints] - x_ref[joints]).max() <= opts.max_angle_error and (
-                    not has_f or np.abs(z[ns + joints] - x_ref[joints]).max() <= opts.max_angle_error)
-            if not (np.isfinite(z).all() and angle_ok):
-                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
-                if has_f:
-                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
-            if k % 64 == 0:  # modal coordinates move slowly; check them every 64 samples
-                _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
-                if has_f:
-                    _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
-            if progress is not None:
-                pct = (100 * k) // n_steps
-                if pct != last_prog:
-                    last_prog = pct
-                    progress(k / n_steps)
+                    y = x[idx] + sens_std * rng.standard_normal(len(idx))
+                if k % opts.gain_every == 0:
+                    gain = regulator.gain(xhat, x_ref, reg_data)
+                    if has_f:
+                        kf = estimator.gain(xhat, est_data)
+                u = regulator.torque(gain, xhat, x_ref, reg_data)
+                if opts.u_max is not None:
+                    u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
+                if k % check_every == 0:
+                    checks.update(model, xhat, regulator.alpha, gain, estimator.h if has_f else None)
+                if k % rec_every == 0:
+                    j = k // rec_every
+                    t_rec[j] = k * dt
+                    u_rec[j] = u
+                    x_rec[j] = x
+                    if has_f:
+                        xh_rec[j] = xhat
+                        y_rec[j] = y
+                if k == n_steps:
+                    break
+                if nu == 1:
+                    w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
+                else:
+                    w = torque_std * rng.standard_normal(nu) if torque_std > 0 else np.zeros(nu)
+                for _ in range(opts.substeps):
+                    z = _rk4(lambda zz: fun(zz, u, w, y, kf), z, h)
+                if nu == 1:
+                    angle_ok = np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error
+                else:
+                    angle_ok = np.abs(z[joints] - x_ref[joints]).max() <= opts.max_angle_error and (
+                        not has_f or np.abs(z[ns + joints] - x_ref[joints]).max() <= opts.max_angle_error)
+                if not (np.isfinite(z).all() and angle_ok):
+                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
+                    if has_f:
+                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
+                if k % 64 == 0:  # modal coordinates move slowly; check them every 64 samples
+                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
+                    if has_f:
+                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
+                if progress is not None:
+                    pct = (100 * k) // n_steps
+                    if pct != last_prog:
+                        last_prog = pct
+                        progress(k / n_steps)
+        except SimulationError as exc:
+            partial = make_run(min(n_rec, k // rec_every + 1), time.perf_counter() - wall0)
+            err = _stopped(exc, k * dt, partial)
+            if err is exc:
+                raise
+            raise err from exc
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
-    return Run(
-        case=case,
-        loop="sampled",
-        t=t_rec,
-        u=u_rec,
-        x=x_rec,
-        x_ref=x_ref,
-        state_names=tuple(model.state_names),
-        xhat=xh_rec,
-        y=y_rec,
-        measured=tuple(idx),
-        stats=_collect_stats(reg_data, est_data, checks),
-        wall_s=wall,
-    )
+    return make_run(n_rec, wall)
 
 
 def run_continuous(
@@ -431,11 +463,12 @@ def run_continuous(
     xhat = (np.zeros(ns) if xhat0 is None else np.array(xhat0, dtype=float)) if has_f else None
     z0 = np.concatenate([x, xhat]) if has_f else x
     checks = PointwiseChecks()
-    state = {"last": -1}
     # Per-run workspaces without warm starts: an adaptive integrator needs a
     # right-hand side that is a function of the state, not of the solve history.
     reg_data = regulator.new_data(warm_start=False)
     est_data = estimator.new_data(warm_start=False) if has_f else None
+    budget = max(MIN_EVALUATIONS, int(EVALUATIONS_PER_SAMPLE * duration * opts.control_rate_hz))
+    count = {"rhs": 0}
 
     def control(zz):
         xs = zz[:ns]
@@ -446,6 +479,7 @@ def run_continuous(
         return u, xs, xh
 
     def rhs(t, zz):
+        count["rhs"] += 1
         if not np.all(np.isfinite(zz)):
             raise SimulationError(f"the continuous loop diverged at t = {t:.4g} s: the state became non-finite")
         u, xs, xh = control(zz)
@@ -454,52 +488,139 @@ def run_continuous(
         kf = estimator.gain(xh, est_data)
         return np.concatenate([model.f(xs, u), estimator.derivative(xh, u, xs[idx], kf)])
 
-    def prog(t, zz):  # used as an event only to report progress; never triggers
-        if progress is not None:
-            pct = int(100 * t / duration)
-            if pct != state["last"]:
-                state["last"] = pct
-                progress(min(t / duration, 1.0))
-        return 1.0
-
     n_rec = int(round(duration * opts.record_rate_hz)) + 1
     t_eval = np.linspace(0.0, duration, n_rec)
+    z = np.empty((n_rec, z0.size))
+    z[0] = z0
+    u_rec = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
+    done = 1  # recorded rows
+    method = _ivp_method(opts.method)
     wall0 = time.perf_counter()
+
+    def make_run(n: int, stats: dict) -> Run:
+        x_rec = z[:n, :ns]
+        return Run(case=case, loop="continuous", t=t_eval[:n], u=u_rec[:n], x=x_rec.copy(), x_ref=x_ref,
+                   state_names=tuple(model.state_names), xhat=z[:n, ns:].copy() if has_f else None,
+                   y=x_rec[:, idx].copy() if has_f else None, measured=tuple(idx), stats=stats,
+                   wall_s=time.perf_counter() - wall0)
+
+    def record_torques(n: int, partial: bool = False) -> int:
+        """Torques of the first *n* rows, with the envelope check; returns the rows done. After the
+        integration, on the same workspace, as they were always computed: the solver's workspace
+        carries its last factorisation, so interleaving these solves with the integration's would
+        change the trajectory in its last digits. *partial*: stop at the first row that fails."""
+        for j in range(n):
+            try:
+                u_rec[j], xs, _ = control(z[j])
+                _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
+                                lambda: "Check the weights and the model (no sampling rate to raise here).", lay)
+            except (SimulationError, ParameterError, ArithmeticError):
+                if not partial:
+                    raise
+                return j
+        return n
+
+    t_now = 0.0
     with threadpool_limits(limits=1):
-        sol = solve_ivp(rhs, (0.0, duration), z0, method=opts.method, t_eval=t_eval, rtol=opts.rtol,
-                        atol=opts.atol, events=prog if progress is not None else None)
-        if sol.status != 0:
-            raise SimulationError(
-                f"the continuous loop stopped at t = {sol.t[-1] if sol.t.size else 0:.4g} s: {sol.message}. "
-                "Try another method (Radau, BDF), looser tolerances, or the sampled loop."
-            )
-        z = sol.y.T
-        u = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
-        for j in range(n_rec):
-            u[j], xs, xh = control(z[j])
-            _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
-                            lambda: "Check the weights and the model (no sampling rate to raise here).", lay)
+        try:
+            solver = method(rhs, 0.0, z0, duration, rtol=opts.rtol, atol=opts.atol)
+            history = np.zeros(STALL_WINDOW)  # the times of the last STALL_WINDOW steps, a ring
+            stall = STALL_WINDOW * STALL_FRACTION / opts.control_rate_hz
+            steps = 0
+            while solver.status == "running":
+                message = solver.step()
+                t_now = solver.t
+                if steps >= STALL_WINDOW and t_now - history[steps % STALL_WINDOW] < stall:
+                    raise SimulationError(_stall_message(t_now, duration, count["rhs"], solver, opts, model,
+                                                         t_now - history[steps % STALL_WINDOW]))
+                history[steps % STALL_WINDOW] = t_now
+                steps += 1
+                if solver.status == "failed":
+                    raise SimulationError(
+                        f"the continuous loop stopped at t = {t_now:.4g} s: {message}. Try another method (Radau, "
+                        "BDF), looser tolerances, or the sampled loop (--loop sampled).")
+                new = int(np.searchsorted(t_eval, t_now, side="right"))
+                if new > done:  # the recorded times this step passed, interpolated at once as solve_ivp does
+                    z[done:new] = solver.dense_output()(t_eval[done:new]).T
+                    done = new
+                if count["rhs"] > budget:
+                    raise SimulationError(_stall_message(t_now, duration, count["rhs"], solver, opts, model))
+                if progress is not None:
+                    progress(min(t_now / duration, 1.0))
+            record_torques(n_rec)
+        except SimulationError as exc:
+            n = record_torques(done, partial=True)
+            err = _stopped(exc, t_now, make_run(n, _collect_stats(reg_data, est_data, checks)) if n else None)
+            if err is exc:
+                raise
+            raise err from exc
         step = max(1, int(round(opts.check_every_s * opts.record_rate_hz)))
         for j in range(0, n_rec, step):
             xc = z[j, ns:] if has_f else z[j, :ns]
             checks.update(model, xc, regulator.alpha, regulator.gain(xc, x_ref), estimator.h if has_f else None)
-    wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
-    x_rec = z[:, :ns]
     stats = _collect_stats(reg_data, est_data, checks)
-    stats["rhs_evaluations"] = int(sol.nfev)
-    return Run(
-        case=case,
-        loop="continuous",
-        t=t_eval,
-        u=u,
-        x=x_rec.copy(),
-        x_ref=x_ref,
-        state_names=tuple(model.state_names),
-        xhat=z[:, ns:].copy() if has_f else None,
-        y=x_rec[:, idx].copy() if has_f else None,
-        measured=tuple(idx),
-        stats=stats,
-        wall_s=wall,
-    )
+    stats["rhs_evaluations"] = count["rhs"]
+    return make_run(n_rec, stats)
+
+
+def sampled_divergence_advice(model, regulator: SDRERegulator, estimator: SDREKalmanFilter | None,
+                              x0: np.ndarray | None, xhat0: np.ndarray | None, x_ref: np.ndarray, t_stop: float,
+                              options: LoopOptions) -> str:
+    """What a sampled run that diverged at *t_stop* should change, computed (:mod:`flmgen.rate_advice`).
+
+    The same run without sampling (the continuous loop, noise-free, from the same initial state)
+    is integrated up to *t_stop*: if it fails too, no control rate can help; otherwise the sampled
+    loop's linearisation along its trajectory (about 40 states, controller and filter) gives the
+    lowest stable rate.
+    """
+    rate = options.control_rate_hz
+    duration = max(float(t_stop), 4.0 / rate)
+    opts = dataclasses.replace(options, record_rate_hz=min(rate, max(40.0 / duration, 2.0 / duration)))
+    try:
+        ref = run_continuous(model, regulator, x_ref, duration, x0=x0, estimator=estimator, xhat0=xhat0,
+                             options=opts, case="advice")
+    except FlmgenError as exc:
+        return divergence_advice([], 0.0, rate, options.substeps,
+                                 continuous_failure=str(exc).removesuffix(" " + STALL_HINT))
+    pieces, worst = loop_pieces(model, regulator, estimator, ref.x, ref.xhat if ref.xhat is not None else (),
+                                x_ref)
+    return divergence_advice(pieces, worst, rate, options.substeps)
+
+
+#: the adaptive methods of scipy.integrate the continuous loop accepts, by name
+IVP_METHODS = {"LSODA": LSODA, "Radau": Radau, "BDF": BDF, "RK45": RK45, "RK23": RK23, "DOP853": DOP853}
+
+
+def _ivp_method(name: str):
+    try:
+        return IVP_METHODS[name]
+    except KeyError:
+        raise ParameterError(f"method must be one of {', '.join(IVP_METHODS)}, got {name!r}") from None
+
+
+def _stall_message(t: float, duration: float, evaluations: int, solver, opts: LoopOptions, model,
+                   advanced: float | None = None) -> str:
+    """Why the continuous loop gave up: its steps stalled (*advanced*: the time its last
+    :data:`STALL_WINDOW` steps covered), or it used its evaluation budget before the end; then
+    :data:`STALL_HINT`."""
+    step = getattr(solver, "step_size", None)
+    step_text = f", its last step {step:.2g} s" if step is not None and np.isfinite(step) else ""
+    if advanced is not None:
+        why = (f"its last {STALL_WINDOW} steps advanced {advanced:.2g} s in all (less than {STALL_FRACTION:g} of a "
+               f"control period each at --control-rate {opts.control_rate_hz:g} Hz)")
+    else:
+        why = (f"it used its budget of {evaluations} right-hand-side evaluations ({EVALUATIONS_PER_SAMPLE} per "
+               f"sample at --control-rate {opts.control_rate_hz:g} Hz)")
+    x = np.asarray(solver.y[: model.n_states], dtype=float)
+    ratio = deflection_ratio(model, x) if model.n_modes and np.all(np.isfinite(x)) else 0.0
+    where = (f"; the tip deflection there is {ratio:.2g} of the link length, beyond the small-deflection range "
+             f"({DEFLECTION_WARN_RATIO:g})" if ratio > DEFLECTION_WARN_RATIO else "")
+    return (f"the continuous loop cannot make progress at t = {t:.4g} s of {duration:g} s: {why}{step_text}, "
+            f"after {evaluations} right-hand-side evaluations of {opts.method}: the closed loop is too stiff or "
+            f"not smooth there for an adaptive solver{where}. {STALL_HINT}")
+
+
+#: what a stalled continuous loop suggests
+STALL_HINT = "Try the sampled loop (--loop sampled; compiled: --backend c --solver fast)."

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from flmgen.layout import Layout, model_layout
+from flmgen.validity import deflection_ratio
 
 
 def settling_time(t: np.ndarray, y: np.ndarray, target: float, band: float = 0.02) -> float:
@@ -169,10 +170,18 @@ def run_metrics(run, model=None) -> dict:
     (``delta_i - delta_i_eq``: the beam settles to its sag, not to zero), and
     ``equilibrium`` records that sag and the holding torque.
 
-    Several inputs (``run.u`` (K, NU), a chain): see :func:`chain_metrics`.
+    Several inputs (``run.u`` (K, NU), a chain): see :func:`chain_metrics`. With *model*, both add
+    ``peak_tip_deflection_ratio``, the largest ``|v_i(L_i)| / L_i`` of the run
+    (:func:`flmgen.validity.deflection_ratio`; the small-deflection model holds to about 0.1).
     """
-    if np.ndim(run.u) == 2:
-        return chain_metrics(run, model)
+    out = chain_metrics(run, model) if np.ndim(run.u) == 2 else _one_input_metrics(run, model)
+    if model is not None and model.n_modes > 0:
+        out["peak_tip_deflection_ratio"] = float(np.max(deflection_ratio(model, run.x)))
+    return out
+
+
+def _one_input_metrics(run, model=None) -> dict:
+    """:func:`run_metrics` of a one-input run."""
     t, x = run.t, run.x
     theta_ref = float(run.x_ref[0])
     names = run.state_names

@@ -37,7 +37,7 @@ import numpy as np
 from flmgen.atomic import atomic_folder
 from flmgen.care_policy import resolve_solver
 from flmgen.design import Weights, paper_design, paper_weights
-from flmgen.errors import ParameterError, SimulationError
+from flmgen.errors import ModelValidityError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.layout import model_layout
 from flmgen.loops import LoopOptions, Run, check_duration, run_continuous, run_sampled
@@ -275,7 +275,7 @@ def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
 
 
 def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, figures: bool = True,
-                  what: str = "flmgen simulate") -> dict:
+                  what: str = "flmgen simulate", stopped: dict[str, SimulationError] | None = None) -> dict:
     """Write ``<case>.csv``, ``metrics.json`` and the figures into *out* atomically.
 
     Everything is written into a temporary folder next to *out* and moved into
@@ -283,11 +283,25 @@ def write_outputs(model, runs: dict[str, Run], scenario: Scenario, out: Path, fi
     interrupted run never leaves a half-written folder. Returns the metrics.
     An existing *out* not written by flmgen is refused (:mod:`flmgen.atomic`);
     *what* names the writer in the folder's marker file.
+
+    *stopped* maps a case whose run stopped early to its error; ``runs[case]`` is then the
+    error's ``partial`` run (the rows up to the stop), and the case is marked in
+    ``metrics.json``: ``"incomplete": true`` and ``"stopped": {"t_s", "reason", "kind"}``
+    (kind ``"validity"`` for :class:`flmgen.errors.ModelValidityError`, else ``"stopped"``),
+    plus the top-level ``"incomplete"``: the list of such cases.
     """
+    stopped = stopped or {}
     with atomic_folder(out, what) as tmp:
         for case, run in runs.items():
             write_csv(run, tmp / f"{case}.csv")
         metrics = scenario_metrics(model, runs, scenario)
+        if stopped:
+            metrics["incomplete"] = list(stopped)
+            for case, exc in stopped.items():
+                metrics["cases"][case]["incomplete"] = True
+                metrics["cases"][case]["stopped"] = {
+                    "t_s": float(runs[case].t[-1]) if getattr(exc, "t", None) is None else float(exc.t),
+                    "reason": str(exc), "kind": "validity" if isinstance(exc, ModelValidityError) else "stopped"}
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         if figures:
             from flmgen.figures import write_figures
@@ -309,7 +323,8 @@ def run_scenario(
         try:
             runs[case] = run_case(model, case, scenario, cb)
         except SimulationError as exc:
-            raise SimulationError(f"case {case}: {exc}") from exc
+            exc.args = (f"case {case}: {exc}",)  # the same error (kind, partial rows), named by its case
+            raise
     return runs
 
 

@@ -167,15 +167,11 @@ class SDRERegulator:
         x = finite_vector(x, ns, "the state x")
         x_ref = finite_vector(x_ref, ns, "the reference x_ref")
         data = data if data is not None else self.new_data(warm_start=False)
+        a, b, x_about = self.sdc_at(x, x_ref, data)
         if self.about_equilibrium:
             x_eq, u_eq = self.equilibrium(x_ref, data)
-            a, b = self.model.sdc_about(x, x_eq, self.alpha)
-            qd = self.weights.q_diag(x, x_eq)
-        else:
-            a, b = self.model.sdc(x, self.alpha)
-            qd = self.weights.q_diag(x, x_ref)
+        qd = self.weights.q_diag(x, x_about)
         nu = self.n_inputs
-        b = np.asarray(b, dtype=float).reshape(-1, nu)
         q = np.diag(qd)
         r = self.r_matrix
         r_inv = 1.0 / r if nu == 1 else np.diag(1.0 / np.diag(r))
@@ -202,6 +198,22 @@ class SDRERegulator:
             raise ParameterError(f"the SDRE gain is not finite at x = {x}")
         data.gain = k
         return k
+
+    def sdc_at(self, x: np.ndarray, x_ref: np.ndarray,
+               data: RegulatorData | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The SDC pair the law uses at *x*: ``(A (NS, NS), B (NS, NU), x_about (NS,))``.
+
+        ``x_about`` is the point the law regulates to: *x_ref*, or with gravity the static
+        equilibrium of the reference (then ``A, B = model.sdc_about(x, x_eq)``). The closed-loop
+        matrix of the law with gain K is ``A - B K``.
+        """
+        if self.about_equilibrium:
+            x_about = self.equilibrium(x_ref, data)[0]
+            a, b = self.model.sdc_about(x, x_about, self.alpha)
+        else:
+            x_about = np.asarray(x_ref, dtype=float)
+            a, b = self.model.sdc(x, self.alpha)
+        return a, np.asarray(b, dtype=float).reshape(-1, self.n_inputs), x_about
 
     @property
     def about_equilibrium(self) -> bool:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
 import click
 
-from flmgen.clierrors import library_errors
+from flmgen.clierrors import EXIT_INCOMPLETE, library_errors
+from flmgen.errors import SimulationError
 
 
 @click.command()
@@ -65,6 +67,7 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     from flmgen.loops import LoopOptions
     from flmgen.model import load_model
     from flmgen.scenario import Scenario, expand_cases, format_table, run_scenario, write_outputs
+    from flmgen.validity import first_large_deflection, large_deflection_warning
 
     cases = expand_cases(case)
     options = LoopOptions(control_rate_hz=control_rate, substeps=substeps, record_rate_hz=record_rate)
@@ -73,34 +76,53 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     scenario = Scenario(reference=parse_reference(reference), duration=duration, seed=seed, weights_on=weights_on,
                         solver=solver, fallback=fallback, loop=loop, options=options, weights=weights)
     scenario.reference_for(model)  # one angle per joint, before any run
-    if quiet:
-        runs = run_scenario(model, cases, scenario)
-    elif not sys.stderr.isatty():
-        progress, runs = LineProgress(cases), {}
+    tty = not quiet and sys.stderr.isatty()
+    bar_cm = (click.progressbar(length=1000 * len(cases), label="simulating", file=sys.stderr, show_eta=True,
+                                item_show_func=lambda c: c) if tty else contextlib.nullcontext())
+    runs, stopped = {}, {}
+    with bar_cm as bar:
+        line = LineProgress(cases) if not quiet and not tty else None
+        progress = _bar_progress(bar, cases) if tty else line
         for c in cases:
-            progress.start(c)
-            runs.update(run_scenario(model, (c,), scenario, progress))
-    else:
-        total = 1000 * len(cases)
-        with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True,
-                               item_show_func=lambda c: c) as bar:
-            done = {"n": 0}
-
-            def progress(c, frac, _order=None):
-                if _order is None:
-                    _order = {k: i for i, k in enumerate(cases)}
-                target = int(1000 * (_order[c] + frac))
-                if target > done["n"]:
-                    bar.update(target - done["n"], current_item=c)
-                    done["n"] = target
-
-            runs = run_scenario(model, cases, scenario, progress)
+            if line is not None:
+                line.start(c)
+            try:
+                runs.update(run_scenario(model, (c,), scenario, progress))
+            except SimulationError as exc:
+                if exc.partial is None:
+                    raise
+                runs[c], stopped[c] = exc.partial, exc
+                break
+    for c, run in runs.items():
+        large = first_large_deflection(model, run.t, run.x)
+        if large is not None:
+            click.echo(f"warning: {large_deflection_warning(c, *large)}", err=True)
+            break
     if not quiet and not no_figures and not sys.stderr.isatty():
         click.echo("writing CSV, metrics and figures ...", err=True)
-    metrics = write_outputs(model, runs, scenario, out, figures=not no_figures)
+    metrics = write_outputs(model, runs, scenario, out, figures=not no_figures, stopped=stopped)
     click.echo(format_table(metrics))
     click.echo(f"wrote {', '.join(f'{c}.csv' for c in runs)}, metrics.json"
                f"{'' if no_figures else ' and figures'} to {out}")
+    for c, exc in stopped.items():
+        click.echo(f"error: {exc}", err=True)
+        click.echo(f"the rows of case {c} up to t = {runs[c].t[-1]:.4g} s are in {out} (marked incomplete in "
+                   "metrics.json)", err=True)
+        sys.exit(EXIT_INCOMPLETE)
+
+
+def _bar_progress(bar, cases):
+    """``progress(case, fraction)`` moving a click progress bar over *cases*."""
+    order = {k: i for i, k in enumerate(cases)}
+    done = {"n": 0}
+
+    def progress(c, frac):
+        target = int(1000 * (order[c] + frac))
+        if target > done["n"]:
+            bar.update(target - done["n"], current_item=c)
+            done["n"] = target
+
+    return progress
 
 
 def parse_reference(text: str) -> float | tuple[float, ...]:

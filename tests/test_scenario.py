@@ -65,7 +65,7 @@ def test_sampled_loop_matches_continuous(model):
 def test_slow_sampled_loop_diverges_with_advice(model):
     ref = np.zeros(6)
     ref[0] = 1.57
-    with pytest.raises(SimulationError, match="control rate"):
+    with pytest.raises(SimulationError, match="use --control-rate [0-9]+"):
         run_sampled(model, SDRERegulator(model), ref, 0.05, options=LoopOptions(control_rate_hz=2000.0))
 
 

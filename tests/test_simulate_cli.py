@@ -30,12 +30,14 @@ def test_unknown_model_exits_2_with_message(tmp_path):
     assert "error: no model named 'nope'" in res.output
 
 
-def test_diverging_run_exits_2_and_says_what_to_change(tmp_path):
+def test_diverging_run_exits_3_keeps_its_rows_and_says_what_to_change(tmp_path):
     res = invoke("--case", "kf-hub", "--duration", "0.05", "--control-rate", "1000", "--out",
                  str(tmp_path / "o"), "-q")
-    assert res.exit_code == 2
+    assert res.exit_code == 3
     assert "diverged" in res.output and "--control-rate" in res.output
-    assert not (tmp_path / "o").exists()
+    doc = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert doc["incomplete"] == ["kf-hub"] and doc["cases"]["kf-hub"]["incomplete"] is True
+    assert "diverged" in doc["cases"]["kf-hub"]["stopped"]["reason"]
 
 
 def test_bad_case_is_a_usage_error(tmp_path):
