@@ -147,25 +147,27 @@ def validate_name(name: str) -> str:
     return name
 
 
-def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None] | None) -> dict | None:
+def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None] | None,
+              notice: Callable[[str], None] | None) -> dict | None:
     """The description in *path* if it may be reused for (*wanted* input hash, *name*), else None.
 
     It must parse, have the same input hash and name, and pass
     :func:`flmgen.derive.description.validate_description` (schema and content
     hash): a hand-edited or damaged model.json is never reused, it is derived
-    again with a notice.
+    again with a notice naming the file (to *notice*, else *progress*).
     """
     say = progress or (lambda msg: None)
+    warn = notice or say
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        say(f"model.json failed validation (unreadable: {exc}): deriving again")
+        warn(f"{path} failed validation (unreadable: {exc}): deriving again")
         return None
     if not isinstance(old, dict) or old.get("input_hash") != wanted or old.get("name") != name:
         return None  # another model or an older generator: an ordinary re-derivation
     problem = validate_description(old)
     if problem is not None:
-        say(f"model.json failed validation ({problem}): deriving again")
+        warn(f"{path} failed validation ({problem}): deriving again")
         return None
     say("model.json is up to date (same input hash): derivation reused")
     return old
@@ -174,7 +176,8 @@ def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None
 def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None,
                  family: str = "clamped-free", name: str | None = None,
                  out_dir: str | Path = "generated", force: bool = False,
-                 progress: Callable[[str], None] | None = None, parametric: bool = False) -> DeriveResult:
+                 progress: Callable[[str], None] | None = None, parametric: bool = False,
+                 notice: Callable[[str], None] | None = None) -> DeriveResult:
     """Derive a model and write the folder ``out_dir/name/``.
 
     The folder holds ``name.py`` (NumPy module), ``name.h``/``name.c`` (C
@@ -195,6 +198,9 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
         Derive again even if model.json's input hash matches.
     progress : callable, optional
         Receives stage messages.
+    notice : callable, optional
+        Receives what a caller should show even when it hides the stage messages: that an
+        existing ``model.json`` (named) failed validation and is derived again. Default: *progress*.
     parametric : bool
         Emit a parametric model (:mod:`flmgen.derive.parametric`): the physical parameters are
         run-time arguments (``params=None`` in NumPy, ``NAME_params`` / ``NAME_consts`` in C),
@@ -214,26 +220,26 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
 
         check_family(family)
     if not isinstance(params, (BeamParams, ChainParams)):
-        params = load_params(params)
+        params = load_params(params, n_modes)
     if isinstance(params, ChainParams):
         if parametric:
             raise ParameterError("--parametric is not supported for chains: parametric models are single links "
                                  "with clamped-free shapes")
-        return _derive_chain(params, n_modes, family, name, out_dir, force, progress, t0)
+        return _derive_chain(params, n_modes, family, name, out_dir, force, progress, notice, t0)
     name = validate_name(default_name(n_modes, family, parametric) if name is None else name)
     wanted = input_hash(params, family, n_modes, generator_fingerprint(), parametric)
-    return _derive_or_reuse(Path(out_dir) / name, wanted, force, progress, t0,
+    return _derive_or_reuse(Path(out_dir) / name, wanted, force, progress, notice, t0,
                             lambda: build_description(params, family, n_modes, name, progress, parametric=parametric))
 
 
-def _derive_or_reuse(folder: Path, wanted: str, force: bool, progress, t0: float,
+def _derive_or_reuse(folder: Path, wanted: str, force: bool, progress, notice, t0: float,
                      build: Callable[[], dict]) -> DeriveResult:
     """Reuse ``folder/model.json`` if it is valid and has the *wanted* input hash (unless *force*),
     else ``build()`` the description; then render and write the folder."""
     desc, reused = None, False
     existing = folder / "model.json"
     if not force and existing.is_file():
-        desc = _reusable(existing, wanted, folder.name, progress)
+        desc = _reusable(existing, wanted, folder.name, progress, notice)
         reused = desc is not None
     if desc is None:
         desc = build()
@@ -246,8 +252,8 @@ def chain_default_name(chain: ChainParams) -> str:
 
 
 def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | None, out_dir, force: bool,
-                  progress, t0: float) -> DeriveResult:
-    """derive_model for a serial chain (issue 11): links without ``modes`` get *n_modes*."""
+                  progress, notice, t0: float) -> DeriveResult:
+    """derive_model for a serial chain: links without ``modes`` get *n_modes*."""
     from flmgen.derive.chain_description import build_chain_description, chain_input_hash
 
     if family != "clamped-free":
@@ -255,7 +261,8 @@ def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | Non
     chain = chain.with_modes(n_modes)
     name = validate_name(chain_default_name(chain) if name is None else name)
     fingerprint = generator_fingerprint()
-    return _derive_or_reuse(Path(out_dir) / name, chain_input_hash(chain, family, fingerprint), force, progress, t0,
+    return _derive_or_reuse(Path(out_dir) / name, chain_input_hash(chain, family, fingerprint), force, progress,
+                            notice, t0,
                             lambda: build_chain_description(chain, family, name, fingerprint, progress))
 
 

@@ -1,4 +1,4 @@
-"""Parameters of a planar serial chain of flexible links: the ``[[link]]`` TOML format (issue 11).
+"""Parameters of a planar serial chain of flexible links: the ``[[link]]`` TOML format.
 
 A chain file lists its links in order (link 1 is fixed to the ground at joint 1)::
 
@@ -211,8 +211,18 @@ def is_chain_mapping(data: object) -> bool:
     return isinstance(data, dict) and "link" in data
 
 
-def chain_from_mapping(data: dict, source: str = "parameters") -> ChainParams:
+def chain_from_mapping(data: dict, source: str = "parameters", n_modes: int | None = None) -> ChainParams:
     """Validate a parsed chain mapping (``link`` list, optional ``payload``) into :class:`ChainParams`.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML (``link`` list of tables, optional ``payload`` table).
+    source : str
+        Name used in error messages (usually the file name); every message starts with it.
+    n_modes : int, optional
+        The derivation's default mode count: when given, the links without ``modes`` get it
+        (:meth:`ChainParams.with_modes`) and every link's ``modal_ratios`` count is checked.
 
     Raises
     ------
@@ -223,7 +233,8 @@ def chain_from_mapping(data: dict, source: str = "parameters") -> ChainParams:
     Warns
     -----
     ParameterWarning
-        Per link, the unit-mistake warnings of :func:`flmgen.derive.params.unit_warnings`.
+        Per link, the unit-mistake warnings of :func:`flmgen.derive.params.unit_warnings`
+        (without the slenderness one for a rigid link, ``modes = 0``).
     """
     for table in data:
         if table in REFUSED:
@@ -278,10 +289,12 @@ def chain_from_mapping(data: dict, source: str = "parameters") -> ChainParams:
                 raise ParameterError(f"{source}: {exc}") from None
     try:
         chain = ChainParams(tuple(links), **payload)
+        if n_modes is not None:
+            chain = chain.with_modes(n_modes)
     except ParameterError as exc:
         raise ParameterError(f"{source}: {exc}") from None
-    for i, link in enumerate(chain.links, 1):
-        for message in unit_warnings(link.beam()):
+    for i, link in enumerate(chain.links, 1):  # a link without modes gets the default, at least 1: it bends
+        for message in unit_warnings(link.beam(), bending=link.modes != 0):
             warnings.warn(f"{source}: {_rename(message, i)}", ParameterWarning, stacklevel=2)
     return chain
 

@@ -53,7 +53,7 @@ command line prints them as ``warning: ...`` and still derives):
 
 * length above 50 m, or a section dimension above 1 m (millimetres?);
 * a section dimension above a tenth of the length (not a slender beam:
-  Euler-Bernoulli theory does not apply);
+  Euler-Bernoulli theory does not apply; not for a rigid chain link, which does not bend);
 * E below 1e8 Pa (MPa or GPa?) or above 1.5e12 Pa (stiffer than diamond);
 * density below 50 kg/m^3 (g/cm^3?) or above 3e4 kg/m^3 (denser than osmium);
 * width above height, or a second moment above height*width^3/4, the most
@@ -313,15 +313,28 @@ def _keys_of(what: str) -> str:
     return ", ".join(dict.fromkeys(keys))
 
 
-def unit_warnings(p: BeamParams) -> list[str]:
-    """Messages for values that look like unit mistakes (soft limits of the module docstring)."""
+def unit_warnings(p: BeamParams, bending: bool = True) -> list[str]:
+    """Messages for values that look like unit mistakes (soft limits of the module docstring).
+
+    Parameters
+    ----------
+    p : BeamParams
+    bending : bool
+        Whether the beam bends (False for a rigid link, ``modes = 0``: without bending the
+        Euler-Bernoulli slenderness warning does not apply; the unit-mistake warnings still do).
+
+    Returns
+    -------
+    list of str
+        One message per suspicious value.
+    """
     out = []
     if p.length > 50.0:
         out.append(f"'beam.length' = {p.length:g} m is longer than 50 m: is it in mm? (flmgen uses metres)")
     for key, value in (("beam.width", p.width), ("beam.height", p.height)):
         if value > 1.0:
             out.append(f"'{key}' = {value:g} m is above 1 m: is it in mm? (flmgen uses metres)")
-        elif value > p.length / 10:
+        elif bending and value > p.length / 10:
             out.append(f"'{key}' = {value:g} m is more than a tenth of the length {p.length:g} m: "
                        "not a slender beam, Euler-Bernoulli theory does not apply")
     if p.youngs_modulus < 1e8:
@@ -345,7 +358,7 @@ def unit_warnings(p: BeamParams) -> list[str]:
     return out
 
 
-def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
+def params_from_mapping(data: dict, source: str = "parameters", n_modes: int | None = None) -> BeamParams:
     """Validate a parsed parameter mapping (the TOML structure) into :class:`BeamParams`.
 
     Parameters
@@ -353,7 +366,10 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
     data : dict
         ``{"beam": {...}, "hub": {...}}`` as read from TOML.
     source : str
-        Name used in error messages (usually the file name).
+        Name used in error messages (usually the file name); every message starts with it.
+    n_modes : int, optional
+        The model's mode count, when known: the keys that depend on it are checked too
+        (:func:`check_mode_count`).
 
     Raises
     ------
@@ -392,7 +408,10 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
         for key in sorted(known):
             field, required, _ = _SCHEMA[(table, key)]
             if key in section:
-                values[field] = _number(f"{table}.{key}", section[key])
+                try:
+                    values[field] = _number(f"{table}.{key}", section[key])
+                except ParameterError as exc:
+                    raise ParameterError(f"{source}: {exc}") from None
             elif required:
                 raise ParameterError(f"{source}: missing parameter '{table}.{key}'")
     if "second_moment" not in values:
@@ -420,6 +439,8 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
                 raise ParameterError(f"{source}: parameter '{table}.{key}' must be true or false, got {value!r}")
     try:
         params = BeamParams(**values)
+        if n_modes is not None:
+            check_mode_count(params, n_modes)
     except ParameterError as exc:
         raise ParameterError(f"{source}: {exc}") from None
     for message in unit_warnings(params):
@@ -427,21 +448,46 @@ def params_from_mapping(data: dict, source: str = "parameters") -> BeamParams:
     return params
 
 
+def check_mode_count(params: BeamParams, n_modes: int) -> None:
+    """Check the keys whose size depends on the mode count: ``damping.modal_ratios`` has one ratio per mode.
+
+    Raises
+    ------
+    ParameterError
+        Naming the key, its number of entries and the mode count.
+    """
+    if params.damping_ratios is not None and len(params.damping_ratios) != n_modes:
+        raise ParameterError(f"parameter 'damping.modal_ratios' has {len(params.damping_ratios)} entries, "
+                             f"the model has {n_modes} mode(s): give exactly one ratio per mode")
+
+
 def default_params_text() -> str:
     """The TOML text of the default beam (the paper's Table 1)."""
     return resources.files("flmgen.data").joinpath("table1.toml").read_text()
 
 
-def load_params(path: str | Path | None = None):
+def load_params(path: str | Path | None = None, n_modes: int | None = None):
     """Read and validate a parameter file; ``None`` gives the paper's Table 1.
 
-    Returns a :class:`BeamParams`, or a :class:`flmgen.derive.chain_params.ChainParams`
-    when the file lists ``[[link]]`` tables.
+    Parameters
+    ----------
+    path : str, Path or None
+        The TOML file.
+    n_modes : int, optional
+        The derivation's mode count (for a chain, the default of the links without ``modes``):
+        when given, the keys whose size depends on it are checked here, with the file's name
+        (``damping.modal_ratios``, ``link[i].modal_ratios``), and a chain's links get their modes.
+
+    Returns
+    -------
+    BeamParams or ChainParams
+        A :class:`flmgen.derive.chain_params.ChainParams` when the file lists ``[[link]]`` tables.
 
     Raises
     ------
     ParameterError
-        If the file is missing, not valid TOML, or fails validation.
+        If the file is missing, unreadable, not valid TOML, or fails validation; the message
+        starts with the file's name.
     """
     if path is None:
         text, source = default_params_text(), "Table 1 defaults"
@@ -450,9 +496,9 @@ def load_params(path: str | Path | None = None):
         try:
             text = p.read_text()
         except FileNotFoundError:
-            raise ParameterError(f"parameter file not found: {p}") from None
+            raise ParameterError(f"{p}: parameter file not found") from None
         except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"cannot read parameter file {p}: {exc}") from None
+            raise ParameterError(f"{p}: cannot read the parameter file ({exc})") from None
         source = str(p)
     try:
         data = tomllib.loads(text)
@@ -461,5 +507,5 @@ def load_params(path: str | Path | None = None):
     from flmgen.derive.chain_params import chain_from_mapping, is_chain_mapping
 
     if is_chain_mapping(data):  # [[link]]: a serial chain (flmgen.derive.chain_params)
-        return chain_from_mapping(data, source)
-    return params_from_mapping(data, source)
+        return chain_from_mapping(data, source, n_modes)
+    return params_from_mapping(data, source, n_modes)

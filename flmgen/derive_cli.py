@@ -28,7 +28,9 @@ FAMILIES = ("clamped-free", "hub-exact")
 @click.option("--from", "from_file", type=click.Path(dir_okay=False), default=None,
               help="Regenerate from a model's model.json (its parameters, shapes, modes and name); "
                    "the model goes back to the folder that holds it unless --out is given.")
-@click.option("--force", is_flag=True, help="Derive again even when model.json is up to date.")
+@click.option("--force", is_flag=True,
+              help="Derive again even when model.json is up to date; with --from, also from a model.json whose "
+                   "parameters were edited after it was derived.")
 @click.option("--parametric", is_flag=True,
               help="Physical parameters as run-time arguments (defaults: --params); clamped-free shapes only; "
                    "default name flm<N>p.")
@@ -53,7 +55,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
             if ctx.get_parameter_source(opt) is not click.core.ParameterSource.DEFAULT:
                 raise ParameterError(f"--from gives the parameters, shapes and modes; do not combine it with "
                                      f"--{opt.replace('_file', '').replace('n_', '').replace('_', '-')}")
-        inputs = read_inputs(from_file)
+        inputs = reporting_warnings(read_inputs, from_file, force, notice)
         n_modes, params_file, shapes = inputs["n_modes"], inputs["params"], inputs["family"]
         if parametric and not inputs["parametric"] and name is None:
             # a parametric model made from a fixed one's description gets its own folder (flm<N>p)
@@ -73,7 +75,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
 
         check_family(shapes)
     params = (params_file if isinstance(params_file, (BeamParams, ChainParams))
-              else load_params_reporting(params_file))
+              else load_params_reporting(params_file, n_modes))
     if name is None:
         name = (chain_default_name(params) if isinstance(params, ChainParams)
                 else default_name(n_modes, shapes, parametric))
@@ -83,8 +85,11 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
         if not quiet:
             click.echo(f"  [{time.perf_counter() - t0:6.2f} s] {msg}", err=True)
 
-    res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name,
-                       out_dir=out_dir, force=force, progress=progress, parametric=parametric)
+    if from_file is not None and inputs["damaged"]:
+        # already reported: do not report the same model.json again as failing validation on reuse
+        force = force or os.path.realpath(os.path.join(out_dir, name, "model.json")) == os.path.realpath(from_file)
+    res = derive_model(n_modes=n_modes, params=params, family=shapes, name=name, out_dir=out_dir, force=force,
+                       progress=progress, parametric=parametric, notice=notice)
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_modes']} mode(s), {shapes} shapes, "
@@ -112,19 +117,33 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
         click.echo(f"  {p}")
 
 
-def load_params_reporting(path):
-    """Load the beam parameters (:func:`flmgen.derive.params.load_params`); print each unit-mistake
-    warning as ``warning: ...`` on stderr at once (the derivation still runs)."""
+def notice(message: str) -> None:
+    """Print *message* as ``warning: ...`` on stderr (also under --quiet)."""
+    click.echo(f"warning: {message}", err=True)
+
+
+def reporting_warnings(func, *args):
+    """``func(*args)``, printing each :class:`~flmgen.derive.params.ParameterWarning` it issues (a value
+    that looks like a unit mistake) as ``warning: ...`` on stderr (also under --quiet) once it returns."""
     import warnings
 
-    from flmgen.derive.params import ParameterWarning, load_params
+    from flmgen.derive.params import ParameterWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
-        params = load_params(path)
+        out = func(*args)
     for w in caught:
-        click.echo(f"warning: {w.message}", err=True)
-    return params
+        notice(str(w.message))
+    return out
+
+
+def load_params_reporting(path, n_modes: int | None = None):
+    """Load the beam parameters (:func:`flmgen.derive.params.load_params`, *n_modes* the derivation's
+    mode count); print each unit-mistake warning as ``warning: ...`` on stderr at once (the derivation
+    still runs)."""
+    from flmgen.derive.params import load_params
+
+    return reporting_warnings(load_params, path, n_modes)
 
 
 def chain_summary(desc: dict) -> list[str]:

@@ -228,6 +228,26 @@ def test_from_a_damaged_chain_description_says_so(tmp_path):
     assert "gen/armz/model.json" in line and "input hash" in line, line
 
 
+def test_library_callers_of_read_inputs_get_a_warning(flm1_folder, tmp_path):
+    from flmgen.derive.regen import read_inputs
+
+    folder = _copy(flm1_folder, tmp_path / "flm1")
+    _edit(folder / "model.json", _scale_an_expression)
+    with pytest.warns(UserWarning, match="content hash does not match"):
+        inputs = read_inputs(folder / "model.json")
+    assert inputs["damaged"] and inputs["params"].length == 0.9
+    _edit(folder / "model.json", lambda d: d["params"].update(length=0.8))
+    with pytest.raises(ParameterError, match="input hash"):
+        read_inputs(folder / "model.json")
+
+
+def test_from_a_description_with_a_wrong_ratio_count_names_the_file(flm1_folder, tmp_path):
+    folder = _copy(flm1_folder, tmp_path / "gen" / "flm1")
+    _edit(folder / "model.json", lambda d: d["params"].update(damping_ratios=[0.1, 0.1]))
+    line = _error_line(_run(["derive", "--from", "gen/flm1/model.json", "--force"], tmp_path)[0])
+    assert line.startswith("error: gen/flm1/model.json (params): parameter 'damping.modal_ratios' has 2"), line
+
+
 @pytest.mark.parametrize("quiet", [[], ["-q"]])
 def test_reuse_of_a_damaged_model_json_shows_a_notice_naming_the_file(flm1_folder, tmp_path, quiet):
     folder = _copy(flm1_folder, tmp_path / "gen" / "flm1")
