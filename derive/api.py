@@ -21,9 +21,50 @@ from flmgen.errors import FlmgenError, ParameterError
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: longest accepted model name (it prefixes every C symbol and file name)
 NAME_MAX = 64
-#: third-party modules a model name must not shadow (the generated NAME.py is importable as NAME)
-SHADOWED = frozenset({"numpy", "scipy", "sympy", "mpmath", "flmgen", "matplotlib", "click", "jinja2",
-                      "threadpoolctl", "pytest", "hypothesis", "setuptools", "pip", "markupsafe"})
+#: The top-level modules of flmgen, of its runtime dependencies, of its optional extras (control, fmu,
+#: sweep, test), of everything those install, and of the build tools: what installs them -> distribution ->
+#: modules. A model name must not be one of them (the generated NAME.py is importable as NAME and would
+#: shadow the module for anyone who imports it from the folder that holds NAME.py). tests/test_derive_inputs.py
+#: checks this table against the installed dependency closure; add a new dependency's modules here.
+DEPENDENCY_MODULES: dict[str, dict[str, tuple[str, ...]]] = {
+    "flmgen itself": {"flmgen": ("flmgen",)},
+    "installed with flmgen's runtime dependencies": {
+        "sympy": ("sympy", "isympy"), "mpmath": ("mpmath",), "numpy": ("numpy",), "scipy": ("scipy",),
+        "jinja2": ("jinja2",), "markupsafe": ("markupsafe",), "click": ("click",), "colorama": ("colorama",),
+        "matplotlib": ("matplotlib", "mpl_toolkits", "pylab"), "contourpy": ("contourpy",), "cycler": ("cycler",),
+        "fonttools": ("fontTools",), "kiwisolver": ("kiwisolver",), "packaging": ("packaging",),
+        "pillow": ("PIL",), "pyparsing": ("pyparsing",), "python-dateutil": ("dateutil",), "six": ("six",),
+        "tzdata": ("tzdata",), "threadpoolctl": ("threadpoolctl",),
+    },
+    "installed with flmgen's control extra": {"control": ("control",)},
+    "installed with flmgen's fmu extra": {
+        "fmpy": ("fmpy",), "attrs": ("attr", "attrs"), "cmake": ("cmake",), "lark": ("lark",), "lxml": ("lxml",),
+        "msgpack": ("msgpack",), "nbformat": ("nbformat",), "fastjsonschema": ("fastjsonschema",),
+        "jsonschema": ("jsonschema",), "jsonschema-specifications": ("jsonschema_specifications",),
+        "referencing": ("referencing",), "rpds-py": ("rpds",), "jupyter-core": ("jupyter", "jupyter_core"),
+        "traitlets": ("traitlets",), "platformdirs": ("platformdirs",), "typing-extensions": ("typing_extensions",),
+    },
+    "installed with flmgen's sweep extra": {
+        "dask": ("dask",), "distributed": ("distributed",), "cloudpickle": ("cloudpickle",), "fsspec": ("fsspec",),
+        "partd": ("partd",), "locket": ("locket",), "pyyaml": ("yaml", "_yaml"), "toolz": ("toolz", "tlz"),
+        "importlib-metadata": ("importlib_metadata",), "zipp": ("zipp",), "lazy-importer": ("lazy_importer",),
+        "psutil": ("psutil",), "sortedcontainers": ("sortedcontainers",), "tblib": ("tblib",),
+        "tornado": ("tornado",), "zict": ("zict",),
+    },
+    "installed with flmgen's test extra": {
+        "pytest": ("pytest", "_pytest", "py"), "pluggy": ("pluggy",), "iniconfig": ("iniconfig",),
+        "pygments": ("pygments",), "ruff": ("ruff",),
+        "hypothesis": ("hypothesis", "_hypothesis_ftz_detector", "_hypothesis_globals", "_hypothesis_pytestplugin"),
+    },
+    "one of the build tools": {"setuptools": ("setuptools", "pkg_resources", "_distutils_hack"),
+                               "pip": ("pip",), "wheel": ("wheel",)},
+}
+#: module -> where it comes from ("distribution tornado, installed with flmgen's sweep extra")
+_SHADOW_ORIGIN: dict[str, str] = {
+    module: why if dist == "flmgen" else f"distribution {dist}, {why}"
+    for why, dists in DEPENDENCY_MODULES.items() for dist, modules in dists.items() for module in modules}
+#: third-party modules a model name must not shadow (every module of :data:`DEPENDENCY_MODULES`)
+SHADOWED = frozenset(_SHADOW_ORIGIN)
 #: suffixes of the generated companion files and cached libraries
 RESERVED_SUFFIXES = ("_sdre", "_care", "_fastloop")
 
@@ -66,7 +107,8 @@ def validate_name(name: str) -> str:
     A model name must be a C / Python identifier of at most :data:`NAME_MAX`
     characters (it prefixes the C symbols and names ``NAME.py``). It must not
     be empty, a Python keyword, the name of a standard-library module or of
-    one in :data:`SHADOWED` (the generated ``NAME.py`` would shadow it for
+    a top-level module of flmgen's dependencies, optional extras and build tools
+    (:data:`DEPENDENCY_MODULES`; the generated ``NAME.py`` would shadow it for
     anyone who imports it), the stem of a file copied into every model folder
     (``care``, in any letter case: ``care.c`` would be overwritten), or end in
     one of :data:`RESERVED_SUFFIXES` (the companion files ``NAME_sdre.c`` /
@@ -88,7 +130,8 @@ def validate_name(name: str) -> str:
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise ParameterError(f"model name {name!r} is a Python keyword: NAME.py could not be imported")
     if name in sys.stdlib_module_names or name in SHADOWED:
-        raise ParameterError(f"model name {name!r} would shadow the Python module {name!r} "
+        origin = "the standard library" if name in sys.stdlib_module_names else _SHADOW_ORIGIN[name]
+        raise ParameterError(f"model name {name!r} would shadow the Python module {name!r} ({origin}) "
                              "for anyone importing the generated NAME.py; choose another name")
     if name.lower() == "care":
         raise ParameterError(f"model name {name!r} is reserved: it is the name of the CARE solver whose "
@@ -104,25 +147,27 @@ def validate_name(name: str) -> str:
     return name
 
 
-def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None] | None) -> dict | None:
+def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None] | None,
+              notice: Callable[[str], None] | None) -> dict | None:
     """The description in *path* if it may be reused for (*wanted* input hash, *name*), else None.
 
     It must parse, have the same input hash and name, and pass
     :func:`flmgen.derive.description.validate_description` (schema and content
     hash): a hand-edited or damaged model.json is never reused, it is derived
-    again with a notice.
+    again with a notice naming the file (to *notice*, else *progress*).
     """
     say = progress or (lambda msg: None)
+    warn = notice or say
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        say(f"model.json failed validation (unreadable: {exc}): deriving again")
+        warn(f"{path} failed validation (unreadable: {exc}): deriving again")
         return None
     if not isinstance(old, dict) or old.get("input_hash") != wanted or old.get("name") != name:
         return None  # another model or an older generator: an ordinary re-derivation
     problem = validate_description(old)
     if problem is not None:
-        say(f"model.json failed validation ({problem}): deriving again")
+        warn(f"{path} failed validation ({problem}): deriving again")
         return None
     say("model.json is up to date (same input hash): derivation reused")
     return old
@@ -131,7 +176,8 @@ def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None
 def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None,
                  family: str = "clamped-free", name: str | None = None,
                  out_dir: str | Path = "generated", force: bool = False,
-                 progress: Callable[[str], None] | None = None, parametric: bool = False) -> DeriveResult:
+                 progress: Callable[[str], None] | None = None, parametric: bool = False,
+                 notice: Callable[[str], None] | None = None) -> DeriveResult:
     """Derive a model and write the folder ``out_dir/name/``.
 
     The folder holds ``name.py`` (NumPy module), ``name.h``/``name.c`` (C
@@ -152,6 +198,9 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
         Derive again even if model.json's input hash matches.
     progress : callable, optional
         Receives stage messages.
+    notice : callable, optional
+        Receives what a caller should show even when it hides the stage messages: that an
+        existing ``model.json`` (named) failed validation and is derived again. Default: *progress*.
     parametric : bool
         Emit a parametric model (:mod:`flmgen.derive.parametric`): the physical parameters are
         run-time arguments (``params=None`` in NumPy, ``NAME_params`` / ``NAME_consts`` in C),
@@ -171,26 +220,26 @@ def derive_model(n_modes: int = 2, params: BeamParams | str | Path | None = None
 
         check_family(family)
     if not isinstance(params, (BeamParams, ChainParams)):
-        params = load_params(params)
+        params = load_params(params, n_modes)
     if isinstance(params, ChainParams):
         if parametric:
             raise ParameterError("--parametric is not supported for chains: parametric models are single links "
                                  "with clamped-free shapes")
-        return _derive_chain(params, n_modes, family, name, out_dir, force, progress, t0)
+        return _derive_chain(params, n_modes, family, name, out_dir, force, progress, notice, t0)
     name = validate_name(default_name(n_modes, family, parametric) if name is None else name)
     wanted = input_hash(params, family, n_modes, generator_fingerprint(), parametric)
-    return _derive_or_reuse(Path(out_dir) / name, wanted, force, progress, t0,
+    return _derive_or_reuse(Path(out_dir) / name, wanted, force, progress, notice, t0,
                             lambda: build_description(params, family, n_modes, name, progress, parametric=parametric))
 
 
-def _derive_or_reuse(folder: Path, wanted: str, force: bool, progress, t0: float,
+def _derive_or_reuse(folder: Path, wanted: str, force: bool, progress, notice, t0: float,
                      build: Callable[[], dict]) -> DeriveResult:
     """Reuse ``folder/model.json`` if it is valid and has the *wanted* input hash (unless *force*),
     else ``build()`` the description; then render and write the folder."""
     desc, reused = None, False
     existing = folder / "model.json"
     if not force and existing.is_file():
-        desc = _reusable(existing, wanted, folder.name, progress)
+        desc = _reusable(existing, wanted, folder.name, progress, notice)
         reused = desc is not None
     if desc is None:
         desc = build()
@@ -203,8 +252,8 @@ def chain_default_name(chain: ChainParams) -> str:
 
 
 def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | None, out_dir, force: bool,
-                  progress, t0: float) -> DeriveResult:
-    """derive_model for a serial chain (issue 11): links without ``modes`` get *n_modes*."""
+                  progress, notice, t0: float) -> DeriveResult:
+    """derive_model for a serial chain: links without ``modes`` get *n_modes*."""
     from flmgen.derive.chain_description import build_chain_description, chain_input_hash
 
     if family != "clamped-free":
@@ -212,7 +261,8 @@ def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | Non
     chain = chain.with_modes(n_modes)
     name = validate_name(chain_default_name(chain) if name is None else name)
     fingerprint = generator_fingerprint()
-    return _derive_or_reuse(Path(out_dir) / name, chain_input_hash(chain, family, fingerprint), force, progress, t0,
+    return _derive_or_reuse(Path(out_dir) / name, chain_input_hash(chain, family, fingerprint), force, progress,
+                            notice, t0,
                             lambda: build_chain_description(chain, family, name, fingerprint, progress))
 
 
