@@ -17,7 +17,10 @@ from flmgen.clierrors import library_errors
               help="FILE.gif (Pillow) or FILE.mp4 (needs ffmpeg on the PATH). "
                    "[default: RESULTS_DIR/animation-CASE.gif]")
 @click.option("--model", "model_name", default=None,
-              help="Draw with this model instead of the one named in metrics.json (name, folder).")
+              help="Draw with this model (name, folder) instead of the run's (the folder recorded in "
+                   "metrics.json; refused when the model there was re-derived since the run).")
+@click.option("--force", is_flag=True,
+              help="Overwrite --out even if flmgen did not write it (flmgen's own images are replaced anyway).")
 @click.option("--exaggerate", type=float, default=None,
               help="Factor on the drawn deflection (1 = true scale). [default: a round factor that makes "
                    "the first mode visible; printed on the frame]")
@@ -32,7 +35,7 @@ from flmgen.clierrors import library_errors
 @click.option("--dpi", type=int, default=100, show_default=True,
               help="Resolution, 20..400 (the frame is 7.2 x 4.5 in).")
 @library_errors
-def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, duration, n_points, dpi):
+def animate(results_dir, case, out, model_name, force, exaggerate, fps, speed, start, duration, n_points, dpi):
     """Draw the deforming arm of a `flmgen simulate` run, frame by frame, into a GIF or MP4.
 
     Shows the hub, the deformed beam, the tip's trace, the reference angle, the
@@ -43,7 +46,8 @@ def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, d
     from flmgen.animate import animate as run
 
     path, clip, notes = run(results_dir, case=case, out=out, model_name=model_name, fps=fps, speed=speed,
-                            start=start, duration=duration, exaggerate=exaggerate, n_points=n_points, dpi=dpi)
+                            start=start, duration=duration, exaggerate=exaggerate, n_points=n_points, dpi=dpi,
+                            force=force)
     for note in notes:
         click.echo(f"warning: {note}", err=True)
     click.echo(f"wrote {path}: {len(clip.times)} frames, t = {clip.times[0]:g}..{clip.times[-1]:g} s, "
@@ -55,9 +59,11 @@ def animate(results_dir, case, out, model_name, exaggerate, fps, speed, start, d
               help="Generated model (name or folder); repeat for several (one row each).")
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/modes.png"), show_default=True,
               help="PNG file to write.")
+@click.option("--force", is_flag=True,
+              help="Overwrite --out even if flmgen did not write it (flmgen's own images are replaced anyway).")
 @click.option("--no-rigid", is_flag=True, help="Leave out the rigid-body mode (0 Hz).")
 @library_errors
-def modes(model_names, out, no_rigid):
+def modes(model_names, out, force, no_rigid):
     """Plot the assumed mode shapes and the linearised system's modes, and print their frequencies.
 
     For a chain of links: every link's assumed shapes along the chain and the
@@ -67,6 +73,6 @@ def modes(model_names, out, no_rigid):
     from flmgen.modeplot import frequency_table, plot_modes
 
     models = [load_model(name) for name in model_names]
-    path = plot_modes(models, out, show_rigid=not no_rigid)
+    path = plot_modes(models, out, show_rigid=not no_rigid, force=force)
     click.echo(frequency_table(models))
     click.echo(f"wrote {path}")

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.animate import atomic_file
+from flmgen.animate import atomic_file, check_replaceable, owner_comment
 from flmgen.errors import ModelError, ParameterError
 from flmgen.geometry import is_chain, link_lengths
 
@@ -227,25 +227,32 @@ def frequency_table(models) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
 
 
-def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: bool = True) -> Path:
+def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: bool = True,
+               force: bool = False) -> Path:
     """Write a PNG: one row per model, its assumed shapes (left) and linearised modes (right).
 
     Parameters
     ----------
     models : sequence of flmgen.model.Model
     out : path-like
-        A ``.png`` file (written atomically: temporary sibling, then renamed).
+        A ``.png`` file (written atomically: temporary sibling, then renamed,
+        :func:`flmgen.animate.atomic_file`). It carries
+        :func:`flmgen.animate.owner_comment` as its ``tEXt`` ``Comment``; an
+        existing file without it is refused unless *force*.
     n_points : int
         Stations along the beam.
     show_rigid : bool
         Also draw the rigid-body mode (0 Hz, a straight line), dashed.
+    force : bool
+        Overwrite an existing *out* that flmgen did not write.
 
     Raises
     ------
     ModelError
         A model without mode shapes.
     ParameterError
-        *out* is not a ``.png`` file name.
+        *out* is not a ``.png`` file name, is a folder, or is an existing file
+        flmgen did not write (without *force*).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -257,6 +264,7 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
         raise ParameterError(f"--out {out} is a folder")
     if not models:
         raise ParameterError("no model given")
+    check_replaceable(out, force)
     for m in models:
         require_shapes(m)
     fig = Figure(figsize=(10.0, 3.4 * len(models) + 0.4), dpi=110)
@@ -301,8 +309,8 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
             if row == len(models) - 1:
                 ax.set_xlabel("s (m) along the beam")
     fig.tight_layout()
-    with atomic_file(out) as tmp:
-        fig.savefig(tmp, format="png")
+    with atomic_file(out, "flmgen modes", force) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Comment": owner_comment("flmgen modes")})
     return out
 
 

@@ -254,13 +254,23 @@ def _layout_keys(model) -> dict:
 
 
 def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
-    """The ``metrics.json`` document: model, settings, the SDRE weights used, and :func:`run_metrics` per case."""
+    """The ``metrics.json`` document: model, settings, the SDRE weights used, and :func:`run_metrics` per case.
+
+    The ``model`` entry identifies the model that produced the run: its name, its
+    folder (``path``, absolute; None for the built-in ``paper`` preset) and
+    description hash (``description_hash``, the ``content_hash`` of its
+    ``model.json``; :func:`flmgen.animate.model_identity`), its module's
+    ``source_hash``; ``flmgen animate`` draws with the model found there only if
+    it still is that model.
+    """
+    from flmgen.animate import model_identity
     from flmgen.weights_file import weights_to_dict
 
     return _jsonable(
         {
             "model": {
                 "name": model.name,
+                **model_identity(model),
                 "n_modes": model.n_modes,
                 "source_hash": model.source_hash,
                 "backend": model.backend,

@@ -7,7 +7,9 @@ The results folders here are written by the tests (a made-up trajectory in the
 from __future__ import annotations
 
 import json
+import os
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +34,15 @@ def trajectory(t):
     return np.column_stack([t, np.sin(5 * t)] + cols)
 
 
+def recorded(model) -> dict:
+    """The folder and description hash flmgen simulate records for *model* (read here from model.json)."""
+    folder = os.path.abspath(model.folder)
+    return {"path": folder, "description_hash": json.loads(Path(folder, "model.json").read_text())["content_hash"]}
+
+
 def write_results(folder, model_name="flm2", source_hash=None, cases=("sdre", "kf-hub"), header=None):
+    """A results folder as ``flmgen simulate`` writes it; with *source_hash* given, as an older flmgen wrote
+    it (the model by name only, no folder or description hash)."""
     folder.mkdir(parents=True, exist_ok=True)
     model = load_model(model_name) if source_hash is None else None
     t = np.arange(0.0, T_END + DT / 2, DT)
@@ -47,7 +57,7 @@ def write_results(folder, model_name="flm2", source_hash=None, cases=("sdre", "k
             head, rows = header, rows[:, : len(header)]
         np.savetxt(folder / f"{case}.csv", rows, delimiter=",", header=",".join(head), comments="", fmt="%.17g")
     metrics = {
-        "model": {"name": model_name, "n_modes": 2,
+        "model": {"name": model_name, **(recorded(model) if model is not None else {}), "n_modes": 2,
                   "source_hash": source_hash if source_hash is not None else model.source_hash, "backend": "c"},
         "scenario": {"reference": REF, "duration": T_END},
         "cases": {},
@@ -151,14 +161,14 @@ def test_filter_case_and_default_output_name(tmp_path):
         assert im.n_frames == 2
 
 
-def test_hash_mismatch_is_said_and_override_is_used(tmp_path):
+def test_hash_mismatch_is_refused_and_override_is_used(tmp_path):
     run = write_results(tmp_path / "res", source_hash="0" * 64)
     res = invoke("animate", str(run), "--fps", "5", "--duration", "0.2", "--dpi", "30", "--out", str(tmp_path / "a.gif"))
-    assert res.exit_code == 0, res.output
-    assert "warning:" in res.output and "differs" in res.output
+    assert res.exit_code == 2 and "is not the one that produced" in res.output and "0" * 64 in res.output
+    assert not (tmp_path / "a.gif").exists()
     res = invoke("animate", str(run), "--model", "flm2_hub", "--fps", "5", "--duration", "0.2", "--dpi", "30",
                  "--out", str(tmp_path / "b.gif"))
-    assert res.exit_code == 0 and "flm2_hub" in res.output
+    assert res.exit_code == 0 and "flm2_hub" in res.output and "warning:" in res.output
 
 
 @pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="no ffmpeg binary on the PATH")
