@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -53,33 +54,38 @@ def _fmt(v) -> str:
 @click.option("--workers", type=int, default=None,
               help="Worker processes of the local Dask cluster (one thread each)  [default: the CPUs]")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Use an existing Dask cluster (e.g. tcp://host:8786); its workers must see the model folder.")
+              help="Use an existing Dask cluster (e.g. tcp://host:8786); its workers must see the model folder. "
+                   "It is verified (the Dask handshake, a scheduler's answer) before --out is created.")
+@click.option("--connect-timeout", type=float, default=None, metavar="SECONDS",
+              help="How long to try to reach --scheduler and complete its handshake, in (0, 3600]  [default: 10]")
 @click.option("--chunk-size", type=int, default=None,
               help="Samples per task, 1..100000  [default: ceil(sqrt(samples))]")
 @click.option("--restart", is_flag=True, help="Discard what --out holds (e.g. a sweep of another spec) and start over.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
 @library_errors
-def sweep(spec_file, out, workers, scheduler, chunk_size, restart, no_figures, quiet):
+def sweep(spec_file, out, workers, scheduler, connect_timeout, chunk_size, restart, no_figures, quiet):
     """Run a Monte Carlo / grid sweep of model parameters described by SPEC.toml.
 
     Writes samples.csv (one row per sample: parameters, seed, status, metrics),
     summary.json (percentiles, counts by status), the worst and median
     trajectories and figures into --out. Progress goes to stderr: a bar on a
-    terminal, otherwise one line per chunk.
+    terminal, otherwise one line per chunk. One sweep at a time writes to a
+    folder (a second one exits 2). If samples left the model's validity region,
+    everything is written and the command then exits 2 saying how many.
     """
-    from flmgen.errors import ParameterError
-    from flmgen.sweep import load_spec, require_dask, run_sweep
+    from flmgen.errors import ModelValidityError
+    from flmgen.sweep import connection_options, load_spec, require_dask, run_sweep
 
     require_dask()
-    if workers is not None and scheduler is not None:
-        raise ParameterError("give either --workers or --scheduler, not both")
-    spec = load_spec(spec_file)
+    connection_options(workers, scheduler, connect_timeout)
+    spec = load_spec(spec_file)  # the whole spec, against its model, before a cluster is contacted
     echo = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
     progress = None if quiet else ChunkProgress(sys.stderr.isatty())
     try:
         res = run_sweep(spec, out, workers=workers, scheduler=scheduler, chunk_size=chunk_size,
-                        figures=not no_figures, restart=restart, progress=progress, notice=echo)
+                        figures=not no_figures, restart=restart, connect_timeout=connect_timeout,
+                        progress=progress, notice=echo)
     finally:
         if progress is not None:
             progress.close()
@@ -93,5 +99,12 @@ def sweep(spec_file, out, workers, scheduler, chunk_size, restart, no_figures, q
                    + (f"  ({st['inf']} not finite)" if st["inf"] else ""))
     f = s["failures"]
     click.echo(f"  diverged {f['diverged']}, CARE failed {f['care_failed']}, samples with CARE failures "
-               f"{f['samples_with_care_failures']}")
+               f"{f['samples_with_care_failures']}, left the validity region {f['left_validity']}")
     click.echo(f"wrote samples.csv, summary.json, worst.csv, median.csv{'' if no_figures else ' and figures'} to {out}")
+    if res.left_validity:
+        first, t = res.left_validity[0]
+        when = f"t = {t:.6g} s" if math.isfinite(t) else "an unknown time"
+        raise ModelValidityError(
+            f"{len(res.left_validity)} of {s['samples']} samples left the model's validity region (the first, "
+            f"sample {first}, at {when}); their rows in {Path(out) / 'samples.csv'} have status left_validity, "
+            "everything else is written", t=t)

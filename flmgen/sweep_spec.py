@@ -27,10 +27,31 @@ Spec
     distribution = "grid"     # values = [...]; or low, high, count (evenly spaced)
     values = [0.8, 0.9]
 
-Parameter names are derive/params.py's scalar fields (:data:`PARAMETER_NAMES`).
-Every value a distribution can produce must be valid for the parameter (> 0,
-or >= 0 for the payload and Kelvin-Voigt entries): a normal distribution that
-reaches beyond needs a ``lower`` bound.
+Semantics
+---------
+The spec is checked against its model before any sample runs or a cluster is
+contacted (:func:`spec_from_mapping`, the one place):
+
+* the model is a single-link parametric model (``flmgen derive --parametric``):
+  a fixed model or a chain has no run-time parameters to vary;
+* every ``[parameters.NAME]`` is a scalar run-time parameter of that model (its
+  ``PARAM_KINDS``: the beam and hub always, the payload, damping or gravity
+  entries when the model was derived with them);
+* every value a distribution can produce is one the model accepts: each
+  distribution's extremes (low / high, lower / upper or the 8-std cut, the
+  grid's smallest and largest value) with the other parameters at the model's
+  defaults, and every corner of the box the varied parameters span, go
+  through the model's own ``resolve_params`` (the limits of
+  :mod:`flmgen.derive.params`: > 0 or >= 0, every parameter and the derived
+  rho*A, rho*A*L^3, E*I, E*I/L^3 and sqrt(E*I/(rho*A))/L^2 within
+  [1e-60, 1e60], eta = I_H/(rho*A*L^3) <= 1e12). Each of these limits bounds
+  a product of powers of the parameters, so the box is valid where its corners
+  are;
+* ``rank_by`` is a metric the model's samples have: ``decay_<k>`` for its modes
+  k = 1..N only, ``estimation_rms`` not in the ``sdre`` case (no estimator).
+
+Every problem is a :class:`SpecError` (a ParameterError) naming the key and,
+from :func:`load_spec`, the spec file.
 
 Determinism
 -----------
@@ -54,7 +75,7 @@ import numbers
 import os
 import re
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,25 +83,44 @@ import numpy as np
 
 from flmgen.errors import ParameterError
 
-#: scalar model parameters a sweep may vary (derive/params.py names)
-PARAMETER_NAMES = ("length", "width", "height", "youngs_modulus", "density", "second_moment", "hub_inertia",
-                   "payload_mass", "payload_inertia", "kelvin_voigt", "gravity")
-#: parameters that may be 0 (the others must be > 0)
-NONNEGATIVE = ("payload_mass", "payload_inertia", "kelvin_voigt")
+#: the kinds of run-time parameter (a parametric model's ``PARAM_KINDS``) a sweep can vary: > 0 and >= 0
+SCALAR_KINDS = ("positive", "nonneg")
+#: the runner's metrics in table order (``decay_*``: ``decay_<k>`` for each mode k, after peak_torque)
+METRIC_ORDER = ("settling_time", "overshoot", "peak_torque", "decay_*", "estimation_rms", "care_failures", "diverged")
 CASES = ("sdre", "kf-hub", "kf-full")
 DISTRIBUTIONS = ("normal", "uniform", "grid")
 MAX_SAMPLES = 1_000_000
 MAX_DURATION_S = 60.0
 MAX_REFERENCE_RAD = 100.0
 MAX_SEED = 2**63 - 1
-#: format of sweep.json and the chunk files (part of the spec hash)
-FORMAT = 1
+#: format of sweep.json and the chunk files (part of the spec hash): 2 has the status left_validity
+FORMAT = 2
 
 _SECTIONS = {"model": ("path",), "scenario": ("case", "duration", "reference"),
              "sampling": ("samples", "seed", "noise_seed", "rank_by"), "parameters": None}
 _DIST_KEYS = {"normal": ("distribution", "mean", "std", "rel_std", "lower", "upper"),
               "uniform": ("distribution", "low", "high", "nominal", "rel"),
               "grid": ("distribution", "values", "low", "high", "count")}
+
+
+class SpecError(ParameterError):
+    """A sweep spec that is invalid, or makes no sense for its model: the message names the key.
+
+    Attributes
+    ----------
+    detail : str
+        The problem, naming the key.
+    source : str or None
+        The spec file (set by :func:`load_spec`); part of the message when known.
+    """
+
+    def __init__(self, detail: str):
+        super().__init__(detail)
+        self.detail = detail
+        self.source: str | None = None
+
+    def __str__(self) -> str:
+        return f"sweep spec{'' if self.source is None else ' ' + self.source}: {self.detail}"
 
 
 @dataclass(frozen=True)
@@ -90,7 +130,7 @@ class Parameter:
     Attributes
     ----------
     name : str
-        A :data:`PARAMETER_NAMES` entry.
+        A scalar run-time parameter of the model (its ``PARAM_KINDS``).
     kind : {"normal", "uniform", "grid"}
     mean, std : float
         Normal distribution (SI units of the parameter).
@@ -192,116 +232,289 @@ class SweepSpec:
 def _real(key: str, value: object, *, low: float | None = None, high: float | None = None,
           strict_low: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ParameterError(f"sweep spec: '{key}' must be a finite number, got {value!r}")
+        raise SpecError(f"'{key}' must be a finite number, got {value!r}")
     v = float(value)
     if low is not None and (v < low or (strict_low and v == low)):
-        raise ParameterError(f"sweep spec: '{key}' must be {'>' if strict_low else '>='} {low:g}, got {v:g}")
+        raise SpecError(f"'{key}' must be {'>' if strict_low else '>='} {low:g}, got {v:g}")
     if high is not None and v > high:
-        raise ParameterError(f"sweep spec: '{key}' must be at most {high:g}, got {v:g}")
+        raise SpecError(f"'{key}' must be at most {high:g}, got {v:g}")
     return v
 
 
 def _int(key: str, value: object, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= int(value) <= high:
-        raise ParameterError(f"sweep spec: '{key}' must be an integer in [{low}, {high}], got {value!r}")
+        raise SpecError(f"'{key}' must be an integer in [{low}, {high}], got {value!r}")
     return int(value)
 
 
 def _table(key: str, value: object) -> dict:
     if not isinstance(value, dict):
-        raise ParameterError(f"sweep spec: '{key}' must be a table ([{key}]), got {value!r}")
+        raise SpecError(f"'{key}' must be a table ([{key}]), got {value!r}")
     return value
 
 
 def _unknown(key: str, table: dict, allowed: Sequence[str]) -> None:
     extra = [k for k in table if k not in allowed]
     if extra:
-        raise ParameterError(f"sweep spec: unknown key '{key}.{extra[0]}' (allowed in [{key}]: {', '.join(allowed)})")
+        raise SpecError(f"unknown key '{key}.{extra[0]}' (allowed in [{key}]: {', '.join(allowed)})")
 
 
-def _parameter(name: str, table: object) -> Parameter:
+@dataclass(frozen=True)
+class ModelInfo:
+    """What a sweep needs to know about its model (:func:`model_info`).
+
+    Attributes
+    ----------
+    folder : Path
+    name : str
+    n_modes : int
+    kinds : dict
+        Run-time parameter name -> kind (``"positive"``, ``"nonneg"``, ``"ratios"``): the model's
+        ``PARAM_KINDS``.
+    resolve : callable
+        The model's ``resolve_params(params) -> dict``: its one validation of a parameter set (raises
+        ParameterError naming the parameter).
+    """
+
+    folder: Path
+    name: str
+    n_modes: int
+    kinds: dict
+    resolve: Callable[[dict], dict]
+
+    @property
+    def scalars(self) -> tuple[str, ...]:
+        """The parameters a sweep can vary (the scalar ones), in the model's order."""
+        return tuple(k for k, v in self.kinds.items() if v in SCALAR_KINDS)
+
+    def metrics(self, case: str) -> tuple[str, ...]:
+        """The metrics every sample of *case* has a value for (the possible ``rank_by`` keys)."""
+        out: list[str] = []
+        for k in METRIC_ORDER:
+            if k == "decay_*":
+                out += [f"decay_{i}" for i in range(1, self.n_modes + 1)] + (["decay_max"] if self.n_modes else [])
+            elif k == "estimation_rms" and case == "sdre":
+                continue  # no estimator in the sdre case: NaN in every sample
+            elif k != "diverged":  # a flag, not an order
+                out.append(k)
+        return tuple(out)
+
+
+def _read_description(folder: Path) -> tuple[bytes, dict]:
+    raw = (folder / "model.json").read_bytes()
+    try:
+        desc = json.loads(raw)
+    except ValueError as exc:
+        raise SpecError(f"'model.path': {folder / 'model.json'} is not valid JSON") from exc
+    if not isinstance(desc, dict):
+        raise SpecError(f"'model.path': {folder / 'model.json'} is not a model description (a JSON object)")
+    return raw, desc
+
+
+def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
+    """The sweep's view of the model in *folder*: a single-link parametric model, or SpecError.
+
+    Reads ``model.json`` and imports the model's NumPy module (NumPy only; the
+    runtime never imports sympy) for its ``PARAM_KINDS``, ``N_MODES`` and
+    ``resolve_params``.
+
+    Parameters
+    ----------
+    folder : Path
+        A model folder (with model.json).
+    shown : str, optional
+        How the spec named it (for the message; default the folder).
+
+    Raises
+    ------
+    SpecError
+        Naming ``model.path``: a chain, a fixed (non-parametric) model, or a module that cannot be imported.
+    """
+    from flmgen.errors import ModelError
+    from flmgen.modimport import import_numpy_module
+
+    folder = Path(folder)
+    shown = str(folder) if shown is None else shown
+    what = f"'model.path' = {shown!r}" + ("" if Path(shown) == folder else f" ({folder})")
+    _, desc = _read_description(folder)
+    how = ("a sweep varies the run-time parameters of a single-link parametric model: derive one with "
+           "`flmgen derive --modes N --parametric --params FILE --name NAME` and name it in model.path")
+    if desc.get("kind") == "chain":
+        raise SpecError(f"{what} is a chain of {desc.get('n_links', 'several')} links, whose parameters are fixed "
+                        f"at derivation (chains cannot be derived parametric); {how}")
+    if not isinstance(desc.get("parametric"), dict):
+        raise SpecError(f"{what} is not parametric: its parameters are fixed at derivation, so a sweep has nothing "
+                        f"to vary; {how}")
+    try:
+        module = import_numpy_module(folder, folder.name)
+    except ModelError as exc:
+        raise SpecError(f"{what}: {exc}") from exc
+    kinds = getattr(module, "PARAM_KINDS", None)
+    resolve = getattr(module, "resolve_params", None)
+    n_modes = getattr(module, "N_MODES", None)
+    if not (isinstance(kinds, dict) and callable(resolve) and isinstance(n_modes, int)):
+        raise SpecError(f"{what}: its module {folder.name}.py lacks PARAM_KINDS, resolve_params or N_MODES, so it "
+                        f"is not a parametric model flmgen wrote; {how}")
+    return ModelInfo(folder=folder, name=folder.name, n_modes=int(n_modes), kinds=dict(kinds), resolve=resolve)
+
+
+def _refused(info: ModelInfo, values: dict) -> str | None:
+    """The model's reason for refusing the parameter set *values* (None when it accepts it)."""
+    try:
+        info.resolve(dict(values))
+    except ParameterError as exc:
+        return str(exc)
+    return None
+
+
+def _parameter(name: str, table: object, info: ModelInfo) -> Parameter:
     key = f"parameters.{name}"
-    if name not in PARAMETER_NAMES:
-        raise ParameterError(f"sweep spec: unknown parameter '{key}' (parameters: {', '.join(PARAMETER_NAMES)})")
+    scalars = ", ".join(info.scalars)
+    if info.kinds.get(name) == "ratios":
+        raise SpecError(f"'{key}': {name} of model {info.name} is a vector (one value per mode), and a sweep varies "
+                        f"scalar parameters (its scalar parameters: {scalars})")
+    if name not in info.kinds:
+        raise SpecError(f"unknown parameter '{key}': model {info.name} has no parameter {name!r} (its run-time "
+                        f"parameters: {scalars}; a payload, damping or gravity is a parameter only of a model "
+                        "derived with it)")
     t = _table(key, table)
     kind = t.get("distribution")
     if kind not in DISTRIBUTIONS:
-        raise ParameterError(f"sweep spec: '{key}.distribution' must be one of {', '.join(DISTRIBUTIONS)}, "
-                             f"got {kind!r}")
+        raise SpecError(f"'{key}.distribution' must be one of {', '.join(DISTRIBUTIONS)}, "
+                        f"got {kind!r}")
     _unknown(key, t, _DIST_KEYS[kind])
     floor = 0.0
-    strict = name not in NONNEGATIVE
+    strict = info.kinds[name] == "positive"
     what = "> 0" if strict else ">= 0"
 
     def need(k):
         if k not in t:
-            raise ParameterError(f"sweep spec: '{key}' ({kind}) needs '{key}.{k}'")
+            raise SpecError(f"'{key}' ({kind}) needs '{key}.{k}'")
         return t[k]
 
     def check_support(lo: float, lo_key: str) -> None:
         if lo < floor or (strict and lo == floor):
-            raise ParameterError(f"sweep spec: '{key}' can take the value {lo:g} ({lo_key}); {name} must be {what}")
+            raise SpecError(f"'{key}' can take the value {lo:g} ({lo_key}); {name} must be {what}")
+
+    def check_model(value: float, where: str, how: str = "") -> None:
+        """*value* (an extreme of the distribution, at *where*) with the other parameters at the defaults."""
+        reason = _refused(info, {name: value})
+        if reason is not None:
+            raise SpecError(f"'{where}': {name} can take the value {value:g}{how}, which model {info.name} "
+                            f"refuses: {reason}")
 
     if kind == "uniform":
         if "nominal" in t or "rel" in t:
             if "low" in t or "high" in t:
-                raise ParameterError(f"sweep spec: '{key}' gives both low/high and nominal/rel; use one pair")
+                raise SpecError(f"'{key}' gives both low/high and nominal/rel; use one pair")
             nom = _real(f"{key}.nominal", need("nominal"))
             rel = _real(f"{key}.rel", need("rel"), low=0.0, high=1.0, strict_low=True)
             low, high = nom - abs(nom) * rel, nom + abs(nom) * rel
+            where_lo = where_hi = f"{key}.nominal' / '{key}.rel"
         else:
             low, high = _real(f"{key}.low", need("low")), _real(f"{key}.high", need("high"))
+            where_lo, where_hi = f"{key}.low", f"{key}.high"
         if not low < high:
-            raise ParameterError(f"sweep spec: '{key}' needs low < high, got low = {low:g}, high = {high:g}")
-        check_support(low, f"{key}.low")
+            raise SpecError(f"'{key}' needs low < high, got low = {low:g}, high = {high:g}")
+        check_support(low, where_lo)
+        check_model(low, where_lo)
+        check_model(high, where_hi)
         return Parameter(name, "uniform", low=low, high=high)
     if kind == "normal":
         mean = _real(f"{key}.mean", need("mean"))
         if ("std" in t) == ("rel_std" in t):
-            raise ParameterError(f"sweep spec: '{key}' (normal) needs exactly one of '{key}.std' and '{key}.rel_std'")
+            raise SpecError(f"'{key}' (normal) needs exactly one of '{key}.std' and '{key}.rel_std'")
         std = (_real(f"{key}.std", t["std"], low=0.0, strict_low=True) if "std" in t
                else abs(mean) * _real(f"{key}.rel_std", t["rel_std"], low=0.0, high=10.0, strict_low=True))
-        if std <= 0:
-            raise ParameterError(f"sweep spec: '{key}' needs a positive standard deviation")
+        if not (std > 0 and math.isfinite(mean - 8 * std) and math.isfinite(mean + 8 * std)):
+            raise SpecError(f"'{key}' needs a positive, finite standard deviation")
         # without a bound the normal is cut at 8 standard deviations (a 1e-15 tail), so no draw is infinite
         lo = _real(f"{key}.lower", t["lower"]) if "lower" in t else mean - 8 * std
         hi = _real(f"{key}.upper", t["upper"]) if "upper" in t else mean + 8 * std
         if not lo < hi:
-            raise ParameterError(f"sweep spec: '{key}' needs lower < upper, got {lo:g}, {hi:g}")
+            raise SpecError(f"'{key}' needs lower < upper, got {lo:g}, {hi:g}")
         from scipy.special import ndtr
 
         if float(ndtr((hi - mean) / std) - ndtr((lo - mean) / std)) < 1e-9:
-            raise ParameterError(f"sweep spec: '{key}': [lower, upper] = [{lo:g}, {hi:g}] holds almost none of the "
-                                 f"normal distribution (mean {mean:g}, std {std:g})")
+            raise SpecError(f"'{key}': [lower, upper] = [{lo:g}, {hi:g}] holds almost none of the "
+                            f"normal distribution (mean {mean:g}, std {std:g})")
         if "lower" not in t and (lo < floor or (strict and lo == floor)):
-            raise ParameterError(f"sweep spec: '{key}' (normal, mean {mean:g}, std {std:g}) reaches values "
-                                 f"{'<= 0' if strict else '< 0'}; add '{key}.lower' (a truncation bound, "
-                                 f"{name} must be {what})")
+            raise SpecError(f"'{key}' (normal, mean {mean:g}, std {std:g}) reaches values "
+                            f"{'<= 0' if strict else '< 0'}; add '{key}.lower' (a truncation bound, "
+                            f"{name} must be {what})")
         check_support(lo, f"{key}.lower")
+        cut = " (not given: the normal is cut at mean {} 8 std; give '{}' to bound it)"
+        check_model(lo, f"{key}.lower", "" if "lower" in t else cut.format("-", f"{key}.lower"))
+        check_model(hi, f"{key}.upper", "" if "upper" in t else cut.format("+", f"{key}.upper"))
         return Parameter(name, "normal", mean=mean, std=std, low=lo, high=hi)
     if "values" in t:
         if "low" in t or "high" in t or "count" in t:
-            raise ParameterError(f"sweep spec: '{key}' gives both values and low/high/count; use one")
+            raise SpecError(f"'{key}' gives both values and low/high/count; use one")
         vals = t["values"]
         if not isinstance(vals, list) or not vals:
-            raise ParameterError(f"sweep spec: '{key}.values' must be a non-empty list of numbers, got {vals!r}")
+            raise SpecError(f"'{key}.values' must be a non-empty list of numbers, got {vals!r}")
         values = tuple(_real(f"{key}.values", v) for v in vals)
+        where_lo = where_hi = f"{key}.values"
     else:
         low, high = _real(f"{key}.low", need("low")), _real(f"{key}.high", need("high"))
         count = _int(f"{key}.count", need("count"), 1, MAX_SAMPLES)
         if count > 1 and not low < high:
-            raise ParameterError(f"sweep spec: '{key}' needs low < high, got low = {low:g}, high = {high:g}")
+            raise SpecError(f"'{key}' needs low < high, got low = {low:g}, high = {high:g}")
         values = tuple(float(v) for v in np.linspace(low, high, count))
+        where_lo, where_hi = f"{key}.low", f"{key}.high"
     if len(set(values)) != len(values):
-        raise ParameterError(f"sweep spec: '{key}' lists a grid value twice")
-    check_support(min(values), f"{key}.values")
+        raise SpecError(f"'{key}' lists a grid value twice")
+    check_support(min(values), where_lo)
+    check_model(min(values), where_lo)
+    check_model(max(values), where_hi)
     return Parameter(name, "grid", values=values)
+
+
+def _extremes(p: Parameter) -> tuple[float, float]:
+    return (min(p.values), max(p.values)) if p.kind == "grid" else (p.low, p.high)
+
+
+def _check_box(params: Sequence[Parameter], info: ModelInfo) -> None:
+    """Every corner of the box the varied parameters span must be a parameter set the model accepts.
+
+    Each limit ``resolve_params`` enforces bounds a product of powers of the parameters (a linear function of
+    their logarithms), so over a box it is extreme at a corner. A refused corner is reported with the fewest
+    parameters that still make it refused (the others back at their defaults).
+    """
+    axes = [sorted(set(_extremes(p))) for p in params]
+    names = [p.name for p in params]
+    for corner in itertools.product(*axes):
+        values = dict(zip(names, corner))
+        reason = _refused(info, values)
+        if reason is None:
+            continue
+        for n in list(values):
+            trial = {k: v for k, v in values.items() if k != n}
+            if _refused(info, trial) is not None:
+                values = trial
+        reason = _refused(info, values)
+        together = ", ".join(f"parameters.{k} = {v:g}" for k, v in values.items())
+        raise SpecError(f"[parameters]: together, {together} (extremes of their ranges; each alone is accepted) "
+                        f"give a parameter set model {info.name} refuses: {reason}; narrow these ranges")
+
+
+def _rank_by(value: object, info: ModelInfo, case: str) -> str:
+    keys = info.metrics(case)
+    if isinstance(value, str) and value in keys:
+        return value
+    why = ""
+    if isinstance(value, str) and re.fullmatch(r"decay_\d+", value):
+        why = f" (model {info.name} has {info.n_modes} mode(s): decay_1..decay_{info.n_modes})"
+    elif value == "estimation_rms":
+        why = " (the sdre case has no estimator: estimation_rms is NaN in every sample)"
+    raise SpecError(f"'sampling.rank_by' = {value!r} is no metric of the samples of model {info.name} in the "
+                    f"{case} case{why}; use one of {', '.join(keys)}")
 
 
 def resolve_model(text: object, base: Path) -> Path:
     """The model folder named by the spec's ``model.path``: a folder (relative to *base*) or a model name."""
     if not isinstance(text, str) or not text.strip():
-        raise ParameterError(f"sweep spec: 'model.path' must name a model folder or model name, got {text!r}")
+        raise SpecError(f"'model.path' must name a model folder or model name, got {text!r}")
     cands = [base / text] if not Path(text).is_absolute() else [Path(text)]
     if "/" not in text and os.sep not in text:
         from flmgen.model import search_dirs
@@ -310,22 +523,18 @@ def resolve_model(text: object, base: Path) -> Path:
     for c in cands:
         if (c / "model.json").is_file():
             return c.resolve()
-    raise ParameterError(f"sweep spec: 'model.path' = {text!r}: no model folder (with model.json) found; looked in "
-                         f"{', '.join(str(c) for c in cands)} (make one with `flmgen derive --parametric --name NAME`)")
+    raise SpecError(f"'model.path' = {text!r}: no model folder (with model.json) found; looked in "
+                    f"{', '.join(str(c) for c in cands)} (make one with `flmgen derive --parametric --name NAME`)")
 
 
 def _model_id(folder: Path) -> str:
-    raw = (folder / "model.json").read_bytes()
-    try:
-        desc = json.loads(raw)
-    except ValueError as exc:
-        raise ParameterError(f"sweep spec: 'model.path': {folder / 'model.json'} is not valid JSON") from exc
-    h = desc.get("content_hash") if isinstance(desc, dict) else None
+    raw, desc = _read_description(folder)
+    h = desc.get("content_hash")
     return str(h) if isinstance(h, str) and h else hashlib.sha256(raw).hexdigest()[:20]
 
 
 def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
-    """Validate a parsed spec (the TOML structure, see the module docstring).
+    """Validate a parsed spec (the TOML structure, see the module docstring), also against its model.
 
     Parameters
     ----------
@@ -335,15 +544,16 @@ def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
 
     Raises
     ------
-    ParameterError
-        Naming the offending key: unknown keys and parameters, a bad
-        distribution, bounds or sample count, a missing model.
+    SpecError
+        A ParameterError naming the offending key: unknown keys, a bad distribution, bounds or sample
+        count, a missing model; a model that is not single-link parametric, a parameter it does not have,
+        a range it refuses, a rank key it has no metric for.
     """
     _table("spec", data)
     _unknown("spec", data, tuple(_SECTIONS))
     for sec in ("model", "sampling", "parameters"):
         if sec not in data:
-            raise ParameterError(f"sweep spec: missing table [{sec}]")
+            raise SpecError(f"missing table [{sec}]")
     for sec, keys in _SECTIONS.items():
         if sec in data:
             _table(sec, data[sec])
@@ -351,45 +561,49 @@ def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
                 _unknown(sec, data[sec], keys)
     model = data["model"]
     if "path" not in model:
-        raise ParameterError("sweep spec: missing 'model.path' (a model folder or name)")
+        raise SpecError("missing 'model.path' (a model folder or name)")
     model_dir = resolve_model(model["path"], Path(base))
+    info = model_info(model_dir, model["path"])
     sc = data.get("scenario", {})
     case = sc.get("case", "kf-full")
     if case not in CASES:
-        raise ParameterError(f"sweep spec: 'scenario.case' must be one of {', '.join(CASES)}, got {case!r}")
+        raise SpecError(f"'scenario.case' must be one of {', '.join(CASES)}, got {case!r}")
     duration = _real("scenario.duration", sc.get("duration", 2.0), low=0.0, high=MAX_DURATION_S, strict_low=True)
     reference = _real("scenario.reference", sc.get("reference", math.pi / 2), low=-MAX_REFERENCE_RAD,
                       high=MAX_REFERENCE_RAD)
     params_t = data["parameters"]
     if not params_t:
-        raise ParameterError("sweep spec: [parameters] is empty; vary at least one parameter")
-    params = tuple(_parameter(name, t) for name, t in params_t.items())
+        raise SpecError("[parameters] is empty; vary at least one parameter")
+    params = tuple(_parameter(name, t, info) for name, t in params_t.items())
+    _check_box(params, info)
     sm = data["sampling"]
     grid = math.prod(len(p.values) for p in params if p.kind == "grid")
     if grid > MAX_SAMPLES:
-        raise ParameterError(f"sweep spec: the grid has {grid} points, more than {MAX_SAMPLES}")
+        raise SpecError(f"the grid has {grid} points, more than {MAX_SAMPLES}")
     has_grid = any(p.kind == "grid" for p in params)
     if "samples" not in sm and not has_grid:
-        raise ParameterError("sweep spec: missing 'sampling.samples' (the number of samples)")
+        raise SpecError("missing 'sampling.samples' (the number of samples)")
     samples = _int("sampling.samples", sm.get("samples", grid), 1, MAX_SAMPLES)
     if has_grid and samples % grid:
-        raise ParameterError(f"sweep spec: 'sampling.samples' = {samples} must be a multiple of the grid size {grid}")
+        raise SpecError(f"'sampling.samples' = {samples} must be a multiple of the grid size {grid}")
     if "seed" not in sm:
-        raise ParameterError("sweep spec: missing 'sampling.seed' (the seed of the parameter draws and noise)")
+        raise SpecError("missing 'sampling.seed' (the seed of the parameter draws and noise)")
     seed = _int("sampling.seed", sm["seed"], 0, MAX_SEED)
     noise_seed = _int("sampling.noise_seed", sm["noise_seed"], 0, MAX_SEED) if "noise_seed" in sm else None
-    rank_by = sm.get("rank_by", "settling_time")
-    if not isinstance(rank_by, str) or not re.fullmatch(
-            r"settling_time|overshoot|peak_torque|decay_max|decay_\d+|estimation_rms|care_failures", rank_by):
-        raise ParameterError("sweep spec: 'sampling.rank_by' must be settling_time, overshoot, peak_torque, "
-                             f"decay_max, decay_<k>, estimation_rms or care_failures, got {rank_by!r}")
+    rank_by = _rank_by(sm.get("rank_by", "settling_time"), info, case)
     return SweepSpec(model_dir=model_dir, model_id=_model_id(model_dir), case=case, duration=duration,
                      reference=reference, samples=samples, seed=seed, noise_seed=noise_seed, rank_by=rank_by,
                      parameters=params)
 
 
 def load_spec(path: str | os.PathLike) -> SweepSpec:
-    """Read and validate a TOML sweep spec (ParameterError naming the key on any problem)."""
+    """Read and validate a TOML sweep spec (:func:`spec_from_mapping`).
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read or is not TOML; or a :class:`SpecError` naming the key and this file.
+    """
     path = Path(path)
     try:
         text = path.read_bytes()
@@ -399,7 +613,12 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
         data = tomllib.loads(text.decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParameterError(f"sweep spec {path} is not valid TOML: {exc}") from exc
-    return spec_from_mapping(data, path.resolve().parent)
+    try:
+        return spec_from_mapping(data, path.resolve().parent)
+    except SpecError as exc:
+        exc.source = str(path)
+        raise
+
 
 
 # --------------------------------------------------------------------------- sampling

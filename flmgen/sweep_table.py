@@ -9,7 +9,9 @@ the ``decay_<k>`` that are +inf (or NaN); a missing or NaN metric counts as
 +inf; ties go to the lower index. So with a run shorter than the settling time
 (every settling_time +inf) the vibration decides. ``rank_by = "decay_max"`` is
 the largest ``decay_<k>``. The worst sample has the largest key; the median is
-the lower median of the ok samples in that order.
+the lower median of the ok samples in that order. Samples that did not run to
+their end with metrics (invalid_params, left_validity, error) are not ranked;
+they are counted in the summary's ``failures``.
 """
 
 from __future__ import annotations
@@ -24,12 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.sweep_spec import SweepSpec
+from flmgen.sweep_spec import METRIC_ORDER, SweepSpec
 
-#: sample statuses: the runner's four, and "error" for a runner that raised
-STATUSES = ("ok", "diverged", "care_failed", "invalid_params", "error")
-#: the runner's metrics in table order (``decay_<k>`` per mode comes after peak_torque)
-METRIC_ORDER = ("settling_time", "overshoot", "peak_torque", "decay_*", "estimation_rms", "care_failures", "diverged")
+#: sample statuses: the runner's four; "left_validity" for a run stopped because the state left the model's
+#: validity region (:class:`flmgen.errors.ModelValidityError`); "error" for a runner that raised otherwise
+STATUSES = ("ok", "diverged", "care_failed", "invalid_params", "left_validity", "error")
+#: the column of the simulated time (s) at which a left_validity sample stopped (NaN in the other rows)
+LEFT_VALIDITY_T = "left_validity_t"
 PERCENTILES = (5, 25, 50, 75, 95)
 
 
@@ -180,7 +183,8 @@ def summarise(spec: SweepSpec, rows: Sequence[dict]) -> dict:
         "samples": len(rows),
         "counts": counts,
         "failures": {"diverged": counts["diverged"], "care_failed": counts["care_failed"],
-                     "invalid_params": counts["invalid_params"], "error": counts["error"],
+                     "invalid_params": counts["invalid_params"], "left_validity": counts["left_validity"],
+                     "error": counts["error"],
                      "samples_with_care_failures": sum(1 for v in cf if v > 0),
                      "care_failures_total": float(sum(v for v in cf if math.isfinite(v)))},
         "metrics": {k: column_stats(col[k]) for k in mnames},

@@ -32,8 +32,8 @@ from flmgen import sweep as sw  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FLM2 = ROOT / "generated" / "flm2"
-#: the swept model: a parametric one when `flmgen derive --parametric` exists (set by _swept_model), else flm2
-MODEL = FLM2
+#: the swept model: flm2p, parametric, derived by _swept_model
+MODEL: Path = FLM2
 
 SPEC = """
 [model]
@@ -63,18 +63,14 @@ rel = 0.1
 
 @pytest.fixture(scope="module", autouse=True)
 def _swept_model(tmp_path_factory):
-    """Sweep a parametric model (`flmgen derive --parametric`, with the example's payload) where the derive
-    command offers one."""
+    """Sweep a parametric model (`flmgen derive --parametric`, with the example's payload)."""
     global MODEL
-    from flmgen.derive_cli import derive
-
-    if any(p.name == "parametric" for p in derive.params):
-        out = tmp_path_factory.mktemp("models")
-        res = CliRunner().invoke(main, ["derive", "--modes", "2", "--parametric", "--params",
-                                        str(ROOT / "examples" / "sweep_beam.toml"), "--name", "flm2p", "--out",
-                                        str(out), "-q"])
-        assert res.exit_code == 0, res.output
-        MODEL = out / "flm2p"
+    out = tmp_path_factory.mktemp("models")
+    res = CliRunner().invoke(main, ["derive", "--modes", "2", "--parametric", "--params",
+                                    str(ROOT / "examples" / "sweep_beam.toml"), "--name", "flm2p", "--out",
+                                    str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    MODEL = out / "flm2p"
     yield
     MODEL = FLM2
 
@@ -418,9 +414,9 @@ def test_an_existing_cluster_by_its_scheduler_address(tmp_path, client, monkeypa
     res = sw.run_sweep(spec, tmp_path / "out", scheduler=client.scheduler.address, figures=False)
     assert res.computed == 4 and (tmp_path / "out" / "samples.csv").read_bytes() == \
         (tmp_path / "ref" / "samples.csv").read_bytes() and ref.computed == 4
-    monkeypatch.setattr(sw, "SCHEDULER_TIMEOUT_S", 1)
-    with pytest.raises(ParameterError, match="cannot connect to the Dask scheduler --scheduler tcp://127.0.0.1:9"):
-        sw.run_sweep(spec, tmp_path / "o2", scheduler="tcp://127.0.0.1:9", figures=False)
+    with pytest.raises(ParameterError, match="no Dask scheduler at tcp://127.0.0.1:9: nothing accepts"):
+        sw.run_sweep(spec, tmp_path / "o2", scheduler="tcp://127.0.0.1:9", figures=False, connect_timeout=1)
+    assert not (tmp_path / "o2").exists()
 
 
 def test_a_diverging_scenario_is_a_table_of_status_rows(tmp_path, client):
@@ -470,7 +466,7 @@ def test_cli_errors_exit_2_with_one_line_and_write_nothing(tmp_path, monkeypatch
     bad = tmp_path / "bad.toml"
     bad.write_text(spec.read_text().replace("[sampling]", "[sampling]\nsampels = 3"))
     cases = [
-        ([bad, "--out", tmp_path / "o"], "error: sweep spec: unknown key 'sampling.sampels'"),
+        ([bad, "--out", tmp_path / "o"], f"error: sweep spec {bad}: unknown key 'sampling.sampels'"),
         ([tmp_path / "missing.toml", "--out", tmp_path / "o"], "error: cannot read sweep spec"),
         ([spec, "--out", tmp_path / "o", "--workers", 0], "error: --workers must be an integer in [1, 1024], got 0"),
         ([spec, "--out", tmp_path / "o", "--workers", 2, "--scheduler", "tcp://127.0.0.1:1"], "either --workers"),
