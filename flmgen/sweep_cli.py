@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from flmgen.clierrors import library_errors
+from flmgen.clierrors import EXIT_INCOMPLETE, library_errors
 
 
 class ChunkProgress:
@@ -72,9 +72,8 @@ def sweep(spec_file, out, workers, scheduler, connect_timeout, chunk_size, resta
     trajectories and figures into --out. Progress goes to stderr: a bar on a
     terminal, otherwise one line per chunk. One sweep at a time writes to a
     folder (a second one exits 2). If samples left the model's validity region,
-    everything is written and the command then exits 2 saying how many.
+    everything is written and the command then exits 3 saying how many.
     """
-    from flmgen.errors import ModelValidityError
     from flmgen.sweep import connection_options, load_spec, require_dask, run_sweep
 
     require_dask()
@@ -104,7 +103,7 @@ def sweep(spec_file, out, workers, scheduler, connect_timeout, chunk_size, resta
     if res.left_validity:
         first, t = res.left_validity[0]
         when = f"t = {t:.6g} s" if math.isfinite(t) else "an unknown time"
-        raise ModelValidityError(
-            f"{len(res.left_validity)} of {s['samples']} samples left the model's validity region (the first, "
-            f"sample {first}, at {when}); their rows in {Path(out) / 'samples.csv'} have status left_validity, "
-            "everything else is written", t=t)
+        click.echo(f"error: {len(res.left_validity)} of {s['samples']} samples left the model's validity region "
+                   f"(the first, sample {first}, at {when}); their rows in {Path(out) / 'samples.csv'} have status "
+                   "left_validity, everything else is written", err=True)
+        sys.exit(EXIT_INCOMPLETE)

@@ -454,7 +454,7 @@ def test_the_command_exits_non_zero_after_writing_everything(tmp_path, model, lo
     spec = write(tmp_path, spec_text(model, samples=7))
     out = tmp_path / "out"
     res = CliRunner().invoke(main, ["sweep", str(spec), "--out", str(out), "--workers", "1"])
-    assert res.exit_code == 2, res.output
+    assert res.exit_code == 3, res.output  # results written, flagged (EXIT_INCOMPLETE)
     _, rows = _read(out / "samples.csv")
     n_bad = sum(int(r["seed"]) % 3 == 0 for r in rows)
     assert len(rows) == 7 and 0 < n_bad < 7
@@ -466,4 +466,4 @@ def test_the_command_exits_non_zero_after_writing_everything(tmp_path, model, lo
         assert (out / f).is_file(), f
     # a rerun computes nothing and says the same
     again = CliRunner().invoke(main, ["sweep", str(spec), "--out", str(out), "--workers", "1"])
-    assert again.exit_code == 2 and "computed 0, reused 7" in again.output and errs[0] in again.output
+    assert again.exit_code == 3 and "computed 0, reused 7" in again.output and errs[0] in again.output
