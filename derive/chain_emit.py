@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import sympy as sp
 
+from flmgen.contract import MASS_PIVOT_RTOL
 from flmgen.derive.chain_description import parse_chain_expressions
+from flmgen.derive.emit import MODEL_STATUS, const_c_name
 from flmgen.derive.regen import regenerate_command
 
 
@@ -171,6 +173,7 @@ def chain_numpy_context(desc: dict, ex: dict | None = None, blocks: _Blocks | No
         "qdd_names": [str(v) for v in syms.qdd],
         "features_repr": repr({k: (tuple(v) if isinstance(v, list) else v)
                                for k, v in sorted(desc["features"].items())}),
+        "pivot_rtol": repr(MASS_PIVOT_RTOL),
     }
 
 
@@ -190,8 +193,10 @@ def chain_c_context(desc: dict) -> dict:
     _block = _Blocks()
     syms = ex["syms"]
     nq = desc["n_coords"]
-    x_slots = {s.name: f"x[{i}]" for i, s in enumerate(syms.x)}
-    q_slots = {s.name: f"q[{i}]" for i, s in enumerate(syms.q)}
+    # file-scope constants NAME_k_<constant> (a prefixed name shadows no parameter or local)
+    k_slots = {k: const_c_name(desc["name"], k) for k in desc["constants"]}
+    x_slots = {**k_slots, **{s.name: f"x[{i}]" for i, s in enumerate(syms.x)}}
+    q_slots = {**k_slots, **{s.name: f"q[{i}]" for i, s in enumerate(syms.q)}}
     all_slots = {**x_slots, **{s.name: f"qdd[{i}]" for i, s in enumerate(syms.qdd)}}
     px, pq, pa = _chain_c_printer(x_slots), _chain_c_printer(q_slots), _chain_c_printer(all_slots)
     M = ex["mass_matrix"]
@@ -211,7 +216,9 @@ def chain_c_context(desc: dict) -> dict:
         "uprefix": desc["name"].upper(),
         "guard": desc["name"].upper() + "_H",
         # C would flag unused constants (exactly zero ones were substituted away; link 1 has no w_1 terms)
-        "c_const_lines": [(k, v) for k, v in base["const_lines"] if float(v) != 0.0 and k in used],
+        "c_const_lines": [(const_c_name(desc["name"], k), v) for k, v in base["const_lines"]
+                          if float(v) != 0.0 and k in used],
+        "model_status": MODEL_STATUS,
         "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
         "cblocks": {

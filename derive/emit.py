@@ -20,6 +20,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from flmgen.atomic import MARKER, atomic_folder, marker_text
+from flmgen.contract import MASS_PIVOT_RTOL
 from flmgen.derive.description import dumps, parse_expressions
 from flmgen.derive.regen import regenerate_command
 from flmgen.errors import ParameterError
@@ -215,6 +216,7 @@ def numpy_context(desc: dict, ex: dict | None = None) -> dict:
         "features_repr": repr(dict(sorted(desc.get("features", {}).items()))),
         "eq_delta_names": [f"{nm}_eq" for nm in desc["state_names"][2::2]],
         "link_mode_states": "(" + "".join(f"{2 + 2 * i}, " for i in range(n)) + ")",
+        "pivot_rtol": repr(MASS_PIVOT_RTOL),
     }
 
 
@@ -231,6 +233,17 @@ STEP_STATUS: tuple[tuple[int, str, str], ...] = (
     (8, "NULL_ARGUMENT", "a NULL pointer: outputs written only where not NULL"),
     (9, "UNINITIALISED", "workspace not initialised by _sdre_init / _kf_init: safe values written"),
     (10, "NONFINITE_RESULT", "the computed output overflowed: safe value written"),
+    (11, "MASS_NOT_PD", "a model call of the step (NAME_sdc / NAME_sdc_about at x or xhat, NAME_f in the filter's "
+         "RK4 stages, NAME_linearize at the equilibrium) reported M(q) not positive definite (MODEL_MASS_NOT_PD "
+         "of NAME.h): the state left the model's validity region; safe values written"),
+)
+#: Status codes of the C model functions that solve with M(q) (``NAME_MODEL_*`` in NAME.h): (code, name, meaning).
+MODEL_STATUS: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "the outputs are written"),
+    (1, "MASS_NOT_PD", "M(q) is not positive definite at this state (the pivot test below fails): the state left "
+        "the model's validity region"),
+    (2, "NAN_INPUT", "a non-finite input (x, u, alpha or x_eq)"),
+    (3, "NONFINITE_RESULT", "an output overflowed"),
 )
 #: Regularisation steps of the "regularize" fallback (Q + eps*max|Q|*I), as flmgen.sdre.
 REGULARIZE_EPS: tuple[float, ...] = (1e-8, 1e-6, 1e-4)
@@ -368,8 +381,9 @@ def c_context(desc: dict) -> dict:
     syms = ex["syms"]
     ns, nq = desc["n_states"], desc["n_coords"]
     par = desc.get("parametric")
-    # parametric: the constants are fields of the caller's NAME_consts *c
-    c_slots = {k: f"c->{k}" for k in desc["constants"]} if par else {}
+    # parametric: the constants are fields of the caller's NAME_consts *c; fixed: file-scope constants
+    # NAME_k_<constant> (a prefixed name shadows no parameter or local)
+    c_slots = {k: f"c->{k}" if par else const_c_name(desc["name"], k) for k in desc["constants"]}
     x_slots = {**c_slots, **{s.name: f"x[{i}]" for i, s in enumerate(syms.x)}}
     q_slots = {**c_slots, **{s.name: f"q[{i}]" for i, s in enumerate(syms.q)}}
     px, pq = _CPrinter(x_slots), _CPrinter(q_slots)
@@ -388,7 +402,9 @@ def c_context(desc: dict) -> dict:
         **base,
         **step_context(desc),
         # exactly-zero constants were substituted away; C would flag them unused
-        "c_const_lines": [] if par else [(k, v) for k, v in base["const_lines"] if float(v) != 0.0],
+        "c_const_lines": [] if par else [(const_c_name(desc["name"], k), v) for k, v in base["const_lines"]
+                                         if float(v) != 0.0],
+        "model_status": MODEL_STATUS,
         **_c_parametric(desc),
         "sym_pairs_flat": [(i * nq + j, j * nq + i) for i, j in base["sym_pairs"]],
         "cblocks": {
@@ -406,6 +422,11 @@ def c_context(desc: dict) -> dict:
         },
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
     }
+
+
+def const_c_name(prefix: str, name: str) -> str:
+    """The C name of the model constant *name*: ``NAME_k_<name>`` (file scope in NAME.c)."""
+    return f"{prefix}_k_{name}"
 
 
 def _c_parametric(desc: dict) -> dict:

@@ -9,6 +9,8 @@
  * A torque pulse of 0.05 N m for 0.1 s is applied at the hub, then the arm
  * coasts; classical RK4 with a fixed step. It prints one line every 0.05 s:
  * t, theta (rad), tip deflection (m), energy (J), and finally the whole state.
+ * flm2_f returns a status (FLM2_MODEL_*, see flm2.h): a state where the mass matrix
+ * is not positive definite (outside the model's validity region) stops the run (exit 1).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,18 +21,20 @@
 
 static double torque(double t) { return t < 0.1 ? 0.05 : 0.0; }
 
-static void rk4_step(double t, double h, double x[NS])
+/* One RK4 step; returns FLM2_MODEL_OK or the first failing status of flm2_f (x unchanged then). */
+static int rk4_step(double t, double h, double x[NS])
 {
     double k1[NS], k2[NS], k3[NS], k4[NS], tmp[NS];
-    int i;
-    flm2_f(x, torque(t), k1);
+    int i, st;
+    if ((st = flm2_f(x, torque(t), k1)) != FLM2_MODEL_OK) return st;
     for (i = 0; i < NS; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-    flm2_f(tmp, torque(t + 0.5 * h), k2);
+    if ((st = flm2_f(tmp, torque(t + 0.5 * h), k2)) != FLM2_MODEL_OK) return st;
     for (i = 0; i < NS; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-    flm2_f(tmp, torque(t + 0.5 * h), k3);
+    if ((st = flm2_f(tmp, torque(t + 0.5 * h), k3)) != FLM2_MODEL_OK) return st;
     for (i = 0; i < NS; ++i) tmp[i] = x[i] + h * k3[i];
-    flm2_f(tmp, torque(t + h), k4);
+    if ((st = flm2_f(tmp, torque(t + h), k4)) != FLM2_MODEL_OK) return st;
     for (i = 0; i < NS; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    return FLM2_MODEL_OK;
 }
 
 int main(int argc, char **argv)
@@ -41,7 +45,11 @@ int main(int argc, char **argv)
     double x[NS] = {0.0};
     int i;
     for (k = 0; k < steps; ++k) {
-        rk4_step(k * h, h, x);
+        const int st = rk4_step(k * h, h, x);
+        if (st != FLM2_MODEL_OK) {
+            printf("stopped at t = %.6f: flm2_f returned %s\n", k * h, flm2_model_status_name(st));
+            return 1;
+        }
         if ((k + 1) % every == 0)
             printf("%.6f %.17g %.17g %.17g\n", (k + 1) * h, x[0], flm2_tip_deflection(x), flm2_energy(x));
     }

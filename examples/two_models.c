@@ -12,7 +12,8 @@
  * u = NAME_sdre_control(xhat), the plant integrated by one RK4 step with u
  * held, the estimate advanced by NAME_kf_step (one filter CARE per sample).
  * Prints, per model: the final time, the true state and the estimate (%.17g),
- * and the CARE counters.
+ * and the CARE counters. A step status beyond INITIAL (e.g. MASS_NOT_PD, the state
+ * left the model's validity region) or a failing P_f (a P_MODEL_* status) stops it.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -55,13 +56,17 @@
                 printf(#P ": filter stopped: %s\n", P##_step_status_name(st));                     \
                 return 1;                                                                          \
             }                                                                                      \
-            P##_f(x, u, k1); /* plant: classical RK4, torque held */                               \
+            st = P##_f(x, u, k1); /* plant: classical RK4, torque held */                          \
             for (i = 0; i < N; ++i) t[i] = x[i] + 0.5 * dt * k1[i];                                \
-            P##_f(t, u, k2);                                                                       \
+            if (st == UP##_MODEL_OK) st = P##_f(t, u, k2);                                         \
             for (i = 0; i < N; ++i) t[i] = x[i] + 0.5 * dt * k2[i];                                \
-            P##_f(t, u, k3);                                                                       \
+            if (st == UP##_MODEL_OK) st = P##_f(t, u, k3);                                         \
             for (i = 0; i < N; ++i) t[i] = x[i] + dt * k3[i];                                      \
-            P##_f(t, u, k4);                                                                       \
+            if (st == UP##_MODEL_OK) st = P##_f(t, u, k4);                                         \
+            if (st != UP##_MODEL_OK) {                                                             \
+                printf(#P ": plant stopped: %s\n", P##_model_status_name(st));                     \
+                return 1;                                                                          \
+            }                                                                                      \
             for (i = 0; i < N; ++i) {                                                              \
                 x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);                    \
                 xh[i] = xn[i];                                                                     \

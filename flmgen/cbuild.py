@@ -31,7 +31,7 @@ CANDIDATES: tuple[str, ...] = ("cc", "gcc", "clang")
 #: flags of every build (the generated C is written to compile cleanly with these)
 DEFAULT_FLAGS: tuple[str, ...] = ("-std=c99", "-O2")
 #: the strict flag set the generated C and the solver must pass
-STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
+STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic")
 
 _LIB_SUFFIX = {"darwin": ".dylib", "win32": ".dll"}.get(sys.platform, ".so")
 

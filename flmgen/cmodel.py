@@ -8,6 +8,13 @@ functions without a C version (``g``, ``stiffness``, ``coriolis_*``,
 ``mode_shapes``, ``deflection``) are bound explicitly from the NumPy module
 beside it, as :mod:`flmgen.contract` lists them (no attribute forwarding).
 Batches (N_STATES, K) are looped in Python over the trailing axis.
+
+The C functions that solve with M(q) return a status (``NAME_MODEL_*`` of ``NAME.h``):
+``MASS_NOT_PD`` becomes :class:`flmgen.errors.ModelValidityError` naming the state (and the
+first failing column of a batch, and the failing pivot, recomputed in Python by
+:func:`mass_pivot_failure` from ``NAME_mass_matrix``), with the message of the NumPy module;
+``NAN_INPUT`` and ``NONFINITE_RESULT`` leave NaN in the outputs, as the NumPy module's
+arithmetic would (a non-finite state is not tested).
 """
 
 from __future__ import annotations
@@ -19,11 +26,100 @@ from typing import Any
 import numpy as np
 
 from flmgen.cbuild import build_shared
-from flmgen.contract import C_EXTRAS, CONSTANTS, GENERATED_EXTRAS
-from flmgen.errors import ModelError
+from flmgen.contract import C_EXTRAS, CONSTANTS, GENERATED_EXTRAS, MASS_PIVOT_RTOL
+from flmgen.errors import ModelError, ModelValidityError
 from flmgen.modimport import import_numpy_module
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+#: ``NAME_MODEL_*`` of a generated C model (flmgen.derive.emit.MODEL_STATUS)
+MODEL_OK, MODEL_MASS_NOT_PD, MODEL_NAN_INPUT, MODEL_NONFINITE_RESULT = 0, 1, 2, 3
+
+
+def mass_pivot_failure(M: np.ndarray, rtol: float = MASS_PIVOT_RTOL) -> tuple[int, float, float] | None:
+    """The first pivot of one mass matrix that fails the test of :data:`flmgen.contract.MASS_PIVOT_RTOL`.
+
+    Parameters
+    ----------
+    M : ndarray (n, n)
+        A mass matrix M(q) (SI).
+    rtol : float
+        The relative pivot tolerance.
+
+    Returns
+    -------
+    (j, d_j, M_jj) or None
+        The index j (in q) of the first Cholesky pivot ``d_j = M_jj - sum_{k<j} L_jk^2`` (before the
+        square root, the loop of the generated C kernel) that is not finite or not above ``rtol M_jj``,
+        with d_j and M_jj; None if M passes.
+    """
+    M = np.asarray(M, dtype=float)
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d = d - L[j, k] * L[j, k]
+        if not (d > rtol * M[j, j] and d < np.inf):
+            return j, float(d), float(M[j, j])
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s = s - L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return None
+
+
+def state_text(names, x) -> str:
+    """``theta=0.1, theta_dot=...`` (6 significant digits) for a state *x* with the names *names*."""
+    return ", ".join(f"{nm}={float(v):.6g}" for nm, v in zip(names, x))
+
+
+def mass_cause(model, x, what: str = "") -> str | None:
+    """Why M(q) fails at the state *x* of *model*, in the words of the generated NumPy module.
+
+    Parameters
+    ----------
+    model : flmgen.model.Model or a model module
+        Provides ``mass_matrix`` and the state names (``state_names`` or ``STATE_NAMES``).
+    x : ndarray (N_STATES,)
+    what : str
+        Words before the state, e.g. ``"the estimate "``.
+
+    Returns
+    -------
+    str or None
+        ``"the mass matrix M(q) is not positive definite at <what>theta=..., ...: pivot j (name) of its
+        Cholesky factorisation is d, not above MASS_PIVOT_RTOL M[j, j] = ..."``; None when M(q) passes
+        the test at *x* (or *x* is not finite).
+    """
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        return None
+    names = tuple(getattr(model, "state_names", None) or model.STATE_NAMES)
+    module = getattr(model, "module", model)
+    rtol = float(getattr(module, "MASS_PIVOT_RTOL", MASS_PIVOT_RTOL))
+    with np.errstate(all="ignore"):
+        bad = mass_pivot_failure(np.asarray(model.mass_matrix(x[0::2]), dtype=float), rtol)
+    if bad is None:
+        return None
+    j, d, mjj = bad
+    return (f"the mass matrix M(q) is not positive definite at {what}{state_text(names, x)}: pivot {j} "
+            f"({names[2 * j]}) of its Cholesky factorisation is {d:.6g}, not above MASS_PIVOT_RTOL M[{j}, {j}] = "
+            f"{rtol * mjj:.6g}")
+
+
+def _validity_error(model, x, column: int | None) -> ModelValidityError:
+    """The ModelValidityError of a C call that returned MODEL_MASS_NOT_PD at the state *x*."""
+    where = "" if column is None else f" (column {column} of the batch)"
+    cause = mass_cause(model, x)
+    if cause is None:  # the Python pivots pass where C's failed: rounding at the threshold
+        names = tuple(model.STATE_NAMES)
+        cause = f"the mass matrix M(q) is not positive definite at {state_text(names, x)}"
+    head, sep, tail = cause.partition(": pivot")
+    exc = ModelValidityError(head + where + sep + tail, state=np.array(x, dtype=float))
+    exc.column = column
+    return exc
 
 
 def _ptr(a: np.ndarray):
@@ -59,10 +155,10 @@ class CModule:
         self._ns, self._nq = ns, nq
         self._cf = lib[f"{name}_f"]
         self._cf.argtypes = [_DOUBLE_P, ctypes.c_double, _DOUBLE_P]
-        self._cf.restype = None
+        self._cf.restype = ctypes.c_int
         self._csdc = lib[f"{name}_sdc"]
         self._csdc.argtypes = [_DOUBLE_P, ctypes.c_double, _DOUBLE_P, _DOUBLE_P]
-        self._csdc.restype = None
+        self._csdc.restype = ctypes.c_int
         self._cmass = lib[f"{name}_mass_matrix"]
         self._cmass.argtypes = [_DOUBLE_P, _DOUBLE_P]
         self._cmass.restype = None
@@ -75,10 +171,10 @@ class CModule:
         self._has_extras = hasattr(numpy_module, "jacobian")
         if self._has_extras:
             p2 = [_DOUBLE_P, _DOUBLE_P]
-            for what, args, res in (("jacobian", [_DOUBLE_P, ctypes.c_double, *p2], None),
-                                    ("linearize", [_DOUBLE_P, ctypes.c_double, *p2], None),
+            for what, args, res in (("jacobian", [_DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
+                                    ("linearize", [_DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
                                     ("equilibrium", [ctypes.c_double, _DOUBLE_P, _DOUBLE_P], ctypes.c_int),
-                                    ("sdc_about", [_DOUBLE_P, _DOUBLE_P, ctypes.c_double, *p2], None),
+                                    ("sdc_about", [_DOUBLE_P, _DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
                                     ("tip_position", p2, None), ("damping", [_DOUBLE_P], None)):
                 fn = lib[f"{name}_{what}"]
                 fn.argtypes = args
@@ -94,22 +190,32 @@ class CModule:
             return x, [np.ascontiguousarray(x)]
         return x, [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
 
+    def _status(self, status: int, x: np.ndarray, k: int, batch: bool, *outs: np.ndarray) -> None:
+        """Act on the status of a C call at the column *k* of *x*: raise for MASS_NOT_PD; NaN outputs for
+        NAN_INPUT / NONFINITE_RESULT (the NumPy module's result there)."""
+        if status == MODEL_OK:
+            return
+        if status == MODEL_MASS_NOT_PD:
+            raise _validity_error(self, x[:, k] if batch else x, k if batch else None)
+        for o in outs:
+            o[k] = np.nan
+
     def f(self, x, u=0.0):
-        """f(x) + g(x) u in C; see the NumPy module."""
+        """f(x) + g(x) u in C; see the NumPy module (ModelValidityError where M(q) is not positive definite)."""
         x, cols = self._columns(x, self._ns)
         us = np.broadcast_to(np.asarray(u, dtype=float), (len(cols),))
         out = np.empty((len(cols), self._ns))
         for k, xk in enumerate(cols):
-            self._cf(_ptr(xk), float(us[k]), _ptr(out[k]))
+            self._status(self._cf(_ptr(xk), float(us[k]), _ptr(out[k])), x, k, x.ndim == 2, out)
         return out[0] if x.ndim == 1 else out.T.copy()
 
     def sdc(self, x, alpha=1.0):
-        """(A(x), B(x)) in C; see the NumPy module."""
+        """(A(x), B(x)) in C; see the NumPy module (ModelValidityError where M(q) is not positive definite)."""
         x, cols = self._columns(x, self._ns)
         A = np.empty((len(cols), self._ns, self._ns))
         B = np.empty((len(cols), self._ns))
         for k, xk in enumerate(cols):
-            self._csdc(_ptr(xk), float(alpha), _ptr(A[k]), _ptr(B[k]))
+            self._status(self._csdc(_ptr(xk), float(alpha), _ptr(A[k]), _ptr(B[k])), x, k, x.ndim == 2, A, B)
         if x.ndim == 1:
             return A[0], B[0]
         return np.moveaxis(A, 0, -1).copy(), B.T.copy()
@@ -147,7 +253,7 @@ class CModule:
         A = np.empty((len(cols), self._ns, self._ns))
         B = np.empty((len(cols), self._ns))
         for k, xk in enumerate(cols):
-            fn(_ptr(xk), *[a(k) for a in args], _ptr(A[k]), _ptr(B[k]))
+            self._status(fn(_ptr(xk), *[a(k) for a in args], _ptr(A[k]), _ptr(B[k])), x, k, x.ndim == 2, A, B)
         if x.ndim == 1:
             return A[0], B[0]
         return np.moveaxis(A, 0, -1).copy(), B.T.copy()
@@ -165,13 +271,15 @@ class CModule:
             if x0 is not None or u0 != 0.0:
                 self._require_extras("linearize(x0, u0)")
             return self.sdc(np.zeros(self._ns))
-        A = np.empty((self._ns, self._ns))
-        B = np.empty(self._ns)
+        A = np.empty((1, self._ns, self._ns))
+        B = np.empty((1, self._ns))
         if x0 is None:
-            self._c_linearize(None, float(u0), _ptr(A), _ptr(B))
+            self._status(self._c_linearize(None, float(u0), _ptr(A[0]), _ptr(B[0])), np.zeros(self._ns), 0, False,
+                         A, B)
         else:
             x0 = np.ascontiguousarray(finite_state(x0, self._ns))
-            self._c_linearize(_ptr(x0), float(u0), _ptr(A), _ptr(B))
+            self._status(self._c_linearize(_ptr(x0), float(u0), _ptr(A[0]), _ptr(B[0])), x0, 0, False, A, B)
+        A, B = A[0], B[0]
         if not hasattr(self._np, "Linearization"):  # generated before issue 12
             return A, B
         C = self._np.output_matrix()
@@ -277,6 +385,8 @@ class CChainModule:
 
     _BOUND = ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix", "equilibrium", "mode_shapes",
               "deflection", "Linearization")
+    #: the C functions that solve with M(q) and return a NAME_MODEL_* status
+    _SOLVING = ("f", "g", "sdc", "jacobian")
 
     def __init__(self, folder: Path, name: str, numpy_module: Any):
         from flmgen.contract import CHAIN_EXTRAS
@@ -302,7 +412,7 @@ class CChainModule:
         for what, args in sigs.items():
             fn = lib[f"{name}_{what}"]
             fn.argtypes = args
-            fn.restype = None
+            fn.restype = ctypes.c_int if what in self._SOLVING else None
             self._c[what] = fn
         self._energy = lib[f"{name}_energy"]
         self._energy.argtypes = [d]
@@ -331,7 +441,13 @@ class CChainModule:
         x, cols = self._cols(x, size or self._ns)
         outs = [np.empty((len(cols),) + s) for s in shapes]
         for k, xk in enumerate(cols):
-            self._c[what](_ptr(xk), *[a(k) for a in args], *[_ptr(o[k]) for o in outs])
+            status = self._c[what](_ptr(xk), *[a(k) for a in args], *[_ptr(o[k]) for o in outs])
+            if what not in self._SOLVING or status == MODEL_OK:
+                continue
+            if status == MODEL_MASS_NOT_PD:
+                raise _validity_error(self, xk, k if x.ndim == 2 else None)
+            for o in outs:
+                o[k] = np.nan
         if x.ndim == 1:
             res = [o[0] for o in outs]
         else:

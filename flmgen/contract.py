@@ -18,6 +18,18 @@ from typing import Any, Protocol, runtime_checkable
 
 from flmgen.errors import ModelError
 
+#: Relative pivot tolerance of every factorisation of the mass matrix M(q) (the NumPy modules'
+#: ``MASS_PIVOT_RTOL``, the C models' ``NAME_MASS_PIVOT_RTOL``, written from this value). M(q) is
+#: accepted when every pivot ``d_j = M_jj - sum_{k<j} L_jk^2`` of its Cholesky factorisation (before
+#: the square root, j in the order of q) is finite and ``d_j > MASS_PIVOT_RTOL * M_jj``. With
+#: ``C = D^-1/2 M D^-1/2`` (D = diag M), ``d_j / M_jj = 1 / (C_{1:j,1:j}^-1)_jj`` lies between
+#: ``lambda_min(C)`` and 1, so every M with ``cond(C) < 1e10`` passes and every rejected M has
+#: ``cond(C) >= 1e10`` (a solve with it keeps fewer than 6 of the 16 digits); the rounding of the pivots,
+#: about ``n eps M_jj`` (< 3e-15 M_jj for n <= 13), is five orders below the threshold, so the verdict
+#: does not depend on the platform. Outside, the state has left the model's validity region
+#: (:class:`flmgen.errors.ModelValidityError`).
+MASS_PIVOT_RTOL = 1e-10
+
 #: Constants every model module defines, with their types.
 CONSTANTS: dict[str, type] = {
     "N_MODES": int,

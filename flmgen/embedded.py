@@ -10,7 +10,9 @@ The contract of the C steps (written in ``NAME_sdre.h``):
 
 * status codes (:data:`STATUS`): OK 0, HELD 1, INITIAL 2, NO_GAIN 3, FAILED 4,
   NAN_INPUT 5, BAD_CONFIG 6, BAD_ARGUMENT 7, NULL_ARGUMENT 8, UNINITIALISED 9,
-  NONFINITE_RESULT 10;
+  NONFINITE_RESULT 10, MASS_NOT_PD 11 (a model call of the step -- ``NAME_sdc`` at the
+  state, ``NAME_f`` in the filter's RK4 stages, ... -- reported that M(q) is not positive
+  definite: the state left the model's validity region);
 * safe values: nothing non-finite is ever written; on any status other than
   OK / HELD / INITIAL the torque is ``u = 0``, the filter derivative
   ``xhat_dot = 0`` and a filter step returns the estimate unchanged;
@@ -52,7 +54,7 @@ _DP = ctypes.POINTER(ctypes.c_double)
 #: status codes of the embedded steps (``NAME_STEP_*``), checked against the C names on load
 STATUS: dict[str, int] = {"OK": 0, "HELD": 1, "INITIAL": 2, "NO_GAIN": 3, "FAILED": 4, "NAN_INPUT": 5,
                           "BAD_CONFIG": 6, "BAD_ARGUMENT": 7, "NULL_ARGUMENT": 8, "UNINITIALISED": 9,
-                          "NONFINITE_RESULT": 10}
+                          "NONFINITE_RESULT": 10, "MASS_NOT_PD": 11}
 STATUS_NAMES: dict[int, str] = {v: k for k, v in STATUS.items()}
 #: statuses with which a gain was applied
 GAIN_APPLIED = (STATUS["OK"], STATUS["HELD"], STATUS["INITIAL"])

@@ -9,6 +9,13 @@ attributes and functions under snake-case names.
 Backends plug in through :data:`BACKENDS`: a backend is a callable
 ``(folder: Path, name: str) -> module-like`` returning an object that follows
 :class:`flmgen.contract.ModelModule`.
+
+The functions that solve with M(q) (``f``, ``g``, ``sdc``, ``sdc_about``, ``jacobian``,
+``linearize``) raise :class:`flmgen.errors.ModelValidityError` (``.state``) where M(q) is not
+positive definite (the state left the model's validity region; the test of
+:data:`flmgen.contract.MASS_PIVOT_RTOL`), on both backends: the NumPy module raises it directly
+(its own class is bound to a subclass of flmgen's when :mod:`flmgen.modimport` imports it), the
+C backend turns ``NAME_MODEL_MASS_NOT_PD`` into it.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from flmgen.contract import check_module
-from flmgen.errors import ModelError
+from flmgen.errors import ModelError, ModelValidityError
 from flmgen.modimport import import_numpy_module
 
 #: The special name that loads the paper's printed model (``flmgen.paper.model``).
@@ -310,7 +317,7 @@ class Model:
 
         Evaluates ``f`` and ``A, B = sdc(x)`` at *samples* seeded random states
         and again with ``theta`` shifted by several values (skipping a state where ``f`` is
-        not finite, outside the model's validity); any relative change
+        not finite or raises ModelValidityError, outside the model's validity); any relative change
         above *rtol* means theta enters the dynamics, in which case regulating
         ``x - x_ref`` (the SDRE tracking law) is not exact.
         """
@@ -321,16 +328,22 @@ class Model:
         for _ in range(samples):
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
             u = float(rng.uniform(-1.0, 1.0)) if self.n_inputs == 1 else rng.uniform(-1.0, 1.0, self.n_inputs)
-            f0 = self.f(x, u)
-            if not np.all(np.isfinite(f0)):
+            try:
+                f0 = self.f(x, u)
+                a0, b0 = self.sdc(x)
+                shifted = []
+                for shift in (0.7, -2.3, 10.0):
+                    xs = x.copy()
+                    xs[0] += shift
+                    shifted.append((self.f(xs, u), *self.sdc(xs)))
+            except ModelValidityError:
                 # outside the model's validity (with foreshortening the second-order kinetic energy
                 # is positive definite only for moderate deflections): no evidence either way
                 continue
-            a0, b0 = self.sdc(x)
-            for shift in (0.7, -2.3, 10.0):
-                xs = x.copy()
-                xs[0] += shift
-                for ref, new in ((f0, self.f(xs, u)), (a0, self.sdc(xs)[0]), (b0, self.sdc(xs)[1])):
+            if not np.all(np.isfinite(f0)):
+                continue
+            for fs, as_, bs in shifted:
+                for ref, new in ((f0, fs), (a0, as_), (b0, bs)):
                     tol = rtol * (1.0 + np.max(np.abs(ref)))
                     if not np.all(np.abs(np.asarray(new) - ref) <= tol):
                         return True

@@ -2,6 +2,14 @@
 
 Shared by :mod:`flmgen.model` (the ``numpy`` backend) and :mod:`flmgen.cmodel`
 (which takes constants and the functions without a C version from it).
+
+A generated module imports numpy only, so it defines its own ``ModelValidityError``
+(the state left the model's validity region: M(q) is not positive definite). On import
+that name in the module is bound to a subclass of both the module's class and
+:class:`flmgen.errors.ModelValidityError`, which the module's functions then raise: every
+caller inside flmgen (:class:`flmgen.model.Model`, the loops, the bound functions of
+:mod:`flmgen.cmodel` and :mod:`flmgen.paramloop`) gets flmgen's error with no wrapper on the
+hot path, and code that catches the module's own class still does.
 """
 
 from __future__ import annotations
@@ -12,7 +20,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from flmgen.errors import ModelError
+from flmgen.errors import ModelError, ModelValidityError
 
 
 def import_numpy_module(folder: Path, name: str) -> ModuleType:
@@ -32,5 +40,16 @@ def import_numpy_module(folder: Path, name: str) -> ModuleType:
         spec.loader.exec_module(module)
     except Exception as exc:  # a broken generated file: report which one
         raise ModelError(f"importing {source} failed: {type(exc).__name__}: {exc}") from exc
+    _bind_validity_error(module)
     sys.modules[modname] = module
     return module
+
+
+def _bind_validity_error(module: ModuleType) -> None:
+    """Make *module* raise a subclass of its ``ModelValidityError`` and of flmgen's (see the module docstring)."""
+    own = getattr(module, "ModelValidityError", None)
+    if not (isinstance(own, type) and issubclass(own, Exception)) or issubclass(own, ModelValidityError):
+        return
+    module.ModelValidityError = type("ModelValidityError", (ModelValidityError, own),
+                                     {"__module__": module.__name__, "__qualname__": "ModelValidityError",
+                                      "__doc__": own.__doc__})

@@ -157,31 +157,41 @@ C_WRAPPER = r"""
 
 static const int PAIR_P[2][6] = {{0, 1, 4, 5, 6, 7}, {2, 3, 8, 9, 10, 11}};
 
-void pair_f(const double x[12], const double u[2], double xdot[12])
+/* the status of a pair call: the first failing link's (flm2's codes, which pair.h repeats) */
+int pair_f(const double x[12], const double u[2], double xdot[12])
 {
     double s[6], d[6];
-    int l, i;
+    int l, i, sl, st = 0;
     for (l = 0; l < 2; ++l) {
         for (i = 0; i < 6; ++i) s[i] = x[PAIR_P[l][i]];
-        flm2_f(s, u[l], d);
+        sl = flm2_f(s, u[l], d);
+        if (st == 0) st = sl;
         for (i = 0; i < 6; ++i) xdot[PAIR_P[l][i]] = d[i];
     }
+    if (st != 0)
+        for (i = 0; i < 12; ++i) xdot[i] = 0.0;
+    return st;
 }
 
-void pair_sdc(const double x[12], double alpha, double A[144], double B[24])
+int pair_sdc(const double x[12], double alpha, double A[144], double B[24])
 {
     double s[6], a[36], b[6];
-    int l, i, j;
+    int l, i, j, st = 0;
     for (i = 0; i < 144; ++i) A[i] = 0.0;
     for (i = 0; i < 24; ++i) B[i] = 0.0;
-    for (l = 0; l < 2; ++l) {
+    for (l = 0; l < 2 && st == 0; ++l) {
         for (i = 0; i < 6; ++i) s[i] = x[PAIR_P[l][i]];
-        flm2_sdc(s, alpha, a, b);
+        st = flm2_sdc(s, alpha, a, b);
         for (i = 0; i < 6; ++i) {
             for (j = 0; j < 6; ++j) A[PAIR_P[l][i] * 12 + PAIR_P[l][j]] = a[i * 6 + j];
             B[PAIR_P[l][i] * 2 + l] = b[i];
         }
     }
+    if (st != 0) {
+        for (i = 0; i < 144; ++i) A[i] = 0.0;
+        for (i = 0; i < 24; ++i) B[i] = 0.0;
+    }
+    return st;
 }
 """
 
@@ -191,8 +201,12 @@ C_HEADER = """/* pair.h -- two flm2 side by side, chain signatures (tests/pair_m
 #define PAIR_N_STATES 12
 #define PAIR_N_INPUTS 2
 #define PAIR_N_LINKS 2
-void pair_f(const double x[12], const double u[2], double xdot[12]);
-void pair_sdc(const double x[12], double alpha, double A[144], double B[24]);
+#define PAIR_MODEL_OK 0
+#define PAIR_MODEL_MASS_NOT_PD 1
+#define PAIR_MODEL_NAN_INPUT 2
+#define PAIR_MODEL_NONFINITE_RESULT 3
+int pair_f(const double x[12], const double u[2], double xdot[12]);
+int pair_sdc(const double x[12], double alpha, double A[144], double B[24]);
 int pair_chol_factor(int n, const double *A, double *L);
 void pair_chol_solve(int n, const double *L, double *B, int nrhs);
 #endif

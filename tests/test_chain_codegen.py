@@ -103,8 +103,8 @@ def test_c_compiles_strictly_and_header_carries_the_link_table():
     folder = derived("arm3", ARM3)
     build_shared([folder / "arm3.c"], "arm3strict", flags=STRICT_FLAGS, symbols=("arm3_f", "arm3_jacobian"))
     header = (folder / "arm3.h").read_text()
-    for text in ("void arm3_f(const double x[12], const double u[3], double xdot[12]);",
-                 "void arm3_g(const double x[12], double G[36]);", "#define arm3_N_INPUTS 3",
+    for text in ("int arm3_f(const double x[12], const double u[3], double xdot[12]);",
+                 "int arm3_g(const double x[12], double G[36]);", "#define arm3_N_INPUTS 3",
                  "link 2: L = 0.4 m", "joint mass 0.3 kg", "flmgen derive --from arm3/model.json"):
         assert text in header, text
 

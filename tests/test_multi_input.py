@@ -350,7 +350,8 @@ def harness(request, pair_folder, tmp_path_factory):
         pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
     name = request.param
     folder = pair_folder if name == "pair" else GENERATED / name
-    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"', "-DH_NU=2")
+    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
+             f'-DH_MODEL_H="{name}.h"', "-DH_NU=2")
     return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
                             f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
 
@@ -447,7 +448,7 @@ def test_the_two_input_step_compiles_cleanly_with_warnings_as_errors(pair_folder
     from flmgen.cbuild import build_shared
 
     build_shared([pair_folder / "pair.c", pair_folder / "pair_sdre.c"], "pair_strict",
-                 flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"), include_dirs=[pair_folder],
+                 flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic"), include_dirs=[pair_folder],
                  symbols=("pair_sdre_control",))
     assert ctypes.sizeof(ctypes.c_double) == 8
 

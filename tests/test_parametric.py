@@ -365,7 +365,7 @@ def test_parametric_step_under_sanitizers(models, tmp_path):
     src.write_text(re.sub(r"\bP(?=[_.])", name, _HARNESS))
     exe = tmp_path / "h"
     cmd = [cc, "-std=c99", "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-Wall",
-           "-Wextra", "-Werror", "-pedantic", f"-I{folder}", str(src), str(folder / f"{name}.c"),
+           "-Wextra", "-Wshadow", "-Werror", "-pedantic", f"-I{folder}", str(src), str(folder / f"{name}.c"),
            str(folder / f"{name}_sdre.c"), "-lm", "-o", str(exe)]
     build = subprocess.run(cmd, capture_output=True, text=True)
     if build.returncode != 0 and "sanitize" in build.stderr:

@@ -220,11 +220,14 @@ def test_plain_model_bit_identical_to_before(tmp_path, name, shapes):
     # linearize() now returns Linearization(A, B (NS, 1), C, D) (issue 12): A, B unchanged
     lin_old, lin_new = old.linearize(), new.linearize()
     assert np.array_equal(lin_old[0], lin_new.A) and np.array_equal(lin_old[1], lin_new.B[:, 0])
-    # the module changes only by additions
+    # the module changes only by additions (and _solve, which now also takes the states for the pivot test
+    # of M(q): the numbers above are unchanged)
     old_lines, new_lines = old_text.splitlines(), (res.folder / f"{name}.py").read_text().splitlines()
     removed = set(old_lines) - set(new_lines)
     assert all("hash" in line.lower() or "fingerprint" in line.lower() or "linearize" in line
                or "Jacobians of f + g u at the origin" in line or "return sdc(np.zeros(N_STATES))" in line
+               or "_solve(M, " in line or line in ("def _solve(M, b):", '    """Solve M z = b for one (n, n) M or a '
+                                                   'batch (n, n, K); b is (n, ...) likewise."""')
                for line in removed), removed
 
 

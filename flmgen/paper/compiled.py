@@ -16,7 +16,12 @@ The C text is produced from the module's own constants (printed with
 ``repr``, which round-trips every double), following ``_f_one`` and
 ``_sdc_one`` operation for operation; ``tests/test_paper_compiled.py``
 checks it against the NumPy functions and the whole compiled loop against
-the Python sampled loop.
+the Python sampled loop. Like a generated model's, ``paper_f`` and ``paper_sdc``
+return a status (``PAPER_MODEL_*``, the codes of
+:data:`flmgen.derive.emit.MODEL_STATUS`): the inputs are checked, M(d) must pass the
+pivot test of :data:`flmgen.contract.MASS_PIVOT_RTOL` (factorised with its constant
+modal block first, whose pivots pass, the pivot of theta is the Schur complement s(d),
+compared with m11(d)) and the outputs must be finite; otherwise every output is 0.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import hashlib
 import os
 from pathlib import Path
 
+from flmgen.contract import MASS_PIVOT_RTOL
 from flmgen.errors import ModelError
 
 
@@ -42,6 +48,7 @@ def c_source() -> str:
         "S0": float(pm._SCHUR_0), "SD11": pm.M11_D11, "SD22": pm.M11_D22, "SD12": pm.M11_D12,
         "Z11": float(z[1, 1]), "Z12": float(z[1, 2]), "Z21": float(z[2, 1]), "Z22": float(z[2, 2]),
         "U1": float(u[1]), "U2": float(u[2]), "W0": float(w[0]), "W1": float(w[1]), "W2": float(w[2]),
+        "MD0": pm.M11_0, "MD11": pm.M11_D11, "MD22": pm.M11_D22, "MD12": pm.M11_D12,
     }
     defs = "\n".join(f"#define {key} ({float(val)!r})" for key, val in c.items())
     return f"""/* paper.c -- the paper's eq. (10) AS PRINTED (flmgen.paper.model), written by flmgen.paper.compiled.
@@ -55,27 +62,61 @@ def c_source() -> str:
 
 static double schur(double d1, double d2) {{ return S0 + SD11 * d1 * d1 + SD22 * d2 * d2 + SD12 * d1 * d2; }}
 
-void paper_f(const double *x, double u, double *xdot)
+/* 1 if the n values are finite */
+static int all_finite(int n, const double *v)
 {{
-    double td = x[1], d1 = x[2], dd1 = x[3], d2 = x[4], dd2 = x[5], t2 = td * td;
-    double r0 = u - td * (d1 * (P00 * dd1 + P01 * dd2) + d2 * (P10 * dd1 + P11 * dd2));
-    double r1 = t2 * (Q00 * d1 + Q01 * d2) - K11 * d1 - K12 * d2;
-    double r2 = t2 * (Q10 * d1 + Q11 * d2) - K21 * d1 - K22 * d2;
-    double wr = (W0 * r0 + W1 * r1 + W2 * r2) / schur(d1, d2);
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}}
+
+/* every output 0.0 (a failed call); returns status */
+static int safe_out(double *a, int na, double *b, int nb, int status)
+{{
+    int i;
+    for (i = 0; i < na; ++i) a[i] = 0.0;
+    for (i = 0; i < nb; ++i) b[i] = 0.0;
+    return status;
+}}
+
+/* The pivot test of M(d): the pivot of theta after the constant modal block is s, against m11(d). */
+static int pivot_ok(double d1, double d2, double s)
+{{
+    const double m11 = MD0 + MD11 * d1 * d1 + MD22 * d2 * d2 + MD12 * d1 * d2;
+    return s > PAPER_MASS_PIVOT_RTOL * m11 && s < HUGE_VAL;
+}}
+
+int paper_f(const double *x, double u, double *xdot)
+{{
+    double td, d1, dd1, d2, dd2, t2, r0, r1, r2, s, wr;
+    if (!all_finite(6, x) || !isfinite(u)) return safe_out(xdot, 6, xdot, 0, PAPER_MODEL_NAN_INPUT);
+    td = x[1], d1 = x[2], dd1 = x[3], d2 = x[4], dd2 = x[5], t2 = td * td;
+    r0 = u - td * (d1 * (P00 * dd1 + P01 * dd2) + d2 * (P10 * dd1 + P11 * dd2));
+    r1 = t2 * (Q00 * d1 + Q01 * d2) - K11 * d1 - K12 * d2;
+    r2 = t2 * (Q10 * d1 + Q11 * d2) - K21 * d1 - K22 * d2;
+    s = schur(d1, d2);
+    if (!pivot_ok(d1, d2, s)) return safe_out(xdot, 6, xdot, 0, PAPER_MODEL_MASS_NOT_PD);
+    wr = (W0 * r0 + W1 * r1 + W2 * r2) / s;
     xdot[0] = td;
     xdot[1] = wr;
     xdot[2] = dd1;
     xdot[3] = (Z11 * r1 + Z12 * r2) + U1 * wr;
     xdot[4] = dd2;
     xdot[5] = (Z21 * r1 + Z22 * r2) + U2 * wr;
+    if (!all_finite(6, xdot)) return safe_out(xdot, 6, xdot, 0, PAPER_MODEL_NONFINITE_RESULT);
+    return PAPER_MODEL_OK;
 }}
 
-void paper_sdc(const double *x, double alpha, double *A, double *B)
+int paper_sdc(const double *x, double alpha, double *A, double *B)
 {{
-    double td = x[1], d1 = x[2], dd1 = x[3], d2 = x[4], dd2 = x[5];
-    double w = -(1.0 - 0.5 * alpha) * td, s = schur(d1, d2);
+    double td, d1, dd1, d2, dd2, w, s;
     double F[3][7] = {{{{0}}}};
     int i, j;
+    if (!all_finite(6, x) || !isfinite(alpha)) return safe_out(A, 36, B, 6, PAPER_MODEL_NAN_INPUT);
+    td = x[1], d1 = x[2], dd1 = x[3], d2 = x[4], dd2 = x[5];
+    w = -(1.0 - 0.5 * alpha) * td, s = schur(d1, d2);
+    if (!pivot_ok(d1, d2, s)) return safe_out(A, 36, B, 6, PAPER_MODEL_MASS_NOT_PD);
     F[0][1] = -0.5 * alpha * (d1 * (P00 * dd1 + P01 * dd2) + d2 * (P10 * dd1 + P11 * dd2));
     F[0][3] = w * (P00 * d1 + P10 * d2);
     F[0][5] = w * (P01 * d1 + P11 * d2);
@@ -99,16 +140,26 @@ void paper_sdc(const double *x, double alpha, double *A, double *B)
             B[0] = 0.0; B[1] = z0; B[2] = 0.0; B[3] = z1; B[4] = 0.0; B[5] = z2;
         }}
     }}
+    if (!all_finite(36, A) || !all_finite(6, B)) return safe_out(A, 36, B, 6, PAPER_MODEL_NONFINITE_RESULT);
+    return PAPER_MODEL_OK;
 }}
 """
 
 
-HEADER = """/* paper.h -- the paper's eq. (10) AS PRINTED as C (flmgen.paper.compiled); see paper.c. */
+def header() -> str:
+    """``paper.h``: the signatures, the ``PAPER_MODEL_*`` codes (those of a generated model) and the tolerance."""
+    from flmgen.derive.emit import MODEL_STATUS
+
+    codes = "".join(f"#define PAPER_MODEL_{name} {code}\n" for code, name, _ in MODEL_STATUS)
+    return f"""/* paper.h -- the paper's eq. (10) AS PRINTED as C (flmgen.paper.compiled); see paper.c.
+ * paper_f and paper_sdc return PAPER_MODEL_OK, or (every output 0.0) PAPER_MODEL_MASS_NOT_PD (M(d) fails
+ * the pivot test of PAPER_MASS_PIVOT_RTOL), PAPER_MODEL_NAN_INPUT or PAPER_MODEL_NONFINITE_RESULT. */
 #ifndef PAPER_H
 #define PAPER_H
 #define PAPER_N_STATES 6
-void paper_f(const double *x, double u, double *xdot);
-void paper_sdc(const double *x, double alpha, double *A, double *B);
+{codes}#define PAPER_MASS_PIVOT_RTOL {MASS_PIVOT_RTOL!r}
+int paper_f(const double *x, double u, double *xdot);
+int paper_sdc(const double *x, double alpha, double *A, double *B);
 int paper_chol_factor(int n, const double *A, double *L);
 void paper_chol_solve(int n, const double *L, double *B, int nrhs);
 #endif
@@ -133,7 +184,7 @@ def source_files() -> dict[str, str]:
     from flmgen.derive.emit import render_embedded_step
 
     desc = _description()
-    files = {"paper.c": c_source(), "paper.h": HEADER, "model.json": json.dumps(desc, sort_keys=True, indent=1) + "\n"}
+    files = {"paper.c": c_source(), "paper.h": header(), "model.json": json.dumps(desc, sort_keys=True, indent=1) + "\n"}
     files.update(render_embedded_step(desc))
     return files
 
