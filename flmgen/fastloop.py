@@ -35,6 +35,14 @@ Several inputs (a chain, :mod:`flmgen.layout`): the driver is compiled with
 the sensor values, as the Python loop draws them) and ``Run.u`` (K, NU) are per
 joint, and the envelope covers every joint angle and every link's modes.
 
+A stage of the plant's RK4 where ``NAME_f`` reports that M(q) is not positive definite, or a
+controller or filter step returning ``MASS_NOT_PD``, stops the run with
+:class:`flmgen.errors.ModelValidityError` ("the state left the model's validity region at
+t = ... s (...)"), with ``.t`` (s), ``.state`` (the failing RK4 stage; for a step the state or
+estimate it was given) and ``.partial``. Every stop (divergence, CARE failure, validity) carries
+``.partial``: the :class:`flmgen.loops.Run` of the rows recorded up to the stop (the same fields
+as a full run, truncated; ``stats`` holds the counters and ``stopped_at_s``, no pointwise checks).
+
 Pointwise controllability / observability checks are evaluated afterwards in
 Python on the recorded estimates (every ``check_every_s``), not inside the loop;
 their gains come from the same embedded step on a fresh workspace, outside the
@@ -52,8 +60,9 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.checks import PointwiseChecks
+from flmgen.cmodel import mass_cause, state_text
 from flmgen.embedded import STATUS, STATUS_NAMES, EmbeddedSDRE, load_library
-from flmgen.errors import ModelError, ParameterError, SimulationError
+from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
 from flmgen.layout import model_layout
 from flmgen.loops import LoopOptions, Run
@@ -73,8 +82,12 @@ class _Config(ctypes.Structure):
 
 
 class _Output(ctypes.Structure):
-    _fields_ = [("t", _DP), ("u", _DP), ("x", _DP), ("xhat", _DP), ("y", _DP),
-                ("stop", ctypes.c_int), ("step_status", ctypes.c_int), ("stop_at", _D)]
+    _fields_ = [("t", _DP), ("u", _DP), ("x", _DP), ("xhat", _DP), ("y", _DP), ("stop_x", _DP), ("step_x", _DP),
+                ("stop", ctypes.c_int), ("step_status", ctypes.c_int), ("stop_at", _D), ("n_recorded", ctypes.c_int)]
+
+
+#: stop codes of fl_run (flmgen/csrc/fastloop.c)
+STOP_DIVERGED, STOP_ESTIMATE_DIVERGED, STOP_CONTROLLER, STOP_FILTER, STOP_MASS_NOT_PD = 1, 2, 3, 4, 5
 
 
 _LOOPS: dict = {}
@@ -153,8 +166,12 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
         The model has no generated C folder.
     ParameterError
         A setting the compiled path cannot represent (the message says what to use).
+    ModelValidityError
+        The state left the model's validity region (M(q) not positive definite): ``.t``, ``.state``,
+        ``.partial`` (see the module docstring).
     SimulationError
-        Divergence, a CARE failure with fallback "raise", or no gain to hold.
+        Divergence, a CARE failure with fallback "raise", or no gain to hold; ``.partial`` the rows
+        recorded up to the stop.
     """
     opts = options
     if model.folder is None:
@@ -225,7 +242,8 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     x = np.empty((n_rec, ns))
     xh = np.empty((n_rec, ns)) if has_f else np.empty((1, ns))
     y = np.empty((n_rec, max(len(idx), 1)))
-    out = _Output(t=_p(t), u=_p(u), x=_p(x), xhat=_p(xh), y=_p(y))
+    stop_x, step_x = np.zeros(ns), np.zeros(ns)
+    out = _Output(t=_p(t), u=_p(u), x=_p(x), xhat=_p(xh), y=_p(y), stop_x=_p(stop_x), step_x=_p(step_x))
     wall0 = time.perf_counter()
     code = lib.lib.fl_run(ctypes.byref(cfg), ctypes.byref(scfg), ctypes.byref(kcfg), emb.sdre_ws, emb.kf_ws,
                           ctypes.byref(out))
@@ -233,8 +251,6 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     del keep
     if progress is not None:
         progress(1.0)
-    if code:
-        _raise_stop(code, out, opts, regulator.fallback if code != 4 else estimator.fallback)
     st = emb.stats()
     stats = {k: v for k, v in st.items() if has_f or not k.startswith("filter_")}
     eqs = ("sdre", "filter") if has_f else ("sdre",)
@@ -243,6 +259,14 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     stats["care_fallbacks"] = sum(st[f"{e}_care_{k}"] for e in eqs for k in ("held", "initial", "regularized",
                                                                               "retried"))
     stats["solver"] = "fast (C closed loop on NAME_sdre.c)" + (" + scipy retry" if scipy_retry else "")
+    if code:
+        k = int(out.n_recorded)
+        partial = Run(case=case, loop="sampled-c", t=t[:k].copy(), u=u[:k].copy(), x=x[:k].copy(), x_ref=x_ref,
+                      state_names=tuple(model.state_names), xhat=xh[:k].copy() if has_f else None,
+                      y=y[:k, : len(idx)].copy() if has_f else None, measured=tuple(int(i) for i in idx),
+                      stats={**stats, "stopped_at_s": float(out.stop_at)}, wall_s=wall)
+        _raise_stop(code, out, opts, regulator.fallback if code != STOP_FILTER else estimator.fallback, model,
+                    stop_x.copy(), step_x.copy(), partial, has_f)
     stats.update(_pointwise_checks(model, emb, scfg, float(regulator.alpha),
                                    np.asarray(estimator.h, dtype=float) if has_f else None,
                                    xh if has_f else x, x_ref, t, opts))
@@ -251,16 +275,45 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                stats=stats, wall_s=wall)
 
 
-def _raise_stop(code: int, out, opts: LoopOptions, fallback: str) -> None:
-    """Raise the error of a stopped run; a SimulationError carries ``kind``: "diverged" (the state or
-    estimate left the envelope or became non-finite) or "care_failed" (no gain to apply)."""
+def _raise_stop(code: int, out, opts: LoopOptions, fallback: str, model, stop_x: np.ndarray, step_x: np.ndarray,
+                partial: Run, estimated: bool) -> None:
+    """Raise the error of a stopped run with ``.partial``; a SimulationError carries ``kind``: "diverged"
+    (the state or estimate left the envelope or became non-finite), "care_failed" (no gain to apply) or
+    "model_invalid" (:class:`ModelValidityError`, the state left the model's validity region)."""
     try:
+        _raise_validity(code, out, model, stop_x, step_x, estimated)
         _raise_stop_message(code, out, opts, fallback)
     except SimulationError as exc:
         status = int(out.step_status)
-        exc.kind = "care_failed" if code in (3, 4) and status in (STATUS["NO_GAIN"], STATUS["FAILED"]) \
-            else "diverged"
+        if isinstance(exc, ModelValidityError):
+            exc.kind = "model_invalid"
+        else:
+            exc.kind = "care_failed" if code in (3, 4) and status in (STATUS["NO_GAIN"], STATUS["FAILED"]) \
+                else "diverged"
+        exc.partial = partial
         raise
+
+
+def _raise_validity(code: int, out, model, stop_x: np.ndarray, step_x: np.ndarray, estimated: bool) -> None:
+    """Raise ModelValidityError for stop 5 (the plant's NAME_f at an RK4 stage *stop_x* of the step from
+    *step_x*) and for a step that returned MASS_NOT_PD (the controller's state is the estimate when the
+    loop has a filter)."""
+    at = float(out.stop_at)
+    if code == STOP_MASS_NOT_PD:
+        where = "" if np.array_equal(stop_x, step_x) else "an RK4 stage, "
+    elif code in (STOP_CONTROLLER, STOP_FILTER) and int(out.step_status) == STATUS["MASS_NOT_PD"]:
+        where = "the estimate " if code == STOP_FILTER or estimated else ""
+    else:
+        return
+    cause = mass_cause(model, stop_x, where)
+    if cause is None:  # the step failed in a filter RK4 stage, not at the state it was given
+        step = "controller" if code == STOP_CONTROLLER else "Kalman filter"
+        cause = (f"the SDRE {step} step met a state where the mass matrix M(q) is not positive definite, "
+                 f"integrating from {where}{state_text(model.state_names, stop_x)}")
+    if code == STOP_MASS_NOT_PD and not np.array_equal(stop_x, step_x):
+        cause += f"; the RK4 step started at {state_text(model.state_names, step_x)}"
+    raise ModelValidityError(f"the state left the model's validity region at t = {at:.6g} s ({cause})",
+                             state=stop_x, t=at)
 
 
 def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str) -> None:

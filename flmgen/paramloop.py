@@ -7,8 +7,10 @@ time. :func:`load` compiles its closed loop once per process (the model's ``NAME
 (:mod:`flmgen.scenario`, metrics from :mod:`flmgen.metrics`) at one parameter set, entirely
 in compiled code: the embedded step's config carries the parameters (``NAME_params``,
 validated on every call) and the plant integrates on the constants it built from them.
-A sample that diverges, whose CARE fails with no gain to hold, or whose parameters are
-invalid returns a status; it never raises.
+A sample that diverges, whose CARE fails with no gain to hold, whose state leaves the
+model's validity region (the mass matrix M(q) is not positive definite: the compiled loop's
+stop of :mod:`flmgen.fastloop`) or whose parameters are invalid returns a status; it never
+raises.
 
 A distributed sweep ships the model folder's *path* to its workers and calls
 ``load(path).run(params, ...)`` there (the cache is per process, keyed by the folder and
@@ -30,13 +32,13 @@ from types import SimpleNamespace
 import numpy as np
 
 from flmgen.contract import CONSTANTS, FUNCTIONS, GENERATED_EXTRAS
-from flmgen.errors import ModelError, ParameterError, SimulationError
+from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
 from flmgen.model import Model
 from flmgen.modimport import import_numpy_module
 from flmgen.scenario import CASES, Scenario, run_case
 
 #: statuses of :meth:`ParamLoop.run`
-STATUSES = ("ok", "diverged", "care_failed", "invalid_params")
+STATUSES = ("ok", "diverged", "care_failed", "model_invalid", "invalid_params")
 #: functions of the parametric NumPy module bound to one parameter set
 _BOUND = tuple(dict.fromkeys((*FUNCTIONS, "g", "jacobian", "equilibrium", "sdc_about", "tip_position",
                               "damping", "mode_shapes", "deflection")))
@@ -178,13 +180,16 @@ class ParamLoop:
         -------
         dict
             ``status``: "ok", "diverged" (state or estimate left the envelope or became non-finite),
-            "care_failed" (a CARE failed with no gain to hold) or "invalid_params";
-            ``message``: "" or why; ``metrics``: ``settling_time`` (s, 2 % band; inf if never),
+            "care_failed" (a CARE failed with no gain to hold), "model_invalid" (the state left the
+            model's validity region: M(q) not positive definite) or "invalid_params"; ``message``: ""
+            or why ("the state left the model's validity region at t = ... s (...)" for
+            "model_invalid"); ``stop``: None, or for a stopped run ``{"t": s or None, "state": NS
+            values or None}``; ``metrics``: ``settling_time`` (s, 2 % band; inf if never),
             ``overshoot`` (%), ``peak_torque`` (N m), ``decay_<k>`` (s, mode k = 1..N; inf if it does
             not decay within the run), ``estimation_rms`` (rad, hub-angle estimate; NaN in the sdre
             case), ``care_failures`` (int; None when the run stopped), ``diverged`` (bool); NaN where a
             stopped run has no value; ``trajectory``: ``{"t" (K,), "x" (K, NS), "u" (K,), "xhat" (K, NS)
-            or None}`` or None.
+            or None}`` or None; for a stopped run the rows recorded up to the stop.
 
         Raises
         ------
@@ -200,22 +205,25 @@ class ParamLoop:
         n = int(self.module.N_MODES)
         if not isinstance(params, dict):
             return {"status": "invalid_params", "message": f"params must be a dict, got {type(params).__name__}",
-                    "metrics": _empty_metrics(n, False), "trajectory": None}
+                    "metrics": _empty_metrics(n, False), "trajectory": None, "stop": None}
         try:
             model = self.model(params)
         except ParameterError as exc:
             return {"status": "invalid_params", "message": str(exc), "metrics": _empty_metrics(n, False),
-                    "trajectory": None}
+                    "trajectory": None, "stop": None}
         try:
             with np.errstate(all="ignore"):
                 run = run_case(model, case, scenario)
+        except ModelValidityError as exc:
+            return {"status": "model_invalid", "message": _validity_message(exc), "metrics": _empty_metrics(n, False),
+                    "trajectory": _trajectory(exc.partial) if keep_trajectory else None, "stop": _stop(exc)}
         except SimulationError as exc:
             kind = getattr(exc, "kind", "diverged")
             return {"status": kind, "message": str(exc), "metrics": _empty_metrics(n, kind == "diverged"),
-                    "trajectory": None}
+                    "trajectory": _trajectory(exc.partial) if keep_trajectory else None, "stop": _stop(exc)}
         except ParameterError as exc:  # the compiled step rejected its configuration (BAD_CONFIG)
             return {"status": "invalid_params", "message": str(exc), "metrics": _empty_metrics(n, False),
-                    "trajectory": None}
+                    "trajectory": None, "stop": None}
         from flmgen.metrics import run_metrics
 
         m = run_metrics(run, model)
@@ -225,9 +233,30 @@ class ParamLoop:
                    "peak_torque": float(m["peak_torque_Nm"]),
                    **{f"decay_{k + 1}": float(v) for k, v in enumerate(decay)},
                    "estimation_rms": float(est), "care_failures": int(m["care_failures"]), "diverged": False}
-        traj = None
-        if keep_trajectory:
-            traj = {"t": run.t.copy(), "x": run.x.copy(), "u": run.u.copy(),
-                    "xhat": None if run.xhat is None else run.xhat.copy()}
-        return {"status": "ok", "message": "", "metrics": metrics, "trajectory": traj}
+        return {"status": "ok", "message": "", "metrics": metrics,
+                "trajectory": _trajectory(run) if keep_trajectory else None, "stop": None}
+
+
+def _trajectory(run) -> dict | None:
+    """The trajectory dict of :meth:`ParamLoop.run` from a Run (None for None)."""
+    if run is None:
+        return None
+    return {"t": run.t.copy(), "x": run.x.copy(), "u": run.u.copy(), "xhat": None if run.xhat is None else run.xhat.copy()}
+
+
+def _stop(exc: SimulationError) -> dict:
+    """``{"t", "state"}`` of a stopped run (None where the loop does not know them)."""
+    t = getattr(exc, "t", None)
+    if t is None and getattr(exc, "partial", None) is not None:
+        t = exc.partial.stats.get("stopped_at_s")
+    state = getattr(exc, "state", None)
+    return {"t": None if t is None else float(t), "state": None if state is None else [float(v) for v in state]}
+
+
+def _validity_message(exc: ModelValidityError) -> str:
+    """The message of a run stopped outside the model's validity region, with its time when the error has one."""
+    text = str(exc)
+    if text.startswith("the state left the model's validity region") or exc.t is None:
+        return text
+    return f"the state left the model's validity region at t = {exc.t:.6g} s ({text})"
 

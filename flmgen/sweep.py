@@ -425,7 +425,7 @@ def _assemble(spec, out, rows, figures, computed, reused, compute_wall, n_worker
                           "trajectory": f"{label}.csv" if trajs[label] is not None else None}
     summary["ranking"] = (f"worst = largest (severity, {spec.rank_by}, modes not decayed, sum of finite decay times, "
                           "peak_torque) among samples that "
-                          "ran (severity: diverged 2, care_failed 1, ok 0; NaN = +inf; ties: lower index); "
+                          "ran (severity: model_invalid 3, diverged 2, care_failed 1, ok 0; NaN = +inf; ties: lower index); "
                           "median = lower median of the ok samples in that order")
     summary["run"] = {"computed_this_run": computed, "reused_from_chunks": reused, "compute_wall_s": compute_wall,
                       "workers": n_workers, "state": state}

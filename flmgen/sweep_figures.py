@@ -24,7 +24,8 @@ import numpy as np
 from flmgen.figures import write_png
 
 DPI = 100
-STATUS_COLORS = {"ok": "C0", "diverged": "C3", "care_failed": "C1", "invalid_params": "C7", "error": "k"}
+STATUS_COLORS = {"ok": "C0", "diverged": "C3", "care_failed": "C1", "model_invalid": "C4", "invalid_params": "C7",
+                 "error": "k"}
 LABELS = {"settling_time": "settling time (s)", "overshoot": "overshoot (%)", "peak_torque": "peak torque (N m)",
           "estimation_rms": "theta estimation rms (rad)", "care_failures": "CARE failures", "diverged": "diverged"}
 

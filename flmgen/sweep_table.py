@@ -2,9 +2,10 @@
 
 Worst and median
 ----------------
-Samples that ran (status ok, diverged, care_failed) are ordered by the key
+Samples that ran (status ok, diverged, care_failed, model_invalid) are ordered by the key
 ``(severity, rank_by, modes not decayed, sum of the finite decay times, peak_torque)``:
-severity 2 for diverged, 1 for care_failed, 0 for ok; "modes not decayed" counts
+severity 3 for model_invalid (the state left the model's validity region), 2 for diverged,
+1 for care_failed, 0 for ok; "modes not decayed" counts
 the ``decay_<k>`` that are +inf (or NaN); a missing or NaN metric counts as
 +inf; ties go to the lower index. So with a run shorter than the settling time
 (every settling_time +inf) the vibration decides. ``rank_by = "decay_max"`` is
@@ -26,8 +27,8 @@ import numpy as np
 
 from flmgen.sweep_spec import SweepSpec
 
-#: sample statuses: the runner's four, and "error" for a runner that raised
-STATUSES = ("ok", "diverged", "care_failed", "invalid_params", "error")
+#: sample statuses: the runner's five, and "error" for a runner that raised
+STATUSES = ("ok", "diverged", "care_failed", "model_invalid", "invalid_params", "error")
 #: the runner's metrics in table order (``decay_<k>`` per mode comes after peak_torque)
 METRIC_ORDER = ("settling_time", "overshoot", "peak_torque", "decay_*", "estimation_rms", "care_failures", "diverged")
 PERCENTILES = (5, 25, 50, 75, 95)
@@ -137,7 +138,7 @@ def column_stats(values: Sequence[float]) -> dict:
     return out
 
 
-_SEVERITY = {"diverged": 2, "care_failed": 1, "ok": 0}
+_SEVERITY = {"model_invalid": 3, "diverged": 2, "care_failed": 1, "ok": 0}
 
 
 def _metric(r: dict, name: str) -> float:
@@ -180,6 +181,7 @@ def summarise(spec: SweepSpec, rows: Sequence[dict]) -> dict:
         "samples": len(rows),
         "counts": counts,
         "failures": {"diverged": counts["diverged"], "care_failed": counts["care_failed"],
+                     "model_invalid": counts["model_invalid"],
                      "invalid_params": counts["invalid_params"], "error": counts["error"],
                      "samples_with_care_failures": sum(1 for v in cf if v > 0),
                      "care_failures_total": float(sum(v for v in cf if math.isfinite(v)))},

@@ -10,7 +10,8 @@
  *   u_k = NAME_sdre_control(xhat_k) every gain_every samples, else
  *         NAME_sdre_control_held (saturated to +-u_max if set);
  *   record; stop at k = n_steps after the gains were computed;
- *   plant: `substeps` RK4 steps of NAME_f with the torque u_k + w_k held;
+ *   plant: `substeps` RK4 steps of NAME_f with the torque u_k + w_k held (a stage
+ *         where NAME_f reports NAME_MODEL_MASS_NOT_PD stops the run: stop 5);
  *   filter: NAME_kf_step(xhat_k, u_k, y_k, h) for the first substep when the
  *         gain is due (one filter CARE at xhat_k), NAME_kf_propagate (held
  *         gain) for the others.
@@ -79,9 +80,14 @@ typedef struct fl_config {
 
 typedef struct fl_output {
     double *t, *u, *x, *xhat, *y; /* records: n_rec, n_rec*NU, n_rec*ns, n_rec*ns, n_rec*p */
-    int stop;        /* 0 finished; 1 plant diverged, 2 estimate diverged, 3 controller step, 4 filter step */
-    int step_status; /* the step status that stopped the loop (stop 3, 4) */
-    double stop_at;  /* s */
+    double *stop_x;  /* NS: the state of the stop (stop 5: the RK4 stage where NAME_f failed; 3: the state
+                      * the controller was given; 4: the estimate; 1, 2: the state, estimate after the sample) */
+    double *step_x;  /* NS: stop 5: the plant state at the start of the failing RK4 step */
+    int stop;        /* 0 finished; 1 plant diverged, 2 estimate diverged, 3 controller step, 4 filter step,
+                      * 5 the plant's NAME_f reported MODEL_MASS_NOT_PD (the state left the model's validity region) */
+    int step_status; /* the step status that stopped the loop (stop 3, 4), the model status (stop 5) */
+    double stop_at;  /* s (stop 5: the time of the failing RK4 stage) */
+    int n_recorded;  /* rows written to the records (the run up to the stop) */
 } fl_output;
 
 int fl_ns(void) { return NS; }
@@ -99,18 +105,36 @@ static int fl_outside(const fl_config *c, const double *x)
     return 0;
 }
 
-static void fl_plant_rk4(fl_mc mc, double *x, const double *u, double h)
+/* One classical RK4 step of the plant; returns the model's status (x unchanged unless OK). On a
+ * failure, bad gets the stage state and *at its time offset in the step (0, h/2, h/2 or h). */
+static int fl_plant_rk4(fl_mc mc, double *x, const double *u, double h, double *bad, double *at)
 {
     double k1[NS], k2[NS], k3[NS], k4[NS], t[NS];
-    int i;
-    FL_F(mc, x, FL_U(u), k1);
+    int i, st;
+    st = FL_F(mc, x, FL_U(u), k1);
+    if (st != FLU(_MODEL_OK)) {
+        for (i = 0; i < NS; ++i) bad[i] = x[i];
+        *at = 0.0;
+        return st;
+    }
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k1[i];
-    FL_F(mc, t, FL_U(u), k2);
-    for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k2[i];
-    FL_F(mc, t, FL_U(u), k3);
-    for (i = 0; i < NS; ++i) t[i] = x[i] + h * k3[i];
-    FL_F(mc, t, FL_U(u), k4);
+    st = FL_F(mc, t, FL_U(u), k2);
+    *at = 0.5 * h;
+    if (st == FLU(_MODEL_OK)) {
+        for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k2[i];
+        st = FL_F(mc, t, FL_U(u), k3);
+    }
+    if (st == FLU(_MODEL_OK)) {
+        for (i = 0; i < NS; ++i) t[i] = x[i] + h * k3[i];
+        st = FL_F(mc, t, FL_U(u), k4);
+        *at = h;
+    }
+    if (st != FLU(_MODEL_OK)) {
+        for (i = 0; i < NS; ++i) bad[i] = t[i];
+        return st;
+    }
     for (i = 0; i < NS; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    return st;
 }
 
 static int fl_gain_applied(int s)
@@ -118,11 +142,13 @@ static int fl_gain_applied(int s)
     return s == FLU(_STEP_OK) || s == FLU(_STEP_HELD) || s == FLU(_STEP_INITIAL);
 }
 
-static int fl_stop(fl_output *o, int stop, int status, double t)
+static int fl_stop(fl_output *o, int stop, int status, double t, const double *state)
 {
+    int i;
     o->stop = stop;
     o->step_status = status;
     o->stop_at = t;
+    for (i = 0; i < NS; ++i) o->stop_x[i] = state[i];
     return stop;
 }
 
@@ -133,10 +159,10 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
     const int p = c->has_filter ? c->p : 0;
     const double h = c->dt / c->substeps;
     const double *noise = c->noise;
-    double x[NS], xh[NS], xn[NS], y[NS];
+    double x[NS], xh[NS], xn[NS], y[NS], bad[NS], at;
     int k, i, j, s, status;
 
-    out->stop = out->step_status = 0;
+    out->stop = out->step_status = out->n_recorded = 0;
     out->stop_at = 0.0;
     for (i = 0; i < NS; ++i) {
         x[i] = c->x0[i];
@@ -149,14 +175,14 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
         for (j = 0; j < FL_NU; ++j) u[j] = w[j] = 0.0;
         for (j = 0; j < p; ++j) y[j] = x[c->idx[j]] + *noise++;
         status = due ? FL(_sdre_control)(sc, est, c->x_ref, sws, u) : FL(_sdre_control_held)(sc, est, c->x_ref, sws, u);
-        if (!fl_gain_applied(status)) return fl_stop(out, 3, status, k * c->dt);
+        if (!fl_gain_applied(status)) return fl_stop(out, 3, status, k * c->dt, est);
         if (c->has_umax)
             for (j = 0; j < FL_NU; ++j) u[j] = u[j] > c->u_max ? c->u_max : (u[j] < -c->u_max ? -c->u_max : u[j]);
         /* the filter gain of this sample (also at the last sample, as the Python loop computes it) */
         if (c->has_filter) {
             status = due ? FL(_kf_step)(kc, xh, FL_U(u), y, h, kws, xn)
                          : FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
-            if (!fl_gain_applied(status)) return fl_stop(out, 4, status, k * c->dt);
+            if (!fl_gain_applied(status)) return fl_stop(out, 4, status, k * c->dt, xh);
         }
         if (k % c->rec_every == 0) {
             const int r = k / c->rec_every;
@@ -167,22 +193,29 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
                 for (i = 0; i < NS; ++i) out->xhat[r * NS + i] = xh[i];
                 for (j = 0; j < p; ++j) out->y[r * p + j] = y[j];
             }
+            out->n_recorded = r + 1;
         }
         if (k == c->n_steps) break;
         if (c->has_torque_noise)
             for (j = 0; j < FL_NU; ++j) w[j] = *noise++;
         for (j = 0; j < FL_NU; ++j) uw[j] = u[j] + w[j];
         for (s = 0; s < c->substeps; ++s) {
-            fl_plant_rk4(FL_MC(sws), x, uw, h);
+            const double t0 = (k + (double)s / c->substeps) * c->dt;
+            status = fl_plant_rk4(FL_MC(sws), x, uw, h, bad, &at);
+            if (status == FLU(_MODEL_MASS_NOT_PD)) {
+                for (i = 0; i < NS; ++i) out->step_x[i] = x[i];
+                return fl_stop(out, 5, status, t0 + at, bad);
+            }
+            if (status != FLU(_MODEL_OK)) return fl_stop(out, 1, 0, (k + 1) * c->dt, bad); /* a non-finite stage */
             if (c->has_filter && s > 0) {
                 status = FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
-                if (!fl_gain_applied(status)) return fl_stop(out, 4, status, (k + (double)s / c->substeps) * c->dt);
+                if (!fl_gain_applied(status)) return fl_stop(out, 4, status, t0, xh);
             }
             if (c->has_filter)
                 for (i = 0; i < NS; ++i) xh[i] = xn[i];
         }
-        if (fl_outside(c, x)) return fl_stop(out, 1, 0, (k + 1) * c->dt);
-        if (c->has_filter && fl_outside(c, xh)) return fl_stop(out, 2, 0, (k + 1) * c->dt);
+        if (fl_outside(c, x)) return fl_stop(out, 1, 0, (k + 1) * c->dt, x);
+        if (c->has_filter && fl_outside(c, xh)) return fl_stop(out, 2, 0, (k + 1) * c->dt, xh);
     }
     return 0;
 }
