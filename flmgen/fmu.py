@@ -46,6 +46,14 @@ generated C and written atomically (temporary file in the output folder, then
     compiled loop stops there. A step that moves ``theta_ref`` between
     communication points solves the CARE again at the same state.
 
+In both, a state where the model reports that M(q) is not positive definite (the state left
+the model's validity region: ``NAME_MODEL_MASS_NOT_PD`` of ``NAME_f`` / ``NAME_jacobian``, or
+``MASS_NOT_PD`` of an embedded step) makes the call (``fmi2GetDerivatives``, ``fmi2GetReal`` of
+a derivative, ``fmi2GetDirectionalDerivative``, ``fmi2DoStep``) return ``fmi2Error``, with a
+message naming the time and the state through the FMU's logger. ``fmi2DoStep`` at a
+``currentCommunicationPoint`` other than the FMU's current time (beyond 1e-6 of the step and
+the rounding of the master's time) is ``fmi2Error`` too, as FMI 2.0 requires.
+
 Both carry ``sources/`` (the wrapper ``IDENT_fmi2.c``, rendered from
 ``templates/fmu_model.c.j2``, the model's C files, and the FMI 2.0 headers
 copied from the installed fmpy package, the standard's own BSD-licensed
