@@ -4,7 +4,9 @@ A harness (tests/csrc/step_harness.c) built with ``-fsanitize=address,undefined
 -fno-sanitize-recover=all`` together with the model's NAME.c and NAME_sdre.c
 reads call records from stdin and checks the contract of NAME_sdre.h on every
 call: a known status, only finite outputs, no applied gain (OK, HELD, INITIAL)
-for a non-finite input, u = 0 / xhat_dot = 0 on failure statuses. The test
+for a non-finite input, u = 0 / xhat_dot = 0 on failure statuses; and the contract
+of NAME.h for NAME_f / NAME_sdc (a known status, finite outputs, all 0 on a failure),
+also at states where the mass matrix is not positive definite. The test
 fails on any sanitizer report (the process aborts) or violation. Skipped, with
 a message, only where the compiler cannot build with the sanitizers.
 """
@@ -34,6 +36,10 @@ SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, DBL_MAX, -DBL_MAX, np.nan, np.inf, -np
             sys.float_info.min / 2, 1e-300)
 GAIN = (10.0, 10.0, 100.0, 10.0, 100.0, 10.0)
 EPS = (1e-8, 1e-6, 1e-4)
+#: the model folder of each harness (set by the fixture)
+FOLDERS: dict = {}
+MODEL_OK, MODEL_MASS_NOT_PD = 0, 1
+STEP_MASS_NOT_PD = 11
 
 
 @pytest.fixture(scope="module", params=["flm2", "flm2_hub", "vertical"])
@@ -50,6 +56,7 @@ def harness(request, tmp_path_factory):
         folder = derive_model(2, params_from_mapping(text, "vertical"), name=name, out_dir=tmp / "gen").folder
     else:
         folder = GENERATED / name
+    FOLDERS[name] = folder
     probe = tmp / "probe.c"
     probe.write_text("int main(void) { return 0; }\n")
     try:
@@ -57,7 +64,8 @@ def harness(request, tmp_path_factory):
         subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
     except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
         pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
-    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"')
+    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
+             f'-DH_MODEL_H="{name}.h"')
     return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
                             f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
 
@@ -168,6 +176,39 @@ def test_sweep_fresh_and_after_a_good_step(harness):
         records += ["5", sdre_rec(0), kf_rec(3), kf_rec(3, p=1), case]  # after good steps (p = 1 last)
     out = _run(harness, records)
     assert out.strip() == f"ok {sum(1 for r in records if r != '5')}"
+
+
+def _model_rec(op, x, v=0.2):
+    return " ".join([str(op)] + [_f(z) for z in (*x, v)])
+
+
+def test_states_where_the_mass_matrix_is_not_positive_definite(harness, request):
+    """At a deflection whose square overflows (every model), and for the vertical model (payload,
+    foreshortening) at a moderate one where numpy.linalg.eigvalsh finds M(q) indefinite: NAME_f and
+    NAME_sdc return MODEL_MASS_NOT_PD with zero outputs, the steps MASS_NOT_PD with u = 0 and finite outputs."""
+    from conftest import import_generated
+
+    name = request.node.callspec.params["harness"]
+    good = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02])
+    bad = [np.array([0.3, 0.5, 1e200, 0.01, -0.001, 0.02])]
+    if name == "vertical":
+        module = import_generated(FOLDERS[name])
+        for d in np.linspace(0.0, 0.2, 201):
+            x = np.array([0.2, 0.4, 0.0, 0.1, d, -0.3])
+            ev = np.linalg.eigvalsh(module.mass_matrix(x[0::2]))
+            if ev[0] < -1e-3 * ev[-1]:
+                bad.append(x)
+                break
+        assert len(bad) == 2
+    records = [_model_rec(6, good), "8 0", _model_rec(7, good, 1.0), "8 0"]
+    for x in bad:
+        records += [_model_rec(6, x), f"8 {MODEL_MASS_NOT_PD}", _model_rec(7, x, 1.0), f"8 {MODEL_MASS_NOT_PD}",
+                    sdre_rec(0, x=x), f"8 {STEP_MASS_NOT_PD}", "5", sdre_rec(0, x=x), f"8 {STEP_MASS_NOT_PD}"]
+        for op in (2, 3):
+            records += [kf_rec(op, xhat=x), f"8 {STEP_MASS_NOT_PD}"]
+        records += [sdre_rec(0), "8 0"]                                 # a valid state works after it
+    out = _run(harness, records)
+    assert out.strip() == f"ok {sum(1 for r in records if r != '5' and not r.startswith('8 '))}"
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)

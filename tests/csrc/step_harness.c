@@ -3,18 +3,22 @@
  * from stdin and checks the contract of NAME_sdre.h on every call (built by
  * tests/test_sanitizers.py with -fsanitize=address,undefined).
  *
- * Compile with -DH_PREFIX=name -DH_UPREFIX=NAME -DH_SDRE_H='"name_sdre.h"' (and -DH_NU=NU
- * for a model with NU > 1 inputs: r and u are then NU values each).
+ * Compile with -DH_PREFIX=name -DH_UPREFIX=NAME -DH_SDRE_H='"name_sdre.h"' -DH_MODEL_H='"name.h"'
+ * (and -DH_NU=NU for a model with NU > 1 inputs: r and u are then NU values each).
  * Each record starts with an op code:
  *   0 sdre_control, 1 sdre_control_held:
  *       r[NU] alpha weights_on_error fallback eps[3] q0[NS] q2[NS] x[NS] x_ref[NS]
  *   2 kf_derivative, 3 kf_step, 4 kf_propagate:
  *       p alpha noise_on_input w fallback eps[3] H[NS*NS] V[NS*NS] KWKt[NS*NS] xhat[NS] u[NU] y[NS] dt
  *   5 re-initialise both workspaces
+ *   6 NAME_f: x[NS] u[NU]          7 NAME_sdc: x[NS] alpha
+ *       (the model's own contract: a NAME_MODEL_* status, finite outputs, all 0.0 on a failure)
+ *   8 expect: s -- the status of the previous call must be s (a step or model status by its op)
  * y is copied into a heap buffer of exactly p values (1 if p is out of
  * range), so any read past p is caught by AddressSanitizer.
  * Checks: the status is a known code; every output is finite; no status
- * with an applied gain (OK, HELD, INITIAL) when an input is non-finite.
+ * with an applied gain (OK, HELD, INITIAL) when an input is non-finite; u = 0 on
+ * MASS_NOT_PD (the state left the model's validity region) as on every failure.
  * Prints "ok <calls>" and exits 0, or prints the violation and exits 1.
  */
 #include <math.h>
@@ -27,6 +31,7 @@
 #define P(x) H_CAT(H_PREFIX, x)
 #define U(x) H_CAT(H_UPREFIX, x)
 
+#include H_MODEL_H
 #include H_SDRE_H
 
 #define NS P(_SDRE_NS)
@@ -75,6 +80,7 @@ static int finite_n(int n, const double *v)
 }
 
 static long calls;
+static int last_status = -1;
 
 static void fail(const char *what, int op, int status)
 {
@@ -86,6 +92,7 @@ static void check(int op, int status, int inputs_finite, int n_out, const double
 {
     const int applied = status == U(_STEP_OK) || status == U(_STEP_HELD) || status == U(_STEP_INITIAL);
     ++calls;
+    last_status = status;
     if (status < 0 || status >= U(_STEP_N_STATUS)) fail("unknown status", op, status);
     if (!finite_n(n_out, out)) fail("non-finite output", op, status);
     if (applied && !inputs_finite) fail("gain applied to a non-finite input", op, status);
@@ -140,6 +147,25 @@ int main(void)
         } else if (op == 5) {
             P(_sdre_init)(&sws);
             P(_kf_init)(&kws);
+        } else if (op == 6 || op == 7) {
+            double x[NS], u[H_NU], alpha, out[NS * NS + NS * H_NU];
+            int st, i, n = op == 6 ? NS : NS * NS + NS * H_NU;
+            if (!read_n(NS, x) || (op == 6 ? !read_n(H_NU, u) : !read_d(&alpha))) fail("truncated record", op, -1);
+            for (i = 0; i < NS * NS + NS * H_NU; ++i) out[i] = 12345.0;
+            st = op == 6 ? P(_f)(x, H_UARG(u), out) : P(_sdc)(x, alpha, out, out + NS * NS);
+            ++calls;
+            last_status = st;
+            if (st < U(_MODEL_OK) || st > U(_MODEL_NONFINITE_RESULT)) fail("unknown model status", op, st);
+            if (!finite_n(n, out)) fail("non-finite model output", op, st);
+            if (st != U(_MODEL_OK))
+                for (i = 0; i < n; ++i)
+                    if (out[i] != 0.0) fail("model output != 0 on a failure status", op, st);
+            if (st == U(_MODEL_OK) && !(finite_n(NS, x) && (op == 7 ? isfinite(alpha) : finite_n(H_NU, u))))
+                fail("model OK for a non-finite input", op, st);
+        } else if (op == 8) {
+            int want;
+            if (!read_i(&want)) fail("truncated record", op, -1);
+            if (last_status != want) fail("unexpected status", op, last_status);
         } else {
             fail("unknown op", op, -1);
         }
