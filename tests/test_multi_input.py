@@ -335,7 +335,7 @@ def harness(request, pair_folder, tmp_path_factory):
     """The step harness on the pair's step and on the derived two-link chain's (generated/arm2: also 12
     states, 2 torques, the same layout), under ASan + UBSan."""
     from conftest import GENERATED
-    from test_sanitizers import HERE
+    from test_sanitizers import HERE, WARN
 
     from flmgen.cbuild import build_executable
     from flmgen.errors import CompilerError
@@ -350,7 +350,7 @@ def harness(request, pair_folder, tmp_path_factory):
         pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
     name = request.param
     folder = pair_folder if name == "pair" else GENERATED / name
-    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
+    flags = (*SAN, *WARN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
              f'-DH_MODEL_H="{name}.h"', "-DH_NU=2")
     return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
                             f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)

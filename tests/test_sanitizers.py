@@ -31,6 +31,8 @@ HERE = Path(__file__).parent
 NS = 6
 SAN = ("-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
        "-fno-sanitize-recover=all")
+#: the warnings the generated C (and the harness) must compile without
+WARN = ("-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic")
 DBL_MAX = sys.float_info.max
 SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, DBL_MAX, -DBL_MAX, np.nan, np.inf, -np.inf, 5e-324,
             sys.float_info.min / 2, 1e-300)
@@ -64,7 +66,7 @@ def harness(request, tmp_path_factory):
         subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
     except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
         pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
-    flags = (*SAN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
+    flags = (*SAN, *WARN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
              f'-DH_MODEL_H="{name}.h"')
     return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
                             f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
