@@ -182,6 +182,36 @@ def test_numpy_and_c_agree_with_the_eigenvalues(folder, module):
     assert seen[True] > 10 and seen[False] > 10
 
 
+def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states):
+    """Bisect between a valid and an indefinite state to the NumPy verdict's boundary: there M(q) is still
+    positive definite (eigvalsh), rejected by the relative tolerance alone, and the C model draws the
+    boundary between the very same two states (a different tolerance in either would not)."""
+    good, bad = states
+    lib = _lib(folder)
+    out = np.empty(6)
+
+    def at(s):
+        return good + s * (bad - good)
+
+    def numpy_ok(s):
+        try:
+            module.f(at(s), 0.0)
+            return True
+        except module.ModelValidityError:
+            return False
+
+    lo, hi = 0.0, 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        lo, hi = (mid, hi) if numpy_ok(mid) else (lo, mid)
+    assert numpy_ok(lo) and not numpy_ok(hi)
+    assert np.linalg.eigvalsh(module.mass_matrix(at(hi)[0::2]))[0] > 0      # rejected while still PD
+    assert lib.plf_f(_p(at(lo)), ctypes.c_double(0.0), _p(out)) == MODEL_OK
+    assert lib.plf_f(_p(at(hi)), ctypes.c_double(0.0), _p(out)) == MASS_NOT_PD
+
+
 # --- C ------------------------------------------------------------------------------------
 def test_c_functions_return_mass_not_pd_and_zeros(folder, states):
     good, bad = states
