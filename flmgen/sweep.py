@@ -147,6 +147,10 @@ def run_sample(loop, index: int, params: dict, seed: int, options: dict, keep_tr
         if status not in STATUSES:
             raise TypeError(f"the runner returned status {status!r}")
         row = {"status": status, "message": str(res.get("message", "")), "metrics": clean_metrics(res.get("metrics"))}
+        if status == "left_validity":  # the time it stopped at, from the runner's stop record
+            t = (res.get("stop") or {}).get("t")
+            ok = isinstance(t, numbers.Real) and not isinstance(t, bool)
+            row["metrics"] = {**row["metrics"], LEFT_VALIDITY_T: float(t) if ok else math.nan}
         traj = res.get("trajectory") if keep_trajectory else None
     except ModelValidityError as exc:  # the run stopped: its own status, with the time
         t = exc.t if isinstance(exc.t, numbers.Real) and not isinstance(exc.t, bool) else math.nan
