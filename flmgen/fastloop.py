@@ -54,6 +54,7 @@ from __future__ import annotations
 import ctypes
 import json
 import time
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 
@@ -65,7 +66,7 @@ from flmgen.embedded import STATUS, STATUS_NAMES, EmbeddedSDRE, load_library
 from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
 from flmgen.kalman import NO_NOISE
 from flmgen.layout import model_layout
-from flmgen.loops import LoopOptions, Run
+from flmgen.loops import LoopOptions, Run, sampled_divergence_advice
 
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -266,7 +267,9 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                       y=y[:k, : len(idx)].copy() if has_f else None, measured=tuple(int(i) for i in idx),
                       stats={**stats, "stopped_at_s": float(out.stop_at)}, wall_s=wall)
         _raise_stop(code, out, opts, regulator.fallback if code != STOP_FILTER else estimator.fallback, model,
-                    stop_x.copy(), step_x.copy(), partial, has_f)
+                    stop_x.copy(), step_x.copy(), partial, has_f,
+                    lambda: sampled_divergence_advice(model, regulator, estimator, x0, xhat0, x_ref,
+                                                      float(out.stop_at), opts))
     stats.update(_pointwise_checks(model, emb, scfg, float(regulator.alpha),
                                    np.asarray(estimator.h, dtype=float) if has_f else None,
                                    xh if has_f else x, x_ref, t, opts))
@@ -276,13 +279,14 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
 
 
 def _raise_stop(code: int, out, opts: LoopOptions, fallback: str, model, stop_x: np.ndarray, step_x: np.ndarray,
-                partial: Run, estimated: bool) -> None:
+                partial: Run, estimated: bool, advice: Callable[[], str]) -> None:
     """Raise the error of a stopped run with ``.partial``; a SimulationError carries ``kind``: "diverged"
     (the state or estimate left the envelope or became non-finite), "care_failed" (no gain to apply) or
-    "left_validity" (:class:`ModelValidityError`, the state left the model's validity region)."""
+    "left_validity" (:class:`ModelValidityError`, the state left the model's validity region). *advice*
+    gives what a diverged run should change (:func:`flmgen.loops.sampled_divergence_advice`)."""
     try:
         _raise_validity(code, out, model, stop_x, step_x, estimated)
-        _raise_stop_message(code, out, opts, fallback)
+        _raise_stop_message(code, out, opts, fallback, advice)
     except SimulationError as exc:
         status = int(out.step_status)
         if isinstance(exc, ModelValidityError):
@@ -316,15 +320,13 @@ def _raise_validity(code: int, out, model, stop_x: np.ndarray, step_x: np.ndarra
                              state=stop_x, t=at)
 
 
-def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str) -> None:
+def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str, advice: Callable[[], str]) -> None:
     at = float(out.stop_at)
     status = int(out.step_status)
-    diverged = (f"The sampled loop runs at {opts.control_rate_hz:g} Hz; raise the control rate "
-                f"(--control-rate, e.g. {max(10000.0, 2 * opts.control_rate_hz):.0f}).")
     if code in (1, 2):
         what = "the sampled loop" if code == 1 else "the filter estimate"
         raise SimulationError(f"{what} diverged at t = {at:.4g} s (state non-finite or outside the envelope). "
-                              + diverged)
+                              + advice())
     what = "the SDRE Riccati solve" if code == 3 else "the filter Riccati solve"
     if status == STATUS["NO_GAIN"]:
         raise SimulationError(f"{what} failed at t = {at:.4g} s and there is no gain to hold")
@@ -333,7 +335,7 @@ def _raise_stop_message(code: int, out, opts: LoopOptions, fallback: str) -> Non
                               "'regularize' to continue with a held or regularised gain)")
     if status in (STATUS["NAN_INPUT"], STATUS["NONFINITE_RESULT"]):
         raise SimulationError(f"{what} met a non-finite value at t = {at:.4g} s "
-                              f"({STATUS_NAMES[status]}): the loop diverged. " + diverged)
+                              f"({STATUS_NAMES[status]}): the loop diverged. " + advice())
     if status in (STATUS["BAD_CONFIG"], STATUS["BAD_ARGUMENT"]):
         raise ParameterError(f"{what}: the compiled step rejected its configuration ({STATUS_NAMES[status]}): it "
                              "needs R > 0, weights >= 0, finite alpha, V symmetric positive definite, W >= 0 "
