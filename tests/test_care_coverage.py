@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg
+from bounds import care_agreement, care_relative_floor
 
 from flmgen.derive.modes import MAX_MODES, modal_data
 from flmgen.derive.params import ParameterWarning, load_params, params_from_mapping
@@ -183,12 +184,13 @@ def check(label, A, B, Q, R, P, status, Ps, res_s):
             assert closed_loop_max_re(A, B, R, P) < 0, label
         return
     assert status == CareStatus.OK, f"{label}: {status!r}"
+    # OK: care.c's relative residual <= 1e-10; NumPy's evaluation differs by the rounding floor of both
     res_f = relative_residual(A, B, Q, R, P)
-    assert res_f <= max(1e-9, 2 * res_s), f"{label}: residual {res_f:.1e} (scipy {res_s:.1e})"
+    bound = 1e-10 + 2 * care_relative_floor(A, B, Q, R, P)
+    assert res_f <= bound, f"{label}: residual {res_f:.1e} > {bound:.1e} (scipy {res_s:.1e})"
     assert closed_loop_max_re(A, B, R, P) < 0, label
-    # P agrees with scipy's to within what the conditioning allows
-    tol = max(1e-8, 1e3 * np.linalg.cond(Ps) * max(res_f, res_s, 1e-16))
-    assert np.linalg.norm(P - Ps) <= tol * np.linalg.norm(Ps), label
+    # P agrees with scipy's to within what the conditioning allows: residuals over sep(Acl)
+    assert np.linalg.norm(P - Ps) <= care_agreement(A, B, Q, R, P, Ps), label
 
 
 @pytest.mark.parametrize("beam,N", CASES, ids=[f"{b}-N{n}" for b, n in CASES])
@@ -249,7 +251,7 @@ def test_every_input_form_gives_the_same_solution():
     P, status = solve_care(A, B, Q, R)
     assert status == CareStatus.OK
     Ps = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    assert np.allclose(P, Ps, rtol=1e-12, atol=1e-12)
+    assert np.linalg.norm(P - Ps) <= care_agreement(A, B, Q, R, P, Ps)
     forms = [
         (A.tolist(), B.ravel().tolist(), Q.tolist(), 2),  # lists and an int R
         (np.asfortranarray(A), B[:, 0], np.asfortranarray(Q), 2.0),  # non-C-contiguous
@@ -309,6 +311,10 @@ def test_threads_sharing_a_solver_get_correct_results():
     Q, R = np.eye(n), np.eye(2)
     problems = [(A + 0.05 * k * np.eye(n), B, Q, R) for k in range(6)]
     expected = [scipy.linalg.solve_continuous_are(*p) for p in problems]
+    # each thread's P is the single-threaded one (the same C code on the same input), and that
+    # agrees with scipy's to within the conditioning
+    single = [solve_care(*p)[0] for p in problems]
+    tols = [care_agreement(*p, Pk, Ps) for p, Pk, Ps in zip(problems, single, expected)]
     solver = CareSolver()
     errors = []
 
@@ -316,7 +322,7 @@ def test_threads_sharing_a_solver_get_correct_results():
         order = np.random.default_rng(seed).permutation(60) % 6
         for k in order:
             P, status = solver.solve(*problems[k])
-            if status != CareStatus.OK or not np.allclose(P, expected[k], rtol=1e-9, atol=1e-9):
+            if status != CareStatus.OK or not np.linalg.norm(P - expected[k]) <= tols[k]:
                 errors.append((seed, int(k), status))
 
     threads = [threading.Thread(target=work, args=(s,)) for s in range(4)]
@@ -358,4 +364,5 @@ def test_reported_residual_is_relative_residual(tmp_path):
         assert st == CareStatus.OK and info.iterations == 0, name
         rr = relative_residual(A, B, Q, R, P)
         assert 1e-8 < rr < 1e-2, name
-        assert info.residual == pytest.approx(rr, rel=1e-6), name
+        # two evaluations of the same quantity: they differ by at most both rounding floors
+        assert info.residual == pytest.approx(rr, rel=0, abs=2 * care_relative_floor(A, B, Q, R, P)), name

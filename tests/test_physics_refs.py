@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bounds import solve_error
 from physics_refs import (
     CANTILEVER_ROOTS,
     EI,
@@ -20,6 +21,7 @@ from physics_refs import (
     determinant_roots,
     fe_eigenvalues,
     fe_frequencies_hz,
+    fe_matrices,
     fe_ritz_eigenvalues,
     fe_static,
     freq_scale,
@@ -186,16 +188,36 @@ def test_static_sag_of_the_horizontal_link():
     # theta = pi/2: the textbook cantilever under its weight and a tip weight, v(L) = -(q L^4 / 8 + P L^3 / 3) / EI
     L, m_p, g = TABLE1["length"], 0.1, 9.81
     tip_ref = -(RHO_A * g * L**4 / 8 + m_p * g * L**3 / 3) / EI
+
+    def deflection(s):
+        return -(RHO_A * g * (s**4 - 4 * L * s**3 + 6 * L * L * s**2) / 24 + m_p * g * (3 * L * s**2 - s**3) / 6) / EI
+
+    def slope(s):
+        return -(RHO_A * g * (s**3 / 6 - L * s**2 / 2 + L * L * s / 2) + m_p * g * (L * s - s**2 / 2)) / EI
+
+    def tip_tol(n_el):
+        # Hermite cubics are nodally exact for a uniform load: in exact arithmetic the nodal
+        # vector IS the beam's (v, v') at the nodes; the computed tip differs from it only by
+        # the rounding of the solve with K (cond ~ 8e3 at 4 elements, ~ 1e7 at 24), whose
+        # componentwise bound is taken at the tip (the shortening term g cos(pi/2) G~ ~ 1e-16 g G~
+        # adds |K^-1| |g cos(pi/2) G~| |v|). A quadrature or load error would be O(h^4) ~ 1e-6.
+        _, K, G = fe_matrices(n_el, L, RHO_A, EI, lambda s: RHO_A * (L - s) + m_p)
+        K, G = K[2:, 2:], G[2:, 2:]
+        nodes = np.linspace(0.0, L, n_el + 1)[1:]
+        v = np.empty(2 * n_el)
+        v[0::2], v[1::2] = deflection(nodes), slope(nodes)
+        shortening = np.abs(np.linalg.inv(K)) @ (np.abs(g * np.cos(np.pi / 2) * G) @ np.abs(v))
+        return (solve_error(K, v) + shortening)[-2]
+
     rigid_tau = g * (RHO_A * L * L / 2 + m_p * L)
     tip, tau = fe_static(np.pi / 2, g=g, foreshortening=False, n_el=4, tip_mass=m_p)
-    assert tip == pytest.approx(tip_ref, rel=1e-12)  # Hermite cubics are nodally exact for a uniform load
+    assert tip == pytest.approx(tip_ref, rel=0, abs=tip_tol(4))
     assert tau == pytest.approx(rigid_tau, rel=1e-14)  # the sag has no moment arm about a vertical line
     # with the shortening the arm is s - u_f: tau drops by g/2 int (rho A (L - s) + m_p) v'^2
     tip, tau_fs = fe_static(np.pi / 2, g=g, n_el=24, tip_mass=m_p)
-    assert tip == pytest.approx(tip_ref, rel=1e-12)
+    assert tip == pytest.approx(tip_ref, rel=0, abs=tip_tol(24))
     L_s = np.linspace(0, L, 4001)
-    slope = -(RHO_A * g * (L_s**3 / 6 - L * L_s**2 / 2 + L * L * L_s / 2) + m_p * g * (L * L_s - L_s**2 / 2)) / EI
-    drop = g / 2 * np.trapezoid((RHO_A * (L - L_s) + m_p) * slope**2, L_s)
+    drop = g / 2 * np.trapezoid((RHO_A * (L - L_s) + m_p) * slope(L_s) ** 2, L_s)
     assert rigid_tau - tau_fs == pytest.approx(drop, rel=1e-6)
 
 

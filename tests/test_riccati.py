@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from bounds import care_agreement, care_relative_floor
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -51,12 +52,23 @@ def anti_stabilising(A, B, Q, R):
     return -scipy.linalg.solve_continuous_are(-A, np.reshape(B, (len(A), -1)), Q, np.atleast_2d(R))
 
 
+def ok_residual_bound(A, B, Q, R, P):
+    """Largest NumPy-evaluated relative residual of a CareStatus.OK solution.
+
+    OK means care.c's relative residual is <= 1e-10 (CARE_ACCEPT_TOL); NumPy's
+    evaluation of the same quantity differs from care.c's by at most the
+    rounding floor of the two evaluations.
+    """
+    return 1e-10 + 2 * care_relative_floor(A, B, Q, R, P)
+
+
 def check_against_scipy(A, B, Q, R, P, status):
     assert status == CareStatus.OK
     assert P is not None and np.all(np.isfinite(P))
     Ps = scipy.linalg.solve_continuous_are(A, np.reshape(B, (len(A), -1)), Q, np.atleast_2d(R))
-    assert relative_residual(A, B, Q, R, P) < 1e-9
-    assert np.linalg.norm(P - Ps) <= 1e-8 * np.linalg.norm(Ps)
+    assert relative_residual(A, B, Q, R, P) <= ok_residual_bound(A, B, Q, R, P)
+    # both are solutions to within their residuals: they agree to what the CARE's sensitivity 1/sep allows
+    assert np.linalg.norm(P - Ps) <= care_agreement(A, B, Q, R, P, Ps)
     assert np.allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
 
 
@@ -85,17 +97,29 @@ def test_property_matches_scipy(seed, n, q_rank):
     m = int(rng.integers(1, min(n, 3) + 1))
     A, B, Q, R = random_system(rng, n, m, q_rank=q_rank if q_rank and q_rank < n else None)
     P, status = solve_care(A, B, Q, R)
-    Ps = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    # Evaluating the residual in double precision has a floor of about eps * cond(P)
-    # (seen: cond 6e7 gives 1e-9 for scipy's P and ours, while care.c reports 1.5e-13).
-    if np.linalg.cond(Ps) < 1e6:
+    try:
+        Ps = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    except np.linalg.LinAlgError:  # scipy's own failure on a hopeless problem (cond(P) ~ 1e18), kernel-dependent
+        Ps = None
+    # A P is returned exactly when it is certified stabilising (OK, or INACCURATE above 1e-10).
+    assert (P is None) == (status not in (CareStatus.OK, CareStatus.INACCURATE))
+    # Up to cond(P) = 1e6 the solver must succeed and agree with scipy to within the
+    # sensitivity of the CARE; beyond, scipy itself may be inaccurate (the residual
+    # evaluation alone has a floor of about eps * cond(P)) or fail.
+    if Ps is not None and np.linalg.cond(Ps) < 1e6:
         check_against_scipy(A, B, Q, R, P, status)
-    elif P is not None:  # ill-conditioned: scipy itself is inaccurate; be at least as good
-        assert status == CareStatus.OK
-        # (the NumPy evaluation of the residual itself has a rounding floor here)
-        assert relative_residual(A, B, Q, R, P) <= max(1e-8, 3 * relative_residual(A, B, Q, R, Ps))
-    else:  # or fail cleanly when the result cannot be certified
-        assert status == CareStatus.NOT_STABILISABLE
+    elif status == CareStatus.OK:  # ill-conditioned but certified: OK is never a wrong answer
+        assert relative_residual(A, B, Q, R, P) <= ok_residual_bound(A, B, Q, R, P)
+    elif status == CareStatus.INACCURATE:  # certified, honestly flagged: at least as good as scipy's, if any
+        assert np.all(np.isfinite(P))
+        if Ps is not None:
+            assert relative_residual(A, B, Q, R, P) <= max(1e-8, 3 * relative_residual(A, B, Q, R, Ps))
+    else:
+        # or fail cleanly when the result cannot be certified. Which honest failure is
+        # reported depends on the last bits of the input (Q = C^T C is a BLAS product):
+        # the certificate fails after the polish reached 1e-10 (NOT_STABILISABLE) or
+        # before (NO_CONVERGENCE); see care.c, iterate().
+        assert status in (CareStatus.NOT_STABILISABLE, CareStatus.NO_CONVERGENCE)
 
 
 def test_full_size_and_scalar_forms():
@@ -194,14 +218,14 @@ def test_filter_dual():
     P, status = solve_filter_are(A, H, Qf, Rf)
     assert status == CareStatus.OK
     Ps = scipy.linalg.solve_continuous_are(A.T, H.T, Qf, Rf)
-    assert np.linalg.norm(P - Ps) <= 1e-8 * np.linalg.norm(Ps)
-    res = A @ P + P @ A.T - P @ H.T @ np.linalg.solve(Rf, H @ P) + Qf
-    assert np.linalg.norm(res) <= 1e-9 * (2 * np.linalg.norm(A @ P) + np.linalg.norm(Qf))
+    assert np.linalg.norm(P - Ps) <= care_agreement(A.T, H.T, Qf, Rf, P, Ps)
+    # the filter equation is the CARE of (A^T, H^T): the same residual measure and bound
+    assert relative_residual(A.T, H.T, Qf, Rf, P) <= ok_residual_bound(A.T, H.T, Qf, Rf, P)
     # single measurement given as a vector
     P1, status1 = solve_filter_are(A, H[0], Qf, 1e-4)
     assert status1 == CareStatus.OK
-    assert np.allclose(P1, scipy.linalg.solve_continuous_are(A.T, H[:1].T, Qf, [[1e-4]]),
-                       rtol=1e-8, atol=1e-8 * np.abs(P1).max())
+    P1s = scipy.linalg.solve_continuous_are(A.T, H[:1].T, Qf, [[1e-4]])
+    assert np.linalg.norm(P1 - P1s) <= care_agreement(A.T, H[:1].T, Qf, 1e-4, P1, P1s)
 
 
 def test_sequence_matches_scipy_and_warm_starts():
@@ -213,9 +237,9 @@ def test_sequence_matches_scipy_and_warm_starts():
     assert info["method"][0] == CareMethod.COLD and np.all(info["method"][1:] == CareMethod.WARM)
     for k in (0, 7, K - 1):
         Ps = scipy.linalg.solve_continuous_are(A[k], B[:, None], Q, [[R]])
-        assert np.linalg.norm(P[k] - Ps) <= 1e-8 * np.linalg.norm(Ps)
-        Pk, _ = solve_care(A[k], B, Q, R)
-        assert np.allclose(Pk, P[k], rtol=1e-9, atol=1e-9 * np.abs(Pk).max())
+        assert np.linalg.norm(P[k] - Ps) <= care_agreement(A[k], B, Q, R, P[k], Ps)
+        Pk, _ = solve_care(A[k], B, Q, R)  # cold instead of warm: another rounding of the same solution
+        assert np.linalg.norm(Pk - P[k]) <= care_agreement(A[k], B, Q, R, Pk, P[k])
     # per-problem Q and B, and a failing problem in the middle does not poison the rest
     Qs = np.array([Q] * K)
     Bs = np.array([B[:, None]] * K)
@@ -224,7 +248,8 @@ def test_sequence_matches_scipy_and_warm_starts():
     assert info2["status"][5] != CareStatus.OK and not np.any(P2[5])
     ok = np.delete(np.arange(K), 5)
     assert np.all(info2["status"][ok] == CareStatus.OK)
-    assert np.allclose(P2[ok], P[ok], rtol=1e-9, atol=1e-9 * np.abs(P).max())
+    for k in ok:
+        assert np.linalg.norm(P2[k] - P[k]) <= care_agreement(A[k], B, Q, R, P2[k], P[k])
 
 
 @pytest.mark.parametrize("bad", ["A", "B", "Q", "R", "inf"])
@@ -298,8 +323,8 @@ def test_separate_solvers_keep_their_factorisations():
         counts.append(ic.factorizations + if_.factorizations)
         if k == 19:
             check_against_scipy(A, B, Q, R, Pc, sc)
-            assert np.allclose(Pf, scipy.linalg.solve_continuous_are(A.T, H[:, None], np.eye(6), [[1e-3]]),
-                               rtol=1e-8, atol=1e-8 * np.abs(Pf).max())
+            Pfs = scipy.linalg.solve_continuous_are(A.T, H[:, None], np.eye(6), [[1e-3]])
+            assert np.linalg.norm(Pf - Pfs) <= care_agreement(A.T, H, np.eye(6), 1e-3, Pf, Pfs)
     assert sum(counts[1:]) < 19  # most warm solves need no factorisation at all
 
 
@@ -325,4 +350,4 @@ def test_inaccurate_status_from_a_strict_build(tmp_path):
                         vp(R.ctypes.data), None, vp(P.ctypes.data), ws, ctypes.byref(info))
     assert st == CareStatus.INACCURATE == info.status
     Ps = scipy.linalg.solve_continuous_are(A, B[:, None], Q, R)
-    assert np.all(np.isfinite(P)) and np.linalg.norm(P - Ps) <= 1e-8 * np.linalg.norm(Ps)
+    assert np.all(np.isfinite(P)) and np.linalg.norm(P - Ps) <= care_agreement(A, B, Q, R, P, Ps)

@@ -1,0 +1,194 @@
+"""Rounding-error bounds that the numerical tests derive their tolerances from.
+
+A tolerance on a computed result must follow from the conditioning of what is
+compared, never from the rounding one machine (one BLAS kernel) happens to
+produce: numpy and scipy call OpenBLAS, whose kernel (picked for the CPU, or
+by ``OPENBLAS_CORETYPE``) changes the order of the floating-point operations
+and so the last bits of every matrix product, factorisation and eigensolve.
+
+The bounds below are the textbook first-order ones (N. J. Higham, *Accuracy
+and Stability of Numerical Algorithms*, 2nd ed., SIAM 2002), with the
+worst-case constant ``gamma_k = k u / (1 - k u) <= k eps`` (u = eps / 2 the
+unit roundoff) of a k-term accumulation:
+
+* :func:`solve_error`: componentwise (Skeel) forward error of a linear solve
+  by Gaussian elimination, ``|x^ - x| <= gamma_3n |K^-1| (|K| |x| + |b|)``
+  (Thm 9.4 with ``|L^||U^| ~ |K|``, the growth of partial pivoting on the
+  positive definite matrices solved here; the ``|b|`` term covers the rounding
+  of the right-hand side and of K's entries when they are assembled);
+* :func:`solve_rel_error`: the normwise version, ``gamma_3n cond(K)``;
+* :func:`sym_eig_error`: absolute error of the eigenvalues of a symmetric
+  (definite) pencil K v = lambda M v computed by a Cholesky reduction and a
+  backward-stable symmetric eigensolver,
+  ``gamma_3n (||K||_2 + |lambda| ||M||_2) ||M^-1||_2`` (Weyl's theorem applied
+  to the backward error of the reduced matrix L^-1 K L^-T);
+* :func:`care_residual_floor` / :func:`care_forward_error`: the rounding floor
+  of evaluating the CARE residual and the forward error of a CARE solution,
+  ``||P - P*||_F <= ||Ric(P)||_F / sep(Acl)`` to first order, with
+  ``sep = sigma_min(I (x) Acl^T + Acl^T (x) I)`` the smallest singular value of
+  the Lyapunov operator of the closed loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: machine epsilon of float64 (twice the unit roundoff)
+EPS = float(np.finfo(float).eps)
+
+
+def gamma(k: int) -> float:
+    """Upper bound ``k eps`` of Higham's ``gamma_k`` (a k-term accumulation), dimensionless."""
+    return k * EPS
+
+
+def solve_error(K, x, b=None) -> np.ndarray:
+    """Componentwise bound on the forward error of x = K^-1 b from a backward-stable solve.
+
+    Parameters
+    ----------
+    K : array_like, (n, n)
+        The matrix solved with.
+    x : array_like, (n,)
+        The solution (computed or exact; the bound is first order).
+    b : array_like, (n,), optional
+        The right-hand side; default ``K x``.
+
+    Returns
+    -------
+    ndarray, (n,)
+        ``gamma_3n |K^-1| (|K| |x| + |b|)``, in the units of x.
+    """
+    K = np.asarray(K, dtype=float)
+    x = np.asarray(x, dtype=float)
+    b = K @ x if b is None else np.asarray(b, dtype=float)
+    n = K.shape[0]
+    return gamma(3 * n) * (np.abs(np.linalg.inv(K)) @ (np.abs(K) @ np.abs(x) + np.abs(b)))
+
+
+def solve_rel_error(K) -> float:
+    """Normwise relative bound ``gamma_3n cond_2(K)`` on the error of a solve with K (n, n), dimensionless."""
+    K = np.asarray(K, dtype=float)
+    return gamma(3 * K.shape[0]) * float(np.linalg.cond(K))
+
+
+def sym_eig_error(K, M=None, lam=None) -> np.ndarray:
+    """Absolute bound on the rounding error of each eigenvalue of K v = lambda M v (K, M symmetric, M > 0).
+
+    Parameters
+    ----------
+    K : array_like, (n, n)
+    M : array_like, (n, n), optional
+        Positive definite; default the identity.
+    lam : array_like, (k,), optional
+        The eigenvalues the bound is wanted for (default all, ascending).
+
+    Returns
+    -------
+    ndarray, (k,)
+        ``gamma_3n (||K||_2 + |lambda| ||M||_2) ||M^-1||_2``, in the units of lambda.
+    """
+    K = np.asarray(K, dtype=float)
+    n = K.shape[0]
+    M = np.eye(n) if M is None else np.asarray(M, dtype=float)
+    if lam is None:
+        import scipy.linalg as sl
+
+        lam = sl.eigh(K, M, eigvals_only=True)
+    m_norm = np.linalg.norm(M, 2)
+    m_inv = 1.0 / np.linalg.eigvalsh(M).min()
+    return gamma(3 * n) * (np.linalg.norm(K, 2) + np.abs(np.asarray(lam)) * m_norm) * m_inv
+
+
+def _care_parts(A, B, Q, R):
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    B = np.asarray(B, dtype=float).reshape(n, -1)
+    R = np.atleast_2d(np.asarray(R, dtype=float))
+    return A, B, np.asarray(Q, dtype=float), R, np.linalg.inv(R)
+
+
+def care_residual_floor(A, B, Q, R, P) -> float:
+    """Rounding floor of evaluating ||A^T P + P A - P B R^-1 B^T P + Q||_F at P (absolute, units of Q).
+
+    ``gamma_(n+m+4) ||F||_F + gamma_3m cond(R) || |P B| |R^-1| |B^T P| ||_F`` with
+    ``F = |Q| + |A^T| |P| + |P| |A| + |P B| |R^-1| |B^T P|``: the products and
+    sums, and the inversion of R. Any evaluation (care.c's,
+    :func:`flmgen.riccati.relative_residual`'s) lies within it of the exact
+    residual of the stored P.
+    """
+    A, B, Q, R, Ri = _care_parts(A, B, Q, R)
+    n, m = B.shape
+    P = np.asarray(P, dtype=float)
+    at_p = np.abs(A.T) @ np.abs(P)
+    pb = np.abs(P @ B)
+    pgp = pb @ np.abs(Ri) @ pb.T
+    F = np.abs(Q) + at_p + at_p.T + pgp
+    return gamma(n + m + 4) * float(np.linalg.norm(F)) + gamma(3 * m) * float(np.linalg.cond(R) * np.linalg.norm(pgp))
+
+
+def care_residual_scale(A, B, Q, R, P) -> float:
+    """The denominator ``||Q||_F + 2 ||A^T P||_F + ||P G P||_F`` of the relative residual (units of Q)."""
+    A, B, Q, R, Ri = _care_parts(A, B, Q, R)
+    P = np.asarray(P, dtype=float)
+    pb = P @ B
+    return float(np.linalg.norm(Q) + 2 * np.linalg.norm(A.T @ P) + np.linalg.norm(pb @ Ri @ pb.T))
+
+
+def care_relative_floor(A, B, Q, R, P) -> float:
+    """:func:`care_residual_floor` relative to :func:`care_residual_scale`: the floor of the relative residual."""
+    return care_residual_floor(A, B, Q, R, P) / care_residual_scale(A, B, Q, R, P)
+
+
+def care_sep(A, B, R, P) -> float:
+    """sep(Acl) = min ||Acl^T X + X Acl||_F over symmetric X with ||X||_F = 1, Acl = A - B R^-1 B^T P (units of A).
+
+    The CARE's sensitivity is 1/sep. The Lyapunov operator maps symmetric
+    matrices to symmetric ones; its smallest singular value on them (an
+    orthonormal basis of n(n+1)/2 matrices) is at least that of the full
+    n^2 x n^2 Kronecker form.
+    """
+    A, B, _, R, Ri = _care_parts(A, B, np.zeros_like(A), R)
+    n = A.shape[0]
+    acl = A - B @ Ri @ B.T @ np.asarray(P, dtype=float)
+    eye = np.eye(n)
+    op = np.kron(eye, acl.T) + np.kron(acl.T, eye)  # row-major vec(X) -> vec(Acl^T X + X Acl)
+    i, j = np.triu_indices(n)
+    basis = np.zeros((n * n, i.size))
+    k = np.arange(i.size)
+    w = np.where(i == j, 1.0, np.sqrt(0.5))
+    basis[i * n + j, k] = w
+    basis[j * n + i, k] = w
+    return float(np.linalg.svd(basis.T @ op @ basis, compute_uv=False)[-1])
+
+
+def _ric_norm(A, B, Q, Ri, P) -> float:
+    pb = P @ B
+    return float(np.linalg.norm(A.T @ P + P @ A - pb @ Ri @ pb.T + Q))
+
+
+def care_forward_error(A, B, Q, R, P, sep=None) -> float:
+    """First-order bound on ||sym(P) - P*||_F, P* the exact stabilising solution (units of P).
+
+    ``(||fl(Ric(P))||_F + floor) / sep``: the residual as evaluated here plus
+    its rounding floor, over the separation of the closed loop (default at P).
+    """
+    A, B, Q, R, Ri = _care_parts(A, B, Q, R)
+    P = np.asarray(P, dtype=float)
+    P = (P + P.T) / 2
+    sep = care_sep(A, B, R, P) if sep is None else sep
+    return (_ric_norm(A, B, Q, Ri, P) + care_residual_floor(A, B, Q, R, P)) / sep
+
+
+def care_agreement(A, B, Q, R, P1, P2) -> float:
+    """Bound on ||P1 - P2||_F for two computed solutions of the same CARE (units of P).
+
+    Twice the sum of their :func:`care_forward_error`, with sep at the closed
+    loop of P1 (the factor 2 covers the neglected second-order terms: the
+    quadratic term of the residual and sep taken at P1 rather than at P*),
+    plus the antisymmetric parts of P1 and P2.
+    """
+    P1, P2 = np.asarray(P1, dtype=float), np.asarray(P2, dtype=float)
+    sep = care_sep(A, B, R, (P1 + P1.T) / 2)
+    asym = (np.linalg.norm(P1 - P1.T) + np.linalg.norm(P2 - P2.T)) / 2
+    return 2.0 * (care_forward_error(A, B, Q, R, P1, sep) + care_forward_error(A, B, Q, R, P2, sep)) + float(asym)
