@@ -18,10 +18,10 @@ unit roundoff) of a k-term accumulation:
   of the right-hand side and of K's entries when they are assembled);
 * :func:`solve_rel_error`: the normwise version, ``gamma_3n cond(K)``;
 * :func:`sym_eig_error`: absolute error of the eigenvalues of a symmetric
-  (definite) pencil K v = lambda M v computed by a Cholesky reduction and a
-  backward-stable symmetric eigensolver,
-  ``gamma_3n (||K||_2 + |lambda| ||M||_2) ||M^-1||_2`` (Weyl's theorem applied
-  to the backward error of the reduced matrix L^-1 K L^-T);
+  definite pencil K v = lambda M v: the first-order shift by the rounding of
+  the entries of K and M, ``gamma_n (|v|^T |K| |v| + |lambda| |v|^T |M| |v|)``,
+  plus the eigensolver's error bounded a posteriori by the residual of the
+  computed pair (quadratically, Kato-Temple, where lambda is separated);
 * :func:`care_residual_floor` / :func:`care_forward_error`: the rounding floor
   of evaluating the CARE residual and the forward error of a CARE solution,
   ``||P - P*||_F <= ||Ric(P)||_F / sep(Acl)`` to first order, with
@@ -72,32 +72,61 @@ def solve_rel_error(K) -> float:
     return gamma(3 * K.shape[0]) * float(np.linalg.cond(K))
 
 
-def sym_eig_error(K, M=None, lam=None) -> np.ndarray:
-    """Absolute bound on the rounding error of each eigenvalue of K v = lambda M v (K, M symmetric, M > 0).
+def sym_eig_error(K, M=None, lam=None) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of K v = lambda M v (K, M symmetric, M > 0) with a bound on their rounding error.
+
+    Per eigenvalue, with v the computed M-normalised eigenvector and theta its
+    Rayleigh quotient:
+
+    * the rounding of the entries of K and M when they were assembled
+      (relative, ``|dK| <= gamma_n |K|``, ``|dM| <= gamma_n |M|``) moves the
+      exact eigenvalue to first order by at most
+      ``gamma_n (|v|^T |K| |v| + |lambda| |v|^T |M| |v|)``; the same bound
+      covers the rounding of evaluating theta;
+    * an exact eigenvalue of the stored pencil lies within
+      ``rho = ||K v - theta M v||_(M^-1)`` (plus the rounding floor of
+      evaluating it) of theta, and within ``rho^2 / (gap - rho)`` when the
+      others are at least ``gap`` away (Kato-Temple);
+    * a value *lam* computed otherwise (e.g. ``eigvals_only=True``, another
+      LAPACK path) is ``|lam - theta|`` further away.
 
     Parameters
     ----------
     K : array_like, (n, n)
     M : array_like, (n, n), optional
         Positive definite; default the identity.
-    lam : array_like, (k,), optional
-        The eigenvalues the bound is wanted for (default all, ascending).
+    lam : array_like, (n,), optional
+        The computed eigenvalues (ascending) the bound is wanted for; default
+        those of ``scipy.linalg.eigh(K, M)``.
 
     Returns
     -------
-    ndarray, (k,)
-        ``gamma_3n (||K||_2 + |lambda| ||M||_2) ||M^-1||_2``, in the units of lambda.
+    lam : ndarray, (n,)
+        The eigenvalues, ascending, units of K / M.
+    err : ndarray, (n,)
+        Absolute bound on the distance of each to the exact eigenvalue, same units.
     """
+    import scipy.linalg as sl
+
     K = np.asarray(K, dtype=float)
     n = K.shape[0]
     M = np.eye(n) if M is None else np.asarray(M, dtype=float)
-    if lam is None:
-        import scipy.linalg as sl
-
-        lam = sl.eigh(K, M, eigvals_only=True)
-    m_norm = np.linalg.norm(M, 2)
-    m_inv = 1.0 / np.linalg.eigvalsh(M).min()
-    return gamma(3 * n) * (np.linalg.norm(K, 2) + np.abs(np.asarray(lam)) * m_norm) * m_inv
+    values, V = sl.eigh(K, M)
+    lam = values if lam is None else np.asarray(lam, dtype=float)
+    aK, aM, aV = np.abs(K), np.abs(M), np.abs(V)
+    theta = np.einsum("ik,ij,jk->k", V, K, V) / np.einsum("ik,ij,jk->k", V, M, V)
+    assembly = gamma(n) * (np.einsum("ik,ij,jk->k", aV, aK, aV) + np.abs(theta) * np.einsum("ik,ij,jk->k", aV, aM, aV))
+    R = K @ V - (M @ V) * theta
+    F = gamma(n + 2) * (aK @ aV + (aM @ aV) * np.abs(theta))  # floor of evaluating R
+    Mi = np.linalg.inv(M)
+    rho = (np.sqrt(np.abs(np.einsum("ik,ij,jk->k", R, Mi, R)))
+           + np.sqrt(np.einsum("ik,ij,jk->k", F, np.abs(Mi), F)))
+    solver = rho
+    if n > 1:  # distance to the nearest other exact eigenvalue, each known to within its rho
+        gap = np.array([np.min(np.abs(np.delete(theta, k) - theta[k]) - np.delete(rho, k)) for k in range(n)]) - rho
+        separated = gap > 0
+        solver = np.where(separated, np.minimum(rho, rho**2 / np.where(separated, gap, 1.0)), rho)
+    return lam, 2 * assembly + solver + np.abs(lam - theta)
 
 
 def _care_parts(A, B, Q, R):
@@ -192,3 +221,46 @@ def care_agreement(A, B, Q, R, P1, P2) -> float:
     sep = care_sep(A, B, R, (P1 + P1.T) / 2)
     asym = (np.linalg.norm(P1 - P1.T) + np.linalg.norm(P2 - P2.T)) / 2
     return 2.0 * (care_forward_error(A, B, Q, R, P1, sep) + care_forward_error(A, B, Q, R, P2, sep)) + float(asym)
+
+
+def mass_solve_error(M, Y) -> np.ndarray:
+    """Bound on the rounding error of a model quantity whose acceleration rows are M(q)^-1 Z.
+
+    The generated models' f, g, sdc, sdc_about and jacobian have the
+    interleaved state layout (q_0, q_0', q_1, q_1', ...): the rows 0::2 are
+    copies or selections (exact), the rows 1::2 solve with the mass matrix,
+    ``Y[1::2] = M^-1 Z``, Z formed from a few terms per entry. Per column,
+    :func:`solve_error` with ``Z = M Y[1::2]``: the rounding of M's and Z's
+    entries relative to ``|M| |Y|`` and the solve.
+
+    Parameters
+    ----------
+    M : array_like, (nc, nc)
+        The mass matrix at the state, SI.
+    Y : array_like, (2 nc,) or (2 nc, ...)
+        The quantity (f, a column block of A, B, the Jacobian, ...).
+
+    Returns
+    -------
+    ndarray, the shape of Y
+        The bound, in the units of Y; zero on the rows 0::2.
+    """
+    Y = np.asarray(Y, dtype=float)
+    flat = Y.reshape(Y.shape[0], -1)
+    err = np.zeros_like(flat)
+    acc = flat[1::2]
+    for j in range(acc.shape[1]):
+        err[1::2, j] = solve_error(M, acc[:, j])
+    return err.reshape(Y.shape)
+
+
+def solve_agreement(M) -> float:
+    """Normwise relative bound on the difference of two evaluations of M^-1 Z (dimensionless).
+
+    ``2 gamma_3n cond_2(M)``: each evaluation (NumPy through LAPACK, the
+    generated C through its own Cholesky, a reference through its own
+    formulas) rounds M, Z and the solve; the condition number of the mass
+    matrix amplifies that (for the chains cond(M) ~ 1e4-1e5, from the
+    different scales of joint and modal coordinates).
+    """
+    return 2 * solve_rel_error(M)

@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 from chain_models import ARM3, LINK, derived, module, random_states
 from click.testing import CliRunner
 
@@ -33,11 +34,14 @@ def test_numpy_and_c_agree(which):
     U = np.random.default_rng(32).normal(size=(mn.module.N_INPUTS, 10))
     for k in range(10):
         x, u = X[:, k], U[:, k]
+        # f, g, sdc and jacobian solve with M(q) (NumPy: LAPACK, C: its own Cholesky); the others are formulas
+        solved = solve_agreement(mn.mass_matrix(x[::2]))
         for fn, args in (("f", (x, u)), ("g", (x,)), ("sdc", (x, 0.3)), ("jacobian", (x, u)),
                          ("energy", (x,)), ("output", (x,)), ("tip_deflection", (x,)), ("tip_position", (x,))):
             a, b = getattr(mn.module, fn)(*args), getattr(mc.module, fn)(*args)
+            tol = solved if fn in ("f", "g", "sdc", "jacobian") else 1e-12
             for p, q in zip(a if isinstance(a, tuple) else (a,), b if isinstance(b, tuple) else (b,)):
-                np.testing.assert_allclose(q, p, rtol=0, atol=1e-12 * (1 + np.abs(p).max()), err_msg=fn)
+                np.testing.assert_allclose(q, p, rtol=0, atol=tol * (1 + np.abs(p).max()), err_msg=fn)
         np.testing.assert_allclose(mc.mass_matrix(x[::2]), mn.mass_matrix(x[::2]), rtol=1e-14, atol=1e-16)
     np.testing.assert_array_equal(mc.module.damping(), mn.module.damping())
     # batches (NS, K) through the C backend keep the NumPy shapes
@@ -56,10 +60,12 @@ def test_jacobian_against_finite_differences(arm3):
         e[j] = h
         col = (arm3.f(x + e, u) - arm3.f(x - e, u)) / (2 * h)
         np.testing.assert_allclose(A[:, j], col, rtol=1e-5, atol=1e-5 * (1 + np.abs(col).max()))
+    tol = solve_agreement(arm3.mass_matrix(x[::2]))  # f is linear in u: equal to the rounding of the solves
     for j in range(arm3.N_INPUTS):
         e = np.zeros(3)
         e[j] = 1.0
-        np.testing.assert_allclose(B[:, j], arm3.f(x, u + e) - arm3.f(x, u), rtol=1e-9, atol=1e-9)
+        df = arm3.f(x, u + e) - arm3.f(x, u)
+        np.testing.assert_allclose(B[:, j], df, rtol=0, atol=tol * (1 + np.abs(arm3.f(x, u + e)).max()))
 
 
 def test_linearize_outputs(arm2):

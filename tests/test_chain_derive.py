@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pytest
 import sympy as sp
+from bounds import solve_agreement
 from chain_models import ARM3, LINK, ONE, derived, module, random_states
 from click.testing import CliRunner
 
@@ -64,13 +65,14 @@ def test_one_link_chain_equals_the_single_link_model(tmp_path):
     for k in range(20):
         x, u = X[:, k], U[k]
         scale = 1.0 + np.abs(single.f(x, u)).max()
-        np.testing.assert_allclose(chain.f(x, [u]), single.f(x, u), rtol=0, atol=1e-12 * scale)
-        np.testing.assert_allclose(chain.g(x)[:, 0], single.g(x), rtol=1e-12, atol=1e-12)
+        tol = solve_agreement(single.mass_matrix(x[::2]))  # f, g, sdc solve with M(q): both sides round
+        np.testing.assert_allclose(chain.f(x, [u]), single.f(x, u), rtol=0, atol=tol * scale)
+        np.testing.assert_allclose(chain.g(x)[:, 0], single.g(x), rtol=tol, atol=tol * np.abs(single.g(x)).max())
         for alpha in (1.0, 0.0, 0.4):
             A1, B1 = chain.sdc(x, alpha)
             A0, B0 = single.sdc(x, alpha)
-            np.testing.assert_allclose(A1, A0, rtol=0, atol=1e-12 * (1 + np.abs(A0).max()))
-            np.testing.assert_allclose(B1[:, 0], B0, rtol=0, atol=1e-12 * (1 + np.abs(B0).max()))
+            np.testing.assert_allclose(A1, A0, rtol=0, atol=tol * (1 + np.abs(A0).max()))
+            np.testing.assert_allclose(B1[:, 0], B0, rtol=0, atol=tol * (1 + np.abs(B0).max()))
         np.testing.assert_allclose(chain.mass_matrix(x[::2]), single.mass_matrix(x[::2]), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(chain.energy(x), single.energy(x), rtol=1e-12)
         np.testing.assert_allclose(chain.output(x)[0], single.output(x), rtol=1e-12)
@@ -88,7 +90,9 @@ def test_sdc_is_exact_at_random_states(which, arm2, arm3):
         A, B = mod.sdc(X, alpha)
         fx = mod.f(X, U)
         lhs = np.einsum("ijk,jk->ik", A, X) + np.einsum("ijk,jk->ik", B, U)
-        np.testing.assert_allclose(lhs, fx, rtol=0, atol=1e-11 * (1 + np.abs(fx).max()))
+        # two formulas through M(q)^-1: the identity holds to the rounding of both solves
+        tol = max(solve_agreement(mod.mass_matrix(X[::2, k])) for k in range(X.shape[1]))
+        np.testing.assert_allclose(lhs, fx, rtol=0, atol=tol * (1 + np.abs(fx).max()))
         # the joint-angle columns of A vanish: tracking on x - x_ref is exact
         assert np.all(A[:, list(mod.JOINT_STATES), :] == 0.0)
     # B is M^-1 [I; 0] interleaved, the same as g
@@ -139,7 +143,7 @@ def test_symbolic_description_agrees_with_the_module(which, arm2, arm3):
         r[:mod.N_INPUTS] += u
         qdd = np.linalg.solve(M, r)
         xd = mod.f(x, u)
-        np.testing.assert_allclose(xd[1::2], qdd, rtol=0, atol=1e-10 * (1 + np.abs(qdd).max()))
+        np.testing.assert_allclose(xd[1::2], qdd, rtol=0, atol=solve_agreement(M) * (1 + np.abs(qdd).max()))
         np.testing.assert_allclose(xd[0::2], x[1::2], rtol=0, atol=0)
         np.testing.assert_allclose(mod.energy(x), float(fn["energy"](x)), rtol=1e-12)
         np.testing.assert_allclose(mod.output(x), np.array(fn["output"](x), dtype=float).ravel(), rtol=1e-13)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 from chain_refs import KaneChain, fe_chain_frequencies_hz, rigid_two_link_mass_matrix, table1_arm, table1_link
 from conftest import import_generated
 from scipy.integrate import solve_ivp
@@ -186,8 +187,9 @@ def test_equations_of_motion_are_kanes(arm1, kane1):
         tau = rng.normal(size=2)
         ref = kane1.f(x, tau)
         scale = np.max(abs(ref))
-        assert np.allclose(arm1.f(x, tau), ref, rtol=1e-10, atol=1e-11 * scale)
-        assert np.allclose(arm1.f(x, np.zeros(2)), kane1.f(x), rtol=1e-10, atol=1e-11 * scale)
+        tol = solve_agreement(kane1.mass_matrix(x[0::2]))  # both solve with M(q)
+        assert np.allclose(arm1.f(x, tau), ref, rtol=tol, atol=tol * scale)
+        assert np.allclose(arm1.f(x, np.zeros(2)), kane1.f(x), rtol=tol, atol=tol * scale)
         assert np.allclose(arm1.mass_matrix(x[0::2]), kane1.mass_matrix(x[0::2]), rtol=1e-12, atol=1e-13)
         assert arm1.energy(x) == pytest.approx(kane1.energy(x), rel=1e-12)
         assert np.allclose(arm1.tip_position(x), kane1.tip_position(x), rtol=1e-12, atol=1e-14)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import mpmath
 import numpy as np
 import pytest
+from bounds import sym_eig_error
 from chain_refs import (
     TABLE1,
     ClampedFreeShape,
@@ -35,6 +36,18 @@ L, RHO_A, EI = LINK.length, LINK.rho_a, LINK.ei
 def to_hz(u, length=L):
     """omega = (beta L)^2 sqrt(EI / rho A) / L^2, in Hz."""
     return np.asarray(u) ** 2 * np.sqrt(EI / RHO_A) / length**2 / (2 * np.pi)
+
+
+def fe_rounding(links, thetas, count, **kwargs):
+    """Relative rounding bound on the first *count* flexible frequencies of fe_chain_frequencies_hz.
+
+    f = sqrt(lambda) / 2 pi, so df / f = d lambda / (2 lambda), with d lambda from
+    bounds.sym_eig_error (the rounding of the assembled K, M and of the eigensolver).
+    """
+    M, K = fe_chain(links, thetas, **kwargs)
+    lam, err = sym_eig_error(K, M, fe_chain_eigenvalues(links, thetas, **kwargs))
+    k = slice(len(links), len(links) + count)
+    return err[k] / (2 * lam[k])
 
 
 # --------------------------------------------------------------------------- exact single link
@@ -124,9 +137,10 @@ def test_fe_single_link_is_the_exact_pinned_free_beam(payload):
         assert np.all(fe > exact * (1 - 1e-12))  # conforming elements bound from above
     assert errors[2] < 5e-5 and fe[0] / exact[0] - 1 < 2e-6
     assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10  # ~h^4
-    # the direction of the link does not matter
+    # the direction of the link does not matter: equal in exact arithmetic, here to the rounding of both
+    tol = fe_rounding([LINK], [-2.0], 3, n_el=16, **payload) + fe_rounding([LINK], [0.7], 3, n_el=16, **payload)
     assert np.allclose(fe_chain_frequencies_hz([LINK], [-2.0], 3, n_el=16, **payload),
-                       fe_chain_frequencies_hz([LINK], [0.7], 3, n_el=16, **payload), rtol=1e-10)
+                       fe_chain_frequencies_hz([LINK], [0.7], 3, n_el=16, **payload), rtol=tol, atol=0)
 
 
 @pytest.mark.parametrize("payload", [{}, PAYLOAD])
@@ -161,10 +175,11 @@ def test_fe_chain_has_one_rigid_mode_per_free_joint(n_links, axial):
     thetas = [0.4, 0.9, -1.3][:n_links]
     w2 = fe_chain_eigenvalues(links, thetas, n_el=6, axial_stiffness=axial, **PAYLOAD)
     scale = w2[n_links]
-    assert np.all(abs(w2[:n_links]) < 1e-9 * scale)
+    # zero in exact arithmetic: at most their rounding
+    M, K = fe_chain(links, thetas, n_el=6, axial_stiffness=axial, **PAYLOAD)
+    assert np.all(abs(w2[:n_links]) <= sym_eig_error(K, M, w2)[1][:n_links])
     assert scale > 100.0  # the first flexible mode is a real vibration (several Hz)
     # the rigid modes are the joint rotations: the mass-orthogonal complement of the stiffness range
-    M, K = fe_chain(links, thetas, n_el=6, axial_stiffness=axial, **PAYLOAD)
     assert np.linalg.matrix_rank(K, tol=1e-9 * np.linalg.norm(K, 2)) == K.shape[0] - n_links
 
 
@@ -181,8 +196,10 @@ def test_fe_chain_mesh_convergence():
 def test_fe_chain_depends_on_the_elbow_through_cos_squared_only(theta2):
     arm = table1_arm()
     base = fe_chain_frequencies_hz(arm, [0.0, theta2], 4, n_el=8, **PAYLOAD)
+    base_tol = fe_rounding(arm, [0.0, theta2], 4, n_el=8, **PAYLOAD)
     for th in ([1.1, theta2], [-0.6, -theta2], [0.2, np.pi - theta2], [2.5, np.pi + theta2]):
-        assert np.allclose(fe_chain_frequencies_hz(arm, th, 4, n_el=8, **PAYLOAD), base, rtol=1e-10)
+        tol = base_tol + fe_rounding(arm, th, 4, n_el=8, **PAYLOAD)  # equal but for the rounding of both
+        assert np.allclose(fe_chain_frequencies_hz(arm, th, 4, n_el=8, **PAYLOAD), base, rtol=tol, atol=0)
     # and the dependence is real: the straight arm differs
     straight = fe_chain_frequencies_hz(arm, [0.0, 0.0], 4, n_el=8, **PAYLOAD)
     assert np.max(abs(base / straight - 1)) > 1e-3
@@ -210,9 +227,13 @@ def test_fe_inextensibility_constraint_is_the_stiff_axial_limit():
     # axial stretching only softens (it adds a degree of freedom)
     assert np.all(fe_chain_frequencies_hz(arm, th, 3, n_el=8, axial_stiffness=ea, **PAYLOAD) < exact)
     # the straight arm is unaffected at first order: its links move axially only as rigid bodies
+    # (the axial dofs decouple: equal in exact arithmetic, here to the rounding of both; the stiff
+    # axial entries make that ~1e-8, still far below the 6e-6 of the bent arm above)
     straight = fe_chain_frequencies_hz(arm, [0.0, 0.0], 3, n_el=8, **PAYLOAD)
+    tol = (fe_rounding(arm, [0.0, 0.0], 3, n_el=8, axial_stiffness=ea, **PAYLOAD)
+           + fe_rounding(arm, [0.0, 0.0], 3, n_el=8, **PAYLOAD))
     assert np.allclose(fe_chain_frequencies_hz(arm, [0.0, 0.0], 3, n_el=8, axial_stiffness=ea, **PAYLOAD),
-                       straight, rtol=1e-12)
+                       straight, rtol=tol, atol=0)
 
 
 # --------------------------------------------------------------------------- reference 3 and the rigid limit

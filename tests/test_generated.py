@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.integrate as si
 import sympy as sp
+from bounds import solve_agreement
 from conftest import GENERATED, import_generated
 
 from flmgen.derive.api import derive_model
@@ -42,7 +43,8 @@ def test_module_matches_symbolic_source(name):
         qdd = np.linalg.solve(Mx, np.array(rhs(*x), dtype=float).ravel() + u * np.eye(len(Mx))[0])
         ref = np.empty_like(x)
         ref[0::2], ref[1::2] = x[1::2], qdd
-        assert np.allclose(mod.f(x, u), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        tol = solve_agreement(Mx)  # both solve with M(q) (the module through LAPACK)
+        assert np.allclose(mod.f(x, u), ref, rtol=tol, atol=tol * np.abs(ref).max())
         assert np.allclose(mod.mass_matrix(x[0::2]), Mx, rtol=1e-14, atol=0)
         assert np.isclose(mod.output(x), scalars["output"](*x), rtol=1e-14)
         assert np.isclose(mod.tip_deflection(x), scalars["tip_deflection"](*x), rtol=1e-14)
@@ -163,12 +165,14 @@ def test_other_mode_counts(tmp_path_factory, n, family):
     c = load_model(res.folder, backend="c")
     rng = np.random.default_rng(n)
     X = _random_states(rng, n, 40).T
+    # sdc and f solve with M(q): two formulas, or NumPy (LAPACK) and C (Cholesky), agree to the rounding of both
+    tols = [solve_agreement(py.mass_matrix(X[0::2, k])) for k in range(X.shape[1])]
     for alpha in (0.0, 1.0):
         A, B = py.sdc(X, alpha)
         lhs = np.einsum("ijk,jk->ik", A, X) + B * 0.4
-        assert np.allclose(lhs, py.f(X, 0.4), rtol=1e-11, atol=1e-11 * np.abs(lhs).max())
+        assert np.allclose(lhs, py.f(X, 0.4), rtol=max(tols), atol=max(tols) * np.abs(lhs).max())
         Ac, _ = c.sdc(X[:, 0], alpha)
-        assert np.allclose(Ac, A[..., 0], rtol=1e-12, atol=1e-12 * np.abs(Ac).max())
+        assert np.allclose(Ac, A[..., 0], rtol=tols[0], atol=tols[0] * np.abs(Ac).max())
     x0 = np.zeros(2 * n + 2)
     x0[1], x0[2] = 3.0, 0.01
     sol = si.solve_ivp(lambda t, x: py.f(x, 0.0), (0, 0.2), x0, method="DOP853", rtol=1e-13, atol=1e-15)

@@ -6,6 +6,7 @@ import ctypes
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 
 import flmgen.paper.model as pm
 from flmgen.errors import ModelError
@@ -38,12 +39,13 @@ def test_c_f_and_sdc_match_the_numpy_module(lib):
         xdot = np.zeros(6)
         lib.paper_f(_p(x), ctypes.c_double(u), _p(xdot))
         ref = pm.f(x, u)
-        np.testing.assert_allclose(xdot, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+        tol = solve_agreement(pm.mass_matrix(x[0::2]))  # NumPy solves through LAPACK, the C by its own formulas
+        np.testing.assert_allclose(xdot, ref, rtol=tol, atol=tol * np.abs(ref).max())
         a, b = np.zeros(36), np.zeros(6)
         lib.paper_sdc(_p(x), ctypes.c_double(alpha), _p(a), _p(b))
         a_ref, b_ref = pm.sdc(x, alpha)
-        np.testing.assert_allclose(a.reshape(6, 6), a_ref, rtol=1e-13, atol=1e-13 * np.abs(a_ref).max())
-        np.testing.assert_allclose(b, b_ref, rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(a.reshape(6, 6), a_ref, rtol=tol, atol=tol * np.abs(a_ref).max())
+        np.testing.assert_allclose(b, b_ref, rtol=tol, atol=1e-16)
         # the SDC identity holds on the C side too
         np.testing.assert_allclose(a.reshape(6, 6) @ x + b * u, xdot, rtol=1e-10, atol=1e-10 * np.abs(xdot).max())
 

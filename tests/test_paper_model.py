@@ -5,6 +5,7 @@ import inspect
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 
 import flmgen.paper.model as pm
 from flmgen.paper.transcription import VARIABLES, file_hash, load_transcription
@@ -77,7 +78,8 @@ def test_f_solves_printed_eq10(tr):
         m, c, kq, uvec = printed_eq10(tr, x, u)
         np.testing.assert_allclose(xd[0::2], x[1::2])
         np.testing.assert_allclose(m @ xd[1::2] + c + kq, uvec, atol=1e-9 * (1 + abs(u)))
-        np.testing.assert_allclose(pm.f(x, u), xd, rtol=1e-12, atol=1e-12)  # single == batch column
+        tol = solve_agreement(pm.mass_matrix(x[0::2]))  # single == batch column, to the rounding of the solves
+        np.testing.assert_allclose(pm.f(x, u), xd, rtol=tol, atol=tol)
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.37, 1.0])
@@ -89,8 +91,9 @@ def test_sdc_identity(alpha):
     lhs = np.einsum("ijk,jk->ik", a, xs) + b * us
     np.testing.assert_allclose(lhs, pm.f(xs, us), rtol=1e-10, atol=1e-10)
     a1, b1 = pm.sdc(xs[:, 4], alpha)
-    np.testing.assert_allclose(a1, a[..., 4], rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(b1, b[:, 4], rtol=1e-13, atol=1e-13)
+    tol = solve_agreement(pm.mass_matrix(xs[0::2, 4]))  # single == batch column, to the rounding of the solves
+    np.testing.assert_allclose(a1, a[..., 4], rtol=tol, atol=tol)
+    np.testing.assert_allclose(b1, b[:, 4], rtol=tol, atol=tol)
     np.testing.assert_allclose(pm.g(xs), b, rtol=1e-12)
 
 

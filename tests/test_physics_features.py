@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
@@ -168,21 +169,25 @@ def test_c_backend_agrees_with_numpy(tmp_path_factory):
     _, folder = _model(tmp_path_factory, "all", **ALL)
     mn, mc = load_model(folder, "numpy"), load_model(folder, "c")
     X = _random_states(mn.n_states, 5, seed=9)
+
+    def tol(x):  # jacobian, sdc and linearize solve with M(q): NumPy through LAPACK, C through its Cholesky
+        return solve_agreement(mn.mass_matrix(x[0::2]))
+
     for x in X:
         for a, b in zip(mn.jacobian(x, 0.2), mc.jacobian(x, 0.2)):
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-10)
+            assert np.allclose(a, b, rtol=tol(x), atol=1e-10)
         x_eq, u_eq = mn.equilibrium(0.9)
         xc, uc = mc.equilibrium(0.9)
         assert np.allclose(x_eq, xc, rtol=1e-13, atol=1e-16) and abs(u_eq - uc) < 1e-13
         for a, b in zip(mn.sdc_about(x, x_eq, 0.4), mc.sdc_about(x, x_eq, 0.4)):
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-10)
+            assert np.allclose(a, b, rtol=tol(x), atol=1e-10)
         for a, b in zip(mn.sdc(x, 0.4), mc.sdc(x, 0.4)):
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-10)
+            assert np.allclose(a, b, rtol=tol(x), atol=1e-10)
         assert np.allclose(mn.module.tip_position(x), mc.module.tip_position(x), rtol=1e-14, atol=1e-15)
     for a, b in zip(mn.linearize(X[0], 0.1), mc.linearize(X[0], 0.1)):
-        assert np.allclose(a, b, rtol=1e-12, atol=1e-10)
+        assert np.allclose(a, b, rtol=tol(X[0]), atol=1e-10)
     for a, b in zip(mn.linearize(), mc.linearize()):
-        assert np.allclose(a, b, rtol=1e-12, atol=1e-10)
+        assert np.allclose(a, b, rtol=tol(np.zeros(mn.n_states)), atol=1e-10)
     assert np.array_equal(mn.module.damping(), mc.module.damping())
 
 
