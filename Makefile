@@ -11,7 +11,7 @@ FRESH  := .cache/generated-check
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: all venv generate check-generated test lint demo bench install-check clean
+.PHONY: all venv generate check-generated test test-kernels lint demo bench install-check clean
 
 all: test
 
@@ -40,6 +40,42 @@ check-generated: $(STAMP)
 
 test: $(STAMP) check-generated
 	$(BIN)/python -m pytest -q
+
+# The numerically sensitive tests (marker `numerics`) once per OpenBLAS kernel in KERNELS,
+# forced with OPENBLAS_CORETYPE instead of the one OpenBLAS picks for this CPU: each kernel
+# rounds differently, so a tolerance that holds only by one machine's rounding fails here.
+# OPENBLAS_CORETYPE needs a DYNAMIC_ARCH OpenBLAS (numpy's and scipy's wheels are one); the
+# kernels are x86-64 ones and need the instructions listed below. A kernel this CPU cannot
+# run, another architecture, or a BLAS that ignores the variable is skipped with a message.
+# (Do not set OPENBLAS_VERBOSE: its "Core: ..." line on stderr breaks the CLI tests.)
+KERNELS ?= Haswell Prescott
+BLAS_ARCH = $(BIN)/python -c "import numpy, scipy.linalg; from threadpoolctl import threadpool_info as t; \
+  print(' '.join(sorted({i.get('architecture', '?') for i in t() if i.get('internal_api') == 'openblas'})) or 'none')"
+test-kernels: $(STAMP)
+	@if [ "$$(uname -m)" != x86_64 ]; then \
+	  echo "test-kernels: skipped: $(KERNELS) are x86-64 OpenBLAS kernels, this machine is $$(uname -m)"; exit 0; fi; \
+	default=$$(env -u OPENBLAS_CORETYPE $(BLAS_ARCH)) || exit 1; \
+	if [ "$$default" = none ]; then echo "test-kernels: skipped: numpy and scipy do not use OpenBLAS"; exit 0; fi; \
+	for k in $(KERNELS); do \
+	  case $$k in \
+	    Prescott) need=""; shows="Katmai Prescott";; \
+	    Nehalem) need="sse4_2"; shows=Nehalem;; \
+	    Sandybridge) need="avx"; shows=Sandybridge;; \
+	    Haswell) need="avx2 fma"; shows=Haswell;; \
+	    Zen) need="avx2 fma"; shows="Zen Haswell";; \
+	    SkylakeX) need="avx2 fma avx512f avx512bw avx512vl avx512dq avx512cd"; shows=SkylakeX;; \
+	    *) echo "test-kernels: unknown kernel $$k (Prescott Nehalem Sandybridge Haswell Zen SkylakeX)" >&2; exit 2;; \
+	  esac; \
+	  missing=""; for f in $$need; do grep -qw $$f /proc/cpuinfo || missing="$$missing $$f"; done; \
+	  if [ -n "$$missing" ]; then echo "test-kernels: skipped $$k: this CPU lacks$$missing"; continue; fi; \
+	  got=$$(OPENBLAS_CORETYPE=$$k $(BLAS_ARCH)) || exit 1; \
+	  ok=""; for n in $$shows; do case " $$got " in *" $$n "*) ok=1;; esac; done; \
+	  if [ -z "$$ok" ]; then \
+	    echo "test-kernels: skipped $$k: OpenBLAS ignores OPENBLAS_CORETYPE (reports $$got; not a DYNAMIC_ARCH build?)"; \
+	    continue; fi; \
+	  echo "== numerics tests under the OpenBLAS kernel $$k (reported: $$got; this machine's default: $$default)"; \
+	  OPENBLAS_CORETYPE=$$k $(BIN)/python -m pytest -q -m numerics || exit 1; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -35,3 +35,14 @@ def table1():
     from flmgen.derive.params import load_params
 
     return load_params()
+
+
+def pytest_report_header(config):
+    """Name the BLAS kernels in use: numerical results (and so failures near a tolerance) depend on them."""
+    import numpy  # noqa: F401  (loads numpy's and scipy's BLAS so that threadpoolctl sees them)
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_info
+
+    kernels = sorted({f"{i.get('internal_api')} {i.get('architecture', '?')}" for i in threadpool_info()
+                      if i.get("user_api") == "blas"})
+    return "BLAS: " + (", ".join(kernels) or "none found")

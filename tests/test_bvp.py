@@ -18,6 +18,8 @@ from flmgen.derive import bvp, modes
 from flmgen.derive.modes import shape_values
 from flmgen.derive.params import load_params
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 
 @pytest.fixture(scope="module")
 def t1():

@@ -36,6 +36,8 @@ from flmgen.riccati import (
     solve_filter_are,
 )
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 ROOT = Path(__file__).resolve().parents[1]
 
 _TABLE1 = {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9, "density": 2710.0}

@@ -15,6 +15,8 @@ from click.testing import CliRunner
 from flmgen.cli import main
 from flmgen.model import load_model
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 
 @pytest.fixture(scope="module")
 def arm2():

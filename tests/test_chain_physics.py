@@ -22,6 +22,8 @@ from chain_refs import KaneChain, fe_chain_frequencies_hz, rigid_two_link_mass_m
 from conftest import import_generated
 from scipy.integrate import solve_ivp
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
 #: modes per link of the convergence model: a cost choice (deriving 2 modes per link takes ~40 s,
 #: 4 modes ~12 min); the convergence to 4 modes per link (6 in `python tests/chain_refs.py`) is tested on Kane's model

@@ -28,6 +28,8 @@ from chain_refs import (
     table1_link,
 )
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
 LINK = table1_link()
 L, RHO_A, EI = LINK.length, LINK.rho_a, LINK.ei

@@ -12,7 +12,8 @@ from conftest import GENERATED, ROOT
 from flmgen import load_model
 from flmgen.cbuild import STRICT_FLAGS, build_executable, build_shared
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [pytest.mark.filterwarnings("ignore::DeprecationWarning"),
+              pytest.mark.numerics]  # run under other BLAS kernels by make test-kernels
 
 
 @pytest.mark.parametrize("name", ["flm2", "flm2_hub"])

@@ -15,6 +15,8 @@ from conftest import GENERATED, import_generated
 from flmgen.derive.api import derive_model
 from flmgen.derive.description import parse_expressions
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 
 def _random_states(rng, n, count):
     scale = [3.0, 5.0] + [0.02, 2.0] * n

@@ -23,6 +23,8 @@ from flmgen.derive.modes import exact_frequencies_hz, modal_data, shape_values
 from flmgen.derive.params import load_params
 from flmgen.errors import ParameterError
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 CANTILEVER_ROOTS = [1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467]
 PINNED_FREE_ROOTS = [3.9266023120479220, 7.0685827456237200, 10.210176122813031]
 

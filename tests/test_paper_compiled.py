@@ -13,6 +13,8 @@ from flmgen.errors import ModelError
 from flmgen.model import load_model
 from flmgen.paper.compiled import compiled_paper_model, source_folder
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 cbuild = pytest.importorskip("flmgen.cbuild")
 
 

@@ -10,6 +10,8 @@ from bounds import solve_agreement
 import flmgen.paper.model as pm
 from flmgen.paper.transcription import VARIABLES, file_hash, load_transcription
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 SCALE = np.array([1.0, 2.0, 0.02, 0.5, 0.02, 0.5])
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bounds import solve_agreement
 
 from flmgen.cbuild import build_shared
 from flmgen.derive.api import derive_model
@@ -81,17 +82,18 @@ def _compare_numpy(pm, ref, params, rng):
     ns = pm.N_STATES
     for x in _states(rng, ns):
         u = float(rng.uniform(-2, 2))
-        _close(pm.f(x, u, params), ref.f(x, u), "f")
-        _close(pm.g(x, params), ref.g(x), "g")
+        tol = solve_agreement(ref.mass_matrix(x[::2]))  # f, g, sdc, jacobian solve with M(q); the rest are formulas
+        _close(pm.f(x, u, params), ref.f(x, u), "f", rtol=tol)
+        _close(pm.g(x, params), ref.g(x), "g", rtol=tol)
         for alpha in (1.0, 0.3):
             for a, b in zip(pm.sdc(x, alpha, params), ref.sdc(x, alpha)):
-                _close(a, b, "sdc")
+                _close(a, b, "sdc", rtol=tol)
         _close(pm.mass_matrix(x[::2], params), ref.mass_matrix(x[::2]), "mass_matrix")
         _close(pm.energy(x, params), ref.energy(x), "energy")
         _close(pm.output(x, params), ref.output(x), "output")
         _close(pm.tip_deflection(x, params), ref.tip_deflection(x), "tip_deflection")
         for a, b in zip(pm.jacobian(x, u, params), ref.jacobian(x, u)):
-            _close(a, b, "jacobian")
+            _close(a, b, "jacobian", rtol=tol)
         _close(pm.tip_position(x, params), ref.tip_position(x), "tip_position")
         _close(pm.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7), params),
                ref.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7)), "deflection", rtol=1e-11)
@@ -103,7 +105,7 @@ def _compare_numpy(pm, ref, params, rng):
     _close(ue + 1.0, ur + 1.0, "equilibrium u")
     x = _states(rng, ns, 1)[0]
     for a, b in zip(pm.sdc_about(x, xe, 1.0, params), ref.sdc_about(x, xr, 1.0)):
-        _close(a, b, "sdc_about")
+        _close(a, b, "sdc_about", rtol=solve_agreement(ref.mass_matrix(x[::2])))
 
 
 @pytest.fixture(scope="module")
@@ -115,6 +117,7 @@ def models(tmp_path_factory):
             "kv": _derive(tmp, KV, "pkv", parametric=True)}
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("which, base, fore, seeds", [("plain", BASE, False, (1, 2)), ("full", FULL, True, (3, 4)),
                                                        ("kv", KV, False, (5,))])
 def test_numpy_matches_a_model_derived_at_the_same_parameters(models, tmp_path, which, base, fore, seeds):
@@ -218,17 +221,18 @@ def _compare_c(cm: _CParam, ref, params, rng):
     ns, nq = cm.ns, cm.nq
     for x in _states(rng, ns, 4):
         u = float(rng.uniform(-2, 2))
+        tol = solve_agreement(ref.mass_matrix(x[::2]))  # the C Cholesky against the reference's LAPACK solve
         xd = np.zeros(ns)
         cm.call("f", c, x, u, xd)
-        _close(xd, ref.f(x, u), "C f")
+        _close(xd, ref.f(x, u), "C f", rtol=tol)
         A, B = np.zeros(ns * ns), np.zeros(ns)
         cm.call("sdc", c, x, 0.3, A, B)
         ra, rb = ref.sdc(x, 0.3)
-        _close(A.reshape(ns, ns), ra, "C sdc A")
-        _close(B, rb, "C sdc B")
+        _close(A.reshape(ns, ns), ra, "C sdc A", rtol=tol)
+        _close(B, rb, "C sdc B", rtol=tol)
         cm.call("jacobian", c, x, u, A, B)
         ja, jb = ref.jacobian(x, u)
-        _close(A.reshape(ns, ns), ja, "C jacobian")
+        _close(A.reshape(ns, ns), ja, "C jacobian", rtol=tol)
         M = np.zeros(nq * nq)
         cm.call("mass_matrix", c, np.ascontiguousarray(x[::2]), M)
         _close(M.reshape(nq, nq), ref.mass_matrix(x[::2]), "C mass_matrix")
@@ -236,6 +240,7 @@ def _compare_c(cm: _CParam, ref, params, rng):
             _close(cm.call(what, c, x, restype=ctypes.c_double), getattr(ref, what)(x), f"C {what}")
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("which, base, fore, seed", [("plain", BASE, False, 11), ("full", FULL, True, 12)])
 def test_c_matches_a_model_derived_at_the_same_parameters(models, tmp_path, which, base, fore, seed):
     folder, pm = models[which]

@@ -20,6 +20,8 @@ from flmgen.derive.params import BeamParams, load_params
 from flmgen.model import load_model
 from flmgen.modimport import import_numpy_module
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 REPO = Path(__file__).resolve().parents[1]
 TABLE1 = load_params(None)
 #: the commit before issue 10 (generated/flm2 and flm2_hub as they were)

@@ -40,6 +40,8 @@ from physics_refs import (
 from flmgen.derive.params import load_params
 from flmgen.errors import ParameterError
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 PAYLOAD = dict(tip_mass=0.1, tip_inertia=1e-4)
 N = 4
 BASE = """[beam]

@@ -35,6 +35,8 @@ from physics_refs import (
 from flmgen.derive.modes import exact_frequencies_hz
 from flmgen.derive.params import load_params
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 PAYLOAD = dict(tip_mass=0.1, tip_inertia=1e-4)
 
 

@@ -21,6 +21,8 @@ from flmgen.riccati import (
     solve_filter_are,
 )
 
+pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
+
 
 def random_system(rng, n, m, q_rank=None):
     """A random stabilisable (almost surely controllable) system with Q >= 0, R > 0."""
