@@ -16,17 +16,20 @@ unit roundoff) of a k-term accumulation:
   (Thm 9.4 with ``|L^||U^| ~ |K|``, the growth of partial pivoting on the
   positive definite matrices solved here; the ``|b|`` term covers the rounding
   of the right-hand side and of K's entries when they are assembled);
-* :func:`solve_rel_error`: the normwise version, ``gamma_3n cond(K)``;
+* :func:`solve_rel_error`: the normwise version, ``gamma_3n cond(K)``, and
+  :func:`solve_agreement`, twice it: two evaluations of M(q)^-1 Z (NumPy's
+  LAPACK solve, the generated C's Cholesky, a reference's own formulas);
 * :func:`sym_eig_error`: absolute error of the eigenvalues of a symmetric
   definite pencil K v = lambda M v: the first-order shift by the rounding of
   the entries of K and M, ``gamma_n (|v|^T |K| |v| + |lambda| |v|^T |M| |v|)``,
   plus the eigensolver's error bounded a posteriori by the residual of the
   computed pair (quadratically, Kato-Temple, where lambda is separated);
-* :func:`care_residual_floor` / :func:`care_forward_error`: the rounding floor
-  of evaluating the CARE residual and the forward error of a CARE solution,
-  ``||P - P*||_F <= ||Ric(P)||_F / sep(Acl)`` to first order, with
-  ``sep = sigma_min(I (x) Acl^T + Acl^T (x) I)`` the smallest singular value of
-  the Lyapunov operator of the closed loop.
+* :func:`care_residual_floor` / :func:`care_forward_error` /
+  :func:`care_agreement`: the rounding floor of evaluating the CARE residual,
+  the forward error of a CARE solution, ``||P - P*||_F <= ||Ric(P)||_F / sep``
+  to first order, with ``sep`` the smallest singular value of the closed
+  loop's Lyapunov operator ``X -> Acl^T X + X Acl`` on symmetric X, and the
+  resulting bound on the difference of two solutions (ours and scipy's).
 """
 
 from __future__ import annotations
@@ -221,37 +224,6 @@ def care_agreement(A, B, Q, R, P1, P2) -> float:
     sep = care_sep(A, B, R, (P1 + P1.T) / 2)
     asym = (np.linalg.norm(P1 - P1.T) + np.linalg.norm(P2 - P2.T)) / 2
     return 2.0 * (care_forward_error(A, B, Q, R, P1, sep) + care_forward_error(A, B, Q, R, P2, sep)) + float(asym)
-
-
-def mass_solve_error(M, Y) -> np.ndarray:
-    """Bound on the rounding error of a model quantity whose acceleration rows are M(q)^-1 Z.
-
-    The generated models' f, g, sdc, sdc_about and jacobian have the
-    interleaved state layout (q_0, q_0', q_1, q_1', ...): the rows 0::2 are
-    copies or selections (exact), the rows 1::2 solve with the mass matrix,
-    ``Y[1::2] = M^-1 Z``, Z formed from a few terms per entry. Per column,
-    :func:`solve_error` with ``Z = M Y[1::2]``: the rounding of M's and Z's
-    entries relative to ``|M| |Y|`` and the solve.
-
-    Parameters
-    ----------
-    M : array_like, (nc, nc)
-        The mass matrix at the state, SI.
-    Y : array_like, (2 nc,) or (2 nc, ...)
-        The quantity (f, a column block of A, B, the Jacobian, ...).
-
-    Returns
-    -------
-    ndarray, the shape of Y
-        The bound, in the units of Y; zero on the rows 0::2.
-    """
-    Y = np.asarray(Y, dtype=float)
-    flat = Y.reshape(Y.shape[0], -1)
-    err = np.zeros_like(flat)
-    acc = flat[1::2]
-    for j in range(acc.shape[1]):
-        err[1::2, j] = solve_error(M, acc[:, j])
-    return err.reshape(Y.shape)
 
 
 def solve_agreement(M) -> float:
