@@ -60,7 +60,7 @@ def test_fast_loop_agrees_with_python_loop(model, case):
 
 
 def test_fast_loop_divergence_is_reported(model):
-    with pytest.raises(SimulationError, match="raise the control rate"):
+    with pytest.raises(SimulationError, match="use --control-rate [0-9]+"):
         run_sampled_fast(model, SDRERegulator(model), X_REF, 0.2, options=LoopOptions(control_rate_hz=1000.0))
 
 

@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flmgen.errors import SimulationError
-from flmgen.loops import LoopOptions
+from flmgen.errors import ModelValidityError, SimulationError
+from flmgen.loops import LoopOptions, sampled_divergence_advice
 from flmgen.model import load_model
 from flmgen.scenario import Scenario, run_case
+from flmgen.sdre import SDRERegulator
 
 ROOT = Path(__file__).resolve().parents[1]
 FLMGEN = str(Path(sys.executable).parent / "flmgen")
@@ -99,8 +100,13 @@ def test_no_rate_helps_an_unstable_closed_loop(soft_model):
     sc = Scenario(reference=3.14159, duration=0.5, loop="sampled")
     with pytest.raises(SimulationError) as info:
         run_case(model, "sdre", sc)
-    assert "no control rate will help" in str(info.value)
-    # the same stop at twice the rate: what the advice claims
-    fast = Scenario(reference=3.14159, duration=0.5, loop="sampled", options=LoopOptions(control_rate_hz=20000.0))
-    with pytest.raises(SimulationError):
-        run_case(model, "sdre", fast)
+    # the growing oscillation reaches states where M(q) fails before the envelope does, or the envelope first
+    assert isinstance(info.value, ModelValidityError) or "no control rate will help" in str(info.value)
+    t_stop = info.value.partial.t[-1]
+    reg = SDRERegulator(model, sc.weights_for(model), solver="auto")
+    advice = sampled_divergence_advice(model, reg, None, None, None, sc.x_ref_for(model), t_stop, sc.options)
+    assert "no control rate will help" in advice
+    # what the advice claims, checked on its own: the loop without sampling does not get far beyond t_stop
+    with pytest.raises(SimulationError) as cont:
+        run_case(model, "sdre", Scenario(reference=3.14159, duration=0.5, loop="continuous"))
+    assert cont.value.partial.t[-1] < 2 * t_stop
