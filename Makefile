@@ -100,9 +100,9 @@ demo: $(STAMP)
 	$(BIN)/flmgen simulate --case kf-full --loop sampled --solver scipy --duration 0.1 --no-figures -q \
 	  --out $(REF)/kf-full-python-sampled > /dev/null
 	$(BIN)/flmgen simulate --case sdre --loop continuous --no-figures -q --out $(REF)/sdre-continuous > /dev/null
-	$(BIN)/python -m flmgen.crosscheck $(REF)/kf-full-python-sampled/kf-full.csv $(DEMO)/paper-scenario/kf-full.csv \
+	$(BIN)/python -m flmgen.sim.crosscheck $(REF)/kf-full-python-sampled/kf-full.csv $(DEMO)/paper-scenario/kf-full.csv \
 	  --tol 1e-6 | tee $(REF)/kf-full.txt | tail -n 1
-	$(BIN)/python -m flmgen.crosscheck $(REF)/sdre-continuous/sdre.csv $(DEMO)/paper-scenario/sdre.csv \
+	$(BIN)/python -m flmgen.sim.crosscheck $(REF)/sdre-continuous/sdre.csv $(DEMO)/paper-scenario/sdre.csv \
 	  --tol 1e-2 | tee $(REF)/sdre.txt | tail -n 1
 	$(BIN)/flmgen audit-paper > $(DEMO)/audit-paper.txt && $(BIN)/flmgen audit-paper --json > $(DEMO)/audit-paper.json
 	@tail -n 1 $(DEMO)/audit-paper.txt

@@ -17,10 +17,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from flmgen.derive.api import derive_model  # noqa: E402
-from flmgen.derive.params import params_from_mapping  # noqa: E402
-from flmgen.metrics import run_metrics  # noqa: E402
-from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import Scenario, run_case  # noqa: E402
+from flmgen.derive.spec.params import params_from_mapping  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.sim.metrics import run_metrics  # noqa: E402
+from flmgen.sim.scenario import Scenario, run_case  # noqa: E402
 
 BASE = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9, "density": 2710.0,
                  "second_moment": 5.253e-11}, "hub": {"inertia": 5.8598e-4}}

@@ -1,4 +1,4 @@
-"""Figures 2-8 of a scenario run: ``flmgen.figures.write_figures`` vs the former implementation.
+"""Figures 2-8 of a scenario run: ``flmgen.plots.figures.write_figures`` vs the former implementation.
 
 The former implementation (pyplot, a new figure per file, ``tight_layout``,
 every recorded sample drawn, Pillow's PNG encoder) is kept below as
@@ -24,10 +24,10 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from flmgen.figures import write_figures  # noqa: E402
-from flmgen.loops import LoopOptions  # noqa: E402
-from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import CASES, Scenario, run_scenario  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.plots.figures import write_figures  # noqa: E402
+from flmgen.sim.loops import LoopOptions  # noqa: E402
+from flmgen.sim.scenario import CASES, Scenario, run_scenario  # noqa: E402
 
 REPEATS = 7
 OUT = Path(__file__).resolve().parents[1] / ".cache" / "bench-figures"
@@ -39,7 +39,7 @@ LABELS = {
 COLORS = {"sdre": "C0", "kf-hub": "C1", "kf-full": "C2"}
 
 
-# --- the former flmgen/figures.py, verbatim but for the name -------------------------------
+# --- the former flmgen/plots/figures.py, verbatim but for the name -------------------------------
 def _figure(title: str, ylabel: str):
     import matplotlib
 
@@ -80,7 +80,7 @@ def _save(fig, path: Path) -> None:
 
 
 def old_write_figures(runs: dict, out: Path, model=None) -> list[Path]:
-    """flmgen.figures.write_figures before the speed-up (pyplot, tight_layout, full series)."""
+    """flmgen.plots.figures.write_figures before the speed-up (pyplot, tight_layout, full series)."""
     out = Path(out)
     written: list[Path] = []
     sd = runs.get("sdre")
@@ -143,8 +143,8 @@ def timed(fn) -> tuple[float, float]:
 
 
 def cold_start() -> float:
-    """Wall time of a fresh interpreter importing flmgen.figures and drawing one figure set (s)."""
-    code = ("import time, pickle, sys; t0 = time.perf_counter(); from flmgen.figures import write_figures; "
+    """Wall time of a fresh interpreter importing flmgen.plots.figures and drawing one figure set (s)."""
+    code = ("import time, pickle, sys; t0 = time.perf_counter(); from flmgen.plots.figures import write_figures; "
             "runs, model = pickle.load(open(sys.argv[1], 'rb')); write_figures(runs, sys.argv[2], model); "
             "print(time.perf_counter() - t0)")
     return float(subprocess.run([sys.executable, "-c", code, str(OUT / "runs.pkl"), str(OUT / "cold")],

@@ -27,7 +27,7 @@ def main() -> None:
     A = np.empty((6, 6))
     B = np.empty(6)
     xd = np.empty(6)
-    from flmgen.cmodel import _ptr
+    from flmgen.model.compiled import _ptr
 
     cm = c.module
     rows = [
@@ -42,7 +42,7 @@ def main() -> None:
     import subprocess
     from pathlib import Path
 
-    from flmgen.cbuild import build_executable
+    from flmgen.model.cbuild import build_executable
 
     root = Path(__file__).resolve().parents[1]
     exe = build_executable([root / "bench" / "c" / "bench_model.c", root / "generated" / "flm2" / "flm2.c"],

@@ -1,6 +1,6 @@
 """Cost of run-time parameters: a parametric model (flmgen derive --parametric) against the fixed one.
 
-* per sample of a sweep: ``flmgen.paramloop.load(dir).run(params, case="kf-full", duration=2.0)``
+* per sample of a sweep: ``flmgen.sim.parametric_loop.load(dir).run(params, case="kf-full", duration=2.0)``
   against ``run_case`` of the fixed Table 1 model on the same compiled path (interleaved, medians);
 * the C model functions in a C loop: ``NAME_f`` / ``NAME_sdc`` with ``const NAME_consts *`` against
   the fixed model's (1e6 calls, best of 5);
@@ -26,10 +26,10 @@ import numpy as np  # noqa: E402
 from _timing import median_time  # noqa: E402
 
 from flmgen.derive.api import derive_model  # noqa: E402
-from flmgen.model import load_model  # noqa: E402
-from flmgen.modimport import import_numpy_module  # noqa: E402
-from flmgen.paramloop import load  # noqa: E402
-from flmgen.scenario import Scenario, run_case  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.model.numpy_import import import_numpy_module  # noqa: E402
+from flmgen.sim.parametric_loop import load  # noqa: E402
+from flmgen.sim.scenario import Scenario, run_case  # noqa: E402
 
 C_LOOP = r"""#define _POSIX_C_SOURCE 199309L
 #include <stdio.h>

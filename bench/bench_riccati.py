@@ -15,7 +15,7 @@ fast solver are then timed on the same matrices (medians over repeats):
 * fast, C sequence : care_solve_sequence, each solve warm-started from the
   extrapolation 2 P_{k-1} - P_{k-2} of the previous steps, no Python in the
   loop (the embedded/compiled path);
-* fast, per call   : flmgen.riccati.solve_care(A, B, Q, R, P_prev) from Python;
+* fast, per call   : flmgen.control.riccati.solve_care(A, B, Q, R, P_prev) from Python;
 * fast, cold       : solve_care without warm start (sign function + polish).
 
 The methods are timed in interleaved rounds (each method once per round, median
@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from flmgen.riccati import relative_residual, solve_care, solve_care_sequence  # noqa: E402
+from flmgen.control.riccati import relative_residual, solve_care, solve_care_sequence  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "generated" / "flm2" / "flm2.py"
@@ -126,7 +126,7 @@ def beam_sdc(n_modes):
     """The Christoffel SDC x -> (A, B) of the default beam with *n_modes* clamped-free modes (the
     generated NumPy module, derived once into .cache/bench-riccati) and its modal frequencies (rad/s)."""
     from flmgen.derive.api import derive_model
-    from flmgen.model import load_model
+    from flmgen.model.loader import load_model
 
     out = Path(__file__).resolve().parents[1] / ".cache" / "bench-riccati"
     model = load_model(derive_model(n_modes, None, name=f"beam{n_modes}", out_dir=out).folder)
@@ -144,7 +144,7 @@ def size_table(modes, steps, repeats):
     print(f"{'n':>3s} {'scipy':>9s} {'C seq warm':>11s} {'Py warm':>9s} {'Py cold':>9s} "
           f"{'warm x':>7s} {'cold x':>7s} {'fact/solve':>10s} {'ws kB':>6s}"
           "   (x: speed-up of the Python per-call path vs scipy)")
-    from flmgen.riccati import _library
+    from flmgen.control.riccati import _library
 
     rng = np.random.default_rng(1)
     for N in modes:
@@ -280,7 +280,7 @@ def main() -> None:
           f"mean Newton/chord steps {info['iterations'].mean():.2f}, "
           f"LU factorisations {int(info['factorizations'].sum())}, "
           f"fallbacks {int(np.sum(info['method'] == 2))}")
-    from flmgen.riccati import _extension
+    from flmgen.control.riccati import _extension
 
     print(f"per-call path: {'CPython extension' if _extension() is not None else 'ctypes'}")
     if args.sizes:

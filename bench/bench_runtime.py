@@ -15,12 +15,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from _timing import median_time  # noqa: E402
 
-from flmgen.care_policy import resolve_solver  # noqa: E402
-from flmgen.kalman import SDREKalmanFilter  # noqa: E402
-from flmgen.loops import run_continuous  # noqa: E402
-from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import Scenario, run_case  # noqa: E402
-from flmgen.sdre import SDRERegulator  # noqa: E402
+from flmgen.control.care_policy import resolve_solver  # noqa: E402
+from flmgen.control.kalman import SDREKalmanFilter  # noqa: E402
+from flmgen.control.sdre import SDRERegulator  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.sim.loops import run_continuous  # noqa: E402
+from flmgen.sim.scenario import Scenario, run_case  # noqa: E402
 
 
 def main() -> None:

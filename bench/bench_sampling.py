@@ -16,9 +16,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from flmgen.errors import SimulationError  # noqa: E402
-from flmgen.loops import LoopOptions  # noqa: E402
-from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import Scenario, run_case  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.sim.loops import LoopOptions  # noqa: E402
+from flmgen.sim.scenario import Scenario, run_case  # noqa: E402
 
 RATES = (2000.0, 3000.0, 4000.0, 5000.0, 10000.0, 20000.0)
 

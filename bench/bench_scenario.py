@@ -17,8 +17,8 @@ import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
-from flmgen.model import load_model  # noqa: E402
-from flmgen.scenario import CASES, Scenario, run_case  # noqa: E402
+from flmgen.model.loader import load_model  # noqa: E402
+from flmgen.sim.scenario import CASES, Scenario, run_case  # noqa: E402
 
 SHORT = float(sys.argv[1]) if len(sys.argv) > 1 else 0.5
 FULL = 8.0

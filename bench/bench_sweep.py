@@ -1,7 +1,7 @@
 """Sweep throughput: samples per second on 1 and 2 local Dask workers, and the scaling efficiency.
 
 Each sample is a 2 s kf-full run of the compiled closed loop (10 kHz, SDRE + SDRE Kalman filter)
-through :func:`flmgen.sweep.compute_chunks` (the same tasks, chunk files and scheduling as
+through :func:`flmgen.sweep.run.compute_chunks` (the same tasks, chunk files and scheduling as
 ``flmgen sweep``). Both clusters (one thread per worker process, OPENBLAS_NUM_THREADS=1) are started
 and warmed up (each worker has loaded the compiled library) before any timing; the rounds alternate
 between them; medians over the rounds. Scaling efficiency = rate(2 workers) / (2 x rate(1 worker)).
@@ -26,8 +26,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from flmgen import sweep as sw  # noqa: E402
 from flmgen.errors import ParameterError  # noqa: E402
+from flmgen.sweep import run as sw  # noqa: E402
 
 
 def _default_model() -> str:

@@ -11,11 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from flmgen.derive.chain_params import ChainParams
-from flmgen.derive.description import build_description, generator_fingerprint, input_hash, validate_description
-from flmgen.derive.emit import TARGETS, render, write_atomically
-from flmgen.derive.modes import validate_modes
-from flmgen.derive.params import BeamParams, load_params
+from flmgen.derive.description.single import build_description, generator_fingerprint, input_hash, validate_description
+from flmgen.derive.emit.render import TARGETS, render, write_atomically
+from flmgen.derive.modes.shapes import validate_modes
+from flmgen.derive.spec.chain_params import ChainParams
+from flmgen.derive.spec.params import BeamParams, load_params
 from flmgen.errors import FlmgenError, ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -152,7 +152,7 @@ def _reusable(path: Path, wanted: str, name: str, progress: Callable[[str], None
     """The description in *path* if it may be reused for (*wanted* input hash, *name*), else None.
 
     It must parse, have the same input hash and name, and pass
-    :func:`flmgen.derive.description.validate_description` (schema and content
+    :func:`flmgen.derive.description.single.validate_description` (schema and content
     hash): a hand-edited or damaged model.json is never reused, it is derived
     again with a notice naming the file (to *notice*, else *progress*).
     """
@@ -254,7 +254,7 @@ def chain_default_name(chain: ChainParams) -> str:
 def _derive_chain(chain: ChainParams, n_modes: int, family: str, name: str | None, out_dir, force: bool,
                   progress, notice, t0: float) -> DeriveResult:
     """derive_model for a serial chain: links without ``modes`` get *n_modes*."""
-    from flmgen.derive.chain_description import build_chain_description, chain_input_hash
+    from flmgen.derive.description.chain import build_chain_description, chain_input_hash
 
     if family != "clamped-free":
         raise ParameterError(f"--shapes {family} is not supported for chains (clamped-free shapes per link)")

@@ -5,7 +5,7 @@ For ``clamped-free`` shapes the assumed modes are the cantilever eigenfunctions
 ``beta_k L`` and the shape coefficients are pure numbers, so every modal constant is a
 product of powers of ``L``, ``rho A``, ``EI`` (and the payload, gravity and damping
 parameters) with a dimensionless number computed once, in 50-digit arithmetic, by
-:func:`flmgen.derive.modes.modal_data` on the unit beam (L = rho A = EI = 1):
+:func:`flmgen.derive.modes.shapes.modal_data` on the unit beam (L = rho A = EI = 1):
 
 =================  =========================================  =====================================
 constant           closed form                                dimensionless number
@@ -41,8 +41,8 @@ parameters; no closed form exists (:func:`check_family` refuses them).
 
 This module holds the table (:func:`dimensionless_table`), the run-time parameters of a
 model (:func:`runtime_params`), the description section (:func:`parametric_section`)
-and the code fragments :mod:`flmgen.derive.emit` inserts into the NumPy and C modules
-(the validation, with the hard limits of :mod:`flmgen.derive.params`, and the constants).
+and the code fragments :mod:`flmgen.derive.emit.render` inserts into the NumPy and C modules
+(the validation, with the hard limits of :mod:`flmgen.derive.spec.params`, and the constants).
 """
 
 from __future__ import annotations
@@ -50,9 +50,9 @@ from __future__ import annotations
 import math
 import re
 
-from flmgen.derive.lagrange import Features, feature_constant_names
-from flmgen.derive.modes import modal_data
-from flmgen.derive.params import ETA_MAX, MAGNITUDE_LIMIT, BeamParams
+from flmgen.derive.dynamics.lagrange import Features, feature_constant_names
+from flmgen.derive.modes.shapes import modal_data
+from flmgen.derive.spec.params import ETA_MAX, MAGNITUDE_LIMIT, BeamParams
 from flmgen.errors import ParameterError
 
 #: shape families whose modal constants scale in closed form
@@ -111,7 +111,7 @@ def runtime_params(params: BeamParams, n_modes: int) -> list[tuple[str, object, 
 def dimensionless_table(n_modes: int) -> dict[str, float]:
     """The dimensionless modal numbers of the clamped-free shapes (see the module docstring).
 
-    Computed by :func:`flmgen.derive.modes.modal_data` on the unit beam (50 digits, rounded
+    Computed by :func:`flmgen.derive.modes.shapes.modal_data` on the unit beam (50 digits, rounded
     once). Keys ``s_i, s0_i, t_i, tp_i, beta_i`` (beta_i L) and ``m_i_j, k_i_j, f_i_j, g_i_j, tg_i_j``
     (i <= j); entries that are exactly zero by orthogonality are 0.0.
     """
@@ -237,7 +237,7 @@ except ImportError:  # pragma: no cover
 
 #: kind of every run-time parameter: "positive" (> 0), "nonneg" (>= 0), "ratios" (N_MODES values >= 0)
 PARAM_KINDS = {kinds!r}
-_LOG_LIMIT = {lim!r}  # every parameter and derived magnitude within [1e-60, 1e60] (derive/params.py)
+_LOG_LIMIT = {lim!r}  # every parameter and derived magnitude within [1e-60, 1e60] (derive/spec/params.py)
 _LOG_ETA_MAX = {math.log(ETA_MAX)!r}
 
 
@@ -364,7 +364,7 @@ typedef struct {prefix}_consts {{
 
 /* The derivation's parameters (the defaults). */
 {prefix}_params {prefix}_params_default(void);
-/* Validate (the limits of derive/params.py); returns {up}_PARAMS_OK or the first failing status. */
+/* Validate (the limits of derive/spec/params.py); returns {up}_PARAMS_OK or the first failing status. */
 int {prefix}_params_check(const {prefix}_params *p);
 /* Validate p and write the constants into c (c untouched unless {up}_PARAMS_OK). */
 int {prefix}_consts_init(const {prefix}_params *p, {prefix}_consts *c);

@@ -20,10 +20,10 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from flmgen.derive.chain_description import chain_input_hash
-from flmgen.derive.chain_params import ChainParams, chain_from_dict
-from flmgen.derive.description import content_hash, input_hash
-from flmgen.derive.params import BeamParams, params_from_mapping
+from flmgen.derive.description.chain import chain_input_hash
+from flmgen.derive.description.single import content_hash, input_hash
+from flmgen.derive.spec.chain_params import ChainParams, chain_from_dict
+from flmgen.derive.spec.params import BeamParams, params_from_mapping
 from flmgen.errors import ParameterError
 
 #: model.json keys that hold the inputs of a derivation

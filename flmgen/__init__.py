@@ -21,7 +21,7 @@ __version__ = "0.1.0"
 def __getattr__(name):
     # Lazy so that ``import flmgen`` stays cheap (the CLI imports it first).
     if name == "load_model":
-        from flmgen.model import load_model
+        from flmgen.model.loader import load_model
 
         return load_model
     raise AttributeError(f"module 'flmgen' has no attribute {name!r}")

@@ -29,7 +29,7 @@ class SimulationError(FlmgenError, RuntimeError):
     Parameters
     ----------
     message : str
-    partial : flmgen.loops.Run, optional
+    partial : flmgen.sim.loops.Run, optional
         The rows a loop recorded up to the stop (``None`` when there were none);
         ``flmgen simulate`` writes them, marked incomplete in ``metrics.json``.
     """

@@ -146,7 +146,7 @@ def care_residual_floor(A, B, Q, R, P) -> float:
     ``gamma_(n+m+4) ||F||_F + gamma_3m cond(R) || |P B| |R^-1| |B^T P| ||_F`` with
     ``F = |Q| + |A^T| |P| + |P| |A| + |P B| |R^-1| |B^T P|``: the products and
     sums, and the inversion of R. Any evaluation (care.c's,
-    :func:`flmgen.riccati.relative_residual`'s) lies within it of the exact
+    :func:`flmgen.control.riccati.relative_residual`'s) lies within it of the exact
     residual of the stored P.
     """
     A, B, Q, R, Ri = _care_parts(A, B, Q, R)

@@ -8,7 +8,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+TESTS = ROOT / "tests"
 GENERATED = ROOT / "generated"
+#: the warnings every test compiles generated C with (embedders build with strict flags)
+C_WARNINGS = ("-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic")
 
 
 def import_generated(folder: Path):
@@ -32,7 +35,7 @@ def flm2_hub():
 
 @pytest.fixture(scope="session")
 def table1():
-    from flmgen.derive.params import load_params
+    from flmgen.derive.spec.params import load_params
 
     return load_params()
 

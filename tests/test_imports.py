@@ -20,8 +20,8 @@ def _modules() -> list[str]:
 
 def test_every_module_imports_alone_in_a_fresh_interpreter():
     mods = _modules()
-    assert {"flmgen.cli", "flmgen.derive_cli", "flmgen.simulate_cli", "flmgen.paper.audit_cli",
-            "flmgen.paper.compare_cli", "flmgen.model", "flmgen.cmodel", "flmgen.derive.api"} <= set(mods)
+    assert {"flmgen.cli.main", "flmgen.cli.derive", "flmgen.cli.simulate", "flmgen.cli.audit_paper",
+            "flmgen.cli.compare_paper", "flmgen.model.loader", "flmgen.model.compiled", "flmgen.derive.api"} <= set(mods)
 
     def run(name):
         proc = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True, text=True, timeout=120)
@@ -33,6 +33,6 @@ def test_every_module_imports_alone_in_a_fresh_interpreter():
 
 
 def test_the_runtime_does_not_import_sympy():
-    code = "import sys, flmgen.model, flmgen.scenario, flmgen.sdre, flmgen.kalman; print('sympy' in sys.modules)"
+    code = "import sys, flmgen.model.loader, flmgen.sim.scenario, flmgen.control.sdre, flmgen.control.kalman; print('sympy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr

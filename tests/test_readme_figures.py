@@ -48,9 +48,9 @@ def test_audit_count():
 
 
 def _compiled_or_skip(name):
-    from flmgen.cbuild import find_compiler
     from flmgen.errors import CompilerError
-    from flmgen.model import load_model
+    from flmgen.model.cbuild import find_compiler
+    from flmgen.model.loader import load_model
 
     try:
         find_compiler()
@@ -61,8 +61,8 @@ def _compiled_or_skip(name):
 
 @pytest.fixture(scope="module")
 def scenario_metrics():
-    from flmgen.metrics import run_metrics
-    from flmgen.scenario import CASES, Scenario, run_case
+    from flmgen.sim.metrics import run_metrics
+    from flmgen.sim.scenario import CASES, Scenario, run_case
 
     model = _compiled_or_skip("flm2")
     scen = Scenario(solver="fast")
@@ -86,10 +86,10 @@ def test_scenario_metrics_table(scenario_metrics, case, label):
 
 
 def test_compare_paper_numbers():
-    from flmgen.metrics import run_metrics
-    from flmgen.model import load_model
+    from flmgen.model.loader import load_model
     from flmgen.paper.compiled import compiled_paper_model
-    from flmgen.scenario import Scenario, run_case
+    from flmgen.sim.metrics import run_metrics
+    from flmgen.sim.scenario import Scenario, run_case
 
     derived = _compiled_or_skip("flm2")
     paper = compiled_paper_model(load_model("paper"))
@@ -144,8 +144,8 @@ def test_chain_frequency_table():
 
 def test_chain_scenario_sentence():
     """The README's arm2 scenario figures (compiled sdre case, 8 s, seed 0, as make demo runs it)."""
-    from flmgen.metrics import run_metrics
-    from flmgen.scenario import Scenario, run_case
+    from flmgen.sim.metrics import run_metrics
+    from flmgen.sim.scenario import Scenario, run_case
 
     arm = _compiled_or_skip("arm2")
     run = run_case(arm, "sdre", Scenario(reference=(1.57, -0.785), solver="fast"))

@@ -1,6 +1,6 @@
 /*
  * care_ext.c -- CPython extension: the per-call fast path of
- * flmgen.riccati.CareSolver.solve (built on first use by flmgen.cbuild, with
+ * flmgen.control.riccati.CareSolver.solve (built on first use by flmgen.model.cbuild, with
  * -DCARE_NMAX=<riccati.NMAX>, against the running interpreter's and NumPy's
  * headers).
  *
@@ -13,14 +13,14 @@
  * arrays of valid shapes (R may also be a Python float or int when m == 1, P0
  * may be None) -- and passes their memory to care_solve without a copy.  For
  * anything else it returns NotImplemented, and the caller validates and
- * converts in Python (flmgen.riccati._check_shapes, the one place where shapes
+ * converts in Python (flmgen.control.riccati._check_shapes, the one place where shapes
  * are validated) and calls again.  Values (finiteness, symmetry, definiteness)
  * are checked by care_solve itself.
  *
  * Returns (status, P or None, info tuple or None); P is a new (n, n) array,
  * written only when the status is CARE_OK or CARE_INACCURATE.
  *
- * Private: the workspace address is trusted (flmgen.riccati owns it).
+ * Private: the workspace address is trusted (flmgen.control.riccati owns it).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -168,7 +168,7 @@ static PyMethodDef care_ext_methods[] = {
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef care_ext_module = {
-    PyModuleDef_HEAD_INIT, "_care_ext", "Fast per-call path of flmgen.riccati (private).", -1,
+    PyModuleDef_HEAD_INIT, "_care_ext", "Fast per-call path of flmgen.control.riccati (private).", -1,
     care_ext_methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__care_ext(void)

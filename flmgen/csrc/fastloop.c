@@ -5,7 +5,7 @@
  *
  * Compile with -DFL_PREFIX=NAME (and FL_UPREFIX, FL_MODEL_H, FL_SDRE_H) together with the model's NAME.c and
  * NAME_sdre.c (the include path pointing at the model folder). Per sample
- * k = 0..n_steps (same order as flmgen.loops.run_sampled):
+ * k = 0..n_steps (same order as flmgen.sim.loops.run_sampled):
  *   y_k = x_k[idx] + sensor noise;
  *   u_k = NAME_sdre_control(xhat_k) every gain_every samples, else
  *         NAME_sdre_control_held (saturated to +-u_max if set);

@@ -1,6 +1,6 @@
 """The Section 6 scenario on the paper's printed model and on a derived model, side by side.
 
-:func:`run_comparison` runs the same :class:`flmgen.scenario.Scenario` cases
+:func:`run_comparison` runs the same :class:`flmgen.sim.scenario.Scenario` cases
 on the ``paper`` preset (eq. 10 as printed) and on a derived model (default
 ``flm2``); :func:`write_comparison` writes, into one folder,
 
@@ -10,7 +10,7 @@ on the ``paper`` preset (eq. 10 as printed) and on a derived model (default
   of both models overlaid.
 
 With ``backend="c"`` and a scenario with ``solver="fast"`` every case of both
-models runs in the compiled closed loop (:mod:`flmgen.fastloop`); the printed
+models runs in the compiled closed loop (:mod:`flmgen.sim.compiled_loop`); the printed
 model, which has no generated folder, goes through its C transcription
 (:mod:`flmgen.paper.compiled`). The default ``backend="numpy"`` is the Python
 reference path.
@@ -47,14 +47,14 @@ ROWS = (
 )
 #: Printed under the table.
 NOTES = ("[1] time after which |delta_i| stays within the larger of 2 % of its peak and 5 x its steady-state "
-         "rms (flmgen.metrics.decay_time); '-' = it does not decay within the run (null in metrics.json).")
+         "rms (flmgen.sim.metrics.decay_time); '-' = it does not decay within the run (null in metrics.json).")
 BACKENDS = ("numpy", "c")
 
 
 def load_for_comparison(name: str, backend: str = "numpy"):
     """Load model *name* with *backend*; the ``paper`` preset with ``"c"`` is its C transcription
     (:func:`flmgen.paper.compiled.compiled_paper_model`)."""
-    from flmgen.model import load_model
+    from flmgen.model.loader import load_model
 
     if backend not in BACKENDS:
         raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -79,7 +79,7 @@ def run_comparison(
     models : sequence of str
         Model names (at least two, different); ``"paper"`` is the printed model.
     cases : sequence of str
-    scenario : flmgen.scenario.Scenario, optional
+    scenario : flmgen.sim.scenario.Scenario, optional
         Its ``solver`` picks the CARE solver; with ``solver="fast"`` and
         ``backend="c"`` every case runs in the compiled closed loop.
     progress : callable(model, case, fraction), optional
@@ -89,9 +89,9 @@ def run_comparison(
 
     Returns
     -------
-    (models, runs) : dict name -> :class:`flmgen.model.Model`, dict name -> {case: Run}
+    (models, runs) : dict name -> :class:`flmgen.model.loader.Model`, dict name -> {case: Run}
     """
-    from flmgen.scenario import Scenario, run_scenario
+    from flmgen.sim.scenario import Scenario, run_scenario
 
     scenario = scenario or Scenario()
     if len(set(models)) != len(models) or len(models) < 2:
@@ -106,7 +106,7 @@ def run_comparison(
 
 def comparison_metrics(models: dict, runs: dict, scenario) -> dict:
     """``{"scenario": ..., "models": {name: scenario metrics}}`` (JSON-ready)."""
-    from flmgen.scenario import scenario_metrics
+    from flmgen.sim.scenario import scenario_metrics
 
     per = {name: scenario_metrics(models[name], runs[name], scenario) for name in models}
     return {"scenario": next(iter(per.values()))["scenario"], "models": {n: {k: v for k, v in m.items() if k != "scenario"}
@@ -147,14 +147,14 @@ def format_comparison(metrics: dict) -> str:
 def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
     """Six panels of both models overlaid (see the module docstring), written to *path*.
 
-    Drawn like :mod:`flmgen.figures`: matplotlib's object API, a fixed layout,
-    series decimated to the pixel resolution, :func:`flmgen.figures.write_png`.
+    Drawn like :mod:`flmgen.plots.figures`: matplotlib's object API, a fixed layout,
+    series decimated to the pixel resolution, :func:`flmgen.plots.figures.write_png`.
     """
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from flmgen.figures import decimate, write_png
+    from flmgen.plots.figures import decimate, write_png
 
     dpi = 110
     fig = Figure(figsize=(13, 6.4), dpi=dpi)
@@ -190,7 +190,7 @@ def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
 def write_comparison(models: dict, runs: dict, scenario, out: Path, figures: bool = True) -> dict:
     """Write the comparison folder *out* (see the module docstring); return the combined metrics."""
     from flmgen.atomic import atomic_folder
-    from flmgen.scenario import write_outputs
+    from flmgen.sim.scenario import write_outputs
 
     with atomic_folder(out, "flmgen compare-paper") as tmp:
         for name, model in models.items():

@@ -1,14 +1,14 @@
 """The paper's printed model (:mod:`flmgen.paper.model`) as C, for the compiled closed loop.
 
 The ``paper`` preset is a NumPy module with no generated folder, so
-``--backend c --solver fast`` could not run it in :mod:`flmgen.fastloop`.
+``--backend c --solver fast`` could not run it in :mod:`flmgen.sim.compiled_loop`.
 :func:`compiled_paper_model` writes ``paper.c`` -- ``paper_f`` and
 ``paper_sdc`` with the signatures of a generated model's ``NAME_f`` /
 ``NAME_sdc`` -- and, rendered by the same templates as every generated model
-(:func:`flmgen.derive.emit.render_embedded_step`), the embedded SDRE / filter
+(:func:`flmgen.derive.emit.render.render_embedded_step`), the embedded SDRE / filter
 step ``paper_sdre.[ch]`` with its private solver, into a folder of the build
 cache, and returns the ``paper`` model pointing at it with ``backend="c"``, so
-:func:`flmgen.scenario.run_case` runs it in the compiled loop on exactly the
+:func:`flmgen.sim.scenario.run_case` runs it in the compiled loop on exactly the
 step a generated model uses. Everything else (output, tip deflection, the
 pointwise checks) stays the NumPy module's.
 
@@ -18,8 +18,8 @@ The C text is produced from the module's own constants (printed with
 checks it against the NumPy functions and the whole compiled loop against
 the Python sampled loop. Like a generated model's, ``paper_f`` and ``paper_sdc``
 return a status (``PAPER_MODEL_*``, the codes of
-:data:`flmgen.derive.emit.MODEL_STATUS`): the inputs are checked, M(d) must pass the
-pivot test of :data:`flmgen.contract.MASS_PIVOT_RTOL` (factorised with its constant
+:data:`flmgen.derive.emit.render.MODEL_STATUS`): the inputs are checked, M(d) must pass the
+pivot test of :data:`flmgen.model.contract.MASS_PIVOT_RTOL` (factorised with its constant
 modal block first, whose pivots pass, the pivot of theta is the Schur complement s(d),
 compared with m11(d)) and the outputs must be finite; otherwise every output is 0.
 """
@@ -31,8 +31,8 @@ import hashlib
 import os
 from pathlib import Path
 
-from flmgen.contract import MASS_PIVOT_RTOL
 from flmgen.errors import ModelError
+from flmgen.model.contract import MASS_PIVOT_RTOL
 
 
 def c_source() -> str:
@@ -148,7 +148,7 @@ int paper_sdc(const double *x, double alpha, double *A, double *B)
 
 def header() -> str:
     """``paper.h``: the signatures, the ``PAPER_MODEL_*`` codes (those of a generated model) and the tolerance."""
-    from flmgen.derive.emit import MODEL_STATUS
+    from flmgen.derive.emit.render import MODEL_STATUS
 
     codes = "".join(f"#define PAPER_MODEL_{name} {code}\n" for code, name, _ in MODEL_STATUS)
     return f"""/* paper.h -- the paper's eq. (10) AS PRINTED as C (flmgen.paper.compiled); see paper.c.
@@ -167,7 +167,7 @@ void paper_chol_solve(int n, const double *L, double *B, int nrhs);
 
 
 def _description() -> dict:
-    """The few description fields the embedded-step templates need (see flmgen.derive.emit.step_context)."""
+    """The few description fields the embedded-step templates need (see flmgen.derive.emit.render.step_context)."""
     import flmgen
     import flmgen.paper.model as pm
 
@@ -181,7 +181,7 @@ def source_files() -> dict[str, str]:
     """Every file of the compiled paper model: paper.[ch], the embedded step and model.json."""
     import json
 
-    from flmgen.derive.emit import render_embedded_step
+    from flmgen.derive.emit.render import render_embedded_step
 
     desc = _description()
     files = {"paper.c": c_source(), "paper.h": header(), "model.json": json.dumps(desc, sort_keys=True, indent=1) + "\n"}
@@ -191,7 +191,7 @@ def source_files() -> dict[str, str]:
 
 def source_folder() -> Path:
     """A build-cache folder holding the compiled paper model (written on first use, keyed by the sources' hash)."""
-    from flmgen.cbuild import cache_dir
+    from flmgen.model.cbuild import cache_dir
 
     files = source_files()
     digest = hashlib.sha256("".join(k + "\0" + files[k] for k in sorted(files)).encode()).hexdigest()[:16]

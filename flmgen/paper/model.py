@@ -1,6 +1,6 @@
 """The paper's printed model, eq. (10) AS PRINTED, as a model module (preset ``paper``).
 
-This module follows the model-module contract (:mod:`flmgen.contract`) and imports only
+This module follows the model-module contract (:mod:`flmgen.model.contract`) and imports only
 numpy, so ``flmgen.load_model("paper")`` treats it like ``generated/flm2``. Its
 numbers are copied from the transcription ``flmgen/paper/printed.toml`` (a
 test checks that they agree and that :data:`SOURCE_HASH` is that file's

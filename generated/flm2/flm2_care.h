@@ -49,7 +49,7 @@
  *      the same certificate.
  *   The relative residual is
  *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T
- *   (flmgen.riccati.relative_residual).  Iteration stops when it is <= FLM2_CARE_TOL
+ *   (flmgen.control.riccati.relative_residual).  Iteration stops when it is <= FLM2_CARE_TOL
  *   (1e-12) both in the original and in the balanced coordinates, or when a
  *   Newton step no longer halves it (rounding floor); FLM2_CARE_OK needs both
  *   <= FLM2_CARE_ACCEPT_TOL (1e-10).  info.residual is the original-coordinate one.

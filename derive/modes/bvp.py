@@ -1,0 +1,198 @@
+"""Eigenfunctions of the linearised hub + beam + tip payload system (50-digit mpmath).
+
+The system: a rigid hub of inertia I_H turning freely (no stiffness) about its
+axis at s = 0, a uniform Euler-Bernoulli beam (rho A, EI, length L) clamped to
+it, and at the tip s = L a payload of mass m_p (a point mass) and rotary
+inertia J_p about the tip (it turns with the tip slope). With
+Y(s, t) = s theta(t) + v(s, t) the total small transverse displacement,
+Hamilton's principle for
+
+    T = 1/2 I_H Y_t'(0)^2 + 1/2 int rho A Y_t^2 ds + 1/2 m_p Y_t(L)^2 + 1/2 J_p Y_t'(L)^2,
+    V = 1/2 int EI Y''^2 ds
+
+gives the field equation rho A Y_tt + EI Y'''' = 0 and the boundary conditions
+
+    s = 0:  Y = 0,      I_H Y_tt'(0) = EI Y''(0)      (hub moment balance)
+    s = L:  EI Y''(L) = -J_p Y_tt'(L),  EI Y'''(L) = m_p Y_tt(L).
+
+(Signs: the boundary terms of delta V are [EI Y'' dY']_0^L - [EI Y''' dY]_0^L;
+with m_p = J_p = 0 and I_H -> 0 the hub condition becomes Y''(0) = 0, a pin;
+with I_H -> infinity it becomes Y'(0) = 0, a clamp.)
+With Y = Y(s) cos(omega t), beta^4 = rho A omega^2 / EI, u = beta L and the
+dimensionless ratios
+
+    eta = I_H / (rho A L^3),  mu = m_p / (rho A L),  jay = J_p / (rho A L^3),
+
+writing Y = A1 cosh(beta s) + A2 sinh(beta s) + A3 cos(beta s) + A4 sin(beta s),
+the conditions Y(0) = 0 (A3 = -A1) and the hub equation (A1 = -r (A2 + A4) / 2,
+r = eta u^3) leave the two tip rows; their determinant divided by cosh u is the
+frequency function
+
+    G(u) = sin u - tanh u cos u + 2 mu u tanh u sin u + 2 jay u^3 cos u
+           + jay mu u^4 (tanh u cos u - sin u)
+           + r [sech u + cos u + mu u (tanh u cos u - sin u)
+                - jay u^3 (sin u + tanh u cos u) + jay mu u^4 (sech u - cos u)].
+
+With mu = jay = 0 it is the hub-beam equation of :mod:`flmgen.derive.modes.shapes`;
+the bracket multiplying r alone (times cosh u) is the classical cantilever with
+tip mass and tip inertia, 1 + cos u cosh u + mu u (cos u sinh u - sin u cosh u)
+- jay u^3 (cosh u sin u + sinh u cos u) + jay mu u^4 (1 - cos u cosh u) = 0.
+
+The assumed modes are the elastic parts phi_i(s) = Y_i(s) - s Y_i'(0) in the
+stable form of :mod:`flmgen.derive.modes.shapes`
+
+    phi(s) = a e^{beta (s - L)} + b e^{-beta s} + c cos(beta s) + d sin(beta s) + e s/L,
+
+normalised to int_0^L phi^2 ds = L with phi(L) > 0. Since span{s, phi_1..phi_N}
+contains Y_1..Y_N, an N-mode model built on them reproduces the first N
+frequencies of the linearised hub-beam-payload system exactly. Note
+Y_i(s) = phi_i(s) - e s / L (Y_i'(0) = -e / L).
+
+:mod:`flmgen.derive.modes.shapes` is imported lazily inside the functions so that it
+may import this module at its top level.
+"""
+
+from __future__ import annotations
+
+import mpmath
+
+__all__ = ["payload_equation", "payload_raw_coeffs", "payload_roots", "hub_payload_shapes", "ratios"]
+
+
+def _mpf(value, what: str):
+    x = mpmath.mpf(value)
+    if not mpmath.isfinite(x) or x < 0:
+        raise ValueError(f"{what} must be finite and non-negative, got {value!r}")
+    return x
+
+
+def ratios(length, rho_a, hub_inertia, tip_mass, tip_inertia):
+    """Dimensionless (eta, mu, jay) = (I_H / (rho A L^3), m_p / (rho A L), J_p / (rho A L^3)) as mp numbers.
+
+    Call inside ``mpmath.workdps(...)`` for the precision wanted.
+    """
+    L, ra = _mpf(length, "length"), _mpf(rho_a, "rho_a")
+    return (_mpf(hub_inertia, "hub_inertia") / (ra * L**3), _mpf(tip_mass, "tip_mass") / (ra * L),
+            _mpf(tip_inertia, "tip_inertia") / (ra * L**3))
+
+
+def payload_equation(eta, mu, jay):
+    """The frequency function G(u) of the module docstring (an mp function of u = beta L).
+
+    Parameters
+    ----------
+    eta, mu, jay : mp numbers or floats
+        I_H / (rho A L^3), m_p / (rho A L), J_p / (rho A L^3) (dimensionless, >= 0).
+
+    Returns
+    -------
+    callable
+        u -> G(u); its positive roots are beta_i L of the flexible modes.
+    """
+    eta, mu, jay = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay)
+
+    def g(u):
+        t, h = mpmath.tanh(u), mpmath.sech(u)
+        c, s = mpmath.cos(u), mpmath.sin(u)
+        r = eta * u**3
+        u3, u4 = u**3, u**4
+        free = s - t * c + 2 * mu * u * t * s + 2 * jay * u3 * c + jay * mu * u4 * (t * c - s)
+        locked = h + c + mu * u * (t * c - s) - jay * u3 * (s + t * c) + jay * mu * u4 * (h - c)
+        return free + r * locked
+    return g
+
+
+def _tip_rows(u, eta, mu, jay):
+    """The two tip-condition rows in (A2, A4), after Y(0) = 0 and the hub equation."""
+    C, S, c, s = mpmath.cosh(u), mpmath.sinh(u), mpmath.cos(u), mpmath.sin(u)
+    r, ju3, mk = eta * u**3, jay * u**3, mu * u
+    # Y, Y_z, Y_zz, Y_zzz at z = u as (coefficient of A1, of A2, of A4)
+    y = (C - c, S, s)
+    y1 = (S + s, C, c)
+    y2 = (C + c, S, -s)
+    y3 = (S - s, C, -c)
+    row_m = [y2[k] - ju3 * y1[k] for k in range(3)]   # EI Y''(L) = J_p w^2 Y'(L)
+    row_f = [y3[k] + mk * y[k] for k in range(3)]     # EI Y'''(L) = -m_p w^2 Y(L)
+    # eliminate A1 = -r (A2 + A4) / 2
+    return [(row[1] - r * row[0] / 2, row[2] - r * row[0] / 2) for row in (row_m, row_f)]
+
+
+def payload_raw_coeffs(u, eta, mu, jay):
+    """Unnormalised stable-form coefficients (a, b, c, d, e) of phi for a root u (mp numbers).
+
+    The null vector (A2, A4) of the 2 x 2 tip system is taken from the better
+    conditioned (larger) row, as :mod:`flmgen.derive.modes.shapes` does. Call inside
+    ``mpmath.workdps(...)``.
+    """
+    eta, mu, jay = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay)
+    r = eta * u**3
+    p, q = max(_tip_rows(u, eta, mu, jay), key=lambda row: abs(row[0]) + abs(row[1]))
+    a2, a4 = -q, p
+    a1 = -r * (a2 + a4) / 2
+    E = mpmath.exp(u)
+    # Y = A1 (cosh - cos) + A2 sinh + A4 sin;  phi = Y - s Y'(0) = Y - (s/L) u (A2 + A4)
+    return (0.5 * (a1 + a2) * E, 0.5 * (a1 - a2), -a1, a4, -u * (a2 + a4))
+
+
+def payload_roots(eta, mu, jay, n: int) -> list:
+    """First *n* positive roots u_i = beta_i L of G (mp numbers, at the caller's precision).
+
+    Bracketing on a 0.05 grid in u, then the Illinois method to 1e-45, like
+    :mod:`flmgen.derive.modes.shapes` (whose grid is 0.01; the roots are the same,
+    the grid only has to be finer than their spacing, which is above 1 in u
+    for every payload: consecutive roots interlace with those of the clamped
+    and the pinned problem).
+    """
+    from flmgen.derive.modes.shapes import _roots
+
+    return _roots(payload_equation(eta, mu, jay), n, step=0.05)
+
+
+def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n: int):
+    """Roots, elastic mode shapes and exact frequencies of the hub-beam-payload system.
+
+    Parameters
+    ----------
+    length : float or mp number
+        L (m).
+    rho_a : float or mp number
+        Mass per length (kg/m).
+    ei : float or mp number
+        Flexural rigidity (N m^2).
+    hub_inertia : float or mp number
+        I_H (kg m^2).
+    tip_mass : float or mp number
+        m_p (kg), >= 0.
+    tip_inertia : float or mp number
+        J_p about the tip (kg m^2), >= 0.
+    n : int
+        Number of flexible modes, 1..12.
+
+    Returns
+    -------
+    roots : tuple of mp numbers, (n,)
+        u_i = beta_i L (50 digits).
+    shapes : tuple of flmgen.derive.modes.shapes.ModeShape, (n,)
+        phi_i = Y_i - s Y_i'(0), stable form, int phi^2 = L, phi(L) > 0.
+    hz : tuple of float, (n,)
+        Exact natural frequencies u_i^2 sqrt(EI / rho A) / L^2 / (2 pi) (Hz).
+    """
+    from flmgen.derive.modes.shapes import _DPS, _GL_DEGREE, MAX_MODES, ModeShape, _gl_nodes, _shape_mp
+
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_MODES:
+        raise ValueError(f"n must be an integer in 1..{MAX_MODES}, got {n!r}")
+    with mpmath.workdps(_DPS):
+        L = _mpf(length, "length")
+        ra, eim = _mpf(rho_a, "rho_a"), _mpf(ei, "ei")
+        eta, mu, jay = ratios(L, ra, hub_inertia, tip_mass, tip_inertia)
+        us = payload_roots(eta, mu, jay, n)
+        nodes = [((x + 1) * L / 2, w * L / 2) for x, w in _gl_nodes(_GL_DEGREE)]
+        shapes = []
+        for u in us:
+            beta = u / L
+            raw = payload_raw_coeffs(u, eta, mu, jay)
+            norm = mpmath.sqrt(mpmath.fsum(w * _shape_mp(raw, beta, L, x, 0) ** 2 for x, w in nodes) / L)
+            scale = (1 if _shape_mp(raw, beta, L, L, 0) > 0 else -1) / norm
+            shapes.append(ModeShape(float(beta), tuple(float(scale * c) for c in raw)))
+        scale_hz = mpmath.sqrt(eim / ra) / L**2 / (2 * mpmath.pi)
+        return tuple(us), tuple(shapes), tuple(float(u**2 * scale_hz) for u in us)

@@ -1,0 +1,399 @@
+"""The model side of "the state leaves the model's validity region": every factorisation of M(q) is checked.
+
+The model: Table 1 with a payload (0.1 kg, 1e-4 kg m^2) and foreshortening, whose M(q) is positive
+definite only for small deflections (at rest its smallest eigenvalue is 6e-4 of its largest; at
+delta2 = 0.025 m it is -1.1e-3 of it). Every check of positive definiteness here is independent of
+the code under test: numpy.linalg.eigvalsh of the model's M(q) (M itself is not what is tested,
+its factorisation is). Before: NumPy ``f`` returned numbers from an indefinite M, C ``NAME_f`` was
+void and wrote NaN, the embedded step returned a status with a garbage u, the compiled loop reported
+"diverged ... raise the control rate", the FMU returned fmi2OK; the generated C failed -Wshadow and an
+FMU doStep at a wrong communication point was accepted.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import GENERATED, import_generated
+
+from flmgen import load_model
+from flmgen.control.embedded import STATUS, EmbeddedSDRE
+from flmgen.control.sdre import SDRERegulator
+from flmgen.derive.api import derive_model
+from flmgen.derive.spec.params import params_from_mapping
+from flmgen.errors import CompilerError, ModelValidityError, SimulationError
+from flmgen.model.cbuild import STRICT_FLAGS, build_shared, find_compiler
+from flmgen.model.contract import MASS_PIVOT_RTOL
+from flmgen.sim.compiled_loop import run_sampled_fast
+from flmgen.sim.loops import LoopOptions, Run
+
+try:
+    find_compiler()
+except CompilerError as exc:  # pragma: no cover - environment without a C compiler
+    pytest.skip(f"no C compiler: {exc}", allow_module_level=True)
+
+TABLE1 = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9, "density": 2710.0,
+                   "second_moment": 5.253e-11}, "hub": {"inertia": 5.8598e-4}}
+PAYLOAD = {**TABLE1, "payload": {"mass": 0.1, "inertia": 1e-4}, "options": {"foreshortening": True}}
+DP = ctypes.POINTER(ctypes.c_double)
+MODEL_OK, MASS_NOT_PD, NAN_INPUT = 0, 1, 2
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """The payload + foreshortening model (derived once for the module)."""
+    return derive_model(2, params_from_mapping(PAYLOAD, "plf"), name="plf",
+                        out_dir=tmp_path_factory.mktemp("validity")).folder
+
+
+@pytest.fixture(scope="module")
+def module(folder):
+    """Its NumPy module imported straight from the file (outside flmgen: the module's own class)."""
+    return import_generated(folder)
+
+
+def _smallest_eigenvalue_ratio(module, x):
+    ev = np.linalg.eigvalsh(module.mass_matrix(np.asarray(x)[0::2]))
+    return ev[0] / ev[-1]
+
+
+@pytest.fixture(scope="module")
+def states(module):
+    """(good, bad): a state where M(q) is clearly positive definite and one where it is clearly indefinite,
+    found by evaluating M at growing deflections (eigenvalue ratio > 1e-4 resp. < -1e-3)."""
+    good = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02])
+    bad = None
+    for d in np.linspace(0.0, 0.1, 101):
+        x = np.array([0.2, 0.4, 0.0, 0.1, d, -0.3])
+        if _smallest_eigenvalue_ratio(module, x) < -1e-3:
+            bad = x
+            break
+    assert bad is not None and _smallest_eigenvalue_ratio(module, good) > 1e-4
+    return good, bad
+
+
+def _lib(folder):
+    name = folder.name
+    lib = ctypes.CDLL(str(build_shared([folder / f"{name}.c"], f"{name}_validity")))
+    for fn in ("f", "sdc", "jacobian"):
+        getattr(lib, f"{name}_{fn}").restype = ctypes.c_int
+    return lib
+
+
+def _p(a):
+    return a.ctypes.data_as(DP)
+
+
+# --- NumPy ---------------------------------------------------------------------------------
+def test_numpy_f_raises_naming_the_state_and_the_pivot(module, states):
+    good, bad = states
+    assert np.all(np.isfinite(module.f(good, 0.1)))
+    with pytest.raises(module.ModelValidityError) as err:
+        module.f(bad, 0.1)
+    exc = err.value
+    text = str(exc)
+    assert text.startswith("the mass matrix M(q) is not positive definite at ")
+    for name, v in zip(module.STATE_NAMES, bad):
+        assert f"{name}={v:.6g}" in text
+    assert np.array_equal(exc.state, bad) and exc.column is None
+    assert exc.pivot <= MASS_PIVOT_RTOL * exc.diagonal and f"pivot {exc.pivot_index} " in text
+    assert module.MASS_PIVOT_RTOL == MASS_PIVOT_RTOL
+    assert isinstance(exc, ArithmeticError) and not isinstance(exc, SimulationError)  # numpy only, outside flmgen
+
+
+def test_every_numpy_function_that_solves_with_m_raises(module, states):
+    _, bad = states
+    calls = {"f": lambda: module.f(bad, 0.0), "g": lambda: module.g(bad), "sdc": lambda: module.sdc(bad),
+             "sdc_about": lambda: module.sdc_about(bad, np.zeros(6)), "jacobian": lambda: module.jacobian(bad),
+             "linearize": lambda: module.linearize(bad)}
+    for name, call in calls.items():
+        with pytest.raises(module.ModelValidityError):
+            call()
+        assert name
+
+
+def test_a_batch_names_its_first_bad_column(module, states):
+    good, bad = states
+    X = np.stack([good, good * 0.5, bad, good, bad], axis=1)
+    with pytest.raises(module.ModelValidityError) as err:
+        module.f(X, 0.0)
+    assert err.value.column == 2 and "(column 2 of the batch)" in str(err.value)
+    assert np.array_equal(err.value.state, bad)
+    with pytest.raises(module.ModelValidityError) as err:
+        module.sdc(X)
+    assert err.value.column == 2
+    # a batch of valid states: the same numbers as one state at a time
+    G = np.stack([good, good * 0.5, -good], axis=1)
+    assert np.array_equal(module.f(G, 0.2), np.stack([module.f(G[:, k], 0.2) for k in range(3)], axis=1))
+
+
+def test_a_non_finite_state_is_not_tested(module, states):
+    good, _ = states
+    x = good.copy()
+    x[2] = np.nan
+    assert not np.all(np.isfinite(module.f(x, 0.0)))           # NaN in, NaN out, no validity verdict
+
+
+def test_inside_flmgen_the_error_is_flmgens(folder, module, states):
+    _, bad = states
+    for backend in ("numpy", "c"):
+        model = load_model(folder, backend=backend)
+        with pytest.raises(ModelValidityError) as err:
+            model.f(bad, 0.1)
+        assert np.array_equal(err.value.state, bad)
+        assert str(err.value).startswith("the mass matrix M(q) is not positive definite at theta=0.2, ")
+        with pytest.raises(ModelValidityError) as err:
+            model.sdc(np.stack([bad * 0.01, bad], axis=1))
+        assert "(column 1 of the batch)" in str(err.value)
+    cls = load_model(folder).module.ModelValidityError  # flmgen's subclass of the module's own class
+    assert issubclass(cls, ModelValidityError)
+    assert any(c is not cls and c.__name__ == "ModelValidityError" and issubclass(c, ArithmeticError)
+               and not issubclass(c, SimulationError) for c in cls.__mro__)
+
+
+def test_numpy_and_c_agree_with_the_eigenvalues(folder, module):
+    """At random states both backends raise where M(q) is clearly indefinite and pass where it is clearly
+    positive definite (diagonally scaled condition number below 1e9, ten times inside the tolerance)."""
+    cmodel = load_model(folder, backend="c")
+    nmodel = load_model(folder)
+    rng = np.random.default_rng(5)
+    seen = {True: 0, False: 0}
+    for _ in range(120):
+        x = rng.uniform(-1.0, 1.0, 6) * np.array([3.0, 5.0, 0.06, 1.0, 0.04, 1.0])
+        M = module.mass_matrix(x[0::2])
+        d = 1.0 / np.sqrt(np.diag(M))
+        ev = np.linalg.eigvalsh(M * np.outer(d, d))
+        if ev[0] < -1e-6:
+            bad = True
+        elif ev[0] > 0 and ev[-1] / ev[0] < 1e9:
+            bad = False
+        else:
+            continue
+        seen[bad] += 1
+        for model in (nmodel, cmodel):
+            if bad:
+                with pytest.raises(ModelValidityError):
+                    model.f(x, 0.3)
+            else:
+                assert np.all(np.isfinite(model.f(x, 0.3)))
+    assert seen[True] > 10 and seen[False] > 10
+
+
+def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states):
+    """Bisect between a valid and an indefinite state to the NumPy verdict's boundary: there M(q) is still
+    positive definite (eigvalsh), rejected by the relative tolerance alone, and the C model draws the
+    boundary between the very same two states (a different tolerance in either would not)."""
+    good, bad = states
+    lib = _lib(folder)
+    out = np.empty(6)
+
+    def at(s):
+        return good + s * (bad - good)
+
+    def numpy_ok(s):
+        try:
+            module.f(at(s), 0.0)
+            return True
+        except module.ModelValidityError:
+            return False
+
+    lo, hi = 0.0, 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        lo, hi = (mid, hi) if numpy_ok(mid) else (lo, mid)
+    assert numpy_ok(lo) and not numpy_ok(hi)
+    assert np.linalg.eigvalsh(module.mass_matrix(at(hi)[0::2]))[0] > 0      # rejected while still PD
+    assert lib.plf_f(_p(at(lo)), ctypes.c_double(0.0), _p(out)) == MODEL_OK
+    assert lib.plf_f(_p(at(hi)), ctypes.c_double(0.0), _p(out)) == MASS_NOT_PD
+
+
+# --- C ------------------------------------------------------------------------------------
+def test_c_functions_return_mass_not_pd_and_zeros(folder, states):
+    good, bad = states
+    lib = _lib(folder)
+    out, A, B = np.full(6, 7.0), np.full(36, 7.0), np.full(6, 7.0)
+    assert lib.plf_f(_p(good), ctypes.c_double(0.1), _p(out)) == MODEL_OK and np.all(np.isfinite(out))
+    assert lib.plf_f(_p(bad), ctypes.c_double(0.1), _p(out)) == MASS_NOT_PD
+    assert np.array_equal(out, np.zeros(6))
+    for fn, arg in (("sdc", ctypes.c_double(1.0)), ("jacobian", ctypes.c_double(0.0))):
+        A[:], B[:] = 7.0, 7.0
+        assert getattr(lib, f"plf_{fn}")(_p(bad), arg, _p(A), _p(B)) == MASS_NOT_PD
+        assert np.array_equal(A, np.zeros(36)) and np.array_equal(B, np.zeros(6))
+    nan = good.copy()
+    nan[1] = np.nan
+    assert lib.plf_f(_p(nan), ctypes.c_double(0.1), _p(out)) == NAN_INPUT and np.array_equal(out, np.zeros(6))
+    lib.plf_model_status_name.restype = ctypes.c_char_p
+    assert lib.plf_model_status_name(MASS_NOT_PD) == b"MASS_NOT_PD"
+    header = (folder / "plf.h").read_text()
+    assert "int plf_f(const double x[6], double u, double xdot[6]);" in header
+    assert f"#define PLF_MASS_PIVOT_RTOL {MASS_PIVOT_RTOL!r}" in header
+    assert "PLF_MODEL_MASS_NOT_PD = 1" in header and "every output is 0.0" in header
+
+
+def test_an_overflowing_mass_matrix_is_not_positive_definite():
+    """A committed model whose M(q) is positive definite for every finite moderate q: at a deflection whose
+    square overflows, M(q) has an infinite entry; C reports MASS_NOT_PD, NumPy raises."""
+    x = np.array([0.0, 0.0, 1e200, 0.0, 0.0, 0.0])
+    lib = _lib(GENERATED / "flm2")
+    lib.flm2_f.restype = ctypes.c_int
+    out = np.full(6, 7.0)
+    assert lib.flm2_f(_p(x), ctypes.c_double(0.0), _p(out)) == MASS_NOT_PD and np.array_equal(out, np.zeros(6))
+    with pytest.raises(ModelValidityError), np.errstate(over="ignore"):
+        load_model("flm2").f(x, 0.0)
+
+
+def test_the_generated_c_compiles_with_wshadow(tmp_path):
+    """The file-scope constants are prefixed (NAME_k_L): no parameter or local shadows them."""
+    assert "-Wshadow" in STRICT_FLAGS
+    cc = find_compiler()
+    for name in ("flm2", "flm2_hub", "arm2"):
+        src = GENERATED / name
+        for f in (f"{name}.c", f"{name}_sdre.c"):
+            proc = subprocess.run([*cc, "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-c",
+                                   f"-I{src}", str(src / f), "-o", str(tmp_path / "o.o")],
+                                  capture_output=True, text=True, timeout=300)
+            assert proc.returncode == 0, proc.stderr[-3000:]
+        assert "static const double L =" not in (src / f"{name}.c").read_text()
+
+
+# --- the embedded step --------------------------------------------------------------------
+def test_embedded_steps_return_mass_not_pd_with_the_safe_outputs(folder, states):
+    good, bad = states
+    emb = EmbeddedSDRE(folder)
+    cfg = emb.paper_sdre_config()
+    x_ref = np.array([3.0, 0, 0, 0, 0, 0])
+    assert emb.control(cfg, good, x_ref)[1] == STATUS["OK"]
+    assert emb.control(cfg, bad, x_ref) == (0.0, STATUS["MASS_NOT_PD"])
+    assert emb.control_held(cfg, good, x_ref)[1] == STATUS["OK"]      # the held gain is untouched
+    kc = emb.paper_kf_config(True)
+    H = np.zeros((3, 6))
+    H[[0, 1, 2], [0, 2, 4]] = 1.0
+    out, st = emb.kf_derivative(kc, bad, 0.1, H @ bad)
+    assert st == STATUS["MASS_NOT_PD"] and np.array_equal(out, np.zeros(6))
+    nxt, st = emb.kf_step(kc, bad, 0.1, H @ bad, 1e-4)
+    assert st == STATUS["MASS_NOT_PD"] and np.array_equal(nxt, bad)    # the estimate frozen
+
+
+def test_a_filter_rk4_stage_outside_the_region_is_mass_not_pd(folder, module, states):
+    """xhat valid, but its rates carry the second RK4 stage (xhat + dt/2 k1) to the indefinite M: NAME_f in
+    the stage reports it."""
+    good, bad = states
+    emb = EmbeddedSDRE(folder)
+    kc = emb.paper_kf_config(True)
+    H = np.zeros((3, 6))
+    H[[0, 1, 2], [0, 2, 4]] = 1.0
+    dt = 1e-3
+    xhat = good.copy()
+    xhat[1::2] = (bad[0::2] - good[0::2]) / (0.5 * dt)            # positions of stage 2 = those of bad
+    assert _smallest_eigenvalue_ratio(module, xhat) > 1e-4
+    nxt, st = emb.kf_step(kc, xhat, 0.0, H @ xhat, dt)
+    assert st == STATUS["MASS_NOT_PD"] and np.array_equal(nxt, xhat)
+
+
+# --- the compiled closed loop ---------------------------------------------------------------
+def test_the_compiled_loop_stops_with_the_time_the_state_and_the_rows_so_far(folder, module):
+    model = load_model(folder, backend="c")
+    x_ref = np.array([3.0, 0, 0, 0, 0, 0])
+    with pytest.raises(ModelValidityError) as err:
+        run_sampled_fast(model, SDRERegulator(model), x_ref, 1.5)
+    exc = err.value
+    assert str(exc).startswith(f"the state left the model's validity region at t = {exc.t:.6g} s (the mass "
+                               "matrix M(q) is not positive definite at ")
+    assert 0.0 < exc.t < 1.5 and exc.state.shape == (6,)
+    assert _smallest_eigenvalue_ratio(module, exc.state) < 0                # indeed outside
+    part = exc.partial
+    assert isinstance(part, Run) and part.loop == "sampled-c" and part.case == "sdre"
+    k = len(part.t)
+    assert k >= 2 and part.x.shape == (k, 6) and part.u.shape == (k,)
+    assert np.allclose(np.diff(part.t), 1.0 / 500.0) and part.t[-1] <= exc.t < part.t[-1] + 2.0 / 500.0
+    assert np.array_equal(part.x_ref, x_ref) and part.stats["stopped_at_s"] == exc.t
+    assert exc.kind == "left_validity"
+
+
+def test_a_filter_run_stops_the_same_way(folder):
+    from flmgen.control.kalman import SDREKalmanFilter
+
+    model = load_model(folder, backend="c")
+    with pytest.raises(ModelValidityError) as err:
+        run_sampled_fast(model, SDRERegulator(model), np.array([3.0, 0, 0, 0, 0, 0]), 1.5,
+                         estimator=SDREKalmanFilter(model, "kf-full"), case="kf-full")
+    part = err.value.partial
+    assert str(err.value).startswith("the state left the model's validity region at t = ")
+    assert part.xhat.shape == part.x.shape and part.y.shape == (len(part.t), 3)
+
+
+def test_other_stops_carry_the_rows_so_far_too():
+    model = load_model("flm2", backend="c")
+    opts = LoopOptions(control_rate_hz=2000.0, record_rate_hz=500.0)
+    with pytest.raises(SimulationError) as err:
+        run_sampled_fast(model, SDRERegulator(model), np.array([1.57, 0, 0, 0, 0, 0]), 2.0, options=opts)
+    assert not isinstance(err.value, ModelValidityError) and "diverged" in str(err.value)
+    part = err.value.partial
+    assert isinstance(part, Run) and len(part.t) >= 1 and part.x.shape == (len(part.t), 6)
+    assert part.t[-1] <= part.stats["stopped_at_s"]
+
+
+def test_a_model_that_stays_valid_runs_unchanged():
+    model = load_model("flm2", backend="c")
+    run = run_sampled_fast(model, SDRERegulator(model), np.array([1.57, 0, 0, 0, 0, 0]), 0.05)
+    assert len(run.t) == 26 and np.all(np.isfinite(run.x))
+
+
+# --- the FMU ------------------------------------------------------------------------------
+def _logger(messages):
+    def logger(env, name, status, category, message):
+        messages.append(message.decode() if isinstance(message, bytes) else str(message))
+    return logger
+
+
+@pytest.fixture(scope="module")
+def fmus(folder, tmp_path_factory):
+    pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
+    from flmgen.export.fmu import export_fmu
+
+    out = tmp_path_factory.mktemp("fmu")
+    return export_fmu(folder, out), export_fmu(folder, out, controller=True)
+
+
+@pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
+def test_the_fmu_returns_fmi2error_outside_the_region(fmus, module, states, kind):
+    from fmpy import simulate_fmu
+
+    _, bad = states
+    messages = []
+    with pytest.raises(Exception, match="fmi2GetDerivatives|fmi2DoStep|fmi2GetReal"):
+        simulate_fmu(str(fmus[0]), fmi_type=kind, stop_time=0.01, output_interval=1e-3, solver="Euler",
+                     start_values=dict(zip(module.STATE_NAMES, bad.tolist())), logger=_logger(messages))
+    assert any("the state left the model's validity region" in m and "mass matrix M(q) is not positive definite"
+               in m and f"delta2={bad[4]:.9g}" in m for m in messages), messages
+
+
+def test_the_closed_loop_fmu_stops_with_fmi2error(fmus):
+    from fmpy import simulate_fmu
+
+    messages = []
+    with pytest.raises(Exception, match="fmi2DoStep"):
+        simulate_fmu(str(fmus[1]), stop_time=1.5, output_interval=1e-3, start_values={"theta_ref": 3.0},
+                     logger=_logger(messages))
+    assert any("fmi2DoStep" in m and "the state left the model's validity region at t = " in m
+               for m in messages), messages
+
+
+# --- the parametric loop (flmgen sweep) -----------------------------------------------------
+def test_the_parametric_loop_reports_left_validity(tmp_path):
+    from flmgen.sim.parametric_loop import STATUSES, load
+    from flmgen.sweep.table import STATUSES as TABLE_STATUSES
+
+    folder = derive_model(2, params_from_mapping(PAYLOAD, "plfp"), name="plfp", out_dir=tmp_path,
+                          parametric=True).folder
+    res = load(folder).run({}, case="sdre", duration=1.5, reference=3.0, keep_trajectory=True)
+    assert res["status"] == "left_validity" and "left_validity" in STATUSES and "left_validity" in TABLE_STATUSES
+    assert res["message"].startswith("the state left the model's validity region at t = ")
+    assert 0.0 < res["stop"]["t"] < 1.5 and len(res["stop"]["state"]) == 6
+    traj = res["trajectory"]
+    assert traj["x"].shape == (len(traj["t"]), 6) and traj["t"][-1] <= res["stop"]["t"]
