@@ -29,6 +29,7 @@ from flmgen.derive.dynamics.sdc import equilibrium_symbols, gravity_gamma, numer
 from flmgen.derive.modes.shapes import ModalData, modal_data
 from flmgen.derive.spec.params import BeamParams
 from flmgen.errors import DerivationError
+from flmgen.templates import DERIVATION_FOLDERS
 
 FORMAT_VERSION = 1
 
@@ -47,9 +48,10 @@ def generator_fingerprint() -> str:
     for f in sorted(here.rglob("*.py"), key=lambda p: p.relative_to(here).as_posix()):
         digest.update(f.relative_to(here).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     tmpl = resources.files("flmgen.templates")
-    # fmu_*.j2 are rendered by flmgen export-fmu, never by a derivation: they are not part of the generator
-    for name in sorted(p.name for p in tmpl.iterdir() if p.name.endswith(".j2") and not p.name.startswith("fmu_")):
-        digest.update(name.encode() + b"\0" + tmpl.joinpath(name).read_bytes() + b"\0")
+    # fmu/ and paper/ are rendered by flmgen export-fmu and the paper preset, never by a derivation
+    for folder in DERIVATION_FOLDERS:
+        for name in sorted(p.name for p in tmpl.joinpath(folder).iterdir() if p.name.endswith(".j2")):
+            digest.update(f"{folder}/{name}".encode() + b"\0" + tmpl.joinpath(folder, name).read_bytes() + b"\0")
     csrc = resources.files("flmgen.csrc")
     for name in ("care.h", "care.c"):  # every model gets a private, prefixed copy (NAME_care.[ch])
         digest.update(name.encode() + b"\0" + csrc.joinpath(name).read_bytes() + b"\0")

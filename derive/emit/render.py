@@ -24,14 +24,15 @@ from flmgen.derive.description.single import dumps, parse_expressions
 from flmgen.derive.regen import regenerate_command
 from flmgen.errors import ParameterError
 from flmgen.model.contract import MASS_PIVOT_RTOL
+from flmgen.templates import environment
 
 #: (template, output file pattern) pairs rendered for every model.
 TARGETS: list[tuple[str, str]] = [
-    ("numpy_module.py.j2", "{name}.py"),
-    ("c_header.h.j2", "{name}.h"),
-    ("c_source.c.j2", "{name}.c"),
-    ("c_sdre.h.j2", "{name}_sdre.h"),
-    ("c_sdre.c.j2", "{name}_sdre.c"),
+    ("python/model.py.j2", "{name}.py"),
+    ("c/model.h.j2", "{name}.h"),
+    ("c/model.c.j2", "{name}.c"),
+    ("c/sdre.h.j2", "{name}_sdre.h"),
+    ("c/sdre.c.j2", "{name}_sdre.c"),
 ]
 #: Solver sources of flmgen/csrc from which every model gets its own private,
 #: prefixed copy (``NAME_care.h``, ``NAME_care.c``, see :func:`private_solver`).
@@ -447,7 +448,7 @@ def _c_parametric(desc: dict) -> dict:
 
 
 def step_context(desc: dict) -> dict:
-    """What the embedded-step templates (``c_sdre.*.j2``) and ``c_chol.c.j2`` print.
+    """What the embedded-step templates (``c_sdre.*.j2``) and ``c/chol.c.j2`` print.
 
     Needs only ``name``, ``n_states``, ``n_modes``, ``state_names``,
     ``state_units`` (a dict by name), ``input_hash`` and ``generator.version`` of
@@ -524,9 +525,9 @@ def render_embedded_step(desc: dict) -> dict[str, str]:
     env = _environment()
     ctx = step_context(desc)
     name = desc["name"]
-    files = {f"{name}_sdre.h": env.get_template("c_sdre.h.j2").render(**ctx),
-             f"{name}_sdre.c": env.get_template("c_sdre.c.j2").render(**ctx),
-             f"{name}_chol.inc": env.get_template("c_chol.c.j2").render(**ctx)}
+    files = {f"{name}_sdre.h": env.get_template("c/sdre.h.j2").render(**ctx),
+             f"{name}_sdre.c": env.get_template("c/sdre.c.j2").render(**ctx),
+             f"{name}_chol.inc": env.get_template("c/chol.c.j2").render(**ctx)}
     files.update(private_solver(name, desc["n_states"]))
     return files
 
@@ -562,15 +563,7 @@ def private_solver(name: str, ns: int) -> dict[str, str]:
 
 
 def _environment() -> jinja2.Environment:
-    root = resources.files("flmgen.templates")
-    return jinja2.Environment(
-        loader=jinja2.FunctionLoader(lambda name: root.joinpath(name).read_text()),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        autoescape=False,
-    )
+    return environment()
 
 
 #: (template, output file pattern) pairs of a serial chain (issue 11). The embedded SDRE step
@@ -578,9 +571,9 @@ def _environment() -> jinja2.Environment:
 #: step's array signatures); a one-link chain takes u as an array (1,), which the one-input step
 #: does not call, so it has none: describe one link with [beam] / [hub] for the embedded step.
 CHAIN_TARGETS: list[tuple[str, str]] = [
-    ("numpy_chain.py.j2", "{name}.py"),
-    ("c_chain_header.h.j2", "{name}.h"),
-    ("c_chain_source.c.j2", "{name}.c"),
+    ("python/chain.py.j2", "{name}.py"),
+    ("c/chain.h.j2", "{name}.h"),
+    ("c/chain.c.j2", "{name}.c"),
 ]
 
 
@@ -596,7 +589,7 @@ def render(desc: dict) -> dict[str, str]:
             files[pattern.format(name=desc["name"])] = env.get_template(template).render(**ctx)
         if int(desc["n_inputs"]) > 1:
             step = step_context(desc)
-            for template in ("c_sdre.h.j2", "c_sdre.c.j2"):
+            for template in ("c/sdre.h.j2", "c/sdre.c.j2"):
                 files[f"{desc['name']}_{template[2:-3]}"] = env.get_template(template).render(**step)
             files.update(private_solver(desc["name"], desc["n_states"]))
         files[MARKER] = marker_text("flmgen derive")

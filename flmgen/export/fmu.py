@@ -74,7 +74,6 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from importlib import resources
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -83,6 +82,7 @@ import numpy as np
 import flmgen
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.cbuild import _LIB_SUFFIX
+from flmgen.templates import render
 
 #: largest internal RK4 step of the Co-Simulation interface of the model FMU, s
 CS_STEP = 1e-4
@@ -367,13 +367,7 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
 
 
 def _render(context: dict) -> str:
-    import jinja2
-
-    root = resources.files("flmgen.templates")
-    env = jinja2.Environment(loader=jinja2.FunctionLoader(lambda name: root.joinpath(name).read_text()),
-                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True, trim_blocks=True,
-                             lstrip_blocks=True, autoescape=False)
-    return env.get_template("fmu_model.c.j2").render(**context)
+    return render("fmu/model.c.j2", **context)
 
 
 def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_rate: float = CONTROL_RATE_HZ,
