@@ -56,6 +56,8 @@ from __future__ import annotations
 
 import mpmath
 
+from flmgen.derive.modes.roots import first_roots
+
 __all__ = ["payload_equation", "payload_raw_coeffs", "payload_roots", "hub_payload_shapes", "ratios"]
 
 
@@ -143,9 +145,7 @@ def payload_roots(eta, mu, jay, n: int) -> list:
     for every payload: consecutive roots interlace with those of the clamped
     and the pinned problem).
     """
-    from flmgen.derive.modes.shapes import _roots
-
-    return _roots(payload_equation(eta, mu, jay), n, step=0.05)
+    return first_roots(payload_equation(eta, mu, jay), n, step=0.05)
 
 
 def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n: int):

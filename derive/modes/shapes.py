@@ -36,6 +36,8 @@ from functools import lru_cache
 import mpmath
 import numpy as np
 
+from flmgen.derive.modes.bvp import payload_raw_coeffs, ratios
+from flmgen.derive.modes.roots import first_roots
 from flmgen.derive.spec.params import BeamParams
 from flmgen.errors import ParameterError
 
@@ -140,21 +142,6 @@ def validate_modes(n_modes: object, family: object = "clamped-free") -> tuple[in
     return int(n_modes), str(family)
 
 
-def _roots(func, n: int, step: float = 0.01) -> list:
-    """First *n* positive roots of *func* (mp function of u), by bracketing."""
-    roots = []
-    u0, g0 = mpmath.mpf(step), func(mpmath.mpf(step))
-    while len(roots) < n:
-        u1 = u0 + step
-        g1 = func(u1)
-        if g0 == 0:
-            roots.append(u0)
-        elif g0 * g1 < 0:
-            roots.append(mpmath.findroot(func, (u0, u1), solver="illinois", tol=mpmath.mpf(10) ** (-45)))
-        u0, g0 = u1, g1
-    return roots
-
-
 def _clamped_free_eq(u):
     return mpmath.cos(u) + mpmath.sech(u)
 
@@ -203,18 +190,18 @@ def _gl_nodes(degree: int):
         return mpmath.calculus.quadrature.GaussLegendre(mpmath.mp).calc_nodes(degree, mpmath.mp.prec)
 
 
-def exact_roots(params: BeamParams, n: int) -> list:
+def exactfirst_roots(params: BeamParams, n: int) -> list:
     """First *n* roots u = beta L of the hub-beam frequency equation (mp numbers)."""
     with mpmath.workdps(_DPS):
         eta = mpmath.mpf(params.hub_inertia) / (mpmath.mpf(params.rho_a) * mpmath.mpf(params.length) ** 3)
-        return _roots(_hub_eq(eta), n)
+        return first_roots(_hub_eq(eta), n)
 
 
 def exact_frequencies_hz(params: BeamParams, n: int) -> tuple[float, ...]:
     """First *n* nonzero natural frequencies (Hz) of the linearised hub-beam system."""
     with mpmath.workdps(_DPS):
         scale = mpmath.sqrt(mpmath.mpf(params.ei) / mpmath.mpf(params.rho_a)) / mpmath.mpf(params.length) ** 2
-        return tuple(float(u**2 * scale / (2 * mpmath.pi)) for u in exact_roots(params, n))
+        return tuple(float(u**2 * scale / (2 * mpmath.pi)) for u in exactfirst_roots(params, n))
 
 
 def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 2) -> ModalData:
@@ -244,19 +231,17 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
         if payload:
             # the exact frequencies and, for hub-exact shapes, the shapes are those of the
             # hub-beam-payload boundary value problem (flmgen.derive.modes.bvp)
-            from flmgen.derive.modes.bvp import payload_raw_coeffs, payload_roots, ratios
-
             _, mu, jay = ratios(params.length, rho_a, params.hub_inertia, params.payload_mass or 0.0,
                                 params.payload_inertia or 0.0)
             exact_roots = payload_roots(eta, mu, jay, n_modes)
         else:
             exact_roots = None
         if family == "clamped-free":
-            us = _roots(_clamped_free_eq, n_modes)
+            us = first_roots(_clamped_free_eq, n_modes)
         elif payload:
             us = exact_roots
         else:
-            us = _roots(_hub_eq(eta), n_modes)
+            us = first_roots(_hub_eq(eta), n_modes)
         nodes = [((x + 1) * L / 2, w * L / 2) for x, w in _gl_nodes(_GL_DEGREE)]
         xs = [x for x, _ in nodes]
         ws = [w for _, w in nodes]
@@ -297,7 +282,7 @@ def modal_data(params: BeamParams, family: str = "clamped-free", n_modes: int = 
         tg = weighted(lambda x: rho_a * (L - x))
 
         scale_hz = mpmath.sqrt(ei / rho_a) / L**2 / (2 * mpmath.pi)
-        exact = tuple(float(u**2 * scale_hz) for u in (exact_roots if payload else _roots(_hub_eq(eta), n_modes)))
+        exact = tuple(float(u**2 * scale_hz) for u in (exact_roots if payload else first_roots(_hub_eq(eta), n_modes)))
 
         return ModalData(
             family=family,
