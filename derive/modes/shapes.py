@@ -36,7 +36,7 @@ from functools import lru_cache
 import mpmath
 import numpy as np
 
-from flmgen.derive.modes.bvp import payload_raw_coeffs, ratios
+from flmgen.derive.modes.bvp import payload_raw_coeffs, payload_roots, ratios
 from flmgen.derive.modes.roots import first_roots
 from flmgen.derive.spec.params import BeamParams
 from flmgen.errors import ParameterError
