@@ -18,8 +18,8 @@ from packaging.markers import default_environment
 from packaging.requirements import Requirement
 
 from flmgen.cli.main import main
-from flmgen.derive.api import validate_name
 from flmgen.derive.description.single import content_hash, validate_description
+from flmgen.derive.spec.names import validate_name
 from flmgen.derive.spec.params import ParameterWarning, default_params_text, load_params
 from flmgen.errors import ParameterError
 

@@ -17,8 +17,9 @@ from conftest import GENERATED, import_generated
 
 from flmgen.cli.main import main
 from flmgen.control.checks import check_model
-from flmgen.derive.api import derive_model, validate_name
+from flmgen.derive.api import derive_model
 from flmgen.derive.description.single import content_hash, validate_description
+from flmgen.derive.spec.names import validate_name
 from flmgen.derive.spec.params import ParameterWarning, default_params_text, load_params, params_from_mapping
 from flmgen.errors import ParameterError
 from flmgen.sim.loops import LoopOptions
