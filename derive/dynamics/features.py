@@ -1,0 +1,212 @@
+"""What the derivation of an arm depends on, and what everything in it is called.
+
+:class:`ArmFeatures` is the derivation's whole input (the numbers never enter it: they are bound to
+the named constants afterwards), so the derivation is cached on it. The naming rule is one for every
+arm:
+
+* states (:func:`state_names`): one link ``theta, theta_dot, delta1, delta1_dot, ...`` (the paper's
+  names); n links ``theta1, theta1_dot, ..., thetan, thetan_dot, delta1_1, delta1_1_dot, ...``
+  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state;
+* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``;
+* outputs (:func:`output_names`, the rows of the linearisation's C): the joint angles, the normalised
+  outputs y_i = alpha_i + v_i(L_i)/L_i, the tip deflections v_i(L_i), the tip position (x, y);
+* constants (:func:`constant_names`), per link i and mode j <= k:
+
+  ==================  ==================================================  ========
+  ``L{i}``            link length                                         m
+  ``MASS{i}``         rho A L                                             kg
+  ``SR{i}``           rho A L^2 / 2                                       kg m
+  ``JB{i}``           rho A L^3 / 3                                       kg m^2
+  ``JH{i}``           hub inertia at joint i (turns with alpha_i)         kg m^2
+  ``MH{i}``           joint mass at joint i (tip of link i-1), i >= 2     kg
+  ``S0_{i}_{k}``      rho A int phi_k ds                                  kg
+  ``S_{i}_{k}``       rho A int s phi_k ds                                kg m
+  ``TIP_{i}_{k}``     phi_k(L)                                            1
+  ``SLOPE_{i}_{k}``   phi_k'(L)                                           1/m
+  ``M_{i}_{j}_{k}``   rho A int phi_j phi_k ds                            kg
+  ``K_{i}_{j}_{k}``   EI int phi_j'' phi_k'' ds                           N/m
+  ``D_{i}_{j}_{k}``   damping (modal: j = k only; Kelvin-Voigt: c K)      N s/m
+  ``FS_{i}_{j}_{k}``  int phi_j' phi_k' ds (foreshortening)               1/m
+  ``G_{i}_{j}_{k}``   rho A int (L^2 - s^2)/2 phi_j' phi_k' ds            kg m
+  ``TG_{i}_{j}_{k}``  rho A int (L - s) phi_j' phi_k' ds (with gravity)   kg
+  ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
+  ``GRAV``            gravitational acceleration                          m/s^2
+  ==================  ==================================================  ========
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from flmgen.errors import DerivationError
+
+#: the damping kinds of a link (None: undamped)
+DAMPING_KINDS = (None, "modal", "kelvin_voigt")
+
+
+@dataclass(frozen=True)
+class ArmFeatures:
+    """The structure of an arm: everything the symbolic derivation depends on (hashable).
+
+    Attributes
+    ----------
+    modes : tuple of int, (NL,)
+        Assumed modes per link (0: a rigid link).
+    joint_mass : tuple of int
+        1-based indices (>= 2) of the links whose joint carries a point mass.
+    damping : tuple of {None, "modal", "kelvin_voigt"}
+        Per link (empty: no damping anywhere).
+    payload_mass, payload_inertia : bool
+        A point mass / an inertia at the last tip.
+    gravity : bool
+        The arm moves in a vertical plane (theta_1 from the downward vertical).
+    foreshortening : bool
+        Second-order axial shortening of the link (one link only).
+    """
+
+    modes: tuple[int, ...]
+    joint_mass: tuple[int, ...] = ()
+    damping: tuple[str | None, ...] = ()
+    payload_mass: bool = False
+    payload_inertia: bool = False
+    gravity: bool = False
+    foreshortening: bool = False
+
+
+def check_features(features: ArmFeatures) -> None:
+    """Raise :class:`DerivationError` when *features* describe no arm this derivation can build."""
+    modes = features.modes
+    if not isinstance(modes, tuple) or not modes or not all(isinstance(m, int) and m >= 0 for m in modes):
+        raise DerivationError(f"modes must be a non-empty tuple of counts >= 0, got {modes!r}")
+    n = len(modes)
+    if any(not isinstance(i, int) or not 2 <= i <= n for i in features.joint_mass):
+        raise DerivationError(f"joint masses sit at joints 2..{n}, got {features.joint_mass!r}")
+    if features.damping and len(features.damping) != n:
+        raise DerivationError(f"damping needs one entry per link ({n}), got {features.damping!r}")
+    if any(kind not in DAMPING_KINDS for kind in features.damping):
+        raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
+    if n > 1 and (features.gravity or features.foreshortening):
+        raise DerivationError("gravity and foreshortening are derived for one link only")
+
+
+def link_damping(features: ArmFeatures, link: int) -> str | None:
+    """The damping kind of *link* (1-based)."""
+    return features.damping[link - 1] if features.damping else None
+
+
+def state_names(modes: tuple[int, ...]) -> tuple[str, ...]:
+    """State names, each coordinate followed by its rate (see the module docstring)."""
+    one = len(modes) == 1
+    out: list[str] = []
+    for i in range(1, len(modes) + 1):
+        out += ["theta", "theta_dot"] if one else [f"theta{i}", f"theta{i}_dot"]
+    for i, m in enumerate(modes, 1):
+        for k in range(1, m + 1):
+            name = f"delta{k}" if one else f"delta{i}_{k}"
+            out += [name, f"{name}_dot"]
+    return tuple(out)
+
+
+def coord_names(modes: tuple[int, ...]) -> tuple[str, ...]:
+    """Generalised-coordinate names: the joint angles, then the modal coordinates link by link."""
+    return state_names(modes)[::2]
+
+
+def input_names(modes: tuple[int, ...]) -> tuple[str, ...]:
+    """Joint-torque names: ``tau`` for one joint, ``tau1..taun``."""
+    n = len(modes)
+    return ("tau",) if n == 1 else tuple(f"tau{i}" for i in range(1, n + 1))
+
+
+def output_names(modes: tuple[int, ...]) -> tuple[str, ...]:
+    """Names of the rows of the linearisation's C: joint angles, y_i, tip deflections, tip x and y."""
+    n = len(modes)
+    if n == 1:
+        return ("theta", "y", "tip_deflection", "tip_x", "tip_y")
+    rng = range(1, n + 1)
+    return (tuple(f"theta{i}" for i in rng) + tuple(f"y{i}" for i in rng)
+            + tuple(f"tip_deflection{i}" for i in rng) + ("tip_x", "tip_y"))
+
+
+def constant_names(features: ArmFeatures) -> list[str]:
+    """Names of the arm's constants (their values are bound in the description), in a fixed order."""
+    out = []
+    for i, m in enumerate(features.modes, 1):
+        out += [f"L{i}", f"MASS{i}", f"SR{i}", f"JB{i}", f"JH{i}"]
+        if i in features.joint_mass:
+            out.append(f"MH{i}")
+        kind = link_damping(features, i)
+        for k in range(1, m + 1):
+            out += [f"S0_{i}_{k}", f"S_{i}_{k}", f"TIP_{i}_{k}", f"SLOPE_{i}_{k}"]
+            for j in range(k, m + 1):
+                out += [f"M_{i}_{k}_{j}", f"K_{i}_{k}_{j}"]
+                if features.foreshortening:
+                    out += [f"FS_{i}_{k}_{j}", f"G_{i}_{k}_{j}"] + ([f"TG_{i}_{k}_{j}"] if features.gravity else [])
+                if kind == "kelvin_voigt":
+                    out.append(f"D_{i}_{k}_{j}")
+            if kind == "modal":
+                out.append(f"D_{i}_{k}_{k}")
+    if features.payload_mass:
+        out.append("MP")
+    if features.payload_inertia:
+        out.append("JP")
+    if features.gravity:
+        out.append("GRAV")
+    return out
+
+
+@dataclass(frozen=True)
+class ArmSymbols:
+    """The sympy symbols of an arm (all real).
+
+    Attributes
+    ----------
+    n_links : int
+    modes : tuple of int, (NL,)
+    q, qd, qdd : tuple of Symbol, (NQ,)
+        Coordinates (joint angles first), rates, accelerations (``NAME_ddot``).
+    x : tuple of Symbol, (NS,)
+        The state, q_k and q'_k interleaved.
+    tau : tuple of Symbol, (NL,)
+        The joint torques.
+    constants : dict of str -> Symbol
+    link_deltas : tuple of tuple of int, (NL,)
+        Per link, the indices into q of its modal coordinates.
+    q_eq : tuple of Symbol, (NQ,)
+        An equilibrium's coordinates (``NAME_eq``), for the SDC about it.
+    """
+
+    n_links: int
+    modes: tuple[int, ...]
+    q: tuple[sp.Symbol, ...]
+    qd: tuple[sp.Symbol, ...]
+    qdd: tuple[sp.Symbol, ...]
+    x: tuple[sp.Symbol, ...]
+    tau: tuple[sp.Symbol, ...]
+    constants: dict[str, sp.Symbol]
+    link_deltas: tuple[tuple[int, ...], ...]
+    q_eq: tuple[sp.Symbol, ...]
+
+    @property
+    def n_modes(self) -> int:
+        return sum(self.modes)
+
+
+def make_symbols(features: ArmFeatures) -> ArmSymbols:
+    """The symbols of the arm of *features*, named by the one rule (module docstring)."""
+    names = state_names(features.modes)
+    x = tuple(sp.Symbol(nm, real=True) for nm in names)
+    q, qd = x[::2], x[1::2]
+    n = len(features.modes)
+    link_deltas, k0 = [], n
+    for m in features.modes:
+        link_deltas.append(tuple(range(k0, k0 + m)))
+        k0 += m
+    return ArmSymbols(
+        n_links=n, modes=tuple(features.modes), q=q, qd=qd,
+        qdd=tuple(sp.Symbol(f"{s.name}_ddot", real=True) for s in q), x=x,
+        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes)),
+        constants={nm: sp.Symbol(nm, real=True) for nm in constant_names(features)},
+        link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q))

@@ -1,0 +1,78 @@
+"""Potential energy of an arm: bending stiffness, damping, and gravity exact in the chain kinematics.
+
+Bending: V = q^T K q / 2 with K block diagonal over the links' modal coordinates (K_i_j_k), zero on
+the joint angles. Damping, per link: modal (D_i_k_k on the diagonal) or Kelvin-Voigt (D_i_j_k, a
+full block, the constants' values c K_i_j_k); the generalised force is -D q'.
+
+Gravity (the inertial x axis along the downward vertical, theta_1 from it): a point of link i at
+arclength s is at height x = P_i.x + cos(alpha_i) (s - u_f(s)) - sin(alpha_i) v_i(s) with
+P_{i+1}.x = P_i.x + cos(alpha_i) (L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i) (u_f the foreshortening of
+:mod:`flmgen.derive.dynamics.kinetic`, zero without it), so
+
+    V_g = -GRAV [sum_i (MASS_i P_i.x + SR_i cos alpha_i - sin alpha_i S0_i . delta_i
+                        - cos alpha_i delta_i^T TG_i delta_i / 2)
+                 + sum_i MH_i P_i.x + MP P_{n+1}.x],
+
+exact (no truncation), linear in the absolute-angle placeholders cos/sin(alpha_i). Its force is
+F(q) = dV_g/dq (chain rule through alpha_i).
+"""
+
+from __future__ import annotations
+
+from sympy import QQ
+from sympy.polys.rings import PolyElement
+
+from flmgen.derive.dynamics.algebra import Algebra
+from flmgen.derive.dynamics.features import ArmFeatures, link_damping
+from flmgen.derive.dynamics.kinetic import tip_shortening
+
+Matrix = list  # list of rows of PolyElement
+
+
+def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, Matrix]:
+    """K and D, (NQ, NQ) each, zero on the joint angles."""
+    nq = len(alg.q)
+    zero = alg.R.zero
+    K = [[zero] * nq for _ in range(nq)]
+    D = [[zero] * nq for _ in range(nq)]
+    for i, idx in enumerate(alg.syms.link_deltas, 1):
+        kind = link_damping(features, i)
+        for a, ia in enumerate(idx, 1):
+            for b, ib in enumerate(idx, 1):
+                K[ia][ib] = alg.c[f"K_{i}_{min(a, b)}_{max(a, b)}"]
+                if kind == "kelvin_voigt" or (kind == "modal" and a == b):
+                    D[ia][ib] = alg.c[f"D_{i}_{min(a, b)}_{max(a, b)}"]
+    return K, D
+
+
+def elastic_energy(alg: Algebra, K: Matrix) -> PolyElement:
+    """V = q^T K q / 2."""
+    q = alg.q
+    return QQ(1, 2) * sum((K[i][j] * q[i] * q[j] for i in range(len(q)) for j in range(len(q)) if K[i][j]),
+                          alg.R.zero)
+
+
+def gravity_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
+    """V_g (module docstring); needs *alg* with the absolute-angle placeholders."""
+    c, q = alg.c, alg.q
+    n = alg.syms.n_links
+    height = alg.R.zero      # P_i.x
+    mass = alg.R.zero        # sum of m x
+    for i in range(1, n + 1):
+        ca, sa = alg.cos_abs[i], alg.sin_abs[i]
+        mass += c[f"MASS{i}"] * height + c[f"SR{i}"] * ca - sa * alg.linear("S0", i, q)
+        if i in features.joint_mass:
+            mass += c[f"MH{i}"] * height
+        length = c[f"L{i}"]
+        if features.foreshortening:
+            mass -= ca * QQ(1, 2) * alg.quadratic("TG", i, q, q)
+            length = length - tip_shortening(alg, i)
+        height = height + ca * length - sa * alg.linear("TIP", i, q)
+    if features.payload_mass:
+        mass += c["MP"] * height
+    return -c["GRAV"] * mass
+
+
+def gravity_force(alg: Algebra, Vg: PolyElement) -> list[PolyElement]:
+    """F(q) = dV_g/dq, (NQ,)."""
+    return [alg.dq(Vg, k) for k in range(len(alg.q))]
