@@ -48,13 +48,9 @@ from __future__ import annotations
 
 import sympy as sp
 
+from flmgen.derive.dynamics.factorisation import sinc
 from flmgen.derive.dynamics.lagrange import Equations
 from flmgen.errors import DerivationError
-
-#: the sinc function sin(z)/z (sinc(0) = 1) as an opaque sympy function (emitted with its series near 0)
-sinc = sp.Function("sinc", real=True)
-
-PARAMETERISATIONS = ("christoffel", "paper")
 
 
 def _column_of_q(k: int) -> int:
