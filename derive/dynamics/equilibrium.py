@@ -25,19 +25,20 @@ from flmgen.errors import DerivationError
 Matrix = list  # list of rows of PolyElement
 
 
+#: the placeholders of cos, sin(theta_eq) (one link: alpha_1 = theta)
+COS_EQ, SIN_EQ = sp.Symbol("cos_alpha1_eq", real=True), sp.Symbol("sin_alpha1_eq", real=True)
+
+
 def placeholders(syms: ArmSymbols) -> dict[sp.Symbol, sp.Expr]:
-    """cos_alpha1_eq, sin_alpha1_eq -> cos, sin(theta_eq) (one link: alpha_1 = theta)."""
+    """:data:`COS_EQ`, :data:`SIN_EQ` -> cos, sin(theta_eq)."""
     theta_eq = syms.q_eq[0]
-    return {sp.Symbol("cos_alpha1_eq", real=True): sp.cos(theta_eq),
-            sp.Symbol("sin_alpha1_eq", real=True): sp.sin(theta_eq)}
+    return {COS_EQ: sp.cos(theta_eq), SIN_EQ: sp.sin(theta_eq)}
 
 
 def at_equilibrium(alg: Algebra, p: PolyElement, deltas: bool) -> PolyElement:
     """*p* with theta -> theta_eq (through cos/sin(alpha_1)) and, if *deltas*, delta -> delta_eq."""
     syms = alg.syms
-    sub = [(alg.cos_abs[1], alg.g[sp.Symbol("cos_alpha1_eq", real=True)]),
-           (alg.sin_abs[1], alg.g[sp.Symbol("sin_alpha1_eq", real=True)]),
-           (alg.q[0], alg.g[syms.q_eq[0]])]
+    sub = [(alg.cos_abs[1], alg.g[COS_EQ]), (alg.sin_abs[1], alg.g[SIN_EQ]), (alg.q[0], alg.g[syms.q_eq[0]])]
     if deltas:
         sub += [(alg.q[k], alg.g[syms.q_eq[k]]) for k in range(syms.n_links, len(syms.q))]
     return p.compose(sub)

@@ -34,6 +34,7 @@ import sympy as sp
 from sympy.polys.rings import PolyElement
 
 from flmgen.derive.dynamics.algebra import Algebra
+from flmgen.derive.dynamics.equilibrium import COS_EQ, SIN_EQ
 from flmgen.derive.dynamics.features import ArmSymbols
 from flmgen.errors import DerivationError
 
@@ -47,7 +48,6 @@ Matrix = list  # list of rows of PolyElement
 _COS_MEAN, _SIN_MEAN = sp.Symbol("cos_mean", real=True), sp.Symbol("sin_mean", real=True)
 _COS_HALF, _SIN_HALF = sp.Symbol("cos_half", real=True), sp.Symbol("sin_half", real=True)
 _SINC_HALF = sp.Symbol("sinc_half", real=True)
-_COS_EQ, _SIN_EQ = sp.Symbol("cos_alpha1_eq", real=True), sp.Symbol("sin_alpha1_eq", real=True)
 
 
 def placeholders(syms: ArmSymbols) -> dict[sp.Symbol, sp.Expr]:
@@ -154,7 +154,7 @@ def gravity_gamma(alg: Algebra, F: list) -> Matrix:
         ps, pc = _sin_cos_parts(alg, F[r], r)
         row = [(ps * g[_COS_MEAN] - pc * g[_SIN_MEAN]) * g[_SINC_HALF]]
         # F(theta_e, delta) - F(theta_e, delta_e), telescoped over delta_1..delta_N
-        P = ps * g[_SIN_EQ] + pc * g[_COS_EQ]
+        P = ps * g[SIN_EQ] + pc * g[COS_EQ]
         for j in range(1, nq):
             cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(1, j)]) if j > 1 else P
             row.append(divided_difference(alg, cur, syms.q[j], syms.q_eq[j]))
@@ -171,7 +171,7 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
     # theta = m + d, theta_e = m - d
     at_q = [(alg.cos_abs[1], cm * ch - sm * sh), (alg.sin_abs[1], sm * ch + cm * sh)]
     at_qe = [(alg.cos_abs[1], cm * ch + sm * sh), (alg.sin_abs[1], sm * ch - cm * sh)]
-    eq_trig = [(g[_COS_EQ], cm * ch + sm * sh), (g[_SIN_EQ], sm * ch - cm * sh)]
+    eq_trig = [(g[COS_EQ], cm * ch + sm * sh), (g[SIN_EQ], sm * ch - cm * sh)]
     to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(1, nq)]
     rest = [(alg.cos_abs[1], 1), (alg.sin_abs[1], 0)] + [(v, 0) for v in alg.q]
     for r in range(nq):

@@ -14,15 +14,18 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from flmgen.derive.dynamics.algebra import Algebra
 from flmgen.derive.dynamics.arm import derive_arm
 from flmgen.derive.dynamics.features import (
     ArmFeatures,
     constant_names,
     coord_names,
     input_names,
+    make_symbols,
     output_names,
     state_names,
 )
+from flmgen.derive.dynamics.potential import gravity_energy, gravity_force
 from flmgen.errors import DerivationError
 
 pytestmark = pytest.mark.numerics
@@ -156,3 +159,22 @@ def test_constant_names_follow_the_features():
 def test_what_the_derivation_refuses(feats, words):
     with pytest.raises(DerivationError, match=words):
         derive_arm(feats)
+
+
+def test_gravity_potential_of_a_two_link_chain_by_hand():
+    # the potential is exact for any number of links (derive_arm refuses n > 1 with gravity only for the SDC)
+    feats = ArmFeatures(modes=(1, 1), joint_mass=(2,), payload_mass=True, gravity=True)
+    syms = make_symbols(feats)
+    alg = Algebra(syms, absolute=True)
+    c = syms.constants
+    th1, th2, d1, d2 = syms.q
+    a1, a2 = th1, th1 + th2 + c["SLOPE_1_1"] * d1
+    x2 = c["L1"] * sp.cos(a1) - c["TIP_1_1"] * d1 * sp.sin(a1)      # height of joint 2 (x down)
+    x3 = x2 + c["L2"] * sp.cos(a2) - c["TIP_2_1"] * d2 * sp.sin(a2)  # height of the tip
+    by_hand = -c["GRAV"] * (c["SR1"] * sp.cos(a1) - c["S0_1_1"] * d1 * sp.sin(a1)
+                            + c["MASS2"] * x2 + c["SR2"] * sp.cos(a2) - c["S0_2_1"] * d2 * sp.sin(a2)
+                            + c["MH2"] * x2 + c["MP"] * x3)
+    Vg = gravity_energy(alg, feats)
+    assert sp.expand(alg.expr(Vg) - by_hand) == 0
+    for k, F in enumerate(gravity_force(alg, Vg)):
+        assert sp.expand(alg.expr(F) - sp.diff(by_hand, syms.q[k])) == 0
