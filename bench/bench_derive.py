@@ -93,7 +93,7 @@ def chains(out: str, base: float) -> None:
 
 
 def everything_file(folder: str) -> str:
-    from flmgen.derive.spec.params import default_params_text
+    from flmgen.derive.spec.parse import default_text as default_params_text
 
     path = Path(folder) / "everything.toml"
     path.write_text(default_params_text() + EVERYTHING)

@@ -17,7 +17,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from flmgen.derive.api import derive_model  # noqa: E402
-from flmgen.derive.spec.params import params_from_mapping  # noqa: E402
+from flmgen.derive.spec.parse import arm_from_mapping  # noqa: E402
 from flmgen.model.loader import load_model  # noqa: E402
 from flmgen.sim.metrics import run_metrics  # noqa: E402
 from flmgen.sim.scenario import Scenario, run_case  # noqa: E402
@@ -41,7 +41,7 @@ def main() -> None:
           "| peak tip deflection (mm) |")
     print("|---|---|---|---|---|---|---|")
     for i, (label, extra) in enumerate(VARIANTS.items()):
-        params = params_from_mapping({**BASE, **extra}, label)
+        params = arm_from_mapping({**BASE, **extra}, label)
         folder = derive_model(2, params, name=f"feature{i}", out_dir=out).folder
         model = load_model(folder, "c")
         A = model.linearize()[0]

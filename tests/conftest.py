@@ -35,9 +35,10 @@ def flm2_hub():
 
 @pytest.fixture(scope="session")
 def table1():
-    from flmgen.derive.spec.params import load_params
+    """The paper's Table 1 link (a LinkSpec, modes not set)."""
+    from flmgen.derive.spec.parse import load_arm
 
-    return load_params()
+    return load_arm().links[0]
 
 
 def pytest_report_header(config):

@@ -39,7 +39,7 @@ tip mass and tip inertia, 1 + cos u cosh u + mu u (cos u sinh u - sin u cosh u)
 - jay u^3 (cosh u sin u + sinh u cos u) + jay mu u^4 (1 - cos u cosh u) = 0.
 
 The assumed modes are the elastic parts phi_i(s) = Y_i(s) - s Y_i'(0) in the
-stable form of :mod:`flmgen.derive.modes.shapes`
+stable form of :mod:`flmgen.derive.modes.form`
 
     phi(s) = a e^{beta (s - L)} + b e^{-beta s} + c cos(beta s) + d sin(beta s) + e s/L,
 
@@ -47,16 +47,15 @@ normalised to int_0^L phi^2 ds = L with phi(L) > 0. Since span{s, phi_1..phi_N}
 contains Y_1..Y_N, an N-mode model built on them reproduces the first N
 frequencies of the linearised hub-beam-payload system exactly. Note
 Y_i(s) = phi_i(s) - e s / L (Y_i'(0) = -e / L).
-
-:mod:`flmgen.derive.modes.shapes` is imported lazily inside the functions so that it
-may import this module at its top level.
 """
 
 from __future__ import annotations
 
 import mpmath
 
+from flmgen.derive.modes.form import DPS, GL_DEGREE, ModeShape, gl_nodes, shape_mp
 from flmgen.derive.modes.roots import first_roots
+from flmgen.derive.spec.limits import MAX_LINK_MODES
 
 __all__ = ["payload_equation", "payload_raw_coeffs", "payload_roots", "hub_payload_shapes", "ratios"]
 
@@ -172,27 +171,25 @@ def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n:
     -------
     roots : tuple of mp numbers, (n,)
         u_i = beta_i L (50 digits).
-    shapes : tuple of flmgen.derive.modes.shapes.ModeShape, (n,)
+    shapes : tuple of flmgen.derive.modes.form.ModeShape, (n,)
         phi_i = Y_i - s Y_i'(0), stable form, int phi^2 = L, phi(L) > 0.
     hz : tuple of float, (n,)
         Exact natural frequencies u_i^2 sqrt(EI / rho A) / L^2 / (2 pi) (Hz).
     """
-    from flmgen.derive.modes.shapes import _DPS, _GL_DEGREE, MAX_MODES, ModeShape, _gl_nodes, _shape_mp
-
-    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_MODES:
-        raise ValueError(f"n must be an integer in 1..{MAX_MODES}, got {n!r}")
-    with mpmath.workdps(_DPS):
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_LINK_MODES:
+        raise ValueError(f"n must be an integer in 1..{MAX_LINK_MODES}, got {n!r}")
+    with mpmath.workdps(DPS):
         L = _mpf(length, "length")
         ra, eim = _mpf(rho_a, "rho_a"), _mpf(ei, "ei")
         eta, mu, jay = ratios(L, ra, hub_inertia, tip_mass, tip_inertia)
         us = payload_roots(eta, mu, jay, n)
-        nodes = [((x + 1) * L / 2, w * L / 2) for x, w in _gl_nodes(_GL_DEGREE)]
+        nodes = [((x + 1) * L / 2, w * L / 2) for x, w in gl_nodes(GL_DEGREE)]
         shapes = []
         for u in us:
             beta = u / L
             raw = payload_raw_coeffs(u, eta, mu, jay)
-            norm = mpmath.sqrt(mpmath.fsum(w * _shape_mp(raw, beta, L, x, 0) ** 2 for x, w in nodes) / L)
-            scale = (1 if _shape_mp(raw, beta, L, L, 0) > 0 else -1) / norm
+            norm = mpmath.sqrt(mpmath.fsum(w * shape_mp(raw, beta, L, x, 0) ** 2 for x, w in nodes) / L)
+            scale = (1 if shape_mp(raw, beta, L, L, 0) > 0 else -1) / norm
             shapes.append(ModeShape(float(beta), tuple(float(scale * c) for c in raw)))
         scale_hz = mpmath.sqrt(eim / ra) / L**2 / (2 * mpmath.pi)
         return tuple(us), tuple(shapes), tuple(float(u**2 * scale_hz) for u in us)

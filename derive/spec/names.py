@@ -1,4 +1,7 @@
-"""Model names: a model name must be an identifier that shadows no module and no generated file.
+"""Model names: the default name of an arm's model, and the rules every model name must follow.
+
+:func:`default_name` is ``flm<N>`` for an arm of one link with N modes (``flm<N>_hub`` with hub-exact
+shapes, a ``p`` suffix for a parametric model) and ``arm<n>`` for an arm of n links.
 
 The name prefixes every C symbol and names the generated files (``NAME.py``, ``NAME.c``,
 ``NAME_sdre.c``, ``NAME_care.c``, ...); ``NAME.py`` is importable as ``NAME``, so the name must not
@@ -11,6 +14,7 @@ import keyword
 import re
 import sys
 
+from flmgen.derive.spec.arm import ArmSpec
 from flmgen.errors import ParameterError
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -64,6 +68,11 @@ SHADOWED = frozenset(_SHADOW_ORIGIN)
 RESERVED_SUFFIXES = ("_sdre", "_care", "_fastloop")
 
 
+def default_name(arm: ArmSpec, family: str = "clamped-free", parametric: bool = False) -> str:
+    """The default model name of *arm* (modes set): ``flm<N>[_hub][p]`` for one link, ``arm<n>`` for n links."""
+    if arm.n_links > 1:
+        return f"arm{arm.n_links}"
+    return f"flm{arm.modes[0]}" + ("" if family == "clamped-free" else "_hub") + ("p" if parametric else "")
 
 
 def validate_name(name: str) -> str:

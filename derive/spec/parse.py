@@ -34,6 +34,11 @@ def default_text() -> str:
     return resources.files("flmgen.data").joinpath("table1.toml").read_text()
 
 
+def source_name(path: str | Path | None) -> str:
+    """The name every message about the parameter file *path* starts with (None: the default)."""
+    return DEFAULT_SOURCE if path is None else str(Path(path))
+
+
 def read_parameter_file(path: str | Path | None = None) -> tuple[dict, str]:
     """Read and parse a TOML parameter file (not yet validated).
 

@@ -3,7 +3,7 @@
 Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link and rigid
 links. Gravity, foreshortening, hub-exact shapes and parametric models are derived for a single
 link only: :func:`supported` refuses them for an arm of more links, naming the feature and what
-to do instead.
+to do instead. A parametric model needs clamped-free shapes (for any number of links).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ SINGLE_LINK_ONLY: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = False) -> None:
-    """Refuse what the derivation cannot do for *arm* yet.
+def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = False, source: str | None = None) -> None:
+    """Refuse what the derivation cannot do for *arm*.
 
     Parameters
     ----------
@@ -30,18 +30,28 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
         The assumed-mode family.
     parametric : bool
         Whether a parametric model (run-time physical parameters) is asked for.
+    source : str, optional
+        Where the arm was read from (a file name): the message starts with ``SOURCE: ``.
 
     Raises
     ------
     ParameterError
-        For an arm of more than one link with gravity, foreshortening, hub-exact shapes or
-        ``parametric``: naming the first such feature, how it was asked for and what to do.
+        A parametric model with hub-exact shapes (their wave numbers depend on the parameters, no
+        closed form exists); for an arm of more than one link gravity, foreshortening, hub-exact
+        shapes or ``parametric``: naming the first such feature, how it was asked for and what to do.
     """
+    if parametric and family != "clamped-free":
+        raise ParameterError(
+            f"--parametric needs clamped-free shapes, got {family!r}: hub-exact shapes are the roots of the "
+            "hub-beam(-payload) frequency equation, which depend on eta = I_H/(rho A L^3) and the payload ratios, "
+            "so the shapes and their modal integrals do not scale in closed form with the parameters "
+            "(derive one hub-exact model per parameter set instead)")
     if arm.n_links == 1:
         return
     wanted = {"gravity": arm.gravity is not None, "foreshortening": arm.foreshortening,
               "hub-exact shapes": family == "hub-exact", "a parametric model": bool(parametric)}
     for feature, asked, instead in SINGLE_LINK_ONLY:
         if wanted[feature]:
-            raise ParameterError(f"{feature} ({asked}) needs a single link: it is not supported for chains yet "
-                                 f"(this arm has {arm.n_links} links); {instead}")
+            message = (f"{feature} ({asked}) needs a single link: it is not supported for chains yet "
+                       f"(this arm has {arm.n_links} links); {instead}")
+            raise ParameterError(f"{source}: {message}" if source else message)

@@ -120,12 +120,12 @@ def reference_from_derive(tr: Transcription | None = None) -> Reference:
     """The derived clamped-free two-mode model of the transcription's Table 1 (uses :mod:`derive`)."""
     try:
         from flmgen.derive.modes.shapes import exact_frequencies_hz, modal_data
-        from flmgen.derive.spec.params import BeamParams
+        from flmgen.derive.spec.arm import LinkSpec
     except ImportError as exc:  # pragma: no cover - derive ships with flmgen
         raise ModelError(f"the derivation package is not available: {exc}") from exc
     tr = tr or load_transcription()
-    params = BeamParams(**tr.table1())
-    d = modal_data(params, family="clamped-free", n_modes=2)
+    params = LinkSpec(**tr.table1(), modes=2)
+    d = modal_data(params, family="clamped-free")
     return Reference(
         label="derived clamped-free 2-mode model (flmgen.derive.modes.shapes)",
         length=params.length,

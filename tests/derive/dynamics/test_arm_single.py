@@ -1,11 +1,12 @@
-"""One link: derive_arm against the independent single-link Lagrangian route (lagrange.py, sdc.py and the
-description's feature_expressions), for every combination of payload mass, payload inertia, damping,
+"""One link: derive_arm against the independent single-link Lagrangian route (tests/derive/lagrange_route.py:
+the Euler-Lagrange derivation, its SDC and feature expressions), for every combination of payload mass, payload inertia, damping,
 gravity and foreshortening; the gravity equilibrium and the SDC about it; a rigid link by hand.
 
 The two routes share nothing but the sympy symbols of the states: the Lagrangian route integrates the
 beam's |r'|^2 symbolically with its own constants (I_H, J_B, S_i, ...), the arm route builds the exact
 chain kinetic energy in placeholder polynomials. Both are bound to the numbers of
-:mod:`flmgen.derive.modes.shapes` (the Lagrangian route by today's binding, the arm route here).
+:mod:`flmgen.derive.modes.shapes` (the Lagrangian route by its own binding, the arm route by the
+pipeline's, :func:`flmgen.derive.description.build.constant_values`).
 """
 
 from __future__ import annotations
@@ -13,25 +14,23 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
-import math
 
+import lagrange_route as lagrange
 import numpy as np
 import pytest
 import sympy as sp
 from bounds import solve_agreement
 
-from flmgen.derive.description.single import constant_values, feature_expressions
-from flmgen.derive.dynamics import lagrange
-from flmgen.derive.dynamics import sdc as old_sdc
+from flmgen.derive.description.build import constant_values as arm_constant_values
 from flmgen.derive.dynamics.arm import derive_arm
 from flmgen.derive.dynamics.features import ArmFeatures
 from flmgen.derive.modes.shapes import modal_data
-from flmgen.derive.spec.params import load_params
+from flmgen.derive.spec.parse import load_arm
 
 pytestmark = pytest.mark.numerics
 
 N_MODES = 2
-TABLE1 = load_params(None)
+TABLE1 = load_arm(None, N_MODES)
 #: (payload mass, payload inertia, damping, gravity, foreshortening)
 COMBOS = list(itertools.product((False, True), (False, True), (None, "modal", "kelvin_voigt"), (False, True),
                                 (False, True)))
@@ -46,29 +45,11 @@ def combo_id(c) -> str:
 
 def _params(c):
     pm, pi, damping, grav, fore = c
-    return dataclasses.replace(TABLE1, payload_mass=0.1 if pm else None, payload_inertia=1e-4 if pi else None,
-                               damping_ratios=(0.01, 0.02) if damping == "modal" else None,
-                               kelvin_voigt=1e-3 if damping == "kelvin_voigt" else None,
-                               gravity=9.81 if grav else None, foreshortening=fore)
-
-
-def arm_constants(params, md) -> dict[str, float]:
-    """The arm route's constants (derive/dynamics/features.py names) from the modal data."""
-    n, L = md.n_modes, params.length
-    v = {"L1": L, "MASS1": md.rho_a * L, "SR1": md.rho_a * L**2 / 2, "JB1": md.j_rigid - params.hub_inertia,
-         "JH1": params.hub_inertia, "MP": params.payload_mass, "JP": params.payload_inertia, "GRAV": params.gravity}
-    for k in range(1, n + 1):
-        v |= {f"S0_1_{k}": md.s0[k - 1], f"S_1_{k}": md.s[k - 1], f"TIP_1_{k}": md.tip[k - 1],
-              f"SLOPE_1_{k}": md.slope[k - 1]}
-        if params.damping_ratios is not None:
-            v[f"D_1_{k}_{k}"] = 2 * params.damping_ratios[k - 1] * math.sqrt(md.k[k - 1][k - 1] * md.m[k - 1][k - 1])
-        for j in range(k, n + 1):
-            v |= {f"M_1_{k}_{j}": md.m[k - 1][j - 1], f"K_1_{k}_{j}": md.k[k - 1][j - 1],
-                  f"FS_1_{k}_{j}": md.fs[k - 1][j - 1], f"G_1_{k}_{j}": md.g_cent[k - 1][j - 1],
-                  f"TG_1_{k}_{j}": md.tg[k - 1][j - 1]}
-            if params.kelvin_voigt is not None:
-                v[f"D_1_{k}_{j}"] = params.kelvin_voigt * md.k[k - 1][j - 1]
-    return v
+    link = dataclasses.replace(TABLE1.links[0], modal_ratios=(0.01, 0.02) if damping == "modal" else None,
+                               kelvin_voigt=1e-3 if damping == "kelvin_voigt" else None)
+    return dataclasses.replace(TABLE1, links=(link,), payload_mass=0.1 if pm else None,
+                               payload_inertia=1e-4 if pi else None, gravity=9.81 if grav else None,
+                               foreshortening=fore)
 
 
 class Route:
@@ -94,13 +75,13 @@ def _vector(e) -> sp.Matrix:
 @functools.cache
 def routes(c):
     pm, pi, damping, grav, fore = c
-    params = _params(c)
-    md = modal_data(params, "clamped-free", N_MODES)
+    spec = _params(c)
+    md = modal_data(spec.links[0], "clamped-free")
     # the Lagrangian route (today's single-link derivation)
     feats = lagrange.Features(payload_mass=pm, payload_inertia=pi, damping=damping, gravity=grav, foreshortening=fore)
     eqs = lagrange.derive_equations(N_MODES, feats)
-    nums = old_sdc.numerators(eqs)
-    extra = feature_expressions(eqs)
+    nums = lagrange.numerators(eqs)
+    extra = lagrange.feature_expressions(eqs)
     q, qd = sp.Matrix(eqs.syms.q), sp.Matrix(eqs.syms.qd)
     old_ex = {"M": eqs.M, "r": -eqs.h - eqs.K * q - eqs.D * qd - eqs.F, "christoffel": nums["christoffel"],
               "paper": nums["paper"], "output": _vector(eqs.output), "tip": _vector(eqs.tip),
@@ -108,8 +89,8 @@ def routes(c):
               "mass_derivative_qdd": extra["mass_derivative_qdd"], "gamma": extra["gravity_gamma"],
               "emat": extra["equilibrium_matrix"], "evec": extra["equilibrium_vector"],
               "torque": _vector(extra["equilibrium_torque"]), "F": eqs.F, "K": eqs.K}
-    qe = old_sdc.equilibrium_symbols(eqs)
-    old = Route(eqs.syms.x, eqs.syms.qdd, qe, eqs.syms.constants, constant_values(md, params), old_ex)
+    qe = lagrange.equilibrium_symbols(eqs)
+    old = Route(eqs.syms.x, eqs.syms.qdd, qe, eqs.syms.constants, lagrange.constant_values(md, spec), old_ex)
     # the arm route
     arm = derive_arm(ArmFeatures(modes=(N_MODES,), damping=(damping,) if damping else (), payload_mass=pm,
                                  payload_inertia=pi, gravity=grav, foreshortening=fore))
@@ -123,7 +104,7 @@ def routes(c):
               "gamma": arm.gravity_gamma if grav else sp.zeros(N_MODES + 1, N_MODES + 1),
               "emat": arm.equilibrium_matrix, "evec": arm.equilibrium_vector, "torque": arm.equilibrium_torque,
               "F": arm.F, "K": arm.K, "M_rest": arm.M_rest, "C": arm.C, "h": arm.h}
-    values = arm_constants(params, md)
+    values = arm_constant_values(spec, [md])  # the pipeline's binding (derive/description/build.py)
     new = Route(s.x, s.qdd, s.q_eq, s.constants, {k: values[k] for k in s.constants}, new_ex)
     return old, new, arm
 

@@ -1,5 +1,5 @@
-"""Derivation of serial chains (issue 11): rigid limit, n = 1 against the single-link model, exact SDC,
-the description's symbolic expressions against the generated module, bad parameter files."""
+"""Derivation of serial chains: rigid limit, exact SDC, the description's symbolic expressions against the
+generated module, bad parameter files (one link in either file form: tests/derive/emit/test_one_arm.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import sympy as sp
 from bounds import solve_agreement
-from chain_models import ARM3, LINK, ONE, derived, module, random_states
+from chain_models import ARM3, LINK, derived, module, random_states
 from click.testing import CliRunner
 
 from flmgen.cli.main import main
@@ -47,42 +47,6 @@ def test_rigid_limit_of_the_two_link_mass_matrix(arm2):
         np.testing.assert_allclose(M, ref, rtol=1e-13, atol=0)
 
 
-def test_one_link_chain_equals_the_single_link_model(tmp_path):
-    from flmgen.derive.api import derive_model
-    from flmgen.derive.spec.params import load_params
-
-    path = tmp_path / "beam.toml"
-    path.write_text("[beam]\nlength = 0.9\nwidth = 0.0032\nheight = 0.019\nyoungs_modulus = 71e9\n"
-                    "density = 2710.0\nsecond_moment = 5.253e-11\n[hub]\ninertia = 5.8598e-4\n"
-                    "[payload]\nmass = 0.1\ninertia = 1e-4\n")
-    from conftest import import_generated
-
-    single = import_generated(derive_model(n_modes=2, params=load_params(path), name="beam1",
-                                           out_dir=tmp_path).folder)
-    chain = module("one", ONE)
-    assert chain.STATE_NAMES == ("theta1", "theta1_dot", "delta1_1", "delta1_1_dot", "delta1_2", "delta1_2_dot")
-    assert single.N_STATES == chain.N_STATES  # same ordering: theta, theta_dot, delta_k, delta_k_dot
-    X = random_states(chain, 20, seed=3)
-    U = np.random.default_rng(4).normal(size=20)
-    for k in range(20):
-        x, u = X[:, k], U[k]
-        scale = 1.0 + np.abs(single.f(x, u)).max()
-        tol = solve_agreement(single.mass_matrix(x[::2]))  # f, g, sdc solve with M(q): both sides round
-        np.testing.assert_allclose(chain.f(x, [u]), single.f(x, u), rtol=0, atol=tol * scale)
-        np.testing.assert_allclose(chain.g(x)[:, 0], single.g(x), rtol=tol, atol=tol * np.abs(single.g(x)).max())
-        for alpha in (1.0, 0.0, 0.4):
-            A1, B1 = chain.sdc(x, alpha)
-            A0, B0 = single.sdc(x, alpha)
-            np.testing.assert_allclose(A1, A0, rtol=0, atol=tol * (1 + np.abs(A0).max()))
-            np.testing.assert_allclose(B1[:, 0], B0, rtol=0, atol=tol * (1 + np.abs(B0).max()))
-        np.testing.assert_allclose(chain.mass_matrix(x[::2]), single.mass_matrix(x[::2]), rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(chain.energy(x), single.energy(x), rtol=1e-12)
-        np.testing.assert_allclose(chain.output(x)[0], single.output(x), rtol=1e-12)
-        np.testing.assert_allclose(chain.tip_deflection(x)[0], single.tip_deflection(x), rtol=1e-12, atol=1e-16)
-        np.testing.assert_allclose(chain.tip_position(x), single.tip_position(x), rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(chain.NATURAL_FREQUENCIES_HZ, single.NATURAL_FREQUENCIES_HZ, rtol=1e-12)
-
-
 @pytest.mark.parametrize("which", ["arm2", "arm3"])
 def test_sdc_is_exact_at_random_states(which, arm2, arm3):
     mod = arm2 if which == "arm2" else arm3
@@ -114,10 +78,10 @@ def test_theta1_enters_nothing_but_theta2_does(arm3):
 
 
 def _lambdified(folder):
-    from flmgen.derive.description.chain import parse_chain_expressions
+    from flmgen.derive.description.parse import parse_expressions
 
     desc = json.loads((folder / "model.json").read_text())
-    ex = parse_chain_expressions(desc)
+    ex = parse_expressions(desc)
     syms = ex["syms"]
     consts = {syms.constants[k]: sp.Float(v, 17) for k, v in desc["constants"].items()}
 
@@ -178,7 +142,7 @@ GOOD = LINK.format(length=0.9, hub=5.8598e-4, extra="") + LINK.format(length=0.9
     (GOOD.replace("joint_mass = 0.5", "joint_mass = 0.5\nmodes = -1"), ["link[2].modes"]),
     (GOOD.replace("length = 0.9", "length = -0.9", 1), ["link[1].length", "positive"]),
     (GOOD.replace("length = 0.9", "length = nan", 1), ["link[1].length", "finite"]),
-    (GOOD + "[gravity]\ng = 9.81\n", ["gravity", "not supported for chains"]),
+    (GOOD + "[gravity]\ng = 9.81\n", ["arm.toml: gravity", "not supported for chains"]),
     (GOOD + "[options]\nforeshortening = true\n", ["not supported for chains"]),
     (GOOD.replace("hub_inertia = 0.00058598", "hub_inertia = 1e80", 1), ["link[1].hub_inertia"]),
     (GOOD.replace("joint_mass = 0.5", "joint_mass = 0.5\nmodal_ratios = [0.01]"), ["link[2].modal_ratios", "2 mode"]),
@@ -200,10 +164,11 @@ def test_bad_chain_files_exit_2_naming_the_key(tmp_path, text, words):
 
 
 def test_unit_warnings_name_the_link(tmp_path):
-    from flmgen.derive.spec.params import ParameterWarning, load_params
+    from flmgen.derive.spec.limits import ParameterWarning
+    from flmgen.derive.spec.parse import load_arm
 
     path = tmp_path / "arm.toml"
     path.write_text(GOOD.replace("length = 0.9", "length = 90.0", 1))
     with pytest.warns(ParameterWarning, match=r"link\[1\]\.length"):
-        chain = load_params(path)
+        chain = load_arm(path)
     assert chain.n_links == 2 and chain.links[1].joint_mass == 0.5

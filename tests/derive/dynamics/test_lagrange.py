@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import sympy as sp
 import sympy.physics.mechanics as me
-
-from flmgen.derive.dynamics.lagrange import christoffel_matrix, derive_equations
+from lagrange_route import christoffel_matrix, derive_equations
 
 
 def test_second_derivation_route_agrees():

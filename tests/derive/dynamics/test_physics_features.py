@@ -1,31 +1,27 @@
-"""Tip payload, damping, gravity and foreshortening (issue 10): energy, SDC identities, Jacobians,
-equilibria, limits, C vs NumPy, the unchanged plain model, bad inputs and the SDRE about gravity."""
+"""Tip payload, damping, gravity and foreshortening: energy, SDC identities, Jacobians, equilibria,
+limits, C vs NumPy, bad inputs and the SDRE about gravity (the plain models against the committed ones
+of before: tests/derive/emit/test_committed_agreement.py)."""
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from arms import one_link
 from bounds import solve_agreement
 from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
 from flmgen.derive.api import derive_model
-from flmgen.derive.spec.params import BeamParams, load_params
 from flmgen.model.loader import load_model
 from flmgen.model.numpy_import import import_numpy_module
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
 
 REPO = Path(__file__).resolve().parents[3]
-TABLE1 = load_params(None)
-#: the commit before issue 10 (generated/flm2 and flm2_hub as they were)
-BASE_COMMIT = "d2e55c2"
 
 PAYLOAD = {"payload_mass": 0.1, "payload_inertia": 1e-4}
 GRAVITY = {"gravity": 9.81}
@@ -33,8 +29,8 @@ FORE = {"foreshortening": True}
 ALL = {**PAYLOAD, **GRAVITY, **FORE, "kelvin_voigt": 1e-3}
 
 
-def _params(**extra) -> BeamParams:
-    return dataclasses.replace(TABLE1, **extra)
+def _params(**extra):
+    return one_link(**extra)
 
 
 _CACHE: dict = {}
@@ -110,12 +106,14 @@ def test_sdc_identities_at_random_states(tmp_path_factory, key):
         scale = 1.0 + np.max(np.abs(f))
         for alpha in (1.0, 0.0, 0.37):
             A, B = m.sdc(x, alpha)
-            assert np.max(np.abs(A @ x + B * u - f)) < 1e-11 * scale
+            assert B.shape == (m.N_STATES, 1)
+            assert np.max(np.abs(A @ x + B @ [u] - f)) < 1e-11 * scale
         for theta_ref in (0.0, 0.8, -2.5):
             x_eq, u_eq = m.equilibrium(theta_ref)
             A, B = m.sdc_about(x, x_eq, 0.6)
             v = u - u_eq
-            assert np.max(np.abs(A @ (x - x_eq) + B * v - f)) < 1e-11 * scale
+            assert u_eq.shape == (1,)
+            assert np.max(np.abs(A @ (x - x_eq) + B @ v - f)) < 1e-11 * scale
             # the equilibrium is one: f(x_eq, u_eq) = 0
             assert np.max(np.abs(m.f(x_eq, u_eq))) < 1e-10
             assert x_eq[0] == theta_ref and np.all(x_eq[1::2] == 0)
@@ -134,18 +132,18 @@ def test_jacobian_matches_finite_differences(tmp_path_factory, key):
                        for hk, e in zip(h, np.eye(m.N_STATES))]).T
         assert np.max(np.abs(A - fd)) < 1e-6 * np.max(np.abs(A))
         fdu = (m.f(x, u + 1e-4) - m.f(x, u - 1e-4)) / 2e-4
-        assert np.max(np.abs(B - fdu)) < 1e-7 * np.max(np.abs(B))
+        assert np.max(np.abs(B[:, 0] - fdu)) < 1e-7 * np.max(np.abs(B))
     # linearize() at the origin equals the SDC there (the old definition)
     A0, B0, _, _ = m.linearize()
     B0 = B0[:, 0]
     As, Bs = m.sdc(np.zeros(m.N_STATES))
-    assert np.allclose(A0, As, rtol=1e-12, atol=1e-9) and np.allclose(B0, Bs, rtol=1e-12, atol=1e-12)
+    assert np.allclose(A0, As, rtol=1e-12, atol=1e-9) and np.allclose(B0, Bs[:, 0], rtol=1e-12, atol=1e-12)
 
 
 def test_rigid_pendulum_limit(tmp_path_factory):
-    stiff = {"youngs_modulus": TABLE1.youngs_modulus * 1e10, **PAYLOAD, **GRAVITY}
+    p = one_link().links[0]
+    stiff = {"youngs_modulus": p.youngs_modulus * 1e10, **PAYLOAD, **GRAVITY}
     m, _ = _model(tmp_path_factory, "rigid", **stiff)
-    p = TABLE1
     mass = p.rho_a * p.length + PAYLOAD["payload_mass"]
     first_moment = p.rho_a * p.length**2 / 2 + PAYLOAD["payload_mass"] * p.length
     J = p.hub_inertia + p.rho_a * p.length**3 / 3 + PAYLOAD["payload_mass"] * p.length**2 \
@@ -196,47 +194,14 @@ def test_c_backend_agrees_with_numpy(tmp_path_factory):
 def test_tip_position_against_hand_kinematics(tmp_path_factory):
     m, _ = _model(tmp_path_factory, "c5", **COMBOS["c5"])   # payload + foreshortening
     x = _random_states(m.N_STATES, 1, seed=11)[0]
-    s = np.linspace(0.0, m.L, 4001)
+    s = np.linspace(0.0, m.L1, 4001)
     slopes = np.tensordot(x[2::2], m.mode_shapes(s, 1), axes=(0, 0))
     uf = np.trapezoid(slopes**2, s) / 2
-    v = float(m.deflection(x, np.array([m.L]))[0])
-    a, b = m.L - uf, v
+    v = float(m.deflection(x, np.array([m.L1]))[0])
+    a, b = m.L1 - uf, v
     th = x[0]
     want = np.array([a * np.cos(th) - b * np.sin(th), a * np.sin(th) + b * np.cos(th)])
     assert np.allclose(m.tip_position(x), want, rtol=1e-9, atol=1e-12)
-
-
-@pytest.mark.parametrize("name,shapes", [("flm2", "clamped-free"), ("flm2_hub", "hub-exact")])
-def test_plain_model_bit_identical_to_before(tmp_path, name, shapes):
-    try:
-        old_text = subprocess.run(["git", "show", f"{BASE_COMMIT}:generated/{name}/{name}.py"], cwd=REPO,
-                                  capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        pytest.skip("the pre-issue-10 commit is not available")
-    (tmp_path / "old").mkdir()
-    (tmp_path / "old" / f"{name}.py").write_text(old_text)
-    old = import_numpy_module(tmp_path / "old", name)
-    res = derive_model(n_modes=2, family=shapes, out_dir=tmp_path / "new")
-    new = import_numpy_module(res.folder, name)
-    X = _random_states(6, 40, seed=4).T
-    for fn in ("f", "g", "output", "energy", "tip_deflection"):
-        assert np.array_equal(getattr(old, fn)(X), getattr(new, fn)(X)), fn
-    assert all(np.array_equal(a, b) for a, b in zip(old.sdc(X, 0.3), new.sdc(X, 0.3)))
-    assert np.array_equal(old.mass_matrix(X[::2]), new.mass_matrix(X[::2]))
-    assert old.PARAMS == new.PARAMS and old.PARAMS_HASH == new.PARAMS_HASH
-    # linearize() now returns Linearization(A, B (NS, 1), C, D) (issue 12): A, B unchanged
-    lin_old, lin_new = old.linearize(), new.linearize()
-    assert np.array_equal(lin_old[0], lin_new.A) and np.array_equal(lin_old[1], lin_new.B[:, 0])
-    # the module changes only by additions (and _solve, which now also takes the states for the pivot test
-    # of M(q): the numbers above are unchanged)
-    old_lines, new_lines = old_text.splitlines(), (res.folder / f"{name}.py").read_text().splitlines()
-    removed = set(old_lines) - set(new_lines)
-    assert all("hash" in line.lower() or "fingerprint" in line.lower() or "linearize" in line
-               or "derive/lagrange.py" in line or "flmgen.contract." in line  # modules moved into subpackages
-               or "Jacobians of f + g u at the origin" in line or "return sdc(np.zeros(N_STATES))" in line
-               or "_solve(M, " in line or line in ("def _solve(M, b):", '    """Solve M z = b for one (n, n) M or a '
-                                                   'batch (n, n, K); b is (n, ...) likewise."""')
-               for line in removed), removed
 
 
 BAD = [

@@ -12,9 +12,6 @@ the state (theta, theta_dot, delta_1, delta_1_dot, ...), the Jacobian A of
 ``linearize(x0)`` has velocity rows -M^{-1} K_lin on the position columns, so
 K_lin = -M(q0) A[1::2, 0::2] and omega^2 are the eigenvalues of (K_lin, M)
 whether or not the model is damped.
-
-Skipped until the parameter tables [payload], [damping], [gravity] and
-[options] are supported by flmgen.derive.spec.params (another branch).
 """
 
 from __future__ import annotations
@@ -22,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from conftest import import_generated
 from physics_refs import (
     CANTILEVER_ROOTS,
     TABLE1,
@@ -36,9 +34,6 @@ from physics_refs import (
     quadratic_eigenvalues,
     southwell,
 )
-
-from flmgen.derive.spec.params import load_params
-from flmgen.errors import ParameterError
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
 
@@ -75,23 +70,10 @@ MODELS = {
 }
 
 
-def _tables_supported(tmp_path_factory) -> bool:
-    path = tmp_path_factory.mktemp("probe") / "all.toml"
-    path.write_text(BASE + "".join(TABLES[k] for k in ("payload", "kv", "gravity", "fs")))
-    try:
-        load_params(path)
-    except ParameterError:
-        return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
     """model(name) -> the generated NumPy module of MODELS[name], derived once per module."""
-    if not _tables_supported(tmp_path_factory):
-        pytest.skip("parameter tables [payload]/[damping]/[gravity]/[options] not supported yet")
     from flmgen.derive.api import derive_model
-    from flmgen.model.loader import load_model
 
     out = tmp_path_factory.mktemp("models")
     cache = {}
@@ -102,7 +84,7 @@ def model(tmp_path_factory):
             toml = out / f"{name}.toml"
             toml.write_text(BASE + "".join(TABLES[t] for t in tables))
             result = derive_model(n_modes=N, params=toml, family=family, name=name, out_dir=out)
-            cache[name] = load_model(result.folder).module
+            cache[name] = import_generated(result.folder)
         return cache[name]
     return get
 
@@ -279,12 +261,13 @@ def test_gravity_equilibrium_sag_and_holding_torque(model, name, fs, theta_ref):
     mod = model(name)
     x_eq, u_eq = mod.equilibrium(theta_ref)
     x_eq = np.asarray(x_eq, dtype=float)
-    assert np.max(abs(np.asarray(mod.f(x_eq, float(u_eq))))) < 1e-9
+    assert u_eq.shape == (1,)
+    assert np.max(abs(np.asarray(mod.f(x_eq, u_eq)))) < 1e-9
     assert np.max(abs(x_eq[1::2])) < 1e-12  # at rest
     theta = x_eq[0]
-    tip = float(mod.tip_deflection(x_eq))
+    tip = float(mod.tip_deflection(x_eq)[0])
     ritz = fe_static(theta, foreshortening=fs, tip_mass=0.1, basis=hub_exact_basis(N, **PAYLOAD))
     assert tip == pytest.approx(ritz[0], rel=1e-4)
-    assert float(u_eq) == pytest.approx(ritz[1], rel=1e-5)
+    assert float(u_eq[0]) == pytest.approx(ritz[1], rel=1e-5)
     full = fe_static(theta, foreshortening=fs, tip_mass=0.1)
-    assert tip == pytest.approx(full[0], rel=3e-3) and float(u_eq) == pytest.approx(full[1], rel=5e-4)
+    assert tip == pytest.approx(full[0], rel=3e-3) and float(u_eq[0]) == pytest.approx(full[1], rel=5e-4)

@@ -33,7 +33,7 @@ from physics_refs import (
 )
 
 from flmgen.derive.modes.shapes import exact_frequencies_hz
-from flmgen.derive.spec.params import load_params
+from flmgen.derive.spec.parse import load_arm
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
 
@@ -46,7 +46,7 @@ def hz(u):
 
 def test_determinant_without_payload_is_todays_hub_beam_equation():
     eta, _, _ = payload_ratios()
-    assert np.allclose(hz(determinant_roots(eta, n=6)), exact_frequencies_hz(load_params(), 6), rtol=1e-12)
+    assert np.allclose(hz(determinant_roots(eta, n=6)), exact_frequencies_hz(load_arm().links[0], 6), rtol=1e-12)
 
 
 def test_locked_determinant_is_the_cantilever():

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from lagrange_route import derive_equations, numerators, paper_numerator, prove_numerator
 
-from flmgen.derive.dynamics.lagrange import derive_equations
-from flmgen.derive.dynamics.sdc import numerators, paper_numerator, prove_numerator
 from flmgen.errors import DerivationError
 
 
@@ -46,11 +45,11 @@ def test_proof_rejects_a_wrong_factorisation():
 def test_generated_sdc_identity_at_random_states(flm2, alpha):
     rng = np.random.default_rng(7)
     X = rng.normal(size=(6, 200)) * np.array([3, 5, 0.02, 2, 0.005, 3])[:, None]
-    U = rng.normal(size=200)
+    U = rng.normal(size=(1, 200))
     A, B = flm2.sdc(X, alpha)
-    lhs = np.einsum("ijk,jk->ik", A, X) + B * U
+    lhs = np.einsum("ijk,jk->ik", A, X) + np.einsum("ijk,jk->ik", B, U)
     rhs = flm2.f(X, U)
     assert np.allclose(lhs, rhs, rtol=1e-11, atol=1e-11 * np.abs(rhs).max())
     # the batch agrees with single calls
     A5, B5 = flm2.sdc(X[:, 5], alpha)
-    assert np.allclose(A5, A[..., 5]) and np.allclose(B5, B[:, 5])
+    assert np.allclose(A5, A[..., 5]) and np.allclose(B5, B[..., 5])

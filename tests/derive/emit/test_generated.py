@@ -13,7 +13,8 @@ from bounds import solve_agreement
 from conftest import GENERATED, import_generated
 
 from flmgen.derive.api import derive_model
-from flmgen.derive.description.single import parse_expressions
+from flmgen.derive.description.parse import parse_expressions
+from flmgen.derive.spec.arm import ArmSpec
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
 
@@ -38,6 +39,9 @@ def test_module_matches_symbolic_source(name):
     M = sp.lambdify(x_syms, ex["mass_matrix"].subs(consts))
     rhs = sp.lambdify(x_syms, (-ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q)).subs(consts))
     scalars = {k: sp.lambdify(x_syms, ex[k].subs(consts)) for k in ("output", "tip_deflection", "energy")}
+
+    def value(k, x):
+        return np.ravel(np.array(scalars[k](*x), dtype=float))
     rng = np.random.default_rng(2024)
     for x in _random_states(rng, mod.N_MODES, 20):
         u = rng.normal()
@@ -48,11 +52,12 @@ def test_module_matches_symbolic_source(name):
         tol = solve_agreement(Mx)  # both solve with M(q) (the module through LAPACK)
         assert np.allclose(mod.f(x, u), ref, rtol=tol, atol=tol * np.abs(ref).max())
         assert np.allclose(mod.mass_matrix(x[0::2]), Mx, rtol=1e-14, atol=0)
-        assert np.isclose(mod.output(x), scalars["output"](*x), rtol=1e-14)
-        assert np.isclose(mod.tip_deflection(x), scalars["tip_deflection"](*x), rtol=1e-14)
-        assert np.isclose(mod.energy(x), scalars["energy"](*x), rtol=1e-13)
+        assert np.allclose(mod.output(x), value("output", x), rtol=1e-14)
+        assert np.allclose(mod.tip_deflection(x), value("tip_deflection", x), rtol=1e-14)
+        assert np.isclose(mod.energy(x), value("energy", x)[0], rtol=1e-13)
         g = mod.f(x, 1.0) - mod.f(x, 0.0)
-        assert np.allclose(mod.g(x), g, rtol=1e-9, atol=1e-9 * np.abs(g).max())
+        assert mod.g(x).shape == (mod.N_STATES, 1)
+        assert np.allclose(mod.g(x)[:, 0], g, rtol=1e-9, atol=1e-9 * np.abs(g).max())
 
 
 def test_mass_matrix_symmetric_positive_definite(flm2, flm2_hub):
@@ -103,7 +108,7 @@ def test_power_balance(flm2):
 def test_rigid_limit(tmp_path, table1):
     """EI -> infinity: theta responds as a rigid hub-beam, J theta'' = tau, J = I_H + rho A L^3 / 3."""
     stiff = dataclasses.replace(table1, youngs_modulus=table1.youngs_modulus * 1e10)
-    res = derive_model(2, params=stiff, out_dir=tmp_path, name="rigid")
+    res = derive_model(2, params=ArmSpec((stiff,)), out_dir=tmp_path, name="rigid")
     mod = import_generated(res.folder)
     J = table1.hub_inertia + table1.rho_a * table1.length**3 / 3
     A0, B0 = mod.linearize()[:2]
@@ -127,10 +132,10 @@ def test_linearised_frequencies(flm2, flm2_hub):
 
 def test_deflection_at_tip_and_root(flm2):
     x = np.array([0.0, 0.0, 0.01, 0.0, -0.003, 0.0])
-    v = flm2.deflection(x, [0.0, flm2.L])
+    v = flm2.deflection(x, [0.0, flm2.L1])
     assert abs(v[0]) < 1e-15
-    assert np.isclose(v[1], flm2.tip_deflection(x), rtol=1e-12)
-    assert np.isclose(flm2.output(x), flm2.tip_deflection(x) / flm2.L)
+    assert np.isclose(v[1], flm2.tip_deflection(x)[0], rtol=1e-12)
+    assert np.isclose(flm2.output(x)[0], flm2.tip_deflection(x)[0] / flm2.L1)
 
 
 @pytest.mark.parametrize("name", ["flm2", "flm2_hub"])
@@ -150,7 +155,7 @@ def test_header_and_imports(flm2):
     text = (GENERATED / "flm2" / "flm2.py").read_text()
     head = text[:3000]
     for words in ("DO NOT EDIT", flm2.SOURCE_HASH, "State ordering", "theta (rad)", "delta1 (m)",
-                  "hub torque", "Parameters hash", "youngs_modulus = 71000000000.0 Pa"):
+                  "Inputs u = [tau] (N m)", "Parameters hash", "E = 71000000000.0 Pa"):
         assert words in head
     imports = [n for n in ast.walk(ast.parse(text)) if isinstance(n, (ast.Import, ast.ImportFrom))]
     assert [a.name for n in imports for a in n.names] == ["numpy"]
@@ -171,7 +176,7 @@ def test_other_mode_counts(tmp_path_factory, n, family):
     tols = [solve_agreement(py.mass_matrix(X[0::2, k])) for k in range(X.shape[1])]
     for alpha in (0.0, 1.0):
         A, B = py.sdc(X, alpha)
-        lhs = np.einsum("ijk,jk->ik", A, X) + B * 0.4
+        lhs = np.einsum("ijk,jk->ik", A, X) + B[:, 0] * 0.4
         assert np.allclose(lhs, py.f(X, 0.4), rtol=max(tols), atol=max(tols) * np.abs(lhs).max())
         Ac, _ = c.sdc(X[:, 0], alpha)
         assert np.allclose(Ac, A[..., 0], rtol=tols[0], atol=tols[0] * np.abs(Ac).max())

@@ -95,7 +95,7 @@ def _compare_numpy(pm, ref, params, rng):
         for a, b in zip(pm.jacobian(x, u, params), ref.jacobian(x, u)):
             _close(a, b, "jacobian", rtol=tol)
         _close(pm.tip_position(x, params), ref.tip_position(x), "tip_position")
-        _close(pm.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7), params),
+        _close(pm.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7), params=params),
                ref.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7)), "deflection", rtol=1e-11)
     _close(pm.stiffness(params), ref.stiffness(), "stiffness")
     _close(pm.damping(params) + 1.0, ref.damping() + 1.0, "damping")
@@ -160,7 +160,7 @@ def test_constants_cache_follows_the_dict(models):
     c1 = pm.constants(p)
     assert pm._consts(p) is pm._consts(p)  # the last dict's constants are reused
     p["length"] = 0.7  # a changed dict is not a cache hit
-    assert pm.constants(p)["L"] == 0.7 and c1["L"] == 1.2
+    assert pm.constants(p)["L1"] == 0.7 and c1["L1"] == 1.2
 
 
 def test_hub_exact_parametric_is_refused_by_the_cli(tmp_path):
@@ -223,21 +223,25 @@ def _compare_c(cm: _CParam, ref, params, rng):
         u = float(rng.uniform(-2, 2))
         tol = solve_agreement(ref.mass_matrix(x[::2]))  # the C Cholesky against the reference's LAPACK solve
         xd = np.zeros(ns)
-        cm.call("f", c, x, u, xd)
+        ua = np.array([u])
+        cm.call("f", c, x, ua, xd)
         _close(xd, ref.f(x, u), "C f", rtol=tol)
         A, B = np.zeros(ns * ns), np.zeros(ns)
         cm.call("sdc", c, x, 0.3, A, B)
         ra, rb = ref.sdc(x, 0.3)
         _close(A.reshape(ns, ns), ra, "C sdc A", rtol=tol)
-        _close(B, rb, "C sdc B", rtol=tol)
-        cm.call("jacobian", c, x, u, A, B)
+        _close(B, rb[:, 0], "C sdc B", rtol=tol)
+        cm.call("jacobian", c, x, ua, A, B)
         ja, jb = ref.jacobian(x, u)
         _close(A.reshape(ns, ns), ja, "C jacobian", rtol=tol)
         M = np.zeros(nq * nq)
         cm.call("mass_matrix", c, np.ascontiguousarray(x[::2]), M)
         _close(M.reshape(nq, nq), ref.mass_matrix(x[::2]), "C mass_matrix")
-        for what in ("energy", "output", "tip_deflection"):
-            _close(cm.call(what, c, x, restype=ctypes.c_double), getattr(ref, what)(x), f"C {what}")
+        _close(cm.call("energy", c, x, restype=ctypes.c_double), ref.energy(x), "C energy")
+        for what in ("output", "tip_deflection"):
+            out = np.zeros(1)
+            cm.call(what, c, x, out)
+            _close(out, getattr(ref, what)(x), f"C {what}")
 
 
 @pytest.mark.numerics
@@ -311,7 +315,7 @@ def test_regeneration_from_model_json_is_byte_identical(models, tmp_path):
     import json
 
     desc = json.loads(before["model.json"])
-    assert "parametric" in desc and desc["parametric"]["structural_zeros"] == ["K_1_2", "M_1_2"]
+    assert "parametric" in desc and desc["parametric"]["structural_zeros"] == ["K_1_1_2", "M_1_1_2"]
 
 
 _HARNESS = r"""
@@ -335,7 +339,7 @@ int main(void)
         k.params = c.params;
         s = P_sdre_control(&c, x, xr, &ws, &u);
         if (s != 0 || !isfinite(u)) return 10 + s;
-        s = P_kf_step(&k, x, u, y, 1e-4, &kws, xn);
+        s = P_kf_step(&k, x, &u, y, 1e-4, &kws, xn);
         if (s != 0) return 30 + s;
     }
     c.params.length = NAN;
@@ -344,7 +348,7 @@ int main(void)
     c.params.damping_ratios[1] = -1.0;
     if (P_sdre_control_held(&c, x, xr, &ws, &u) != 6 || u != 0.0) return 3;
     k.params.gravity = 0.0;
-    if (P_kf_step(&k, x, u, y, 1e-4, &kws, xn) != 6 || xn[2] != x[2]) return 4;
+    if (P_kf_step(&k, x, &u, y, 1e-4, &kws, xn) != 6 || xn[2] != x[2]) return 4;
     c.params.damping_ratios[1] = 0.01;
     c.params.hub_inertia = 1e300;
     if (P_sdre_control(&c, x, xr, &ws, &u) != 6) return 5;

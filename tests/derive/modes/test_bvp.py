@@ -17,14 +17,14 @@ from physics_refs import bracket_roots, cantilever_tip_mass_eq, determinant_root
 from flmgen.derive.modes import bvp
 from flmgen.derive.modes import shapes as modes
 from flmgen.derive.modes.shapes import shape_values
-from flmgen.derive.spec.params import load_params
+from flmgen.derive.spec.parse import load_arm
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
 
 
 @pytest.fixture(scope="module")
 def t1():
-    return load_params()
+    return load_arm().links[0]
 
 
 def test_without_payload_it_is_modes_hub_exact(t1):
@@ -32,7 +32,7 @@ def test_without_payload_it_is_modes_hub_exact(t1):
     md = modes.modal_data(t1, "hub-exact", 12)
     assert np.allclose(np.array([float(u) for u in roots]), np.array(md.beta) * t1.length, rtol=1e-14)
     assert np.allclose([s.coeffs for s in shapes], [s.coeffs for s in md.shapes], rtol=1e-12, atol=1e-14)
-    assert np.allclose(hz, md.exact_hz, rtol=1e-14)
+    assert np.allclose(hz, modes.exact_frequencies_hz(t1, 12), rtol=1e-14)
 
 
 @pytest.mark.parametrize("m_p,j_p,hub", [(0.1, 1e-4, 5.8598e-4), (0.0, 5e-3, 1e-9), (5.0, 1e-2, 10.0)])

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from flmgen.derive.modes import shapes as modes
 from flmgen.derive.modes.shapes import exact_frequencies_hz, modal_data, shape_values
-from flmgen.derive.spec.params import load_params
+from flmgen.derive.spec.parse import load_arm
 from flmgen.errors import ParameterError
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
@@ -104,7 +104,7 @@ def test_stable_shapes_in_double_precision(table1):
 
 def test_quadrature_is_converged(table1, monkeypatch):
     a = modal_data(table1, "hub-exact", 12)
-    monkeypatch.setattr(modes, "_GL_DEGREE", 8)
+    monkeypatch.setattr(modes, "GL_DEGREE", 8)
     b = modal_data(table1, "hub-exact", 12)
     for x, y in [(a.m, b.m), (a.k, b.k), (a.s, b.s)]:
         assert np.allclose(x, y, rtol=1e-13, atol=1e-13 * np.abs(x).max())
@@ -162,7 +162,7 @@ def test_hub_exact_reproduces_first_n_frequencies(table1, n):
     assert np.allclose(f, exact_frequencies_hz(table1, n), rtol=1e-9)
 
 
-@pytest.mark.parametrize("n,family,words", [(0, "clamped-free", "between 1 and"), (13, "clamped-free", "between 1"),
+@pytest.mark.parametrize("n,family,words", [(-1, "clamped-free", "between 0 and"), (13, "clamped-free", "between 0"),
                                             (2.5, "clamped-free", "integer"), (2, "free-free", "unknown mode-shape")])
 def test_bad_mode_requests(table1, n, family, words):
     with pytest.raises(ParameterError, match=words):
@@ -174,7 +174,7 @@ def test_bad_mode_requests(table1, n, family, words):
 def test_hub_exact_matches_the_determinant_for_other_beams(log_hub, length, width):
     """Across hub inertias of seven decades and other beams: the 2-mode hub-exact model's
     linearised frequencies equal the roots of the boundary-condition determinant."""
-    p = dataclasses.replace(load_params(), hub_inertia=10.0**log_hub, length=length, width=width,
+    p = dataclasses.replace(load_arm().links[0], hub_inertia=10.0**log_hub, length=length, width=width,
                             second_moment=0.019 * width**3 / 12)
     eta = p.hub_inertia / (p.rho_a * p.length**3)
     u = np.array(determinant_roots(eta, 2))

@@ -17,9 +17,7 @@ from flmgen.cli.main import main
 from flmgen.derive import api
 from flmgen.derive.spec import names
 from flmgen.derive.spec.arm import ArmFeatures, ArmSpec, LinkSpec
-from flmgen.derive.spec.chain_params import ChainParams, chain_from_dict
 from flmgen.derive.spec.limits import MAX_LINKS, ParameterWarning
-from flmgen.derive.spec.params import BeamParams, load_params
 from flmgen.derive.spec.parse import arm_from_dict, arm_from_mapping, load_arm
 from flmgen.derive.spec.schema import ARM_FIELDS, LIMITS, LINK_FIELDS, SCHEMA
 from flmgen.derive.spec.support import supported
@@ -383,28 +381,17 @@ def test_the_command_line_reports_one_error_line(tmp_path, what, text, words):
     assert "Traceback" not in res.output and files == ["bad.toml"]
 
 
-# --- the old classes are views of an arm ------------------------------------------------------------------
-def test_beam_params_and_chain_params_are_arms(tmp_path):
-    beam = _write(tmp_path, beam_text(TABLE1 | {"kelvin_voigt": 1e-3}, {"gravity": 9.81}), "beam.toml")
-    params = load_params(beam, 2)
-    assert isinstance(params, BeamParams) and params.kelvin_voigt == 1e-3 and params.gravity == 9.81
-    assert params.arm(2) == load_arm(beam, 2) and BeamParams.from_arm(load_arm(beam)) == params
-    chain = _write(tmp_path, link_text([TABLE1 | {"modal_ratios": [0.01]}, TABLE1 | {"joint_mass": 0.5}],
-                                       {"payload_mass": 0.1}), "chain.toml")
-    cp = load_params(chain, 1)
-    assert isinstance(cp, ChainParams) and cp.arm() == load_arm(chain, 1) and cp.modes == (1, 1)
-    assert chain_from_dict(cp.as_dict()) == cp
-    with pytest.raises(ParameterError, match=r"'link\[1\]\.length' must be positive"):
-        ChainParams((cp.links[0].__class__(**{**cp.links[0].__dict__, "length": -1.0}),))
-    with pytest.raises(ParameterError, match="'beam.width' must be positive"):
-        BeamParams(**TABLE1 | {"width": -1.0})
+# --- one pipeline: what the chain pipeline lacked --------------------------------------------------------
+def test_a_chain_link_with_kelvin_voigt_damping_is_derived(tmp_path):
+    """Kelvin-Voigt damping on a link of a chain (refused by the chain pipeline before) gives D = c K on it."""
+    import json
 
-
-def test_the_chain_pipeline_refuses_what_it_lacks(tmp_path):
-    kv = _write(tmp_path, link_text([TABLE1, TABLE1 | {"joint_mass": 0.5, "kelvin_voigt": 1e-3}], {}), "kv.toml")
-    with pytest.raises(ParameterError, match=r"kv\.toml: parameter 'link\[2\]\.kelvin_voigt' is not supported"):
-        load_params(kv)
-    load_arm(kv)  # the arm itself has it
+    kv = _write(tmp_path, link_text([TABLE1 | {"modes": 1}, TABLE1 | {"joint_mass": 0.5, "kelvin_voigt": 1e-3,
+                                                                       "modes": 1}], {}), "kv.toml")
+    res = api.derive_model(1, params=kv, name="kvarm", out_dir=tmp_path / "out")
+    desc = json.loads((res.folder / "model.json").read_text())
+    assert desc["features"]["damping"] == [None, "kelvin_voigt"]
+    assert desc["constants"]["D_2_1_1"] == pytest.approx(1e-3 * desc["constants"]["K_2_1_1"], rel=1e-15)
 
 
 # --- the schema lists every key ----------------------------------------------------------------------------

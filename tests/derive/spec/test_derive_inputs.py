@@ -18,9 +18,11 @@ from packaging.markers import default_environment
 from packaging.requirements import Requirement
 
 from flmgen.cli.main import main
-from flmgen.derive.description.single import content_hash, validate_description
+from flmgen.derive.description.schema import content_hash, validate_description
+from flmgen.derive.spec.limits import ParameterWarning
 from flmgen.derive.spec.names import validate_name
-from flmgen.derive.spec.params import ParameterWarning, default_params_text, load_params
+from flmgen.derive.spec.parse import default_text as default_params_text
+from flmgen.derive.spec.parse import load_arm
 from flmgen.errors import ParameterError
 
 
@@ -183,7 +185,7 @@ def test_from_a_damaged_description_says_so_and_derives_from_its_parameters(flm1
 
 def test_from_a_description_whose_parameters_were_edited_is_refused(flm1_folder, tmp_path):
     folder = _copy(flm1_folder, tmp_path / "gen" / "flm1")
-    _edit(folder / "model.json", lambda d: d["params"].update(length=0.8))
+    _edit(folder / "model.json", lambda d: d["arm"]["links"][0].update(length=0.8))
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     res, _ = _run(["derive", "--from", "gen/flm1/model.json"], tmp_path)
     line = _error_line(res)
@@ -194,13 +196,13 @@ def test_from_a_description_whose_parameters_were_edited_is_refused(flm1_folder,
 
 def test_force_derives_from_edited_parameters_with_a_notice(flm1_folder, tmp_path):
     folder = _copy(flm1_folder, tmp_path / "gen" / "flm1")
-    _edit(folder / "model.json", lambda d: d["params"].update(length=0.8))
+    _edit(folder / "model.json", lambda d: d["arm"]["links"][0].update(length=0.8))
     res, _ = _run(["derive", "--from", "gen/flm1/model.json", "--force", "-q"], tmp_path)
     assert res.exit_code == 0, res.output
     notes = _warnings(res)
     assert len(notes) == 1 and "gen/flm1/model.json" in notes[0] and "not the ones it was derived from" in notes[0]
     desc = json.loads((folder / "model.json").read_text())
-    assert validate_description(desc) is None and desc["params"]["length"] == 0.8
+    assert validate_description(desc) is None and desc["arm"]["links"][0]["length"] == 0.8
 
 
 def test_an_intact_description_regenerates_without_a_notice(flm1_folder, tmp_path):
@@ -223,7 +225,7 @@ def test_from_a_damaged_chain_description_says_so(tmp_path):
     notes = _warnings(res)
     assert len(notes) == 1 and "gen/armz/model.json" in notes[0] and "content hash does not match" in notes[0]
     assert validate_description(json.loads(path.read_text())) is None
-    _edit(path, lambda d: d["params"]["links"][1].update(joint_mass=0.4))
+    _edit(path, lambda d: d["arm"]["links"][1].update(joint_mass=0.4))
     line = _error_line(_run(["derive", "--from", "gen/armz/model.json"], tmp_path)[0])
     assert "gen/armz/model.json" in line and "input hash" in line, line
 
@@ -235,17 +237,17 @@ def test_library_callers_of_read_inputs_get_a_warning(flm1_folder, tmp_path):
     _edit(folder / "model.json", _scale_an_expression)
     with pytest.warns(UserWarning, match="content hash does not match"):
         inputs = read_inputs(folder / "model.json")
-    assert inputs["damaged"] and inputs["params"].length == 0.9
-    _edit(folder / "model.json", lambda d: d["params"].update(length=0.8))
+    assert inputs["damaged"] and inputs["arm"].links[0].length == 0.9
+    _edit(folder / "model.json", lambda d: d["arm"]["links"][0].update(length=0.8))
     with pytest.raises(ParameterError, match="input hash"):
         read_inputs(folder / "model.json")
 
 
 def test_from_a_description_with_a_wrong_ratio_count_names_the_file(flm1_folder, tmp_path):
     folder = _copy(flm1_folder, tmp_path / "gen" / "flm1")
-    _edit(folder / "model.json", lambda d: d["params"].update(damping_ratios=[0.1, 0.1]))
+    _edit(folder / "model.json", lambda d: d["arm"]["links"][0].update(modal_ratios=[0.1, 0.1]))
     line = _error_line(_run(["derive", "--from", "gen/flm1/model.json", "--force"], tmp_path)[0])
-    assert line.startswith("error: gen/flm1/model.json (params): parameter 'damping.modal_ratios' has 2"), line
+    assert line.startswith("error: gen/flm1/model.json (arm): parameter 'link[1].modal_ratios' has 2"), line
 
 
 @pytest.mark.parametrize("quiet", [[], ["-q"]])
@@ -269,7 +271,7 @@ SLENDER = "more than a tenth of the length"
 def _warnings_of(path: Path) -> list[str]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
-        load_params(path)
+        load_arm(path)
     return [str(w.message) for w in caught]
 
 

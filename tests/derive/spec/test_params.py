@@ -1,4 +1,4 @@
-"""Parameter file validation: every bad input names the problem."""
+"""Parameter file validation ([beam] form): every bad input names the problem."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flmgen.derive.spec.params import ETA_MAX, BeamParams, ParameterWarning, load_params, params_from_mapping
+from flmgen.derive.spec.arm import ArmSpec, LinkSpec
+from flmgen.derive.spec.limits import ETA_MAX, ParameterWarning
+from flmgen.derive.spec.parse import arm_from_mapping, default_text, load_arm
 from flmgen.errors import FlmgenError, ParameterError
 
 GOOD = {
@@ -29,14 +31,15 @@ def _with(table, key, value):
 
 
 def test_default_is_table1():
-    p = load_params()
-    assert p == BeamParams(0.9, 0.0032, 0.019, 71e9, 2710.0, 5.253e-11, 5.8598e-4)
+    arm = load_arm()
+    assert arm == ArmSpec((LinkSpec(0.9, 0.0032, 0.019, 71e9, 2710.0, 5.253e-11, 5.8598e-4),))
+    p = arm.links[0]
     assert p.rho_a == pytest.approx(2710.0 * 0.0032 * 0.019)
     assert p.ei == pytest.approx(71e9 * 5.253e-11)
 
 
 def test_second_moment_defaults_to_rectangle():
-    p = params_from_mapping(_with("beam", "second_moment", None))
+    p = arm_from_mapping(_with("beam", "second_moment", None)).links[0]
     assert p.second_moment == pytest.approx(0.019 * 0.0032**3 / 12)
 
 
@@ -53,27 +56,27 @@ def test_second_moment_defaults_to_rectangle():
 ])
 def test_bad_values_name_the_key(table, key, value, words):
     with pytest.raises(ParameterError, match=words.replace("(", r"\(")):
-        params_from_mapping(_with(table, key, value))
+        arm_from_mapping(_with(table, key, value))
 
 
 def test_unknown_and_missing_tables():
     with pytest.raises(ParameterError, match=r"unknown table \[tip_load\]"):
-        params_from_mapping({**GOOD, "tip_load": {"mass": 1.0}})
+        arm_from_mapping({**GOOD, "tip_load": {"mass": 1.0}})
     with pytest.raises(ParameterError, match=r"missing table \[hub\]"):
-        params_from_mapping({"beam": GOOD["beam"]})
+        arm_from_mapping({"beam": GOOD["beam"]})
 
 
 def test_files(tmp_path):
     with pytest.raises(ParameterError, match="not found"):
-        load_params(tmp_path / "nope.toml")
+        load_arm(tmp_path / "nope.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("[beam\nlength = 1\n")
     with pytest.raises(ParameterError, match="malformed TOML"):
-        load_params(bad)
+        load_arm(bad)
     nan = tmp_path / "nan.toml"
-    nan.write_text(load_params.__globals__["default_params_text"]().replace("density = 2710.0", "density = nan"))
+    nan.write_text(default_text().replace("density = 2710.0", "density = nan"))
     with pytest.raises(ParameterError, match="beam.density"):
-        load_params(nan)
+        load_arm(nan)
 
 
 def test_error_hierarchy():
@@ -93,9 +96,10 @@ def test_positive_numbers_are_accepted_unless_the_hub_is_a_clamp(length, width, 
         warnings.simplefilter("ignore", ParameterWarning)
         if eta > ETA_MAX * (1 + 1e-12):
             with pytest.raises(ParameterError, match="'hub.inertia'.*clamp"):
-                params_from_mapping(data)
+                arm_from_mapping(data)
             return
         if eta < ETA_MAX * (1 - 1e-12):
-            p = params_from_mapping(data)
+            arm = arm_from_mapping(data)
+            p = arm.links[0]
             assert (p.length, p.width, p.hub_inertia) == (length, width, inertia)
-            assert len(p.digest()) == 64
+            assert len(arm.digest()) == 64

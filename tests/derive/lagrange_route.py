@@ -1,7 +1,15 @@
-"""Euler-Lagrange assumed-modes derivation (paper eq. 1-8), symbolic in sympy.
+"""The independent second route of the tests: the single-link Euler-Lagrange derivation and its SDC.
+
+Today's one derivation (:func:`flmgen.derive.dynamics.arm.derive_arm`, exact chain kinetic energy in
+placeholder polynomials) is checked against this route for one link with every feature
+combination (tests/derive/dynamics/test_arm_single.py): it integrates the beam's |r'|^2
+symbolically with its own constants (I_H, J_B, S_i, ...), bound by :func:`constant_values`.
+
+Part 1, the derivation:
+Euler-Lagrange assumed-modes derivation (paper eq. 1-8), symbolic in sympy.
 
 The derivation is independent of the numbers: it is done once per mode count
-in terms of named modal constants, which :mod:`flmgen.derive.description.single` later binds
+in terms of named modal constants, which :func:`constant_values` binds
 to the values of :mod:`flmgen.derive.modes.shapes`:
 
 ==========  ===========================================  ========
@@ -51,16 +59,66 @@ expanded symbolically and integrated monomial by monomial in (s, phi_i), which
 is exact because phi_i enter polynomially. Lagrange's equations (eq. 7) are
 then formed by differentiation, with the hub torque tau as the generalised
 force on theta.
+
+Part 2, the SDC factorisations:
+State-dependent-coefficient (SDC) factorisations x' = A(x) x + B(x) u, proven exact.
+
+With M(q) kept symbolic and solved numerically, the state equations (paper
+eq. 11) are
+
+    x'_{2k}   = x_{2k+1}                          (q'_k)
+    x'_{2k+1} = [M^{-1} (-h - K q + e_1 u)]_k      (q''_k)
+
+so an SDC factorisation is fixed by a *numerator* matrix N(x), (NQ, NS), with
+
+    N(x) x = -h(q, q') - K q       identically,
+
+and then A(x) = [selection rows; M^{-1} N(x)], B(x) = [0; M^{-1} e_1]. The
+identity is proven here by symbolic expansion before anything is emitted.
+
+Parameterisations
+-----------------
+``christoffel`` (A_1)
+    -C(q, q') on the velocity columns, with C from Christoffel symbols.
+``paper`` (A_2)
+    The split of the paper's Section 5: every Coriolis term goes on the column
+    of a modal rate delta_j' it contains, the centrifugal terms (theta'^2) on the
+    theta' column.
+
+The emitted ``sdc(x, alpha)`` returns alpha A_1 + (1 - alpha) A_2, which is an
+exact factorisation for every alpha because the identity is linear in N.
+
+Damping and gravity
+-------------------
+Damping adds -D on the modal-rate columns of both numerators. Gravity adds the
+force F(q) = dV_g/dq, factored exactly by divided differences,
+F(q) - F(q_e) = Gamma(q, q_e) (q - q_e), telescoping coordinate by coordinate:
+the theta column uses
+
+    sin u - sin u_e =  cos((u + u_e)/2) sinc((u - u_e)/2) (u - u_e)
+    cos u - cos u_e = -sin((u + u_e)/2) sinc((u - u_e)/2) (u - u_e)
+
+(bounded: |sinc| <= 1), the delta columns exact polynomial division. The
+origin numerators carry -Gamma(q, 0) on the position columns; ``sdc_about``
+uses -K - Gamma(q, q_e), so that N_e(x, x_e) (x - x_e) = -h - K (q - q_e) -
+D q' - F(q) + F(q_e), which at an equilibrium (F(q_e) + K q_e = e_1 u_e)
+is -h - K q - D q' - F(q) + e_1 u_e. The identity is proven by substituting
+theta = theta_e + 2 w, expanding the trigonometric functions and rewriting
+them as exponentials: the residual expands to exactly 0.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import sympy as sp
 
+from flmgen.derive.dynamics.factorisation import sinc
+from flmgen.derive.modes.shapes import ModalData
+from flmgen.derive.spec.arm import ArmSpec
 from flmgen.errors import DerivationError
 
 
@@ -410,3 +468,281 @@ def derive_equations(n: int, features: Features = NO_FEATURES) -> Equations:
     return Equations(syms=syms, T=T, V=V, M=M, h=h, K=K, C=C, output=th + tip / L, tip=tip,
                      energy=sp.expand(T + V + Vg), features=features, D=D, F=F, Vg=Vg,
                      tip_position=rot * tip_hub)
+
+
+# --- the SDC factorisations ------------------------------------------------------------
+def _column_of_q(k: int) -> int:
+    return 2 * k
+
+
+def _column_of_qd(k: int) -> int:
+    return 2 * k + 1
+
+
+def christoffel_numerator(eqs: Equations) -> sp.Matrix:
+    """N_1 with -K on the position columns and -C on the velocity columns."""
+    nq = eqs.M.shape[0]
+    N = sp.zeros(nq, 2 * nq)
+    for k in range(nq):
+        for r in range(nq):
+            N[r, _column_of_q(k)] = -eqs.K[r, k]
+            N[r, _column_of_qd(k)] = -eqs.C[r, k] - _damping(eqs)[r, k]
+    return _with_gravity(eqs, N)
+
+
+def paper_numerator(eqs: Equations) -> sp.Matrix:
+    """N_2: each monomial of -h on the first of (delta_1', ..., delta_N', theta') it contains."""
+    nq = eqs.M.shape[0]
+    qd = eqs.syms.qd
+    order = list(range(1, nq)) + [0]
+    N = sp.zeros(nq, 2 * nq)
+    for r in range(nq):
+        for k in range(nq):
+            N[r, _column_of_q(k)] = -eqs.K[r, k]
+        for term in sp.Add.make_args(sp.expand(-eqs.h[r])):
+            if term == 0:
+                continue
+            for k in order:
+                if term.has(qd[k]) and sp.degree(term, qd[k]) >= 1:
+                    N[r, _column_of_qd(k)] += sp.expand(term / qd[k])
+                    break
+            else:
+                raise DerivationError(f"Coriolis term {term} of row {r} contains no velocity")
+        for k in range(nq):
+            if _damping(eqs)[r, k] != 0:
+                N[r, _column_of_qd(k)] -= _damping(eqs)[r, k]
+    return _with_gravity(eqs, N)
+
+
+def _damping(eqs: Equations) -> sp.Matrix:
+    nq = eqs.M.shape[0]
+    return eqs.D if eqs.D is not None else sp.zeros(nq, nq)
+
+
+def _with_gravity(eqs: Equations, N: sp.Matrix) -> sp.Matrix:
+    """-Gamma(q, 0) added on the position columns (nothing without gravity)."""
+    if not eqs.features.gravity:
+        return N
+    gam = gravity_gamma(eqs, origin=True)
+    nq = eqs.M.shape[0]
+    for r in range(nq):
+        for k in range(nq):
+            N[r, _column_of_q(k)] -= gam[r, k]
+    return N
+
+
+def equilibrium_symbols(eqs: Equations) -> tuple:
+    """Symbols of the equilibrium coordinates q_e: theta_eq, delta1_eq, ..."""
+    return tuple(sp.Symbol(f"{q.name}_eq", real=True) for q in eqs.syms.q)
+
+
+def _divided(poly_expr: sp.Expr, x: sp.Symbol, y: sp.Symbol) -> sp.Expr:
+    """(P(x) - P(y)) / (x - y) exactly, for P a polynomial in x (other symbols as coefficients)."""
+    out = []
+    for t in sp.Add.make_args(sp.expand(poly_expr)):
+        ck, k = t.as_coeff_exponent(x)
+        if ck.has(x) or not (k.is_Integer and k >= 0):
+            raise DerivationError(f"gravity term {t} is not polynomial in {x}")
+        k = int(k)
+        out += [ck * x**i * y**(k - 1 - i) for i in range(k)]
+    return sp.Add(*out)
+
+
+_GAMMA_CACHE: dict = {}
+
+
+def gravity_gamma(eqs: Equations, origin: bool = False) -> sp.Matrix:
+    """Gamma(q, q_e) with F(q) - F(q_e) = Gamma (q - q_e) exactly (q_e = 0 when *origin*)."""
+    key = (eqs.syms.n, eqs.features, tuple(eqs.F), origin)
+    if key not in _GAMMA_CACHE:
+        if origin:
+            qe = equilibrium_symbols(eqs)
+            full = gravity_gamma(eqs, False)
+            _GAMMA_CACHE[key] = full.xreplace({e: 0 for e in qe}).applyfunc(sp.expand)
+        else:
+            _GAMMA_CACHE[key] = _gravity_gamma(eqs)
+    return _GAMMA_CACHE[key].copy()
+
+
+def _gravity_gamma(eqs: Equations) -> sp.Matrix:
+    q = eqs.syms.q
+    nq = len(q)
+    qe = equilibrium_symbols(eqs)
+    th, the = q[0], qe[0]
+    sn, cn = sp.Symbol("_sin"), sp.Symbol("_cos")
+    G = sp.zeros(nq, nq)
+    half_sum, half_diff = (th + the) / 2, (th - the) / 2
+    for r in range(nq):
+        Fr = sp.expand(eqs.F[r]).xreplace({sp.sin(th): sn, sp.cos(th): cn})
+        poly = sp.Poly(Fr, sn, cn)
+        ps, pc = sp.Integer(0), sp.Integer(0)
+        for (es, ec), coeff in poly.terms():
+            if (es, ec) == (1, 0):
+                ps += coeff
+            elif (es, ec) == (0, 1):
+                pc += coeff
+            else:
+                raise DerivationError(f"gravity force row {r} is not linear in sin/cos(theta)")
+        if ps.has(th) or pc.has(th):
+            raise DerivationError(f"gravity force row {r}: theta outside sin/cos")
+        G[r, 0] = sp.expand((ps * sp.cos(half_sum) - pc * sp.sin(half_sum)) * sinc(half_diff))
+        # F(theta_e, delta) - F(theta_e, delta_e), telescoped over delta_1..delta_N
+        P = sp.expand(ps * sp.sin(the) + pc * sp.cos(the))
+        for j in range(1, nq):
+            cur = P.xreplace({q[k]: qe[k] for k in range(1, j)})
+            G[r, j] = sp.expand(_divided(cur, q[j], qe[j]))
+    return G
+
+
+def _trig_zero(expr: sp.Expr, th: sp.Symbol, the: sp.Symbol | None) -> bool:
+    """Whether *expr* (sin/cos of theta, theta_e and their half sums/differences, sinc) is identically 0."""
+    w = sp.Symbol("_w", real=True)
+    X, Y = sp.Symbol("_X"), sp.Symbol("_Y")
+    e = expr.xreplace({th: (the if the is not None else 0) + 2 * w})
+    e = e.replace(sinc, lambda z: sp.sin(z) / z)
+    e = sp.expand_trig(sp.expand(e))
+    rep = {sp.sin(w): (Y - 1 / Y) / (2 * sp.I), sp.cos(w): (Y + 1 / Y) / 2}
+    if the is not None:
+        rep.update({sp.sin(the): (X - 1 / X) / (2 * sp.I), sp.cos(the): (X + 1 / X) / 2})
+    e = e.xreplace(rep)
+    return sp.expand(e) == 0
+
+
+def prove_gravity(eqs: Equations) -> sp.Matrix:
+    """Prove Gamma(q, q_e) (q - q_e) == F(q) - F(q_e), Gamma(q, 0) q == F(q) and F(0) = 0.
+
+    Returns Gamma(q, q_e).
+    """
+    q = sp.Matrix(eqs.syms.q)
+    gam0 = gravity_gamma(eqs, origin=True)
+    for r, e in enumerate(gam0 * q - eqs.F):
+        if not _trig_zero(e, eqs.syms.q[0], None):
+            raise DerivationError(f"gravity factorisation about the origin is not exact in row {r}")
+    qe = equilibrium_symbols(eqs)
+    gam = gravity_gamma(eqs)
+    lhs = gam * (q - sp.Matrix(qe))
+    Fe = eqs.F.xreplace(dict(zip(eqs.syms.q, qe)))
+    for r in range(len(qe)):
+        if not _trig_zero(lhs[r] - eqs.F[r] + Fe[r], eqs.syms.q[0], qe[0]):
+            raise DerivationError(f"gravity divided differences are not exact in row {r}")
+        if sp.expand(eqs.F[r].xreplace({v: 0 for v in eqs.syms.q})) != 0:
+            raise DerivationError(f"gravity force row {r} does not vanish at the origin")
+    return gam
+
+
+def prove_numerator(eqs: Equations, N: sp.Matrix, name: str) -> None:
+    """Prove N(x) x == -h - K q - D q' - F(q) by expansion; raise DerivationError otherwise."""
+    x = sp.Matrix(eqs.syms.x)
+    residual = N * x + eqs.h + eqs.K * sp.Matrix(eqs.syms.q)
+    if eqs.D is not None and eqs.D != sp.zeros(*eqs.D.shape):
+        residual += eqs.D * sp.Matrix(eqs.syms.qd)
+    if eqs.features.gravity:
+        # the gravity part -Gamma(q, 0) q == -F(q) is proven in prove_gravity; here the rest
+        gam = gravity_gamma(eqs, origin=True)
+        nq = len(eqs.syms.q)
+        for r in range(nq):
+            for k in range(nq):
+                residual[r] += gam[r, k] * eqs.syms.q[k]
+    residual = residual.applyfunc(sp.expand)
+    bad = [i for i, e in enumerate(residual) if e != 0]
+    if bad:
+        raise DerivationError(
+            f"SDC parameterisation '{name}' is not exact: rows {bad} leave {residual[bad[0]]}")
+
+
+def numerators(eqs: Equations) -> dict[str, sp.Matrix]:
+    """Both SDC numerators, each proven exact."""
+    out = {"christoffel": christoffel_numerator(eqs), "paper": paper_numerator(eqs)}
+    for name, N in out.items():
+        prove_numerator(eqs, N, name)
+    if eqs.features.gravity:
+        prove_gravity(eqs)
+    return out
+
+
+# --- the feature expressions (damping, gravity, Jacobian parts, equilibrium) --------------------
+#: expressions added for the optional physics and the Jacobians: name -> shape kind
+#: ("q": (NQ,), "qq": (NQ, NQ), "qx": (NQ, NS), "n": (N,), "nn": (N, N), "2": (2,), "": scalar)
+FEATURE_EXPRESSIONS = {"damping": "qq", "gravity_force": "q", "gravity_gamma": "qq", "tip_position": "2",
+                       "jacobian_rhs": "qx", "mass_derivative_qdd": "qq", "equilibrium_matrix": "nn",
+                       "equilibrium_vector": "n", "equilibrium_torque": ""}
+
+
+def feature_expressions(eqs) -> dict:
+    """Damping, gravity force and its divided differences, tip position, Jacobian parts, equilibrium.
+
+    * jacobian_rhs = d r / d x with r = -h - K q - D q' - F(q) (the acceleration numerator);
+    * mass_derivative_qdd[i, k] = sum_j dM_ij/dq_k qdd_j (qdd the accelerations' symbols), so that
+      d qdd / dx = M^-1 (d r/dx - [mass_derivative_qdd on the position columns]);
+    * equilibrium: dV/d delta = K_dd delta + F_delta(theta_e, delta) = 0 is linear in delta:
+      equilibrium_matrix(theta_eq) delta = equilibrium_vector(theta_eq); the holding torque is
+      equilibrium_torque = F_theta(theta_eq, delta_eq).
+    """
+    syms = eqs.syms
+    n = syms.n
+    nq = n + 1
+    q, qd = sp.Matrix(syms.q), sp.Matrix(syms.qd)
+    r = -eqs.h - eqs.K * q - eqs.D * qd - eqs.F
+    jac = r.jacobian(sp.Matrix(syms.x)).applyfunc(sp.expand)
+    dmq = sp.zeros(nq, nq)
+    for k in range(nq):
+        col = (eqs.M.diff(syms.q[k]) * sp.Matrix(syms.qdd)).applyfunc(sp.expand)
+        for i in range(nq):
+            dmq[i, k] = col[i]
+    qe = equilibrium_symbols(eqs)
+    at_eq = dict(zip(syms.q, qe))
+    force = (eqs.K * q + eqs.F)[1:, 0]
+    force_eq = force.xreplace({syms.q[0]: qe[0]})
+    deltas = sp.Matrix(syms.q[1:])
+    emat = force_eq.jacobian(deltas).applyfunc(sp.expand)
+    evec = (-force_eq.xreplace({d: 0 for d in syms.q[1:]})).applyfunc(sp.expand)
+    if (emat * deltas - evec - force_eq).applyfunc(sp.expand) != sp.zeros(n, 1):
+        raise DerivationError("the static equilibrium equations are not linear in delta")
+    gam = gravity_gamma(eqs) if eqs.features.gravity else sp.zeros(nq, nq)
+    return {
+        "damping": eqs.D,
+        "gravity_force": eqs.F,
+        "gravity_gamma": gam,
+        "tip_position": eqs.tip_position.applyfunc(sp.expand),
+        "jacobian_rhs": jac,
+        "mass_derivative_qdd": dmq,
+        "equilibrium_matrix": emat,
+        "equilibrium_vector": evec,
+        "equilibrium_torque": sp.expand(eqs.F[0].xreplace(at_eq)),
+    }
+
+def constant_values(md: ModalData, arm: ArmSpec) -> dict[str, float]:
+    """Values of this route's symbols for the one-link *arm* (its modal data *md*)."""
+    link = arm.links[0]
+    n = md.n_modes
+    values = {"I_H": link.hub_inertia, "J_B": md.j_rigid - link.hub_inertia, "L": link.length}
+    for i in range(1, n + 1):
+        values[f"S_{i}"] = md.s[i - 1]
+        values[f"TIP_{i}"] = md.tip[i - 1]
+        for j in range(i, n + 1):
+            values[f"M_{i}_{j}"] = md.m[i - 1][j - 1]
+            values[f"K_{i}_{j}"] = md.k[i - 1][j - 1]
+    feats = route_features(arm)
+    extra = {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity,
+             "SR": md.rho_a * link.length**2 / 2}
+    for i in range(1, n + 1):
+        extra[f"SLOPE_{i}"] = md.slope[i - 1]
+        extra[f"S0_{i}"] = md.s0[i - 1]
+        for j in range(i, n + 1):
+            extra[f"FS_{i}_{j}"] = md.fs[i - 1][j - 1]
+            extra[f"G_{i}_{j}"] = md.g_cent[i - 1][j - 1]
+            extra[f"TG_{i}_{j}"] = md.tg[i - 1][j - 1]
+            if feats.damping == "kelvin_voigt":
+                extra[f"D_{i}_{j}"] = link.kelvin_voigt * md.k[i - 1][j - 1]
+        if feats.damping == "modal":
+            extra[f"D_{i}_{i}"] = 2.0 * link.modal_ratios[i - 1] * math.sqrt(md.k[i - 1][i - 1] * md.m[i - 1][i - 1])
+    for name in sorted(feature_constant_names(n, feats)):
+        values[name] = float(extra[name])
+    return values
+
+
+def route_features(arm: ArmSpec) -> Features:
+    """This route's :class:`Features` of a one-link arm."""
+    return Features(payload_mass=arm.payload_mass is not None, payload_inertia=arm.payload_inertia is not None,
+                    damping=arm.links[0].damping, gravity=arm.gravity is not None,
+                    foreshortening=arm.foreshortening)

@@ -1,0 +1,365 @@
+"""The one context builder: everything the model templates print, from a description.
+
+:func:`model_context` serves ``python/model.py.j2``, ``c/model.h.j2`` and ``c/model.c.j2`` for every
+arm (one link or several, fixed or parametric): the CSE blocks of each generated function (one
+``sympy.cse`` per function, printed as NumPy and as C), dimensions, names, index maps, the
+constants, the header's tables and the parametric model's parameters and formulas.
+:func:`step_context` serves the embedded step (``c/sdre.[ch].j2``, ``c/chol.c.j2``) of any C model
+with ``NAME_f`` and ``NAME_sdc``. Templates only print.
+"""
+
+from __future__ import annotations
+
+import math
+
+import sympy as sp
+
+from flmgen.derive.description.parse import parse_expressions, parser
+from flmgen.derive.emit.printers import CPrinter, CseBlocks, PyPrinter, entries, items
+from flmgen.derive.parametric import OPTIONAL_PARAMS, PARAM_STATUS, parameter_symbols, table_symbol
+from flmgen.derive.regen import regenerate_command
+from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
+from flmgen.errors import ParameterError
+from flmgen.model.contract import MASS_PIVOT_RTOL
+
+#: Status codes of the C model functions that solve with M(q) (``NAME_MODEL_*`` in NAME.h): (code, name, meaning).
+MODEL_STATUS: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "the outputs are written"),
+    (1, "MASS_NOT_PD", "M(q) is not positive definite at this state (the pivot test below fails): the state left "
+        "the model's validity region"),
+    (2, "NAN_INPUT", "a non-finite input (x, u, alpha or x_eq)"),
+    (3, "NONFINITE_RESULT", "an output overflowed"),
+)
+#: Status codes of the embedded steps (``NAME_STEP_*`` in NAME_sdre.h): (code, name, meaning).
+STEP_STATUS: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "gain solved at this state (possibly by the retry hook or a regularised Q; counted)"),
+    (1, "HELD", "the CARE failed; the last accepted gain was used"),
+    (2, "INITIAL", "the CARE failed at the first step; the origin linearisation's gain was used (then held)"),
+    (3, "NO_GAIN", "the CARE failed, no gain exists (origin CARE failed too): u = 0 / xhat_dot = 0"),
+    (4, "FAILED", "the CARE failed and cfg->fallback is NONE: u = 0 / xhat_dot = 0"),
+    (5, "NAN_INPUT", "a non-finite x, x_ref, xhat, u or y[0..p-1]: safe values written"),
+    (6, "BAD_CONFIG", "a config field out of range (see the structs): safe values written"),
+    (7, "BAD_ARGUMENT", "dt not finite and > 0: safe values written"),
+    (8, "NULL_ARGUMENT", "a NULL pointer: outputs written only where not NULL"),
+    (9, "UNINITIALISED", "workspace not initialised by _sdre_init / _kf_init: safe values written"),
+    (10, "NONFINITE_RESULT", "the computed output overflowed: safe value written"),
+    (11, "MASS_NOT_PD", "a model call of the step (NAME_sdc / NAME_sdc_about at x or xhat, NAME_f in the filter's "
+         "RK4 stages, NAME_linearize at the equilibrium) reported M(q) not positive definite (MODEL_MASS_NOT_PD "
+         "of NAME.h): the state left the model's validity region; safe values written"),
+)
+#: Regularisation steps of the "regularize" fallback (Q + eps*max|Q|*I), as flmgen.control.sdre.
+REGULARIZE_EPS: tuple[float, ...] = (1e-8, 1e-6, 1e-4)
+#: the Python functions of a model module whose code uses constants (a parametric module binds them)
+PY_FUNCTIONS = ("dynamics", "mass", "stiffness", "damping", "coriolis_vector", "coriolis_matrix", "sdc", "jacobian",
+                "output_matrix", "output", "tip", "tip_position", "energy", "equilibrium", "sdc_about")
+
+
+def const_c_name(prefix: str, name: str) -> str:
+    """The C name of the model constant *name*: ``NAME_k_<name>`` (file scope in NAME.c)."""
+    return f"{prefix}_k_{name}"
+
+
+def _subs(value, zeros: dict):
+    if isinstance(value, dict):
+        return {k: _subs(v, zeros) for k, v in value.items()}
+    if isinstance(value, sp.MatrixBase):
+        return value.applyfunc(lambda e: e.xreplace(zeros)) if zeros else value
+    if isinstance(value, sp.Expr):
+        return value.xreplace(zeros) if zeros else value
+    return value
+
+
+def expressions(desc: dict) -> dict:
+    """The description's expressions with the constants that are exactly zero substituted (so the code
+    carries no dead terms): every zero constant of a fixed model, the structural zeros of a parametric one."""
+    ex = parse_expressions(desc)
+    par = desc.get("parametric")
+    zero_names = par["structural_zeros"] if par else [k for k, v in desc["constants"].items() if v == 0.0]
+    zeros = {ex["syms"].constants[k]: 0 for k in zero_names}
+    return {k: _subs(v, zeros) for k, v in ex.items()}
+
+
+def _numerator_rhs(ex: dict) -> sp.Matrix:
+    """r = -h - K q - D q' - F(q): the numerator of the accelerations."""
+    syms = ex["syms"]
+    return (-ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q) - ex["damping"] * sp.Matrix(syms.qd)
+            - ex["gravity_force"]).applyfunc(sp.expand)
+
+
+def _about_numerator(ex: dict, which: str) -> sp.Matrix:
+    """The sdc_about numerator: velocity columns as in sdc, position columns -K - Gamma(q, q_eq)."""
+    N = ex["sdc_numerator"][which].copy()
+    nq = N.shape[0]
+    for r in range(nq):
+        for k in range(nq):
+            N[r, 2 * k] = -ex["stiffness"][r, k] - ex["gravity_gamma"][r, k]
+    return N
+
+
+def _output_matrix(ex: dict, nl: int) -> sp.Matrix:
+    """d(outputs)/dx, (NO, NS): the joint angles, y_i, v_i(L_i) and the tip position (rows OUTPUT_NAMES)."""
+    syms = ex["syms"]
+    rows = list(syms.q[:nl]) + list(ex["output"]) + list(ex["tip_deflection"]) + list(ex["tip_position"])
+    return sp.Matrix(rows).jacobian(sp.Matrix(syms.x)).applyfunc(sp.expand)
+
+
+def _function_targets(ex: dict, nl: int, gravity: bool, flat: bool) -> dict[str, tuple[list, str, bool]]:
+    """name -> (targets, CSE prefix, skip_zero) of every generated function, NumPy (``M[i, j]``) or C
+    (*flat*: ``M[k]``) targets; the same expressions in the same order either way."""
+    M = ex["mass_matrix"]
+    num = ex["sdc_numerator"]
+
+    def e(name, m, symmetric=False):
+        return entries(name, m, flat, symmetric)
+
+    out = {
+        "mass": (e("M", M, True), "t", True),
+        "dynamics": (e("M", M, True) + items("r", _numerator_rhs(ex)), "t", True),
+        "sdc": (e("M", M, True) + e("N1", num["christoffel"]) + e("N2", num["paper"]), "t", True),
+        "coriolis_vector": (items("h", ex["coriolis_vector"]), "t", True),
+        "coriolis_matrix": (e("C", ex["coriolis_matrix"]), "t", True),
+        "stiffness": (e("K", ex["stiffness"]), "t", True),
+        "damping": (e("D", ex["damping"]), "w", True),
+        "output": (items("y", ex["output"]), "t", False),
+        "tip": (items("v", ex["tip_deflection"]), "t", False),
+        "tip_position": (items("p", ex["tip_position"]), "w", False),
+        "energy": ([("e", ex["energy"])], "t", False),
+        "jacobian": (e("J", ex["jacobian_rhs"]) + e("Dm", ex["mass_derivative_qdd"]), "w", True),
+        "output_matrix": (e("Cm", _output_matrix(ex, nl)), "w", True),
+    }
+    if gravity:
+        out["equilibrium"] = (e("Ae", ex["equilibrium_matrix"]) + items("be", ex["equilibrium_vector"]), "w", True)
+        out["equilibrium_torque"] = (items("ue", ex["equilibrium_torque"]), "w", False)
+        out["sdc_about"] = (e("M", M, True) + e("N1", _about_numerator(ex, "christoffel"))
+                            + e("N2", _about_numerator(ex, "paper")), "w", True)
+    return out
+
+
+def _blocks(targets: dict, cse: CseBlocks, printer_of) -> dict:
+    return {name: cse(t, printer_of(name), prefix, skip) for name, (t, prefix, skip) in targets.items()}
+
+
+def _value_repr(value) -> str:
+    """A parameter value as Python source: floats as repr(float), tuples of floats, ints and booleans as repr."""
+    if isinstance(value, bool) or isinstance(value, int):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "(" + "".join(f"{float(v)!r}, " for v in value) + ")"
+    return repr(float(value))
+
+
+def _arm_items(desc: dict) -> tuple[list[list[tuple[str, str]]], list[tuple[str, str]]]:
+    """PARAMS as printed: per link [(key, value source)], then the arm's [(key, value source)]."""
+    arm = desc["arm"]
+    links = [[(k, _value_repr(v)) for k, v in sorted(link.items())] for link in arm["links"]]
+    return links, [(k, _value_repr(v)) for k, v in sorted(arm.items()) if k != "links"]
+
+
+def _link_table(desc: dict) -> list[str]:
+    """One header line per link, then the payload, gravity and options."""
+    out = []
+    for i, link in enumerate(desc["arm"]["links"], 1):
+        extra = f", joint mass {link['joint_mass']!r} kg" if "joint_mass" in link else ""
+        if "modal_ratios" in link:
+            extra += ", modal damping ratios " + ", ".join(repr(float(z)) for z in link["modal_ratios"])
+        if "kelvin_voigt" in link:
+            extra += f", Kelvin-Voigt time {link['kelvin_voigt']!r} s"
+        out.append(f"link {i}: L = {link['length']!r} m, width = {link['width']!r} m, height = {link['height']!r} m, "
+                   f"E = {link['youngs_modulus']!r} Pa, rho = {link['density']!r} kg/m^3, "
+                   f"I = {link['second_moment']!r} m^4, J_h = {link['hub_inertia']!r} kg m^2, "
+                   f"{link['modes']} mode(s){extra}")
+    arm = desc["arm"]
+    if "payload_mass" in arm or "payload_inertia" in arm:
+        out.append(f"payload at the last tip: mass {arm.get('payload_mass', 0.0)!r} kg, "
+                   f"inertia {arm.get('payload_inertia', 0.0)!r} kg m^2")
+    if "gravity" in arm:
+        out.append(f"gravity: g = {arm['gravity']!r} m/s^2 in the plane of motion, theta_1 from the downward vertical")
+    if arm.get("foreshortening"):
+        out.append("foreshortening: second-order axial shortening of the link")
+    return out
+
+
+def _used(blocks: dict, names: set[str]) -> dict[str, list[str]]:
+    """Per Python function, the constants its code uses (sorted)."""
+    used = {name: sorted(names & blk.names()) for name, blk in blocks.items()}
+    if "equilibrium" in used:
+        used["equilibrium"] = sorted(set(used["equilibrium"]) | set(used.pop("equilibrium_torque")))
+    return used
+
+
+def _parametric_context(desc: dict) -> dict:
+    """What a parametric model's templates print: parameters, defaults, checks and formulas (NumPy and C)."""
+    par = desc["parametric"]
+    params = par["params"]
+    symbols = parameter_symbols(params)
+    table = {str(table_symbol(k)): v for k, v in par["table"].items()}
+    parse = parser({**symbols, **{k: sp.Symbol(k, real=True) for k in table}})
+    formulas = {k: parse(v) for k, v in par["formulas"].items()}
+    used = set().union(*(e.free_symbols for e in formulas.values()))
+    used_names = {s.name for s in used}
+    bindings = []  # (symbol name, parameter, index or None) of every parameter value a formula uses
+    for p in params:
+        if p["kind"] == "ratios":
+            bindings += [(f"{p['name']}_{k + 1}", p["name"], k) for k in range(len(p["default"]))]
+        else:
+            bindings.append((p["name"], p["name"], None))
+    pyp, cp = PyPrinter(), CPrinter({})
+    fields = []  # (C field, kind) of every scalar of the parameter struct
+    for p in params:
+        n = len(p["default"]) if p["kind"] == "ratios" else 0
+        fields += [(f"{p['name']}[{k}]", "nonneg") for k in range(n)] if n else [(p["name"], p["kind"])]
+    where = {name: (scope, field) for name, scope, field, _, _ in OPTIONAL_PARAMS}
+    return {
+        "params": params,
+        "param_kinds": [(p["name"], p["kind"]) for p in params],
+        "param_defaults": [(p["name"], _value_repr(p["default"])) for p in params],
+        "param_fields": [(p["name"], *where.get(p["name"], ("link", p["name"]))) for p in params],
+        "c_fields": fields,
+        "c_defaults": [(f, repr(float(v))) for p in params
+                       for f, v in (zip([f"{p['name']}[{k}]" for k in range(len(p["default"]))], p["default"])
+                                    if p["kind"] == "ratios" else [(p["name"], p["default"])])],
+        "bindings": [b for b in bindings if b[0] in used_names],
+        "table_lines": [(k, repr(float(v))) for k, v in sorted(table.items()) if k in used_names],
+        "py_formulas": [(k, pyp.doprint(e)) for k, e in formulas.items()],
+        "c_formulas": [(k, cp.doprint(e)) for k, e in formulas.items()],
+        "log_limit": repr(math.log(MAGNITUDE_LIMIT)),
+        "log_eta_max": repr(math.log(ETA_MAX)),
+        "magnitude": f"{1 / MAGNITUDE_LIMIT:g}, {MAGNITUDE_LIMIT:g}",
+        "eta_max": f"{ETA_MAX:g}",
+        "param_status": PARAM_STATUS,
+        "beta_l": [repr(float(par["table"][f"beta_{k}"])) for k in range(1, desc["n_modes"] + 1)],
+    }
+
+
+def model_context(desc: dict) -> dict:
+    """Everything the model templates print (module docstring)."""
+    ex = expressions(desc)
+    syms = ex["syms"]
+    name = desc["name"]
+    nl, nq, ns, nm = desc["n_links"], desc["n_coords"], desc["n_states"], desc["n_modes"]
+    gravity = bool(ex["features"].gravity)
+    par = desc.get("parametric")
+    consts = desc["constants"]
+    # C: the constants are fields of the caller's NAME_consts *c (parametric) or file-scope constants
+    # NAME_k_<constant> (a prefixed name shadows no parameter or local)
+    k_slots = {k: f"c->{k}" if par else const_c_name(name, k) for k in consts}
+    x_slots = {**k_slots, **{s.name: f"x[{i}]" for i, s in enumerate(syms.x)}}
+    q_slots = {**k_slots, **{s.name: f"q[{i}]" for i, s in enumerate(syms.q)}}
+    all_slots = {**x_slots, **{s.name: f"xe[{2 * i}]" for i, s in enumerate(syms.q_eq)},
+                 **{s.name: f"qdd[{i}]" for i, s in enumerate(syms.qdd)}}
+    px, pq, pa = CPrinter(x_slots), CPrinter(q_slots), CPrinter(all_slots)
+    c_printer = {"mass": pq, "damping": pq, "jacobian": pa, "equilibrium": pa, "equilibrium_torque": pa,
+                 "sdc_about": pa}
+    cse = CseBlocks()
+    py = PyPrinter()
+    blocks = _blocks(_function_targets(ex, nl, gravity, False), cse, lambda fn: py)
+    c_targets = {k: v for k, v in _function_targets(ex, nl, gravity, True).items()
+                 if k not in ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix")}
+    cblocks = _blocks(c_targets, cse, lambda fn: c_printer.get(fn, px))
+    c_used = set().union(*(b.names() for b in cblocks.values()))
+    names = desc["state_names"]
+    link_items, arm_items = _arm_items(desc)
+    return {
+        "d": desc,
+        "prefix": name,
+        "uprefix": name.upper(),
+        "guard": name.upper() + "_H",
+        "nl": nl, "nq": nq, "ns": ns, "nm": nm, "nu": desc["n_inputs"],
+        "modes_per_link": desc["modes_per_link"],
+        "state_names": names,
+        "state_units": [desc["state_units"][s] for s in names],
+        "coord_names": desc["coord_names"],
+        "input_names": desc["input_names"],
+        "output_names": desc["output_names"],
+        "joint_states": desc["joint_states"],
+        "link_mode_states": desc["link_mode_states"],
+        "eq_names": [f"{s}_eq" for s in names],
+        "joint_eq_names": [s.name for s in syms.q_eq[:nl]],
+        "mode_eq_names": [s.name for s in syms.q_eq[nl:]],
+        "qdd_names": [s.name for s in syms.qdd],
+        "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
+        "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],
+        "sym_pairs": [(i, j) for i in range(nq) for j in range(i + 1, nq)],
+        "sym_pairs_flat": [(i * nq + j, j * nq + i) for i in range(nq) for j in range(i + 1, nq)],
+        "const_lines": [(k, repr(float(v))) for k, v in sorted(consts.items())],
+        # exactly-zero constants were substituted away and C flags unused ones
+        "c_const_lines": [] if par else [(const_c_name(name, k), repr(float(v))) for k, v in sorted(consts.items())
+                                         if const_c_name(name, k) in c_used],
+        "link_items": link_items,
+        "arm_items": arm_items,
+        "params_units": sorted(desc["params_units"].items()),
+        "link_table": _link_table(desc),
+        "freqs": [repr(float(f)) for f in desc["natural_frequencies_hz"]],
+        "exact_freqs": [repr(float(f)) for f in desc["exact_frequencies_hz"]],
+        "link_modes": [[(repr(float(m["beta"])), [repr(float(c)) for c in m["coeffs"]]) for m in link]
+                       for link in desc["link_modes"]],
+        "regen": regenerate_command(desc),
+        "has_gravity": gravity,
+        "symmetry": "none" if gravity else "rotation",
+        "features_repr": repr({k: (tuple(v) if isinstance(v, list) else v) for k, v in sorted(desc["features"].items())}),
+        "pivot_rtol": repr(MASS_PIVOT_RTOL),
+        "model_status": MODEL_STATUS,
+        "solving": ["f", "g", "sdc", "jacobian", "linearize"] + (["sdc_about"] if gravity else []),
+        "blocks": blocks,
+        "cblocks": cblocks,
+        "parametric": bool(par),
+        "used": _used(blocks, set(consts)),
+        "par": _parametric_context(desc) if par else {},
+    }
+
+
+def _step_layout(desc: dict) -> tuple[int, list[int], list[list[int]]]:
+    """``(n_inputs, joint_states, link_mode_states)`` of a description. A hand-written model's few fields
+    (the paper preset, :mod:`flmgen.paper.compiled`) may leave them out: then it has one joint, state 0,
+    and its modal displacements are the even states after the joint's rate."""
+    ns = int(desc["n_states"])
+    nu = int(desc.get("n_inputs", 1))
+    joints = [int(i) for i in desc.get("joint_states", [0])]
+    links = [[int(i) for i in link] for link in desc.get("link_mode_states", [list(range(2, ns, 2))])]
+    return nu, joints, links
+
+
+def _paper_settings(ns: int, joints: list[int], links: list[list[int]]) -> dict:
+    """Section 6's weights and filter design for the C initialisers (mirrors flmgen.control.sdre.paper_weights
+    and flmgen.control.kalman.paper_design, joint by joint and link by link; a test checks it)."""
+    modes = [i for link in links for i in link]
+    q2 = [100.0 if i in modes else 10.0 for i in range(ns)]
+    v = [0.1] * len(joints) + [0.3 if k == 0 else 1.5 for link in links for k in range(len(link))]
+    return {"r": repr(2.0), "q0": [repr(1.0)] * ns, "q2": [repr(q) for q in q2],
+            "eps": [repr(e) for e in REGULARIZE_EPS], "kf_full_idx": joints + modes, "kf_full_v": [repr(x) for x in v],
+            "kf_hub_p": len(joints), "w": repr(0.5)}
+
+
+def step_context(desc: dict) -> dict:
+    """What the embedded-step templates (``c/sdre.[ch].j2``) and ``c/chol.c.j2`` print.
+
+    Needs ``name``, ``n_states``, ``state_names``, ``state_units`` (a dict by name), ``input_hash`` and
+    ``generator.version`` of a description, and ``n_inputs``, ``joint_states``, ``link_mode_states``,
+    ``features`` and ``parametric`` where the model has them (:func:`_step_layout`), so a hand-written
+    C model (the paper preset, :mod:`flmgen.paper.compiled`) gets the same step as a generated one.
+    The step calls ``NAME_f(x, u[NU], xdot)``, ``NAME_sdc(x, alpha, A, B[NS*NU])`` and, with gravity,
+    ``NAME_equilibrium``, ``NAME_sdc_about`` and ``NAME_linearize``.
+
+    Raises
+    ------
+    ParameterError
+        When the number of inputs and of joint states disagree.
+    """
+    nu, joints, links = _step_layout(desc)
+    if nu < 1 or len(joints) != nu:
+        raise ParameterError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
+    ns = int(desc["n_states"])
+    return {
+        "nu": nu,
+        "d": desc,
+        "prefix": desc["name"],
+        "uprefix": desc["name"].upper(),
+        "guard": desc["name"].upper() + "_H",
+        "ns": ns,
+        "state_names": desc["state_names"],
+        "state_units": [desc["state_units"][s] for s in desc["state_names"]],
+        "step_status": STEP_STATUS,
+        "paper": _paper_settings(ns, joints, links),
+        "has_gravity": bool((desc.get("features") or {}).get("gravity")),
+        "parametric": "parametric" in desc,
+    }
