@@ -9,8 +9,8 @@
  *
  * For each model: the paper's scenario (hub to 1.57 rad, the paper's weights,
  * kf-full filter, no noise) as a 10 kHz sampled loop: per sample
- * u = NAME_sdre_control(xhat), the plant integrated by one RK4 step with u
- * held, the estimate advanced by NAME_kf_step (one filter CARE per sample).
+ * u = NAME_sdre_control(xhat) (u[NAME_SDRE_NU], the joint torques), the plant integrated by
+ * one RK4 step with u held, the estimate advanced by NAME_kf_step (one filter CARE per sample).
  * Prints, per model: the final time, the true state and the estimate (%.17g),
  * and the CARE counters. A step status beyond INITIAL (e.g. MASS_NOT_PD, the state
  * left the model's validity region) or a failing P_f (a P_MODEL_* status) stops it.
@@ -27,12 +27,12 @@
 #define DEFINE_LOOP(P, UP)                                                                         \
     static int loop_##P(double duration, double dt)                                                \
     {                                                                                              \
-        enum { N = P##_SDRE_NS };                                                                  \
+        enum { N = P##_SDRE_NS, NU = P##_SDRE_NU };                                                \
         static P##_sdre_workspace sws;                                                             \
         static P##_kf_workspace kws;                                                               \
         const P##_sdre_config sc = P##_sdre_config_paper();                                       \
         const P##_kf_config kc = P##_kf_config_paper(1);                                          \
-        double x[N] = {0.0}, xh[N] = {0.0}, xn[N], xr[N] = {0.0}, y[N], u = 0.0;                   \
+        double x[N] = {0.0}, xh[N] = {0.0}, xn[N], xr[N] = {0.0}, y[N], u[NU] = {0.0};             \
         double k1[N], k2[N], k3[N], k4[N], t[N];                                                   \
         P##_step_stats ss, ks;                                                                     \
         const long steps = (long)(duration / dt + 0.5);                                            \
@@ -46,7 +46,7 @@
                 y[i] = 0.0;                                                                        \
                 for (j = 0; j < N; ++j) y[i] += kc.H[i * N + j] * x[j];                            \
             }                                                                                      \
-            st = P##_sdre_control(&sc, xh, xr, &sws, &u);                                          \
+            st = P##_sdre_control(&sc, xh, xr, &sws, u);                                           \
             if (st > UP##_STEP_INITIAL) {                                                          \
                 printf(#P ": controller stopped: %s\n", P##_step_status_name(st));                 \
                 return 1;                                                                          \
