@@ -17,6 +17,8 @@ from flmgen.errors import (  # noqa: F401
 
 __version__ = "0.1.0"
 
+import flmgen.paper  # noqa: F401,E402  (registers the "paper" preset: flmgen.model.presets)
+
 
 def __getattr__(name):
     # Lazy so that ``import flmgen`` stays cheap (the CLI imports it first).

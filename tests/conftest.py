@@ -1,4 +1,5 @@
-"""Shared fixtures: the committed default models, loaded straight from their files."""
+"""Shared fixtures: the committed default models, loaded straight from their files, and the models the
+runtime tests derive, each derived once per test session (:func:`derived`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,16 @@ TESTS = ROOT / "tests"
 GENERATED = ROOT / "generated"
 #: the warnings every test compiles generated C with (embedders build with strict flags)
 C_WARNINGS = ("-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic")
+
+
+def one_link(n_modes: int = 2, length: float = 0.9):
+    """The :class:`flmgen.model.layout.Layout` of a one-link model with *n_modes* modes (states ``theta,
+    theta_dot, delta1, delta1_dot, ...``), for the tests of what only needs a layout."""
+    from flmgen.model.layout import Layout
+
+    names = ("theta", "theta_dot", *(f"delta{i + 1}{d}" for i in range(n_modes) for d in ("", "_dot")))
+    return Layout(1, (0,), (tuple(2 + 2 * i for i in range(n_modes)),), (length,), names, ("tau",),
+                  ("theta", "y", "tip_deflection", "tip_x", "tip_y"))
 
 
 def import_generated(folder: Path):
@@ -31,6 +42,31 @@ def flm2():
 @pytest.fixture(scope="session")
 def flm2_hub():
     return import_generated(GENERATED / "flm2_hub")
+
+
+@pytest.fixture(scope="session")
+def derived(tmp_path_factory):
+    """``derived(name, arm_toml=None, n_modes=2, **options)`` -> the folder of that model, derived once per
+    session (the same arguments give the same folder): *arm_toml* the arm file's text (None: Table 1),
+    *options* those of :func:`flmgen.derive.api.derive_model` (``family``, ``parametric``)."""
+    from flmgen.derive.api import derive_model
+
+    root = tmp_path_factory.mktemp("derived")
+    folders: dict = {}
+
+    def derive(name: str, arm_toml: str | None = None, n_modes: int = 2, **options) -> Path:
+        key = (name, arm_toml, n_modes, tuple(sorted(options.items())))
+        if key not in folders:
+            where = root / f"{len(folders)}"
+            where.mkdir()
+            params = None
+            if arm_toml is not None:
+                params = where / f"{name}.toml"
+                params.write_text(arm_toml)
+            folders[key] = derive_model(n_modes, params=params, name=name, out_dir=where, **options).folder
+        return folders[key]
+
+    return derive
 
 
 @pytest.fixture(scope="session")

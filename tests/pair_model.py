@@ -1,12 +1,13 @@
 """A two-input test model: two independent copies of the committed ``generated/flm2`` side by side.
 
-Presented as a 2-link chain would be (CHAIN_SPEC.md): ``N_LINKS = N_INPUTS = 2``,
+Presented as a 2-link arm would be: ``N_LINKS = N_INPUTS = 2``,
 ``x = [theta1, theta1_dot, theta2, theta2_dot, delta1_1, delta1_1_dot, delta1_2,
 delta1_2_dot, delta2_1, ..., delta2_2_dot]``, ``u = [tau1, tau2]``, ``JOINT_STATES``,
 ``LINK_MODE_STATES``; every function is flm2's applied to each copy through the index
-permutation. Since the two copies do not interact, everything the runtime computes for
-the pair must equal what it computes for two single-link models (the independent check
-of the multi-input paths, ``tests/test_multi_input.py``).
+permutation (flm2 as flmgen loads it, with the unified API). Since the two copies do not
+interact, everything the runtime computes for the pair must equal what it computes for two
+single-link models (the independent check of the paths with several inputs,
+``tests/flmgen/control/test_multi_input.py``).
 
 :func:`write_c_folder` writes the matching C model (``pair.c``: ``pair_f`` / ``pair_sdc``
 with the chain signatures, calling flm2's C functions) and the embedded step rendered by
@@ -21,7 +22,7 @@ import types
 from pathlib import Path
 
 import numpy as np
-from conftest import GENERATED, import_generated
+from conftest import GENERATED
 
 NAME = "pair"
 #: x indices of link 1's and link 2's single-link states [theta, theta_dot, d1, d1_dot, d2, d2_dot]
@@ -44,27 +45,30 @@ def _join(a, b):
 
 def make_module(single=None) -> types.SimpleNamespace:
     """The pair as a model module (a namespace with the contract's constants and functions)."""
-    m1 = single if single is not None else import_generated(GENERATED / "flm2")
+    if single is None:
+        from flmgen.model.loader import load_model
+
+        single = load_model(GENERATED / "flm2").module
+    m1 = single
     names = ("theta1", "theta1_dot", "theta2", "theta2_dot", "delta1_1", "delta1_1_dot", "delta1_2",
              "delta1_2_dot", "delta2_1", "delta2_1_dot", "delta2_2", "delta2_2_dot")
     units = ("rad", "rad/s") * 2 + ("m", "m/s") * 4
 
-    def f(x, u=0.0):
+    def f(x, u=None):
         a, b = _split(x)
-        u = np.asarray(u, dtype=float)
-        return _join(m1.f(a, u[0]), m1.f(b, u[1]))
+        u = np.zeros(2) if u is None else np.asarray(u, dtype=float)
+        return _join(m1.f(a, u[0:1]), m1.f(b, u[1:2]))
 
     def g(x):
         a, b = _split(x)
-        ga, gb = np.asarray(m1.g(a)), np.asarray(m1.g(b))
+        ga, gb = np.asarray(m1.g(a))[:, 0], np.asarray(m1.g(b))[:, 0]
         out = np.zeros((NS, 2) + ga.shape[1:])
         out[PERM[0], 0] = ga
         out[PERM[1], 1] = gb
         return out
 
-    def sdc(x, alpha=1.0):
-        a, b = _split(x)
-        (aa, ba), (ab, bb) = m1.sdc(a, alpha), m1.sdc(b, alpha)
+    def _blocks(pairs):
+        (aa, ba), (ab, bb) = pairs
         A = np.zeros((NS, NS))
         B = np.zeros((NS, 2))
         A[np.ix_(PERM[0], PERM[0])] = aa
@@ -73,17 +77,29 @@ def make_module(single=None) -> types.SimpleNamespace:
         B[PERM[1], 1] = np.asarray(bb).ravel()
         return A, B
 
+    def sdc(x, alpha=1.0):
+        a, b = _split(x)
+        return _blocks((m1.sdc(a, alpha), m1.sdc(b, alpha)))
+
+    def sdc_about(x, x_eq, alpha=1.0):
+        return sdc(x, alpha)
+
+    def equilibrium(theta_ref):
+        x_eq = np.zeros(NS)
+        x_eq[[0, 2]] = np.broadcast_to(np.asarray(theta_ref, dtype=float), (2,))
+        return x_eq, np.zeros(2)
+
     def linearize(x0=None, u0=None):
-        if x0 is not None or u0 is not None:
+        if x0 is not None or not (u0 is None or np.all(np.asarray(u0) == 0)):
             raise NotImplementedError("the test pair linearises at the origin only")
-        (aa, ba), (ab, bb) = m1.linearize(), m1.linearize()
-        A = np.zeros((NS, NS))
-        B = np.zeros((NS, 2))
-        A[np.ix_(PERM[0], PERM[0])] = aa
-        A[np.ix_(PERM[1], PERM[1])] = ab
-        B[PERM[0], 0] = np.asarray(ba).ravel()
-        B[PERM[1], 1] = np.asarray(bb).ravel()
-        return A, B
+        lin = m1.linearize()
+        A, B = _blocks(((lin[0], lin[1]), (lin[0], lin[1])))
+        c1 = np.asarray(lin[2])[:3]  # theta, y, tip_deflection of one link
+        C = np.zeros((6, NS))
+        for k, p in enumerate(PERM):
+            for r in range(3):
+                C[2 * r + k, p] = c1[r]
+        return A, B, C, np.zeros((6, 2))
 
     # q = [theta1, theta2, d1_1, d1_2, d2_1, d2_2]; single q = [theta, d1, d2]
     qperm = (np.array([0, 2, 3]), np.array([1, 4, 5]))
@@ -116,25 +132,27 @@ def make_module(single=None) -> types.SimpleNamespace:
 
     def output(x):
         a, b = _split(x)
-        return np.stack([np.asarray(m1.output(a)), np.asarray(m1.output(b))])
+        return np.concatenate([np.asarray(m1.output(a)), np.asarray(m1.output(b))])
 
     def tip_deflection(x):
         a, b = _split(x)
-        return np.stack([np.asarray(m1.tip_deflection(a)), np.asarray(m1.tip_deflection(b))])
+        return np.concatenate([np.asarray(m1.tip_deflection(a)), np.asarray(m1.tip_deflection(b))])
 
     def energy(x):
         a, b = _split(x)
         return m1.energy(a) + m1.energy(b)
 
+    link = dict(m1.PARAMS["links"][0])
     return types.SimpleNamespace(
         N_MODES=4, N_STATES=NS, N_COORDS=6, N_LINKS=2, N_INPUTS=2, MODES_PER_LINK=(2, 2),
         STATE_NAMES=names, STATE_UNITS=units, INPUT_NAMES=("tau1", "tau2"),
+        OUTPUT_NAMES=("theta1", "theta2", "y1", "y2", "tip_deflection1", "tip_deflection2"),
         JOINT_STATES=(0, 2), LINK_MODE_STATES=((4, 6), (8, 10)),
-        PARAMS=dict(m1.PARAMS), NATURAL_FREQUENCIES_HZ=tuple(m1.NATURAL_FREQUENCIES_HZ) * 2,
+        PARAMS={"links": (link, dict(link))}, NATURAL_FREQUENCIES_HZ=tuple(m1.NATURAL_FREQUENCIES_HZ) * 2,
         SOURCE_HASH="pair-of-" + m1.SOURCE_HASH, MODE_FAMILY=m1.MODE_FAMILY, SYMMETRY="rotation",
-        HAS_GRAVITY=False, f=f, g=g, sdc=sdc, linearize=linearize, mass_matrix=mass_matrix, stiffness=stiffness,
-        coriolis_vector=coriolis_vector, coriolis_matrix=coriolis_matrix, output=output,
-        tip_deflection=tip_deflection, energy=energy,
+        HAS_GRAVITY=False, f=f, g=g, sdc=sdc, sdc_about=sdc_about, equilibrium=equilibrium, linearize=linearize,
+        mass_matrix=mass_matrix, stiffness=stiffness, coriolis_vector=coriolis_vector,
+        coriolis_matrix=coriolis_matrix, output=output, tip_deflection=tip_deflection, energy=energy,
     )
 
 

@@ -38,10 +38,9 @@ from flmgen.cli.errors import library_errors
 def animate(results_dir, case, out, model_name, force, exaggerate, fps, speed, start, duration, n_points, dpi):
     """Draw the deforming arm of a `flmgen simulate` run, frame by frame, into a GIF or MP4.
 
-    Shows the hub, the deformed beam, the tip's trace, the reference angle, the
-    time and the hub torque; the deflection is exaggerated by a printed factor.
-    For a chain of links: every link, the joints, the rigid arm at the reference
-    joint angles with its target tip, and one torque line per joint.
+    Shows the hub, every deformed link and the joints, the tip's trace, the rigid arm at the
+    reference joint angles with its target tip, the time and one torque line per joint; the
+    deflection is exaggerated by a printed factor.
     """
     from flmgen.plots.animate import animate as run
 
@@ -66,8 +65,8 @@ def animate(results_dir, case, out, model_name, force, exaggerate, fps, speed, s
 def modes(model_names, out, force, no_rigid):
     """Plot the assumed mode shapes and the linearised system's modes, and print their frequencies.
 
-    For a chain of links: every link's assumed shapes along the chain and the
-    modes of the straight chain at rest (one rigid-body mode per free joint).
+    Every link's assumed shapes along the arm and the modes of the straight arm at rest (one
+    rigid-body mode per free joint).
     """
     from flmgen.model.loader import load_model
     from flmgen.plots.mode_plot import frequency_table, plot_modes

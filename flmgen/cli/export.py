@@ -13,15 +13,18 @@ from flmgen.cli.errors import library_errors
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=".", show_default=True,
               help="Folder of the archive (NAME.fmu, or NAME_closed_loop.fmu with --controller).")
 @click.option("--controller", is_flag=True,
-              help="Export the SDRE closed loop (Co-Simulation; input theta_ref) instead of the plant.")
+              help="Export the SDRE closed loop (Co-Simulation; inputs the joint references, theta_ref for one "
+                   "link) instead of the plant.")
 @click.option("--control-rate", "control_rate", type=float, default=None,
               help="Control rate of the closed loop, Hz (default 10000; --controller only).")
 @click.option("--filter", "filt", type=click.Choice(["hub", "full"]), default=None,
-              help="Close the loop on the SDRE Kalman estimate (hub angle, or hub angle and every delta_i measured, "
-                   "noise free; --controller only).")
+              help="Close the loop on the SDRE Kalman estimate (the joint angles, or also every modal displacement "
+                   "measured, noise free; --controller only).")
 @library_errors
 def export_fmu(model, out_dir, controller, control_rate, filt):
     """Write an FMI 2.0 FMU of a generated model (Model Exchange + Co-Simulation), or of its SDRE closed loop.
+
+    Inputs are the joint torques (INPUT_NAMES), outputs y and the tip deflection of every link.
 
     The archive holds modelDescription.xml, binaries/<platform>/ built with the
     local C compiler, and sources/ (the generated C, the FMI wrapper and the

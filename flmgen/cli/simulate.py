@@ -21,7 +21,7 @@ from flmgen.errors import SimulationError
               type=click.Choice(["sdre", "kf-hub", "kf-full", "all"]), help="Which case(s) to run.")
 @click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s), finite, at most 1e6.")
 @click.option("--reference", default="1.57", show_default=True, metavar="RAD[,RAD...]",
-              help="Hub-angle step (rad), finite, |step| <= 100; for a chain one step per joint, comma-separated "
+              help="Joint-angle step (rad), finite, |step| <= 100; one step per joint, comma-separated "
                    "(e.g. 1.57,-0.785).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the simulated noise (>= 0).")
 @click.option("--out", default=None, type=click.Path(path_type=Path),
@@ -157,10 +157,7 @@ def _weights(model, weights_on, weights_file, weights_r, weights_q0, weights_q2)
 
     if weights_file is None and weights_r is None and weights_q0 is None and weights_q2 is None:
         return None
-    from flmgen.model.layout import model_layout
-
-    lay = model_layout(model)
-    base = paper_weights(model.n_modes, on=weights_on, layout=lay if lay.multi else None)
+    base = paper_weights(model.layout, on=weights_on)
     names = model.state_names
     w = load_weights(weights_file, names, base) if weights_file is not None else base
     if click.get_current_context().get_parameter_source("weights_on") == click.core.ParameterSource.COMMANDLINE:

@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from flmgen.control.care_residual import care_residual
+from flmgen.control.riccati import CareSolver, solve_care
 from flmgen.errors import CompilerError, ParameterError, RiccatiError
 
 FALLBACKS = ("hold", "regularize", "raise")
@@ -74,26 +76,6 @@ class CareCheck:
     residual: float
     max_real_closed_loop: float
     reason: str = ""
-
-
-def care_residual(a: np.ndarray, b: np.ndarray, q: np.ndarray, r_inv: np.ndarray, p: np.ndarray):
-    """``(residual, K, Ric)``: THE relative CARE residual of the project,
-
-    ``||A^T P + P A - P G P + Q||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F)``,
-    ``G = B R^-1 B^T`` (the C solver's ``care_info.residual``,
-    :func:`flmgen.control.riccati.relative_residual`), with ``P G P`` formed as the
-    rank-m product ``(P B) R^-1 (P B)^T`` (forming G first loses digits when
-    cond(P) >> 1); also the gain ``K = R^-1 B^T P`` (m, n) and the residual
-    matrix, computed once for all three.
-    """
-    atp = a.T @ p
-    pb = p @ b
-    kt = r_inv @ pb.T
-    pgp = pb @ kt
-    res = atp + atp.T - pgp + q
-    scale = np.linalg.norm(q) + 2.0 * np.linalg.norm(atp) + np.linalg.norm(pgp)
-    rel = float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
-    return rel, kt, res
 
 
 def check_care(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray, p: np.ndarray | None,
@@ -158,8 +140,6 @@ def fast_solver_available() -> bool:
 
 def _probe_fast() -> bool:
     try:
-        from flmgen.control.riccati import solve_care
-
         _, status = solve_care(-np.eye(2), np.ones((2, 1)), np.eye(2), np.eye(1))
         if int(status) == 0:
             return True
@@ -281,9 +261,7 @@ class CareState:
         if name == "scipy":
             self._primary = _scipy
             return
-        from flmgen.control.riccati import CareSolver  # compiled on first use
-
-        self._fast = CareSolver()
+        self._fast = CareSolver()  # compiled on first use
         self._primary = self._solve_fast
         if name == "auto":
             self._retry = _scipy

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flmgen.errors import ParameterError
-from flmgen.model.layout import closed_loop_matrix, model_layout
+from flmgen.model.layout import closed_loop_matrix
 
 MEASUREMENTS = ("hub", "hub-modes", "output", "tip")
 #: A pair is called controllable / observable when the PBH margin exceeds this.
@@ -76,14 +76,12 @@ def pbh_margin(A: np.ndarray, B: np.ndarray, dual: bool = False) -> float:
 def measurement_matrix(model, which: str) -> np.ndarray:
     """Output matrix H, (p, N_STATES), for a named measurement set.
 
-    ``hub``: theta. ``hub-modes``: theta and every delta_i (paper Section 6.2
-    case (ii)). ``output``: y = theta + v(L)/L (eq. 9). ``tip``: v(L).
-    The linear maps are read off the model at unit states. For a chain
-    (:mod:`flmgen.model.layout`): every joint angle, then every link's modes; one
-    output / tip deflection row per link.
+    ``hub``: every joint angle. ``hub-modes``: the joint angles and every link's modal displacements
+    (paper Section 6.2 case (ii)). ``output``: y_i = alpha_i + v_i(L_i)/L_i (eq. 9), one row per link.
+    ``tip``: v_i(L_i), one row per link. The linear maps are read off the model at unit states.
     """
     ns = model.n_states
-    lay = model_layout(model)
+    lay = model.layout
     if which in ("hub", "hub-modes"):
         idx = lay.joint_states + (lay.mode_states if which == "hub-modes" else ())
         H = np.zeros((len(idx), ns))
@@ -98,14 +96,13 @@ def measurement_matrix(model, which: str) -> np.ndarray:
 def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
     """The origin plus *count* - 1 seeded random states, (N_STATES, count).
 
-    Box: theta in [-pi, pi] rad, theta_dot in [-5, 5] rad/s, delta_i in
+    Box: theta_i in [-pi, pi] rad, theta_i_dot in [-5, 5] rad/s, delta_ik in
     [-0.02, 0.02] m, delta_i_dot in [-0.02, 0.02] * 2 pi f_i m/s (f_i the i-th
-    natural frequency; for a chain every joint angle and rate, and the modes in
-    state order).
+    natural frequency; every joint angle and rate, and the modes in state order).
     """
     count, seed, _ = validate_check_inputs(count, seed, 0.0)
     rng = np.random.default_rng(seed)
-    lay = model_layout(model)
+    lay = model.layout
     hi = np.zeros(model.n_states)
     hi[list(lay.joint_states)] = np.pi
     hi[list(lay.joint_rate_states)] = 5.0

@@ -4,26 +4,20 @@ The paper's Section 6.1 weights (:func:`paper_weights`) and Section 6.2 filter
 design (:func:`paper_design`) live here side by side, with the measurement
 cases they refer to. All designs are immutable.
 
-Measurement cases (``H`` selects states, so ``h(x) = H x`` exactly):
+The paper's design (one link, two modes) is applied joint by joint and link by link to every
+model, read off its :class:`flmgen.model.layout.Layout`:
 
-``kf-hub``
-    the hub angle theta alone (hub encoder);
-``kf-full``
-    theta and every modal coordinate delta_1..delta_N (encoder plus strain
-    gauges calibrated to modal coordinates). For the paper's 2-mode model
-    this is (theta, delta1, delta2) with its V = diag(0.1, 0.3, 1.5); for
-    N != 2 modes the design V is 0.1 for theta, 0.3 for delta1 and 1.5 for
-    every further delta_i.
-
-Chains (``N_INPUTS`` joint torques, :mod:`flmgen.model.layout`; pass ``layout=``):
-the paper's design is applied joint by joint and link by link. Weights:
-``1 + 10 z^2`` on every joint angle theta_i, joint rate and modal rate,
-``1 + 100 z^2`` on every modal displacement delta_ik, ``R = r I`` (r = 2 on
-every joint torque; a vector r gives ``R = diag(r)``). Measurements: ``kf-hub``
-is one encoder per joint angle (V = 0.1 each); ``kf-full`` adds strain gauges
-on every link's modes (per link V = 0.3 for its first mode, 1.5 for the
-others), ordered joints first, then link 1's modes, link 2's, ... Process
-noise: W = w I on the joint torques, K = G(xhat) (NS, NU).
+Weights
+    ``1 + 10 z^2`` on every joint angle theta_i, joint rate and modal rate, ``1 + 100 z^2`` on every
+    modal displacement delta_ik, ``R = r I`` (r = 2 on every joint torque; a vector r gives
+    ``R = diag(r)``).
+Measurement cases (``H`` selects states, so ``h(x) = H x`` exactly)
+    ``kf-hub``: one encoder per joint angle (V = 0.1 each); ``kf-full``: also strain gauges calibrated
+    to every link's modal coordinates (per link V = 0.3 for its first mode, 1.5 for the others), ordered
+    joints first, then link 1's modes, link 2's, ... For the paper's model this is (theta, delta1,
+    delta2) with its V = diag(0.1, 0.3, 1.5).
+Process noise
+    W = w I on the joint torques, K = G(xhat) (NS, NU).
 """
 
 from __future__ import annotations
@@ -112,42 +106,29 @@ class Weights:
         return self.base + self.gain * z * z
 
 
-def paper_weights(n_modes: int, on: str = "error", r: float = 2.0, layout: Layout | None = None) -> Weights:
-    """Section 6.1's ``Q(x)``, ``R`` extended to *n_modes* modes.
+def paper_weights(layout: Layout, on: str = "error", r: float = 2.0) -> Weights:
+    """Section 6.1's ``Q(x)``, ``R`` on the model of *layout*.
 
-    ``beta = 1 + 10 z^2`` for theta, theta_dot and every delta_i_dot,
-    ``beta = 1 + 100 z^2`` for every delta_i; ``R = 2``. With a chain's
-    *layout* (:func:`flmgen.model.layout.model_layout`): ``1 + 10 z^2`` on every
-    joint angle and rate and every modal rate, ``1 + 100 z^2`` on every modal
-    displacement of every link, ``R = r I`` (*n_modes* is then the total).
+    ``beta = 1 + 10 z^2`` for every joint angle, joint rate and modal rate, ``beta = 1 + 100 z^2`` for
+    every modal displacement of every link; ``R = r I``.
 
     The default ``on="error"`` evaluates the betas on the tracking error: it is
     the reading that reproduces Figure 3 (1.57 rad in about 4 s, no overshoot)
     on the derived model; ``on="state"`` (betas on the raw state) makes the
     theta weight grow as the hub approaches 1.57 rad.
     """
-    if layout is not None:
-        ns = 2 * (len(layout.joint_states) + len(layout.mode_states))
-        gain = np.full(ns, 10.0)
-        gain[list(layout.mode_states)] = 100.0
-        return Weights(base=np.ones(ns), gain=gain, r=r, on=on)
-    ns = 2 * n_modes + 2
-    gain = np.full(ns, 10.0)
-    gain[2::2] = 100.0
-    return Weights(base=np.ones(ns), gain=gain, r=r, on=on)
+    gain = np.full(layout.n_states, 10.0)
+    gain[list(layout.mode_states)] = 100.0
+    return Weights(base=np.ones(layout.n_states), gain=gain, r=r, on=on)
 
 
 # --- filter design (Section 6.2) -----------------------------------------------------
-def measured_indices(n_modes: int, case: str, layout: Layout | None = None) -> tuple[int, ...]:
-    """State indices measured in *case* (see module docstring); with a chain's *layout*
-    the joint angles (kf-hub), then every link's modal displacements (kf-full)."""
-    if layout is not None and case in CASES:
-        return layout.joint_states + (layout.mode_states if case == "kf-full" else ())
-    if case == "kf-hub":
-        return (0,)
-    if case == "kf-full":
-        return (0,) + tuple(2 + 2 * i for i in range(n_modes))
-    raise ParameterError(f"unknown measurement case {case!r}; use one of {CASES}")
+def measured_indices(layout: Layout, case: str) -> tuple[int, ...]:
+    """State indices measured in *case* (see the module docstring): the joint angles (kf-hub), then
+    every link's modal displacements (kf-full)."""
+    if case not in CASES:
+        raise ParameterError(f"unknown measurement case {case!r}; use one of {CASES}")
+    return layout.joint_states + (layout.mode_states if case == "kf-full" else ())
 
 
 def selection_matrix(n_states: int, indices: tuple[int, ...]) -> np.ndarray:
@@ -194,16 +175,11 @@ class FilterDesign:
         object.__setattr__(self, "v", v)
 
 
-def paper_design(n_modes: int, case: str, w: float = 0.5, noise_input: str = "input",
-                 layout: Layout | None = None) -> FilterDesign:
-    """Section 6.2's W = 0.5 and V = diag(0.1, 0.3, 1.5) restricted/extended to *case*; with a
-    chain's *layout*: V = 0.1 per joint encoder, per link 0.3 for its first mode and 1.5 for the others."""
-    if layout is not None:
-        measured_indices(n_modes, case, layout)  # validates the case
-        v = [0.1] * len(layout.joint_states)
-        if case == "kf-full":
-            v += [0.3 if k == 0 else 1.5 for link in layout.link_mode_states for k in range(len(link))]
-        return FilterDesign(w=w, v=np.array(v), noise_input=noise_input)
-    idx = measured_indices(n_modes, case)
-    v = [0.1] + [0.3 if i == 0 else 1.5 for i in range(len(idx) - 1)]
+def paper_design(layout: Layout, case: str, w: float = 0.5, noise_input: str = "input") -> FilterDesign:
+    """Section 6.2's W = 0.5 and V on the model of *layout*: V = 0.1 per joint encoder and, in kf-full,
+    per link 0.3 for its first mode and 1.5 for the others (the paper's V = diag(0.1, 0.3, 1.5))."""
+    measured_indices(layout, case)  # validates the case
+    v = [0.1] * len(layout.joint_states)
+    if case == "kf-full":
+        v += [0.3 if k == 0 else 1.5 for link in layout.link_mode_states for k in range(len(link))]
     return FilterDesign(w=w, v=np.array(v), noise_input=noise_input)

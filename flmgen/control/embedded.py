@@ -26,10 +26,9 @@ The contract of the C steps (written in ``NAME_sdre.h``):
 * the filter is integrated by :meth:`EmbeddedSDRE.kf_step`: one filter CARE
   at ``xhat``, the gain, ``u`` and ``y`` held over one classical RK4 step.
 
-Several inputs (``n_inputs`` = NU > 1 in ``model.json``, a chain): ``cfg.r`` holds
-one weight per joint torque (R = diag(r)), :meth:`EmbeddedSDRE.control` returns
-``u`` as an (NU,) array, the filter steps take ``u`` (NU,) and
-:meth:`EmbeddedSDRE.gain` is (NU, NS). One input keeps the scalar forms.
+The step of every model takes and returns the torques as ``u[NU]`` (``n_inputs`` of ``model.json``):
+``cfg.r`` holds one weight per joint torque (R = diag(r)), :meth:`EmbeddedSDRE.control` returns
+``u`` (NU,), the filter steps take ``u`` (NU,) and :meth:`EmbeddedSDRE.gain` is (NU, NS).
 
 Wrong shapes, dtypes or config types raise :class:`flmgen.errors.ParameterError`
 before anything reaches C.
@@ -47,6 +46,7 @@ import numpy as np
 
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.cbuild import build_shared
+from flmgen.model.scalar_input import c_build
 
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -111,7 +111,7 @@ def structs(ns: int, nu: int = 1, n_params: int = 0):
     extra = [("params", _D * n_params)] if n_params else []
 
     class SdreConfig(ctypes.Structure):
-        _fields_ = [("r", _D if nu == 1 else _D * nu), ("q0", _D * ns), ("q2", _D * ns), ("alpha", _D),
+        _fields_ = [("r", _D * nu), ("q0", _D * ns), ("q2", _D * ns), ("alpha", _D),
                     ("weights_on_error", ctypes.c_int), ("fallback", ctypes.c_int), ("regularize_eps", _D * 3), *extra]
 
     class KfConfig(ctypes.Structure):
@@ -205,15 +205,16 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
         raise ModelError(f"{folder} lacks {', '.join(missing)}: regenerate it with flmgen derive")
     desc = json.loads((folder / "model.json").read_text())
     ns = int(desc["n_states"])
-    nu = int(desc.get("n_inputs", desc.get("n_links", 1)))  # as flmgen.derive.emit.render.step_context
+    nu = int(desc.get("n_inputs", 1))
     layout = param_layout(desc)
     # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.
     care = hashlib.sha256((folder / f"{name}_care.c").read_bytes()).hexdigest()[:16]
-    path = str(build_shared([*sources, *extra_sources], f"{name}_{stem}",
-                            flags=("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags),
-                            include_dirs=[folder],
+    sources, flags, include = c_build(folder, name, [*sources, *extra_sources],
+                                      ("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags), [folder],
+                                      with_step=True)
+    path = str(build_shared(sources, f"{name}_{stem}", flags=flags, include_dirs=include,
                             symbols=(f"{name}_sdre_control", f"{name}_kf_step", f"{name}_sdre_sizes", *extra_symbols)))
     if path in _LIBS:
         return _LIBS[path]
@@ -228,13 +229,12 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     names.restype, names.argtypes = ctypes.c_char_p, [ctypes.c_int]
     if any(names(code).decode() != label for label, code in STATUS.items()):
         raise ModelError(f"{name}_sdre status codes differ from this flmgen version: regenerate the model")
-    ut = _D if nu == 1 else _DP  # the filter's torque argument
     for fn, args in {
         "sdre_control": [ctypes.c_void_p, _DP, _DP, ctypes.c_void_p, _DP],
         "sdre_control_held": [ctypes.c_void_p, _DP, _DP, ctypes.c_void_p, _DP],
-        "kf_derivative": [ctypes.c_void_p, _DP, ut, _DP, ctypes.c_void_p, _DP],
-        "kf_step": [ctypes.c_void_p, _DP, ut, _DP, _D, ctypes.c_void_p, _DP],
-        "kf_propagate": [ctypes.c_void_p, _DP, ut, _DP, _D, ctypes.c_void_p, _DP],
+        "kf_derivative": [ctypes.c_void_p, _DP, _DP, _DP, ctypes.c_void_p, _DP],
+        "kf_step": [ctypes.c_void_p, _DP, _DP, _DP, _D, ctypes.c_void_p, _DP],
+        "kf_propagate": [ctypes.c_void_p, _DP, _DP, _DP, _D, ctypes.c_void_p, _DP],
     }.items():
         f = getattr(lib, f"{name}_{fn}")
         f.restype, f.argtypes = ctypes.c_int, args
@@ -275,8 +275,7 @@ class EmbeddedSDRE:
         self.kf_ws = ctypes.create_string_buffer(L.sizes[3])
         self._fn = {k: getattr(self.lib, f"{self.name}_{k}") for k in
                     ("sdre_control", "sdre_control_held", "kf_derivative", "kf_step", "kf_propagate")}
-        self._u = ctypes.c_double()
-        self._uv = np.zeros(self.nu)
+        self._u = np.zeros(self.nu)
         self._retry = False
         self.reset()
 
@@ -318,9 +317,9 @@ class EmbeddedSDRE:
     # --- configs ------------------------------------------------------------------
     def sdre_config(self, base, gain, r, alpha: float = 1.0, on_error: bool = True,
                     fallback: str = "hold", eps=REGULARIZE_EPS):
-        """Controller config: ``Q(z) = diag(base + gain z^2)``, ``R = r``, flmgen's *fallback* name.
+        """Controller config: ``Q(z) = diag(base + gain z^2)``, ``R``, flmgen's *fallback* name.
 
-        With several inputs *r* is a number (``R = r I``) or one value per input (``R = diag(r)``).
+        *r* is a number (``R = r I``) or one value per input (``R = diag(r)``).
 
         Values are copied as given (the C step validates them on every call and
         returns BAD_CONFIG); only shapes and types are checked here.
@@ -331,11 +330,8 @@ class EmbeddedSDRE:
         if fallback not in FALLBACK_CODES:
             raise ParameterError(f"unknown fallback {fallback!r}; use one of {tuple(FALLBACK_CODES)}")
         cfg = self._SdreConfig()
-        if self.nu == 1:
-            cfg.r = _scalar("r", r)
-        else:
-            rv = np.asarray(r)
-            cfg.r[:] = (np.full(self.nu, _scalar("r", r)) if rv.ndim == 0 else _vector("r", rv, self.nu)).tolist()
+        rv = np.asarray(r)
+        cfg.r[:] = (np.full(self.nu, _scalar("r", r)) if rv.ndim == 0 else _vector("r", rv, self.nu)).tolist()
         cfg.alpha = _scalar("alpha", alpha)
         cfg.weights_on_error = int(bool(on_error))
         cfg.fallback = FALLBACK_CODES[fallback]
@@ -395,37 +391,34 @@ class EmbeddedSDRE:
         return _vector("y", arr, int(cfg.p) if 1 <= cfg.p <= self.ns else None)
 
     def gain(self) -> np.ndarray | None:
-        """The held controller gain K (NS,) ((NU, NS) for several inputs; ``u = -K (x - x_ref)``),
-        None before the first gain."""
+        """The held controller gain K (NU, NS) (``u = -K (x - x_ref)``), None before the first gain."""
         k = np.zeros(self.ns * self.nu)
         ok = getattr(self.lib, f"{self.name}_sdre_get_gain")(self.sdre_ws, k.ctypes.data_as(_DP))
         if not ok:
             return None
-        return k if self.nu == 1 else k.reshape(self.nu, self.ns)
+        return k.reshape(self.nu, self.ns)
 
     def _u_out(self):
-        return ctypes.byref(self._u) if self.nu == 1 else self._uv.ctypes.data_as(_DP)
+        return self._u.ctypes.data_as(_DP)
 
     def _u_value(self):
-        return self._u.value if self.nu == 1 else self._uv.copy()
+        return self._u.copy()
 
     def _u_in(self, u):
-        """The filter's torque argument: a float (one input) or a checked (NU,) array pointer."""
-        if self.nu == 1:
-            return _scalar("u", u), None
+        """The filter's torque argument: a checked (NU,) array (a number where NU = 1) and its pointer."""
         arr = _vector("u", np.atleast_1d(np.asarray(u)), self.nu)
         return arr.ctypes.data_as(_DP), arr
 
     # --- steps --------------------------------------------------------------------
-    def control(self, cfg, x, x_ref) -> tuple[float | np.ndarray, int]:
-        """One controller step (CARE at *x*): ``(u, status)``, u in N m ((NU,) for several inputs)."""
+    def control(self, cfg, x, x_ref) -> tuple[np.ndarray, int]:
+        """One controller step (CARE at *x*): ``(u (NU,) N m, status)``."""
         self._check_cfg(cfg, self._SdreConfig)
         x, x_ref = _vector("x", x, self.ns), _vector("x_ref", x_ref, self.ns)
         status = self._fn["sdre_control"](ctypes.byref(cfg), x.ctypes.data_as(_DP), x_ref.ctypes.data_as(_DP),
                                           self.sdre_ws, self._u_out())
         return self._u_value(), status
 
-    def control_held(self, cfg, x, x_ref) -> tuple[float | np.ndarray, int]:
+    def control_held(self, cfg, x, x_ref) -> tuple[np.ndarray, int]:
         """``u = -K (x - x_ref)`` with the held gain (no CARE): ``(u, status)``."""
         self._check_cfg(cfg, self._SdreConfig)
         x, x_ref = _vector("x", x, self.ns), _vector("x_ref", x_ref, self.ns)
@@ -434,8 +427,7 @@ class EmbeddedSDRE:
         return self._u_value(), status
 
     def kf_derivative(self, cfg, xhat, u, y) -> tuple[np.ndarray, int]:
-        """One filter evaluation (a filter CARE at *xhat*): ``(xhat_dot (NS,), status)``; *u* (NU,) for
-        several inputs."""
+        """One filter evaluation (a filter CARE at *xhat*): ``(xhat_dot (NS,), status)``; *u* (NU,)."""
         self._check_cfg(cfg, self._KfConfig)
         xhat, y = _vector("xhat", xhat, self.ns), self._y(cfg, y)
         out = np.empty(self.ns)

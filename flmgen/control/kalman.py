@@ -28,7 +28,6 @@ from flmgen.control.care_policy import CarePolicy, CareState, SolveFn
 from flmgen.control.design import CASES, FilterDesign, measured_indices, paper_design, selection_matrix
 from flmgen.control.sdre import finite_vector
 from flmgen.errors import ParameterError
-from flmgen.model.layout import Layout, model_layout
 
 __all__ = ["CASES", "NO_NOISE", "FilterData", "SDREKalmanFilter", "TrueNoise", "measured_indices", "paper_design"]
 
@@ -93,9 +92,9 @@ class SDREKalmanFilter:
     ----------
     model : flmgen.model.loader.Model
     case : {"kf-hub", "kf-full"}
-        For a chain (:mod:`flmgen.model.layout`): kf-hub measures every joint angle, kf-full also every
-        link's modal displacements; the process noise enters with the joint torques, ``K = G(xhat)``
-        (NS, NU), ``K W K^T = w G G^T``.
+        kf-hub measures every joint angle, kf-full also every link's modal displacements
+        (:func:`flmgen.control.design.measured_indices`); the process noise enters with the joint
+        torques, ``K = G(xhat)`` (NS, NU), ``K W K^T = w G G^T``.
     design : FilterDesign, optional
         Default :func:`flmgen.control.design.paper_design`.
     solver, fallback : see :mod:`flmgen.control.care_policy`.
@@ -114,15 +113,11 @@ class SDREKalmanFilter:
     v: np.ndarray = field(init=False, repr=False)
     v_inv: np.ndarray = field(init=False, repr=False)
     policy: CarePolicy = field(init=False, repr=False)
-    layout: Layout = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         model = self.model
-        layout = model_layout(model)
-        object.__setattr__(self, "layout", layout)
-        lay = layout if layout.multi else None
-        indices = measured_indices(model.n_modes, self.case, lay)
-        design = self.design if self.design is not None else paper_design(model.n_modes, self.case, layout=lay)
+        indices = measured_indices(model.layout, self.case)
+        design = self.design if self.design is not None else paper_design(model.layout, self.case)
         if len(design.v) != len(indices):
             raise ParameterError(f"V has {len(design.v)} entries, case {self.case} measures {len(indices)}")
         if not np.isfinite(self.alpha):
@@ -145,10 +140,7 @@ class SDREKalmanFilter:
         if self.design.noise_input == "identity":
             return self.design.w * np.eye(self.model.n_states)
         k = np.asarray(self.model.g(xhat), dtype=float)
-        if self.layout.multi:
-            k = k.reshape(self.model.n_states, self.layout.n_inputs)
-            return self.design.w * (k @ k.T)
-        return self.design.w * np.outer(k, k)
+        return self.design.w * (k @ k.T)
 
     def gain(self, xhat: np.ndarray, data: FilterData | None = None) -> np.ndarray:
         """Filter gain ``k_f(xhat) = Gamma H^T V^-1`` (n_states, n_y), eq. 20-21.
@@ -172,8 +164,8 @@ class SDREKalmanFilter:
         data.gain = gamma @ ht @ self.v_inv
         return data.gain
 
-    def derivative(self, xhat: np.ndarray, u: float | np.ndarray, y: np.ndarray, kf: np.ndarray) -> np.ndarray:
-        """Right-hand side of eq. 20 with the gain *kf* (held over a sample); *u* (n_inputs,) for a chain."""
+    def derivative(self, xhat: np.ndarray, u: np.ndarray, y: np.ndarray, kf: np.ndarray) -> np.ndarray:
+        """Right-hand side of eq. 20 with the gain *kf* (held over a sample) and the torques *u* (NU,)."""
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
             raise ParameterError(f"the filter got a non-finite torque or measurement (u = {u!r}, y = {y!r})")
         return self.model.f(xhat, u) + kf @ (y - xhat[list(self.indices)])

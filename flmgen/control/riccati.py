@@ -36,7 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.errors import ParameterError, RiccatiError
+from flmgen.control.care_residual import care_residual
+from flmgen.errors import CompilerError, ParameterError, RiccatiError
+from flmgen.model.cbuild import build_shared
 
 __all__ = [
     "CareStatus",
@@ -127,8 +129,6 @@ _METHOD = tuple(CareMethod)
 
 def library_path() -> Path:
     """Build (or find in the cache) the solver library and return its path."""
-    from flmgen.model.cbuild import build_shared
-
     return build_shared([CSRC / "care.c"], "care", flags=_FLAGS,
                         symbols=("care_solve", "care_solve_packed", "care_solve_sequence", "care_workspace_bytes"))
 
@@ -193,12 +193,8 @@ def extension_path() -> Path:
     """
     import sysconfig
 
-    from flmgen.model.cbuild import build_shared
-
     include = sysconfig.get_paths().get("include")
     if not include or not (Path(include) / "Python.h").is_file():
-        from flmgen.errors import CompilerError
-
         raise CompilerError(f"Python.h not found (include dir {include!r}); install the Python headers")
     import hashlib
 
@@ -224,8 +220,6 @@ def _extension():
 def _load_extension():
     import importlib.machinery
     import importlib.util
-
-    from flmgen.errors import CompilerError
 
     try:
         path = str(extension_path())
@@ -517,8 +511,6 @@ def relative_residual(A, B, Q, R, P) -> float:
     float
         Dimensionless; 0 for an exact solution.
     """
-    from flmgen.control.care_policy import care_residual  # the one implementation (numpy only)
-
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     B = np.asarray(B, dtype=float).reshape(n, -1)

@@ -7,21 +7,17 @@ evaluation, with ``(A, B) = model.sdc(x)`` and ``Q = diag(q0 + q2 z^2)``
 exact because theta does not enter the dynamics (checked on the model by
 :meth:`flmgen.model.loader.Model.require_theta_free`).
 
-With gravity (a model declaring ``SYMMETRY = "none"``) the hub step goes to the
-static equilibrium ``(x_eq, u_eq) = model.equilibrium(x_ref[0])`` (the beam's
-sag and the holding torque, cached per reference in the run's
-:class:`RegulatorData`): ``(A, B) = model.sdc_about(x, x_eq)`` factors the
+``B(x)`` is (NS, NU), ``R = diag(r)`` (NU, NU), the gain ``K = R^-1 B^T P`` is (NU, NS) and the
+torque ``u`` (NU,), for every model (NU = 1 for one link). Tracking by regulating ``x - x_ref`` is
+exact when the columns of ``A(x)`` of the joint angles vanish (no stiffness or gravity on the
+joints; checked once on the model by :func:`check_joint_columns`), since then ``A(x) x_ref = 0`` for
+a reference that only sets joint angles.
+
+With gravity (a model declaring ``SYMMETRY = "none"``) the step goes to the static equilibrium
+``(x_eq, u_eq) = model.equilibrium(x_ref[joints])`` (the links' sag and the holding torques, cached
+per reference in the run's :class:`RegulatorData`): ``(A, B) = model.sdc_about(x, x_eq)`` factors the
 error dynamics exactly, ``Q`` is evaluated on ``z = x - x_eq`` and the torque is
 ``u = u_eq - K(x) (x - x_eq)`` (feed-forward plus feedback).
-
-Several inputs (a chain with ``N_INPUTS = NU > 1`` joint torques,
-:mod:`flmgen.model.layout`): ``B(x)`` is (NS, NU), ``R = diag(r)`` (NU, NU), the
-gain ``K = R^-1 B^T P`` is (NU, NS) and the torque ``u`` (NU,). Tracking by
-regulating ``x - x_ref`` is exact when the columns of ``A(x)`` of the joint
-angles vanish (no stiffness or gravity on the joints; checked once on the
-model by :func:`check_joint_columns`), since then ``A(x) x_ref = 0`` for a
-reference that only sets joint angles. One input keeps the scalar forms
-(K (NS,), u float).
 
 The regulator is an immutable design; each run owns a :class:`RegulatorData`
 (warm start, held gain, counters) made by :meth:`SDRERegulator.new_data`.
@@ -39,8 +35,7 @@ import numpy as np
 
 from flmgen.control.care_policy import CarePolicy, CareState, SolveFn
 from flmgen.control.design import Weights, paper_weights
-from flmgen.errors import ModelError, ParameterError
-from flmgen.model.layout import Layout, model_layout
+from flmgen.errors import ModelError, ModelValidityError, ParameterError
 
 
 @dataclass
@@ -71,20 +66,23 @@ def finite_vector(v, size: int, what: str) -> np.ndarray:
     return arr
 
 
-def check_joint_columns(model, layout: Layout, alpha: float = 1.0, samples: int = 8, seed: int = 0,
-                        rtol: float = 1e-12) -> None:
+def check_joint_columns(model, alpha: float = 1.0, samples: int = 8, seed: int = 0, rtol: float = 1e-12) -> None:
     """Raise :class:`ModelError` unless the joint-angle columns of ``A(x)`` vanish at seeded sample states.
 
     That makes ``A(x) (x - x_ref) = A(x) x`` for every reference setting only joint angles, so the
-    SDRE law on the tracking error is exact (the multi-input counterpart of
-    :meth:`flmgen.model.loader.Model.require_theta_free`).
+    SDRE law on the tracking error is exact (with :meth:`flmgen.model.loader.Model.require_theta_free`).
+    A sample state outside the model's validity region (M(q) not positive definite) is skipped.
     """
+    layout = model.layout
     rng = np.random.default_rng(seed)
     scale = np.full(model.n_states, 1.0)
     scale[list(layout.mode_states)] = 0.02
     for _ in range(samples):
         x = rng.uniform(-1.0, 1.0, model.n_states) * scale
-        a, _ = model.sdc(x, alpha)
+        try:
+            a, _ = model.sdc(x, alpha)
+        except ModelValidityError:  # outside the model's validity region: no evidence either way
+            continue
         a = np.asarray(a, dtype=float)
         if not np.all(np.isfinite(a)):
             continue
@@ -102,7 +100,7 @@ class SDRERegulator:
     ----------
     model : flmgen.model.loader.Model
     weights : Weights, optional
-        Default :func:`flmgen.control.design.paper_weights` for the model's mode count.
+        Default :func:`flmgen.control.design.paper_weights` on the model's layout.
     solver : {"scipy", "fast", "auto"} or callable
         See :mod:`flmgen.control.care_policy`.
     fallback : {"hold", "regularize", "raise"}
@@ -119,19 +117,15 @@ class SDRERegulator:
     alpha: float = 1.0
     check_theta: bool = True
     policy: CarePolicy = field(init=False, repr=False)
-    layout: Layout = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        layout = model_layout(self.model)
-        object.__setattr__(self, "layout", layout)
+        layout = self.model.layout
         if self.check_theta:
             self.model.require_theta_free()
-            if layout.multi:
-                check_joint_columns(self.model, layout, float(self.alpha) if np.isfinite(self.alpha) else 1.0)
-        if layout.multi and self.model.symmetry != "rotation":
-            raise ParameterError("tracking about a gravity equilibrium is supported for one input only")
+            if not self.about_equilibrium:
+                check_joint_columns(self.model, float(self.alpha) if np.isfinite(self.alpha) else 1.0)
         if self.weights is None:
-            object.__setattr__(self, "weights", paper_weights(self.model.n_modes, layout=layout))
+            object.__setattr__(self, "weights", paper_weights(layout))
         self.weights.r_vector(layout.n_inputs)  # R fits the inputs
         if len(self.weights.base) != self.model.n_states:
             raise ParameterError(f"weights have {len(self.weights.base)} entries, "
@@ -142,13 +136,11 @@ class SDRERegulator:
 
     @property
     def n_inputs(self) -> int:
-        return self.layout.n_inputs
+        return self.model.n_inputs
 
     @property
     def r_matrix(self) -> np.ndarray:
         """``R`` (NU, NU)."""
-        if not self.layout.multi:
-            return np.array([[float(self.weights.r)]])
         return np.diag(self.weights.r_vector(self.n_inputs))
 
     def new_data(self, warm_start: bool = True) -> RegulatorData:
@@ -156,8 +148,7 @@ class SDRERegulator:
         return RegulatorData(self.policy.new_state(warm_start))
 
     def gain(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> np.ndarray:
-        """Feedback gain ``K(x) = R^-1 B^T P``, P from eq. 16 at *x*: shape (n_states,) for one
-        input, (n_inputs, n_states) for several.
+        """Feedback gain ``K(x) = R^-1 B^T P``, P from eq. 16 at *x*: shape (n_inputs, n_states).
 
         With *data* (a run's workspace) the solve is warm-started and a failure
         falls back as the policy says; without it the gain is computed from
@@ -174,7 +165,7 @@ class SDRERegulator:
         nu = self.n_inputs
         q = np.diag(qd)
         r = self.r_matrix
-        r_inv = 1.0 / r if nu == 1 else np.diag(1.0 / np.diag(r))
+        r_inv = np.diag(1.0 / np.diag(r))
         origin = {}
 
         def initial():
@@ -190,10 +181,7 @@ class SDRERegulator:
         if how == "held" and data.gain is not None:
             return data.gain
         bb = origin["b"] if how == "initial" else b
-        if nu == 1:
-            k = (bb.T @ p).ravel() / float(self.weights.r)
-        else:
-            k = (bb.T @ p) / np.diag(r)[:, None]
+        k = (bb.T @ p) / np.diag(r)[:, None]
         if not np.all(np.isfinite(k)):  # cannot happen for a validated P; never let it through
             raise ParameterError(f"the SDRE gain is not finite at x = {x}")
         data.gain = k
@@ -218,38 +206,33 @@ class SDRERegulator:
     @property
     def about_equilibrium(self) -> bool:
         """Whether the law works about the model's static equilibrium (gravity: ``SYMMETRY = "none"``)."""
-        return self.model.symmetry == "none" and self.model.tracks_equilibrium
+        return self.model.symmetry == "none"
 
-    def equilibrium(self, x_ref: np.ndarray, data: RegulatorData | None = None) -> tuple[np.ndarray, float]:
-        """``(x_eq, u_eq)`` for the reference (``model.equilibrium(x_ref[0])``, cached in *data*)."""
+    def equilibrium(self, x_ref: np.ndarray, data: RegulatorData | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_eq, u_eq (NU,))`` for the reference (``model.equilibrium`` of its joint angles, cached in *data*)."""
         key = tuple(float(v) for v in x_ref)
         cache = data.equilibria if data is not None else {}
         if key not in cache:
-            x_eq, u_eq = self.model.equilibrium(key[0])
-            cache[key] = (np.asarray(x_eq, dtype=float), float(u_eq))
+            cache[key] = self.model.equilibrium(np.asarray(key)[list(self.model.layout.joint_states)])
         return cache[key]
 
     def torque(self, k: np.ndarray, x: np.ndarray, x_ref: np.ndarray,
-               data: RegulatorData | None = None) -> float | np.ndarray:
-        """The torque of the law with gain *k* (held or fresh): ``u = -k (x - x_ref)``, or about an
-        equilibrium ``u = u_eq - k (x - x_eq)`` (N m); a float for one input, (n_inputs,) for several."""
-        if self.layout.multi:
-            u = -(np.asarray(k, dtype=float) @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
-            if not np.all(np.isfinite(u)):
-                raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
-            return u
+               data: RegulatorData | None = None) -> np.ndarray:
+        """The torques of the law with gain *k* (NU, NS) (held or fresh): ``u = -k (x - x_ref)``, or about an
+        equilibrium ``u = u_eq - k (x - x_eq)`` (N m), (NU,)."""
+        k = np.asarray(k, dtype=float)
         if self.about_equilibrium:
             x_eq, u_eq = self.equilibrium(finite_vector(x_ref, self.model.n_states, "the reference x_ref"), data)
-            u = u_eq - float(k @ (np.asarray(x, dtype=float) - x_eq))
+            u = u_eq - k @ (np.asarray(x, dtype=float) - x_eq)
         else:
-            u = -float(k @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
-        if not np.isfinite(u):
+            u = -(k @ (np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)))
+        if not np.all(np.isfinite(u)):
             raise ParameterError(f"the SDRE torque is not finite at x = {x} (state too large for the model)")
         return u
 
-    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> float | np.ndarray:
-        """Hub torque ``u = -K(x)(x - x_ref)`` (N m), eq. 15; about an equilibrium
-        ``u = u_eq - K(x)(x - x_eq)``; (n_inputs,) joint torques for several inputs."""
+    def control(self, x: np.ndarray, x_ref: np.ndarray, data: RegulatorData | None = None) -> np.ndarray:
+        """Joint torques ``u = -K(x)(x - x_ref)`` (N m, (NU,)), eq. 15; about an equilibrium
+        ``u = u_eq - K(x)(x - x_eq)``."""
         if data is None:
             data = self.new_data(warm_start=False)
         return self.torque(self.gain(x, x_ref, data), x, x_ref, data)

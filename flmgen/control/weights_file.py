@@ -1,12 +1,12 @@
 """SDRE weights ``Q(z) = diag(q0 + q2 z^2)`` and ``R`` from a TOML file and command-line overrides.
 
-The defaults are the paper's Section 6.1 (:func:`flmgen.control.sdre.paper_weights`):
+The defaults are the paper's Section 6.1 (:func:`flmgen.control.design.paper_weights`):
 ``q0 = 1`` for every state, ``q2 = 10`` for the angles and rates, ``100`` for
 the modal displacements, ``R = 2``, evaluated on the tracking error. A file
 (``flmgen simulate --weights FILE``) overrides any of them::
 
     [weights]
-    r = 0.5                      # R, 1/(N m)^2, > 0 (a chain: a list, one per joint torque, R = diag(r))
+    r = 0.5                      # R, 1/(N m)^2, > 0 (or a list, one per joint torque: R = diag(r))
     on = "error"                 # or "state": what z is
     q0 = [1, 1, 1, 1, 1, 1]      # one value per state, in the model's state order, > 0
     q2 = {delta1 = 400.0}        # or per state by name (the others keep their default), >= 0
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.control.design import WEIGHT_ON, Weights, paper_weights
+from flmgen.control.design import WEIGHT_ON, Weights
 from flmgen.errors import ParameterError
 
 KEYS = ("r", "on", "q0", "q2")
@@ -60,8 +60,7 @@ def _vector(value, default: np.ndarray, names: Sequence[str], where: str, positi
     raise ParameterError(f"{where} must be a list of {len(names)} numbers or a table of state = value, got {value!r}")
 
 
-def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights | None = None,
-                         source: str = "weights") -> Weights:
+def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights, source: str = "weights") -> Weights:
     """:class:`flmgen.control.sdre.Weights` from a mapping with any of the keys ``r, on, q0, q2``.
 
     Parameters
@@ -70,8 +69,8 @@ def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights
         ``{"r": float, "on": "error" | "state", "q0": list | {state: value}, "q2": ...}``.
     state_names : sequence of str, length n_states
         The model's state names (order of the lists, names of the tables).
-    base : Weights, optional
-        What the missing keys keep (default: Section 6.1, :func:`flmgen.control.sdre.paper_weights`).
+    base : Weights
+        What the missing keys keep (e.g. Section 6.1's, :func:`flmgen.control.design.paper_weights`).
     source : str
         Prefix of the error messages (e.g. ``"weights.toml: [weights]"``).
 
@@ -81,14 +80,12 @@ def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights
         An unknown key or a value that is not valid, named in the message.
     """
     names = tuple(state_names)
-    if base is None:
-        base = paper_weights((len(names) - 2) // 2)
     if len(base.base) != len(names):
         raise ParameterError(f"{source}: the weights have {len(base.base)} states, the model {len(names)}")
     unknown = sorted(set(doc) - set(KEYS))
     if unknown:
         raise ParameterError(f"{source}: unknown key(s) {', '.join(unknown)}; use {', '.join(KEYS)}")
-    if "r" in doc and isinstance(doc["r"], (list, tuple)):  # one R per joint torque (a chain): R = diag(r)
+    if "r" in doc and isinstance(doc["r"], (list, tuple)):  # one R per joint torque: R = diag(r)
         if not doc["r"]:
             raise ParameterError(f"{source}.r must be a number or a non-empty list (one per input)")
         r = tuple(_number(v, f"{source}.r[{i}]", positive=True) for i, v in enumerate(doc["r"]))
@@ -104,7 +101,7 @@ def weights_from_mapping(doc: Mapping, state_names: Sequence[str], base: Weights
     return Weights(base=q0, gain=q2, r=r, on=on)
 
 
-def load_weights(path: str | Path, state_names: Sequence[str], base: Weights | None = None) -> Weights:
+def load_weights(path: str | Path, state_names: Sequence[str], base: Weights) -> Weights:
     """Read the ``[weights]`` table of the TOML file *path* (see the module docstring).
 
     Raises

@@ -3,8 +3,10 @@
  * thin driver around a generated model's embedded steps: it contains no
  * controller or filter arithmetic of its own.
  *
- * Compile with -DFL_PREFIX=NAME (and FL_UPREFIX, FL_MODEL_H, FL_SDRE_H) together with the model's NAME.c and
- * NAME_sdre.c (the include path pointing at the model folder). Per sample
+ * Compile with -DFL_PREFIX=NAME (and FL_UPREFIX, FL_MODEL_H, FL_SDRE_H) and -DFL_NU=NU (the model's
+ * inputs) together with the model's NAME.c and NAME_sdre.c (the include path pointing at the model
+ * folder). The model's f and filter steps take the torques as u[NU]; they are called as (NAME_f)(...),
+ * which a function-like macro of a build does not expand (flmgen/csrc/scalar_input.h). Per sample
  * k = 0..n_steps (same order as flmgen.sim.loops.run_sampled):
  *   y_k = x_k[idx] + sensor noise;
  *   u_k = NAME_sdre_control(xhat_k) every gain_every samples, else
@@ -19,16 +21,15 @@
  * the caller's (initialised, optionally with a retry hook), so the counters
  * are read from them afterwards. C99, no malloc.
  *
- * Several inputs: compile with -DFL_NU=NU (default 1) for a model whose f and steps take
- * u[NU] (a chain): the torque, its saturation, the torque noise (NU values per step,
- * after the sensor values) and the records (n_rec*NU) are per joint; the envelope
- * checks every joint angle (cfg->joints) and every modal displacement (cfg->modes).
+ * The torque, its saturation, the torque noise (NU values per step, after the sensor values) and the
+ * records (n_rec*NU) are per joint; the envelope checks every joint angle (cfg->joints) and every
+ * modal displacement (cfg->modes).
  */
 #include <math.h>
 #include <stddef.h>
 
-#if !defined(FL_PREFIX) || !defined(FL_UPREFIX) || !defined(FL_MODEL_H) || !defined(FL_SDRE_H)
-#error "compile with -DFL_PREFIX=name -DFL_UPREFIX=NAME -DFL_MODEL_H='\"name.h\"' -DFL_SDRE_H='\"name_sdre.h\"'"
+#if !defined(FL_PREFIX) || !defined(FL_UPREFIX) || !defined(FL_MODEL_H) || !defined(FL_SDRE_H) || !defined(FL_NU)
+#error "compile with -DFL_PREFIX=name -DFL_UPREFIX=NAME -DFL_MODEL_H='\"name.h\"' -DFL_SDRE_H='\"name_sdre.h\"' -DFL_NU=NU"
 #endif
 #define FL_CAT_(a, b) a##b
 #define FL_CAT(a, b) FL_CAT_(a, b)
@@ -39,26 +40,17 @@
 #include FL_SDRE_H
 
 #define NS FL(_SDRE_NS)
-#ifndef FL_NU
-#define FL_NU 1
-#endif
-/* the torque as the model functions and filter steps take it: a double for one input, u[NU] else */
-#if FL_NU == 1
-#define FL_U(u) ((u)[0])
-#else
-#define FL_U(u) (u)
-#endif
 
 /* A parametric model (-DFL_PARAMETRIC): the plant runs on the constants the controller step built
  * from its config's parameters (sws->consts, rebuilt whenever sc->params change). */
 #ifdef FL_PARAMETRIC
 typedef const FL(_consts) *fl_mc;
 #define FL_MC(sws) (&(sws)->consts)
-#define FL_F(mc, x, u, o) FL(_f)((mc), (x), (u), (o))
+#define FL_F(mc, x, u, o) (FL(_f))((mc), (x), (u), (o))
 #else
 typedef const void *fl_mc;
 #define FL_MC(sws) NULL
-#define FL_F(mc, x, u, o) ((void)(mc), FL(_f)((x), (u), (o)))
+#define FL_F(mc, x, u, o) ((void)(mc), (FL(_f))((x), (u), (o)))
 #endif
 
 typedef struct fl_config {
@@ -111,22 +103,22 @@ static int fl_plant_rk4(fl_mc mc, double *x, const double *u, double h, double *
 {
     double k1[NS], k2[NS], k3[NS], k4[NS], t[NS];
     int i, st;
-    st = FL_F(mc, x, FL_U(u), k1);
+    st = FL_F(mc, x, u, k1);
     if (st != FLU(_MODEL_OK)) {
         for (i = 0; i < NS; ++i) bad[i] = x[i];
         *at = 0.0;
         return st;
     }
     for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k1[i];
-    st = FL_F(mc, t, FL_U(u), k2);
+    st = FL_F(mc, t, u, k2);
     *at = 0.5 * h;
     if (st == FLU(_MODEL_OK)) {
         for (i = 0; i < NS; ++i) t[i] = x[i] + 0.5 * h * k2[i];
-        st = FL_F(mc, t, FL_U(u), k3);
+        st = FL_F(mc, t, u, k3);
     }
     if (st == FLU(_MODEL_OK)) {
         for (i = 0; i < NS; ++i) t[i] = x[i] + h * k3[i];
-        st = FL_F(mc, t, FL_U(u), k4);
+        st = FL_F(mc, t, u, k4);
         *at = h;
     }
     if (st != FLU(_MODEL_OK)) {
@@ -180,8 +172,8 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
             for (j = 0; j < FL_NU; ++j) u[j] = u[j] > c->u_max ? c->u_max : (u[j] < -c->u_max ? -c->u_max : u[j]);
         /* the filter gain of this sample (also at the last sample, as the Python loop computes it) */
         if (c->has_filter) {
-            status = due ? FL(_kf_step)(kc, xh, FL_U(u), y, h, kws, xn)
-                         : FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
+            status = due ? (FL(_kf_step))(kc, xh, u, y, h, kws, xn)
+                         : (FL(_kf_propagate))(kc, xh, u, y, h, kws, xn);
             if (!fl_gain_applied(status)) return fl_stop(out, 4, status, k * c->dt, xh);
         }
         if (k % c->rec_every == 0) {
@@ -208,7 +200,7 @@ int fl_run(const fl_config *c, const FL(_sdre_config) *sc, const FL(_kf_config) 
             }
             if (status != FLU(_MODEL_OK)) return fl_stop(out, 1, 0, (k + 1) * c->dt, bad); /* a non-finite stage */
             if (c->has_filter && s > 0) {
-                status = FL(_kf_propagate)(kc, xh, FL_U(u), y, h, kws, xn);
+                status = (FL(_kf_propagate))(kc, xh, u, y, h, kws, xn);
                 if (!fl_gain_applied(status)) return fl_stop(out, 4, status, t0, xh);
             }
             if (c->has_filter)

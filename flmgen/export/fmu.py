@@ -4,34 +4,37 @@ Two kinds of archive, both built with the local C compiler from the model's
 generated C and written atomically (temporary file in the output folder, then
 :func:`os.replace`):
 
+Every model exports, whatever its number of links: NU inputs and NL outputs of each kind.
+
 ``NAME.fmu`` (:func:`export_fmu` with ``controller=False``)
     Model Exchange and Co-Simulation in one archive, model identifier ``NAME``.
     Continuous states ``x`` (names and units of ``STATE_NAMES`` /
-    ``STATE_UNITS``; ``theta`` and every ``delta_i`` are also outputs,
+    ``STATE_UNITS``; the joint angles and every modal displacement are also outputs,
     the rates are locals; start 0, settable before initialisation),
-    derivatives ``der(<state>)`` from ``NAME_f``, input ``tau`` (hub torque,
-    N m), outputs ``y`` (``NAME_output``, rad) and ``tip_deflection``
-    (``NAME_tip_deflection``, m), the model's parameters as
+    derivatives ``der(<state>)`` from ``NAME_f``, inputs named by ``INPUT_NAMES`` (the joint torques,
+    N m: ``tau`` for one link), outputs the ``y`` and ``tip_deflection`` rows of ``OUTPUT_NAMES`` (``y`` and
+    ``tip_deflection`` for one link, ``y1..``, ``tip_deflection1..`` for several; ``NAME_output``, rad,
+    and ``NAME_tip_deflection``, m), the model's parameters as
     ``params.<name>`` (causality local, variability constant: documentation,
     the generated code has them built in). ``ModelStructure`` lists every
     output, derivative and initial unknown with its dependencies (the
-    sparsity of ``NAME_jacobian`` sampled at random states; outputs from the
-    gradients of ``model.json``'s output expressions). Directional derivatives
-    come from ``NAME_jacobian`` (derivatives) and the exact, constant output
-    gradients (``y`` and ``tip_deflection`` are linear in ``x``, which is
-    checked with sympy at export). Co-Simulation integrates by classical RK4
-    inside ``fmi2DoStep`` with the input held, internal step at most
+    sparsity of ``NAME_jacobian`` sampled at random states; outputs from their
+    gradients). Directional derivatives come from ``NAME_jacobian`` (derivatives) and the exact,
+    constant output gradients, the rows of the model's ``linearize`` C (the outputs are linear in
+    ``x``, which is checked at export: the rows are the same at other states). Co-Simulation integrates
+    by classical RK4 inside ``fmi2DoStep`` with the inputs held, internal step at most
     :data:`CS_STEP` s (each communication step split into equal steps).
-    Continuous-state nominals: 1 for ``theta`` and its rate, ``length/100``
-    for the modal coordinates and their rates (CVode's absolute tolerance is
+    Continuous-state nominals: 1 for the joint angles and rates, ``L_i/100``
+    for the modal coordinates of link i and their rates (CVode's absolute tolerance is
     relative tolerance times nominal).
 
 ``NAME_closed_loop.fmu`` (``controller=True``)
-    Co-Simulation only, model identifier ``NAME_closed_loop``. Input
-    ``theta_ref`` (rad, start :data:`REFERENCE`), outputs ``u`` (hub torque of
-    the current sample, N m), ``theta``, ``y``, ``tip_deflection``, every
-    ``delta_i``. Inside, per control period ``1/control_rate``: ``u =
-    NAME_sdre_control(NAME_sdre_config_paper(), x or xhat, [theta_ref, 0, ...])``;
+    Co-Simulation only, model identifier ``NAME_closed_loop``. Inputs
+    ``<joint>_ref`` (``theta_ref`` for one link; rad, start :data:`REFERENCE`), outputs the torques of
+    the current sample (N m; named as the CSV columns, ``u`` or ``u1..uNU``), the joint angles, the
+    ``y`` and ``tip_deflection`` outputs and every modal displacement. Inside, per control period
+    ``1/control_rate``: ``u = NAME_sdre_control(NAME_sdre_config_paper(), x or xhat, x_ref)`` (the
+    joint references in ``x_ref``, the rest 0);
     with ``filter`` ("hub" or "full") the estimate advances by
     ``NAME_kf_step(NAME_kf_config_paper(full), xhat, u, H x, dt)`` (noise-free
     measurements, estimate starting at 0); the plant by one RK4 step of ``dt``
@@ -55,7 +58,7 @@ message naming the time and the state through the FMU's logger. ``fmi2DoStep`` a
 the rounding of the master's time) is ``fmi2Error`` too, as FMI 2.0 requires.
 
 Both carry ``sources/`` (the wrapper ``IDENT_fmi2.c``, rendered from
-``templates/fmu_model.c.j2``, the model's C files, and the FMI 2.0 headers
+``templates/fmu/model.c.j2``, the model's C files, and the FMI 2.0 headers
 copied from the installed fmpy package, the standard's own BSD-licensed
 files) so an importer can rebuild the binary, and ``binaries/<platform>/IDENT.so``.
 ``modelDescription.xml`` is built with :mod:`xml.etree` in a fixed order, no
@@ -81,7 +84,9 @@ import numpy as np
 
 import flmgen
 from flmgen.errors import ModelError, ParameterError
-from flmgen.model.cbuild import _LIB_SUFFIX
+from flmgen.model.cbuild import _LIB_SUFFIX, build_shared
+from flmgen.model.loader import load_model
+from flmgen.model.scalar_input import c_build
 from flmgen.templates import render
 
 #: largest internal RK4 step of the Co-Simulation interface of the model FMU, s
@@ -134,42 +139,57 @@ def _platform() -> str:
     raise ModelError(f"no FMI 2.0 platform name for {sys.platform} ({mach})")
 
 
-def _output_gradients(meta: dict) -> tuple[list[float], list[float]]:
-    """Exact gradients of model.json's ``output`` and ``tip_deflection`` expressions w.r.t. x."""
-    import sympy as sp
+def output_rows(model) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The names of the ``y`` and the ``tip_deflection`` rows of ``OUTPUT_NAMES`` (NL each): ``OUTPUT_NAMES``
+    lists the joint angles, the outputs y, the tip deflections (one per link each), then tip_x, tip_y."""
+    nl, names = model.n_links, model.output_names
+    return tuple(names[nl:2 * nl]), tuple(names[2 * nl:3 * nl])
 
-    names = list(meta["state_names"])
-    syms = {n: sp.Symbol(n) for n in names}
-    consts = {sp.Symbol(k): sp.Float(v, 17) for k, v in meta.get("constants", {}).items()}
-    out = []
-    for key in ("output", "tip_deflection"):
-        text = meta.get("expressions", {}).get(key)
-        if text is None:
-            raise ModelError(f"model.json has no {key!r} expression; regenerate the model with flmgen derive")
-        expr = sp.sympify(text, locals={**{str(k): k for k in consts}, **syms})
-        grad = []
-        for n in names:
-            d = sp.diff(expr, syms[n]).subs(consts)
-            if not d.is_number:
-                raise ModelError(f"the model's {key} is not linear in the state ({n}); the FMU export needs a linear one")
-            grad.append(float(d))
-        out.append(grad)
-    return out[0], out[1]
+
+def _output_gradients(model) -> tuple[np.ndarray, np.ndarray]:
+    """Exact gradients (NL, NS) of the outputs y and the tip deflections w.r.t. x: their rows of the model's
+    ``linearize`` C at the origin, which must equal those at other states (the outputs are linear).
+
+    Raises
+    ------
+    ModelError
+        When a row differs at another state (an output that is not linear in the state).
+    """
+    ns, nl = model.n_states, model.n_links
+    c0 = np.asarray(model.linearize().C, dtype=float)[nl:3 * nl]
+    rng = np.random.default_rng(12345)
+    for _ in range(2):  # states of the size of the nominals (within the small-deflection range)
+        x = rng.uniform(-1.0, 1.0, ns) * np.array(_nominals(model))
+        c = np.asarray(model.linearize(x).C, dtype=float)[nl:3 * nl]
+        bad = np.flatnonzero(np.any(c != c0, axis=1))
+        if bad.size:
+            raise ModelError(f"the model's output {model.output_names[nl + bad[0]]} is not linear in the state; "
+                             "the FMU export needs linear outputs")
+    return c0[:nl], c0[nl:]
 
 
 def _sparsity(model) -> tuple[np.ndarray, np.ndarray]:
-    """Structural non-zeros of df/dx (NS, NS) and df/du (NS,), from the Jacobian at random states."""
+    """Structural non-zeros of df/dx (NS, NS) and df/du (NS, NU), from the Jacobian at random states."""
     ns = model.n_states
     rng = random.Random(12345)
     sa = np.zeros((ns, ns), dtype=bool)
-    sb = np.zeros(ns, dtype=bool)
-    length = float(model.params.get("length", 1.0))
+    sb = np.zeros((ns, model.n_inputs), dtype=bool)
+    scale = _nominals(model)
     for _ in range(4):
-        x = np.array([rng.uniform(-1.0, 1.0) * (1.0 if i < 2 else 0.01 * length) for i in range(ns)])
-        a, b = model.jacobian(x, rng.uniform(-1.0, 1.0))
+        x = np.array([rng.uniform(-1.0, 1.0) * scale[i] for i in range(ns)])
+        a, b = model.jacobian(x, np.array([rng.uniform(-1.0, 1.0) for _ in range(model.n_inputs)]))
         sa |= np.asarray(a) != 0.0
-        sb |= np.asarray(b).reshape(ns) != 0.0
+        sb |= np.asarray(b).reshape(ns, -1) != 0.0
     return sa, sb
+
+
+def _nominals(model) -> list[float]:
+    """Nominal of each state: 1 for the joint angles and rates, ``L_i / 100`` for the modes of link i and their rates."""
+    lay = model.layout
+    out = [1.0] * model.n_states
+    for i in lay.mode_states:
+        out[i] = out[i + 1] = lay.link_lengths[lay.link_of_mode(i)] / 100.0
+    return out
 
 
 def _unit_definitions(root: ET.Element, units: list[str]) -> None:
@@ -260,12 +280,15 @@ def _guid(source_hash: str, ident: str, options: str) -> str:
 
 def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: str | None, rate: float,
               sources: list[str], vr: dict, params: list[tuple[str, float, str]], dy, dtip) -> bytes:
-    names = list(meta["state_names"])
+    lay = model.layout
+    names = list(lay.state_names)
     units = [meta["state_units"][n] for n in names]
-    ns = len(names)
-    is_pos = [i == 0 or (i >= 2 and i % 2 == 0) for i in range(ns)]  # theta, delta_i
+    ns, nu, nl = len(names), lay.n_inputs, lay.n_links
+    is_pos = [i in lay.joint_states or i in lay.mode_states for i in range(ns)]  # joint angles, deltas
+    y_names, tip_names = output_rows(model)
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=ident, guid=guid,
-                      description=(f"flmgen model {model.name} ({model.n_modes} modes, {model.mode_family} shapes)"
+                      description=(f"flmgen model {model.name} ({nl} link(s), {model.n_modes} modes, "
+                                   f"{model.mode_family} shapes)"
                                    + (f": SDRE closed loop at {rate:g} Hz" + (f" with the {filt} SDRE Kalman filter"
                                                                              if filt else "") if controller else
                                       f"; Co-Simulation by RK4 with internal step <= {CS_STEP:g} s")),
@@ -307,51 +330,52 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
     deriv_idx = []
     out_items: list[tuple[int, list[int]]] = []
     init_items: list[tuple[int, list[int]]] = []
+
+    def outputs() -> tuple[list[int], list[int]]:
+        ys = [v.add(n, vr["y"] + k, "output", "continuous", f"output {n} = alpha_{k + 1} + v_{k + 1}(L)/L (rad), "
+                    "paper eq. (9)", initial="calculated", unit="rad") for k, n in enumerate(y_names)]
+        tips = [v.add(n, vr["tip"] + k, "output", "continuous", f"tip deflection v_{k + 1}(L) of link {k + 1} (m)",
+                      initial="calculated", unit="m") for k, n in enumerate(tip_names)]
+        return ys, tips
+
     if controller:
         if filt:
             for i, (n, u) in enumerate(zip(names, units)):
                 v.add(f"{n}_hat", vr["xhat0"] + i, "local", "continuous", f"SDRE Kalman estimate of {n} ({u})",
                       initial="calculated", unit=u or None)
-        ref = v.add("theta_ref", vr["ref"], "input", "continuous", "reference hub angle (rad)", unit="rad",
-                    start=_fmt(REFERENCE))
-        ui = v.add("u", vr["u"], "output", "continuous", "hub torque of the current sample (N m), SDRE step",
-                   initial="calculated", unit="N m")
-        yi = v.add("y", vr["y"], "output", "continuous", "output y = theta + v(L)/L (rad), paper eq. (9)",
-                   initial="calculated", unit="rad")
-        ti = v.add("tip_deflection", vr["tip"], "output", "continuous", "tip deflection v(L) (m)",
-                   initial="calculated", unit="m")
+        refs = [v.add(f"{n}_ref", vr["ref"] + j, "input", "continuous", f"reference of the joint angle {n} (rad)",
+                      unit="rad", start=_fmt(REFERENCE)) for j, n in enumerate(lay.joint_names)]
+        us = [v.add(n, vr["u"] + j, "output", "continuous", f"torque {lay.input_names[j]} of the current sample "
+                    "(N m), SDRE step", initial="calculated", unit="N m") for j, n in enumerate(lay.torque_columns)]
+        ys, tips = outputs()
         v.add("control_rate", vr["rate"], "local", "constant", "control rate of the embedded SDRE step (Hz)",
               initial="exact", unit="Hz", start=_fmt(rate))
         v.add("sdre_status", vr["status"], "local", "discrete", "status of the last embedded step (NAME_sdre.h)",
               kind="Integer", initial="calculated")
-        for idx in [state_idx[i] for i in range(ns) if is_pos[i]] + [yi, ti]:
+        for idx in [state_idx[i] for i in range(ns) if is_pos[i]] + ys + tips:
             out_items.append((idx, []))
-        out_items.insert(0, (ui, [ref]))
+        out_items += [(ui, list(refs)) for ui in us]
         out_items.sort()
-        init_items = [(ui, [ref] + [state_idx[i] for i in range(ns)]), (yi, list(state_idx)),
-                      (ti, list(state_idx))]
+        init_items = ([(ui, list(refs) + list(state_idx)) for ui in us]
+                      + [(oi, list(state_idx)) for oi in ys + tips])
     else:
         for i, (n, u) in enumerate(zip(names, units)):
             du = _der_unit(u) or None
             deriv_idx.append(v.add(f"der({n})", vr["dx0"] + i, "local", "continuous", f"time derivative of {n}",
                                    initial="calculated", unit=du, derivative=str(state_idx[i])))
-        tau = v.add(meta.get("input", {}).get("name", "tau"), vr["tau"], "input", "continuous",
-                    "hub torque (N m)", unit="N m", start="0.0")
-        yi = v.add("y", vr["y"], "output", "continuous", "output y = theta + v(L)/L (rad), paper eq. (9)",
-                   initial="calculated", unit="rad")
-        ti = v.add("tip_deflection", vr["tip"], "output", "continuous", "tip deflection v(L) (m)",
-                   initial="calculated", unit="m")
+        taus = [v.add(n, vr["tau"] + j, "input", "continuous", f"torque of joint {j + 1} (N m)", unit="N m",
+                      start="0.0") for j, n in enumerate(lay.input_names)]
+        ys, tips = outputs()
         sa, sb = _sparsity(model)
         for i in range(ns):
             if is_pos[i]:
                 out_items.append((state_idx[i], [state_idx[i]]))
-        out_items.append((yi, [state_idx[j] for j in range(ns) if dy[j] != 0.0]))
-        out_items.append((ti, [state_idx[j] for j in range(ns) if dtip[j] != 0.0]))
-        out_items.sort()
-        der_items = [(deriv_idx[i], [state_idx[j] for j in range(ns) if sa[i, j]] + ([tau] if sb[i] else []))
-                     for i in range(ns)]
-        init_items = sorted(der_items + [(yi, out_items[[o[0] for o in out_items].index(yi)][1]),
-                                         (ti, out_items[[o[0] for o in out_items].index(ti)][1])])
+        gradient_deps = [(oi, [state_idx[j] for j in range(ns) if row[j] != 0.0])
+                         for oi, row in zip(ys + tips, [*dy, *dtip])]
+        out_items = sorted(out_items + gradient_deps)
+        der_items = [(deriv_idx[i], [state_idx[j] for j in range(ns) if sa[i, j]]
+                      + [taus[j] for j in range(nu) if sb[i, j]]) for i in range(ns)]
+        init_items = sorted(der_items + gradient_deps)
     for k, (pname, pval, punit) in enumerate(params):
         v.add(f"params.{pname}", vr["par0"] + k, "local", "constant",
               f"model parameter {pname} ({punit or '-'}); documentation: built into the generated code",
@@ -385,8 +409,8 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     control_rate : float
         Control rate of the closed loop, Hz (``controller`` only).
     filter : {None, "hub", "full"}
-        Close the loop on the SDRE Kalman estimate from the hub angle or from the
-        hub angle and every delta_i (``controller`` only).
+        Close the loop on the SDRE Kalman estimate from the joint angles or from the
+        joint angles and every modal displacement (``controller`` only).
 
     Raises
     ------
@@ -398,9 +422,6 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
         No C compiler, or the build failed.
     """
     import json
-
-    from flmgen.model.cbuild import build_shared
-    from flmgen.model.loader import load_model
 
     if filter not in FILTERS:
         raise ParameterError(f"filter must be hub or full, got {filter!r}")
@@ -423,34 +444,35 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     if not model.has_jacobian:
         raise ModelError(f"model {name!r} has no jacobian(); regenerate it with this flmgen (flmgen derive --force)")
     meta = json.loads((folder / "model.json").read_text())
-    if meta.get("kind") == "chain":
-        raise ParameterError(f"model {name!r} is a chain of {meta.get('n_links')} links: export-fmu takes single-link "
-                             "models for now (use the chain's C module, NAME.h / NAME.c, directly)")
     if "parametric" in meta:
         raise ParameterError(f"model {name!r} is parametric (flmgen derive --parametric): an FMU has its "
                              "parameters built in; export a model derived at fixed parameters")
     headers = fmi_headers_dir()
     ident = f"{name}_closed_loop" if controller else name
-    ns = model.n_states
-    dy, dtip = _output_gradients(meta)
+    ns, nu, nl = model.n_states, model.n_inputs, model.n_links
+    dy, dtip = _output_gradients(model)
     params = _documented_params(meta)
     if controller:
-        vr = {"x0": 0, "xhat0": ns, "ref": 2 * ns, "u": 2 * ns + 1, "y": 2 * ns + 2, "tip": 2 * ns + 3,
-              "rate": 2 * ns + 4, "par0": 2 * ns + 5, "status": 0}
+        vr = {"x0": 0, "xhat0": ns, "ref": 2 * ns, "u": 2 * ns + nu, "y": 2 * ns + 2 * nu, "tip": 2 * ns + 2 * nu + nl,
+              "rate": 2 * ns + 2 * nu + 2 * nl, "par0": 2 * ns + 2 * nu + 2 * nl + 1, "status": 0}
     else:
-        vr = {"x0": 0, "dx0": ns, "tau": 2 * ns, "y": 2 * ns + 1, "tip": 2 * ns + 2, "par0": 2 * ns + 3}
-    length = float(model.params.get("length", 1.0))
-    nominals = [1.0 if i < 2 else length / 100.0 for i in range(ns)]
+        vr = {"x0": 0, "dx0": ns, "tau": 2 * ns, "y": 2 * ns + nu, "tip": 2 * ns + nu + nl,
+              "par0": 2 * ns + nu + 2 * nl}
     model_sources = [f"{name}.c"] + ([f"{name}_sdre.c"] if controller else [])
     options = f"controller={controller},rate={control_rate!r},filter={filter}"
     guid = _guid(model.source_hash, ident, options)
+    build_sources, build_flags, build_include = c_build(folder, name, [f"{ident}_fmi2.c", *model_sources],
+                                                        ("-std=c99", "-O2", "-fvisibility=default"), [],
+                                                        functions=True, with_step=controller)
+    extra = [Path(src) for src in build_sources[len(model_sources) + 1:]]  # the adapter's shim, shipped too
     ctx = {"ident": ident, "name": name, "uname": name.upper(), "version": flmgen.__version__,
-           "source_hash": model.source_hash, "controller": controller, "filter": filter, "ns": ns,
-           "state_names": list(meta["state_names"]), "guid": guid, "vr": vr, "params": [p[1] for p in params],
-           "dy": dy, "dtip": dtip, "nominals": nominals, "cs_step": CS_STEP, "control_dt": 1.0 / control_rate,
-           "ref_start": REFERENCE, "compile_sources": model_sources}
+           "source_hash": model.source_hash, "controller": controller, "filter": filter, "ns": ns, "nu": nu,
+           "nl": nl, "state_names": list(model.state_names), "joint_states": list(model.layout.joint_states),
+           "guid": guid, "vr": vr, "params": [p[1] for p in params], "dy": dy.tolist(), "dtip": dtip.tolist(),
+           "nominals": _nominals(model), "cs_step": CS_STEP, "control_dt": 1.0 / control_rate,
+           "ref_start": REFERENCE, "compile_sources": model_sources + [p.name for p in extra]}
     wrapper = _render(ctx)
-    sources = [f"{ident}_fmi2.c"] + model_sources
+    sources = [f"{ident}_fmi2.c"] + model_sources + [p.name for p in extra]
     xml = _describe(model, meta, ident, guid, controller, filter, control_rate, sources, vr, params, dy, dtip)
 
     out = Path(out_dir)
@@ -463,10 +485,14 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
         copies = [f for f in needed if f != "model.json"]
         for f in copies:
             shutil.copyfile(folder / f, stage / f)
+        for src in extra:
+            for part in (src, src.with_suffix(".h")):
+                shutil.copyfile(part, stage / part.name)
+                copies.append(part.name)
         for h in FMI_HEADERS:
             shutil.copyfile(headers / h, stage / h)
-        so = build_shared([stage / s for s in sources], ident, include_dirs=[stage], directory=Path(tmp),
-                          flags=("-std=c99", "-O2", "-fvisibility=default"),
+        so = build_shared([stage / s for s in sources], ident, include_dirs=[stage, *build_include],
+                          directory=Path(tmp), flags=build_flags,
                           symbols=("fmi2Instantiate", "fmi2DoStep", "fmi2GetReal"))
         members = [("modelDescription.xml", xml)]
         members += [(f"sources/{f}", (stage / f).read_bytes()) for f in sorted(copies + [f"{ident}_fmi2.c", *FMI_HEADERS])]

@@ -1,22 +1,15 @@
 """The generated dynamics in other tools: python-control state-space models.
 
-``statespace(model, x0=None, u0=0.0, outputs=...)`` linearises a model
+``statespace(model, x0=None, u0=None, outputs=None)`` linearises a model
 (:meth:`flmgen.model.loader.Model.linearize`, the emitted Jacobians) about a state and
 input and returns a ``control.StateSpace`` with named states (``STATE_NAMES``),
-the input ``tau`` and the requested outputs. python-control is an optional
-dependency (``pip install flmgen[control]``); it is imported only here.
+the inputs ``INPUT_NAMES`` (``tau``; ``tau1..tauN``, the joint torques, N m) and the requested outputs.
+python-control is an optional dependency (``pip install flmgen[control]``); it is imported only here.
 
-Outputs (all linear maps of the state, read off the model at unit states, so
-they are exact for the model's output functions, which are linear):
-
-``theta``          the hub angle (rad);
-``output``         the normalised tip output y = theta + v(L)/L (rad), paper eq. (9);
-``tip_deflection`` v(L) in the hub frame (m);
-``delta<i>``       every modal coordinate (m), e.g. ``delta1``.
-
-A chain of links (``N_LINKS > 1``) has its own rows, ``OUTPUT_NAMES`` of its module
-(``theta1..n``, ``y1..n``, ``tip_deflection1..n``, ``tip_x``, ``tip_y``; the default
-there), any of them or a state name; its inputs are ``INPUT_NAMES`` (``tau1..n``).
+Outputs: the rows of the model's ``linearize`` C, ``OUTPUT_NAMES`` (the default, every row: one link
+``theta, y, tip_deflection, tip_x, tip_y``; several ``theta1.., y1.., tip_deflection1.., tip_x,
+tip_y``; y_i = alpha_i + v_i(L_i)/L_i, rad, paper eq. (9), v_i(L_i) m, the tip position m), and any
+state by name (e.g. ``delta1``).
 """
 
 from __future__ import annotations
@@ -27,80 +20,54 @@ import numpy as np
 
 from flmgen.errors import FlmgenError, ParameterError
 
-DEFAULT_OUTPUTS = ("theta", "output", "tip_deflection")
-
-
-def _input_names(model) -> list[str]:
-    return list(getattr(model.module, "INPUT_NAMES", ("tau",)))
-
-
-def _default_outputs(model, outputs):
-    """The chain's own rows when the single-link default is asked of a chain."""
-    if outputs is None or (tuple(outputs) == DEFAULT_OUTPUTS and model.n_links > 1):
-        return tuple(model.output_names) if model.n_links > 1 else DEFAULT_OUTPUTS
-    return tuple(outputs)
-
 
 def _u0(model, u0) -> np.ndarray:
+    """*u0* as (NU,): None is zero torques, a number every joint's."""
     nu = model.n_inputs
     u = np.zeros(nu) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
-    if u.size == 1 and nu > 1:
+    if u.size == 1:
         u = np.full(nu, float(u[0]))
     if u.shape != (nu,) or not np.all(np.isfinite(u)):
-        raise ParameterError(f"u0 must be {nu} finite torque(s) ({', '.join(_input_names(model))}), got {u0!r}")
+        raise ParameterError(f"u0 must be {nu} finite torque(s) ({', '.join(model.input_names)}), got {u0!r}")
     return u
 
 
-def output_matrix(model, outputs: Sequence[str] = DEFAULT_OUTPUTS) -> np.ndarray:
-    """``C`` (len(outputs), n_states) of the named outputs (see the module docstring)."""
-    ns = model.n_states
-    names = list(model.state_names)
-    eye = np.eye(ns)
-    rows = []
-    own = list(getattr(model, "output_names", ()) or ())
-    lin_c = None
-    for name in outputs:
-        if model.n_links > 1 and name in own:  # a chain's own rows (linear maps, from its linearize)
-            if lin_c is None:
-                lin_c = np.asarray(model.linearize().C, dtype=float)
-            rows.append(lin_c[own.index(name)])
-        elif name == "output" and model.n_links == 1:
-            rows.append(np.asarray(model.output(eye), dtype=float).reshape(ns))
-        elif name == "tip_deflection" and model.n_links == 1:
-            rows.append(np.asarray(model.tip_deflection(eye), dtype=float).reshape(ns))
-        elif name in names:
-            rows.append(eye[names.index(name)])
-        else:
-            choices = ", ".join(own) if model.n_links > 1 else "output, tip_deflection"
-            raise ParameterError(f"unknown output {name!r}; use {choices} or a state name ({', '.join(names)})")
-    return np.array(rows).reshape(len(rows), ns)
-
-
-def linear_model(model, x0: np.ndarray | None = None, u0=0.0,
-                 outputs: Sequence[str] = DEFAULT_OUTPUTS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def linear_model(model, x0: np.ndarray | None = None, u0=None,
+                 outputs: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(A (ns, ns), B (ns, nu), C (p, ns), D (p, nu))`` of the model linearised at ``(x0, u0)``.
 
-    *u0*: the torque (one input) or ``N_INPUTS`` torques (a scalar is used for every joint)."""
+    *u0*: None (zero torques), a number (every joint's) or ``N_INPUTS`` torques; *outputs*: names of
+    ``OUTPUT_NAMES`` rows or states (None: every ``OUTPUT_NAMES`` row).
+
+    Raises
+    ------
+    ParameterError
+        An unknown output, or a non-finite or wrongly shaped linearisation point.
+    """
     if x0 is not None:
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (model.n_states,) or not np.all(np.isfinite(x0)):
             raise ParameterError(f"x0 must be a finite state of shape ({model.n_states},), got {x0!r}")
     u = _u0(model, u0)
-    outputs = _default_outputs(model, outputs)
-    lin = model.linearize(x0, float(u[0]) if model.n_inputs == 1 else u)
+    own, states = list(model.output_names), list(model.state_names)
+    outputs = tuple(own if outputs is None else outputs)
+    for name in outputs:
+        if name not in own and name not in states:
+            raise ParameterError(f"unknown output {name!r}; use {', '.join(own)} or a state name ({', '.join(states)})")
+    lin = model.linearize(x0, u)
     A = np.asarray(lin.A, dtype=float)
     B = np.asarray(lin.B, dtype=float).reshape(model.n_states, -1)
-    if tuple(outputs) == tuple(model.output_names):  # the module's own C, D (issue 12)
-        return A, B, np.asarray(lin.C, dtype=float), np.asarray(lin.D, dtype=float)
-    C = output_matrix(model, outputs)
-    return A, B, C, np.zeros((C.shape[0], B.shape[1]))
+    lc, ld, eye = np.asarray(lin.C, dtype=float), np.asarray(lin.D, dtype=float), np.eye(model.n_states)
+    C = np.array([lc[own.index(n)] if n in own else eye[states.index(n)] for n in outputs]).reshape(-1, model.n_states)
+    D = np.array([ld[own.index(n)] if n in own else np.zeros(B.shape[1]) for n in outputs]).reshape(-1, B.shape[1])
+    return A, B, C, D
 
 
-def statespace(model, x0: np.ndarray | None = None, u0=0.0, outputs: Sequence[str] = DEFAULT_OUTPUTS):
-    """A ``control.StateSpace`` of *model* linearised at ``(x0, u0)`` (default: the origin).
+def statespace(model, x0: np.ndarray | None = None, u0=None, outputs: Sequence[str] | None = None):
+    """A ``control.StateSpace`` of *model* linearised at ``(x0, u0)`` (default: the origin, zero torques).
 
-    States are named as ``model.state_names``, the inputs ``INPUT_NAMES`` (``tau``; a chain's
-    ``tau1..n``, N m) and the outputs as requested (a chain's default: its ``OUTPUT_NAMES``).
+    States are named as ``model.state_names``, the inputs ``INPUT_NAMES`` and the outputs as requested
+    (default ``OUTPUT_NAMES``; see the module docstring).
 
     Raises
     ------
@@ -114,7 +81,7 @@ def statespace(model, x0: np.ndarray | None = None, u0=0.0, outputs: Sequence[st
     except ImportError:
         raise FlmgenError("python-control is not installed: pip install 'flmgen[control]' "
                           "(or pip install control)") from None
-    outputs = _default_outputs(model, outputs)
     A, B, C, D = linear_model(model, x0, u0, outputs)
-    return control.ss(A, B, C, D, states=list(model.state_names), inputs=_input_names(model), outputs=list(outputs),
+    labels = list(model.output_names) if outputs is None else list(outputs)
+    return control.ss(A, B, C, D, states=list(model.state_names), inputs=list(model.input_names), outputs=labels,
                       name=model.name)

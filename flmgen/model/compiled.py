@@ -1,13 +1,15 @@
 """The compiled backend: a generated model's C source behind the NumPy module's interface.
 
-``flmgen.load_model(name, backend="c")`` compiles ``NAME.c`` (cached by a hash
-of the sources, flags and compiler, see :mod:`flmgen.model.cbuild`), loads it with
-ctypes and returns a module-like object: ``f``, ``sdc``, ``mass_matrix``,
-``output``, ``tip_deflection`` and ``energy`` run in C; the constants and the
-functions without a C version (``g``, ``stiffness``, ``coriolis_*``,
-``mode_shapes``, ``deflection``) are bound explicitly from the NumPy module
-beside it, as :mod:`flmgen.model.contract` lists them (no attribute forwarding).
-Batches (N_STATES, K) are looped in Python over the trailing axis.
+``flmgen.load_model(name, backend="c")`` compiles ``NAME.c`` (cached by a hash of the sources, flags
+and compiler, see :mod:`flmgen.model.cbuild`), loads it with ctypes and returns a
+:class:`CompiledModel`, a module-like object for every model: ``f``, ``g``, ``sdc``, ``jacobian``,
+``mass_matrix``, ``output``, ``tip_deflection``, ``tip_position``, ``energy`` and ``damping`` run in C
+(``u`` is ``const double u[NU]``, ``output`` and ``tip_deflection`` write NL values), and with gravity
+``equilibrium`` and ``sdc_about`` too; the constants and the functions without a C version
+(``stiffness``, ``coriolis_*``, ``mode_shapes``, ``deflection``, the output matrices of
+``linearize``) are bound explicitly from the NumPy module beside it, as
+:mod:`flmgen.model.contract` lists them (no attribute forwarding). Batches (N_STATES, K) are looped
+in Python over the trailing axis.
 
 The C functions that solve with M(q) return a status (``NAME_MODEL_*`` of ``NAME.h``):
 ``MASS_NOT_PD`` becomes :class:`flmgen.errors.ModelValidityError` naming the state (and the
@@ -20,6 +22,7 @@ arithmetic would (a non-finite state is not tested).
 from __future__ import annotations
 
 import ctypes
+import json
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +30,16 @@ import numpy as np
 
 from flmgen.errors import ModelError, ModelValidityError
 from flmgen.model.cbuild import build_shared
-from flmgen.model.contract import C_EXTRAS, CONSTANTS, GENERATED_EXTRAS, MASS_PIVOT_RTOL
+from flmgen.model.contract import CONSTANTS, MASS_PIVOT_RTOL
 from flmgen.model.numpy_import import import_numpy_module
+from flmgen.model.scalar_input import adapt_module, c_build
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-#: ``NAME_MODEL_*`` of a generated C model (flmgen.derive.emit.render.MODEL_STATUS)
+#: ``NAME_MODEL_*`` of a generated C model (the codes of flmgen.derive.emit.render.MODEL_STATUS)
 MODEL_OK, MODEL_MASS_NOT_PD, MODEL_NAN_INPUT, MODEL_NONFINITE_RESULT = 0, 1, 2, 3
+#: (code, name) of every ``NAME_MODEL_*`` status
+MODEL_STATUS = ((MODEL_OK, "OK"), (MODEL_MASS_NOT_PD, "MASS_NOT_PD"), (MODEL_NAN_INPUT, "NAN_INPUT"),
+                (MODEL_NONFINITE_RESULT, "NONFINITE_RESULT"))
 
 
 def mass_pivot_failure(M: np.ndarray, rtol: float = MASS_PIVOT_RTOL) -> tuple[int, float, float] | None:
@@ -126,63 +133,58 @@ def _ptr(a: np.ndarray):
     return a.ctypes.data_as(_DOUBLE_P)
 
 
-class CModule:
-    """Module-like wrapper over a compiled generated model.
+class CompiledModel:
+    """Module-like wrapper over a compiled generated model (any number of links and inputs).
 
     Parameters
     ----------
     folder : Path
-        Generated model folder holding NAME.c, NAME.h and NAME.py.
+        Generated model folder holding NAME.c, NAME.h, NAME.py and model.json.
     name : str
     numpy_module : module
-        The NumPy module of the same model (attributes not implemented in C).
+        The NumPy module of the same model (constants and the functions without a C version).
     """
+
+    #: bound from the NumPy module
+    _BOUND = ("stiffness", "coriolis_vector", "coriolis_matrix", "mode_shapes", "deflection", "Linearization",
+              "LINK_MODE_SHAPES", "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
+              "MASS_PIVOT_RTOL", "ModelValidityError")
+    #: the C functions that solve with M(q) and return a NAME_MODEL_* status
+    _SOLVING = ("f", "g", "sdc", "jacobian", "sdc_about")
 
     def __init__(self, folder: Path, name: str, numpy_module: Any):
         source = Path(folder) / f"{name}.c"
         if not source.is_file():
             raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
         self._np = numpy_module
-        # The contract's constants and the functions without a C version, bound explicitly.
-        for item in (*CONSTANTS, "g", "stiffness", "coriolis_vector", "coriolis_matrix", *GENERATED_EXTRAS):
-            if item in C_EXTRAS:
-                continue
+        for item in (*CONSTANTS, *self._BOUND):
             if hasattr(numpy_module, item):
                 setattr(self, item, getattr(numpy_module, item))
-        self.library_path = build_shared([source], name, symbols=(f"{name}_f", f"{name}_sdc", f"{name}_mass_matrix"))
-        lib = _parametric_defaults(ctypes.CDLL(str(self.library_path)), name, numpy_module)
-        ns, nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
-        self._ns, self._nq = ns, nq
-        self._cf = lib[f"{name}_f"]
-        self._cf.argtypes = [_DOUBLE_P, ctypes.c_double, _DOUBLE_P]
-        self._cf.restype = ctypes.c_int
-        self._csdc = lib[f"{name}_sdc"]
-        self._csdc.argtypes = [_DOUBLE_P, ctypes.c_double, _DOUBLE_P, _DOUBLE_P]
-        self._csdc.restype = ctypes.c_int
-        self._cmass = lib[f"{name}_mass_matrix"]
-        self._cmass.argtypes = [_DOUBLE_P, _DOUBLE_P]
-        self._cmass.restype = None
-        self._scalar = {}
-        for what in ("output", "tip_deflection", "energy"):
+        sources, flags, include = c_build(Path(folder), name, [source], ("-std=c99", "-O2"), [], functions=True)
+        self.library_path = build_shared(sources, name, flags=flags, include_dirs=include,
+                                         symbols=(f"{name}_f", f"{name}_sdc", f"{name}_g"))
+        lib = _parametric_defaults(ctypes.CDLL(str(self.library_path)), name, Path(folder), numpy_module)
+        self._ns, self._nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
+        self._nu, self._nl = int(numpy_module.N_INPUTS), int(numpy_module.N_LINKS)
+        self._gravity = bool(getattr(numpy_module, "HAS_GRAVITY", False))
+        d, c = _DOUBLE_P, ctypes.c_double
+        sigs = {"f": [d, d, d], "g": [d, d], "sdc": [d, c, d, d], "jacobian": [d, d, d, d],
+                "mass_matrix": [d, d], "output": [d, d], "tip_deflection": [d, d], "tip_position": [d, d],
+                "damping": [d]}
+        if self._gravity:
+            sigs.update({"sdc_about": [d, d, c, d, d], "equilibrium": [c, d, d]})
+        self._c = {}
+        for what, args in sigs.items():
             fn = lib[f"{name}_{what}"]
-            fn.argtypes = [_DOUBLE_P]
-            fn.restype = ctypes.c_double
-            self._scalar[what] = fn
-        self._has_extras = hasattr(numpy_module, "jacobian")
-        if self._has_extras:
-            p2 = [_DOUBLE_P, _DOUBLE_P]
-            for what, args, res in (("jacobian", [_DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
-                                    ("linearize", [_DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
-                                    ("equilibrium", [ctypes.c_double, _DOUBLE_P, _DOUBLE_P], ctypes.c_int),
-                                    ("sdc_about", [_DOUBLE_P, _DOUBLE_P, ctypes.c_double, *p2], ctypes.c_int),
-                                    ("tip_position", p2, None), ("damping", [_DOUBLE_P], None)):
-                fn = lib[f"{name}_{what}"]
-                fn.argtypes = args
-                fn.restype = res
-                setattr(self, f"_c_{what}", fn)
+            fn.argtypes = args
+            fn.restype = ctypes.c_int if what in (*self._SOLVING, "equilibrium") else None
+            self._c[what] = fn
+        self._energy = lib[f"{name}_energy"]
+        self._energy.argtypes = [d]
+        self._energy.restype = ctypes.c_double
         self.lib = lib
 
-    def _columns(self, x, size: int):
+    def _cols(self, x, size: int):
         x = np.asarray(x, dtype=float)
         if x.ndim not in (1, 2) or x.shape[0] != size:
             raise ValueError(f"expected shape ({size},) or ({size}, K), got {x.shape}")
@@ -190,131 +192,100 @@ class CModule:
             return x, [np.ascontiguousarray(x)]
         return x, [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
 
-    def _status(self, status: int, x: np.ndarray, k: int, batch: bool, *outs: np.ndarray) -> None:
-        """Act on the status of a C call at the column *k* of *x*: raise for MASS_NOT_PD; NaN outputs for
-        NAN_INPUT / NONFINITE_RESULT (the NumPy module's result there)."""
-        if status == MODEL_OK:
-            return
-        if status == MODEL_MASS_NOT_PD:
-            raise _validity_error(self, x[:, k] if batch else x, k if batch else None)
-        for o in outs:
-            o[k] = np.nan
+    def _inputs(self, u, count: int) -> list:
+        u = np.zeros(self._nu) if u is None else np.asarray(u, dtype=float)
+        if u.ndim == 0 and self._nu == 1:  # a Python number where NU = 1
+            u = u.reshape(1)
+        if u.ndim not in (1, 2) or u.shape[0] != self._nu:
+            raise ValueError(f"u must have shape ({self._nu},) or ({self._nu}, K), got {u.shape}")
+        if u.ndim == 1:
+            return [np.ascontiguousarray(u)] * count
+        return [np.ascontiguousarray(u[:, k]) for k in range(u.shape[1])]
 
-    def f(self, x, u=0.0):
-        """f(x) + g(x) u in C; see the NumPy module (ModelValidityError where M(q) is not positive definite)."""
-        x, cols = self._columns(x, self._ns)
-        us = np.broadcast_to(np.asarray(u, dtype=float), (len(cols),))
-        out = np.empty((len(cols), self._ns))
+    def _run(self, what: str, x, shapes: list, *args, size=None):
+        x, cols = self._cols(x, size or self._ns)
+        outs = [np.empty((len(cols),) + s) for s in shapes]
         for k, xk in enumerate(cols):
-            self._status(self._cf(_ptr(xk), float(us[k]), _ptr(out[k])), x, k, x.ndim == 2, out)
-        return out[0] if x.ndim == 1 else out.T.copy()
+            status = self._c[what](_ptr(xk), *[a(k) for a in args], *[_ptr(o[k]) for o in outs])
+            if what not in self._SOLVING or status == MODEL_OK:
+                continue
+            if status == MODEL_MASS_NOT_PD:
+                raise _validity_error(self, xk, k if x.ndim == 2 else None)
+            for o in outs:  # NAN_INPUT / NONFINITE_RESULT: NaN, as the NumPy module's arithmetic
+                o[k] = np.nan
+        if x.ndim == 1:
+            res = [o[0] for o in outs]
+        else:
+            res = [np.moveaxis(o, 0, -1).copy() for o in outs]
+        return res[0] if len(res) == 1 else tuple(res)
+
+    def f(self, x, u=None):
+        """f(x, u) in C; see the NumPy module (ModelValidityError where M(q) is not positive definite)."""
+        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
+        us = self._inputs(u, n)
+        return self._run("f", x, [(self._ns,)], lambda k: _ptr(us[k]))
+
+    def g(self, x):
+        """g(x) (NS, NU[, K]) in C."""
+        return self._run("g", x, [(self._ns, self._nu)])
 
     def sdc(self, x, alpha=1.0):
-        """(A(x), B(x)) in C; see the NumPy module (ModelValidityError where M(q) is not positive definite)."""
-        x, cols = self._columns(x, self._ns)
-        A = np.empty((len(cols), self._ns, self._ns))
-        B = np.empty((len(cols), self._ns))
-        for k, xk in enumerate(cols):
-            self._status(self._csdc(_ptr(xk), float(alpha), _ptr(A[k]), _ptr(B[k])), x, k, x.ndim == 2, A, B)
-        if x.ndim == 1:
-            return A[0], B[0]
-        return np.moveaxis(A, 0, -1).copy(), B.T.copy()
-
-    def mass_matrix(self, q):
-        """M(q) in C; see the NumPy module."""
-        q, cols = self._columns(q, self._nq)
-        M = np.empty((len(cols), self._nq, self._nq))
-        for k, qk in enumerate(cols):
-            self._cmass(_ptr(qk), _ptr(M[k]))
-        return M[0] if q.ndim == 1 else np.moveaxis(M, 0, -1).copy()
-
-    def _scalar_call(self, what: str, x):
-        x, cols = self._columns(x, self._ns)
-        fn = self._scalar[what]
-        vals = np.array([fn(_ptr(xk)) for xk in cols])
-        return vals[0] if x.ndim == 1 else vals
-
-    def output(self, x):
-        return self._scalar_call("output", x)
-
-    def tip_deflection(self, x):
-        return self._scalar_call("tip_deflection", x)
-
-    def energy(self, x):
-        return self._scalar_call("energy", x)
-
-    def _require_extras(self, what: str) -> None:
-        if not self._has_extras:
-            raise ModelError(f"this model has no {what} (generated before it was added): regenerate it")
-
-    def _pairs(self, fn, x, *args):
-        """Run a C function returning (A (NS, NS), B (NS)) over the columns of x."""
-        x, cols = self._columns(x, self._ns)
-        A = np.empty((len(cols), self._ns, self._ns))
-        B = np.empty((len(cols), self._ns))
-        for k, xk in enumerate(cols):
-            self._status(fn(_ptr(xk), *[a(k) for a in args], _ptr(A[k]), _ptr(B[k])), x, k, x.ndim == 2, A, B)
-        if x.ndim == 1:
-            return A[0], B[0]
-        return np.moveaxis(A, 0, -1).copy(), B.T.copy()
-
-    def jacobian(self, x, u=0.0):
-        """(df/dx, df/du) at (x, u), in C; see the NumPy module."""
-        self._require_extras("jacobian")
-        x = np.asarray(x, dtype=float)
-        us = np.broadcast_to(np.asarray(u, dtype=float), (1 if x.ndim == 1 else x.shape[-1],))
-        return self._pairs(self._c_jacobian, x, lambda k: float(us[k]))
-
-    def linearize(self, x0=None, u0=0.0):
-        """(A, B), the Jacobians at (x0, u0) (None: the origin), in C."""
-        if not self._has_extras:
-            if x0 is not None or u0 != 0.0:
-                self._require_extras("linearize(x0, u0)")
-            return self.sdc(np.zeros(self._ns))
-        A = np.empty((1, self._ns, self._ns))
-        B = np.empty((1, self._ns))
-        if x0 is None:
-            self._status(self._c_linearize(None, float(u0), _ptr(A[0]), _ptr(B[0])), np.zeros(self._ns), 0, False,
-                         A, B)
-        else:
-            x0 = np.ascontiguousarray(finite_state(x0, self._ns))
-            self._status(self._c_linearize(_ptr(x0), float(u0), _ptr(A[0]), _ptr(B[0])), x0, 0, False, A, B)
-        A, B = A[0], B[0]
-        if not hasattr(self._np, "Linearization"):  # generated before issue 12
-            return A, B
-        C = self._np.output_matrix()
-        return self._np.Linearization(A, B[:, None], C, np.zeros((C.shape[0], 1)))
+        """(A(x), B(x) (NS, NU)) in C."""
+        return self._run("sdc", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: float(alpha))
 
     def sdc_about(self, x, x_eq, alpha=1.0):
-        """SDC of the error dynamics about x_eq, in C; see the NumPy module."""
-        self._require_extras("sdc_about")
+        """The SDC of the error dynamics about x_eq (in C with gravity; without, theta_1 enters nothing and it is
+        :meth:`sdc`)."""
         xe = np.ascontiguousarray(finite_state(x_eq, self._ns))
-        return self._pairs(lambda xp, a, A, B: self._c_sdc_about(xp, _ptr(xe), a, A, B), x,
-                           lambda k: float(alpha))
+        if not self._gravity:
+            return self.sdc(x, alpha)
+        return self._run("sdc_about", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: _ptr(xe),
+                         lambda k: float(alpha))
+
+    def jacobian(self, x, u=None):
+        """(df/dx, df/du (NS, NU)) at (x, u), in C."""
+        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
+        us = self._inputs(u, n)
+        return self._run("jacobian", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: _ptr(us[k]))
+
+    def linearize(self, x0=None, u0=None):
+        """Linearization(A, B, C, D) at (x0, u0) (None: the origin, zero torques): A, B in C, the output
+        matrices C, D from the NumPy module."""
+        x0 = None if x0 is None else finite_state(x0, self._ns)
+        A, B = self.jacobian(np.zeros(self._ns) if x0 is None else x0, u0)
+        lin = self._np.linearize(x0, u0)
+        return self._np.Linearization(A, B, lin[2], lin[3])
 
     def equilibrium(self, theta_ref):
-        """(x_eq, u_eq) at hub angle theta_ref, in C; see the NumPy module."""
-        self._require_extras("equilibrium")
-        xe = np.empty(self._ns)
-        ue = np.zeros(1)
-        if self._c_equilibrium(float(theta_ref), _ptr(xe), _ptr(ue)) != 0:
+        """(x_eq, u_eq (NU,)) at the joint angles theta_ref (in C with gravity, one joint)."""
+        if not self._gravity:
+            return self._np.equilibrium(theta_ref)
+        theta = np.asarray(theta_ref, dtype=float).reshape(-1)
+        xe, ue = np.empty(self._ns), np.zeros(self._nu)
+        if theta.shape != (1,) or self._c["equilibrium"](float(theta[0]), _ptr(xe), _ptr(ue)) != 0:
             raise ModelError(f"no static equilibrium at theta_ref = {theta_ref}: singular static stiffness")
-        return xe, float(ue[0])
+        return xe, ue
+
+    def mass_matrix(self, q):
+        return self._run("mass_matrix", q, [(self._nq, self._nq)], size=self._nq)
+
+    def output(self, x):
+        return self._run("output", x, [(self._nl,)])
+
+    def tip_deflection(self, x):
+        return self._run("tip_deflection", x, [(self._nl,)])
 
     def tip_position(self, x):
-        """Inertial tip position (2[, K]) (m), in C; see the NumPy module."""
-        self._require_extras("tip_position")
-        x, cols = self._columns(x, self._ns)
-        out = np.empty((len(cols), 2))
-        for k, xk in enumerate(cols):
-            self._c_tip_position(_ptr(xk), _ptr(out[k]))
-        return out[0] if x.ndim == 1 else out.T.copy()
+        return self._run("tip_position", x, [(2,)])
+
+    def energy(self, x):
+        x, cols = self._cols(x, self._ns)
+        vals = np.array([self._energy(_ptr(xk)) for xk in cols])
+        return vals[0] if x.ndim == 1 else vals
 
     def damping(self):
-        """Damping matrix D (N_COORDS, N_COORDS), in C."""
-        self._require_extras("damping")
         D = np.empty((self._nq, self._nq))
-        self._c_damping(_ptr(D))
+        self._c["damping"](_ptr(D))
         return D
 
 
@@ -355,13 +326,14 @@ class _BoundLibrary:
         return self._Fn(self._lib[key], self._consts)
 
 
-def _parametric_defaults(lib, name: str, numpy_module: Any):
-    """*lib* itself for a fixed model; for a parametric one (``resolve_params`` in its NumPy module) the
+def _parametric_defaults(lib, name: str, folder: Path, numpy_module: Any):
+    """*lib* itself for a fixed model; for a parametric one (``parametric`` in its ``model.json``) the
     library bound to the constants of the defaults (``NAME_consts_init(NAME_params_default())``): the C
     backend runs a parametric model at its default parameters (:mod:`flmgen.sim.parametric_loop` runs others)."""
-    if not hasattr(numpy_module, "resolve_params"):
+    par = json.loads((folder / "model.json").read_text()).get("parametric")
+    if not par:
         return lib
-    n_par = sum(len(v) if isinstance(v, tuple) else 1 for v in numpy_module.PARAMS.values())
+    n_par = sum(len(p["default"]) if isinstance(p["default"], list) else 1 for p in par["params"])
 
     class Params(ctypes.Structure):
         _fields_ = [("v", ctypes.c_double * n_par)]
@@ -375,135 +347,6 @@ def _parametric_defaults(lib, name: str, numpy_module: Any):
     if init(ctypes.byref(p), consts) != 0:
         raise ModelError(f"{name}_consts_init rejected the model's own default parameters: regenerate it")
     return _BoundLibrary(lib, consts)
-class CChainModule:
-    """Module-like wrapper over a compiled serial chain (issue 11): u is a vector (N_INPUTS,).
-
-    ``f``, ``g``, ``sdc``, ``jacobian``, ``mass_matrix``, ``output``, ``tip_deflection``,
-    ``tip_position``, ``energy`` and ``damping`` run in C; the rest (constants, ``stiffness``,
-    ``coriolis_*``, ``linearize``'s output matrix, mode shapes) is bound from the NumPy module.
-    """
-
-    _BOUND = ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix", "equilibrium", "mode_shapes",
-              "deflection", "Linearization")
-    #: the C functions that solve with M(q) and return a NAME_MODEL_* status
-    _SOLVING = ("f", "g", "sdc", "jacobian")
-
-    def __init__(self, folder: Path, name: str, numpy_module: Any):
-        from flmgen.model.contract import CHAIN_EXTRAS
-
-        source = Path(folder) / f"{name}.c"
-        if not source.is_file():
-            raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
-        self._np = numpy_module
-        for item in (*CONSTANTS, *GENERATED_EXTRAS, *CHAIN_EXTRAS, *self._BOUND):
-            if item in ("jacobian", "tip_position", "damping", "sdc_about"):
-                continue
-            if hasattr(numpy_module, item):
-                setattr(self, item, getattr(numpy_module, item))
-        self.library_path = build_shared([source], name, symbols=(f"{name}_f", f"{name}_sdc", f"{name}_g"))
-        lib = ctypes.CDLL(str(self.library_path))
-        self._ns, self._nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
-        self._nu, self._nl = int(numpy_module.N_INPUTS), int(numpy_module.N_LINKS)
-        d, c = _DOUBLE_P, ctypes.c_double
-        sigs = {"f": [d, d, d], "g": [d, d], "sdc": [d, c, d, d], "jacobian": [d, d, d, d],
-                "mass_matrix": [d, d], "output": [d, d], "tip_deflection": [d, d], "tip_position": [d, d],
-                "damping": [d]}
-        self._c = {}
-        for what, args in sigs.items():
-            fn = lib[f"{name}_{what}"]
-            fn.argtypes = args
-            fn.restype = ctypes.c_int if what in self._SOLVING else None
-            self._c[what] = fn
-        self._energy = lib[f"{name}_energy"]
-        self._energy.argtypes = [d]
-        self._energy.restype = ctypes.c_double
-        self.lib = lib
-
-    def _cols(self, x, size: int):
-        x = np.asarray(x, dtype=float)
-        if x.ndim not in (1, 2) or x.shape[0] != size:
-            raise ValueError(f"expected shape ({size},) or ({size}, K), got {x.shape}")
-        if x.ndim == 1:
-            return x, [np.ascontiguousarray(x)]
-        return x, [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
-
-    def _inputs(self, u, count: int) -> list:
-        u = np.zeros(self._nu) if u is None else np.asarray(u, dtype=float)
-        if u.ndim == 0 and self._nu == 1:
-            u = u.reshape(1)
-        if u.ndim not in (1, 2) or u.shape[0] != self._nu:
-            raise ValueError(f"u must have shape ({self._nu},) or ({self._nu}, K), got {u.shape}")
-        if u.ndim == 1:
-            return [np.ascontiguousarray(u)] * count
-        return [np.ascontiguousarray(u[:, k]) for k in range(u.shape[1])]
-
-    def _run(self, what: str, x, shapes: list, *args, size=None):
-        x, cols = self._cols(x, size or self._ns)
-        outs = [np.empty((len(cols),) + s) for s in shapes]
-        for k, xk in enumerate(cols):
-            status = self._c[what](_ptr(xk), *[a(k) for a in args], *[_ptr(o[k]) for o in outs])
-            if what not in self._SOLVING or status == MODEL_OK:
-                continue
-            if status == MODEL_MASS_NOT_PD:
-                raise _validity_error(self, xk, k if x.ndim == 2 else None)
-            for o in outs:
-                o[k] = np.nan
-        if x.ndim == 1:
-            res = [o[0] for o in outs]
-        else:
-            res = [np.moveaxis(o, 0, -1).copy() for o in outs]
-        return res[0] if len(res) == 1 else tuple(res)
-
-    def f(self, x, u=None):
-        """f(x, u) in C; see the NumPy module."""
-        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
-        us = self._inputs(u, n)
-        return self._run("f", x, [(self._ns,)], lambda k: _ptr(us[k]))
-
-    def g(self, x):
-        return self._run("g", x, [(self._ns, self._nu)])
-
-    def sdc(self, x, alpha=1.0):
-        return self._run("sdc", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: float(alpha))
-
-    def sdc_about(self, x, x_eq, alpha=1.0):
-        finite_state(x_eq, self._ns)
-        return self.sdc(x, alpha)
-
-    def jacobian(self, x, u=None):
-        n = 1 if np.ndim(x) == 1 else np.shape(x)[1]
-        us = self._inputs(u, n)
-        return self._run("jacobian", x, [(self._ns, self._ns), (self._ns, self._nu)], lambda k: _ptr(us[k]))
-
-    def linearize(self, x0=None, u0=None):
-        x0 = np.zeros(self._ns) if x0 is None else finite_state(x0, self._ns)
-        A, B = self.jacobian(x0, u0)
-        C = self._np.output_matrix(x0)
-        return self._np.Linearization(A, B, C, np.zeros((C.shape[0], self._nu)))
-
-    def mass_matrix(self, q):
-        return self._run("mass_matrix", q, [(self._nq, self._nq)], size=self._nq)
-
-    def output(self, x):
-        return self._run("output", x, [(self._nl,)])
-
-    def tip_deflection(self, x):
-        return self._run("tip_deflection", x, [(self._nl,)])
-
-    def tip_position(self, x):
-        return self._run("tip_position", x, [(2,)])
-
-    def energy(self, x):
-        x, cols = self._cols(x, self._ns)
-        vals = np.array([self._energy(_ptr(xk)) for xk in cols])
-        return vals[0] if x.ndim == 1 else vals
-
-    def damping(self):
-        D = np.empty((self._nq, self._nq))
-        self._c["damping"](_ptr(D))
-        return D
-
-
 def finite_state(x, size: int) -> np.ndarray:
     """*x* as a float vector of *size* entries (ValueError otherwise)."""
     x = np.asarray(x, dtype=float)
@@ -512,9 +355,6 @@ def finite_state(x, size: int) -> np.ndarray:
     return x
 
 
-def c_backend(folder: Path, name: str) -> CModule:
+def c_backend(folder: Path, name: str) -> CompiledModel:
     """Backend loader for :data:`flmgen.model.loader.BACKENDS` (key ``"c"``)."""
-    module = import_numpy_module(folder, name)
-    if hasattr(module, "MODES_PER_LINK"):  # a serial chain: vector inputs
-        return CChainModule(folder, name, module)
-    return CModule(folder, name, module)
+    return CompiledModel(folder, name, adapt_module(import_numpy_module(folder, name)))

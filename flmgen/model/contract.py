@@ -1,15 +1,15 @@
 """The model-module contract, written once.
 
-Every model the runtime uses -- a generated NumPy module ``NAME.py``, the
-compiled backend :class:`flmgen.model.compiled.CModule` and the paper's printed model
-:mod:`flmgen.paper.model` -- provides what :class:`ModelModule` lists. The
-templates emit exactly this, :func:`check_module` checks it when a model is
-loaded, and the tests check every backend and the paper preset against it.
+Every model the runtime uses -- a generated NumPy module ``NAME.py``, the compiled backend
+:class:`flmgen.model.compiled.CompiledModel` and a preset such as the paper's printed model
+:mod:`flmgen.paper.model` -- provides what :class:`ModelModule` lists. The templates emit exactly
+this, :func:`check_module` checks it when a model is loaded, and the tests check every backend and
+the paper preset against it.
 
-State ``x = [theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m,
-m/s), coordinates ``q = [theta, delta_1, ...]``, input ``u`` = hub torque
-(N m). Every function takes one state ``(N_STATES,)`` or a batch
-``(N_STATES, K)``, vectorised over the trailing axis.
+An arm of ``N_LINKS`` links with one joint torque per link: state ``x = [theta_1, theta_1_dot, ...,
+delta_1_1, delta_1_1_dot, ...]`` (rad, rad/s, m, m/s; ``JOINT_STATES``, ``LINK_MODE_STATES``), input
+``u`` of shape (N_INPUTS,) (N m; a Python number is accepted where N_INPUTS = 1). Every function
+takes one state ``(N_STATES,)`` or a batch ``(N_STATES, K)``, vectorised over the trailing axis.
 """
 
 from __future__ import annotations
@@ -32,11 +32,18 @@ MASS_PIVOT_RTOL = 1e-10
 
 #: Constants every model module defines, with their types.
 CONSTANTS: dict[str, type] = {
+    "N_LINKS": int,
+    "N_INPUTS": int,
     "N_MODES": int,
     "N_STATES": int,
     "N_COORDS": int,
+    "MODES_PER_LINK": tuple,
     "STATE_NAMES": tuple,
     "STATE_UNITS": tuple,
+    "INPUT_NAMES": tuple,
+    "OUTPUT_NAMES": tuple,
+    "JOINT_STATES": tuple,
+    "LINK_MODE_STATES": tuple,
     "PARAMS": dict,
     "NATURAL_FREQUENCIES_HZ": tuple,
     "SOURCE_HASH": str,
@@ -46,59 +53,49 @@ CONSTANTS: dict[str, type] = {
 #: Functions every model module defines (see :class:`ModelModule`).
 FUNCTIONS: tuple[str, ...] = (
     "f", "g", "sdc", "mass_matrix", "stiffness", "coriolis_vector", "coriolis_matrix",
-    "output", "tip_deflection", "energy", "linearize",
+    "output", "tip_deflection", "energy", "linearize", "equilibrium", "sdc_about",
 )
 
-#: What generated modules add (the paper's printed model has no mode shapes). Since issue 10:
-#: ``N_INPUTS`` (1), ``HAS_GRAVITY``, ``SYMMETRY`` ("rotation" or "none"), ``FEATURES`` (dict),
-#: ``jacobian(x, u=0.0) -> (df/dx, df/du)``, ``linearize(x0=None, u0=0.0)`` (the Jacobians at any
-#: state and input), ``equilibrium(theta_ref) -> (x_eq, u_eq)``, ``sdc_about(x, x_eq, alpha=1.0)
-#: -> (A, B)`` with ``f(x) + g(x)(u_eq + v) == A (x - x_eq) + B v``, ``tip_position(x) -> (2[, K])``
-#: and ``damping() -> D (N_COORDS, N_COORDS)``. Since issues 11/12: ``N_LINKS``, ``INPUT_NAMES``,
-#: ``JOINT_STATES``, ``LINK_MODE_STATES`` (so one runtime treats single links and chains alike) and
-#: ``linearize(x0=None, u0=...) -> Linearization(A, B (N_STATES, N_INPUTS), C, D)`` with the rows
-#: ``OUTPUT_NAMES`` of C and D (``output_matrix(x)`` gives C).
+#: What generated modules add (a preset may lack them): ``PARAMS_HASH``, ``EXACT_FREQUENCIES_HZ``,
+#: ``HAS_GRAVITY``, ``SYMMETRY`` ("rotation" or "none"), ``FEATURES`` (dict), ``LINK_MODE_SHAPES``,
+#: ``jacobian(x, u) -> (df/dx, df/du (N_STATES, N_INPUTS))`` (and with it ``linearize`` at any
+#: state and input), ``tip_position(x) -> (2[, K])``, ``damping() -> D (N_COORDS, N_COORDS)``,
+#: ``mode_shapes(s, deriv=0, link=1)``, ``deflection(x, s, link=1)`` and ``Linearization``.
 GENERATED_EXTRAS: tuple[str, ...] = (
-    "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "MODE_SHAPES", "mode_shapes", "deflection",
-    "N_INPUTS", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
-    "jacobian", "equilibrium", "sdc_about", "tip_position", "damping",
-    "N_LINKS", "INPUT_NAMES", "JOINT_STATES", "LINK_MODE_STATES",
-    "OUTPUT_NAMES", "Linearization", "output_matrix",
+    "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "HAS_GRAVITY", "SYMMETRY", "FEATURES", "LINK_MODE_SHAPES",
+    "MASS_PIVOT_RTOL", "jacobian", "tip_position", "damping", "mode_shapes", "deflection", "Linearization",
 )
-
-#: What a serial chain's module (issue 11) adds: u is a vector (N_INPUTS,) = the joint torques,
-#: g(x) and B are (N_STATES, N_INPUTS), output / tip_deflection are (N_LINKS,), linearize returns
-#: Linearization(A, B, C, D) with the rows OUTPUT_NAMES.
-CHAIN_EXTRAS: tuple[str, ...] = (
-    "MODES_PER_LINK", "LINK_MODE_SHAPES",
-)
-
-#: Generated extras that the compiled backend runs in C (the rest it binds from the NumPy module).
-C_EXTRAS: tuple[str, ...] = ("jacobian", "equilibrium", "sdc_about", "tip_position", "damping")
 
 
 @runtime_checkable
 class ModelModule(Protocol):
     """What a model module provides (shapes for one state; batches add a trailing K axis)."""
 
-    N_MODES: int  #: number of assumed modes N
-    N_STATES: int  #: 2 N + 2
-    N_COORDS: int  #: N + 1
-    STATE_NAMES: tuple  #: ("theta", "theta_dot", "delta1", "delta1_dot", ...)
+    N_LINKS: int  #: number of links NL
+    N_INPUTS: int  #: number of joint torques NU (= NL)
+    N_MODES: int  #: number of assumed modes, every link's
+    N_STATES: int  #: 2 N_MODES + 2 N_LINKS
+    N_COORDS: int  #: N_MODES + N_LINKS
+    MODES_PER_LINK: tuple  #: modes of each link
+    STATE_NAMES: tuple  #: ("theta", "theta_dot", "delta1", "delta1_dot", ...) for one link
     STATE_UNITS: tuple  #: ("rad", "rad/s", "m", "m/s", ...)
-    PARAMS: dict  #: physical parameters (SI)
+    INPUT_NAMES: tuple  #: ("tau",) for one link, ("tau1", ..., "tauN") for several
+    OUTPUT_NAMES: tuple  #: the rows of linearize's C: theta.., y.., tip_deflection.., tip_x, tip_y
+    JOINT_STATES: tuple  #: index of each joint angle in x
+    LINK_MODE_STATES: tuple  #: per link, the indices of its modal displacements in x
+    PARAMS: dict  #: physical parameters (SI), the links under "links"
     NATURAL_FREQUENCIES_HZ: tuple  #: flexible frequencies of the model linearised at rest (Hz)
     SOURCE_HASH: str  #: hash of what the model was made from
     MODE_FAMILY: str  #: "clamped-free", "hub-exact" or "paper-printed"
 
-    def f(self, x: Any, u: Any = 0.0) -> Any:
-        """``f(x) + g(x) u``, (N_STATES,) (paper eq. 11)."""
+    def f(self, x: Any, u: Any = None) -> Any:
+        """``f(x) + g(x) u``, (N_STATES,)."""
 
     def g(self, x: Any) -> Any:
-        """Input vector ``g(x)``, (N_STATES,)."""
+        """Input matrix ``g(x)``, (N_STATES, N_INPUTS)."""
 
     def sdc(self, x: Any, alpha: float = 1.0) -> tuple:
-        """``(A (N_STATES, N_STATES), B (N_STATES,))`` with ``A x + B u == f(x, u)`` exactly."""
+        """``(A (N_STATES, N_STATES), B (N_STATES, N_INPUTS))`` with ``A x + B u == f(x, u)`` exactly."""
 
     def mass_matrix(self, q: Any) -> Any:
         """``M(q)``, (N_COORDS, N_COORDS), symmetric positive definite."""
@@ -113,25 +110,30 @@ class ModelModule(Protocol):
         """``C(q, q')`` with ``C q' = h``, (N_COORDS, N_COORDS)."""
 
     def output(self, x: Any) -> Any:
-        """``y = theta + v(L)/L`` (rad), paper eq. (9)."""
+        """``y_i = alpha_i + v_i(L_i)/L_i`` (rad), (N_LINKS,)."""
 
     def tip_deflection(self, x: Any) -> Any:
-        """``v(L)`` in the hub frame (m)."""
+        """``v_i(L_i)`` in the link frames (m), (N_LINKS,)."""
 
     def energy(self, x: Any) -> Any:
         """``T + V`` (J)."""
 
-    def linearize(self) -> tuple:
-        """``(A0, B0)``, the Jacobians at the origin (generated modules: ``linearize(x0=None, u0=0.0)``,
-        the Jacobians at any state and input)."""
+    def linearize(self, x0: Any = None, u0: Any = None) -> tuple:
+        """``Linearization(A, B (N_STATES, N_INPUTS), C, D)`` at ``(x0, u0)`` (None: the origin, zero
+        torques), the rows of C and D ``OUTPUT_NAMES``."""
+
+    def equilibrium(self, theta_ref: Any) -> tuple:
+        """``(x_eq (N_STATES,), u_eq (N_INPUTS,))`` at the joint angles *theta_ref* (N_LINKS,)."""
+
+    def sdc_about(self, x: Any, x_eq: Any, alpha: float = 1.0) -> tuple:
+        """``(A, B)`` with ``f(x, u_eq + v) == A (x - x_eq) + B v``."""
 
 
 def check_module(module: Any, name: str) -> None:
     """Raise :class:`ModelError` unless *module* follows :class:`ModelModule`.
 
     Checks presence, the constants' types and the dimensions' consistency
-    (``N_STATES = 2 N_MODES + 2``, ``N_COORDS = N_MODES + 1``, one name and one
-    unit per state).
+    (``N_STATES = 2 N_COORDS``, ``N_COORDS = N_MODES + N_LINKS``, one name and one unit per state).
     """
     missing = [a for a in (*CONSTANTS, *FUNCTIONS) if not hasattr(module, a)]
     if missing:
@@ -140,10 +142,10 @@ def check_module(module: Any, name: str) -> None:
     wrong += [a for a in FUNCTIONS if not callable(getattr(module, a))]
     if wrong:
         raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
-    n, ns, nq = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS)
-    nl = int(getattr(module, "N_LINKS", 1))  # a chain: one joint angle per link
-    if ns != 2 * n + 2 * nl or nq != n + nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns:
+    n, ns, nq, nl = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS), int(module.N_LINKS)
+    if (ns != 2 * n + 2 * nl or nq != n + nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns
+            or sum(module.MODES_PER_LINK) != n or len(module.MODES_PER_LINK) != nl):
         raise ModelError(
-            f"model {name!r} is inconsistent: N_MODES={n}, N_STATES={ns}, N_COORDS={nq}, "
-            f"{len(module.STATE_NAMES)} state names, {len(module.STATE_UNITS)} units"
+            f"model {name!r} is inconsistent: N_LINKS={nl}, N_MODES={n}, MODES_PER_LINK={module.MODES_PER_LINK}, "
+            f"N_STATES={ns}, N_COORDS={nq}, {len(module.STATE_NAMES)} state names, {len(module.STATE_UNITS)} units"
         )

@@ -1,30 +1,17 @@
-"""Where the arm is: the inertial polyline(s) of the deformed link(s) for one state.
+"""Where the arm is: the inertial polylines of the deformed links for one state.
 
-Every drawing of the arm (``flmgen animate``, figures) goes through
-:func:`arm_geometry`, so a model of a chain of links only has to provide its
-own geometry to be drawn by the same code.
+Every drawing of the arm (``flmgen animate``, figures) goes through :func:`arm_geometry`, for every
+model: absolute frame angles ``alpha_1 = theta_1``, ``alpha_i = alpha_{i-1} + v'_{i-1}(L_{i-1}) +
+theta_i``; link i's root ``P_1 = 0``, ``P_{i+1} = P_i + Rot(alpha_i) [L_i, v_i(L_i)]``; a point of
+link i at ``P_i + Rot(alpha_i) [s, v_i(s)]``, ``0 <= s <= L_i``, with ``v_i(s) = sum_k phi_ik(s)
+delta_ik`` (``mode_shapes(s, deriv, link)``). One link: a beam point at ``Rot(theta) [s, v(s)]``.
+The exaggeration multiplies every modal coordinate ``delta_ik`` by ``K``, so the drawn arm is the
+arm's own kinematics at ``K delta`` (each link's deflection and the tip slopes that turn the links
+after it are scaled alike; ``K = 1`` is the true arm, whose last point is ``tip_position(x)``).
 
-Kinematics (single link): a beam point at distance ``s`` from the hub axis,
-``0 <= s <= L``, deflected by ``v(s)`` in the rotating hub frame
-(``model.module.deflection(x, s)``), sits at ``Rot(theta) [s, v(s)]`` in the
-inertial frame, the hub axis at the origin. With an exaggeration factor ``K``
-the drawn point is ``Rot(theta) [s, K v(s)]`` (``K = 1`` is true scale).
-
-Chains of links (a generated chain module: ``PARAMS["links"]``,
-``JOINT_STATES``, ``LINK_MODE_STATES`` and ``mode_shapes(s, deriv, link)``),
-README "Multi-link chains": absolute frame angles ``alpha_1 = theta_1``,
-``alpha_i = alpha_{i-1} + v'_{i-1}(L_{i-1}) + theta_i``; link i's root
-``P_1 = 0``, ``P_{i+1} = P_i + Rot(alpha_i) [L_i, v_i(L_i)]``; a point of link
-i at ``P_i + Rot(alpha_i) [s, v_i(s)]`` (:func:`chain_geometry`). The
-exaggeration multiplies every modal coordinate ``delta_ik`` by ``K``, so the
-drawn chain is the chain's own kinematics at ``K delta`` (each link's
-deflection and the tip slopes that turn the links after it are scaled alike;
-``K = 1`` is the true arm, whose last point is ``tip_position(x)``).
-
-A model module may also define ``arm_geometry(x, n_points, exaggerate)``
-returning a mapping with the keys ``links`` (list of ``(n_points, 2)`` arrays,
-m), ``hub`` ``(2,)``, ``joints`` ``(n_joints, 2)`` and optionally ``payload``
-``(2,)``; :func:`arm_geometry` then uses it as is.
+A model module may also define ``arm_geometry(x, n_points, exaggerate)`` returning a mapping with the
+keys ``links`` (list of ``(n_points, 2)`` arrays, m), ``hub`` ``(2,)``, ``joints`` ``(n_joints, 2)`` and
+optionally ``payload`` ``(2,)``; :func:`arm_geometry` then uses it as is.
 """
 
 from __future__ import annotations
@@ -54,7 +41,7 @@ class ArmGeometry:
     payload : ndarray (2,) or None
         The payload at the last tip, if the model has one.
     angles : ndarray (n_links,) or None
-        The drawn links' absolute frame angles ``alpha_i`` (rad), for a chain.
+        The drawn links' absolute frame angles ``alpha_i`` (rad) (None from a module's own geometry).
     """
 
     links: list
@@ -69,50 +56,20 @@ class ArmGeometry:
         return self.links[-1][-1]
 
 
-def is_chain(model) -> bool:
-    """Whether *model* is a serial chain module (``PARAMS["links"]`` and ``LINK_MODE_STATES``)."""
-    return hasattr(model.module, "LINK_MODE_STATES") and isinstance(model.params.get("links"), (list, tuple))
-
-
-def link_lengths(model) -> tuple[float, ...]:
-    """The links' lengths ``L_i`` (m): ``(L,)`` for one link, ``PARAMS["links"][i]["length"]`` for a chain."""
-    if is_chain(model):
-        return tuple(float(lp["length"]) for lp in model.params["links"])
-    return (float(model.params["length"]),)
-
-
 def require_drawable(model) -> None:
-    """Raise :class:`ModelError` unless *model* carries mode shapes (or its own geometry).
+    """Raise :class:`ModelError` unless *model* carries mode shapes for its flexible links (or its own geometry).
 
-    The paper's printed model (``paper``) has only the printed tip
-    coefficients, no shapes along the beam, so it cannot be drawn.
+    The paper's printed model (``paper``) has only the printed tip coefficients, no shapes along the beam,
+    so it cannot be drawn.
     """
     module = model.module
-    if hasattr(module, "arm_geometry"):
+    if hasattr(module, "arm_geometry") or hasattr(module, "mode_shapes") or model.n_modes == 0:
         return
-    if is_chain(model):
-        missing = [a for a in ("mode_shapes", "JOINT_STATES") if not hasattr(module, a)]
-        if missing:
-            raise ModelError(f"chain model {model.name!r} has no {', '.join(missing)}; cannot draw its links")
-        links = model.params["links"]
-        bad = [i + 1 for i, lp in enumerate(links) if not isinstance(lp, dict) or "length" not in lp]
-        if bad or len(links) != len(module.LINK_MODE_STATES) or len(links) != len(module.JOINT_STATES):
-            raise ModelError(f"chain model {model.name!r}: PARAMS['links'], JOINT_STATES and LINK_MODE_STATES "
-                             "do not describe the same links (each with a 'length'); cannot draw them")
-        return
-    if not (hasattr(module, "deflection") and hasattr(module, "mode_shapes")):
-        raise ModelError(
-            f"model {model.name!r} has no mode shapes (deflection(x, s)), so the beam cannot be drawn"
-            + (" (the paper prints only the tip coefficients)" if model.name == "paper" else "")
-            + "; use a derived model such as flm2 or flm2_hub (--model)"
-        )
-    if "length" not in model.params:
-        raise ModelError(f"model {model.name!r} has no 'length' parameter; cannot draw the beam")
-
-
-def beam_stations(model, n_points: int) -> np.ndarray:
-    """``n_points`` equally spaced stations ``s`` along the beam, 0..L (m), shape (n_points,)."""
-    return _stations(n_points, float(model.params["length"]))
+    raise ModelError(
+        f"model {model.name!r} has no mode shapes (mode_shapes(s, deriv, link)), so its links cannot be drawn"
+        + (" (the paper prints only the tip coefficients)" if model.name == "paper" else "")
+        + "; use a derived model such as flm2 or flm2_hub (--model)"
+    )
 
 
 def _rotate(theta: float, pts: np.ndarray) -> np.ndarray:
@@ -126,34 +83,17 @@ def _stations(n_points: int, length: float) -> np.ndarray:
     return np.linspace(0.0, float(length), int(n_points))
 
 
-def chain_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> ArmGeometry:
-    """Forward kinematics of a chain model at state *x* with ``delta -> exaggerate * delta``.
-
-    Parameters
-    ----------
-    model : flmgen.model.loader.Model
-        A chain model (:func:`is_chain`).
-    x : ndarray, (n_states,)
-        One state (validated by :func:`arm_geometry`).
-    n_points : int
-        Stations per link (>= 2).
-    exaggerate : float
-        Factor on every modal coordinate (> 0).
-
-    Returns
-    -------
-    ArmGeometry
-        ``n_links`` polylines, the hub at the origin, ``n_links - 1`` joints (the
-        roots of links 2..n) and the payload at the last tip if the model has one.
-    """
+def _links_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> ArmGeometry:
+    """Forward kinematics of *model* at state *x* with ``delta -> exaggerate * delta`` (module docstring)."""
     module = model.module
+    lay = model.layout
     root = np.zeros(2)
     alpha = 0.0
     slope_prev = 0.0
     links, joints, angles = [], [], []
-    for i, length in enumerate(link_lengths(model)):
+    for i, length in enumerate(lay.link_lengths):
         s = _stations(n_points, length)
-        idx = list(module.LINK_MODE_STATES[i])
+        idx = list(lay.link_mode_states[i])
         delta = exaggerate * x[idx]
         if idx:
             v = np.tensordot(delta, np.asarray(module.mode_shapes(s, 0, i + 1), dtype=float), axes=(0, 0))
@@ -161,7 +101,7 @@ def chain_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> Ar
                                                          dtype=float), axes=(0, 0))[0])
         else:  # a rigid link
             v, slope = np.zeros_like(s), 0.0
-        alpha = alpha + slope_prev + float(x[module.JOINT_STATES[i]])
+        alpha = alpha + slope_prev + float(x[lay.joint_states[i]])
         pts = root + _rotate(alpha, np.column_stack((s, v)))
         angles.append(alpha)
         if i > 0:
@@ -179,7 +119,7 @@ def rigid_chain(model, angles) -> np.ndarray:
     ``alpha_i = theta_1 + ... + theta_i``, ``P_{i+1} = P_i + L_i [cos alpha_i, sin alpha_i]``,
     ``P_1 = 0`` (one link: ``[[0, 0], L [cos theta, sin theta]]``).
     """
-    lengths = link_lengths(model)
+    lengths = model.layout.link_lengths
     angles = np.broadcast_to(np.asarray(angles, dtype=float), (len(lengths),))
     alpha = np.cumsum(angles)
     steps = np.column_stack((np.array(lengths) * np.cos(alpha), np.array(lengths) * np.sin(alpha)))
@@ -192,11 +132,9 @@ def arm_geometry(model, x, n_points: int = 101, exaggerate: float = 1.0) -> ArmG
     Parameters
     ----------
     model : flmgen.model.loader.Model
-        A model with mode shapes (``module.deflection``), a chain model
-        (:func:`chain_geometry`) or one with its own ``module.arm_geometry``.
+        A model with mode shapes (``module.mode_shapes``) or its own ``module.arm_geometry``.
     x : array_like, (n_states,)
-        One state, ``[theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m, m/s), in the
-        model's ``STATE_NAMES`` order.
+        One state, in the model's ``STATE_NAMES`` order (rad, rad/s, m, m/s).
     n_points : int
         Stations per link (>= 2).
     exaggerate : float
@@ -229,19 +167,7 @@ def arm_geometry(model, x, n_points: int = 101, exaggerate: float = 1.0) -> ArmG
             joints=np.asarray(g.get("joints", np.zeros((0, 2))), dtype=float).reshape(-1, 2),
             payload=None if payload is None else np.asarray(payload, dtype=float),
         )
-    if is_chain(model):
-        return chain_geometry(model, x, n_points, float(exaggerate))
-    s = beam_stations(model, n_points)
-    v = np.asarray(module.deflection(x, s), dtype=float)
-    local = np.column_stack((s, exaggerate * v))
-    beam = _rotate(float(x[0]), local)
-    has_payload = any(float(model.params.get(k, 0.0) or 0.0) > 0.0 for k in PAYLOAD_PARAMS)
-    return ArmGeometry(
-        links=[beam],
-        hub=np.zeros(2),
-        joints=np.zeros((0, 2)),
-        payload=beam[-1].copy() if has_payload else None,
-    )
+    return _links_geometry(model, x, n_points, float(exaggerate))
 
 
 def arm_polylines(model, x, n_points: int = 101, exaggerate: float = 1.0) -> list:

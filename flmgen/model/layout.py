@@ -1,14 +1,14 @@
-"""Where the joints, the inputs and each link's modes sit in a model's state (issue 11).
+"""Where the joints, the inputs and each link's modes sit in a model's state, computed once per model.
 
-A single-link model has one input (the hub torque) and the state
-``[theta, theta_dot, delta_1, delta_1_dot, ...]``; a chain of ``N_LINKS``
-links (CHAIN_SPEC) has ``N_INPUTS = N_LINKS`` joint torques and the state
-``[theta_1, theta_1_dot, ..., theta_n, theta_n_dot, delta_1_1, delta_1_1_dot, ...]``.
-The runtime reads the layout from the model module's ``N_INPUTS``,
-``JOINT_STATES`` (index of each theta_i in x) and ``LINK_MODE_STATES`` (per
-link, the indices of its delta_ik) through :func:`model_layout`, the one place
-that also supplies the single-link defaults for modules generated before those
-constants existed.
+Every model is an arm of ``N_LINKS`` links with one joint torque per link (``N_INPUTS = N_LINKS``,
+one input for one link) and the state ``[theta_1, theta_1_dot, ..., theta_n, theta_n_dot, delta_1_1,
+delta_1_1_dot, ...]`` (one link: ``[theta, theta_dot, delta1, delta1_dot, ...]``). :func:`layout_of`
+reads it from a model module (``N_INPUTS``, ``JOINT_STATES``, ``LINK_MODE_STATES``, ``PARAMS["links"]``,
+``STATE_NAMES``, ``INPUT_NAMES``, ``OUTPUT_NAMES``) when :class:`flmgen.model.loader.Model` is built;
+the runtime reads ``model.layout`` and nothing else.
+
+The runtime's naming rules that depend on the number of inputs live here, and only here:
+:func:`torque_columns` (the CSV torque columns ``u``, or ``u1..uNU``).
 """
 
 from __future__ import annotations
@@ -20,9 +20,16 @@ import numpy as np
 from flmgen.errors import ModelError
 
 
+def torque_columns(n_inputs: int) -> tuple[str, ...]:
+    """The CSV columns of *n_inputs* torques: ``("u",)`` for one input, ``("u1", ..., "uNU")`` for several."""
+    if n_inputs == 1:
+        return ("u",)
+    return tuple(f"u{j + 1}" for j in range(n_inputs))
+
+
 @dataclass(frozen=True)
 class Layout:
-    """Inputs, joints and modes of a model's state.
+    """Inputs, joints, links and names of a model's state.
 
     Parameters
     ----------
@@ -31,17 +38,30 @@ class Layout:
     joint_states : tuple of int, length NU
         Index of each joint angle theta_i in x (its rate is the next index).
     link_mode_states : tuple of tuple of int, one per link
-        Indices in x of each link's modal displacements delta_ik (the rate of
-        each is the next index).
+        Indices in x of each link's modal displacements delta_ik (the rate of each is the next index).
+    link_lengths : tuple of float, one per link
+        L_i (m).
+    state_names, input_names, output_names : tuple of str
+        ``STATE_NAMES`` (NS), ``INPUT_NAMES`` (NU) and ``OUTPUT_NAMES`` (the rows of ``linearize``'s C).
     """
 
     n_inputs: int
     joint_states: tuple[int, ...]
     link_mode_states: tuple[tuple[int, ...], ...]
+    link_lengths: tuple[float, ...]
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
 
     @property
     def n_links(self) -> int:
+        """Number of links NL."""
         return len(self.link_mode_states)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states NS."""
+        return len(self.state_names)
 
     @property
     def mode_states(self) -> tuple[int, ...]:
@@ -50,49 +70,62 @@ class Layout:
 
     @property
     def joint_rate_states(self) -> tuple[int, ...]:
+        """Index of each joint rate theta_i_dot in x."""
         return tuple(i + 1 for i in self.joint_states)
 
     @property
-    def multi(self) -> bool:
-        """Whether there is more than one input (the vector-input paths)."""
-        return self.n_inputs > 1
+    def joint_names(self) -> tuple[str, ...]:
+        """The joint angles' state names (``theta``; ``theta1``, ``theta2``, ...)."""
+        return tuple(self.state_names[i] for i in self.joint_states)
+
+    @property
+    def torque_columns(self) -> tuple[str, ...]:
+        """The CSV columns of the torques (:func:`torque_columns`)."""
+        return torque_columns(self.n_inputs)
+
+    @property
+    def shortest_link(self) -> float:
+        """The shortest link length (m): the scale of the loops' divergence envelope."""
+        return float(min(self.link_lengths))
+
+    def link_of_mode(self, i: int) -> int:
+        """The link (0-based) whose modal displacement is state *i*."""
+        for k, link in enumerate(self.link_mode_states):
+            if i in link:
+                return k
+        raise ModelError(f"state {i} is not a modal displacement")
 
 
-def model_layout(model) -> Layout:
-    """The :class:`Layout` of *model* (a :class:`flmgen.model.loader.Model` or a model module).
-
-    Reads ``N_INPUTS``, ``JOINT_STATES`` and ``LINK_MODE_STATES``; a module
-    without the last two (single-link modules generated before issue 11) gets
-    ``JOINT_STATES = (0,)`` and ``LINK_MODE_STATES = ((2, 4, ..., 2 N),)``.
+def layout_of(module) -> Layout:
+    """The :class:`Layout` of a model module (generated, compiled or a preset).
 
     Raises
     ------
     ModelError
-        When the declared layout does not fit the state (wrong counts, indices
-        outside the state, repeated indices, a joint count other than N_INPUTS).
+        When the declared layout does not fit the state (wrong counts, indices outside the state,
+        repeated indices, a joint count other than ``N_INPUTS``) or the links have no lengths.
     """
-    module = getattr(model, "module", model)
     ns = int(module.N_STATES)
-    nu = int(getattr(module, "N_INPUTS", 1))
+    nu = int(module.N_INPUTS)
     n_modes = int(module.N_MODES)
-    # --- fallback for single-link modules without the chain constants (drop once all are regenerated)
-    joints = tuple(int(i) for i in getattr(module, "JOINT_STATES", (0,)))
-    links = getattr(module, "LINK_MODE_STATES", None)
-    if links is None:
-        links = (tuple(2 + 2 * i for i in range(n_modes)),)
-    links = tuple(tuple(int(i) for i in link) for link in links)
-    lay = Layout(nu, joints, links)
-    used = list(lay.joint_states) + list(lay.joint_rate_states) + list(lay.mode_states) + \
-        [i + 1 for i in lay.mode_states]
-    if (len(joints) != nu or nu < 1 or len(lay.mode_states) != n_modes or sorted(used) != list(range(ns))):
+    joints = tuple(int(i) for i in module.JOINT_STATES)
+    links = tuple(tuple(int(i) for i in link) for link in module.LINK_MODE_STATES)
+    try:
+        lengths = tuple(float(lp["length"]) for lp in module.PARAMS["links"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"model PARAMS must list the links with their lengths (PARAMS['links'][i]['length']): "
+                         f"{exc}") from None
+    lay = Layout(nu, joints, links, lengths, tuple(module.STATE_NAMES), tuple(module.INPUT_NAMES),
+                 tuple(module.OUTPUT_NAMES))
+    used = [*lay.joint_states, *lay.joint_rate_states, *lay.mode_states, *(i + 1 for i in lay.mode_states)]
+    if (len(joints) != nu or nu < 1 or len(links) != nu or len(lengths) != nu or len(lay.mode_states) != n_modes
+            or sorted(used) != list(range(ns)) or len(lay.input_names) != nu or not all(v > 0 for v in lengths)):
         raise ModelError(f"model layout does not fit its {ns} states: N_INPUTS = {nu}, JOINT_STATES = {joints}, "
-                         f"LINK_MODE_STATES = {links}, N_MODES = {n_modes}")
+                         f"LINK_MODE_STATES = {links}, N_MODES = {n_modes}, link lengths {lengths}, "
+                         f"INPUT_NAMES = {lay.input_names}")
     return lay
 
 
 def closed_loop_matrix(a: np.ndarray, b: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """``A - B K`` for a gain *k* of shape (NS,) (one input, *b* (NS,) or (NS, 1)) or (NU, NS)."""
-    k = np.asarray(k, dtype=float)
-    if k.ndim == 1:
-        return a - np.outer(b, k)
-    return a - np.asarray(b, dtype=float).reshape(a.shape[0], -1) @ k
+    """``A - B K`` for *b* (NS, NU) and a gain *k* (NU, NS)."""
+    return a - np.asarray(b, dtype=float) @ np.asarray(k, dtype=float)

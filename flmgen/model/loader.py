@@ -1,14 +1,13 @@
-"""Load a generated model and wrap it in an immutable :class:`Model`.
+"""Load a model and wrap it in an immutable :class:`Model` that carries its layout.
 
-A generated model is a folder ``NAME/`` holding ``NAME.py`` (the NumPy module
-emitted by ``flmgen derive``, following :mod:`flmgen.model.contract`) and
-``model.json``. :func:`load_model` finds it by path or by name, imports the
-module from its file, and returns a :class:`Model` exposing the contract's
-attributes and functions under snake-case names.
+A generated model is a folder ``NAME/`` holding ``NAME.py`` (the NumPy module emitted by ``flmgen
+derive``, following :mod:`flmgen.model.contract`) and ``model.json``. :func:`load_model` finds it by
+path or by name (or takes a preset registered in :mod:`flmgen.model.presets`), imports the module and
+returns a :class:`Model`: the contract's functions under snake-case names, the constants, and the
+:class:`flmgen.model.layout.Layout` (joints, links, inputs, names) computed once.
 
-Backends plug in through :data:`BACKENDS`: a backend is a callable
-``(folder: Path, name: str) -> module-like`` returning an object that follows
-:class:`flmgen.model.contract.ModelModule`.
+Backends plug in through :data:`BACKENDS`: a backend is a callable ``(folder: Path, name: str) ->
+module-like`` returning an object that follows :class:`flmgen.model.contract.ModelModule`.
 
 The functions that solve with M(q) (``f``, ``g``, ``sdc``, ``sdc_about``, ``jacobian``,
 ``linearize``) raise :class:`flmgen.errors.ModelValidityError` (``.state``) where M(q) is not
@@ -20,7 +19,6 @@ C backend turns ``NAME_MODEL_MASS_NOT_PD`` into it.
 
 from __future__ import annotations
 
-import importlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,26 +27,18 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+import flmgen
 from flmgen.errors import ModelError, ModelValidityError
+from flmgen.model.compiled import c_backend
 from flmgen.model.contract import check_module
+from flmgen.model.layout import Layout, layout_of
 from flmgen.model.numpy_import import import_numpy_module
+from flmgen.model.presets import preset_module, preset_names
+from flmgen.model.scalar_input import adapt_module
 
-#: The special name that loads the paper's printed model (``flmgen.paper.model``).
-PAPER_NAME = "paper"
-
-
-def _c_backend(folder: Path, name: str) -> Any:
-    """The compiled backend (:mod:`flmgen.model.compiled`), imported on first use."""
-    try:
-        from flmgen.model.compiled import c_backend
-    except ImportError as exc:
-        raise ModelError(f"the C backend is not available: {exc}") from exc
-    return c_backend(folder, name)
-
-
-#: Backend registry: name -> loader ``(folder, name) -> module-like object``
-#: following the generated-module contract.
-BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": import_numpy_module, "c": _c_backend}
+#: Backend registry: name -> loader ``(folder, name) -> module-like object`` following the
+#: generated-module contract.
+BACKENDS: dict[str, Callable[[Path, str], Any]] = {"numpy": import_numpy_module, "c": c_backend}
 
 
 def search_dirs() -> list[Path]:
@@ -62,8 +52,6 @@ def search_dirs() -> list[Path]:
     if env:
         dirs.append(Path(env))
     dirs.append(Path.cwd() / "generated")
-    import flmgen
-
     dirs.append(Path(flmgen.__file__).resolve().parents[1] / "generated")
     unique: list[Path] = []
     for d in dirs:
@@ -73,12 +61,12 @@ def search_dirs() -> list[Path]:
 
 
 def available_models() -> list[str]:
-    """Names of the models found in :func:`search_dirs` (plus ``"paper"``)."""
+    """Names of the models found in :func:`search_dirs` (plus the presets)."""
     names = set()
     for d in search_dirs():
         if d.is_dir():
             names.update(p.name for p in d.iterdir() if (p / f"{p.name}.py").is_file())
-    return sorted(names) + [PAPER_NAME]
+    return sorted(names) + list(preset_names())
 
 
 def _is_path(name_or_path: str | os.PathLike) -> bool:
@@ -112,14 +100,15 @@ def _resolve(name_or_path: str | os.PathLike) -> Path:
 
 
 def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy") -> Model:
-    """Load a generated model.
+    """Load a generated model or a preset.
 
     Parameters
     ----------
     name_or_path : str or path-like
-        A generated folder (containing ``NAME.py`` and ``model.json``), or a
-        name looked up as ``DIR/NAME`` for DIR in :func:`search_dirs`. The name
-        ``"paper"`` loads the paper's printed model (``flmgen.paper.model``).
+        A generated folder (containing ``NAME.py`` and ``model.json``), a name looked up as
+        ``DIR/NAME`` for DIR in :func:`search_dirs`, or the name of a preset
+        (:mod:`flmgen.model.presets`; ``"paper"``: the paper's printed model), unless a folder of
+        that name with its module is in the working directory.
     backend : str
         A key of :data:`BACKENDS`: ``"numpy"`` (the generated NumPy module) or
         ``"c"`` (the generated C, compiled and cached; :mod:`flmgen.model.compiled`).
@@ -135,14 +124,13 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
     """
     if backend not in BACKENDS:
         raise ModelError(f"unknown backend {backend!r}; available: {', '.join(sorted(BACKENDS))}")
-    if str(name_or_path) == PAPER_NAME and not _is_path(name_or_path) and not Path(PAPER_NAME, "paper.py").is_file():
-        if backend != "numpy":
-            raise ModelError("the paper model is only available with the numpy backend")
-        try:
-            module = importlib.import_module("flmgen.paper.model")
-        except ImportError as exc:
-            raise ModelError(f"the paper's printed model (flmgen.paper.model) is not available: {exc}") from exc
-        return Model.from_module(module, name=PAPER_NAME, folder=None, backend=backend)
+    text = str(name_or_path)
+    if not _is_path(name_or_path) and not Path(text, f"{text}.py").is_file():
+        module = preset_module(text)
+        if module is not None:
+            if backend != "numpy":
+                raise ModelError(f"the preset {text!r} is only available with the numpy backend")
+            return Model.from_module(module, name=text, folder=None, backend=backend)
     folder = _resolve(name_or_path)
     name = folder.name
     module = BACKENDS[backend](folder, name)
@@ -160,11 +148,12 @@ class Linearization(NamedTuple):
 
 @dataclass(frozen=True)
 class Model:
-    """Immutable view of a model module (the contract of :mod:`flmgen.model.contract`).
+    """Immutable view of a model module (the contract of :mod:`flmgen.model.contract`) and its layout.
 
-    State ``x = [theta, theta_dot, delta_1, delta_1_dot, ...]`` (rad, rad/s, m,
-    m/s); input ``u`` = hub torque (N m). Every function accepts one state
-    ``(n_states,)`` or a batch ``(n_states, K)``.
+    State ``x``: the joint angles, their rates, then every link's modal displacements and their rates
+    (``layout``; one link: ``[theta, theta_dot, delta_1, delta_1_dot, ...]``, rad, rad/s, m, m/s); input
+    ``u`` (NU,) = the joint torques (N m; a Python number is accepted where NU = 1). Every function
+    accepts one state ``(n_states,)`` or a batch ``(n_states, K)`` and returns what the module returns.
     """
 
     name: str
@@ -177,47 +166,48 @@ class Model:
     mode_family: str
     backend: str
     folder: Path | None
+    layout: Layout
     module: Any = field(repr=False, compare=False)
 
     @classmethod
     def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> Model:
-        """Wrap *module* after checking it follows the contract."""
+        """Wrap *module* after checking it follows the contract; its layout is computed here, once."""
+        module = adapt_module(module)
         check_module(module, name)
-        n_modes, n_states = int(module.N_MODES), int(module.N_STATES)
-        names = tuple(module.STATE_NAMES)
         return cls(
             name=name,
-            n_modes=n_modes,
-            n_states=n_states,
-            state_names=names,
+            n_modes=int(module.N_MODES),
+            n_states=int(module.N_STATES),
+            state_names=tuple(module.STATE_NAMES),
             params=dict(module.PARAMS),
             natural_frequencies_hz=tuple(float(v) for v in module.NATURAL_FREQUENCIES_HZ),
             source_hash=module.SOURCE_HASH,
             mode_family=module.MODE_FAMILY,
             backend=backend,
             folder=folder,
+            layout=layout_of(module),
             module=module,
         )
 
     # --- the contract's functions -----------------------------------------
-    def f(self, x: np.ndarray, u: float | np.ndarray) -> np.ndarray:
-        """State derivative ``f(x) + g(x) u`` (eq. 11), shape like *x*."""
+    def f(self, x: np.ndarray, u: np.ndarray | float | None = None) -> np.ndarray:
+        """State derivative ``f(x) + g(x) u``, shape like *x*; *u* (NU[, K]) (None: zero torques)."""
         return self.module.f(x, u)
 
     def g(self, x: np.ndarray) -> np.ndarray:
-        """Input vector ``g(x)`` (eq. 11), shape like *x*."""
+        """Input matrix ``g(x)``, (NS, NU[, K])."""
         return self.module.g(x)
 
     def sdc(self, x: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        """SDC pair ``(A(x), B(x))`` with ``A x + B u = f(x, u)`` (eq. 14)."""
+        """SDC pair ``(A (NS, NS[, K]), B (NS, NU[, K]))`` with ``A x + B u = f(x, u)``."""
         return self.module.sdc(x, alpha)
 
     def output(self, x: np.ndarray) -> np.ndarray:
-        """Normalised tip output ``theta + v(L)/L`` (eq. 9), rad."""
+        """Normalised tip outputs ``y_i = alpha_i + v_i(L_i)/L_i`` (rad), (NL[, K])."""
         return self.module.output(x)
 
     def tip_deflection(self, x: np.ndarray) -> np.ndarray:
-        """Tip deflection ``v(L)`` (m)."""
+        """Tip deflections ``v_i(L_i)`` in the link frames (m), (NL[, K])."""
         return self.module.tip_deflection(x)
 
     def energy(self, x: np.ndarray) -> np.ndarray:
@@ -225,48 +215,60 @@ class Model:
         return self.module.energy(x)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Inertia matrix ``M(q)`` (eq. 8), ``q = [theta, delta_1..N]``."""
+        """Inertia matrix ``M(q)`` (N_COORDS, N_COORDS[, K]), ``q = x[0::2]``."""
         return self.module.mass_matrix(q)
 
-    def linearize(self, x0: np.ndarray | None = None, u0=0.0) -> Linearization:
-        """``Linearization(A, B (n_states, n_inputs), C, D)``: the Jacobians of ``f + g u`` at
-        ``(x0, u0)`` (``x0 = None`` is the origin) and the output matrices, rows
-        ``output_names``.
+    def stiffness(self) -> np.ndarray:
+        """Stiffness matrix ``K`` (N_COORDS, N_COORDS)."""
+        return self.module.stiffness()
 
-        Models without emitted Jacobians (the paper preset, older generated modules) only
-        linearise at the origin; their C is read off their linear outputs (theta, y, v(L)).
+    def linearize(self, x0: np.ndarray | None = None, u0: np.ndarray | float | None = None) -> Linearization:
+        """``Linearization(A, B (NS, NU), C, D)``: the Jacobians of ``f`` at ``(x0, u0)`` (None: the origin,
+        zero torques) and the output matrices, rows :attr:`output_names`.
+
+        A model without emitted Jacobians (a preset) linearises only at the origin.
         """
-        if x0 is None and (u0 is None or np.all(np.asarray(u0) == 0.0)):
-            lin = self.module.linearize()
-        elif not self.has_jacobian:
+        at_origin = x0 is None and (u0 is None or np.all(np.asarray(u0) == 0.0))
+        if not at_origin and not self.has_jacobian:
             raise ModelError(f"model {self.name!r} linearises only at the origin (no emitted Jacobians)")
-        else:
-            if self.n_inputs > 1 and np.ndim(u0) == 0 and float(u0) == 0.0:
-                u0 = None  # a chain: zero torques
-            lin = self.module.linearize(x0, u0)
-        if len(lin) == 4:
-            return Linearization(*lin)
-        A, B = lin
-        ns = self.n_states
-        eye = np.eye(ns)
-        C = np.vstack([eye[0], np.asarray(self.module.output(eye), dtype=float).reshape(ns),
-                       np.asarray(self.module.tip_deflection(eye), dtype=float).reshape(ns)])
-        return Linearization(np.asarray(A), np.asarray(B).reshape(ns, -1), C, np.zeros((3, 1)))
+        return Linearization(*self.module.linearize(x0, u0))
+
+    def jacobian(self, x: np.ndarray, u: np.ndarray | float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(df/dx (NS, NS), df/du (NS, NU))`` at ``(x, u)``."""
+        if not self.has_jacobian:
+            raise ModelError(f"model {self.name!r} has no emitted Jacobians")
+        return self.module.jacobian(x, u)
+
+    def equilibrium(self, theta_ref) -> tuple[np.ndarray, np.ndarray]:
+        """Static equilibrium at the joint angles *theta_ref* (rad, (NL,)): ``(x_eq (NS,), u_eq (NU,))``
+        (the holding torques, N m). Without gravity ``x_eq`` sets the joint angles, ``u_eq = 0``."""
+        x_eq, u_eq = self.module.equilibrium(np.asarray(theta_ref, dtype=float))
+        return np.asarray(x_eq, dtype=float), np.asarray(u_eq, dtype=float).reshape(self.n_inputs)
+
+    def sdc_about(self, x: np.ndarray, x_eq: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """SDC of the error dynamics: ``f(x, u_eq + v) == A (x - x_eq) + B v``."""
+        return self.module.sdc_about(x, x_eq, alpha)
+
+    # --- what the model has -----------------------------------------------
+    @property
+    def n_inputs(self) -> int:
+        """Number of inputs NU (joint torques)."""
+        return self.layout.n_inputs
+
+    @property
+    def n_links(self) -> int:
+        """Number of links NL."""
+        return self.layout.n_links
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """``INPUT_NAMES`` (``tau``; ``tau1..tauNU``)."""
+        return self.layout.input_names
 
     @property
     def output_names(self) -> tuple[str, ...]:
         """Rows of :meth:`linearize`'s C and D."""
-        return tuple(getattr(self.module, "OUTPUT_NAMES", ("theta", "output", "tip_deflection")))
-
-    @property
-    def n_inputs(self) -> int:
-        """Number of inputs (1, or N_LINKS joint torques for a serial chain)."""
-        return int(getattr(self.module, "N_INPUTS", 1))
-
-    @property
-    def n_links(self) -> int:
-        """Number of links (1 for a single-link model)."""
-        return int(getattr(self.module, "N_LINKS", 1))
+        return self.layout.output_names
 
     @property
     def has_jacobian(self) -> bool:
@@ -275,45 +277,17 @@ class Model:
 
     @property
     def symmetry(self) -> str:
-        """``"rotation"`` (theta does not enter the dynamics) or ``"none"`` (gravity)."""
+        """``"rotation"`` (theta_1 does not enter the dynamics) or ``"none"`` (gravity)."""
         return str(getattr(self.module, "SYMMETRY", "rotation"))
 
     @property
     def has_gravity(self) -> bool:
-        """Whether the link moves in a vertical plane."""
+        """Whether the arm moves in a vertical plane."""
         return bool(getattr(self.module, "HAS_GRAVITY", False))
-
-    @property
-    def tracks_equilibrium(self) -> bool:
-        """Whether the model provides ``equilibrium`` and ``sdc_about`` (tracking about the equilibrium)."""
-        return hasattr(self.module, "equilibrium") and hasattr(self.module, "sdc_about")
-
-    def jacobian(self, x: np.ndarray, u: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """``(df/dx (n_states, n_states), df/du (n_states,))`` at ``(x, u)``."""
-        if not self.has_jacobian:
-            raise ModelError(f"model {self.name!r} has no emitted Jacobians")
-        return self.module.jacobian(x, u)
-
-    def equilibrium(self, theta_ref: float) -> tuple[np.ndarray, float]:
-        """Static equilibrium at hub angle *theta_ref* (rad): ``(x_eq, u_eq)`` (holding torque, N m).
-
-        Without gravity (or for models without it) ``([theta_ref, 0, ...], 0.0)``.
-        """
-        if hasattr(self.module, "equilibrium"):
-            return self.module.equilibrium(theta_ref)
-        x_eq = np.zeros(self.n_states)
-        x_eq[0] = float(theta_ref)
-        return x_eq, 0.0
-
-    def sdc_about(self, x: np.ndarray, x_eq: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        """SDC of the error dynamics: ``f(x) + g(x)(u_eq + v) == A (x - x_eq) + B v``."""
-        if hasattr(self.module, "sdc_about"):
-            return self.module.sdc_about(x, x_eq, alpha)
-        return self.module.sdc(x, alpha)
 
     # --- checks -------------------------------------------------------------
     def theta_enters_dynamics(self, samples: int = 8, seed: int = 0, rtol: float = 1e-9) -> bool:
-        """Whether ``f`` or ``sdc`` depend on ``x[0]`` (checked numerically).
+        """Whether ``f`` or ``sdc`` depend on ``x[0]`` (theta_1; checked numerically).
 
         Evaluates ``f`` and ``A, B = sdc(x)`` at *samples* seeded random states
         and again with ``theta`` shifted by several values (skipping a state where ``f`` is
@@ -322,12 +296,13 @@ class Model:
         ``x - x_ref`` (the SDRE tracking law) is not exact.
         """
         rng = np.random.default_rng(seed)
+        lay = self.layout
         scale = np.ones(self.n_states)
-        scale[0], scale[1] = np.pi, 3.0
-        scale[2::2], scale[3::2] = 0.02, 1.0
+        scale[list(lay.joint_states)], scale[list(lay.joint_rate_states)] = np.pi, 3.0
+        scale[list(lay.mode_states)] = 0.02
         for _ in range(samples):
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
-            u = float(rng.uniform(-1.0, 1.0)) if self.n_inputs == 1 else rng.uniform(-1.0, 1.0, self.n_inputs)
+            u = rng.uniform(-1.0, 1.0, self.n_inputs)
             try:
                 f0 = self.f(x, u)
                 a0, b0 = self.sdc(x)
@@ -353,9 +328,8 @@ class Model:
         """Check the model against its declared ``SYMMETRY``; raise :class:`ModelError` if it is false.
 
         ``"rotation"``: theta must not enter ``f`` / ``sdc`` (checked numerically, as the tracking
-        law regulates ``x - x_ref``). ``"none"``: the model must provide ``equilibrium`` and
-        ``sdc_about`` and theta must indeed enter the dynamics (a model declaring no symmetry
-        that has one is mislabelled).
+        law regulates ``x - x_ref``). ``"none"`` (tracking about ``equilibrium`` with ``sdc_about``):
+        theta must indeed enter the dynamics (a model declaring no symmetry that has one is mislabelled).
         """
         enters = self.theta_enters_dynamics()
         if self.symmetry == "rotation":
@@ -366,9 +340,6 @@ class Model:
                     "(or one declaring SYMMETRY = 'none' with equilibrium and sdc_about)"
                 )
         elif self.symmetry == "none":
-            if not self.tracks_equilibrium:
-                raise ModelError(f"model {self.name!r} declares SYMMETRY = 'none' but provides no "
-                                 "equilibrium / sdc_about to track about")
             if not enters:
                 raise ModelError(f"model {self.name!r} declares SYMMETRY = 'none' but theta does not "
                                  "enter its dynamics: the declaration is false")

@@ -22,21 +22,12 @@ import numpy as np
 DEFLECTION_WARN_RATIO = 0.1
 
 
-def link_lengths(model) -> np.ndarray:
-    """The length of every link (m), in the model's link order, from its parameters."""
-    params = model.params
-    links = params.get("links")
-    if links is None:
-        return np.array([float(params.get("length", 1.0))])
-    return np.array([float(link["length"]) for link in links])
-
-
 def deflection_ratio(model, x: np.ndarray) -> np.ndarray:
     """``max_i |v_i(L_i)| / L_i`` for states *x* (n_states,) or rows (K, n_states); (K,) or a float."""
     x = np.asarray(x, dtype=float)
     rows = np.atleast_2d(x)
     tips = np.asarray(model.tip_deflection(rows.T), dtype=float).reshape(-1, rows.shape[0])
-    ratio = np.abs(tips / link_lengths(model)[:, None]).max(axis=0)
+    ratio = np.abs(tips / np.array(model.layout.link_lengths)[:, None]).max(axis=0)
     return float(ratio[0]) if x.ndim == 1 else ratio
 
 

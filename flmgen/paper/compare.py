@@ -163,10 +163,10 @@ def _plot_case(case: str, models: dict, runs: dict, path: Path) -> None:
                                                         "top": 0.90, "wspace": 0.22, "hspace": 0.16})
     columns = int(np.ceil(axes[0, 0].get_position().width * 13 * dpi))
     panels = [
-        ("hub torque u (N m)", lambda m, r: r.u),
+        ("hub torque u (N m)", lambda m, r: r.u[:, 0]),
         ("hub angle theta (rad)", lambda m, r: r.x[:, 0]),
-        ("output y = theta + v(L)/L (rad)", lambda m, r: m.output(r.x.T)),
-        ("tip deflection v(L) (mm)", lambda m, r: 1e3 * m.tip_deflection(r.x.T)),
+        ("output y = theta + v(L)/L (rad)", lambda m, r: m.output(r.x.T)[0]),
+        ("tip deflection v(L) (mm)", lambda m, r: 1e3 * m.tip_deflection(r.x.T)[0]),
         ("delta_1 (mm, own normalisation)", lambda m, r: 1e3 * r.x[:, 2]),
         ("delta_2 (mm, own normalisation)", lambda m, r: 1e3 * r.x[:, 4]),
     ]

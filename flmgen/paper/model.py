@@ -39,8 +39,10 @@ Interpretation choices (documented, none changes eq. 10):
 * theta (x[0]) does not enter f, g or sdc.
 
 State ``x = [theta, theta_dot, d1, d1_dot, d2, d2_dot]`` (rad, rad/s, m, m/s);
-``q = [theta, d1, d2]``; ``u`` = hub torque (N m). Every function takes one
-state ``(6,)`` or a batch ``(6, K)`` (outputs get the trailing K axis).
+``q = [theta, d1, d2]``; ``u`` (1,) = the hub torque (N m; a Python number is accepted). Every
+function takes one state ``(6,)`` or a batch ``(6, K)`` (outputs get the trailing K axis); the shapes
+are those of every model (one link, one input): ``g`` and ``B`` (6, 1), ``output`` and
+``tip_deflection`` (1,). The printed model has no Jacobians: :func:`linearize` is at the origin only.
 """
 
 import numpy as np
@@ -50,8 +52,16 @@ N_STATES = 6
 N_COORDS = 3
 STATE_NAMES = ("theta", "theta_dot", "delta1", "delta1_dot", "delta2", "delta2_dot")
 STATE_UNITS = ("rad", "rad/s", "m", "m/s", "m", "m/s")
+N_LINKS = 1
+N_INPUTS = 1
+MODES_PER_LINK = (2,)
+INPUT_NAMES = ("tau",)
+#: Rows of :func:`linearize`'s C: the hub angle, the output y, the tip deflection, the tip position.
+OUTPUT_NAMES = ("theta", "y", "tip_deflection", "tip_x", "tip_y")
+JOINT_STATES = (0,)
+LINK_MODE_STATES = ((2, 4),)
 #: Table 1 (SI).
-PARAMS = {
+TABLE1 = {
     "length": 0.9,
     "width": 0.0032,
     "height": 0.019,
@@ -60,6 +70,7 @@ PARAMS = {
     "second_moment": 5.253e-11,
     "hub_inertia": 5.8598e-4,
 }
+PARAMS = {"links": ({**TABLE1, "modes": 2},)}
 #: SHA-256 of flmgen/paper/printed.toml (checked by tests/test_paper_model.py).
 SOURCE_HASH = "5dbbbd13bd6805b524eaebe721cc5044928bb1f348fb6118c7a567a010c56c6e"
 MODE_FAMILY = "paper-printed"
@@ -188,8 +199,8 @@ def _sdc_one(x, alpha):
     a = np.zeros((N_STATES, N_STATES))
     a[0, 1] = a[2, 3] = a[4, 5] = 1.0
     a[1::2] = sol[:, :N_STATES]
-    b = np.zeros(N_STATES)
-    b[1::2] = sol[:, N_STATES]
+    b = np.zeros((N_STATES, 1))
+    b[1::2, 0] = sol[:, N_STATES]
     return a, b
 
 
@@ -206,7 +217,7 @@ def sdc(x, alpha=1.0):
     Returns
     -------
     A : array (6, 6) or (6, 6, K), 1/s and 1/s^2 entries
-    B : array (6,) or (6, K)
+    B : array (6, 1) or (6, 1, K)
     """
     x, single = _batch(x)
     alpha = float(alpha)
@@ -229,9 +240,9 @@ def sdc(x, alpha=1.0):
     a = np.zeros((N_STATES, N_STATES, k))
     a[0, 1] = a[2, 3] = a[4, 5] = 1.0
     a[1::2] = sol[:, :N_STATES]
-    b = np.zeros((N_STATES, k))
-    b[1::2] = sol[:, N_STATES]
-    return (a[..., 0], b[:, 0]) if single else (a, b)
+    b = np.zeros((N_STATES, 1, k))
+    b[1::2, 0] = sol[:, N_STATES]
+    return a, b
 
 
 def _f_one(x, u):
@@ -244,9 +255,22 @@ def _f_one(x, u):
     return np.array((td, z[0], dd1, z[1], dd2, z[2]))
 
 
-def f(x, u=0.0):
+def _torque(u):
+    """The hub torque of *u* (None, a number, (1,) or (1, K)): a number or (K,)."""
+    if u is None:
+        return 0.0
+    u = np.asarray(u, dtype=float)
+    if u.ndim == 0:
+        return float(u)
+    if u.ndim > 2 or u.shape[0] != N_INPUTS:
+        raise ValueError(f"u must have shape ({N_INPUTS},) or ({N_INPUTS}, K), got {u.shape}")
+    return float(u[0]) if u.ndim == 1 else u[0]
+
+
+def f(x, u=None):
     """State derivative f(x) + g(x) u of eq. (11) from eq. (10), (6,) or (6, K)."""
     x = np.asarray(x, dtype=float)
+    u = _torque(u)
     if x.shape == (N_STATES,) and np.ndim(u) == 0:
         return _f_one(x, float(u))
     x, single = _batch(x)
@@ -259,25 +283,33 @@ def f(x, u=0.0):
 
 
 def g(x):
-    """Input vector g(x) = [0, (M^-1 e1)_1, 0, (M^-1 e1)_2, 0, (M^-1 e1)_3], (6,) or (6, K)."""
+    """Input matrix g(x) = [0, (M^-1 e1)_1, 0, (M^-1 e1)_2, 0, (M^-1 e1)_3]^T, (6, 1) or (6, 1, K)."""
     x, single = _batch(x)
     e1 = np.zeros((3, x.shape[1]))
     e1[0] = 1.0
     out = np.zeros_like(x)
     out[1::2] = _solve(x[2], x[4], e1)
-    return out[:, 0] if single else out
+    return out[:, None, 0] if single else out[:, None]
 
 
 def output(x):
-    """Printed normalised output y = theta - 2.63 d1 - 3.69 d2 (after eq. 10; rad), () or (K,)."""
+    """Printed normalised output y = theta - 2.63 d1 - 3.69 d2 (after eq. 10; rad), (1,) or (1, K)."""
     x = np.asarray(x, dtype=float)
-    return x[0] + Y_COEF[0] * x[2] + Y_COEF[1] * x[4]
+    return (x[0] + Y_COEF[0] * x[2] + Y_COEF[1] * x[4])[None]
 
 
 def tip_deflection(x):
-    """Tip deflection v(L) = L (-2.63 d1 - 3.69 d2) implied by the printed output (m), () or (K,)."""
+    """Tip deflection v(L) = L (-2.63 d1 - 3.69 d2) implied by the printed output (m), (1,) or (1, K)."""
     x = np.asarray(x, dtype=float)
-    return PARAMS["length"] * (Y_COEF[0] * x[2] + Y_COEF[1] * x[4])
+    return (TABLE1["length"] * (Y_COEF[0] * x[2] + Y_COEF[1] * x[4]))[None]
+
+
+def tip_position(x):
+    """Tip position ``Rot(theta) [L, v(L)]`` (m), (2,) or (2, K)."""
+    x = np.asarray(x, dtype=float)
+    v = tip_deflection(x)[0]
+    c, s = np.cos(x[0]), np.sin(x[0])
+    return np.stack((TABLE1["length"] * c - v * s, TABLE1["length"] * s + v * c))
 
 
 def energy(x):
@@ -294,9 +326,36 @@ def energy(x):
     return e[0] if single else e
 
 
-def linearize():
-    """(A0, B0) at the origin: A0 (6, 6), B0 (6,)."""
-    return sdc(np.zeros(N_STATES))
+def linearize(x0=None, u0=None):
+    """``(A0 (6, 6), B0 (6, 1), C (5, 6), D (5, 1))`` at the origin, the rows of C and D
+    :data:`OUTPUT_NAMES`; the printed model has no Jacobians elsewhere (ValueError)."""
+    if x0 is not None or not (u0 is None or np.all(np.asarray(u0) == 0.0)):
+        raise ValueError("the paper's printed model linearises only at the origin")
+    a, b = sdc(np.zeros(N_STATES))
+    c = np.zeros((len(OUTPUT_NAMES), N_STATES))
+    y = np.array([1.0, 0.0, Y_COEF[0], 0.0, Y_COEF[1], 0.0])
+    tip = TABLE1["length"] * np.array([0.0, 0.0, Y_COEF[0], 0.0, Y_COEF[1], 0.0])
+    c[0, 0] = 1.0
+    c[1] = y
+    c[2] = tip
+    c[4] = tip
+    c[4, 0] = TABLE1["length"]
+    return a, b, c, np.zeros((len(OUTPUT_NAMES), N_INPUTS))
+
+
+def equilibrium(theta_ref):
+    """``(x_eq, u_eq)`` at the hub angle *theta_ref* (rad, a number or (1,)): the printed model has no
+    gravity, so ``x_eq = [theta_ref, 0, ...]`` and ``u_eq = [0]``."""
+    x_eq = np.zeros(N_STATES)
+    x_eq[0] = float(np.asarray(theta_ref, dtype=float).reshape(-1)[0])
+    return x_eq, np.zeros(N_INPUTS)
+
+
+def sdc_about(x, x_eq, alpha=1.0):
+    """:func:`sdc` (theta enters nothing: the error dynamics about any ``x_eq`` have the same factors)."""
+    if np.shape(x_eq) != (N_STATES,):
+        raise ValueError(f"x_eq must have shape ({N_STATES},), got {np.shape(x_eq)}")
+    return sdc(x, alpha)
 
 
 def _frequencies():

@@ -1,8 +1,8 @@
 """Animations of a recorded run: the deforming arm, its tip trace, the reference and the hub torque.
 
 Input is a folder written by ``flmgen simulate`` (``<case>.csv`` with header
-``t,u,<state names>[,<state>_hat...]``, or ``t,u1,...,uNU,<state names>...``
-for a model with NU inputs such as a chain of links, and ``metrics.json``). Frames
+``t,<torques>,<state names>[,<state>_hat...]``, the torque columns ``u`` for one input and
+``u1,...,uNU`` for several (:attr:`flmgen.model.layout.Layout.torque_columns`), and ``metrics.json``). Frames
 are taken at the times
 
     t_k = t_start + k * speed / fps,  k = 0, 1, ..., n_frames - 1,
@@ -60,7 +60,7 @@ import numpy as np
 import flmgen
 from flmgen.atomic import _PARENT_LOCKS, _fault, _flock
 from flmgen.errors import ModelError, ParameterError
-from flmgen.model.geometry import arm_geometry, is_chain, link_lengths, require_drawable, rigid_chain
+from flmgen.model.geometry import arm_geometry, require_drawable, rigid_chain
 
 CASES = ("sdre", "kf-hub", "kf-full")
 FORMATS = (".gif", ".mp4")
@@ -82,9 +82,8 @@ class Results:
     case : str
     t : ndarray, (K,)
         Time (s), increasing.
-    u : ndarray, (K,) or (K, NU)
-        Hub torque (N m); one column per input (joint torque) when the CSV has
-        ``u1..uNU`` columns.
+    u : ndarray, (K, NU)
+        The joint torques (N m), one column per input.
     x : ndarray, (K, n_states)
         True state, columns in ``state_names`` order.
     state_names : tuple of str
@@ -101,12 +100,6 @@ class Results:
     metrics: dict
 
     input_names: tuple = ("u",)
-
-    @property
-    def reference(self) -> float | None:
-        """The hub-angle reference (rad) from ``metrics.json``, or None (also for per-joint references)."""
-        ref = self.metrics.get("scenario", {}).get("reference")
-        return None if ref is None or isinstance(ref, (list, tuple)) else float(ref)
 
     @property
     def joint_references(self) -> tuple[float, ...] | None:
@@ -201,13 +194,14 @@ def load_results(folder: str | os.PathLike, case: str = "sdre") -> Results:
     n_u = _input_columns(header)
     names = tuple(h for h in header[1 + n_u:] if not h.endswith("_hat"))
     cols = [header.index(n) for n in names]
-    u = data[:, 1] if header[1] == "u" else data[:, 1:1 + n_u]
+    u = data[:, 1:1 + n_u]
     return Results(folder=folder, case=case, t=t, u=u, x=data[:, cols], state_names=names, metrics=metrics,
                    input_names=tuple(header[1:1 + n_u]))
 
 
 def _input_columns(header: list) -> int:
-    """How many input columns follow ``t``: 1 for ``u``, NU for ``u1..uNU``, 0 for neither."""
+    """How many input columns follow ``t``: 1 for ``u``, NU for ``u1..uNU``, 0 for neither (the columns of
+    :attr:`flmgen.model.layout.Layout.torque_columns`)."""
     if header[1:2] == ["u"]:
         return 1
     n = 0
@@ -421,7 +415,8 @@ def results_model(results: Results, model_name: str | None = None):
         folder is not the run's (a description or source hash differs); its
         states or inputs do not match the CSV's.
     """
-    from flmgen.model.loader import PAPER_NAME, load_model
+    from flmgen.model.loader import load_model
+    from flmgen.model.presets import preset_names
 
     info = results.metrics["model"]
     for key in ("name", "path", "description_hash", "source_hash"):
@@ -449,13 +444,13 @@ def results_model(results: Results, model_name: str | None = None):
                          f"as --model asks; the run used {run}")
         return model, notes
     if "path" in info:  # the run recorded its model's folder
-        if run_path is None:  # a model without folder: the built-in preset
-            if run_name != PAPER_NAME:
+        if run_path is None:  # a model without folder: a built-in preset
+            if run_name not in preset_names():
                 raise ModelError(f"{results.folder / 'metrics.json'} records no folder for model {run_name!r}; "
                                  "pass --model NAME_OR_FOLDER")
             where = f"{run_name!r} (built in)"
             try:
-                model = load_model(PAPER_NAME)
+                model = load_model(run_name)
             except ModelError as exc:
                 raise _model_error(results, exc, where) from exc
         else:
@@ -523,8 +518,8 @@ class Clip:
         Frame times (s).
     states : ndarray, (n_frames, n_states)
         The state at each frame (linear interpolation of the CSV rows).
-    torques : ndarray, (n_frames,) or (n_frames, NU)
-        Hub torque at each frame (N m); one column per joint torque for several inputs.
+    torques : ndarray, (n_frames, NU)
+        The joint torques at each frame (N m).
     exaggerate : float
         Factor on the drawn deflection.
     fps : float
@@ -542,10 +537,8 @@ class Clip:
 
 
 def interpolate(results: Results, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States ``(n, n_states)`` and torques ``(n,)`` (or ``(n, NU)``) at *times* (linear between rows)."""
+    """States ``(n, n_states)`` and torques ``(n, NU)`` at *times* (linear between rows)."""
     states = np.column_stack([np.interp(times, results.t, results.x[:, j]) for j in range(results.x.shape[1])])
-    if results.u.ndim == 1:
-        return states, np.interp(times, results.t, results.u)
     return states, np.column_stack([np.interp(times, results.t, results.u[:, j]) for j in range(results.u.shape[1])])
 
 
@@ -639,7 +632,7 @@ def _fmt_factor(k: float) -> str:
 class Scene:
     """The figure of an animation with its artists, redrawn in place frame by frame.
 
-    The static part (axes, grid, reference ray, torque curve, labels) is
+    The static part (axes, grid, the rigid arm at the reference, torque curves, labels) is
     rendered once; each frame restores it and draws only the moving artists
     (beam, undeformed line, tip trace, hub, joints, payload, time stamp,
     torque marker), which is what keeps a GIF of a few seconds at a few seconds.
@@ -683,18 +676,13 @@ class Scene:
         self.ax = ax
         reach = max(float(np.max(np.hypot(*(p - g.hub).T))) for g in self.geoms for p in g.links)
         pts = np.vstack([p for g in self.geoms for p in g.links] + [g.hub[None] for g in self.geoms])
-        self.chain = is_chain(model)
-        ref = results.reference
-        refs = results.joint_references if self.chain else None
+        refs = results.joint_references
         target = None
         if refs is not None and len(refs) != model.n_links:
             refs = None  # a run of another model (--model override): no target to draw
         if refs is not None:  # the rigid arm at the reference joint angles and its tip
             target = rigid_chain(model, refs)
             pts = np.vstack([pts, target])
-        elif ref is not None:
-            ray = np.array([[0.0, 0.0], [1.08 * reach * np.cos(ref), 1.08 * reach * np.sin(ref)]])
-            pts = np.vstack([pts, ray])
         margin = 0.1 * reach
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         # equal scales on both axes: widen the narrower range to the axes' aspect
@@ -718,12 +706,10 @@ class Scene:
                     label="reference " + ", ".join(f"{r:g}" for r in refs) + " rad")
             ax.plot(target[-1, 0], target[-1, 1], ls="none", marker="x", ms=6, mew=1.5, color="C3",
                     label="target tip")
-        elif ref is not None:
-            ax.plot(ray[:, 0], ray[:, 1], ls="--", color="0.45", lw=1.0, label=f"reference {ref:g} rad")
         (self.rigid,) = ax.plot([], [], ls=":", color="0.55", lw=1.0, label="undeformed")
         (self.trace,) = ax.plot([], [], color="C1", lw=1.0, alpha=0.8, label="tip trace")
         self.links = [ax.plot([], [], color="C0", lw=2.5, solid_capstyle="round",
-                              label=("links" if n_links > 1 else "beam") if i == 0 else None)[0] for i in range(n_links)]
+                              label="arm" if i == 0 else None)[0] for i in range(n_links)]
         hub_r = 0.04 * reach
         self.hub = Circle((0.0, 0.0), hub_r, facecolor="0.3", edgecolor="k", zorder=5)
         ax.add_patch(self.hub)
@@ -745,18 +731,14 @@ class Scene:
         axu = fig.add_axes((0.72, 0.1, 0.25, 0.22))
         self.axu = axu
         window = (results.t >= t0 - 1e-12) & (results.t <= t1 + 1e-12)
-        u_cols = results.u.reshape(len(results.t), -1)
-        names = tuple(getattr(model.module, "INPUT_NAMES", ())) or results.input_names
-        for j in range(u_cols.shape[1]):
-            axu.plot(results.t[window], u_cols[window, j], color=f"C{2 + j}", lw=0.8,
+        names = model.input_names
+        for j in range(results.u.shape[1]):
+            axu.plot(results.t[window], results.u[window, j], color=f"C{2 + j}", lw=0.8,
                      label=names[j] if j < len(names) else f"u{j + 1}")
         if t1 > t0:
             axu.set_xlim(t0, t1)
-        if u_cols.shape[1] > 1:
-            axu.legend(fontsize=6, loc="best", frameon=False, handlelength=1.2)
-            axu.set_title("joint torques (N m)", fontsize=8)
-        else:
-            axu.set_title("hub torque u (N m)", fontsize=8)
+        axu.legend(fontsize=6, loc="best", frameon=False, handlelength=1.2)
+        axu.set_title("joint torques (N m)", fontsize=8)
         axu.tick_params(labelsize=7)
         axu.set_xlabel("t (s)", fontsize=7)
         axu.grid(True, alpha=0.3)
@@ -781,17 +763,11 @@ class Scene:
         x = self.clip.states[k]
         for line, p in zip(self.links, g.links):
             line.set_data(p[:, 0], p[:, 1])
-        if self.chain:  # each link's undeformed line: from its root along alpha_i, length L_i
-            seg = []
-            for p, a, length in zip(g.links, g.angles, link_lengths(self.model)):
-                seg += [p[0], p[0] + length * np.array([np.cos(a), np.sin(a)]), [np.nan, np.nan]]
-            seg = np.array(seg)
-            self.rigid.set_data(seg[:, 0], seg[:, 1])
-        else:
-            root, theta = g.links[0][0], float(x[0])
-            length = float(self.model.params.get("length", np.hypot(*(g.links[0][-1] - root))))
-            self.rigid.set_data([root[0], root[0] + length * np.cos(theta)],
-                                [root[1], root[1] + length * np.sin(theta)])
+        seg = [[np.nan, np.nan]]  # each link's undeformed line: from its root along alpha_i, length L_i
+        for p, a, length in zip(g.links, () if g.angles is None else g.angles, self.model.layout.link_lengths):
+            seg += [p[0], p[0] + length * np.array([np.cos(a), np.sin(a)]), [np.nan, np.nan]]
+        seg = np.array(seg)
+        self.rigid.set_data(seg[:, 0], seg[:, 1])
         n = int(np.searchsorted(self.trace_t, self.clip.times[k], side="left"))
         trace = np.vstack((self.trace_xy[:n], g.tip[None]))
         self.trace.set_data(trace[:, 0], trace[:, 1])
@@ -801,17 +777,11 @@ class Scene:
         self.payload.set_offsets(g.payload[None] if g.payload is not None else np.zeros((0, 2)))
         t = self.clip.times[k]
         self.stamp.set_text(f"t = {t:6.3f} s")
-        if self.chain:
-            joints = [float(x[j]) for j in self.model.module.JOINT_STATES]
-            self.angle.set_text("theta = " + ", ".join(f"{a:+.3f}" for a in joints) + " rad")
-            if hasattr(self.model.module, "tip_deflection"):
-                v = np.atleast_1d(np.asarray(self.model.module.tip_deflection(x), dtype=float))
-                self.tipdef.set_text("v(L)  = " + ", ".join(f"{1e3 * d:+.2f}" for d in v) + " mm (true)")
-        else:
-            self.angle.set_text(f"theta = {float(x[0]):+.4f} rad")
-            if hasattr(self.model.module, "tip_deflection"):
-                v = float(self.model.module.tip_deflection(x))
-                self.tipdef.set_text(f"v(L)  = {1e3 * v:+.3f} mm (true)")
+        lay = self.model.layout
+        self.angle.set_text(", ".join(f"{nm} = {float(x[i]):+.4f}" for nm, i in zip(lay.joint_names, lay.joint_states))
+                            + " rad")
+        v = np.asarray(self.model.tip_deflection(x), dtype=float)
+        self.tipdef.set_text("v(L)  = " + ", ".join(f"{1e3 * d:+.3f}" for d in v) + " mm (true)")
         self.now.set_xdata([t, t])
         torques = np.atleast_1d(self.clip.torques[k])
         self.udot.set_data(np.full(len(torques), t), torques)

@@ -12,12 +12,13 @@ file                       content
 ``fig8_kf_mode2``          delta_2, filter cases overlaid (Figure 8)
 =========================  =====================================================
 
-A figure is written only when its cases were run (and, for the mode figures,
-when the model has that mode). The filter figures show the true responses of
-both cases and, in a lower panel, the estimation error (estimate - true).
-Titles name the model. A mode figure whose run spans many periods of the mode
-(more than :data:`INSET_MIN_CYCLES`, e.g. 8 s of a 37 Hz mode, which draws as a
-solid band) gets an inset zooming on the first second.
+That is a model of one link; a model of several links gets the same figures per joint and per link
+and mode (:func:`figure_plan`, the one place of the figures' names). A figure is written only when
+its cases were run (and, for the mode figures, when the model has that mode). The filter figures show
+the true responses of both cases and, in a lower panel, the estimation error (estimate - true).
+Titles name the model. A paper mode figure whose run spans many periods of the mode (more than
+:data:`INSET_MIN_CYCLES`, e.g. 8 s of a 37 Hz mode, which draws as a solid band) gets an inset zooming
+on the first second.
 
 Speed: the figures are drawn with matplotlib's object API (no pyplot), on one
 figure per layout reused for every file, with a fixed layout (no
@@ -31,6 +32,7 @@ from __future__ import annotations
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -230,56 +232,113 @@ def write_png(path: Path, rgba: np.ndarray, level: int = 3) -> None:
                            + chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + chunk(b"IEND", b""))
 
 
-def _cycles(freqs, run, mode: int) -> float:
-    """Periods of mode *mode* (1-based) spanned by *run* (0 when the frequency is unknown)."""
-    if not freqs or len(freqs) < mode:
-        return 0.0
-    return float(freqs[mode - 1]) * float(run.t[-1] - run.t[0])
+@dataclass(frozen=True)
+class Panel:
+    """One figure of a run: what it draws and how it is named.
+
+    Attributes
+    ----------
+    stem : str
+        File name without ``.png``.
+    title, ylabel : str
+        The title (the model's name is appended) and the y-axis label.
+    torque : bool
+        Draw the torque of input *column* (else the state *column*).
+    column : int
+        Input or state index.
+    reference : bool
+        Draw the reference of the state (and a legend, in the ``sdre`` figures).
+    label : str or None
+        Legend label of the ``sdre`` line.
+    zoom_hz : float or None
+        The mode's frequency: a zoom inset when the run spans more than :data:`INSET_MIN_CYCLES` of its periods.
+    """
+
+    stem: str
+    title: str
+    ylabel: str
+    torque: bool
+    column: int
+    reference: bool = False
+    label: str | None = None
+    zoom_hz: float | None = None
 
 
-def _sdre_figures(sd, out: Path, tag: str, freqs, writer=None) -> list[Path]:
-    """Figures 2-5 (the ``sdre`` case) on one reused single-panel figure."""
+def figure_plan(layout, freqs=()) -> tuple[list[Panel], list[Panel]]:
+    """The figures of the ``sdre`` case and of the filter cases for a model with *layout*; the one place of
+    their names.
+
+    One link: the paper's Figures 2-8 (``fig2_control_input`` ... ``fig8_kf_mode2``; modes 1 and 2, zoomed
+    by the model's natural frequencies *freqs*). Several: per joint ``sdre_torque_joint<j>``,
+    ``sdre_angle_joint<j>``, ``kf_angle_joint<j>`` and per link and mode ``sdre_link<l>_mode<k>``,
+    ``kf_link<l>_mode<k>``, without insets.
+    """
+    names = layout.state_names
+    kf_title = "(Kalman filter based SDRE)"
+    if layout.n_links == 1:
+        modes = layout.link_mode_states[0][:2]
+        zoom = [float(freqs[k]) if k < len(freqs) else None for k in range(len(modes))]
+        sdre = [Panel("fig2_control_input", "Control input (SDRE)", "hub torque u (N m)", True, 0),
+                Panel("fig3_hub_angle", "Hub angle (SDRE)", "hub angle theta (rad)", False, layout.joint_states[0],
+                      reference=True, label=names[layout.joint_states[0]])]
+        sdre += [Panel(f"fig{4 + k}_mode{k + 1}", f"Mode {k + 1} of vibration (SDRE)",
+                       f"modal coordinate delta_{k + 1} (m)", False, i, zoom_hz=zoom[k]) for k, i in enumerate(modes)]
+        kf = [Panel("fig6_kf_hub_angle", f"Hub angle {kf_title}", "hub angle theta (rad)", False,
+                    layout.joint_states[0], reference=True)]
+        kf += [Panel(f"fig{7 + k}_kf_mode{k + 1}", f"Mode {k + 1} of vibration {kf_title}",
+                     f"modal coordinate delta_{k + 1} (m)", False, i, zoom_hz=zoom[k]) for k, i in enumerate(modes)]
+        return sdre, kf
+    sdre, kf = [], []
+    for j, i in enumerate(layout.joint_states):
+        sdre += [Panel(f"sdre_torque_joint{j + 1}", f"Torque of joint {j + 1} (SDRE)", f"joint torque u_{j + 1} (N m)",
+                       True, j),
+                 Panel(f"sdre_angle_joint{j + 1}", f"Joint angle {j + 1} (SDRE)", f"joint angle {names[i]} (rad)",
+                       False, i, reference=True, label=names[i])]
+        kf.append(Panel(f"kf_angle_joint{j + 1}", f"Joint angle {j + 1} {kf_title}", f"joint angle {names[i]} (rad)",
+                        False, i, reference=True))
+    for link, modes in enumerate(layout.link_mode_states):
+        for k, i in enumerate(modes):
+            what = f"Link {link + 1}, mode {k + 1} of vibration"
+            sdre.append(Panel(f"sdre_link{link + 1}_mode{k + 1}", f"{what} (SDRE)", f"modal coordinate {names[i]} (m)",
+                              False, i))
+            kf.append(Panel(f"kf_link{link + 1}_mode{k + 1}", f"{what} {kf_title}", f"modal coordinate {names[i]} (m)",
+                            False, i))
+    return sdre, kf
+
+
+def _zoomed(panel: Panel, run) -> bool:
+    """Whether *panel* of *run* gets the zoom inset (the run spans many periods of its mode)."""
+    return panel.zoom_hz is not None and panel.zoom_hz * float(run.t[-1] - run.t[0]) > INSET_MIN_CYCLES
+
+
+def _sdre_figures(sd, panels: list[Panel], out: Path, tag: str, writer=None) -> list[Path]:
+    """The ``sdre`` case's figures on one reused single-panel figure."""
     written: list[Path] = []
     one = _Canvas(two_panels=False)
-    n_modes = (len(sd.state_names) - 2) // 2
-    one.start(f"Control input (SDRE){tag}", "hub torque u (N m)")
-    one.plot(one.ax, sd.t, sd.u, color=COLORS["sdre"])
-    written.append(out / "fig2_control_input.png")
-    one.save(written[-1], writer)
-    one.start(f"Hub angle (SDRE){tag}", "hub angle theta (rad)")
-    one.plot(one.ax, sd.t, sd.x[:, 0], color=COLORS["sdre"], label="theta")
-    one.ax.axhline(sd.x_ref[0], color="k", ls=":", lw=1, label="reference")
-    one.ax.legend(loc="lower right")
-    written.append(out / "fig3_hub_angle.png")
-    one.save(written[-1], writer)
-    for i, num in ((1, 4), (2, 5)):
-        if i > n_modes:
-            continue
-        one.start(f"Mode {i} of vibration (SDRE){tag}", f"modal coordinate delta_{i} (m)")
+    u = np.asarray(sd.u).reshape(len(sd.t), -1)
+    for p in panels:
+        one.start(p.title + tag, p.ylabel)
+        y = u[:, p.column] if p.torque else sd.x[:, p.column]
         style = {"color": COLORS["sdre"]}
-        one.plot(one.ax, sd.t, sd.x[:, 2 * i], **style)
-        if _cycles(freqs, sd, i) > INSET_MIN_CYCLES:
-            one.zoom([(sd.t, sd.x[:, 2 * i], style)], INSET_SPAN_S)
-        written.append(out / f"fig{num}_mode{i}.png")
+        one.plot(one.ax, sd.t, y, **style, **({"label": p.label} if p.label else {}))
+        if p.reference:
+            one.ax.axhline(sd.x_ref[p.column], color="k", ls=":", lw=1, label="reference")
+            one.ax.legend(loc="lower right")
+        if _zoomed(p, sd):
+            one.zoom([(sd.t, y, style)], INSET_SPAN_S)
+        written.append(out / f"{p.stem}.png")
         one.save(written[-1], writer)
     return written
 
 
-def _kf_figures(kf: dict, out: Path, tag: str, freqs, writer=None) -> list[Path]:
-    """Figures 6-8 (the filter cases overlaid) on one reused two-panel figure."""
+def _kf_figures(kf: dict, panels: list[Panel], out: Path, tag: str, writer=None) -> list[Path]:
+    """The filter cases' figures (the cases overlaid, the estimation error below) on one reused two-panel figure."""
     written: list[Path] = []
     two = _Canvas(two_panels=True)
     any_run = next(iter(kf.values()))
-    n_modes = (len(any_run.state_names) - 2) // 2
-    panels = [(0, 6, "Hub angle (Kalman filter based SDRE)", "hub angle theta (rad)", "hub_angle")]
-    panels += [
-        (2 * i, 6 + i, f"Mode {i} of vibration (Kalman filter based SDRE)", f"modal coordinate delta_{i} (m)",
-         f"mode{i}")
-        for i in (1, 2)
-        if i <= n_modes
-    ]
-    for col, num, title, ylabel, stem in panels:
-        two.start(title + tag, ylabel)
+    for p in panels:
+        col = p.column
+        two.start(p.title + tag, p.ylabel)
         zoomed = []
         for case, run in kf.items():
             style = {"lw": 2.0, "alpha": 0.7} if case == "kf-hub" else {"lw": 1.0, "ls": "--"}
@@ -289,20 +348,20 @@ def _kf_figures(kf: dict, out: Path, tag: str, freqs, writer=None) -> list[Path]
             if run.xhat is not None:
                 two.plot(two.ax_err, run.t, run.xhat[:, col] - run.x[:, col], color=COLORS[case], lw=0.8,
                          label=case)
-        if col == 0:
-            two.ax.axhline(any_run.x_ref[0], color="k", ls=":", lw=1, label="reference")
+        if p.reference:
+            two.ax.axhline(any_run.x_ref[col], color="k", ls=":", lw=1, label="reference")
         two.ax.legend(loc="lower right", fontsize=7)
-        if col != 0 and _cycles(freqs, any_run, col // 2) > INSET_MIN_CYCLES:
+        if _zoomed(p, any_run):
             two.zoom(zoomed, INSET_SPAN_S)
         if two.ax_err.lines:
             two.ax_err.legend(loc="upper right", fontsize=6)
-        written.append(out / f"fig{num}_kf_{stem}.png")
+        written.append(out / f"{p.stem}.png")
         two.save(written[-1], writer)
     return written
 
 
-def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
-    """Write the figures for the available *runs* into *out*; return the paths.
+def write_figures(runs: dict, out: Path, model) -> list[Path]:
+    """Write the figures of :func:`figure_plan` for the available *runs* into *out*; return the paths.
 
     Parameters
     ----------
@@ -310,8 +369,9 @@ def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
         Case name -> :class:`flmgen.sim.loops.Run` (any of ``sdre``, ``kf-hub``, ``kf-full``).
     out : Path
         An existing folder.
-    model : flmgen.model.loader.Model, optional
-        Names the model in the titles; its natural frequencies decide the zoom insets.
+    model : flmgen.model.loader.Model
+        Its layout names the figures; its name goes in the titles, its natural frequencies decide the
+        zoom insets.
 
     Returns
     -------
@@ -319,81 +379,18 @@ def write_figures(runs: dict, out: Path, model=None) -> list[Path]:
         The PNG files written, in figure order.
     """
     out = Path(out)
-    name = getattr(model, "name", None) if model is not None else None
-    tag = f" - model {name}" if name else ""
-    freqs = tuple(float(f) for f in getattr(model, "natural_frequencies_hz", ()) or ()) if model is not None else ()
+    tag = f" - model {model.name}" if model.name else ""
+    sdre_panels, kf_panels = figure_plan(model.layout, tuple(float(f) for f in model.natural_frequencies_hz))
     sd = runs.get("sdre")
     kf = {c: runs[c] for c in ("kf-hub", "kf-full") if c in runs}
-    if any(np.ndim(r.u) == 2 for r in runs.values()):
-        from flmgen.sim.metrics import _run_layout
-
-        lay = _run_layout(next(iter(runs.values())), model)
-        return _chain_figures(sd, kf, out, tag, lay)
     # PNG encoding (numpy and zlib, which release the GIL) overlaps the drawing of the next figure.
     jobs = []
     with ThreadPoolExecutor(max_workers=1) as pool:
         def writer(path, rgba):
             jobs.append(pool.submit(write_png, path, rgba))
 
-        written = _sdre_figures(sd, out, tag, freqs, writer) if sd is not None else []
-        written += _kf_figures(kf, out, tag, freqs, writer) if kf else []
+        written = _sdre_figures(sd, sdre_panels, out, tag, writer) if sd is not None else []
+        written += _kf_figures(kf, kf_panels, out, tag, writer) if kf else []
     for job in jobs:
         job.result()  # re-raises a failed write
-    return written
-
-
-def _chain_figures(sd, kf: dict, out: Path, tag: str, lay) -> list[Path]:
-    """Figures of a run with several inputs (a chain), per joint and per link.
-
-    ``sdre``: ``sdre_torque_joint<j>.png`` (torque of joint j), ``sdre_angle_joint<j>.png``
-    (joint angle j and its reference), ``sdre_link<l>_mode<k>.png`` (delta_lk); the filter
-    cases overlaid (with the estimation error below): ``kf_angle_joint<j>.png``,
-    ``kf_link<l>_mode<k>.png``. No zoom insets.
-    """
-    written: list[Path] = []
-    if sd is not None:
-        names = sd.state_names
-        one = _Canvas(two_panels=False)
-        for j, i in enumerate(lay.joint_states):
-            one.start(f"Torque of joint {j + 1} (SDRE){tag}", f"joint torque u_{j + 1} (N m)")
-            one.plot(one.ax, sd.t, np.asarray(sd.u)[:, j], color=COLORS["sdre"])
-            written.append(out / f"sdre_torque_joint{j + 1}.png")
-            one.save(written[-1])
-            one.start(f"Joint angle {j + 1} (SDRE){tag}", f"joint angle {names[i]} (rad)")
-            one.plot(one.ax, sd.t, sd.x[:, i], color=COLORS["sdre"], label=names[i])
-            one.ax.axhline(sd.x_ref[i], color="k", ls=":", lw=1, label="reference")
-            one.ax.legend(loc="lower right")
-            written.append(out / f"sdre_angle_joint{j + 1}.png")
-            one.save(written[-1])
-        for link, modes in enumerate(lay.link_mode_states):
-            for k, i in enumerate(modes):
-                one.start(f"Link {link + 1}, mode {k + 1} of vibration (SDRE){tag}",
-                          f"modal coordinate {names[i]} (m)")
-                one.plot(one.ax, sd.t, sd.x[:, i], color=COLORS["sdre"])
-                written.append(out / f"sdre_link{link + 1}_mode{k + 1}.png")
-                one.save(written[-1])
-    if kf:
-        any_run = next(iter(kf.values()))
-        names = any_run.state_names
-        two = _Canvas(two_panels=True)
-        panels = [(i, f"Joint angle {j + 1} (Kalman filter based SDRE)", f"joint angle {names[i]} (rad)",
-                   f"kf_angle_joint{j + 1}") for j, i in enumerate(lay.joint_states)]
-        panels += [(i, f"Link {link + 1}, mode {k + 1} of vibration (Kalman filter based SDRE)",
-                    f"modal coordinate {names[i]} (m)", f"kf_link{link + 1}_mode{k + 1}")
-                   for link, modes in enumerate(lay.link_mode_states) for k, i in enumerate(modes)]
-        for col, title, ylabel, stem in panels:
-            two.start(title + tag, ylabel)
-            for case, run in kf.items():
-                style = {"lw": 2.0, "alpha": 0.7} if case == "kf-hub" else {"lw": 1.0, "ls": "--"}
-                two.plot(two.ax, run.t, run.x[:, col], label=LABELS[case], color=COLORS[case], **style)
-                if run.xhat is not None:
-                    two.plot(two.ax_err, run.t, run.xhat[:, col] - run.x[:, col], color=COLORS[case], lw=0.8,
-                             label=case)
-            if col in lay.joint_states:
-                two.ax.axhline(any_run.x_ref[col], color="k", ls=":", lw=1, label="reference")
-            two.ax.legend(loc="lower right", fontsize=7)
-            if two.ax_err.lines:
-                two.ax_err.legend(loc="upper right", fontsize=6)
-            written.append(out / f"{stem}.png")
-            two.save(written[-1])
     return written

@@ -1,28 +1,20 @@
 """Mode shapes of a model: its assumed shapes and the modes of its linearised system.
 
 Assumed shapes
-    ``phi_i(s)`` of the model's family (``model.module.mode_shapes``), each
-    labelled with ``f_i = beta_i^2 sqrt(EI / rho A) / (2 pi)``: for
-    ``clamped-free`` the clamped (cantilever) frequency of that shape, for
-    ``hub-exact`` the exact hub-beam frequency whose elastic part it is.
+    ``phi_ik(s)`` of every link (``model.module.mode_shapes(s, deriv, link)``), drawn along the arm's
+    arclength ``sigma`` (link i spans ``L_1 + ... + L_{i-1} <= sigma <= ... + L_i``), each labelled with
+    ``f = beta^2 sqrt(EI / rho A) / (2 pi)``: for ``clamped-free`` the clamped (cantilever) frequency of
+    that shape, for ``hub-exact`` the exact hub-beam frequency whose elastic part it is.
 Linearised modes
-    From ``M0 = M(q = 0)`` and ``K`` (:func:`linearised_modes`), the generalised
-    eigenproblem ``K v = w^2 M0 v`` with ``v = [theta, delta_1..N]``; mode k's
-    shape along the beam is the total small-angle deflection in the inertial
-    frame, ``w_k(s) = theta_k s + sum_i phi_i(s) delta_ik``. With theta free
-    (no stiffness on it) the first mode is the rigid-body rotation at 0 Hz.
+    From ``M0 = M(q = 0)`` and ``K`` (:func:`linearised_modes`), the generalised eigenproblem
+    ``K v = w^2 M0 v`` with ``v = q = [theta_1..theta_n, delta_11.., delta_21.., ...]`` about the straight
+    arm at rest (joints free, so one rigid-body mode per joint at 0 Hz); mode k's shape is the
+    first-order transverse displacement of the arm (:func:`mode_deflection`): on link i,
+    ``w_i(s) = Y_i + A_i s + v_i(s)`` with ``Y_1 = 0``, ``A_1 = theta_1``, ``Y_{i+1} = Y_i + A_i L_i +
+    v_i(L_i)``, ``A_{i+1} = A_i + v_i'(L_i) + theta_{i+1}`` (one link: ``w(s) = theta s + sum_i phi_i(s)
+    delta_i``).
 
-Chains of links (README "Multi-link chains")
-    Assumed shapes ``phi_ik`` of every link, drawn along the chain's arclength
-    ``sigma`` (link i spans ``L_1 + ... + L_{i-1} <= sigma <= ... + L_i``). The
-    linearised modes solve the same eigenproblem about the straight chain at rest
-    (all joint angles 0, joints free, so one rigid-body mode per joint at 0 Hz),
-    ``v = q = [theta_1..theta_n, delta_11.., delta_21.., ...]``; mode k's shape is
-    the first-order transverse displacement of the chain (:func:`chain_mode_deflection`):
-    on link i, ``w_i(s) = Y_i + A_i s + v_i(s)`` with ``Y_1 = 0``, ``A_1 = theta_1``,
-    ``Y_{i+1} = Y_i + A_i L_i + v_i(L_i)``, ``A_{i+1} = A_i + v_i'(L_i) + theta_{i+1}``.
-
-Drawn shapes are scaled to ``max_s |w(s)| = 1`` with a positive tip.
+Drawn shapes are scaled to ``max |w| = 1`` with a positive tip.
 """
 
 from __future__ import annotations
@@ -35,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.errors import ModelError, ParameterError
-from flmgen.model.geometry import is_chain, link_lengths
 from flmgen.plots.animate import atomic_file, check_replaceable, owner_comment
 
 #: Eigenvalues ``w^2`` below this fraction of the largest are the rigid-body mode.
@@ -51,7 +42,7 @@ class LinearModes:
     frequencies_hz : ndarray, (n_coords,)
         ``w_k / (2 pi)`` (Hz); the rigid-body mode reads 0.
     vectors : ndarray, (n_coords, n_coords)
-        Column k is mode k, ``[theta (rad), delta_1..N (m)]``, ``M0``-normalised.
+        Column k is mode k, ``q`` (rad, m), ``M0``-normalised.
     rigid : ndarray of bool, (n_coords,)
         Which modes are rigid-body (zero-frequency) modes.
     """
@@ -89,9 +80,9 @@ def linearised_modes(model) -> LinearModes:
     import scipy.linalg
 
     require_shapes(model)
-    n = int(getattr(model.module, "N_COORDS", model.n_modes + 1))
-    m0 = np.asarray(model.module.mass_matrix(np.zeros(n)), dtype=float)
-    k = np.asarray(model.module.stiffness(), dtype=float)
+    n = int(model.module.N_COORDS)
+    m0 = np.asarray(model.mass_matrix(np.zeros(n)), dtype=float)
+    k = np.asarray(model.stiffness(), dtype=float)
     if m0.shape != (n, n) or k.shape != (n, n):
         raise ModelError(f"model {model.name!r}: M(0) {m0.shape} and K {k.shape} must be ({n}, {n})")
     try:
@@ -107,32 +98,12 @@ def linearised_modes(model) -> LinearModes:
     return LinearModes(frequencies_hz=np.sqrt(w2[order]) / (2 * np.pi), vectors=vecs[:, order], rigid=rigid[order])
 
 
-def mode_deflection(model, vector, s) -> np.ndarray:
-    """``theta s + sum_i phi_i(s) delta_i`` (m per unit of *vector*), shape like *s*.
-
-    Parameters
-    ----------
-    vector : array_like, (n_modes + 1,)
-        ``[theta, delta_1..N]``.
-    s : array_like
-        Stations along the beam (m).
-    """
-    require_shapes(model)
-    vector = np.asarray(vector, dtype=float)
-    if vector.shape != (model.n_modes + 1,):
-        raise ParameterError(f"mode vector must have shape ({model.n_modes + 1},), got {vector.shape}")
-    s = np.asarray(s, dtype=float)
-    phi = np.asarray(model.module.mode_shapes(s), dtype=float)
-    return vector[0] * s + np.tensordot(vector[1:], phi, axes=(0, 0))
-
-
-def chain_mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarray, np.ndarray]:
-    """First-order transverse displacement of a chain about its straight rest shape (see the module docstring).
+def mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarray, np.ndarray]:
+    """First-order transverse displacement of the arm about its straight rest shape (see the module docstring).
 
     Parameters
     ----------
     model : flmgen.model.loader.Model
-        A chain model (``PARAMS["links"]``, ``LINK_MODE_STATES``, ``mode_shapes(s, deriv, link)``).
     vector : array_like, (N_COORDS,)
         ``q = [theta_1..theta_n, delta_11.., delta_21.., ...]`` (rad, m).
     n_points : int
@@ -141,7 +112,7 @@ def chain_mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarra
     Returns
     -------
     sigma : ndarray, (n_links * n_points,)
-        Arclength along the chain (m); each joint appears twice (end of one link, root of the next).
+        Arclength along the arm (m); each joint appears twice (end of one link, root of the next).
     w : ndarray, (n_links * n_points,)
         Transverse displacement (m per unit of *vector*).
     """
@@ -151,19 +122,20 @@ def chain_mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarra
     vector = np.asarray(vector, dtype=float)
     if vector.shape != (n_coords,):
         raise ParameterError(f"mode vector must have shape ({n_coords},), got {vector.shape}")
+    lay = model.layout
     q_of = lambda state: int(state) // 2  # noqa: E731 (x interleaves q and q_dot)
     y, a, offset = 0.0, 0.0, 0.0
     sig, ws = [], []
-    for i, length in enumerate(link_lengths(model)):
+    for i, length in enumerate(lay.link_lengths):
         s = np.linspace(0.0, length, int(n_points))
-        d = vector[[q_of(j) for j in module.LINK_MODE_STATES[i]]]
+        d = vector[[q_of(j) for j in lay.link_mode_states[i]]]
         if len(d):
             v = np.tensordot(d, np.asarray(module.mode_shapes(s, 0, i + 1), dtype=float), axes=(0, 0))
             slope = float(np.tensordot(d, np.asarray(module.mode_shapes(np.array([length]), 1, i + 1)),
                                        axes=(0, 0))[0])
         else:
             v, slope = np.zeros_like(s), 0.0
-        a = a + vector[q_of(module.JOINT_STATES[i])]
+        a = a + vector[q_of(lay.joint_states[i])]
         w = y + a * s + v
         sig.append(offset + s)
         ws.append(w)
@@ -180,28 +152,20 @@ def _unit(w: np.ndarray) -> np.ndarray:
     return sign * w / peak
 
 
-def assumed_frequencies_hz(model, link: int | None = None) -> list[float | None]:
-    """``beta_i^2 sqrt(EI / rho A) / (2 pi)`` per assumed shape (Hz), None where unknown.
-
-    For a chain, *link* (1-based) picks the link (its ``PARAMS["links"]`` entry and
-    ``LINK_MODE_SHAPES`` row).
-    """
-    p = model.params
-    shapes = getattr(model.module, "MODE_SHAPES", None)
-    if link is not None:
-        p = model.params["links"][link - 1]
-        shapes = model.module.LINK_MODE_SHAPES[link - 1]
+def assumed_frequencies_hz(model, link: int = 1) -> list[float | None]:
+    """``beta^2 sqrt(EI / rho A) / (2 pi)`` per assumed shape of *link* (1-based) (Hz), None where unknown
+    (its ``PARAMS["links"]`` entry and ``LINK_MODE_SHAPES`` row)."""
+    p = model.params["links"][link - 1]
     try:
         ei = float(p["youngs_modulus"]) * float(p["second_moment"])
         rho_a = float(p["density"]) * float(p["width"]) * float(p["height"])
         c = math.sqrt(ei / rho_a)
     except (KeyError, TypeError, ValueError, ZeroDivisionError):
         c = None
+    shapes = getattr(model.module, "LINK_MODE_SHAPES", None)
     if shapes is None:
-        return [None] * model.n_modes
-    if link is not None:
-        return [None if c is None else float(beta) ** 2 * c / (2 * np.pi) for beta, _ in shapes]
-    return [None if c is None else float(beta) ** 2 * c / (2 * np.pi) for beta, _ in shapes]
+        return [None] * len(model.layout.link_mode_states[link - 1])
+    return [None if c is None else float(beta) ** 2 * c / (2 * np.pi) for beta, _ in shapes[link - 1]]
 
 
 FAMILY_NOTES = {
@@ -271,53 +235,17 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(models), 2, squeeze=False)
     for row, model in enumerate(models):
-        if is_chain(model):
-            _plot_chain_row(model, axes[row], n_points, show_rigid, last=row == len(models) - 1)
-            continue
-        length = float(model.params["length"])
-        s = np.linspace(0.0, length, n_points)
-        ax_a, ax_l = axes[row]
-        phi = np.asarray(model.module.mode_shapes(s), dtype=float)
-        freqs = assumed_frequencies_hz(model)
-        shapes = getattr(model.module, "MODE_SHAPES", None)
-        for i in range(model.n_modes):
-            beta_l = "" if shapes is None else f"beta L = {float(shapes[i][0]) * length:.4f}, "
-            f = "" if freqs[i] is None else f"f = {freqs[i]:.3f} Hz"
-            ax_a.plot(s, phi[i], color=f"C{i}", label=f"phi{i + 1}: {beta_l}{f}")
-        note = FAMILY_NOTES.get(model.mode_family, "")
-        ax_a.set_title(f"{model.name}: assumed shapes, {model.mode_family}\n({note})" if note
-                       else f"{model.name}: assumed shapes", fontsize=9)
-        ax_a.set_ylabel("phi_i(s) (-)")
-        lm = linearised_modes(model)
-        flex = 0
-        for k in range(lm.vectors.shape[1]):
-            w = _unit(mode_deflection(model, lm.vectors[:, k], s))
-            if lm.rigid[k]:
-                if show_rigid:
-                    ax_l.plot(s, w, color="0.5", ls="--", label="rigid body, 0 Hz")
-                continue
-            flex += 1
-            ax_l.plot(s, w, color=f"C{flex - 1}", label=f"mode {flex}: {lm.frequencies_hz[k]:.3f} Hz")
-        ax_l.set_title(f"{model.name}: modes of the linearised system\n"
-                       "w(s) = theta s + sum phi_i(s) delta_i, scaled to max |w| = 1", fontsize=9)
-        ax_l.set_ylabel("w(s) (-)")
-        for ax in (ax_a, ax_l):
-            ax.axhline(0.0, color="k", lw=0.6)
-            ax.grid(True, alpha=0.3)
-            ax.set_xlim(0.0, length)
-            ax.legend(fontsize=7, loc="best")
-            if row == len(models) - 1:
-                ax.set_xlabel("s (m) along the beam")
+        _plot_row(model, axes[row], n_points, show_rigid, last=row == len(models) - 1)
     fig.tight_layout()
     with atomic_file(out, "flmgen modes", force) as tmp:
         fig.savefig(tmp, format="png", metadata={"Comment": owner_comment("flmgen modes")})
     return out
 
 
-def _plot_chain_row(model, axes, n_points: int, show_rigid: bool, last: bool) -> None:
-    """One row of :func:`plot_modes` for a chain: every link's assumed shapes and the chain's rest modes."""
+def _plot_row(model, axes, n_points: int, show_rigid: bool, last: bool) -> None:
+    """One row of :func:`plot_modes`: every link's assumed shapes and the arm's rest modes."""
     ax_a, ax_l = axes
-    lengths = link_lengths(model)
+    lengths = model.layout.link_lengths
     offsets = np.concatenate(([0.0], np.cumsum(lengths)))
     module = model.module
     colour = 0
@@ -341,7 +269,7 @@ def _plot_chain_row(model, axes, n_points: int, show_rigid: bool, last: bool) ->
     flex = 0
     rigid = 0
     for k in range(lm.vectors.shape[1]):
-        sigma, w = chain_mode_deflection(model, lm.vectors[:, k], n_points)
+        sigma, w = mode_deflection(model, lm.vectors[:, k], n_points)
         w = _unit(w)
         if lm.rigid[k]:
             rigid += 1
@@ -350,8 +278,8 @@ def _plot_chain_row(model, axes, n_points: int, show_rigid: bool, last: bool) ->
             continue
         flex += 1
         ax_l.plot(sigma, w, color=f"C{flex - 1}", label=f"mode {flex}: {lm.frequencies_hz[k]:.3f} Hz")
-    ax_l.set_title(f"{model.name}: modes of the chain linearised at rest (straight, joints free)\n"
-                   "transverse w(sigma) along the chain, scaled to max |w| = 1", fontsize=9)
+    ax_l.set_title(f"{model.name}: modes of the arm linearised at rest (straight, joints free)\n"
+                   "transverse w(sigma) along the arm, scaled to max |w| = 1", fontsize=9)
     ax_l.set_ylabel("w(sigma) (-)")
     for ax in (ax_a, ax_l):
         ax.axhline(0.0, color="k", lw=0.6)
@@ -361,4 +289,4 @@ def _plot_chain_row(model, axes, n_points: int, show_rigid: bool, last: bool) ->
         ax.set_xlim(0.0, offsets[-1])
         ax.legend(fontsize=6, loc="best")
         if last:
-            ax.set_xlabel("sigma (m) along the chain (dotted: joints)")
+            ax.set_xlabel("sigma (m) along the arm (dotted: joints)")

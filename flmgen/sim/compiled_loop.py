@@ -30,10 +30,10 @@ E in {sdre, filter}: ``E_care_solves``, ``E_care_failures``, ``E_care_held``,
 ``E_care_cold_restarts``, ``E_care_worst_residual``; totals ``care_solves``,
 ``care_failures``, ``care_fallbacks`` (held + initial + regularized + retried).
 
-Several inputs (a chain, :mod:`flmgen.model.layout`): the driver is compiled with
-``-DFL_NU=NU``; torques, saturation, torque noise (NU values per sample, after
-the sensor values, as the Python loop draws them) and ``Run.u`` (K, NU) are per
-joint, and the envelope covers every joint angle and every link's modes.
+The driver is compiled with ``-DFL_NU=NU`` (the model's inputs): torques, saturation, torque noise
+(NU values per sample, after the sensor values, as the Python loop draws them) and ``Run.u`` (K, NU)
+are per joint, and the envelope covers every joint angle and every link's modes (the model's
+:class:`flmgen.model.layout.Layout`).
 
 A stage of the plant's RK4 where ``NAME_f`` reports that M(q) is not positive definite, or a
 controller or filter step returning ``MASS_NOT_PD``, stops the run with
@@ -65,7 +65,6 @@ from flmgen.control.embedded import STATUS, STATUS_NAMES, EmbeddedSDRE, load_lib
 from flmgen.control.kalman import NO_NOISE
 from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
 from flmgen.model.compiled import mass_cause, state_text
-from flmgen.model.layout import model_layout
 from flmgen.sim.loops import LoopOptions, Run, sampled_divergence_advice
 
 _D = ctypes.c_double
@@ -94,16 +93,14 @@ STOP_DIVERGED, STOP_ESTIMATE_DIVERGED, STOP_CONTROLLER, STOP_FILTER, STOP_MASS_N
 _LOOPS: dict = {}
 
 
-def _library(folder: Path, name: str, n_inputs: int = 1):
+def _library(folder: Path, name: str, n_inputs: int):
     """The compiled loop (driver + NAME.c + NAME_sdre.c) of this model, cached by the
     library's content hash (a regenerated model gets a new library)."""
     if not (folder / f"{name}.c").is_file():
         raise ModelError(f"{folder} has no C source {name}.c; the fast path needs a generated model")
     driver = Path(str(resources.files("flmgen.csrc"))) / "fastloop.c"
     flags = (f"-DFL_PREFIX={name}", f"-DFL_UPREFIX={name.upper()}", f'-DFL_MODEL_H="{name}.h"',
-             f'-DFL_SDRE_H="{name}_sdre.h"')
-    if n_inputs > 1:
-        flags += (f"-DFL_NU={int(n_inputs)}",)
+             f'-DFL_SDRE_H="{name}_sdre.h"', f"-DFL_NU={int(n_inputs)}")
     if "parametric" in json.loads((folder / "model.json").read_text()):  # the plant runs on the step's constants
         flags += ("-DFL_PARAMETRIC",)
     lib = load_library(folder, extra_sources=[driver], extra_flags=flags, stem="fastloop", extra_symbols=("fl_run",))
@@ -122,7 +119,7 @@ def _p(a: np.ndarray, kind=_DP):
 
 
 def draw_noise(rng: np.random.Generator, n_steps: int, sensor_std: np.ndarray, torque_std: float,
-               n_inputs: int = 1) -> np.ndarray:
+               n_inputs: int) -> np.ndarray:
     """Pre-scaled noise in the order :func:`flmgen.sim.loops.run_sampled` draws it.
 
     Per step k < n_steps: the sensor values (if any), then the torque values (one per input,
@@ -179,7 +176,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
         raise ModelError(f"model {model.name!r} has no generated folder with C sources; the fast path needs "
                          "one (load it with backend='c', or use the Python loop: --solver scipy)")
     ns = model.n_states
-    lay = model_layout(model)
+    lay = model.layout
     nu = lay.n_inputs
     lib = _library(Path(model.folder), model.name, nu)
     if lib.ns != ns or lib.nu != nu:
@@ -195,8 +192,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     n_rec = n_steps // rec_every + 1
     has_f = estimator is not None
     w8 = regulator.weights
-    r = float(w8.r) if nu == 1 else w8.r_vector(nu)
-    scfg = emb.sdre_config(w8.base, w8.gain, r, alpha=float(regulator.alpha), on_error=w8.on == "error",
+    scfg = emb.sdre_config(w8.base, w8.gain, w8.r_vector(nu), alpha=float(regulator.alpha), on_error=w8.on == "error",
                            fallback=regulator.fallback)
     if has_f:
         idx = np.array(estimator.indices, dtype=np.intc)
@@ -235,11 +231,11 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                   has_umax=int(opts.u_max is not None), u_max=float(opts.u_max or 0.0),
                   has_filter=int(has_f), p=len(idx), idx=_p(idx, _IP) if has_f else None, noise=_p(noise_arr),
                   has_torque_noise=int(torque_std > 0), max_angle_error=float(opts.max_angle_error),
-                  max_delta=float(opts.max_delta_fraction * float(model.params.get("length", 1.0))),
+                  max_delta=float(opts.max_delta_fraction * lay.shortest_link),
                   n_joints=len(lay.joint_states), n_modes=len(lay.mode_states), joints=_p(joints, _IP),
                   modes=_p(modes, _IP))
     t = np.empty(n_rec)
-    u = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
+    u = np.empty((n_rec, nu))
     x = np.empty((n_rec, ns))
     xh = np.empty((n_rec, ns)) if has_f else np.empty((1, ns))
     y = np.empty((n_rec, max(len(idx), 1)))

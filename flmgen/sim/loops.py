@@ -24,14 +24,13 @@ Continuous loop (:func:`run_continuous`)
     solver): the reference the sampled loop is validated against, and the
     default for the noise-free ``sdre`` case (8 s in ~3 s with the C CARE).
 
-Several inputs (a chain, :mod:`flmgen.model.layout`): the torque is a vector
-(``Run.u`` (K, NU)), the torque disturbance is drawn per joint (NU values per
-sample, after the sensor values), and the envelope covers every joint angle
-and every link's modes.
+The torques are a vector (NU,) for every model (``Run.u`` (K, NU)), the torque disturbance is drawn
+per joint (NU values per sample, after the sensor values), and the envelope covers every joint
+angle and every link's modes (the model's :class:`flmgen.model.layout.Layout`).
 
-A run whose state leaves a sane envelope (non-finite, hub error above
+A run whose state leaves a sane envelope (non-finite, a joint-angle error above
 ``max_angle_error``, a modal coordinate above ``max_delta_fraction`` of the
-beam length) stops with :class:`flmgen.errors.SimulationError` saying when,
+shortest link's length) stops with :class:`flmgen.errors.SimulationError` saying when,
 and what to change (a control rate computed from the loop's linearisation,
 :mod:`flmgen.sim.rate_advice`). A run whose state leaves the model's validity
 region (the mass matrix M(q) not positive definite) stops with
@@ -67,7 +66,6 @@ from flmgen.control.checks import PointwiseChecks
 from flmgen.control.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.control.sdre import SDRERegulator
 from flmgen.errors import FlmgenError, ModelValidityError, ParameterError, SimulationError
-from flmgen.model.layout import Layout, model_layout
 from flmgen.model.validity import DEFLECTION_WARN_RATIO, deflection_ratio
 from flmgen.sim.rate_advice import divergence_advice, loop_pieces
 
@@ -205,7 +203,7 @@ class Run:
     case: str
     loop: str
     t: np.ndarray  # (K,) s
-    u: np.ndarray  # (K,) N m; (K, n_inputs) for several inputs
+    u: np.ndarray  # (K, n_inputs) N m
     x: np.ndarray  # (K, n_states) true state
     x_ref: np.ndarray  # (n_states,)
     state_names: tuple[str, ...]
@@ -237,18 +235,15 @@ def _stopped(exc: SimulationError, t: float, partial: Run) -> SimulationError:
     return exc
 
 
-def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str],
-                    layout: Layout | None = None) -> None:
-    length = float(model.params.get("length", 1.0))
-    lay = layout if layout is not None else model_layout(model)
+def _check_envelope(model, x, x_ref, t, opts: LoopOptions, what: str, advice: Callable[[], str]) -> None:
+    lay = model.layout
     joints, modes = list(lay.joint_states), list(lay.mode_states)
     bad = None
     if not np.all(np.isfinite(x)):
         bad = "the state became non-finite"
     elif np.abs(x[joints] - x_ref[joints]).max() > opts.max_angle_error:
-        what_angle = "hub angle" if not lay.multi else "joint angle"
-        bad = f"the {what_angle} error reached {np.abs(x[joints] - x_ref[joints]).max():.3g} rad"
-    elif modes and np.abs(x[modes]).max() > opts.max_delta_fraction * length:
+        bad = f"the joint angle error reached {np.abs(x[joints] - x_ref[joints]).max():.3g} rad"
+    elif modes and np.abs(x[modes]).max() > opts.max_delta_fraction * lay.shortest_link:
         bad = f"a modal coordinate reached {np.abs(x[modes]).max():.3g} m"
     if bad:
         raise SimulationError(f"{what} diverged at t = {t:.4g} s: {bad}. {advice()}")
@@ -313,7 +308,7 @@ def run_sampled(
     opts = options
     check_duration(duration, opts)
     ns = model.n_states
-    lay = model_layout(model)
+    lay = model.layout
     nu = lay.n_inputs
     joints = np.array(lay.joint_states)
     x_ref = np.asarray(x_ref, dtype=float)
@@ -332,7 +327,7 @@ def run_sampled(
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
 
     t_rec = np.empty(n_rec)
-    u_rec = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
+    u_rec = np.empty((n_rec, nu))
     x_rec = np.empty((n_rec, ns))
     xh_rec = np.empty((n_rec, ns)) if has_f else None
     y_rec = np.empty((n_rec, len(idx))) if has_f else None
@@ -344,7 +339,7 @@ def run_sampled(
     reg_data = regulator.new_data()
     est_data = estimator.new_data() if has_f else None
     gain = kf = None
-    w = 0.0 if nu == 1 else np.zeros(nu)
+    w = np.zeros(nu)
     y = np.zeros(len(idx))
     wall0 = time.perf_counter()
     last_prog = -1
@@ -384,7 +379,7 @@ def run_sampled(
                         kf = estimator.gain(xhat, est_data)
                 u = regulator.torque(gain, xhat, x_ref, reg_data)
                 if opts.u_max is not None:
-                    u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
+                    u = np.clip(u, -opts.u_max, opts.u_max)
                 if k % check_every == 0:
                     checks.update(model, xhat, regulator.alpha, gain, estimator.h if has_f else None)
                 if k % rec_every == 0:
@@ -397,25 +392,19 @@ def run_sampled(
                         y_rec[j] = y
                 if k == n_steps:
                     break
-                if nu == 1:
-                    w = torque_std * rng.standard_normal() if torque_std > 0 else 0.0
-                else:
-                    w = torque_std * rng.standard_normal(nu) if torque_std > 0 else np.zeros(nu)
+                w = torque_std * rng.standard_normal(nu) if torque_std > 0 else np.zeros(nu)
                 for _ in range(opts.substeps):
                     z = _rk4(lambda zz: fun(zz, u, w, y, kf), z, h)
-                if nu == 1:
-                    angle_ok = np.abs(z[0::ns] - x_ref[0]).max() <= opts.max_angle_error
-                else:
-                    angle_ok = np.abs(z[joints] - x_ref[joints]).max() <= opts.max_angle_error and (
-                        not has_f or np.abs(z[ns + joints] - x_ref[joints]).max() <= opts.max_angle_error)
+                angle_ok = np.abs(z[joints] - x_ref[joints]).max() <= opts.max_angle_error and (
+                    not has_f or np.abs(z[ns + joints] - x_ref[joints]).max() <= opts.max_angle_error)
                 if not (np.isfinite(z).all() and angle_ok):
-                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
+                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
                     if has_f:
-                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
+                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
                 if k % 64 == 0:  # modal coordinates move slowly; check them every 64 samples
-                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice, lay)
+                    _check_envelope(model, z[:ns], x_ref, (k + 1) * dt, opts, "the sampled loop", advice)
                     if has_f:
-                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice, lay)
+                        _check_envelope(model, z[ns:], x_ref, (k + 1) * dt, opts, "the filter estimate", advice)
                 if progress is not None:
                     pct = (100 * k) // n_steps
                     if pct != last_prog:
@@ -454,8 +443,7 @@ def run_continuous(
     opts = options
     check_duration(duration, opts)
     ns = model.n_states
-    lay = model_layout(model)
-    nu = lay.n_inputs
+    nu = model.n_inputs
     x_ref = np.asarray(x_ref, dtype=float)
     x = np.zeros(ns) if x0 is None else np.array(x0, dtype=float)
     has_f = estimator is not None
@@ -475,7 +463,7 @@ def run_continuous(
         xh = zz[ns:] if has_f else xs
         u = regulator.control(xh, x_ref, reg_data)
         if opts.u_max is not None:
-            u = min(max(u, -opts.u_max), opts.u_max) if nu == 1 else np.clip(u, -opts.u_max, opts.u_max)
+            u = np.clip(u, -opts.u_max, opts.u_max)
         return u, xs, xh
 
     def rhs(t, zz):
@@ -492,7 +480,7 @@ def run_continuous(
     t_eval = np.linspace(0.0, duration, n_rec)
     z = np.empty((n_rec, z0.size))
     z[0] = z0
-    u_rec = np.empty(n_rec) if nu == 1 else np.empty((n_rec, nu))
+    u_rec = np.empty((n_rec, nu))
     done = 1  # recorded rows
     method = _ivp_method(opts.method)
     wall0 = time.perf_counter()
@@ -513,7 +501,7 @@ def run_continuous(
             try:
                 u_rec[j], xs, _ = control(z[j])
                 _check_envelope(model, xs, x_ref, t_eval[j], opts, "the continuous loop",
-                                lambda: "Check the weights and the model (no sampling rate to raise here).", lay)
+                                lambda: "Check the weights and the model (no sampling rate to raise here).")
             except (SimulationError, ParameterError, ArithmeticError):
                 if not partial:
                     raise

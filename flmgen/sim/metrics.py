@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from flmgen.model.layout import Layout, model_layout
 from flmgen.model.validity import deflection_ratio
 
 
@@ -153,119 +152,53 @@ def rms(e: np.ndarray, axis: int = 0) -> np.ndarray:
     return np.sqrt(np.mean(np.square(e), axis=axis))
 
 
-def run_metrics(run, model=None) -> dict:
-    """Metrics of *run* (a :class:`flmgen.sim.loops.Run`) as a JSON-ready dict.
-
-    Keys: ``settling_time_s`` (2 % band of the reference hub angle),
-    ``overshoot_pct``, ``peak_torque_Nm``, ``peak_delta_m`` and
-    ``vibration_decay_s`` (per mode: :func:`decay_time`, the time after which
-    ``|delta_i|`` stays within the larger of 2 % of its peak and 5 x its
-    steady-state RMS; ``inf``, i.e. ``null`` in JSON, when it does not decay
-    within the run), ``vibration_band_m`` (that band per mode, m),
-    ``peak_tip_deflection_m`` (if *model* given), and in the
-    filter cases ``estimation_rms`` (per state) and ``measurement_rms`` (raw
-    sensor error per measured state), plus the run's CARE counters, pointwise
-    check results and ``wall_s``. For a model with gravity (``symmetry == "none"``) the
-    vibration decay is measured about the static equilibrium of the reference
-    (``delta_i - delta_i_eq``: the beam settles to its sag, not to zero), and
-    ``equilibrium`` records that sag and the holding torque.
-
-    Several inputs (``run.u`` (K, NU), a chain): see :func:`chain_metrics`. With *model*, both add
-    ``peak_tip_deflection_ratio``, the largest ``|v_i(L_i)| / L_i`` of the run
-    (:func:`flmgen.model.validity.deflection_ratio`; the small-deflection model holds to about 0.1).
-    """
-    out = chain_metrics(run, model) if np.ndim(run.u) == 2 else _one_input_metrics(run, model)
-    if model is not None and model.n_modes > 0:
-        out["peak_tip_deflection_ratio"] = float(np.max(deflection_ratio(model, run.x)))
-    return out
-
-
-def _one_input_metrics(run, model=None) -> dict:
-    """:func:`run_metrics` of a one-input run."""
-    t, x = run.t, run.x
-    theta_ref = float(run.x_ref[0])
-    names = run.state_names
-    n_modes = (len(names) - 2) // 2
-    out: dict = {
-        "loop": run.loop,
-        "settling_time_s": settling_time(t, x[:, 0], theta_ref),
-        "overshoot_pct": overshoot_pct(x[:, 0], float(x[0, 0]), theta_ref),
-        "final_theta_rad": float(x[-1, 0]),
-        "peak_torque_Nm": float(np.abs(run.u).max()),
-        "peak_delta_m": {names[2 + 2 * i]: float(np.abs(x[:, 2 + 2 * i]).max()) for i in range(n_modes)},
-        "vibration_decay_s": {names[2 + 2 * i]: decay_time(t, x[:, 2 + 2 * i]) for i in range(n_modes)},
-        "vibration_band_m": {names[2 + 2 * i]: decay_band(x[:, 2 + 2 * i]) for i in range(n_modes)},
-    }
-    if model is not None and getattr(model, "symmetry", "rotation") == "none":
-        x_eq, u_eq = model.equilibrium(theta_ref)
-        out["equilibrium"] = {"u_eq_Nm": float(u_eq),
-                              **{names[2 + 2 * i]: float(x_eq[2 + 2 * i]) for i in range(n_modes)}}
-        out["vibration_decay_s"] = {names[2 + 2 * i]: decay_time(t, x[:, 2 + 2 * i] - x_eq[2 + 2 * i])
-                                    for i in range(n_modes)}
-    if model is not None:
-        out["peak_tip_deflection_m"] = float(np.abs(model.tip_deflection(x.T)).max())
-    if run.xhat is not None:
-        err = rms(run.xhat - x)
-        out["estimation_rms"] = {n: float(e) for n, e in zip(names, err)}
-        meas = rms(run.y - x[:, list(run.measured)])
-        out["measurement_rms"] = {names[i]: float(e) for i, e in zip(run.measured, meas)}
-    out.update(run.stats)
-    out["wall_s"] = float(run.wall_s)
-    return out
-
-
-def _run_layout(run, model) -> Layout:
-    """The layout of *run*'s model: from *model* if given, else read off the state names
-    (``theta*`` joint angles, ``delta<link>_<k>`` modal displacements)."""
-    if model is not None:
-        return model_layout(model)
-    names = run.state_names
-    joints = tuple(i for i, nm in enumerate(names) if nm.startswith("theta") and not nm.endswith("_dot"))
-    modes = [i for i, nm in enumerate(names) if nm.startswith("delta") and not nm.endswith("_dot")]
-    links = tuple(tuple(i for i in modes if names[i].startswith(f"delta{k + 1}_")) for k in range(len(joints)))
-    return Layout(len(joints), joints, links)
-
-
-def chain_metrics(run, model=None) -> dict:
-    """Metrics of a run with several inputs (a chain), JSON-ready.
-
-    Schema (``metrics.json``, per case):
+def run_metrics(run, model) -> dict:
+    """Metrics of *run* (a :class:`flmgen.sim.loops.Run`) of *model*, JSON-ready, one schema for every model.
 
     ``joints``
-        per joint angle name (``theta1``, ...): ``reference_rad``, ``settling_time_s`` (2 % band
-        of its step), ``overshoot_pct``, ``final_theta_rad``, ``peak_torque_Nm`` (of that joint's
-        torque);
+        per joint angle name (``theta``; ``theta1``, ...): ``reference_rad``, ``settling_time_s`` (2 %
+        band of its step; inf, ``null`` in JSON, if it never settles), ``overshoot_pct``,
+        ``final_theta_rad``, ``peak_torque_Nm`` (of that joint's torque);
     ``links``
         per link (``"1"``, ``"2"``, ...): ``peak_delta_m``, ``vibration_decay_s`` and
-        ``vibration_band_m`` per mode of the link (:func:`decay_time`, :func:`decay_band`), and
-        ``peak_tip_deflection_m`` (``|v_i(L_i)|`` from the model's ``tip_deflection``, if *model*);
-    the single-link keys summarised over the joints and links
-        ``settling_time_s`` (the slowest joint; inf/null if one never settles), ``overshoot_pct``
-        and ``peak_torque_Nm`` (the largest), ``peak_delta_m`` / ``vibration_decay_s`` /
-        ``vibration_band_m`` over every mode by state name, ``peak_tip_deflection_m`` (the largest);
-    plus ``loop``, ``estimation_rms`` / ``measurement_rms`` in the filter cases, the run's
-    counters and ``wall_s`` as for one input.
+        ``vibration_band_m`` per mode of the link (:func:`decay_time`, the time after which ``|delta|``
+        stays within the larger of 2 % of its peak and 5 x its steady-state RMS, inf when it does not
+        decay within the run; :func:`decay_band`), and ``peak_tip_deflection_m`` (``|v_i(L_i)|``);
+    the summary over the joints and links
+        ``settling_time_s`` (the slowest joint), ``overshoot_pct`` and ``peak_torque_Nm`` (the
+        largest), ``peak_delta_m`` / ``vibration_decay_s`` / ``vibration_band_m`` over every mode by
+        state name, ``peak_tip_deflection_m`` (the largest) and ``peak_tip_deflection_ratio`` (the
+        largest ``|v_i(L_i)| / L_i``, :func:`flmgen.model.validity.deflection_ratio`; the
+        small-deflection model holds to about 0.1; with modes only);
+    plus ``loop``, ``estimation_rms`` (per state) and ``measurement_rms`` (raw sensor error per measured
+    state) in the filter cases, the run's CARE counters and pointwise checks, and ``wall_s``.
+
+    For a model with gravity (``symmetry == "none"``) the vibration decay is measured about the static
+    equilibrium of the reference (``delta - delta_eq``: the links settle to their sag, not to zero),
+    and ``equilibrium`` records the holding torques (``u_eq_Nm``, one per input) and the sag (by state name).
     """
-    t, x, u = run.t, run.x, np.asarray(run.u)
+    t, x, u = run.t, run.x, np.asarray(run.u).reshape(len(run.t), -1)
+    lay = model.layout
     names = run.state_names
-    lay = _run_layout(run, model)
+    x_eq = np.zeros(x.shape[1])
     joints: dict = {}
     for j, i in enumerate(lay.joint_states):
         ref = float(run.x_ref[i])
         joints[names[i]] = {"reference_rad": ref, "settling_time_s": settling_time(t, x[:, i], ref),
                             "overshoot_pct": overshoot_pct(x[:, i], float(x[0, i]), ref),
                             "final_theta_rad": float(x[-1, i]), "peak_torque_Nm": float(np.abs(u[:, j]).max())}
+    out: dict = {"loop": run.loop}
+    if model.symmetry == "none":
+        x_eq, u_eq = model.equilibrium(np.asarray(run.x_ref)[list(lay.joint_states)])
+        out["equilibrium"] = {"u_eq_Nm": [float(v) for v in u_eq], **{names[i]: float(x_eq[i]) for i in lay.mode_states}}
+    tip = np.abs(np.asarray(model.tip_deflection(x.T))).reshape(lay.n_links, -1)
     links: dict = {}
-    tip = np.abs(np.asarray(model.tip_deflection(x.T))).reshape(lay.n_links, -1) if model is not None else None
     for k, modes in enumerate(lay.link_mode_states):
-        entry = {"peak_delta_m": {names[i]: float(np.abs(x[:, i]).max()) for i in modes},
-                 "vibration_decay_s": {names[i]: decay_time(t, x[:, i]) for i in modes},
-                 "vibration_band_m": {names[i]: decay_band(x[:, i]) for i in modes}}
-        if tip is not None:
-            entry["peak_tip_deflection_m"] = float(tip[k].max())
-        links[str(k + 1)] = entry
-    out: dict = {
-        "loop": run.loop,
+        links[str(k + 1)] = {"peak_delta_m": {names[i]: float(np.abs(x[:, i]).max()) for i in modes},
+                             "vibration_decay_s": {names[i]: decay_time(t, x[:, i] - x_eq[i]) for i in modes},
+                             "vibration_band_m": {names[i]: decay_band(x[:, i]) for i in modes},
+                             "peak_tip_deflection_m": float(tip[k].max())}
+    out.update({
         "settling_time_s": max(v["settling_time_s"] for v in joints.values()),
         "overshoot_pct": max(v["overshoot_pct"] for v in joints.values()),
         "peak_torque_Nm": max(v["peak_torque_Nm"] for v in joints.values()),
@@ -274,9 +207,8 @@ def chain_metrics(run, model=None) -> dict:
         "vibration_band_m": {k: v for link in links.values() for k, v in link["vibration_band_m"].items()},
         "joints": joints,
         "links": links,
-    }
-    if tip is not None:
-        out["peak_tip_deflection_m"] = float(tip.max())
+        "peak_tip_deflection_m": float(tip.max()),
+    })
     if run.xhat is not None:
         err = rms(run.xhat - x)
         out["estimation_rms"] = {n: float(e) for n, e in zip(names, err)}
@@ -284,4 +216,6 @@ def chain_metrics(run, model=None) -> dict:
         out["measurement_rms"] = {names[i]: float(e) for i, e in zip(run.measured, meas)}
     out.update(run.stats)
     out["wall_s"] = float(run.wall_s)
+    if model.n_modes > 0:
+        out["peak_tip_deflection_ratio"] = float(np.max(deflection_ratio(model, run.x)))
     return out

@@ -35,13 +35,15 @@ from flmgen.errors import ModelError, ModelValidityError, ParameterError, Simula
 from flmgen.model.contract import CONSTANTS, FUNCTIONS, GENERATED_EXTRAS
 from flmgen.model.loader import Model
 from flmgen.model.numpy_import import import_numpy_module
+from flmgen.model.scalar_input import adapt_module
+from flmgen.sim.compiled_loop import _library
+from flmgen.sim.metrics import run_metrics
 from flmgen.sim.scenario import CASES, Scenario, run_case
 
 #: statuses of :meth:`ParamLoop.run`
 STATUSES = ("ok", "diverged", "care_failed", "left_validity", "invalid_params")
 #: functions of the parametric NumPy module bound to one parameter set
-_BOUND = tuple(dict.fromkeys((*FUNCTIONS, "g", "jacobian", "equilibrium", "sdc_about", "tip_position",
-                              "damping", "mode_shapes", "deflection")))
+_BOUND = tuple(dict.fromkeys((*FUNCTIONS, "jacobian", "tip_position", "damping", "mode_shapes", "deflection")))
 
 _LOOPS: dict[tuple[str, str], ParamLoop] = {}
 
@@ -87,13 +89,14 @@ def load(model_dir: str | Path) -> ParamLoop:
 def _bind(module, params: dict) -> SimpleNamespace:
     """A module-like object following :mod:`flmgen.model.contract`: *module* at the parameters *params*."""
     ns = SimpleNamespace()
-    for item in (*CONSTANTS, *GENERATED_EXTRAS):
-        if hasattr(module, item) and not callable(getattr(module, item)):
+    for item in (*CONSTANTS, *GENERATED_EXTRAS, "ModelValidityError"):
+        if hasattr(module, item) and item not in _BOUND:
             setattr(ns, item, getattr(module, item))
     for fn in _BOUND:
         setattr(ns, fn, functools.partial(getattr(module, fn), params=params))
     ns.PARAMS = dict(params)
     ns.MODE_SHAPES = module._shapes_at(params)[1]
+    ns = adapt_module(ns)
     ns.NATURAL_FREQUENCIES_HZ = natural_frequencies_hz(ns)
     return ns
 
@@ -102,11 +105,11 @@ def natural_frequencies_hz(bound) -> tuple[float, ...]:
     """Flexible natural frequencies (Hz) of a bound model linearised at rest (hanging, with gravity).
 
     The moduli of the eigenvalues with positive imaginary part of the Jacobian at the
-    equilibrium of theta = 0; with gravity the lowest (the pendulum) is left out, as in
+    equilibrium of zero joint angles; with gravity the lowest (the pendulum) is left out, as in
     ``NATURAL_FREQUENCIES_HZ``. NaN where a mode is overdamped.
     """
     n = int(bound.N_MODES)
-    x_eq, u_eq = bound.equilibrium(0.0)
+    x_eq, u_eq = bound.equilibrium(np.zeros(int(bound.N_LINKS)))
     A = bound.linearize(x_eq, u_eq)[0]
     lam = np.linalg.eigvals(A)
     w = np.sort(np.abs(lam[lam.imag > 1e-9 * max(1.0, float(np.max(np.abs(lam))))]))
@@ -143,9 +146,7 @@ class ParamLoop:
         if not hasattr(self.module, "resolve_params"):
             raise ModelError(f"model {self.name!r} in {self.folder} is not parametric: derive it with "
                              "flmgen derive --parametric")
-        from flmgen.sim.compiled_loop import _library
-
-        _library(self.folder, self.name)  # compile (or load the cached build) once, here
+        _library(self.folder, self.name, int(self.module.N_INPUTS))  # compile (or load the cached build) once
 
     @property
     def params(self) -> dict:
@@ -189,7 +190,7 @@ class ParamLoop:
             not decay within the run), ``estimation_rms`` (rad, hub-angle estimate; NaN in the sdre
             case), ``care_failures`` (int; None when the run stopped), ``diverged`` (bool); NaN where a
             stopped run has no value; ``trajectory``: ``{"t" (K,), "x" (K, NS), "u" (K,), "xhat" (K, NS)
-            or None}`` or None; for a stopped run the rows recorded up to the stop.
+            or None}`` or None (``u`` (K, NU)); for a stopped run the rows recorded up to the stop.
 
         Raises
         ------
@@ -224,11 +225,9 @@ class ParamLoop:
         except ParameterError as exc:  # the compiled step rejected its configuration (BAD_CONFIG)
             return {"status": "invalid_params", "message": str(exc), "metrics": _empty_metrics(n, False),
                     "trajectory": None, "stop": None}
-        from flmgen.sim.metrics import run_metrics
-
         m = run_metrics(run, model)
         decay = list(m["vibration_decay_s"].values())
-        est = m.get("estimation_rms", {}).get("theta", math.nan)
+        est = m.get("estimation_rms", {}).get(model.layout.joint_names[0], math.nan)
         metrics = {"settling_time": float(m["settling_time_s"]), "overshoot": float(m["overshoot_pct"]),
                    "peak_torque": float(m["peak_torque_Nm"]),
                    **{f"decay_{k + 1}": float(v) for k, v in enumerate(decay)},

@@ -82,7 +82,7 @@ def linearize_loop(model, regulator, x: np.ndarray, x_ref: np.ndarray) -> tuple[
     nu = u0.size
 
     def f(xx, uu):
-        return np.asarray(model.f(xx, uu[0] if nu == 1 else uu), dtype=float)
+        return np.asarray(model.f(xx, uu), dtype=float)
 
     a, b, g = np.empty((n, n)), np.empty((n, nu)), np.empty((nu, n))
     for i in range(n):

@@ -40,7 +40,7 @@ from flmgen.control.design import Weights, paper_design, paper_weights
 from flmgen.control.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.control.sdre import SDRERegulator
 from flmgen.errors import ModelValidityError, ParameterError, SimulationError
-from flmgen.model.layout import model_layout
+from flmgen.model.layout import torque_columns
 from flmgen.sim.loops import LoopOptions, Run, check_duration, run_continuous, run_sampled
 from flmgen.sim.metrics import run_metrics
 
@@ -82,7 +82,7 @@ class Scenario:
         The paper's K in eq. 17 (see :class:`flmgen.control.design.FilterDesign`).
     weights : flmgen.control.design.Weights, optional
         The SDRE weights ``Q(z)``, ``R``; default (None) Section 6.1's,
-        ``paper_weights(n_modes, on=weights_on)`` (:meth:`weights_for`).
+        ``paper_weights(model.layout, on=weights_on)`` (:meth:`weights_for`).
     """
 
     reference: float | tuple[float, ...] = 1.57
@@ -100,9 +100,7 @@ class Scenario:
 
     def weights_for(self, model) -> Weights:
         """The SDRE weights of this scenario on *model* (ParameterError if their size does not fit)."""
-        lay = model_layout(model)
-        w = self.weights if self.weights is not None else paper_weights(
-            model.n_modes, on=self.weights_on, layout=lay if lay.multi else None)
+        w = self.weights if self.weights is not None else paper_weights(model.layout, on=self.weights_on)
         if len(w.base) != model.n_states or len(w.gain) != model.n_states:
             raise ParameterError(f"the weights have {len(w.base)} states, model {model.name!r} has {model.n_states}")
         return w
@@ -145,7 +143,7 @@ class Scenario:
             Naming ``--reference`` when the count differs from the model's joints.
         """
         refs = self.reference if isinstance(self.reference, tuple) else (self.reference,)
-        joints = model_layout(model).joint_states
+        joints = model.layout.joint_states
         if len(refs) != len(joints):
             raise ParameterError(f"reference (--reference) needs {len(joints)} angle(s), one per joint of model "
                                  f"{model.name!r}, got {len(refs)}")
@@ -154,7 +152,7 @@ class Scenario:
     def x_ref_for(self, model) -> np.ndarray:
         """The reference state: the joint angles of :meth:`reference_for`, every other state 0."""
         x_ref = np.zeros(model.n_states)
-        x_ref[list(model_layout(model).joint_states)] = self.reference_for(model)
+        x_ref[list(model.layout.joint_states)] = self.reference_for(model)
         return x_ref
 
     def as_dict(self) -> dict:
@@ -183,11 +181,9 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
     weights = scenario.weights_for(model)
     x_ref = scenario.x_ref_for(model)
     reg = SDRERegulator(model, weights, solver=solver, fallback=scenario.fallback)
-    lay = model_layout(model)
     est = None
     if case != "sdre":
-        design = paper_design(model.n_modes, case, w=scenario.filter_w, noise_input=scenario.noise_input,
-                              layout=lay if lay.multi else None)
+        design = paper_design(model.layout, case, w=scenario.filter_w, noise_input=scenario.noise_input)
         est = SDREKalmanFilter(model, case, design, solver=solver, fallback=scenario.fallback)
     loop = scenario.loop
     compiled = getattr(model, "backend", "numpy") == "c" and solver in ("fast", "auto")
@@ -215,11 +211,10 @@ def run_case(model, case: str, scenario: Scenario = Scenario(), progress: Callab
 
 # --- output ----------------------------------------------------------------------
 def run_table(run: Run) -> tuple[list[str], np.ndarray]:
-    """CSV header and rows of *run*: ``t, u, <states>, [<state>_hat ...]``; with several inputs
-    ``t, u1, .., uNU, <states>, ...`` (one torque column per joint)."""
-    u = np.asarray(run.u)
-    u_names = ["u"] if u.ndim == 1 else [f"u{j + 1}" for j in range(u.shape[1])]
-    header = ["t", *u_names, *run.state_names]
+    """CSV header and rows of *run*: ``t, <torques>, <states>, [<state>_hat ...]``, the torque columns
+    :func:`flmgen.model.layout.torque_columns` (``u``; ``u1, .., uNU``)."""
+    u = np.asarray(run.u).reshape(len(run.t), -1)
+    header = ["t", *torque_columns(u.shape[1]), *run.state_names]
     cols = [run.t[:, None], u.reshape(len(run.t), -1), run.x]
     if run.xhat is not None:
         header += [f"{n}_hat" for n in run.state_names]
@@ -228,6 +223,7 @@ def run_table(run: Run) -> tuple[list[str], np.ndarray]:
 
 
 def write_csv(run: Run, path: Path) -> None:
+    """*run* as ``<case>.csv`` (:func:`run_table`), 10 significant digits."""
     header, rows = run_table(run)
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
 
@@ -245,10 +241,8 @@ def _jsonable(obj):
 
 
 def _layout_keys(model) -> dict:
-    """``n_inputs``, ``joint_states``, ``link_mode_states`` for a model with several inputs (none for one)."""
-    lay = model_layout(model)
-    if not lay.multi:
-        return {}
+    """``n_inputs``, ``joint_states``, ``link_mode_states`` of the model."""
+    lay = model.layout
     return {"n_inputs": lay.n_inputs, "joint_states": list(lay.joint_states),
             "link_mode_states": [list(v) for v in lay.link_mode_states]}
 
@@ -346,7 +340,7 @@ def format_table(metrics: dict) -> str:
     for case, m in metrics["cases"].items():
         decay = "/".join("-" if v is None else f"{v:.2f}" for v in m["vibration_decay_s"].values())
         est_rms = m.get("estimation_rms", {})
-        est = est_rms.get("theta", est_rms.get(next(iter(m.get("joints", {})), "theta")))
+        est = est_rms.get(next(iter(m["joints"])))
         settle = m["settling_time_s"]
         rows.append(
             (

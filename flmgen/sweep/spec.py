@@ -32,8 +32,8 @@ Semantics
 The spec is checked against its model before any sample runs or a cluster is
 contacted (:func:`spec_from_mapping`, the one place):
 
-* the model is a single-link parametric model (``flmgen derive --parametric``):
-  a fixed model or a chain has no run-time parameters to vary;
+* the model is a parametric model (``flmgen derive --parametric``): a fixed model has no run-time
+  parameters to vary;
 * every ``[parameters.NAME]`` is a scalar run-time parameter of that model (its
   ``PARAM_KINDS``: the beam and hub always, the payload, damping or gravity
   entries when the model was derived with them);
@@ -328,7 +328,7 @@ def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
     Raises
     ------
     SpecError
-        Naming ``model.path``: a chain, a fixed (non-parametric) model, or a module that cannot be imported.
+        Naming ``model.path``: a fixed (non-parametric) model, or a module that cannot be imported.
     """
     from flmgen.errors import ModelError
     from flmgen.model.numpy_import import import_numpy_module
@@ -337,11 +337,8 @@ def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
     shown = str(folder) if shown is None else shown
     what = f"'model.path' = {shown!r}" + ("" if Path(shown) == folder else f" ({folder})")
     _, desc = _read_description(folder)
-    how = ("a sweep varies the run-time parameters of a single-link parametric model: derive one with "
+    how = ("a sweep varies the run-time parameters of a parametric model: derive one with "
            "`flmgen derive --modes N --parametric --params FILE --name NAME` and name it in model.path")
-    if desc.get("kind") == "chain":
-        raise SpecError(f"{what} is a chain of {desc.get('n_links', 'several')} links, whose parameters are fixed "
-                        f"at derivation (chains cannot be derived parametric); {how}")
     if not isinstance(desc.get("parametric"), dict):
         raise SpecError(f"{what} is not parametric: its parameters are fixed at derivation, so a sweep has nothing "
                         f"to vary; {how}")

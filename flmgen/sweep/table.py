@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flmgen.model.layout import torque_columns
 from flmgen.sweep.spec import METRIC_ORDER, SweepSpec
 
 #: sample statuses: the runner's four; "left_validity" for a run stopped because the state left the model's
@@ -206,7 +207,8 @@ def state_names(model_dir: Path, n: int) -> list[str]:
 def write_trajectory(path: Path, traj: dict, names: list[str]) -> None:
     t = np.asarray(traj["t"], dtype=float)
     x = np.asarray(traj["x"], dtype=float).reshape(len(t), -1)
-    cols, head = [t[:, None], np.asarray(traj["u"], dtype=float).reshape(-1, 1), x], ["t", "u", *names]
+    u = np.asarray(traj["u"], dtype=float).reshape(len(t), -1)
+    cols, head = [t[:, None], u, x], ["t", *torque_columns(u.shape[1]), *names]
     if traj.get("xhat") is not None:
         cols.append(np.asarray(traj["xhat"], dtype=float).reshape(len(t), -1))
         head += [f"{n}_hat" for n in names]

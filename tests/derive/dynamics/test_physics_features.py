@@ -293,8 +293,8 @@ def test_hub_exact_with_payload_reproduces_the_exact_frequencies(tmp_path_factor
 
 def test_models_without_the_new_functions_keep_working():
     paper = load_model("paper")
-    A0, B0, C0, _ = paper.linearize()  # Linearization (issue 12) even for the paper's printed model
-    assert A0.shape == (6, 6) and B0.shape == (6, 1) and C0.shape == (3, 6)
+    A0, B0, C0, _ = paper.linearize()  # Linearization even for the paper's printed model
+    assert A0.shape == (6, 6) and B0.shape == (6, 1) and C0.shape == (5, 6)
     x_eq, u_eq = paper.equilibrium(0.3)
     assert x_eq[0] == 0.3 and np.all(x_eq[1:] == 0) and u_eq == 0.0
     with pytest.raises(Exception, match="only at the origin"):

@@ -109,8 +109,8 @@ def test_weights_file_reaches_the_controller(tmp_path):
     x_ref = np.array([1.57, 0, 0, 0, 0, 0])
     z = -x_ref
     q = np.diag(np.array([2.0, 1, 1, 1, 1, 1]) + np.array([20.0, 10, 400, 10, 100, 10]) * z**2)
-    p = scipy.linalg.solve_continuous_are(a, b[:, None], q, np.array([[0.5]]))
-    u0 = float(-(b @ p @ z) / 0.5)
+    p = scipy.linalg.solve_continuous_are(a, b, q, np.array([[0.5]]))
+    (u0,) = -(b.T @ p @ z) / 0.5
     first = np.loadtxt(out / "sdre.csv", delimiter=",", skiprows=1)[0]
     assert first[1] == pytest.approx(u0, rel=1e-6)
     default = invoke("--case", "sdre", "--loop", "sampled", "--duration", "0.01", "--out", str(tmp_path / "d"),

@@ -38,8 +38,8 @@ def test_controller_step_matches_scipy(emb):
         A, B = model.sdc(x, 1.0)
         e = x - x_ref
         Q = np.diag(BASE + GAIN * e * e)
-        P = sl.solve_continuous_are(A, B[:, None], Q, np.array([[2.0]]))
-        u_ref = -(B @ P @ e) / 2.0
+        P = sl.solve_continuous_are(A, B, Q, np.array([[2.0]]))
+        u_ref = -(B.T @ P @ e) / 2.0
         u, status = emb.control(cfg, x, x_ref)
         assert status == 0
         assert np.isclose(u, u_ref, rtol=1e-8, atol=1e-10)
@@ -55,8 +55,8 @@ def test_filter_step_matches_scipy(emb):
     xhat = np.array([0.3, 0.5, 0.002, 0.0, -0.001, 0.0])
     y = H @ xhat + np.array([1e-3, 1e-4, -1e-4])
     F, G = model.sdc(xhat, 1.0)
-    Gam = sl.solve_continuous_are(F.T, H.T, 0.5 * np.outer(G, G), V)
-    ref = F @ xhat + G * 0.2 + Gam @ H.T @ np.linalg.solve(V, y - H @ xhat)
+    Gam = sl.solve_continuous_are(F.T, H.T, 0.5 * G @ G.T, V)
+    ref = F @ xhat + G @ [0.2] + Gam @ H.T @ np.linalg.solve(V, y - H @ xhat)
     out, status = emb.kf_derivative(cfg, xhat, 0.2, y)
     assert status == 0
     assert np.allclose(out, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())

@@ -9,7 +9,7 @@ import ctypes
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from conftest import GENERATED
+from conftest import GENERATED, one_link
 
 from flmgen import load_model
 from flmgen.control.design import paper_design, paper_weights
@@ -37,7 +37,7 @@ def emb():
 
 
 def _good(e):
-    return e.sdre_config(np.ones(NS), paper_weights(2).gain, 2.0)
+    return e.sdre_config(np.ones(NS), paper_weights(one_link(2)).gain, 2.0)
 
 
 def _kf(e, **kw):
@@ -99,7 +99,10 @@ def test_bad_controller_config_is_rejected_also_when_a_gain_is_held(emb, field, 
     u_good, st = emb.control(cfg, X, X_REF)
     assert st == STATUS["OK"]
     bad = _good(emb)
-    setattr(bad, field, value)
+    if field == "r":  # R = diag(r), one weight per input
+        bad.r[0] = value
+    else:
+        setattr(bad, field, value)
     assert emb.control(bad, X, X_REF) == (0.0, STATUS["BAD_CONFIG"])
     assert emb.control_held(bad, X, X_REF) == (0.0, STATUS["BAD_CONFIG"])
     assert emb.control(cfg, X, X_REF)[1] == STATUS["OK"]
@@ -165,8 +168,8 @@ def test_overflowing_torque_is_replaced_by_zero(emb):
 # --- first-step policy, fallbacks, hook ---------------------------------------------------
 def _origin_gain(model, q, r=2.0):
     a0, b0 = model.sdc(np.zeros(NS), 1.0)
-    p0 = sl.solve_continuous_are(a0, b0[:, None], q, np.array([[r]]))
-    return (b0 @ p0) / r
+    p0 = sl.solve_continuous_are(a0, b0, q, np.array([[r]]))
+    return (b0.T @ p0) / r
 
 
 def test_first_step_failure_uses_the_origin_linearisation(emb, model):
@@ -192,7 +195,7 @@ def test_filter_first_step_failure_uses_the_origin_linearisation(emb, model):
     assert emb.stats()["filter_care_initial"] == 1
     # the held Gamma is the origin's: compare one held RK4 step with NumPy
     f0, g0 = model.sdc(np.zeros(NS), 1.0)
-    gam0 = sl.solve_continuous_are(f0.T, H3.T, 0.5 * np.outer(g0, g0), V3)
+    gam0 = sl.solve_continuous_are(f0.T, H3.T, 0.5 * g0 @ g0.T, V3)
     kf0 = gam0 @ H3.T @ np.linalg.inv(V3)
     y = H3 @ X + 1e-3
     nxt, st = emb.kf_step(kc, X, 0.2, y, 1e-4, held=True)
@@ -217,8 +220,8 @@ def test_regularize_fallback_solves_with_the_regularised_q(emb, model):
     u, st = emb.control(cfg, X, X_REF)
     assert st == STATUS["OK"] and emb.stats()["sdre_care_regularized"] == 1
     a, b = model.sdc(X, 1.0)
-    p = sl.solve_continuous_are(a, b[:, None], np.diag(base) + 1e-8 * np.eye(NS), np.array([[2.0]]))
-    assert np.isclose(u, -(b @ p) @ (X - X_REF) / 2.0, rtol=1e-5)
+    p = sl.solve_continuous_are(a, b, np.diag(base) + 1e-8 * np.eye(NS), np.array([[2.0]]))
+    assert np.isclose(u, -(b.T @ p) @ (X - X_REF) / 2.0, rtol=1e-5)
     s = emb.stats()
     assert (s["sdre_care_solves"], s["sdre_care_failures"], s["sdre_care_held"]) == (1, 1, 0)
 
@@ -241,9 +244,9 @@ def test_retry_hook_is_certified_and_counted(crippled, model):
     e.reset()
     u, st = e.control(cfg, X, X_REF)
     a, b = model.sdc(X, 1.0)
-    q = np.diag(np.ones(NS) + paper_weights(2).gain * (X - X_REF) ** 2)
-    p = sl.solve_continuous_are(a, b[:, None], q, np.array([[2.0]]))
-    assert st == STATUS["OK"] and np.isclose(u, -(b @ p) @ (X - X_REF) / 2.0, rtol=1e-8)
+    q = np.diag(np.ones(NS) + paper_weights(one_link(2)).gain * (X - X_REF) ** 2)
+    p = sl.solve_continuous_are(a, b, q, np.array([[2.0]]))
+    assert st == STATUS["OK"] and np.isclose(u, -(b.T @ p) @ (X - X_REF) / 2.0, rtol=1e-8)
     s = e.stats()
     assert (s["sdre_care_failures"], s["sdre_care_retried"]) == (1, 1)
     calls = []
@@ -278,7 +281,7 @@ def test_kf_step_is_one_rk4_step_with_the_gain_solved_once(emb, model):
     y = H3 @ X + np.array([1e-3, -2e-4, 1e-4])
     nxt, st = emb.kf_step(kc, X, 0.3, y, 1e-3)
     f, g = model.sdc(X, 1.0)
-    gam = sl.solve_continuous_are(f.T, H3.T, 0.5 * np.outer(g, g), V3)
+    gam = sl.solve_continuous_are(f.T, H3.T, 0.5 * g @ g.T, V3)
     kf = gam @ H3.T @ np.linalg.inv(V3)
     assert st == STATUS["OK"]
     assert np.allclose(nxt, _rk4(model, X, 0.3, y, kf, 1e-3), rtol=1e-9, atol=1e-12)
@@ -298,12 +301,12 @@ def test_held_filter_gain_follows_the_current_measurement_count(emb):
 # --- paper initialisers -----------------------------------------------------------------
 def test_paper_initialisers_match_the_python_defaults(emb):
     c = emb.paper_sdre_config()
-    w = paper_weights(2)
-    assert c.r == w.r and list(c.q0) == list(w.base) and list(c.q2) == list(w.gain)
+    w = paper_weights(one_link(2))
+    assert list(c.r) == [w.r] and list(c.q0) == list(w.base) and list(c.q2) == list(w.gain)
     assert (c.weights_on_error, c.alpha, c.fallback, list(c.regularize_eps)) == (1, 1.0, 0, [1e-8, 1e-6, 1e-4])
     for full, case in ((True, "kf-full"), (False, "kf-hub")):
         k = emb.paper_kf_config(full)
-        d = paper_design(2, case)
+        d = paper_design(one_link(2), case)
         p = len(d.v)
         assert k.p == p and k.noise_on_input == 1 and k.w == d.w
         assert np.array_equal(np.array(k.V[: p * p]).reshape(p, p), np.diag(d.v))
@@ -320,11 +323,13 @@ def test_kf_step_in_place(emb):
     emb.reset()
     dp = ctypes.POINTER(ctypes.c_double)
     buf = X.copy()
-    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), 0.2, y.ctypes.data_as(dp), 1e-4,
+    u = np.array([0.2])
+    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), u.ctypes.data_as(dp), y.ctypes.data_as(dp), 1e-4,
                               emb.kf_ws, buf.ctypes.data_as(dp))
     assert st == STATUS["OK"] and np.array_equal(buf, ref)
     buf[1] = np.nan
-    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), 0.2, y.ctypes.data_as(dp), 1e-4,
+    u = np.array([0.2])
+    st = emb.lib.flm2_kf_step(ctypes.byref(kc), buf.ctypes.data_as(dp), u.ctypes.data_as(dp), y.ctypes.data_as(dp), 1e-4,
                               emb.kf_ws, buf.ctypes.data_as(dp))
     assert st == STATUS["NAN_INPUT"] and np.array_equal(buf, np.zeros(NS))
 
@@ -334,7 +339,7 @@ def test_held_gain_is_readable(emb, model):
     cfg = _good(emb)
     u, st = emb.control(cfg, X, X_REF)
     a, b = model.sdc(X, 1.0)
-    q = np.diag(np.ones(NS) + paper_weights(2).gain * (X - X_REF) ** 2)
-    k = b @ sl.solve_continuous_are(a, b[:, None], q, np.array([[2.0]])) / 2.0
+    q = np.diag(np.ones(NS) + paper_weights(one_link(2)).gain * (X - X_REF) ** 2)
+    k = b.T @ sl.solve_continuous_are(a, b, q, np.array([[2.0]])) / 2.0
     assert st == STATUS["OK"] and np.allclose(emb.gain(), k, rtol=1e-8)
     assert u == pytest.approx(-emb.gain() @ (X - X_REF), rel=1e-14)

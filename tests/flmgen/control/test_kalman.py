@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import one_link
 
 from flmgen.control.kalman import SDREKalmanFilter, TrueNoise, measured_indices, paper_design
 from flmgen.control.sdre import SDRERegulator
@@ -29,15 +30,15 @@ def x_ref():
 
 
 def test_measurement_cases():
-    assert measured_indices(2, "kf-hub") == (0,)
-    assert measured_indices(2, "kf-full") == (0, 2, 4)
-    assert measured_indices(3, "kf-full") == (0, 2, 4, 6)
-    np.testing.assert_array_equal(paper_design(2, "kf-full").v, [0.1, 0.3, 1.5])
-    np.testing.assert_array_equal(paper_design(3, "kf-full").v, [0.1, 0.3, 1.5, 1.5])
-    np.testing.assert_array_equal(paper_design(2, "kf-hub").v, [0.1])
-    assert paper_design(2, "kf-hub").w == 0.5
+    assert measured_indices(one_link(2), "kf-hub") == (0,)
+    assert measured_indices(one_link(2), "kf-full") == (0, 2, 4)
+    assert measured_indices(one_link(3), "kf-full") == (0, 2, 4, 6)
+    np.testing.assert_array_equal(paper_design(one_link(2), "kf-full").v, [0.1, 0.3, 1.5])
+    np.testing.assert_array_equal(paper_design(one_link(3), "kf-full").v, [0.1, 0.3, 1.5, 1.5])
+    np.testing.assert_array_equal(paper_design(one_link(2), "kf-hub").v, [0.1])
+    assert paper_design(one_link(2), "kf-hub").w == 0.5
     with pytest.raises(ParameterError):
-        measured_indices(2, "kf-everything")
+        measured_indices(one_link(2), "kf-everything")
 
 
 @pytest.mark.parametrize("case", ["kf-hub", "kf-full"])
@@ -52,7 +53,7 @@ def test_filter_riccati_residual_and_stable_error_dynamics(model, case):
         f, _ = model.sdc(xh)
         g = model.g(xh)
         h, v = kf.h, kf.v
-        res = f @ gamma + gamma @ f.T - gamma @ h.T @ np.linalg.inv(v) @ h @ gamma + 0.5 * np.outer(g, g)  # eq. 21
+        res = f @ gamma + gamma @ f.T - gamma @ h.T @ np.linalg.inv(v) @ h @ gamma + 0.5 * g @ g.T  # eq. 21
         assert np.abs(res).max() <= 1e-8 * np.abs(f @ gamma).max()
         np.testing.assert_allclose(k, gamma @ h.T @ np.linalg.inv(v), rtol=1e-12)
         assert np.linalg.eigvals(f - k @ h).real.max() < 0

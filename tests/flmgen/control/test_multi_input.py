@@ -1,4 +1,4 @@
-"""Several inputs (issue 11) checked against an independent result: two single-link models.
+"""Several inputs checked against an independent result: two single-link models.
 
 The "pair" (tests/pair_model.py) is two copies of the committed generated/flm2 side by
 side, presented in a 2-link chain's state ordering with two joint torques. The copies
@@ -27,7 +27,7 @@ from flmgen.control.embedded import RETRY_FN, STATUS, EmbeddedSDRE
 from flmgen.control.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.control.sdre import SDRERegulator
 from flmgen.errors import ModelError, ParameterError
-from flmgen.model.layout import Layout, model_layout
+from flmgen.model.layout import layout_of
 from flmgen.model.loader import Model, load_model
 from flmgen.sim.loops import LoopOptions, run_continuous, run_sampled
 from flmgen.sim.scenario import Scenario, run_case
@@ -72,11 +72,13 @@ def _state(rng):
 
 
 # --- layout, weights, design ------------------------------------------------------------
-def test_layout_of_a_single_link_module_falls_back_to_one_joint(single, pair):
-    assert model_layout(single) == Layout(1, (0,), ((2, 4),))
-    lay = model_layout(pair)
+def test_the_layouts_of_a_single_link_and_of_the_pair(single, pair):
+    lay = single.layout
+    assert (lay.n_inputs, lay.joint_states, lay.link_mode_states, lay.link_lengths) == (1, (0,), ((2, 4),), (0.9,))
+    lay = pair.layout
     assert (lay.n_inputs, lay.joint_states, lay.link_mode_states) == (2, (0, 2), ((4, 6), (8, 10)))
-    assert lay.mode_states == (4, 6, 8, 10) and lay.multi
+    assert lay.mode_states == (4, 6, 8, 10) and lay.torque_columns == ("u1", "u2")
+    assert single.layout.torque_columns == ("u",)
 
 
 def test_a_layout_that_does_not_fit_the_state_is_refused(pair_module):
@@ -84,23 +86,23 @@ def test_a_layout_that_does_not_fit_the_state_is_refused(pair_module):
 
     bad = types.SimpleNamespace(**{**vars(pair_module), "JOINT_STATES": (0, 4)})
     with pytest.raises(ModelError, match="layout"):
-        model_layout(bad)
+        layout_of(bad)
     bad = types.SimpleNamespace(**{**vars(pair_module), "N_INPUTS": 3})
     with pytest.raises(ModelError, match="layout"):
-        model_layout(bad)
+        layout_of(bad)
 
 
 def test_paper_weights_and_filter_design_per_joint_and_link(pair, single):
-    lay = model_layout(pair)
-    w2, w1 = paper_weights(pair.n_modes, layout=lay), paper_weights(single.n_modes)
+    lay = pair.layout
+    w2, w1 = paper_weights(lay), paper_weights(single.layout)
     for p in PERM:  # every state of the pair weighted as its single-link counterpart
         assert np.array_equal(w2.base[p], w1.base) and np.array_equal(w2.gain[p], w1.gain)
     assert np.array_equal(w2.r_vector(2), [2.0, 2.0])
     for case in ("kf-hub", "kf-full"):
-        idx2 = measured_indices(pair.n_modes, case, lay)
-        v2 = dict(zip(idx2, paper_design(pair.n_modes, case, layout=lay).v))
-        idx1 = measured_indices(single.n_modes, case)
-        v1 = dict(zip(idx1, paper_design(single.n_modes, case).v))
+        idx2 = measured_indices(lay, case)
+        v2 = dict(zip(idx2, paper_design(lay, case).v))
+        idx1 = measured_indices(single.layout, case)
+        v1 = dict(zip(idx1, paper_design(single.layout, case).v))
         for p in PERM:
             assert {int(p[i]): v for i, v in v1.items()} == {i: v2[i] for i in map(int, p[list(idx1)])}
         assert len(idx2) == 2 * len(idx1)
@@ -110,7 +112,7 @@ def test_paper_weights_and_filter_design_per_joint_and_link(pair, single):
 def test_per_input_r_must_fit_the_inputs(pair):
     from flmgen.control.design import Weights
 
-    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    w = paper_weights(pair.layout)
     with pytest.raises(ParameterError, match="R has 3 entries"):
         SDRERegulator(pair, Weights(w.base, w.gain, r=(1.0, 2.0, 3.0)))
     with pytest.raises(ParameterError, match="R must be positive"):
@@ -139,18 +141,18 @@ def test_the_two_input_gain_is_the_two_single_link_gains_in_blocks(pair, single,
         u = reg2.torque(k, x, xr)
         assert u.shape == (2,)
         for j, p in enumerate(PERM):
-            assert u[j] == pytest.approx(reg1.control(x[p], xr[p]), rel=1e-9)
+            assert u[j] == pytest.approx(reg1.control(x[p], xr[p])[0], rel=1e-9)
 
 
 def test_a_diagonal_r_per_joint_scales_each_joint_as_a_single_link_r(pair, single):
     from flmgen.control.design import Weights
 
-    w2 = paper_weights(pair.n_modes, layout=model_layout(pair))
+    w2 = paper_weights(pair.layout)
     reg2 = SDRERegulator(pair, Weights(w2.base, w2.gain, r=(0.5, 8.0)))
     x, xr = _state(np.random.default_rng(5)), _x_ref(*REFS)
     k = reg2.gain(x, xr)
     for j, (p, r) in enumerate(zip(PERM, (0.5, 8.0))):
-        kj = SDRERegulator(single, paper_weights(single.n_modes, r=r)).gain(x[p], xr[p])
+        kj = SDRERegulator(single, paper_weights(single.layout, r=r)).gain(x[p], xr[p])
         assert np.abs(k[j, p] - kj).max() <= 1e-9 * np.abs(kj).max()
 
 
@@ -162,7 +164,7 @@ def _pair_vs_singles(run2, runs1, rtol=1e-8):
     for j, (p, r1) in enumerate(zip(PERM, runs1)):
         scale = np.abs(r1.x).max(axis=0) + 1e-12
         assert np.all(np.abs(run2.x[:, p] - r1.x) <= rtol * scale + 1e-15)
-        assert np.abs(run2.u[:, j] - r1.u).max() <= rtol * np.abs(r1.u).max()
+        assert np.abs(run2.u[:, j] - r1.u[:, 0]).max() <= rtol * np.abs(r1.u).max()
         if r1.xhat is not None:
             assert np.all(np.abs(run2.xhat[:, p] - r1.xhat) <= rtol * (np.abs(r1.xhat).max(axis=0) + 1e-12) + 1e-15)
 
@@ -220,7 +222,7 @@ def test_continuous_loop_of_the_pair_runs_with_two_torques(pair, single, case):
     assert run2.u.shape == (len(run2.t), 2)
     # different adaptive steps for the 12- and 6-state systems: equal to the integrator's tolerance only
     assert np.abs(run2.x[:, PERM[1]] - run1.x).max() <= 1e-4 * np.abs(run1.x).max()
-    assert np.abs(run2.u[:, 1] - run1.u).max() <= 1e-4 * np.abs(run1.u).max()
+    assert np.abs(run2.u[:, 1] - run1.u[:, 0]).max() <= 1e-4 * np.abs(run1.u).max()
 
 
 # --- the embedded NU = 2 step -------------------------------------------------------------
@@ -246,15 +248,15 @@ def test_embedded_two_input_step_matches_the_python_gain_and_paper_configs(emb, 
         assert status == STATUS["OK"] and np.allclose(u_held, -emb.gain() @ (x + 0.01 - xr), rtol=1e-12)
     pc = emb.paper_sdre_config()
     assert list(pc.r) == [2.0, 2.0] and list(pc.q2) == list(w.gain) and list(pc.q0) == list(w.base)
-    lay = model_layout(pair)
+    lay = pair.layout
     for full, case in ((0, "kf-hub"), (1, "kf-full")):
         kc = emb.paper_kf_config(full)
-        idx = measured_indices(pair.n_modes, case, lay)
+        idx = measured_indices(lay, case)
         assert kc.p == len(idx)
         h = np.array(kc.H[: kc.p * 12]).reshape(kc.p, 12)
         assert [int(np.argmax(r)) for r in h] == list(idx)
         v = np.array(kc.V[: kc.p * kc.p]).reshape(kc.p, kc.p)
-        assert np.array_equal(np.diag(v), paper_design(pair.n_modes, case, layout=lay).v)
+        assert np.array_equal(np.diag(v), paper_design(lay, case).v)
 
 
 def test_embedded_filter_step_matches_the_python_filter(emb, pair):
@@ -274,7 +276,7 @@ def test_embedded_filter_step_matches_the_python_filter(emb, pair):
 
 
 def test_embedded_two_input_step_keeps_its_contract_on_bad_input(emb, pair):
-    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    w = paper_weights(pair.layout)
     good = emb.sdre_config(w.base, w.gain, w.r)
     x, xr = _state(np.random.default_rng(2)), _x_ref(*REFS)
     emb.reset()
@@ -312,7 +314,7 @@ def test_the_retry_hook_is_offered_the_two_input_problem(emb, pair):
         return 1  # decline: the step falls back
 
     fn = RETRY_FN(hook)
-    w = paper_weights(pair.n_modes, layout=model_layout(pair))
+    w = paper_weights(pair.layout)
     cfg = emb.sdre_config(np.zeros(12), np.zeros(12), (0.5, 3.0))  # Q = 0: no stabilising solution
     emb.reset()
     emb.lib.pair_sdre_set_care_hook(emb.sdre_ws, fn, None)
@@ -362,7 +364,7 @@ def _f(v) -> str:
 
 
 X0 = np.array([0.3, 0.5, -0.2, 0.1, 0.002, 0.01, -0.001, 0.02, 0.001, -0.01, 0.0005, 0.01])
-GAIN = tuple(paper_weights(4, layout=Layout(2, (0, 2), ((4, 6), (8, 10)))).gain)
+GAIN = tuple(100.0 if i in (4, 6, 8, 10) else 10.0 for i in range(12))  # Section 6.1's q2 on the pair
 
 
 def sdre_rec(op=0, r=(2.0, 2.0), alpha=1.0, woe=1, fallback=0, q0=(1.0,) * 12, q2=GAIN, x=X0, x_ref=None):
@@ -475,7 +477,8 @@ def test_per_joint_and_per_link_metrics_equal_the_single_link_metrics(pair_c, co
         joint, link = m2["joints"][name], m2["links"][str(j + 1)]
         assert joint["reference_rad"] == REFS[j]
         assert np.isfinite(m1["settling_time_s"])  # 5 s is enough for the paper's weights
-        for key in ("settling_time_s", "overshoot_pct", "final_theta_rad", "peak_torque_Nm"):
+        assert m1["joints"]["theta"]["final_theta_rad"] == pytest.approx(joint["final_theta_rad"], rel=1e-7)
+        for key in ("settling_time_s", "overshoot_pct", "peak_torque_Nm"):
             assert joint[key] == pytest.approx(m1[key], rel=1e-7, abs=1e-12), key
         for k, mode in enumerate(("delta1", "delta2")):
             pair_mode = f"delta{j + 1}_{k + 1}"
@@ -614,7 +617,7 @@ def test_a_weights_file_may_give_one_r_per_joint(pair, tmp_path):
 
     path = tmp_path / "w.toml"
     path.write_text("[weights]\nr = [0.5, 8.0]\n")
-    base = paper_weights(pair.n_modes, layout=model_layout(pair))
+    base = paper_weights(pair.layout)
     w = load_weights(path, pair.state_names, base)
     assert np.array_equal(w.r_vector(2), [0.5, 8.0])
     path.write_text("[weights]\nr = [0.5, -8.0]\n")

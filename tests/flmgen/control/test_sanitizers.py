@@ -44,18 +44,29 @@ MODEL_OK, MODEL_MASS_NOT_PD = 0, 1
 STEP_MASS_NOT_PD = 11
 
 
+VERTICAL = """[beam]
+length = 0.9
+width = 0.0032
+height = 0.019
+youngs_modulus = 71e9
+density = 2710.0
+[hub]
+inertia = 5.8598e-4
+[payload]
+mass = 0.1
+[gravity]
+g = 9.81
+[options]
+foreshortening = true
+"""
+
+
 @pytest.fixture(scope="module", params=["flm2", "flm2_hub", "vertical"])
-def harness(request, tmp_path_factory):
+def harness(request, tmp_path_factory, derived):
     name = request.param
     tmp = tmp_path_factory.mktemp("san")
     if name == "vertical":  # a vertical-plane model: the step tracks about the gravity equilibrium
-        from flmgen.derive.api import derive_model
-        from flmgen.derive.spec.params import params_from_mapping
-
-        text = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9,
-                         "density": 2710.0}, "hub": {"inertia": 5.8598e-4}, "payload": {"mass": 0.1},
-                "gravity": {"g": 9.81}, "options": {"foreshortening": True}}
-        folder = derive_model(2, params_from_mapping(text, "vertical"), name=name, out_dir=tmp / "gen").folder
+        folder = derived(name, VERTICAL)
     else:
         folder = GENERATED / name
     FOLDERS[name] = folder

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import one_link
 
 from flmgen.control.care_policy import CarePolicy, check_care, resolve_solver
 from flmgen.control.checks import pbh_margin
@@ -48,23 +49,23 @@ def test_care_residual_and_hurwitz_at_sample_states(model, solver):
         q = np.diag(reg.weights.q_diag(x, x_ref))
         p = data.care.last_p
         # independent residual of eq. 16 and closed-loop spectrum
-        res = p @ a + a.T @ p - np.outer(p @ b, b @ p) / 2.0 + q
+        res = p @ a + a.T @ p - (p @ b) @ (b.T @ p) / 2.0 + q
         assert np.abs(res).max() <= 1e-8 * np.abs(p @ a).max()
-        np.testing.assert_allclose(k, b @ p / 2.0, rtol=1e-12)
-        assert np.linalg.eigvals(a - np.outer(b, k)).real.max() < 0
+        np.testing.assert_allclose(k, b.T @ p / 2.0, rtol=1e-12)
+        assert np.linalg.eigvals(a - b @ k).real.max() < 0
     assert data.stats.failures == 0 and data.stats.solves == 6
 
 
 def test_paper_weights_pattern_for_n_modes():
-    w = paper_weights(3)
+    w = paper_weights(one_link(3))
     np.testing.assert_array_equal(w.gain, [10, 10, 100, 10, 100, 10, 100, 10])
     np.testing.assert_array_equal(w.base, np.ones(8))
     assert w.r == 2.0
     x = np.arange(8.0)
     ref = np.zeros(8)
     ref[0] = 1.0
-    err = paper_weights(3, on="error").q_diag(x, ref)
-    st = paper_weights(3, on="state").q_diag(x, ref)
+    err = paper_weights(one_link(3), on="error").q_diag(x, ref)
+    st = paper_weights(one_link(3), on="state").q_diag(x, ref)
     assert err[0] == 1.0 + 10 * (0 - 1.0) ** 2 and st[0] == 1.0
     np.testing.assert_array_equal(err[1:], st[1:])
     with pytest.raises(ParameterError):
@@ -134,11 +135,10 @@ def test_hold_at_first_step_uses_the_linearisation(model):
     assert np.all(np.isfinite(k)) and data.stats.failures == 1 and data.stats.initial == 1
     assert data.last_how == "initial"
     # the gain is the origin linearisation's: R^-1 B(0)^T P0 with P0 from (A(0), B(0), Q(x), R)
-    a0, b0 = model.linearize()[:2]  # Linearization(A, B (NS, 1), C, D) since issue 12
-    b0 = np.asarray(b0).reshape(-1)
+    a0, b0 = model.linearize()[:2]  # Linearization(A, B (NS, NU), C, D)
     q = np.diag(reg.weights.q_diag(x, np.zeros(6)))
-    p0 = scipy.linalg.solve_continuous_are(a0, b0.reshape(-1, 1), q, np.array([[2.0]]))
-    np.testing.assert_allclose(k, b0 @ p0 / 2.0, rtol=1e-10)
+    p0 = scipy.linalg.solve_continuous_are(a0, b0, q, np.array([[2.0]]))
+    np.testing.assert_allclose(k, b0.T @ p0 / 2.0, rtol=1e-10)
 
 
 def test_no_gain_at_all_raises(model):

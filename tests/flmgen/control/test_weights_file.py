@@ -6,17 +6,19 @@ import re
 
 import numpy as np
 import pytest
+from conftest import one_link
 
 from flmgen.control.design import paper_weights
 from flmgen.control.weights_file import load_weights, parse_vector_option, weights_from_mapping, weights_to_dict
 from flmgen.errors import ParameterError
 
 NAMES = ("theta", "theta_dot", "delta1", "delta1_dot", "delta2", "delta2_dot")
+BASE = paper_weights(one_link(2))
 
 
 def test_missing_keys_keep_section_6_1():
-    w = weights_from_mapping({}, NAMES)
-    p = paper_weights(2)
+    w = weights_from_mapping({}, NAMES, BASE)
+    p = paper_weights(one_link(2))
     assert np.array_equal(w.base, p.base) and np.array_equal(w.gain, p.gain) and (w.r, w.on) == (2.0, "error")
     np.testing.assert_array_equal(w.gain, [10, 10, 100, 10, 100, 10])
 
@@ -24,7 +26,7 @@ def test_missing_keys_keep_section_6_1():
 def test_lists_tables_and_overrides(tmp_path):
     f = tmp_path / "w.toml"
     f.write_text('[weights]\nr = 0.25\non = "state"\nq0 = [1, 2, 3, 4, 5, 6]\nq2 = {delta2 = 7.5, theta = 0}\n')
-    w = load_weights(f, NAMES)
+    w = load_weights(f, NAMES, BASE)
     np.testing.assert_array_equal(w.base, [1, 2, 3, 4, 5, 6])
     np.testing.assert_array_equal(w.gain, [0, 10, 100, 10, 7.5, 10])
     assert (w.r, w.on) == (0.25, "state")
@@ -35,7 +37,7 @@ def test_lists_tables_and_overrides(tmp_path):
 
 
 def test_q_of_z_is_what_the_file_says():
-    w = weights_from_mapping({"q0": [1, 1, 2, 1, 1, 1], "q2": {"delta1": 50}}, NAMES)
+    w = weights_from_mapping({"q0": [1, 1, 2, 1, 1, 1], "q2": {"delta1": 50}}, NAMES, BASE)
     x = np.array([0.5, 0, 0.01, 0, 0, 0])
     x_ref = np.array([1.57, 0, 0, 0, 0, 0])
     z = x - x_ref
@@ -53,16 +55,16 @@ def test_q_of_z_is_what_the_file_says():
 ])
 def test_invalid_values_name_the_key(doc, key):
     with pytest.raises(ParameterError, match=re.escape(key)):
-        weights_from_mapping(doc, NAMES, source="f")
+        weights_from_mapping(doc, NAMES, BASE, source="f")
 
 
 def test_wrong_model_size_and_extra_tables(tmp_path):
     with pytest.raises(ParameterError, match="6 states, the model 4"):
-        weights_from_mapping({}, NAMES[:4], base=paper_weights(2))
+        weights_from_mapping({}, NAMES[:4], base=paper_weights(one_link(2)))
     f = tmp_path / "w.toml"
     f.write_text("[weights]\nr = 1\n[filter]\nw = 2\n")
     with pytest.raises(ParameterError, match="unknown top-level key"):
-        load_weights(f, NAMES)
+        load_weights(f, NAMES, BASE)
 
 
 def test_parse_vector_option():
@@ -79,7 +81,7 @@ def test_scenario_refuses_weights_of_another_size():
 
     model = load_model("flm2")
     with pytest.raises(ParameterError, match="the weights have 4 states"):
-        Scenario(weights=paper_weights(1)).weights_for(model)
-    assert Scenario(weights=paper_weights(2, r=0.5)).weights_for(model).r == 0.5
+        Scenario(weights=paper_weights(one_link(1))).weights_for(model)
+    assert Scenario(weights=paper_weights(one_link(2), r=0.5)).weights_for(model).r == 0.5
     assert Scenario().as_dict()["weights"] is None
-    assert Scenario(weights=paper_weights(2, r=0.5)).as_dict()["weights"]["r"] == 0.5
+    assert Scenario(weights=paper_weights(one_link(2), r=0.5)).as_dict()["weights"]["r"] == 0.5

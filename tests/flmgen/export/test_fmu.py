@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import zipfile
 from xml.etree import ElementTree as ET
 
@@ -76,7 +77,7 @@ def test_plant_description_lists_every_state_output_and_parameter(plant_fmu):
     assert sv["tau"].get("causality") == "input"
     outputs = {n for n, v in sv.items() if v.get("causality") == "output"}
     assert outputs == {"theta", "y", "tip_deflection"} | {f"delta{i + 1}" for i in range(model.n_modes)}
-    for k, v in model.params.items():
+    for k, v in json.loads((GENERATED / "flm2" / "model.json").read_text())["params"].items():
         p = sv[f"params.{k}"]
         assert (p.get("causality"), p.get("variability")) == ("local", "constant")
         assert float(p.find("Real").get("start")) == v
@@ -93,13 +94,18 @@ def test_the_archive_is_deterministic(plant_fmu, tmp_path):
 
 
 def test_wrapper_compiles_with_the_strict_flags(plant_fmu, loop_fmu, tmp_path):
+    from flmgen.model.scalar_input import c_build
+
     for fmu, ident, extra in ((plant_fmu, "flm2", ()), (loop_fmu, "flm2_closed_loop", ("flm2_sdre.c",))):
         src = tmp_path / ident
         with zipfile.ZipFile(fmu) as zf:
             zf.extractall(src, [n for n in zf.namelist() if n.startswith("sources/")])
         srcs = [src / "sources" / f"{ident}_fmi2.c", src / "sources" / "flm2.c"]
         srcs += [src / "sources" / e for e in extra]
-        build_shared(srcs, f"strict_{ident}", flags=STRICT_FLAGS, include_dirs=[src / "sources"], directory=tmp_path)
+        # flm2 still has the scalar torque: built as the export builds it (the adapter's shim and flags)
+        srcs, flags, include = c_build(GENERATED / "flm2", "flm2", srcs, STRICT_FLAGS, [src / "sources"],
+                                       functions=True, with_step=bool(extra))
+        build_shared(srcs, f"strict_{ident}", flags=flags, include_dirs=include, directory=tmp_path)
 
 
 @pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
@@ -117,8 +123,8 @@ def test_torque_pulse_matches_the_numpy_module(plant_fmu, kind):
     assert np.all(scale > 0)
     assert np.all(np.abs(x - ref).max(axis=0) <= 1e-6 * scale), np.abs(x - ref).max(axis=0) / scale
     # the outputs are the model's own output functions of the state
-    assert np.allclose(res["y"], model.output(x.T), rtol=0, atol=1e-12)
-    assert np.allclose(res["tip_deflection"], model.tip_deflection(x.T), rtol=0, atol=1e-14)
+    assert np.allclose(res["y"], model.output(x.T)[0], rtol=0, atol=1e-12)
+    assert np.allclose(res["tip_deflection"], model.tip_deflection(x.T)[0], rtol=0, atol=1e-14)
     assert abs(res["theta"][-1]) > 1e-3  # the pulse moved the hub
 
 
@@ -145,7 +151,7 @@ def test_directional_derivatives_match_finite_differences(plant_fmu, tmp_path):
 
     def g(z):
         xx, uu = z[:-1], z[-1]
-        return np.concatenate([model.f(xx, uu), [model.output(xx), model.tip_deflection(xx), xx[0]]])
+        return np.concatenate([model.f(xx, uu), model.output(xx), model.tip_deflection(xx), [xx[0]]])
 
     z0 = np.concatenate([x, [u]])
     steps = np.concatenate([np.full(2, 1e-6), np.tile([1e-8, 1e-6], 2), [1e-6]])
@@ -177,7 +183,7 @@ def test_closed_loop_fmu_reproduces_the_compiled_paper_scenario(loop_fmu):
     at = {round(t, 6): i for i, t in enumerate(res["time"])}
     k = np.array([at[round(t, 6)] for t in run.t])
     assert np.allclose(res["theta"][k], run.x[:, 0], rtol=0, atol=1e-9)
-    assert np.allclose(res["u"][k], run.u, rtol=0, atol=1e-9)
+    assert np.allclose(res["u"][k], run.u[:, 0], rtol=0, atol=1e-9)
 
 
 def test_closed_loop_with_the_filter_matches_the_compiled_noise_free_loop(tmp_path):
@@ -187,7 +193,7 @@ def test_closed_loop_with_the_filter_matches_the_compiled_noise_free_loop(tmp_pa
     res = simulate_fmu(str(fmu), stop_time=1.0, output_interval=2e-3, output=["theta", "u", "theta_hat"])
     assert np.allclose(res["theta"], run.x[:, 0], rtol=0, atol=1e-9)
     assert np.allclose(res["theta_hat"], run.xhat[:, 0], rtol=0, atol=1e-9)
-    assert np.allclose(res["u"], run.u, rtol=0, atol=1e-9)
+    assert np.allclose(res["u"], run.u[:, 0], rtol=0, atol=1e-9)
 
 
 def test_closed_loop_rejects_a_step_that_is_not_a_multiple_of_the_control_period(loop_fmu):
@@ -280,13 +286,9 @@ g = 9.81
 """
 
 
-def test_a_model_with_payload_damping_and_gravity(tmp_path):
+def test_a_model_with_payload_damping_and_gravity(tmp_path, derived):
     """Every feature on (the closed loop then tracks about the gravity equilibrium inside the embedded step)."""
-    from flmgen.derive.api import derive_model
-
-    toml = tmp_path / "feat.toml"
-    toml.write_text(FEATURES_TOML)
-    folder = derive_model(n_modes=2, params=toml, family="hub-exact", name="feat2", out_dir=tmp_path / "gen").folder
+    folder = derived("feat2", FEATURES_TOML, family="hub-exact")
     plant = export_fmu(folder, tmp_path / "out")
     loop = export_fmu(folder, tmp_path / "out", controller=True)
     assert validate_fmu(str(plant)) == [] and validate_fmu(str(loop)) == []
@@ -308,7 +310,7 @@ def test_a_model_with_payload_damping_and_gravity(tmp_path):
     run = run_case(load_model(folder, backend="c"), "sdre", Scenario(solver="fast", duration=0.5))
     res = simulate_fmu(str(loop), stop_time=0.5, output_interval=2e-3, output=["theta", "u"])
     assert np.allclose(res["theta"], run.x[:, 0], rtol=0, atol=1e-9)
-    assert np.allclose(res["u"], run.u, rtol=0, atol=1e-9)
+    assert np.allclose(res["u"], run.u[:, 0], rtol=0, atol=1e-9)
 
 
 def test_a_file_flmgen_did_not_write_is_never_replaced(tmp_path):
@@ -334,11 +336,41 @@ def test_without_fmpy_the_export_says_pip_install_fmpy(tmp_path, monkeypatch):
     assert not (tmp_path / "o").exists()
 
 
-def test_export_fmu_refuses_a_chain_with_exit_2(tmp_path):
-    """A chain (generated/arm2, two torques) is not exported yet: one error line naming why, exit 2, no file."""
+def test_a_two_link_arm_exports_both_fmus(tmp_path):
+    """generated/arm2 (two links, two torques): inputs tau1, tau2, outputs per link; the plant reproduces the
+    NumPy model, its outputs are the model's, and the closed loop the compiled run (one reference per joint)."""
     from flmgen.cli.main import main
 
     res = CliRunner().invoke(main, ["export-fmu", "--model", str(GENERATED / "arm2"), "--out", str(tmp_path / "f")])
-    assert res.exit_code == 2, res.output
-    assert "chain of 2 links" in res.output and "Traceback" not in res.output
-    assert not (tmp_path / "f").exists() or not any((tmp_path / "f").iterdir())
+    assert res.exit_code == 0, res.output
+    plant = tmp_path / "f" / "arm2.fmu"
+    loop = export_fmu(GENERATED / "arm2", tmp_path / "f", controller=True)
+    assert validate_fmu(str(plant)) == [] and validate_fmu(str(loop)) == []
+    with zipfile.ZipFile(plant) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    sv = {v.get("name"): v for v in root.iter("ScalarVariable")}
+    model = load_model(GENERATED / "arm2")
+    assert [n for n, v in sv.items() if v.get("causality") == "input"] == ["tau1", "tau2"]
+    outputs = {n for n, v in sv.items() if v.get("causality") == "output"}
+    assert outputs == {"y1", "y2", "tip_deflection1", "tip_deflection2", "theta1", "theta2",
+                       "delta1_1", "delta1_2", "delta2_1", "delta2_2"}
+    names = list(model.state_names)
+    signal = np.array([(0.0, 0.3, -0.2), (0.05, 0.3, -0.2)], dtype=[("time", float), ("tau1", float), ("tau2", float)])
+    res = simulate_fmu(str(plant), stop_time=0.05, output_interval=1e-3, relative_tolerance=1e-10, input=signal,
+                       output=names + ["y1", "y2", "tip_deflection2"])
+    u = np.array([0.3, -0.2])
+    ref = solve_ivp(lambda t, x: model.f(x, u), (0.0, 0.05), np.zeros(len(names)), method="DOP853", rtol=1e-12,
+                    atol=1e-15, t_eval=res["time"]).y.T
+    x = np.array([res[n] for n in names]).T
+    assert np.all(np.abs(x - ref).max(axis=0) <= 1e-6 * np.abs(ref).max(axis=0))
+    y = model.output(x.T)
+    assert np.allclose(res["y1"], y[0], rtol=0, atol=1e-12) and np.allclose(res["y2"], y[1], rtol=0, atol=1e-12)
+    assert np.allclose(res["tip_deflection2"], model.tip_deflection(x.T)[1], rtol=0, atol=1e-14)
+    refs = (1.2, -0.6)
+    run = run_case(load_model(GENERATED / "arm2", backend="c"), "sdre",
+                   Scenario(reference=refs, solver="fast", duration=0.2))
+    res = simulate_fmu(str(loop), stop_time=0.2, output_interval=2e-3, output=["theta1", "theta2", "u1", "u2"],
+                       start_values={"theta1_ref": refs[0], "theta2_ref": refs[1]})
+    for j, n in enumerate(("theta1", "theta2")):
+        assert np.allclose(res[n], run.x[:, model.layout.joint_states[j]], rtol=0, atol=1e-9)
+        assert np.allclose(res[f"u{j + 1}"], run.u[:, j], rtol=0, atol=1e-9)

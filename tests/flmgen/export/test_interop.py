@@ -20,14 +20,15 @@ def model(request):
 def test_named_statespace_with_the_model_outputs(model):
     from flmgen.export.python_control import statespace
 
-    sys = statespace(model, outputs=("theta", "output", "tip_deflection", "delta1"))
+    sys = statespace(model, outputs=("theta", "y", "tip_deflection", "delta1"))
     assert sys.state_labels == list(model.state_names) and sys.input_labels == ["tau"]
-    assert sys.output_labels == ["theta", "output", "tip_deflection", "delta1"]
+    assert sys.output_labels == ["theta", "y", "tip_deflection", "delta1"]
+    assert statespace(model).output_labels == ["theta", "y", "tip_deflection", "tip_x", "tip_y"]
     x = np.random.default_rng(2).normal(size=model.n_states) * 1e-3
     y = sys.C @ x
     assert y[0] == x[0] and y[3] == x[2]
-    assert y[1] == pytest.approx(model.output(x), rel=1e-12)
-    assert y[2] == pytest.approx(model.tip_deflection(x), rel=1e-12)
+    assert y[1] == pytest.approx(model.output(x)[0], rel=1e-12)
+    assert y[2] == pytest.approx(model.tip_deflection(x)[0], rel=1e-12)
     assert sys.B.shape == (model.n_states, 1) and np.all(sys.D == 0)
     # the flexible poles are the model's natural frequencies (undamped: on the imaginary axis)
     poles = np.asarray(control.poles(sys))
@@ -41,11 +42,11 @@ def test_lqr_gain_equals_the_sdre_gain_at_the_origin(model):
     from flmgen.export.python_control import statespace
 
     sys = statespace(model)
-    w = paper_weights(model.n_modes)
+    w = paper_weights(model.layout)
     Q, R = np.diag(w.base), np.array([[w.r]])  # Q(z = 0) of Section 6.1
     K, _, closed = control.lqr(sys, Q, R)
     k_sdre = SDRERegulator(model, w, solver="scipy").gain(np.zeros(model.n_states), np.zeros(model.n_states))
-    np.testing.assert_allclose(np.asarray(K).ravel(), k_sdre, rtol=1e-8)
+    np.testing.assert_allclose(np.asarray(K), k_sdre, rtol=1e-8)
     cl = np.linalg.eigvals(sys.A - sys.B @ np.asarray(K))
     np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(np.asarray(closed)), rtol=1e-8)
     assert np.all(cl.real < 0)
@@ -67,7 +68,6 @@ def test_a_chain_has_its_own_inputs_outputs_and_lqr_gain():
     from flmgen.control.design import paper_weights
     from flmgen.control.sdre import SDRERegulator
     from flmgen.export.python_control import statespace
-    from flmgen.model.layout import model_layout
 
     arm = load_model("arm2")
     sys = statespace(arm)
@@ -83,7 +83,7 @@ def test_a_chain_has_its_own_inputs_outputs_and_lqr_gain():
     slope = (arm.module.tip_position(h * e) - arm.module.tip_position(-h * e)) / (2 * h)
     np.testing.assert_allclose([sys.C[sys.output_labels.index("tip_x")] @ e, sys.C[sys.output_labels.index("tip_y")] @ e],
                                slope, rtol=1e-6, atol=1e-9)
-    w = paper_weights(arm.n_modes, layout=model_layout(arm))
+    w = paper_weights(arm.layout)
     K, _, _ = control.lqr(sys, np.diag(w.base), 2.0 * np.eye(2))
     k_sdre = SDRERegulator(arm, w, solver="scipy").gain(np.zeros(arm.n_states), np.zeros(arm.n_states))
     np.testing.assert_allclose(np.asarray(K), k_sdre, rtol=1e-7, atol=1e-9 * np.abs(k_sdre).max())

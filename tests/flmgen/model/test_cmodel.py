@@ -30,12 +30,12 @@ def test_c_matches_numpy(name):
     c, py = load_model(name, backend="c"), load_model(name)
     rng = np.random.default_rng(11)
     X = rng.normal(size=(6, 50)) * np.array([3, 5, 0.02, 2, 0.005, 3])[:, None]
-    U = rng.normal(size=50)
+    U = rng.normal(size=(1, 50))
     # f and sdc solve with M(q), NumPy through LAPACK, C through its own Cholesky: they agree to the
     # rounding of both; the mass matrix, output, tip and energy are formulas
     tols = [solve_agreement(py.mass_matrix(X[::2, k])) for k in range(X.shape[1])]
     for k in range(X.shape[1]):
-        x, u = X[:, k], U[k]
+        x, u = X[:, k], U[:, k]
         assert _rel(c.f(x, u), py.f(x, u)) <= tols[k]
         for alpha in (0.0, 0.5, 1.0):
             Ac, Bc = c.sdc(x, alpha)
@@ -43,7 +43,7 @@ def test_c_matches_numpy(name):
             assert _rel(Ac, Ap) <= tols[k] and _rel(Bc, Bp) <= tols[k]
         assert _rel(c.mass_matrix(x[::2]), py.mass_matrix(x[::2])) < 1e-14
         for what in ("output", "tip_deflection", "energy"):
-            assert abs(getattr(c, what)(x) - getattr(py, what)(x)) <= 1e-13 * abs(getattr(py, what)(x))
+            assert np.all(np.abs(getattr(c, what)(x) - getattr(py, what)(x)) <= 1e-13 * np.abs(getattr(py, what)(x)))
     # batches follow the same contract
     assert np.allclose(c.f(X, U), py.f(X, U), rtol=max(tols), atol=1e-9)
     assert c.sdc(X)[0].shape == (6, 6, 50)

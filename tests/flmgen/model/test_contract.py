@@ -11,7 +11,7 @@ from flmgen.errors import ModelError
 from flmgen.model.contract import CONSTANTS, FUNCTIONS, ModelModule, check_module
 from flmgen.model.loader import load_model
 
-CASES = [("flm2", "numpy"), ("flm2_hub", "numpy"), ("flm2", "c"), ("paper", "numpy")]
+CASES = [("flm2", "numpy"), ("flm2_hub", "numpy"), ("flm2", "c"), ("paper", "numpy"), ("arm2", "numpy"), ("arm2", "c")]
 
 
 @pytest.fixture(scope="module", params=CASES, ids=[f"{m}-{b}" for m, b in CASES])
@@ -37,26 +37,26 @@ def test_module_follows_the_protocol(model):
 
 def test_shapes_for_one_state_and_a_batch(model):
     mod = model.module
-    ns, nq = mod.N_STATES, mod.N_COORDS
+    ns, nq, nu, nl = mod.N_STATES, mod.N_COORDS, mod.N_INPUTS, mod.N_LINKS
     rng = np.random.default_rng(3)
     x = rng.normal(size=ns) * 1e-2
     X = rng.normal(size=(ns, 4)) * 1e-2
-    assert mod.f(x, 0.3).shape == (ns,) and mod.f(X, 0.3).shape == (ns, 4)
-    assert mod.g(x).shape == (ns,)
+    u = np.full(nu, 0.3)
+    assert mod.f(x, u).shape == (ns,) and mod.f(X, u).shape == (ns, 4)
+    assert mod.g(x).shape == (ns, nu)
     A, B = mod.sdc(x, 0.5)
-    assert A.shape == (ns, ns) and B.shape == (ns,)
-    np.testing.assert_allclose(A @ x + B * 0.3, mod.f(x, 0.3), rtol=1e-10, atol=1e-12)
+    assert A.shape == (ns, ns) and B.shape == (ns, nu)
+    np.testing.assert_allclose(A @ x + B @ u, mod.f(x, u), rtol=1e-10, atol=1e-12)
     assert mod.mass_matrix(x[0::2]).shape == (nq, nq)
     assert mod.stiffness().shape == (nq, nq)
     assert mod.coriolis_vector(x).shape == (nq,)
     np.testing.assert_allclose(mod.coriolis_matrix(x) @ x[1::2], mod.coriolis_vector(x), rtol=1e-10, atol=1e-14)
-    for fn in (mod.output, mod.tip_deflection, mod.energy):
-        assert np.ndim(fn(x)) == 0 and np.shape(fn(X)) == (4,)
-    lin = mod.linearize()
-    A0, B0 = lin[0], np.asarray(lin[1])
-    assert A0.shape == (ns, ns) and B0.shape == ((ns, 1) if len(lin) == 4 else (ns,))
-    if len(lin) == 4:  # generated modules: Linearization(A, B, C, D) with the rows OUTPUT_NAMES (issue 12)
-        assert lin.C.shape == (len(mod.OUTPUT_NAMES), ns) and lin.D.shape == (len(mod.OUTPUT_NAMES), 1)
+    for fn in (mod.output, mod.tip_deflection):
+        assert np.shape(fn(x)) == (nl,) and np.shape(fn(X)) == (nl, 4)
+    assert np.ndim(mod.energy(x)) == 0 and np.shape(mod.energy(X)) == (4,)
+    A0, B0, C0, D0 = mod.linearize()
+    assert A0.shape == (ns, ns) and np.shape(B0) == (ns, nu)
+    assert np.shape(C0) == (len(mod.OUTPUT_NAMES), ns) and np.shape(D0) == (len(mod.OUTPUT_NAMES), nu)
     assert len(mod.NATURAL_FREQUENCIES_HZ) == mod.N_MODES
 
 
@@ -64,7 +64,8 @@ def test_check_module_names_what_is_missing_or_wrong():
     fake = types.SimpleNamespace(**{k: t() for k, t in CONSTANTS.items()})
     for fn in FUNCTIONS:
         setattr(fake, fn, lambda *a: None)
-    fake.N_MODES, fake.N_STATES, fake.N_COORDS = 2, 6, 3
+    fake.N_LINKS, fake.N_INPUTS, fake.N_MODES, fake.N_STATES, fake.N_COORDS = 1, 1, 2, 6, 3
+    fake.MODES_PER_LINK = (2,)
     fake.STATE_NAMES = fake.STATE_UNITS = tuple("abcdef")
     check_module(fake, "fake")
     del fake.energy

@@ -10,6 +10,7 @@ import pytest
 
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.geometry import arm_geometry, arm_polylines
+from flmgen.model.layout import Layout, layout_of
 from flmgen.model.loader import load_model
 
 
@@ -19,10 +20,10 @@ def model(request):
 
 
 def shapes_by_hand(module, s):
-    """phi_i(s) from the MODE_SHAPES coefficients (the stable form of derive/modes/shapes.py), written out here."""
-    L = module.PARAMS["length"]
+    """phi_i(s) from the LINK_MODE_SHAPES coefficients (the stable form of derive/modes/shapes.py), written out here."""
+    L = module.PARAMS["links"][0]["length"]
     rows = []
-    for beta, (a, b, c, d, e) in module.MODE_SHAPES:
+    for beta, (a, b, c, d, e) in module.LINK_MODE_SHAPES[0]:
         rows.append(a * np.exp(beta * (s - L)) + b * np.exp(-beta * s) + c * np.cos(beta * s)
                     + d * np.sin(beta * s) + e * s / L)
     return np.array(rows)
@@ -37,7 +38,7 @@ def random_states(model, n=6, seed=3):
 
 
 def test_polyline_is_rotated_deflection(model):
-    L = model.params["length"]
+    L = model.layout.link_lengths[0]
     s = np.linspace(0.0, L, 37)
     for x in random_states(model):
         (beam,) = arm_polylines(model, x, n_points=37)
@@ -48,14 +49,14 @@ def test_polyline_is_rotated_deflection(model):
         np.testing.assert_allclose(beam[:, 1], z.imag, rtol=0, atol=1e-12)
         # and the generated module's own deflection(x, s), the function the issue names
         np.testing.assert_allclose(beam[:, 1] * np.cos(x[0]) - beam[:, 0] * np.sin(x[0]),
-                                   model.module.deflection(x, s), rtol=0, atol=1e-12)
+                                   model.module.deflection(x, s, 1), rtol=0, atol=1e-12)
 
 
 def test_tip_matches_tip_deflection_and_exaggeration_scales_only_v(model):
-    L = model.params["length"]
+    L = model.layout.link_lengths[0]
     for x in random_states(model, seed=11):
         g1 = arm_geometry(model, x, n_points=11)
-        v_tip = float(model.tip_deflection(x))  # TIP_i constants: a path independent of mode_shapes
+        (v_tip,) = model.tip_deflection(x)  # TIP_i constants: a path independent of mode_shapes
         tip = (L + 1j * v_tip) * np.exp(1j * x[0])
         assert abs(g1.tip[0] - tip.real) < 1e-12 and abs(g1.tip[1] - tip.imag) < 1e-12
         g40 = arm_geometry(model, x, n_points=11, exaggerate=40.0)
@@ -68,7 +69,7 @@ def test_tip_matches_tip_deflection_and_exaggeration_scales_only_v(model):
 
 
 def test_rest_and_quarter_turn_are_straight(model):
-    L = model.params["length"]
+    L = model.layout.link_lengths[0]
     x = np.zeros(model.n_states)
     (beam,) = arm_polylines(model, x, n_points=5)
     np.testing.assert_allclose(beam, np.column_stack((np.linspace(0, L, 5), np.zeros(5))), atol=1e-15)
@@ -208,8 +209,11 @@ def fake_chain(lengths, modes):
 
     module = SimpleNamespace(LINK_MODE_STATES=tuple(states), JOINT_STATES=tuple(range(0, 2 * n, 2)),
                              mode_shapes=mode_shapes)
-    return SimpleNamespace(name="chain3", n_states=at, params={"links": [{"length": L} for L in lengths]},
-                           module=module)
+    names = tuple(f"x{i}" for i in range(at))
+    layout = Layout(n, module.JOINT_STATES, module.LINK_MODE_STATES, tuple(lengths), names,
+                    tuple(f"tau{i + 1}" for i in range(n)), ())
+    return SimpleNamespace(name="chain3", n_states=at, n_modes=sum(modes), layout=layout,
+                           params={"links": [{"length": L} for L in lengths]}, module=module)
 
 
 def test_three_link_chain_with_a_rigid_link_by_hand():
@@ -238,7 +242,12 @@ def test_three_link_chain_with_a_rigid_link_by_hand():
         np.testing.assert_allclose(g.angles, [a1, a2, a3], atol=1e-12)
 
 
-def test_chain_without_link_lengths_is_a_model_error(arm2):
-    broken = dataclasses.replace(arm2, params={**arm2.params, "links": [{"density": 1.0}, {"density": 1.0}]})
+def test_a_model_without_link_lengths_is_a_model_error(arm2):
+    """The layout (read once, when the model is loaded) needs every link's length."""
+    module = arm2.module
+    broken = SimpleNamespace(**{k: getattr(module, k) for k in ("N_STATES", "N_INPUTS", "N_MODES", "JOINT_STATES",
+                                                                 "LINK_MODE_STATES", "STATE_NAMES", "INPUT_NAMES",
+                                                                 "OUTPUT_NAMES")},
+                             PARAMS={**module.PARAMS, "links": [{"density": 1.0}, {"density": 1.0}]})
     with pytest.raises(ModelError, match="PARAMS\\['links'\\]"):
-        arm_geometry(broken, np.zeros(arm2.n_states))
+        layout_of(broken)

@@ -22,8 +22,6 @@ from conftest import GENERATED, import_generated
 from flmgen import load_model
 from flmgen.control.embedded import STATUS, EmbeddedSDRE
 from flmgen.control.sdre import SDRERegulator
-from flmgen.derive.api import derive_model
-from flmgen.derive.spec.params import params_from_mapping
 from flmgen.errors import CompilerError, ModelValidityError, SimulationError
 from flmgen.model.cbuild import STRICT_FLAGS, build_shared, find_compiler
 from flmgen.model.contract import MASS_PIVOT_RTOL
@@ -35,18 +33,30 @@ try:
 except CompilerError as exc:  # pragma: no cover - environment without a C compiler
     pytest.skip(f"no C compiler: {exc}", allow_module_level=True)
 
-TABLE1 = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9, "density": 2710.0,
-                   "second_moment": 5.253e-11}, "hub": {"inertia": 5.8598e-4}}
-PAYLOAD = {**TABLE1, "payload": {"mass": 0.1, "inertia": 1e-4}, "options": {"foreshortening": True}}
+#: Table 1 with a payload and foreshortening
+PAYLOAD = """[beam]
+length = 0.9
+width = 0.0032
+height = 0.019
+youngs_modulus = 71e9
+density = 2710.0
+second_moment = 5.253e-11
+[hub]
+inertia = 5.8598e-4
+[payload]
+mass = 0.1
+inertia = 1e-4
+[options]
+foreshortening = true
+"""
 DP = ctypes.POINTER(ctypes.c_double)
 MODEL_OK, MASS_NOT_PD, NAN_INPUT = 0, 1, 2
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory):
-    """The payload + foreshortening model (derived once for the module)."""
-    return derive_model(2, params_from_mapping(PAYLOAD, "plf"), name="plf",
-                        out_dir=tmp_path_factory.mktemp("validity")).folder
+def folder(derived):
+    """The payload + foreshortening model (derived once for the session)."""
+    return derived("plf", PAYLOAD)
 
 
 @pytest.fixture(scope="module")
@@ -309,7 +319,7 @@ def test_the_compiled_loop_stops_with_the_time_the_state_and_the_rows_so_far(fol
     part = exc.partial
     assert isinstance(part, Run) and part.loop == "sampled-c" and part.case == "sdre"
     k = len(part.t)
-    assert k >= 2 and part.x.shape == (k, 6) and part.u.shape == (k,)
+    assert k >= 2 and part.x.shape == (k, 6) and part.u.shape == (k, 1)
     assert np.allclose(np.diff(part.t), 1.0 / 500.0) and part.t[-1] <= exc.t < part.t[-1] + 2.0 / 500.0
     assert np.array_equal(part.x_ref, x_ref) and part.stats["stopped_at_s"] == exc.t
     assert exc.kind == "left_validity"
@@ -385,12 +395,11 @@ def test_the_closed_loop_fmu_stops_with_fmi2error(fmus):
 
 
 # --- the parametric loop (flmgen sweep) -----------------------------------------------------
-def test_the_parametric_loop_reports_left_validity(tmp_path):
+def test_the_parametric_loop_reports_left_validity(derived):
     from flmgen.sim.parametric_loop import STATUSES, load
     from flmgen.sweep.table import STATUSES as TABLE_STATUSES
 
-    folder = derive_model(2, params_from_mapping(PAYLOAD, "plfp"), name="plfp", out_dir=tmp_path,
-                          parametric=True).folder
+    folder = derived("plfp", PAYLOAD, parametric=True)
     res = load(folder).run({}, case="sdre", duration=1.5, reference=3.0, keep_trajectory=True)
     assert res["status"] == "left_validity" and "left_validity" in STATUSES and "left_validity" in TABLE_STATUSES
     assert res["message"].startswith("the state left the model's validity region at t = ")

@@ -47,7 +47,7 @@ def test_c_f_and_sdc_match_the_numpy_module(lib):
         lib.paper_sdc(_p(x), ctypes.c_double(alpha), _p(a), _p(b))
         a_ref, b_ref = pm.sdc(x, alpha)
         np.testing.assert_allclose(a.reshape(6, 6), a_ref, rtol=tol, atol=tol * np.abs(a_ref).max())
-        np.testing.assert_allclose(b, b_ref, rtol=tol, atol=1e-16)
+        np.testing.assert_allclose(b, b_ref[:, 0], rtol=tol, atol=1e-16)
         # the SDC identity holds on the C side too
         np.testing.assert_allclose(a.reshape(6, 6) @ x + b * u, xdot, rtol=1e-10, atol=1e-10 * np.abs(xdot).max())
 

@@ -48,8 +48,9 @@ def test_contract_constants():
 
 
 def test_params_are_table1(tr):
-    assert pm.PARAMS == pytest.approx(tr.table1())
-    assert set(pm.PARAMS) == set(tr.table1())
+    assert pm.TABLE1 == pytest.approx(tr.table1())
+    assert set(pm.TABLE1) == set(tr.table1())
+    assert pm.PARAMS == {"links": ({**pm.TABLE1, "modes": 2},)}
 
 
 def test_imports_only_numpy():
@@ -66,8 +67,8 @@ def test_pieces_equal_the_transcription(tr):
         # the velocity-free part of C xdot is folded into stiffness()
         np.testing.assert_allclose(pm.coriolis_vector(x) + pm.stiffness() @ x[0::2], c + kq, rtol=1e-12, atol=1e-12)
         y = tr.poly("eq10.output.y")(_vals(x))
-        assert pm.output(x) == pytest.approx(y, rel=1e-14)
-        assert pm.tip_deflection(x) == pytest.approx(tr.table1()["length"] * (y - x[0]), rel=1e-14)
+        assert pm.output(x) == pytest.approx([y], rel=1e-14)
+        assert pm.tip_deflection(x) == pytest.approx([tr.table1()["length"] * (y - x[0])], rel=1e-14)
     qd_free = np.zeros(6)
     np.testing.assert_array_equal(pm.coriolis_vector(qd_free), 0.0)
 
@@ -75,7 +76,7 @@ def test_pieces_equal_the_transcription(tr):
 def test_f_solves_printed_eq10(tr):
     xs = states(8, 1)
     us = np.linspace(-2, 2, 8)
-    fx = pm.f(xs, us)
+    fx = pm.f(xs, us[None])
     for x, u, xd in zip(xs.T, us, fx.T):
         m, c, kq, uvec = printed_eq10(tr, x, u)
         np.testing.assert_allclose(xd[0::2], x[1::2])
@@ -87,15 +88,15 @@ def test_f_solves_printed_eq10(tr):
 @pytest.mark.parametrize("alpha", [0.0, 0.37, 1.0])
 def test_sdc_identity(alpha):
     xs = states(10, 2)
-    us = np.random.default_rng(3).normal(size=10)
+    us = np.random.default_rng(3).normal(size=(1, 10))
     a, b = pm.sdc(xs, alpha)
-    assert a.shape == (6, 6, 10) and b.shape == (6, 10)
-    lhs = np.einsum("ijk,jk->ik", a, xs) + b * us
+    assert a.shape == (6, 6, 10) and b.shape == (6, 1, 10)
+    lhs = np.einsum("ijk,jk->ik", a, xs) + np.einsum("ijk,jk->ik", b, us)
     np.testing.assert_allclose(lhs, pm.f(xs, us), rtol=1e-10, atol=1e-10)
     a1, b1 = pm.sdc(xs[:, 4], alpha)
     tol = solve_agreement(pm.mass_matrix(xs[0::2, 4]))  # single == batch column, to the rounding of the solves
     np.testing.assert_allclose(a1, a[..., 4], rtol=tol, atol=tol)
-    np.testing.assert_allclose(b1, b[:, 4], rtol=tol, atol=tol)
+    np.testing.assert_allclose(b1, b[..., 4], rtol=tol, atol=tol)
     np.testing.assert_allclose(pm.g(xs), b, rtol=1e-12)
 
 
@@ -135,9 +136,21 @@ def test_coriolis_matrix_and_energy_rate():
 
 
 def test_linearize_and_frequencies():
-    a0, b0 = pm.linearize()
+    a0, b0, c0, d0 = pm.linearize()
     a, b = pm.sdc(np.zeros(6))
     np.testing.assert_array_equal(a0, a)
+    np.testing.assert_array_equal(b0, b)
+    # the rows theta, y, tip_deflection, tip_x, tip_y: the printed output and Rot(theta) [L, v(L)] at rest
+    e = np.eye(6)
+    np.testing.assert_array_equal(c0[1], pm.output(e)[0])
+    np.testing.assert_array_equal(c0[2], pm.tip_deflection(e)[0])
+    h = 1e-7
+    for i in range(6):
+        np.testing.assert_allclose(c0[3:, i], (pm.tip_position(h * e[i]) - pm.tip_position(-h * e[i])) / (2 * h),
+                                   rtol=1e-6, atol=1e-9)
+    assert d0.shape == (5, 1) and not d0.any()
+    with pytest.raises(ValueError, match="origin"):
+        pm.linearize(np.ones(6))
     lam = np.linalg.eigvals(a0)
     hz = np.sort(np.abs(lam.imag[lam.imag > 1e-9])) / (2 * np.pi)
     np.testing.assert_allclose(hz, pm.NATURAL_FREQUENCIES_HZ, rtol=1e-9)
@@ -168,8 +181,10 @@ def test_same_interface_as_a_generated_model():
     import flmgen
 
     gen = flmgen.load_model("flm2").module
-    for name in ("N_MODES", "N_STATES", "N_COORDS", "STATE_NAMES", "STATE_UNITS", "PARAMS"):
+    for name in ("N_LINKS", "N_INPUTS", "N_MODES", "N_STATES", "N_COORDS", "MODES_PER_LINK", "STATE_NAMES",
+                 "STATE_UNITS", "INPUT_NAMES", "OUTPUT_NAMES", "JOINT_STATES", "LINK_MODE_STATES"):
         assert getattr(pm, name) == getattr(gen, name), name
+    assert pm.PARAMS["links"][0]["length"] == gen.PARAMS["links"][0]["length"]
     for xs in (states(1, 8)[:, 0], states(4, 9)):
         for fname in ("g", "output", "tip_deflection", "energy", "coriolis_vector", "coriolis_matrix"):
             assert np.shape(getattr(pm, fname)(xs)) == np.shape(getattr(gen, fname)(xs)), fname
@@ -178,8 +193,7 @@ def test_same_interface_as_a_generated_model():
             assert got.shape == want.shape
         assert pm.mass_matrix(xs[0::2]).shape == gen.mass_matrix(xs[0::2]).shape
     assert pm.stiffness().shape == gen.stiffness().shape
-    lin = gen.linearize()  # generated: Linearization(A, B (NS, 1), C, D) (issue 12)
-    assert [a.shape for a in pm.linearize()] == [lin.A.shape, lin.B[:, 0].shape]
+    assert [np.shape(a) for a in pm.linearize()] == [np.shape(a) for a in gen.linearize()]
 
 
 def test_q_shaped_input_only_for_mass_matrix():

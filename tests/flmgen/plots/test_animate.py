@@ -95,7 +95,7 @@ def test_drawn_beam_equals_the_models_deflection_at_that_frame(run_dir):
     scene = Scene(model, clip, results, n_points=33, dpi=40)
     t = np.arange(0.0, T_END + DT / 2, DT)
     data = trajectory(t)
-    s = np.linspace(0.0, model.params["length"], 33)
+    s = np.linspace(0.0, model.layout.link_lengths[0], 33)
     for k in (0, 3, len(clip.times) - 1):
         scene.frame(k)
         tk = 0.1 + k * 0.5 / 10
@@ -105,12 +105,12 @@ def test_drawn_beam_equals_the_models_deflection_at_that_frame(run_dir):
         local_x = c * xy[:, 0] + sn * xy[:, 1]
         local_y = -sn * xy[:, 0] + c * xy[:, 1]
         np.testing.assert_allclose(local_x, s, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(local_y / k_fac, model.module.deflection(x_k, s), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(local_y / k_fac, model.module.deflection(x_k, s, 1), rtol=0, atol=1e-12)
         trace = scene.trace.get_xydata()  # the CSV rows in [start, t_k), then the tip now
         np.testing.assert_allclose(trace[-1], xy[-1], atol=1e-15)
         assert len(trace) == np.count_nonzero((t >= 0.1 - 1e-9) & (t < tk - 1e-9)) + 1
         i = int(np.argmin(np.abs(t - 0.1)))  # the first row of the trace: the tip at that CSV row
-        tip0 = (s[-1] + 1j * k_fac * model.tip_deflection(data[i, 2:])) * np.exp(1j * data[i, 2])
+        tip0 = (s[-1] + 1j * k_fac * model.tip_deflection(data[i, 2:])[0]) * np.exp(1j * data[i, 2])
         np.testing.assert_allclose(trace[0], [tip0.real, tip0.imag], atol=1e-12)
         assert scene.stamp.get_text() == f"t = {tk:6.3f} s"
     scene.close()
@@ -256,19 +256,24 @@ def test_drawn_mode_shapes_are_orthogonal_in_the_beams_energy(name):
     I_H w_j'(0) w_k'(0) + rho A int w_j w_k ds is the identity (M0-normalised modes) and
     EI int w_j'' w_k'' ds is diag(omega_k^2)."""
     model = load_model(name)
-    p = model.params
+    p = model.params["links"][0]
     rho_a = p["density"] * p["width"] * p["height"]
     ei = p["youngs_modulus"] * p["second_moment"]
     L = p["length"]
     lm = linearised_modes(model)
-    nodes, weights = np.polynomial.legendre.leggauss(80)
-    s, wq = L * (nodes + 1) / 2, L * weights / 2
-    shapes = np.array([mode_deflection(model, v, s) for v in lm.vectors.T])
-    curv = np.array([np.tensordot(v[1:], model.module.mode_shapes(s, 2), axes=(0, 0)) for v in lm.vectors.T])
+    n = 4001  # the drawn shapes at n stations, integrated by Simpson's rule
+    s = np.linspace(0.0, L, n)
+    shapes = np.array([mode_deflection(model, v, n)[1] for v in lm.vectors.T])
+    np.testing.assert_allclose(mode_deflection(model, lm.vectors[:, 0], n)[0], s, atol=1e-15)
+    curv = np.array([np.tensordot(v[1:], model.module.mode_shapes(s, 2, 1), axes=(0, 0)) for v in lm.vectors.T])
     slope0 = lm.vectors[0]  # w'(0) = theta + sum phi_i'(0) delta_i and phi_i'(0) = 0
-    np.testing.assert_allclose(model.module.mode_shapes(np.array([0.0]), 1), 0.0, atol=1e-12)
-    mass = p["hub_inertia"] * np.outer(slope0, slope0) + rho_a * (shapes * wq) @ shapes.T
-    stiff = ei * (curv * wq) @ curv.T
+    np.testing.assert_allclose(model.module.mode_shapes(np.array([0.0]), 1, 1), 0.0, atol=1e-12)
+    from scipy.integrate import simpson
+
+    def quad(a, b):
+        return simpson(a[:, None] * b[None], x=s, axis=-1)
+    mass = p["hub_inertia"] * np.outer(slope0, slope0) + rho_a * quad(shapes, shapes)
+    stiff = ei * quad(curv, curv)
     np.testing.assert_allclose(mass, np.eye(model.n_modes + 1), atol=1e-9)
     np.testing.assert_allclose(stiff, np.diag((2 * np.pi * lm.frequencies_hz) ** 2), rtol=1e-9, atol=1e-6)
 
@@ -325,7 +330,7 @@ def test_chain_csv_loads_every_joint_torque(chain_run):
     np.testing.assert_array_equal(results.u, raw[:, [header.index("u1"), header.index("u2")]])
     assert results.state_names == tuple(load_model("arm2").state_names)  # the _hat columns are not states
     np.testing.assert_array_equal(results.x[:, 2], raw[:, header.index("theta2")])
-    assert results.joint_references == CHAIN_REFS and results.reference is None
+    assert results.joint_references == CHAIN_REFS
 
 
 def test_chain_scene_draws_links_reference_arm_and_joint_torques(chain_run):
@@ -347,7 +352,7 @@ def test_chain_scene_draws_links_reference_arm_and_joint_torques(chain_run):
         np.testing.assert_allclose(scene.trace.get_xydata()[-1], mod.tip_position(xk), atol=1e-12)
         np.testing.assert_allclose(scene.udot.get_ydata(), [np.interp(clip.times[k], results.t, results.u[:, j])
                                                             for j in range(2)], atol=1e-12)
-        assert scene.angle.get_text() == f"theta = {x[0]:+.3f}, {x[2]:+.3f} rad"
+        assert scene.angle.get_text() == f"theta1 = {x[0]:+.4f}, theta2 = {x[2]:+.4f} rad"
     # the reference: the rigid arm at the reference joint angles, written out here, and its tip
     L1, L2 = (lp["length"] for lp in model.params["links"])
     p2 = L1 * np.exp(1j * CHAIN_REFS[0])
@@ -389,16 +394,14 @@ def test_chain_rest_modes_are_orthonormal_in_the_chains_own_energy():
     identity on the M0-normalised modes and sum_i EI_i int w_i''^2 is diag(omega^2)."""
     from scipy.integrate import simpson
 
-    from flmgen.plots.mode_plot import chain_mode_deflection
-
     model = load_model("arm2")
     mod, p = model.module, model.params
     lm = linearised_modes(model)
     assert lm.rigid.tolist() == [True, True] + [False] * 4  # one rigid mode per free joint
     np.testing.assert_allclose(lm.flexible_hz, model.natural_frequencies_hz, rtol=1e-9)
     n, nc = 2001, lm.vectors.shape[0]
-    shapes = np.array([chain_mode_deflection(model, v, n)[1] for v in lm.vectors.T])
-    sigma = chain_mode_deflection(model, lm.vectors[:, 0], n)[0]
+    shapes = np.array([mode_deflection(model, v, n)[1] for v in lm.vectors.T])
+    sigma = mode_deflection(model, lm.vectors[:, 0], n)[0]
     v = lm.vectors  # q = [theta1, theta2, delta1_1, delta1_2, delta2_1, delta2_2]
     a1 = v[0]
     a2 = a1 + mod.SLOPE_1_1 * v[2] + mod.SLOPE_1_2 * v[3] + v[1]

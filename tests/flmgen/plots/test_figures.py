@@ -6,13 +6,14 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import one_link
 
 import flmgen.plots.figures as figures
 from flmgen.plots.figures import _Canvas, decimate, write_figures, write_png
 from flmgen.sim.loops import Run
 
 NAMES = ("theta", "theta_dot", "delta1", "delta1_dot", "delta2", "delta2_dot")
-MODEL = SimpleNamespace(name="toy", natural_frequencies_hz=(13.4, 36.7))
+MODEL = SimpleNamespace(name="toy", natural_frequencies_hz=(13.4, 36.7), layout=one_link(2))
 
 
 def synthetic_runs(theta_scale=1.0, seed=0):

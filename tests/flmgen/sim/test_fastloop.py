@@ -21,7 +21,7 @@ def model():
 
 
 def test_noise_order_matches_sequential_draws():
-    a = draw_noise(np.random.default_rng(3), 5, np.array([0.1, 0.2]), 0.5)
+    a = draw_noise(np.random.default_rng(3), 5, np.array([0.1, 0.2]), 0.5, 1)
     rng = np.random.default_rng(3)
     ref = []
     for k in range(6):
@@ -114,7 +114,7 @@ def _zero_q_regulator(fallback):
     """Q = 0: the rigid-body mode is unobservable, no stabilising CARE solution anywhere."""
     from types import SimpleNamespace
 
-    w = SimpleNamespace(base=np.zeros(6), gain=np.zeros(6), r=2.0, on="error")
+    w = SimpleNamespace(base=np.zeros(6), gain=np.zeros(6), r=2.0, on="error", r_vector=lambda n: np.full(n, 2.0))
     return SimpleNamespace(weights=w, alpha=1.0, fallback=fallback)
 
 
@@ -139,7 +139,7 @@ def test_fast_loop_reports_a_rejected_config_as_parameter_error(model):
 
     from flmgen.errors import ParameterError
 
-    w = SimpleNamespace(base=np.ones(6), gain=np.ones(6), r=-2.0, on="error")    # R < 0
+    w = SimpleNamespace(base=np.ones(6), gain=np.ones(6), r=-2.0, on="error", r_vector=lambda n: np.full(n, -2.0))  # R < 0
     with pytest.raises(ParameterError, match="R > 0"):
         run_sampled_fast(model, SimpleNamespace(weights=w, alpha=1.0, fallback="hold"), X_REF, 0.01)
 

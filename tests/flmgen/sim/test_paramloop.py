@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from flmgen.control.embedded import STATUS, EmbeddedSDRE
-from flmgen.derive.api import derive_model
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.loader import load_model
 from flmgen.sim.metrics import run_metrics
@@ -31,13 +30,10 @@ def _toml(p: dict) -> str:
 
 
 @pytest.fixture(scope="module")
-def folders(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("ploop")
-    out = {"param": derive_model(2, out_dir=tmp, parametric=True).folder}
+def folders(derived):
+    out = {"param": derived("flm2p", parametric=True)}
     for label, p in (("table1", TABLE1), ("other", {**TABLE1, **OTHER})):
-        f = tmp / f"{label}.toml"
-        f.write_text(_toml(p))
-        out[label] = derive_model(2, params=f, name=f"fx{label}", out_dir=tmp).folder
+        out[label] = derived(f"fx{label}", _toml(p))
     return out
 
 
@@ -154,7 +150,7 @@ def test_embedded_step_validates_the_parameters_every_call(folders):
         fixed.set_params({})
 
 
-def test_gravity_payload_damping_sample_matches_a_fixed_model(tmp_path):
+def test_gravity_payload_damping_sample_matches_a_fixed_model(derived):
     """The vertical-plane step (equilibrium tracking) of a parametric model with every feature."""
     base = {**TABLE1, "payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81}
 
@@ -163,11 +159,9 @@ def test_gravity_payload_damping_sample_matches_a_fixed_model(tmp_path):
                 f"[damping]\nmodal_ratios = {list(p['damping_ratios'])!r}\n[gravity]\ng = {p['gravity']!r}\n"
                 "[options]\nforeshortening = true\n")
 
-    (tmp_path / "base.toml").write_text(toml({**base, "damping_ratios": [0.01, 0.01]}))
     sample = {**base, "length": 0.85, "payload_mass": 0.14, "gravity": 9.7, "damping_ratios": [0.02, 0.005]}
-    (tmp_path / "sample.toml").write_text(toml(sample))
-    pfolder = derive_model(2, params=tmp_path / "base.toml", name="gp", out_dir=tmp_path, parametric=True).folder
-    ffolder = derive_model(2, params=tmp_path / "sample.toml", name="gfix", out_dir=tmp_path).folder
+    pfolder = derived("gp", toml({**base, "damping_ratios": [0.01, 0.01]}), parametric=True)
+    ffolder = derived("gfix", toml(sample))
     change = {k: sample[k] for k in ("length", "payload_mass", "gravity", "damping_ratios")}
     res = load(pfolder).run(change, case="sdre", duration=0.5, reference=1.0, keep_trajectory=True)
     model = load_model(ffolder, backend="c")

@@ -123,3 +123,42 @@ def test_same_seed_same_scenario_numbers(model):
     b = run_case(model, "kf-hub", scen)
     np.testing.assert_array_equal(a.xhat, b.xhat)
     np.testing.assert_array_equal(a.u, b.u)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_the_layout_is_read_once_when_the_model_is_loaded(backend, monkeypatch, tmp_path):
+    """A whole simulate (every case, metrics, CSV, figures) reads the layout the model carries: layout_of
+    runs once, when the model is loaded, and never again."""
+    import flmgen.model.loader as loader
+    from flmgen.model.layout import layout_of
+
+    calls = []
+    monkeypatch.setattr(loader, "layout_of", lambda module: calls.append(module) or layout_of(module))
+    m = load_model("flm2", backend=backend)
+    assert len(calls) == 1 and m.layout.n_inputs == 1
+    scenario = Scenario(duration=0.01, loop="sampled", options=LoopOptions(record_rate_hz=1000.0))
+    runs = run_scenario(m, ("sdre", "kf-hub", "kf-full"), scenario)
+    write_outputs(m, runs, scenario, tmp_path / "out", figures=True)
+    assert len(calls) == 1
+
+
+def test_one_metrics_schema_for_every_model():
+    """One link or two: the same keys, per joint and per link plus the summary over them."""
+    from flmgen.sim.metrics import run_metrics
+
+    keys = {}
+    for name, ref in (("flm2", 1.0), ("arm2", (1.0, -0.5))):
+        m = load_model(name)
+        run = run_case(m, "kf-full", Scenario(reference=ref, duration=0.01, loop="sampled",
+                                              options=LoopOptions(record_rate_hz=1000.0)))
+        metrics = run_metrics(run, m)
+        keys[name] = set(metrics)
+        assert list(metrics["joints"]) == list(m.layout.joint_names)
+        assert list(metrics["links"]) == [str(k + 1) for k in range(m.n_links)]
+        joint = metrics["joints"][m.layout.joint_names[0]]
+        assert set(joint) == {"reference_rad", "settling_time_s", "overshoot_pct", "final_theta_rad", "peak_torque_Nm"}
+        assert metrics["peak_torque_Nm"] == max(j["peak_torque_Nm"] for j in metrics["joints"].values())
+        assert metrics["peak_torque_Nm"] == np.abs(run.u).max()
+        assert set(metrics["peak_delta_m"]) == {m.state_names[i] for i in m.layout.mode_states}
+    assert keys["flm2"] == keys["arm2"]
+    assert {"joints", "links", "settling_time_s", "peak_tip_deflection_m", "estimation_rms"} <= keys["flm2"]

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -50,6 +51,7 @@ def _min_relative_eigenvalue(model, rows: np.ndarray) -> float:
     return float((ev[:, 0] / ev[:, -1]).min())
 
 
+@pytest.mark.slow  # five derivations and runs
 @settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(payload=st.one_of(st.just(0.0), st.floats(0.01, 20.0)), inertia=st.floats(1e-6, 1e-2),
        modulus=st.sampled_from([1e8, 1e9, 71e9, 2e11]), gravity=st.booleans(), fore=st.booleans(),

@@ -439,6 +439,7 @@ def test_parquet_table_when_pyarrow_is_present(tmp_path, client):
 
 # --------------------------------------------------------------------------- the command, real processes
 
+@pytest.mark.slow  # real worker processes, a kill and a resume
 def test_same_table_on_1_and_2_worker_processes_and_resume_after_sigkill(tmp_path):
     spec = write_spec(tmp_path, samples=16)
     one = cli(spec, "--out", tmp_path / "one", "--workers", 1, "--no-figures", "--chunk-size", 16)
@@ -496,7 +497,7 @@ BUILD = textwrap.dedent("""
     while not Path(sys.argv[1]).exists():
         time.sleep(0.001)
     from flmgen.sim.compiled_loop import _library
-    lib = _library(Path(sys.argv[2]), "flm2")
+    lib = _library(Path(sys.argv[2]), "flm2", 1)
     print(lib.lib._name, [int(lib.lib.flm2_sdre_sizes(i)) for i in range(5)] == list(lib.sizes))
 """)
 

@@ -334,6 +334,7 @@ def _locked(path: Path) -> bool:
     return False
 
 
+@pytest.mark.slow  # a real sweep running in another process
 def test_a_second_sweep_into_the_same_folder_is_refused_while_the_first_runs(tmp_path, model):
     spec = write(tmp_path, spec_text(model, samples=6, duration=1.0))
     out = tmp_path / "out"
