@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from flmgen.cli.main import main
-from flmgen.derive.spec.params import default_params_text
+from flmgen.derive.spec.parse import default_text as default_params_text
 
 
 def _run(args, cwd: Path):

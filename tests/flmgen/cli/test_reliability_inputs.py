@@ -18,9 +18,11 @@ from conftest import GENERATED, import_generated
 from flmgen.cli.main import main
 from flmgen.control.checks import check_model
 from flmgen.derive.api import derive_model
-from flmgen.derive.description.single import content_hash, validate_description
+from flmgen.derive.description.schema import content_hash, validate_description
 from flmgen.derive.spec.names import validate_name
-from flmgen.derive.spec.params import ParameterWarning, default_params_text, load_params, params_from_mapping
+from flmgen.derive.spec.limits import ParameterWarning
+from flmgen.derive.spec.parse import arm_from_mapping, load_arm
+from flmgen.derive.spec.parse import default_text as default_params_text
 from flmgen.errors import ParameterError
 from flmgen.sim.loops import LoopOptions
 from flmgen.sim.scenario import Scenario
@@ -117,14 +119,14 @@ def test_unit_mistakes_warn_on_stderr_and_still_derive(tmp_path, changes, words)
 def test_the_paper_beam_gives_no_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error", ParameterWarning)
-        load_params()
+        load_arm()
 
 
 def test_python_callers_see_a_parameter_warning():
     data = {"beam": {"length": 900.0, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9,
                      "density": 2710.0}, "hub": {"inertia": 5.8598e-4}}
     with pytest.warns(ParameterWarning, match="in mm"):
-        params_from_mapping(data)
+        arm_from_mapping(data)
 
 
 def test_derive_prints_the_section_quantities_it_used(tmp_path):

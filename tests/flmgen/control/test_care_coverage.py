@@ -33,7 +33,8 @@ from flmgen.control.riccati import (
     solve_filter_are,
 )
 from flmgen.derive.modes.shapes import MAX_MODES, modal_data
-from flmgen.derive.spec.params import ParameterWarning, load_params, params_from_mapping
+from flmgen.derive.spec.limits import ParameterWarning
+from flmgen.derive.spec.parse import arm_from_mapping, load_arm
 from flmgen.errors import ParameterError
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
@@ -58,11 +59,11 @@ CASES = [(beam, n) for beam in BEAMS
 def beam_params(beam):
     spec = BEAMS[beam]
     if spec is None:
-        return load_params(None)
+        return load_arm(None).links[0]
     geometry, hub = spec
     with warnings.catch_warnings():  # the stiff beam is wide in the plane of motion on purpose
         warnings.simplefilter("ignore", ParameterWarning)
-        return params_from_mapping({"beam": dict(geometry), "hub": {"inertia": hub}}, beam)
+        return arm_from_mapping({"beam": dict(geometry), "hub": {"inertia": hub}}, beam).links[0]
 
 
 _MODAL: dict = {}

@@ -50,12 +50,12 @@ def harness(request, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("san")
     if name == "vertical":  # a vertical-plane model: the step tracks about the gravity equilibrium
         from flmgen.derive.api import derive_model
-        from flmgen.derive.spec.params import params_from_mapping
+        from flmgen.derive.spec.parse import arm_from_mapping
 
         text = {"beam": {"length": 0.9, "width": 0.0032, "height": 0.019, "youngs_modulus": 71e9,
                          "density": 2710.0}, "hub": {"inertia": 5.8598e-4}, "payload": {"mass": 0.1},
                 "gravity": {"g": 9.81}, "options": {"foreshortening": True}}
-        folder = derive_model(2, params_from_mapping(text, "vertical"), name=name, out_dir=tmp / "gen").folder
+        folder = derive_model(2, arm_from_mapping(text, "vertical"), name=name, out_dir=tmp / "gen").folder
     else:
         folder = GENERATED / name
     FOLDERS[name] = folder

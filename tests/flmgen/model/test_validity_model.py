@@ -23,7 +23,7 @@ from flmgen import load_model
 from flmgen.control.embedded import STATUS, EmbeddedSDRE
 from flmgen.control.sdre import SDRERegulator
 from flmgen.derive.api import derive_model
-from flmgen.derive.spec.params import params_from_mapping
+from flmgen.derive.spec.parse import arm_from_mapping
 from flmgen.errors import CompilerError, ModelValidityError, SimulationError
 from flmgen.model.cbuild import STRICT_FLAGS, build_shared, find_compiler
 from flmgen.model.contract import MASS_PIVOT_RTOL
@@ -45,7 +45,7 @@ MODEL_OK, MASS_NOT_PD, NAN_INPUT = 0, 1, 2
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     """The payload + foreshortening model (derived once for the module)."""
-    return derive_model(2, params_from_mapping(PAYLOAD, "plf"), name="plf",
+    return derive_model(2, arm_from_mapping(PAYLOAD, "plf"), name="plf",
                         out_dir=tmp_path_factory.mktemp("validity")).folder
 
 
@@ -389,7 +389,7 @@ def test_the_parametric_loop_reports_left_validity(tmp_path):
     from flmgen.sim.parametric_loop import STATUSES, load
     from flmgen.sweep.table import STATUSES as TABLE_STATUSES
 
-    folder = derive_model(2, params_from_mapping(PAYLOAD, "plfp"), name="plfp", out_dir=tmp_path,
+    folder = derive_model(2, arm_from_mapping(PAYLOAD, "plfp"), name="plfp", out_dir=tmp_path,
                           parametric=True).folder
     res = load(folder).run({}, case="sdre", duration=1.5, reference=3.0, keep_trajectory=True)
     assert res["status"] == "left_validity" and "left_validity" in STATUSES and "left_validity" in TABLE_STATUSES
