@@ -32,7 +32,8 @@ from flmgen.control.riccati import (
     solve_care_sequence,
     solve_filter_are,
 )
-from flmgen.derive.modes.shapes import MAX_MODES, modal_data
+from flmgen.derive.modes.shapes import modal_data
+from flmgen.derive.spec.limits import MAX_LINK_MODES as MAX_MODES
 from flmgen.derive.spec.limits import ParameterWarning
 from flmgen.derive.spec.parse import arm_from_mapping, load_arm
 from flmgen.errors import ParameterError
