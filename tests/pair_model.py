@@ -11,7 +11,7 @@ single-link models (the independent check of the paths with several inputs,
 
 :func:`write_c_folder` writes the matching C model (``pair.c``: ``pair_f`` / ``pair_sdc``
 with the chain signatures, calling flm2's C functions) and the embedded step rendered by
-:func:`flmgen.derive.emit.render.render_embedded_step` from a hand-built description, as
+:func:`flmgen.derive.emit.step.render_embedded_step` from a hand-built description, as
 :mod:`flmgen.paper.compiled` does for the paper preset.
 """
 
@@ -233,7 +233,7 @@ void pair_chol_solve(int n, const double *L, double *B, int nrhs);
 
 def write_c_folder(dest: Path, module) -> Path:
     """Write ``dest/pair/`` (pair.c with flm2.c inlined, pair.h, flm2.h, the embedded step, model.json)."""
-    from flmgen.derive.emit.render import render_embedded_step
+    from flmgen.derive.emit.step import render_embedded_step
 
     folder = Path(dest) / NAME
     folder.mkdir(parents=True, exist_ok=True)

@@ -4,8 +4,7 @@
 arm (one link or several, fixed or parametric): the CSE blocks of each generated function (one
 ``sympy.cse`` per function, printed as NumPy and as C), dimensions, names, index maps, the
 constants, the header's tables and the parametric model's parameters and formulas.
-:func:`step_context` serves the embedded step (``c/sdre.[ch].j2``, ``c/chol.c.j2``) of any C model
-with ``NAME_f`` and ``NAME_sdc``. Templates only print.
+The embedded step's context is :func:`flmgen.derive.emit.step.step_context`. Templates only print.
 """
 
 from __future__ import annotations
@@ -20,35 +19,8 @@ from flmgen.derive.parametric import OPTIONAL_PARAMS, PARAM_STATUS, parameter_sy
 from flmgen.derive.regen import regenerate_command
 from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
 from flmgen.errors import ParameterError
-from flmgen.model.contract import MASS_PIVOT_RTOL
+from flmgen.model.contract import MASS_PIVOT_RTOL, MODEL_STATUS
 
-#: Status codes of the C model functions that solve with M(q) (``NAME_MODEL_*`` in NAME.h): (code, name, meaning).
-MODEL_STATUS: tuple[tuple[int, str, str], ...] = (
-    (0, "OK", "the outputs are written"),
-    (1, "MASS_NOT_PD", "M(q) is not positive definite at this state (the pivot test below fails): the state left "
-        "the model's validity region"),
-    (2, "NAN_INPUT", "a non-finite input (x, u, alpha or x_eq)"),
-    (3, "NONFINITE_RESULT", "an output overflowed"),
-)
-#: Status codes of the embedded steps (``NAME_STEP_*`` in NAME_sdre.h): (code, name, meaning).
-STEP_STATUS: tuple[tuple[int, str, str], ...] = (
-    (0, "OK", "gain solved at this state (possibly by the retry hook or a regularised Q; counted)"),
-    (1, "HELD", "the CARE failed; the last accepted gain was used"),
-    (2, "INITIAL", "the CARE failed at the first step; the origin linearisation's gain was used (then held)"),
-    (3, "NO_GAIN", "the CARE failed, no gain exists (origin CARE failed too): u = 0 / xhat_dot = 0"),
-    (4, "FAILED", "the CARE failed and cfg->fallback is NONE: u = 0 / xhat_dot = 0"),
-    (5, "NAN_INPUT", "a non-finite x, x_ref, xhat, u or y[0..p-1]: safe values written"),
-    (6, "BAD_CONFIG", "a config field out of range (see the structs): safe values written"),
-    (7, "BAD_ARGUMENT", "dt not finite and > 0: safe values written"),
-    (8, "NULL_ARGUMENT", "a NULL pointer: outputs written only where not NULL"),
-    (9, "UNINITIALISED", "workspace not initialised by _sdre_init / _kf_init: safe values written"),
-    (10, "NONFINITE_RESULT", "the computed output overflowed: safe value written"),
-    (11, "MASS_NOT_PD", "a model call of the step (NAME_sdc / NAME_sdc_about at x or xhat, NAME_f in the filter's "
-         "RK4 stages, NAME_linearize at the equilibrium) reported M(q) not positive definite (MODEL_MASS_NOT_PD "
-         "of NAME.h): the state left the model's validity region; safe values written"),
-)
-#: Regularisation steps of the "regularize" fallback (Q + eps*max|Q|*I), as flmgen.control.sdre.
-REGULARIZE_EPS: tuple[float, ...] = (1e-8, 1e-6, 1e-4)
 #: the Python functions of a model module whose code uses constants (a parametric module binds them)
 PY_FUNCTIONS = ("dynamics", "mass", "stiffness", "damping", "coriolis_vector", "coriolis_matrix", "sdc", "jacobian",
                 "output_matrix", "output", "tip", "tip_position", "energy", "equilibrium", "sdc_about")
@@ -305,61 +277,4 @@ def model_context(desc: dict) -> dict:
         "parametric": bool(par),
         "used": _used(blocks, set(consts)),
         "par": _parametric_context(desc) if par else {},
-    }
-
-
-def _step_layout(desc: dict) -> tuple[int, list[int], list[list[int]]]:
-    """``(n_inputs, joint_states, link_mode_states)`` of a description. A hand-written model's few fields
-    (the paper preset, :mod:`flmgen.paper.compiled`) may leave them out: then it has one joint, state 0,
-    and its modal displacements are the even states after the joint's rate."""
-    ns = int(desc["n_states"])
-    nu = int(desc.get("n_inputs", 1))
-    joints = [int(i) for i in desc.get("joint_states", [0])]
-    links = [[int(i) for i in link] for link in desc.get("link_mode_states", [list(range(2, ns, 2))])]
-    return nu, joints, links
-
-
-def _paper_settings(ns: int, joints: list[int], links: list[list[int]]) -> dict:
-    """Section 6's weights and filter design for the C initialisers (mirrors flmgen.control.sdre.paper_weights
-    and flmgen.control.kalman.paper_design, joint by joint and link by link; a test checks it)."""
-    modes = [i for link in links for i in link]
-    q2 = [100.0 if i in modes else 10.0 for i in range(ns)]
-    v = [0.1] * len(joints) + [0.3 if k == 0 else 1.5 for link in links for k in range(len(link))]
-    return {"r": repr(2.0), "q0": [repr(1.0)] * ns, "q2": [repr(q) for q in q2],
-            "eps": [repr(e) for e in REGULARIZE_EPS], "kf_full_idx": joints + modes, "kf_full_v": [repr(x) for x in v],
-            "kf_hub_p": len(joints), "w": repr(0.5)}
-
-
-def step_context(desc: dict) -> dict:
-    """What the embedded-step templates (``c/sdre.[ch].j2``) and ``c/chol.c.j2`` print.
-
-    Needs ``name``, ``n_states``, ``state_names``, ``state_units`` (a dict by name), ``input_hash`` and
-    ``generator.version`` of a description, and ``n_inputs``, ``joint_states``, ``link_mode_states``,
-    ``features`` and ``parametric`` where the model has them (:func:`_step_layout`), so a hand-written
-    C model (the paper preset, :mod:`flmgen.paper.compiled`) gets the same step as a generated one.
-    The step calls ``NAME_f(x, u[NU], xdot)``, ``NAME_sdc(x, alpha, A, B[NS*NU])`` and, with gravity,
-    ``NAME_equilibrium``, ``NAME_sdc_about`` and ``NAME_linearize``.
-
-    Raises
-    ------
-    ParameterError
-        When the number of inputs and of joint states disagree.
-    """
-    nu, joints, links = _step_layout(desc)
-    if nu < 1 or len(joints) != nu:
-        raise ParameterError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
-    ns = int(desc["n_states"])
-    return {
-        "nu": nu,
-        "d": desc,
-        "prefix": desc["name"],
-        "uprefix": desc["name"].upper(),
-        "guard": desc["name"].upper() + "_H",
-        "ns": ns,
-        "state_names": desc["state_names"],
-        "state_units": [desc["state_units"][s] for s in desc["state_names"]],
-        "step_status": STEP_STATUS,
-        "paper": _paper_settings(ns, joints, links),
-        "has_gravity": bool((desc.get("features") or {}).get("gravity")),
-        "parametric": "parametric" in desc,
     }

@@ -46,15 +46,13 @@ import numpy as np
 
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.cbuild import build_shared
-from flmgen.model.scalar_input import c_build
+from flmgen.model.contract import STEP_STATUS
 
 _D = ctypes.c_double
 _DP = ctypes.POINTER(ctypes.c_double)
 
 #: status codes of the embedded steps (``NAME_STEP_*``), checked against the C names on load
-STATUS: dict[str, int] = {"OK": 0, "HELD": 1, "INITIAL": 2, "NO_GAIN": 3, "FAILED": 4, "NAN_INPUT": 5,
-                          "BAD_CONFIG": 6, "BAD_ARGUMENT": 7, "NULL_ARGUMENT": 8, "UNINITIALISED": 9,
-                          "NONFINITE_RESULT": 10, "MASS_NOT_PD": 11}
+STATUS: dict[str, int] = {name: code for code, name, _ in STEP_STATUS}
 STATUS_NAMES: dict[int, str] = {v: k for k, v in STATUS.items()}
 #: statuses with which a gain was applied
 GAIN_APPLIED = (STATUS["OK"], STATUS["HELD"], STATUS["INITIAL"])
@@ -211,10 +209,9 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.
     care = hashlib.sha256((folder / f"{name}_care.c").read_bytes()).hexdigest()[:16]
-    sources, flags, include = c_build(folder, name, [*sources, *extra_sources],
-                                      ("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags), [folder],
-                                      with_step=True)
-    path = str(build_shared(sources, f"{name}_{stem}", flags=flags, include_dirs=include,
+    path = str(build_shared([*sources, *extra_sources], f"{name}_{stem}",
+                            flags=("-std=c99", "-O2", f"-DFLMGEN_CARE_COPY=0x{care}", *extra_flags),
+                            include_dirs=[folder],
                             symbols=(f"{name}_sdre_control", f"{name}_kf_step", f"{name}_sdre_sizes", *extra_symbols)))
     if path in _LIBS:
         return _LIBS[path]

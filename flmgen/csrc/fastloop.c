@@ -5,8 +5,7 @@
  *
  * Compile with -DFL_PREFIX=NAME (and FL_UPREFIX, FL_MODEL_H, FL_SDRE_H) and -DFL_NU=NU (the model's
  * inputs) together with the model's NAME.c and NAME_sdre.c (the include path pointing at the model
- * folder). The model's f and filter steps take the torques as u[NU]; they are called as (NAME_f)(...),
- * which a function-like macro of a build does not expand (flmgen/csrc/scalar_input.h). Per sample
+ * folder). The model's f and filter steps take the torques as u[NU]. Per sample
  * k = 0..n_steps (same order as flmgen.sim.loops.run_sampled):
  *   y_k = x_k[idx] + sensor noise;
  *   u_k = NAME_sdre_control(xhat_k) every gain_every samples, else

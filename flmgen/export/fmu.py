@@ -86,7 +86,6 @@ import flmgen
 from flmgen.errors import ModelError, ParameterError
 from flmgen.model.cbuild import _LIB_SUFFIX, build_shared
 from flmgen.model.loader import load_model
-from flmgen.model.scalar_input import c_build
 from flmgen.templates import render
 
 #: largest internal RK4 step of the Co-Simulation interface of the model FMU, s
@@ -461,18 +460,14 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     model_sources = [f"{name}.c"] + ([f"{name}_sdre.c"] if controller else [])
     options = f"controller={controller},rate={control_rate!r},filter={filter}"
     guid = _guid(model.source_hash, ident, options)
-    build_sources, build_flags, build_include = c_build(folder, name, [f"{ident}_fmi2.c", *model_sources],
-                                                        ("-std=c99", "-O2", "-fvisibility=default"), [],
-                                                        functions=True, with_step=controller)
-    extra = [Path(src) for src in build_sources[len(model_sources) + 1:]]  # the adapter's shim, shipped too
     ctx = {"ident": ident, "name": name, "uname": name.upper(), "version": flmgen.__version__,
            "source_hash": model.source_hash, "controller": controller, "filter": filter, "ns": ns, "nu": nu,
            "nl": nl, "state_names": list(model.state_names), "joint_states": list(model.layout.joint_states),
            "guid": guid, "vr": vr, "params": [p[1] for p in params], "dy": dy.tolist(), "dtip": dtip.tolist(),
            "nominals": _nominals(model), "cs_step": CS_STEP, "control_dt": 1.0 / control_rate,
-           "ref_start": REFERENCE, "compile_sources": model_sources + [p.name for p in extra]}
+           "ref_start": REFERENCE, "compile_sources": model_sources}
     wrapper = _render(ctx)
-    sources = [f"{ident}_fmi2.c"] + model_sources + [p.name for p in extra]
+    sources = [f"{ident}_fmi2.c"] + model_sources
     xml = _describe(model, meta, ident, guid, controller, filter, control_rate, sources, vr, params, dy, dtip)
 
     out = Path(out_dir)
@@ -485,14 +480,10 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
         copies = [f for f in needed if f != "model.json"]
         for f in copies:
             shutil.copyfile(folder / f, stage / f)
-        for src in extra:
-            for part in (src, src.with_suffix(".h")):
-                shutil.copyfile(part, stage / part.name)
-                copies.append(part.name)
         for h in FMI_HEADERS:
             shutil.copyfile(headers / h, stage / h)
-        so = build_shared([stage / s for s in sources], ident, include_dirs=[stage, *build_include],
-                          directory=Path(tmp), flags=build_flags,
+        so = build_shared([stage / s for s in sources], ident, include_dirs=[stage],
+                          directory=Path(tmp), flags=("-std=c99", "-O2", "-fvisibility=default"),
                           symbols=("fmi2Instantiate", "fmi2DoStep", "fmi2GetReal"))
         members = [("modelDescription.xml", xml)]
         members += [(f"sources/{f}", (stage / f).read_bytes()) for f in sorted(copies + [f"{ident}_fmi2.c", *FMI_HEADERS])]

@@ -30,16 +30,12 @@ import numpy as np
 
 from flmgen.errors import ModelError, ModelValidityError
 from flmgen.model.cbuild import build_shared
-from flmgen.model.contract import CONSTANTS, MASS_PIVOT_RTOL
+from flmgen.model.contract import CONSTANTS, MASS_PIVOT_RTOL, MODEL_STATUS
 from flmgen.model.numpy_import import import_numpy_module
-from flmgen.model.scalar_input import adapt_module, c_build
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-#: ``NAME_MODEL_*`` of a generated C model (the codes of flmgen.derive.emit.render.MODEL_STATUS)
-MODEL_OK, MODEL_MASS_NOT_PD, MODEL_NAN_INPUT, MODEL_NONFINITE_RESULT = 0, 1, 2, 3
-#: (code, name) of every ``NAME_MODEL_*`` status
-MODEL_STATUS = ((MODEL_OK, "OK"), (MODEL_MASS_NOT_PD, "MASS_NOT_PD"), (MODEL_NAN_INPUT, "NAN_INPUT"),
-                (MODEL_NONFINITE_RESULT, "NONFINITE_RESULT"))
+#: ``NAME_MODEL_*`` of a generated C model (flmgen.model.contract.MODEL_STATUS)
+MODEL_OK, MODEL_MASS_NOT_PD, MODEL_NAN_INPUT, MODEL_NONFINITE_RESULT = (code for code, _, _ in MODEL_STATUS)
 
 
 def mass_pivot_failure(M: np.ndarray, rtol: float = MASS_PIVOT_RTOL) -> tuple[int, float, float] | None:
@@ -160,8 +156,7 @@ class CompiledModel:
         for item in (*CONSTANTS, *self._BOUND):
             if hasattr(numpy_module, item):
                 setattr(self, item, getattr(numpy_module, item))
-        sources, flags, include = c_build(Path(folder), name, [source], ("-std=c99", "-O2"), [], functions=True)
-        self.library_path = build_shared(sources, name, flags=flags, include_dirs=include,
+        self.library_path = build_shared([source], name, flags=("-std=c99", "-O2"),
                                          symbols=(f"{name}_f", f"{name}_sdc", f"{name}_g"))
         lib = _parametric_defaults(ctypes.CDLL(str(self.library_path)), name, Path(folder), numpy_module)
         self._ns, self._nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
@@ -357,4 +352,4 @@ def finite_state(x, size: int) -> np.ndarray:
 
 def c_backend(folder: Path, name: str) -> CompiledModel:
     """Backend loader for :data:`flmgen.model.loader.BACKENDS` (key ``"c"``)."""
-    return CompiledModel(folder, name, adapt_module(import_numpy_module(folder, name)))
+    return CompiledModel(folder, name, import_numpy_module(folder, name))

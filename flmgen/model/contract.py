@@ -18,6 +18,32 @@ from typing import Any, Protocol, runtime_checkable
 
 from flmgen.errors import ModelError
 
+#: Status codes of the C model functions that solve with M(q) (``NAME_MODEL_*`` in NAME.h): (code, name, meaning).
+MODEL_STATUS: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "the outputs are written"),
+    (1, "MASS_NOT_PD", "M(q) is not positive definite at this state (the pivot test below fails): the state left "
+        "the model's validity region"),
+    (2, "NAN_INPUT", "a non-finite input (x, u, alpha or x_eq)"),
+    (3, "NONFINITE_RESULT", "an output overflowed"),
+)
+#: Status codes of the embedded steps (``NAME_STEP_*`` in NAME_sdre.h): (code, name, meaning).
+STEP_STATUS: tuple[tuple[int, str, str], ...] = (
+    (0, "OK", "gain solved at this state (possibly by the retry hook or a regularised Q; counted)"),
+    (1, "HELD", "the CARE failed; the last accepted gain was used"),
+    (2, "INITIAL", "the CARE failed at the first step; the origin linearisation's gain was used (then held)"),
+    (3, "NO_GAIN", "the CARE failed, no gain exists (origin CARE failed too): u = 0 / xhat_dot = 0"),
+    (4, "FAILED", "the CARE failed and cfg->fallback is NONE: u = 0 / xhat_dot = 0"),
+    (5, "NAN_INPUT", "a non-finite x, x_ref, xhat, u or y[0..p-1]: safe values written"),
+    (6, "BAD_CONFIG", "a config field out of range (see the structs): safe values written"),
+    (7, "BAD_ARGUMENT", "dt not finite and > 0: safe values written"),
+    (8, "NULL_ARGUMENT", "a NULL pointer: outputs written only where not NULL"),
+    (9, "UNINITIALISED", "workspace not initialised by _sdre_init / _kf_init: safe values written"),
+    (10, "NONFINITE_RESULT", "the computed output overflowed: safe value written"),
+    (11, "MASS_NOT_PD", "a model call of the step (NAME_sdc / NAME_sdc_about at x or xhat, NAME_f in the filter's "
+         "RK4 stages, NAME_linearize at the equilibrium) reported M(q) not positive definite (MODEL_MASS_NOT_PD "
+         "of NAME.h): the state left the model's validity region; safe values written"),
+)
+
 #: Relative pivot tolerance of every factorisation of the mass matrix M(q) (the NumPy modules'
 #: ``MASS_PIVOT_RTOL``, the C models' ``NAME_MASS_PIVOT_RTOL``, written from this value). M(q) is
 #: accepted when every pivot ``d_j = M_jj - sum_{k<j} L_jk^2`` of its Cholesky factorisation (before

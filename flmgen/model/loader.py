@@ -34,7 +34,6 @@ from flmgen.model.contract import check_module
 from flmgen.model.layout import Layout, layout_of
 from flmgen.model.numpy_import import import_numpy_module
 from flmgen.model.presets import preset_module, preset_names
-from flmgen.model.scalar_input import adapt_module
 
 #: Backend registry: name -> loader ``(folder, name) -> module-like object`` following the
 #: generated-module contract.
@@ -172,7 +171,6 @@ class Model:
     @classmethod
     def from_module(cls, module: Any, name: str, folder: Path | None, backend: str) -> Model:
         """Wrap *module* after checking it follows the contract; its layout is computed here, once."""
-        module = adapt_module(module)
         check_module(module, name)
         return cls(
             name=name,

@@ -5,7 +5,7 @@ The ``paper`` preset is a NumPy module with no generated folder, so
 :func:`compiled_paper_model` writes ``paper.c`` -- ``paper_f`` and
 ``paper_sdc`` with the signatures of a generated model's ``NAME_f`` /
 ``NAME_sdc`` -- and, rendered by the same templates as every generated model
-(:func:`flmgen.derive.emit.render.render_embedded_step`), the embedded SDRE / filter
+(:func:`flmgen.derive.emit.step.render_embedded_step`), the embedded SDRE / filter
 step ``paper_sdre.[ch]`` with its private solver, into a folder of the build
 cache, and returns the ``paper`` model pointing at it with ``backend="c"``, so
 :func:`flmgen.sim.scenario.run_case` runs it in the compiled loop on exactly the
@@ -14,11 +14,11 @@ pointwise checks) stays the NumPy module's.
 
 The C text is rendered from ``templates/paper/model.[ch].j2`` with the module's own constants
 (printed with ``repr``, which round-trips every double), following ``_f_one`` and
-``_sdc_one`` operation for operation; ``tests/test_paper_compiled.py``
+``_sdc_one`` operation for operation; ``tests/flmgen/paper/test_paper_compiled.py``
 checks it against the NumPy functions and the whole compiled loop against
 the Python sampled loop. Like a generated model's, ``paper_f`` and ``paper_sdc``
 return a status (``PAPER_MODEL_*``, the codes of a generated model,
-:data:`flmgen.model.compiled.MODEL_STATUS`): the inputs are checked, M(d) must pass the
+:data:`flmgen.model.contract.MODEL_STATUS`): the inputs are checked, M(d) must pass the
 pivot test of :data:`flmgen.model.contract.MASS_PIVOT_RTOL` (factorised with its constant
 modal block first, whose pivots pass, the pivot of theta is the Schur complement s(d),
 compared with m11(d)) and the outputs must be finite; otherwise every output is 0.
@@ -34,10 +34,10 @@ from pathlib import Path
 
 import flmgen
 import flmgen.paper.model as pm
+from flmgen.derive.emit.step import render_embedded_step
 from flmgen.errors import ModelError
 from flmgen.model.cbuild import cache_dir
-from flmgen.model.compiled import MODEL_STATUS
-from flmgen.model.contract import MASS_PIVOT_RTOL
+from flmgen.model.contract import MASS_PIVOT_RTOL, MODEL_STATUS
 from flmgen.templates import render
 
 
@@ -64,22 +64,17 @@ def header() -> str:
 
 
 def _description() -> dict:
-    """The few description fields the embedded-step templates need (see flmgen.derive.emit.render.step_context)."""
+    """The few description fields the embedded-step templates need (see flmgen.derive.emit.step.step_context)."""
     return {"name": "paper", "n_states": pm.N_STATES, "n_modes": pm.N_MODES, "n_coords": pm.N_COORDS,
+            "n_inputs": 1, "joint_states": [0], "link_mode_states": [list(range(2, pm.N_STATES, 2))],
             "state_names": list(pm.STATE_NAMES), "state_units": dict(zip(pm.STATE_NAMES, pm.STATE_UNITS)),
             "input_hash": pm.SOURCE_HASH, "generator": {"name": "flmgen", "version": flmgen.__version__},
             "source": "flmgen.paper.model (the paper's eq. 10 as printed)"}
 
 
 def source_files() -> dict[str, str]:
-    """Every file of the compiled paper model: paper.[ch], the embedded step and model.json.
-
-    The embedded step is rendered by the derivation's templates (:mod:`flmgen.derive.emit.render`,
-    which imports sympy: imported here, when the compiled paper model is first built, so that the
-    runtime's imports stay free of it).
-    """
-    from flmgen.derive.emit.render import render_embedded_step
-
+    """Every file of the compiled paper model: paper.[ch], the embedded step (rendered like a generated
+    model's, :mod:`flmgen.derive.emit.step`) and model.json."""
     desc = _description()
     files = {"paper.c": c_source(), "paper.h": header(), "model.json": json.dumps(desc, sort_keys=True, indent=1) + "\n"}
     files.update(render_embedded_step(desc))

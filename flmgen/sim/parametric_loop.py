@@ -35,7 +35,6 @@ from flmgen.errors import ModelError, ModelValidityError, ParameterError, Simula
 from flmgen.model.contract import CONSTANTS, FUNCTIONS, GENERATED_EXTRAS
 from flmgen.model.loader import Model
 from flmgen.model.numpy_import import import_numpy_module
-from flmgen.model.scalar_input import adapt_module
 from flmgen.sim.compiled_loop import _library
 from flmgen.sim.metrics import run_metrics
 from flmgen.sim.scenario import CASES, Scenario, run_case
@@ -96,7 +95,6 @@ def _bind(module, params: dict) -> SimpleNamespace:
         setattr(ns, fn, functools.partial(getattr(module, fn), params=params))
     ns.PARAMS = dict(params)
     ns.MODE_SHAPES = module._shapes_at(params)[1]
-    ns = adapt_module(ns)
     ns.NATURAL_FREQUENCIES_HZ = natural_frequencies_hz(ns)
     return ns
 

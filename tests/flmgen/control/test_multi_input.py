@@ -581,7 +581,7 @@ def test_one_input_step_renders_exactly_the_committed_files(name):
     """The NU > 1 branches of the step templates leave a single-link model's step byte for byte as committed."""
     import json
 
-    from flmgen.derive.emit.render import render_embedded_step, step_context
+    from flmgen.derive.emit.step import render_embedded_step, step_context
 
     folder = GENERATED / name
     desc = json.loads((folder / "model.json").read_text())
@@ -594,7 +594,7 @@ def test_one_input_step_renders_exactly_the_committed_files(name):
 def test_the_step_refuses_gravity_with_several_inputs(pair_module):
     from pair_model import description
 
-    from flmgen.derive.emit.render import step_context
+    from flmgen.derive.emit.step import step_context
 
     desc = {**description(pair_module), "features": {"gravity": True}}
     with pytest.raises(ValueError, match="gravity for one input only"):

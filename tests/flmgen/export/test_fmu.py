@@ -94,18 +94,13 @@ def test_the_archive_is_deterministic(plant_fmu, tmp_path):
 
 
 def test_wrapper_compiles_with_the_strict_flags(plant_fmu, loop_fmu, tmp_path):
-    from flmgen.model.scalar_input import c_build
-
     for fmu, ident, extra in ((plant_fmu, "flm2", ()), (loop_fmu, "flm2_closed_loop", ("flm2_sdre.c",))):
         src = tmp_path / ident
         with zipfile.ZipFile(fmu) as zf:
             zf.extractall(src, [n for n in zf.namelist() if n.startswith("sources/")])
         srcs = [src / "sources" / f"{ident}_fmi2.c", src / "sources" / "flm2.c"]
         srcs += [src / "sources" / e for e in extra]
-        # flm2 still has the scalar torque: built as the export builds it (the adapter's shim and flags)
-        srcs, flags, include = c_build(GENERATED / "flm2", "flm2", srcs, STRICT_FLAGS, [src / "sources"],
-                                       functions=True, with_step=bool(extra))
-        build_shared(srcs, f"strict_{ident}", flags=flags, include_dirs=include, directory=tmp_path)
+        build_shared(srcs, f"strict_{ident}", flags=STRICT_FLAGS, include_dirs=[src / "sources"], directory=tmp_path)
 
 
 @pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])

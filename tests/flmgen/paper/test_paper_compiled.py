@@ -39,7 +39,7 @@ def test_c_f_and_sdc_match_the_numpy_module(lib):
         x = rng.uniform(-1, 1, 6) * scale
         u, alpha = rng.uniform(-10, 10), rng.choice([0.0, 1.0, rng.uniform()])
         xdot = np.zeros(6)
-        lib.paper_f(_p(x), ctypes.c_double(u), _p(xdot))
+        lib.paper_f(_p(x), _p(np.array([u])), _p(xdot))
         ref = pm.f(x, u)
         tol = solve_agreement(pm.mass_matrix(x[0::2]))  # NumPy solves through LAPACK, the C by its own formulas
         np.testing.assert_allclose(xdot, ref, rtol=tol, atol=tol * np.abs(ref).max())
