@@ -182,7 +182,7 @@ int pair_f(const double x[12], const double u[2], double xdot[12])
     int l, i, sl, st = 0;
     for (l = 0; l < 2; ++l) {
         for (i = 0; i < 6; ++i) s[i] = x[PAIR_P[l][i]];
-        sl = flm2_f(s, u[l], d);
+        sl = flm2_f(s, &u[l], d);
         if (st == 0) st = sl;
         for (i = 0; i < 6; ++i) xdot[PAIR_P[l][i]] = d[i];
     }
@@ -216,9 +216,9 @@ int pair_sdc(const double x[12], double alpha, double A[144], double B[24])
 C_HEADER = """/* pair.h -- two flm2 side by side, chain signatures (tests/pair_model.py). */
 #ifndef PAIR_H
 #define PAIR_H
-#define PAIR_N_STATES 12
-#define PAIR_N_INPUTS 2
-#define PAIR_N_LINKS 2
+#define pair_N_STATES 12
+#define pair_N_INPUTS 2
+#define pair_N_LINKS 2
 #define PAIR_MODEL_OK 0
 #define PAIR_MODEL_MASS_NOT_PD 1
 #define PAIR_MODEL_NAN_INPUT 2

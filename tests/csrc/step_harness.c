@@ -4,7 +4,7 @@
  * tests/test_sanitizers.py with -fsanitize=address,undefined).
  *
  * Compile with -DH_PREFIX=name -DH_UPREFIX=NAME -DH_SDRE_H='"name_sdre.h"' -DH_MODEL_H='"name.h"'
- * (and -DH_NU=NU for a model with NU > 1 inputs: r and u are then NU values each).
+ * (NU = NAME_N_INPUTS of the model: r and u are NU values each).
  * Each record starts with an op code:
  *   0 sdre_control, 1 sdre_control_held:
  *       r[NU] alpha weights_on_error fallback eps[3] q0[NS] q2[NS] x[NS] x_ref[NS]
@@ -35,16 +35,7 @@
 #include H_SDRE_H
 
 #define NS P(_SDRE_NS)
-#ifndef H_NU
-#define H_NU 1
-#endif
-#if H_NU == 1
-#define H_R(c) (&(c).r)
-#define H_UARG(u) ((u)[0])
-#else
-#define H_R(c) ((c).r)
-#define H_UARG(u) (u)
-#endif
+#define H_NU P(_N_INPUTS)
 
 static int read_d(double *v)
 {
@@ -112,7 +103,7 @@ int main(void)
             int st, j;
             for (j = 0; j < H_NU; ++j) u[j] = 12345.0;
             memset(&c, 0, sizeof c);
-            if (!read_n(H_NU, H_R(c)) || !read_d(&c.alpha) || !read_i(&c.weights_on_error) || !read_i(&c.fallback)
+            if (!read_n(H_NU, c.r) || !read_d(&c.alpha) || !read_i(&c.weights_on_error) || !read_i(&c.fallback)
                 || !read_n(U(_N_REGULARIZE), c.regularize_eps) || !read_n(NS, c.q0) || !read_n(NS, c.q2)
                 || !read_n(NS, x) || !read_n(NS, xr))
                 fail("truncated record", op, -1);
@@ -136,9 +127,9 @@ int main(void)
             if (!y) fail("out of memory", op, -1);
             for (i = 0; i < ny; ++i) y[i] = yfull[i];
             for (i = 0; i < NS; ++i) out[i] = 12345.0;
-            if (op == 2) st = P(_kf_derivative)(&c, xh, H_UARG(u), y, &kws, out);
-            else if (op == 3) st = P(_kf_step)(&c, xh, H_UARG(u), y, dt, &kws, out);
-            else st = P(_kf_propagate)(&c, xh, H_UARG(u), y, dt, &kws, out);
+            if (op == 2) st = P(_kf_derivative)(&c, xh, u, y, &kws, out);
+            else if (op == 3) st = P(_kf_step)(&c, xh, u, y, dt, &kws, out);
+            else st = P(_kf_propagate)(&c, xh, u, y, dt, &kws, out);
             check(op, st, finite_n(NS, xh) && finite_n(H_NU, u) && finite_n(ny, y), NS, out);
             if (op == 2 && st != U(_STEP_OK) && st != U(_STEP_HELD) && st != U(_STEP_INITIAL))
                 for (i = 0; i < NS; ++i)
@@ -152,7 +143,7 @@ int main(void)
             int st, i, n = op == 6 ? NS : NS * NS + NS * H_NU;
             if (!read_n(NS, x) || (op == 6 ? !read_n(H_NU, u) : !read_d(&alpha))) fail("truncated record", op, -1);
             for (i = 0; i < NS * NS + NS * H_NU; ++i) out[i] = 12345.0;
-            st = op == 6 ? P(_f)(x, H_UARG(u), out) : P(_sdc)(x, alpha, out, out + NS * NS);
+            st = op == 6 ? P(_f)(x, u, out) : P(_sdc)(x, alpha, out, out + NS * NS);
             ++calls;
             last_status = st;
             if (st < U(_MODEL_OK) || st > U(_MODEL_NONFINITE_RESULT)) fail("unknown model status", op, st);

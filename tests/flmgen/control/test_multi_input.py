@@ -354,7 +354,7 @@ def harness(request, pair_folder, tmp_path_factory):
     name = request.param
     folder = pair_folder if name == "pair" else GENERATED / name
     flags = (*SAN, *WARN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
-             f'-DH_MODEL_H="{name}.h"', "-DH_NU=2")
+             f'-DH_MODEL_H="{name}.h"')
     return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
                             f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
 

@@ -218,8 +218,8 @@ def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states
         lo, hi = (mid, hi) if numpy_ok(mid) else (lo, mid)
     assert numpy_ok(lo) and not numpy_ok(hi)
     assert np.linalg.eigvalsh(module.mass_matrix(at(hi)[0::2]))[0] > 0      # rejected while still PD
-    assert lib.plf_f(_p(at(lo)), ctypes.c_double(0.0), _p(out)) == MODEL_OK
-    assert lib.plf_f(_p(at(hi)), ctypes.c_double(0.0), _p(out)) == MASS_NOT_PD
+    assert lib.plf_f(_p(at(lo)), _p(np.array([0.0])), _p(out)) == MODEL_OK
+    assert lib.plf_f(_p(at(hi)), _p(np.array([0.0])), _p(out)) == MASS_NOT_PD
 
 
 # --- C ------------------------------------------------------------------------------------
@@ -227,20 +227,20 @@ def test_c_functions_return_mass_not_pd_and_zeros(folder, states):
     good, bad = states
     lib = _lib(folder)
     out, A, B = np.full(6, 7.0), np.full(36, 7.0), np.full(6, 7.0)
-    assert lib.plf_f(_p(good), ctypes.c_double(0.1), _p(out)) == MODEL_OK and np.all(np.isfinite(out))
-    assert lib.plf_f(_p(bad), ctypes.c_double(0.1), _p(out)) == MASS_NOT_PD
+    assert lib.plf_f(_p(good), _p(np.array([0.1])), _p(out)) == MODEL_OK and np.all(np.isfinite(out))
+    assert lib.plf_f(_p(bad), _p(np.array([0.1])), _p(out)) == MASS_NOT_PD
     assert np.array_equal(out, np.zeros(6))
-    for fn, arg in (("sdc", ctypes.c_double(1.0)), ("jacobian", ctypes.c_double(0.0))):
+    for fn, arg in (("sdc", ctypes.c_double(1.0)), ("jacobian", _p(np.zeros(1)))):
         A[:], B[:] = 7.0, 7.0
         assert getattr(lib, f"plf_{fn}")(_p(bad), arg, _p(A), _p(B)) == MASS_NOT_PD
         assert np.array_equal(A, np.zeros(36)) and np.array_equal(B, np.zeros(6))
     nan = good.copy()
     nan[1] = np.nan
-    assert lib.plf_f(_p(nan), ctypes.c_double(0.1), _p(out)) == NAN_INPUT and np.array_equal(out, np.zeros(6))
+    assert lib.plf_f(_p(nan), _p(np.array([0.1])), _p(out)) == NAN_INPUT and np.array_equal(out, np.zeros(6))
     lib.plf_model_status_name.restype = ctypes.c_char_p
     assert lib.plf_model_status_name(MASS_NOT_PD) == b"MASS_NOT_PD"
     header = (folder / "plf.h").read_text()
-    assert "int plf_f(const double x[6], double u, double xdot[6]);" in header
+    assert "int plf_f(const double x[6], const double u[1], double xdot[6]);" in header
     assert f"#define PLF_MASS_PIVOT_RTOL {MASS_PIVOT_RTOL!r}" in header
     assert "PLF_MODEL_MASS_NOT_PD = 1" in header and "every output is 0.0" in header
 
@@ -252,7 +252,7 @@ def test_an_overflowing_mass_matrix_is_not_positive_definite():
     lib = _lib(GENERATED / "flm2")
     lib.flm2_f.restype = ctypes.c_int
     out = np.full(6, 7.0)
-    assert lib.flm2_f(_p(x), ctypes.c_double(0.0), _p(out)) == MASS_NOT_PD and np.array_equal(out, np.zeros(6))
+    assert lib.flm2_f(_p(x), _p(np.zeros(1)), _p(out)) == MASS_NOT_PD and np.array_equal(out, np.zeros(6))
     with pytest.raises(ModelValidityError), np.errstate(over="ignore"):
         load_model("flm2").f(x, 0.0)
 
