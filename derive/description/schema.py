@@ -192,9 +192,11 @@ def validate_description(desc: object) -> str | None:
     modes = features.modes
     nl, nm = len(modes), sum(modes)
     nq, ns = nl + nm, 2 * (nl + nm)
-    if (desc["n_links"], desc["modes_per_link"], desc["n_modes"], desc["n_coords"], desc["n_states"],
-            desc["n_inputs"]) != (nl, list(modes), nm, nq, ns, nl):
-        return "dimensions disagree with the arm"
+    expected = {"n_links": nl, "modes_per_link": list(modes), "n_modes": nm, "n_coords": nq, "n_states": ns,
+                "n_inputs": nl}
+    for key, value in expected.items():
+        if desc[key] != value:
+            return f"{key!r} = {desc[key]!r} disagrees with the arm ({value!r})"
     joints, links = layout(modes)
     if (desc["state_names"], desc["state_units"], desc["coord_names"], desc["input_names"], desc["output_names"],
             desc["joint_states"], desc["link_mode_states"]) != (

@@ -200,17 +200,24 @@ def _unit_definitions(root: ET.Element, units: list[str]) -> None:
 
 
 def _documented_params(meta: dict) -> list[tuple[str, float, str]]:
-    """(name, value, unit) of every numeric model parameter, sorted; a list parameter
-    (e.g. ``damping_ratios``) gives ``name_1``, ``name_2``, ...; absent (None) ones are left out."""
+    """(name, value, unit) of every numeric parameter of the arm in ``model.json``: ``link<i>.<key>`` for a
+    link's (``link1.length``, ``link2.youngs_modulus``), ``<key>`` for the arm's (``payload_mass``); a list
+    parameter (e.g. ``modal_ratios``) gives ``name_1``, ``name_2``, ...; the mode counts and absent (None)
+    values are left out. Sorted by name."""
     units = meta.get("params_units", {})
+    arm = meta.get("arm", {})
+    items = [(f"link{i}.{k}", k, v) for i, link in enumerate(arm.get("links", []), 1) for k, v in link.items()]
+    items += [(k, k, v) for k, v in arm.items() if k != "links"]
     out = []
-    for k, v in sorted(meta.get("params", {}).items()):
+    for name, key, v in items:
+        if key == "modes":
+            continue
         vals = v if isinstance(v, (list, tuple)) else [v]
         for i, item in enumerate(vals):
             if isinstance(item, bool) or not isinstance(item, (int, float)):
                 continue
-            out.append((f"{k}_{i + 1}" if isinstance(v, (list, tuple)) else k, float(item), units.get(k, "")))
-    return out
+            out.append((f"{name}_{i + 1}" if isinstance(v, (list, tuple)) else name, float(item), units.get(key, "")))
+    return sorted(out)
 
 
 def _check_target(target: Path) -> None:

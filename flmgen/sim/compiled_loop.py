@@ -184,8 +184,8 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
                          f"{nu}: regenerate it")
     emb = EmbeddedSDRE(model.folder, library=lib)
     emb.set_scipy_retry(scipy_retry)
-    if lib.params_layout:  # a parametric model runs at the model's parameters (flmgen.sim.parametric_loop binds them)
-        emb.set_params({k: v for k, v in model.params.items() if any(k == nm for nm, _, _ in lib.params_layout)})
+    if lib.params_layout:  # a parametric model runs at its bound parameters (flmgen.sim.parametric_loop binds them)
+        emb.set_params(getattr(model.module, "PARAM_VALUES", None))
     rng = np.random.default_rng(0) if rng is None else rng
     n_steps = int(round(duration * opts.control_rate_hz))
     rec_every = max(1, int(round(opts.control_rate_hz / opts.record_rate_hz)))

@@ -93,8 +93,9 @@ def _bind(module, params: dict) -> SimpleNamespace:
             setattr(ns, item, getattr(module, item))
     for fn in _BOUND:
         setattr(ns, fn, functools.partial(getattr(module, fn), params=params))
-    ns.PARAMS = dict(params)
-    ns.MODE_SHAPES = module._shapes_at(params)[1]
+    ns.PARAMS = module.params_at(params)
+    ns.PARAM_VALUES = dict(params)  # the run-time parameters (keys of PARAM_DEFAULTS) the compiled step takes
+    ns.LINK_MODE_SHAPES = tuple(module.link_shapes(i + 1, params)[0] for i in range(int(module.N_LINKS)))
     ns.NATURAL_FREQUENCIES_HZ = natural_frequencies_hz(ns)
     return ns
 
@@ -148,8 +149,8 @@ class ParamLoop:
 
     @property
     def params(self) -> dict:
-        """The default parameters (the derivation's), a copy."""
-        return dict(self.module.PARAMS)
+        """The default run-time parameters (the derivation's, keys of the module's ``PARAM_DEFAULTS``), a copy."""
+        return dict(self.module.PARAM_DEFAULTS)
 
     def model(self, params: dict | None = None) -> Model:
         """A :class:`flmgen.model.loader.Model` of this model at *params* (validated; ParameterError if invalid),

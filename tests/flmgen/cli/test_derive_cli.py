@@ -41,7 +41,7 @@ def test_derive_with_params_file_and_name(tmp_path):
     assert res.exit_code == 0, res.output
     assert "gen/long_arm/long_arm.py" in files
     desc = json.loads((tmp_path / "gen/long_arm/model.json").read_text())
-    assert desc["params"]["length"] == 1.2 and desc["mode_family"] == "hub-exact"
+    assert desc["arm"]["links"][0]["length"] == 1.2 and desc["mode_family"] == "hub-exact"
 
 
 BAD_PARAMS = [
@@ -67,8 +67,8 @@ def test_bad_parameter_files_exit_2_and_write_nothing(tmp_path, old, new, words)
 
 
 @pytest.mark.parametrize("args,words", [
-    (["derive", "--modes", "0"], "between 1 and 12"),
-    (["derive", "--modes", "40"], "between 1 and 12"),
+    (["derive", "--modes", "-1"], "between 0 and 12"),
+    (["derive", "--modes", "40"], "between 0 and 12"),
     (["derive", "--modes", "two"], "is not a valid integer"),
     (["derive", "--shapes", "free-free"], "free-free"),
     (["derive", "--name", "9lives"], "must be an identifier"),
@@ -141,7 +141,7 @@ def test_regenerate_line_in_the_header_runs_as_written(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "do not combine" in res.output
     (gen / "bad.json").write_text("{}")
     res = CliRunner().invoke(main, ["derive", "--from", "bad.json"])
-    assert res.exit_code == 2 and "lacks" in res.output
+    assert res.exit_code == 2 and "bad.json has format None, not a model description" in res.output
 
 
 def test_derive_prints_both_frequency_lines_with_their_numbers(tmp_path):

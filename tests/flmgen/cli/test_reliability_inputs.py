@@ -97,7 +97,7 @@ def test_the_limits_are_those_where_the_derivation_breaks(table1):
         dataclasses.replace(table1, hub_inertia=1.1e12 * rho_a_l3)
     with pytest.raises(ParameterError, match="rho\\*A\\*L\\^3"):
         dataclasses.replace(table1, length=1e-25)
-    with pytest.raises(ParameterError, match="'beam.width' must be positive"):
+    with pytest.raises(ParameterError, match="'width' must be positive"):
         dataclasses.replace(table1, width=-1.0)
 
 
@@ -130,13 +130,14 @@ def test_python_callers_see_a_parameter_warning():
 
 
 def test_derive_prints_the_section_quantities_it_used(tmp_path):
-    """Issue 13: with width and height exchanged the printed I and EI are (h/w)^2 = 35x off."""
+    """With width and height exchanged the printed I and EI are (h/w)^2 = 35x off: derive prints them."""
     res, _ = _run(["derive", "--modes", "1", "--out", "gen"], tmp_path / "a")
     w, h, E, rho, L, IH = 0.0032, 0.019, 71e9, 2710.0, 0.9, 5.8598e-4
     i2 = 5.253e-11  # Table 1's second moment
-    line = [ln for ln in res.output.splitlines() if ln.strip().startswith("beam:")]
-    assert line == [f"  beam: I = {i2:.4g} m^4, EI = {E * i2:.4g} N m^2, rho*A = {rho * w * h:.4g} kg/m, "
-                    f"eta = I_H/(rho A L^3) = {IH / (rho * w * h * L**3):.4g}"]
+    line = [ln for ln in res.output.splitlines() if ln.strip().startswith("link 1:")]
+    assert line == [f"  link 1: 1 mode(s), L = {L} m, I = {i2:.4g} m^4, EI = {E * i2:.4g} N m^2, "
+                    f"rho*A = {rho * w * h:.4g} kg/m, J_h = {IH} kg m^2, eta = J_h/(rho A L^3) = "
+                    f"{IH / (rho * w * h * L**3):.4g}"]
     swapped = tmp_path / "swapped.toml"
     swapped.write_text(f"[beam]\nlength = {L}\nwidth = {h}\nheight = {w}\nyoungs_modulus = {E}\n"
                        f"density = {rho}\n[hub]\ninertia = {IH}\n")
@@ -197,7 +198,7 @@ def _sdc_residual(folder: Path) -> float:
         u = rng.uniform(-2, 2)
         A, B = mod.sdc(x, 1.0)
         ref = mod.f(x, u)
-        worst = max(worst, float(np.abs(A @ x + B * u - ref).max() / max(1.0, np.abs(ref).max())))
+        worst = max(worst, float(np.abs(A @ x + B @ [u] - ref).max() / max(1.0, np.abs(ref).max())))
     return worst
 
 
@@ -237,10 +238,11 @@ def test_a_deleted_key_is_derived_again_without_a_key_error(derived_flm1, tmp_pa
 
 
 @pytest.mark.parametrize("damage,words", [
-    (lambda d: d.update(n_states=5), "n_states"),
-    (lambda d: d["modes"].append(d["modes"][0]), "modes do not match"),
+    (lambda d: d.update(n_states=5), "'n_states' = 5 disagrees with the arm (4)"),
+    (lambda d: d["modes_per_link"].append(1), "'modes_per_link' = [1, 1] disagrees with the arm ([1])"),
+    (lambda d: d["link_modes"][0].append(d["link_modes"][0][0]), "link_modes do not match"),
     (lambda d: d["expressions"].update(energy=7), "expression 'energy'"),
-    (lambda d: d.update(format="1"), "'format' is not a int"),
+    (lambda d: d.update(format="1"), "format '1' (this flmgen writes 2)"),
 ])
 def test_schema_violations_are_named(derived_flm1, damage, words):
     desc = json.loads((derived_flm1 / "model.json").read_text())

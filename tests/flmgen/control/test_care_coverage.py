@@ -123,7 +123,8 @@ def test_sdc_assembly_matches_generated_flm2():
         A, B = sdc(x)
         A2, B2 = mod.sdc(x, 1.0)
         assert np.allclose(A, A2, rtol=1e-9, atol=1e-9 * np.abs(A2).max())
-        assert np.allclose(B, B2, rtol=1e-9, atol=1e-9 * np.abs(B2).max())
+        assert B2.shape == (6, 1)
+        assert np.allclose(np.reshape(B, (6, 1)), B2, rtol=1e-9, atol=1e-9 * np.abs(B2).max())
         assert np.allclose(A @ x, mod.f(x, 0.0), rtol=1e-9, atol=1e-9 * np.abs(mod.f(x, 0.0)).max())
 
 

@@ -77,8 +77,13 @@ def test_plant_description_lists_every_state_output_and_parameter(plant_fmu):
     assert sv["tau"].get("causality") == "input"
     outputs = {n for n, v in sv.items() if v.get("causality") == "output"}
     assert outputs == {"theta", "y", "tip_deflection"} | {f"delta{i + 1}" for i in range(model.n_modes)}
-    for k, v in json.loads((GENERATED / "flm2" / "model.json").read_text())["params"].items():
-        p = sv[f"params.{k}"]
+    link = json.loads((GENERATED / "flm2" / "model.json").read_text())["arm"]["links"][0]
+    documented = {n[len("params."):] for n in sv if n.startswith("params.")}
+    assert documented == {f"link1.{k}" for k in link if k != "modes"}
+    for k, v in link.items():
+        if k == "modes":
+            continue
+        p = sv[f"params.link1.{k}"]
         assert (p.get("causality"), p.get("variability")) == ("local", "constant")
         assert float(p.find("Real").get("start")) == v
     ms = root.find("ModelStructure")
@@ -290,7 +295,7 @@ def test_a_model_with_payload_damping_and_gravity(tmp_path, derived):
     with zipfile.ZipFile(plant) as zf:
         root = ET.fromstring(zf.read("modelDescription.xml"))
     sv = {v.get("name"): v for v in root.iter("ScalarVariable")}
-    assert float(sv["params.damping_ratios_2"].find("Real").get("start")) == 0.02
+    assert float(sv["params.link1.modal_ratios_2"].find("Real").get("start")) == 0.02
     assert float(sv["params.payload_mass"].find("Real").get("start")) == 0.1
 
     model = load_model(folder)

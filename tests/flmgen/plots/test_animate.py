@@ -124,7 +124,7 @@ def test_default_exaggeration_is_round_and_makes_the_motion_visible(run_dir):
     assert make_clip(results, model, fps=7, speed=0.3).exaggerate == k_fac  # not a matter of frame sampling
     mant = k_fac / 10 ** np.floor(np.log10(k_fac))
     assert np.isclose(mant, 1) or np.isclose(mant, 2) or np.isclose(mant, 5)
-    s = np.linspace(0.0, model.params["length"], 61)
+    s = np.linspace(0.0, model.layout.link_lengths[0], 61)
     rows = trajectory(np.arange(0.0, T_END + DT / 2, DT))[:, 2:]  # every CSV row of the window
     d = np.array([np.max(np.abs(model.module.deflection(x, s))) for x in np.vstack((rows, clip.states))])
     reach = np.max(np.hypot(s, d.max()))
