@@ -18,7 +18,6 @@ from flmgen.derive.emit.printers import CPrinter, CseBlocks, PyPrinter, entries,
 from flmgen.derive.parametric import OPTIONAL_PARAMS, PARAM_STATUS, parameter_symbols, table_symbol
 from flmgen.derive.regen import regenerate_command
 from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
-from flmgen.errors import ParameterError
 from flmgen.model.contract import MASS_PIVOT_RTOL, MODEL_STATUS
 
 #: the Python functions of a model module whose code uses constants (a parametric module binds them)

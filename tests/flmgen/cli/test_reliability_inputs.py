@@ -19,8 +19,8 @@ from flmgen.cli.main import main
 from flmgen.control.checks import check_model
 from flmgen.derive.api import derive_model
 from flmgen.derive.description.schema import content_hash, validate_description
-from flmgen.derive.spec.names import validate_name
 from flmgen.derive.spec.limits import ParameterWarning
+from flmgen.derive.spec.names import validate_name
 from flmgen.derive.spec.parse import arm_from_mapping, load_arm
 from flmgen.derive.spec.parse import default_text as default_params_text
 from flmgen.errors import ParameterError

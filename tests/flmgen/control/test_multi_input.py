@@ -597,7 +597,7 @@ def test_the_step_refuses_gravity_with_several_inputs(pair_module):
     from flmgen.derive.emit.step import step_context
 
     desc = {**description(pair_module), "features": {"gravity": True}}
-    with pytest.raises(ValueError, match="gravity for one input only"):
+    with pytest.raises(ValueError, match="gravity equilibrium for one input only"):
         step_context(desc)
     ctx = step_context(description(pair_module))
     assert ctx["nu"] == 2 and ctx["paper"]["kf_full_idx"] == [0, 2, 4, 6, 8, 10] and ctx["paper"]["kf_hub_p"] == 2
