@@ -1,15 +1,23 @@
 """Derivation time of `flmgen derive --modes N` for N = 1, 2, 4, 8 (wall, interpreter start included).
 
 Medians over repeats of a fresh process each; growth is reported against N = 1
-measured in the same run. Aim (issue 2): N = 2 within 3 s, N = 8 within 30 s.
-Then N = 2 and N = 8 with every optional physics on (issue 10: tip payload,
+measured in the same run. Aim: N = 2 within 3 s, N = 8 within 30 s.
+Then N = 2 and N = 8 with every optional physics on (tip payload,
 Kelvin-Voigt damping, gravity, foreshortening), against the plain model of the
 same N measured in the same run.
-Then serial chains (issue 11, ``[[link]]``): two links x 2 modes (``examples/arm2.toml``) and
+Then arms of several links (``[[link]]``): two links x 2 modes (``examples/arm2.toml``) and
 three links x 2 modes (the same links plus a third with a joint mass), derive + emit, against
 the single-link N = 2 model of the same run; wall and child CPU time (on a loaded machine the CPU
 time is the steadier figure). Aim: 2x2 within 15 s, 3x2 within 60 s.
 ``python bench/bench_derive.py --chains`` runs only the chain part (with its N = 2 baseline).
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+
+* N = 1: 1.31 s, N = 2: 1.41 s, N = 4: 2.01 s, N = 8: 3.82 s (median of 3, wall including
+  interpreter start); with payload, Kelvin-Voigt damping, gravity and foreshortening all on:
+  N = 2: 2.44 s, N = 8: 19.5 s;
+* two links x 2 modes 5.08 s, three links x 2 modes 43.8 s (derive + emit, median).
 """
 
 from __future__ import annotations

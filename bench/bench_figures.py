@@ -9,6 +9,11 @@ are medians of REPEATS calls, wall time and CPU time of this process; the
 first call (matplotlib's import, font loading) is made before the timing. The
 PNGs of both versions are written to .cache/bench-figures/{old,new}/ to be
 looked at side by side.
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+8 s recorded at 500 Hz 0.83 s -> 0.54 s; 2 s recorded at 10 kHz (20 001 points per series)
+1.00 s -> 0.46 s (2.2x); a fresh process including the matplotlib import 1.09 s.
 """
 
 from __future__ import annotations

@@ -2,6 +2,12 @@
 
 Reports medians over repeats; the NumPy module is timed on a batch of 1e5
 states and per state, the C functions per call through ctypes.
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+generated C ``flm2_f`` 0.048 us and ``flm2_sdc`` 0.178 us per call in a C loop (4.4 / 6.6 us
+through ctypes); the NumPy module batched over 1e5 states 0.22 us (``f``) and 0.91 us (``sdc``)
+per state, 8.8 / 14.9 us for one state.
 """
 
 from __future__ import annotations

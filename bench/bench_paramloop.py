@@ -6,6 +6,12 @@
   the fixed model's (1e6 calls, best of 5);
 * the NumPy module, one state: ``f(x, u)`` fixed, parametric with ``params=None``, with the same dict
   (cache hit) and with a new dict every call (validation + constants).
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+C ``f`` 39.0 ns with ``NAME_consts`` against 37.9 ns for the fixed model (1.03x), ``sdc`` 143.4 /
+141.2 ns (1.02x); one kf-full 2 s sample through ``ParamLoop.run`` 0.215 s against 0.208 s for the
+fixed model's ``run_case`` (1.03x).
 """
 
 from __future__ import annotations

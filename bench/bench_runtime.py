@@ -3,6 +3,11 @@
 Run as ``python bench/bench_runtime.py`` (from the repository root). Prints, for each
 operation, the median over repeats and the ratio against the scipy baseline measured
 in the same run. Single-threaded BLAS (OPENBLAS_NUM_THREADS=1) as in the runtime.
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+the Python SDRE gain with validation 957 us with scipy, 85 us with the fast solver (11x); the
+continuous loop, sdre case, 1 s: 2.57 s -> 0.38 s; the sampled loop, kf-full, 0.1 s: 1.65 s -> 0.34 s.
 """
 
 from __future__ import annotations

@@ -5,6 +5,9 @@ The sdre case of the paper's scenario on flm2 over 2 s: the continuous loop
 on the compiled path at each rate. Reports the largest torque and hub-angle
 differences at the recorded instants, or the divergence. Not a timing
 benchmark: it documents why the default control rate is 10 kHz.
+
+One run printed: 2 and 3 kHz diverge; the largest torque difference is 4.64 N m at 4 kHz, 0.108 at
+5 kHz, 0.0038 at 10 kHz, 0.0020 at 20 kHz.
 """
 
 from __future__ import annotations

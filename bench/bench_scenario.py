@@ -5,6 +5,12 @@ every sample, seeded noise) over the same simulated time, in the same process
 and run; medians over repeats. The baseline is expensive (about 0.5 ms per
 scipy CARE, two per sample in the filter cases), so both paths are timed over
 SHORT seconds of the scenario, and the compiled path also over the full 8 s.
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+over 0.5 s of each case, ``--backend numpy --solver scipy`` 20.8 s wall against ``--backend c
+--solver fast`` 0.133 s (156x); the full scenario (3 x 8 s simulated) 1.73 s wall on the compiled
+path, 14x faster than real time.
 """
 
 from __future__ import annotations

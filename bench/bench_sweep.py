@@ -11,6 +11,16 @@ same samples are also run in 1 and 2 plain worker processes (concurrent.futures,
 same rounds: the Dask efficiency is to be read against that one.
 
     python bench/bench_sweep.py [MODEL] [SAMPLES] [ROUNDS]     # defaults: flm2p (derived if absent), 24, 3
+
+One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
+times are noisy there and ratios swing between runs) printed:
+``python bench/bench_sweep.py "" 24 5`` (flm2p from ``examples/sweep_beam.toml``, 24 samples of 2 s
+kf-full in chunks of 4, median of 5 rounds): 1 worker 4.21 samples/s, 2 workers 7.50 samples/s,
+scaling efficiency 0.89 against 0.91 for plain processes in the same run (Dask costs 2-4 % against
+plain processes); with other work on the machine both efficiencies fell together (0.65 / 0.66).
+``examples/sweep.toml`` (100 samples of 6 s kf-full) took 58 s wall on 2 workers, all ok; the peak
+torque was 5.628 N m in every sample, as it must be: at the first step the SDRE gain on theta is
+sqrt(Q_theta(z)/R) whatever the beam, so u(0) = sqrt((1 + 10 z^2)/2) z with z = pi/2.
 """
 
 from __future__ import annotations

@@ -23,6 +23,36 @@ extension (``csrc/care_ext.c``, built in the same cache as the library);
 other inputs (lists, other dtypes, non-contiguous arrays, wrong shapes) go
 through :func:`_check_shapes` first, so the checks are the same on both paths.
 Without a compiler for the extension (no Python headers) ctypes is used.
+
+Interface
+    :func:`solve_care` ``(A, B, Q, R, P0=None) -> (P, status)`` for 1 <= m <= n <= :data:`NMAX`;
+    :func:`solve_filter_are` ``(A, H, Q, R)`` the Kalman-filter dual; :func:`solve_care_sequence` a
+    whole sequence in C, each solve warm-started from the linear predictor ``2 P_{k-1} - P_{k-2}``;
+    :class:`CareSolver` keeps one workspace per equation. The C code (``flmgen/csrc/care.[ch]``,
+    C99) has no malloc and no mutable globals; every generated model carries a private, prefixed
+    copy of it (``NAME_care.[ch]``). Complex inputs are a :class:`~flmgen.errors.ParameterError`.
+
+Method
+    * Symplectic balancing of the Hamiltonian by powers of two (exact), as scipy does, so stiff
+      beams with kHz modes solve wherever scipy does; :attr:`CareStatus.OK` needs the relative
+      residual <= 1e-10 in both the balanced and the original coordinates.
+    * Warm-started Newton-Kleinman on the packed n(n+1)/2 Kronecker form of the Lyapunov operator;
+      its LU factorisation is kept and reused across steps while the iteration contracts.
+    * Every result is certified: P > 0 and -(Acl^T P + P Acl) > 0 (Cholesky) prove the closed loop
+      Hurwitz by Lyapunov's theorem. A warm start that does not stabilise is rejected and the
+      matrix-sign-function cold start (determinant scaling) is used, then Newton polish and the
+      same certificate. Iterations are capped; the status (:class:`CareStatus`) says why a solve
+      failed, and ``P`` is then ``None``.
+
+Coverage and cost
+    ``tests/flmgen/control/test_care_coverage.py`` runs the solver against scipy at the first step
+    and along a seeded trajectory, for the controller and both filter cases, on five beams (Table 1,
+    a stiff steel beam with modes up to 3.9 kHz, a soft beam, a light and a heavy hub) and N = 1..12
+    modes: wherever scipy's answer is valid, the fast solver returns OK with a residual no worse
+    than max(1e-9, 2x scipy's). A factorisation of the Kronecker Lyapunov operator costs O(n^6):
+    ``bench/bench_riccati.py --sizes`` measures about a millisecond per warm solve at n = 26, more
+    than the 0.1 ms control sample; a Schur-based Lyapunov solver would be the next step for the
+    largest models.
 """
 
 from __future__ import annotations

@@ -37,6 +37,11 @@ its rerun. See :class:`FolderLock`.
 
 Scheduler
 ---------
+By default a local ``dask.distributed`` cluster: one thread per worker process (the workers run
+with ``OPENBLAS_NUM_THREADS=1``), the dashboard on a free loopback port. Tasks are chunks of
+``--chunk-size`` samples (default ceil(sqrt(samples))) that carry the spec and an index range; the
+workers draw the samples and load the compiled library once each, by path (so with an existing
+cluster they need the model folder on a shared filesystem).
 ``--scheduler ADDRESS`` is verified before the folder is created
 (:func:`check_scheduler`: connect, the Dask handshake and a scheduler's
 ``identity`` answer, all within ``--connect-timeout``, default 10 s); anything
@@ -51,7 +56,9 @@ because the state left the model's validity region
 ``left_validity_t``); ``error`` for any other exception of the runner. The
 samples that left the validity region are listed in
 :attr:`SweepResult.left_validity`; ``flmgen sweep`` writes everything and then
-exits 2 saying how many.
+exits 3 (a run that stopped early) saying how many. Chunks lost on the cluster end the
+sweep with one error (a :class:`~flmgen.errors.SimulationError`) after the others finished; the
+finished chunks are kept, so a rerun computes only the rest.
 
 Worst and median: see :mod:`flmgen.sweep.table`.
 """

@@ -32,8 +32,8 @@ Semantics
 The spec is checked against its model before any sample runs or a cluster is
 contacted (:func:`spec_from_mapping`, the one place):
 
-* the model is a parametric model (``flmgen derive --parametric``): a fixed model has no run-time
-  parameters to vary;
+* the model is a parametric model (``flmgen derive --parametric``, one link): a fixed model has no
+  run-time parameters to vary;
 * every ``[parameters.NAME]`` is a scalar run-time parameter of that model (its
   ``PARAM_KINDS``: the beam and hub always, the payload, damping or gravity
   entries when the model was derived with them);
@@ -42,7 +42,7 @@ contacted (:func:`spec_from_mapping`, the one place):
   grid's smallest and largest value) with the other parameters at the model's
   defaults, and every corner of the box the varied parameters span, go
   through the model's own ``resolve_params`` (the limits of
-  :mod:`flmgen.derive.spec.params`: > 0 or >= 0, every parameter and the derived
+  :mod:`flmgen.derive.spec.limits`: > 0 or >= 0, every parameter and the derived
   rho*A, rho*A*L^3, E*I, E*I/L^3 and sqrt(E*I/(rho*A))/L^2 within
   [1e-60, 1e60], eta = I_H/(rho*A*L^3) <= 1e12). Each of these limits bounds
   a product of powers of the parameters, so the box is valid where its corners
