@@ -32,6 +32,15 @@ The step of every model takes and returns the torques as ``u[NU]`` (``n_inputs``
 
 Wrong shapes, dtypes or config types raise :class:`flmgen.errors.ParameterError`
 before anything reaches C.
+
+What the tests check: the steps against scipy and against the Python loop (about 1e-12 in the
+states with the same noise); the contract under AddressSanitizer and UndefinedBehaviorSanitizer
+(``tests/flmgen/control/test_sanitizers.py``: a harness drives the steps over normal, extreme,
+NaN, inf, denormal and bad-config inputs, fresh and after a good step, plus hypothesis-generated
+call sequences, and fails on any sanitizer report, any non-finite output or an OK status for a
+non-finite input); and the NU-input step against independent single-link models side by side
+(``tests/flmgen/control/test_multi_input.py``: the two-input gain equals the two single-link gains
+in blocks, and the two-input closed loop equals the two single-link runs).
 """
 
 from __future__ import annotations

@@ -64,6 +64,11 @@ files) so an importer can rebuild the binary, and ``binaries/<platform>/IDENT.so
 ``modelDescription.xml`` is built with :mod:`xml.etree` in a fixed order, no
 ``generationDateAndTime``; the GUID is derived from the model's source hash and
 the export options, so the same model and options give the same description.
+
+``tests/flmgen/export/test_fmu.py`` validates both kinds with fmpy, the independent importer:
+``fmpy.validate_fmu`` reports no problems; ``fmpy.simulate_fmu`` of a torque pulse matches an
+integration of the NumPy module in Model Exchange and Co-Simulation; the closed-loop FMU runs the
+paper's scenario sample for sample as the compiled loop does.
 """
 
 from __future__ import annotations
