@@ -34,7 +34,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 FLMGEN = Path(sys.executable).with_name("flmgen")
 REPEATS = {1: 3, 2: 3, 4: 3, 8: 3}
-#: every optional table of issue 10 on the paper's Table 1 beam
+#: every optional table (payload, damping, gravity, foreshortening) on the paper's Table 1 beam
 EVERYTHING = """
 [payload]
 mass = 0.1

@@ -1,4 +1,4 @@
-"""Chain models derived once per test session (issue 11), shared by the chain test modules."""
+"""Chain models derived once per test session, shared by the chain test modules."""
 
 from __future__ import annotations
 

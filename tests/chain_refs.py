@@ -1,4 +1,4 @@
-"""Independent references for planar flexible chains (issue 11).
+"""Independent references for planar flexible chains.
 
 Nothing here uses flmgen's derivation (numpy, scipy, sympy and mpmath only),
 so tests/test_chain_physics.py can hold the derived chain models to it. The

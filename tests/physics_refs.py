@@ -1,4 +1,4 @@
-"""Independent physics references for payload, stiffening, gravity and damping (issue 10).
+"""Independent physics references for payload, stiffening, gravity and damping.
 
 Nothing here uses flmgen's derivation: only numpy, scipy, mpmath and the
 formulas written out below, so the tests can hold the generated models to them.

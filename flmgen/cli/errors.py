@@ -26,6 +26,8 @@ EXIT_INTERNAL = 1
 #: exit status of a run that stopped before its end (the state left the model's validity region,
 #: diverged, or could not make progress) after its rows up to the stop were written, marked incomplete
 EXIT_INCOMPLETE = 3
+#: exit status when stdout's reader closed the pipe (128 + SIGPIPE, as a shell reports it)
+EXIT_BROKEN_PIPE = 141
 
 
 def library_errors(func):
@@ -44,6 +46,9 @@ def library_errors(func):
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(130)
+        except BrokenPipeError:  # the reader of stdout went away (``flmgen ... | head``): stop quietly, as SIGPIPE
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+            sys.exit(EXIT_BROKEN_PIPE)
         except Exception as exc:  # noqa: BLE001 - the one place that catches everything
             if os.environ.get("FLMGEN_DEBUG") == "1":
                 traceback.print_exc()

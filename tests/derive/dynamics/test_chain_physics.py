@@ -1,4 +1,4 @@
-"""The derived chain models (issue 11) against the independent references of tests/chain_refs.py.
+"""The derived chain models against the independent references of tests/chain_refs.py.
 
 (a) the rigid limit: the joint block of M at zero deflection is the hand-written
     rigid two-link matrix (reference 3);

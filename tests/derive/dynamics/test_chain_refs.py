@@ -1,4 +1,4 @@
-"""The chain references of tests/chain_refs.py checked on their own (issue 11).
+"""The chain references of tests/chain_refs.py checked on their own.
 
 Each is held to a closed-form result or to another of them: the finite-element
 frame model to the exact pinned-free boundary-value problem (written here) and

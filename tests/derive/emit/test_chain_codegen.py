@@ -1,4 +1,4 @@
-"""Code generation of serial chains (issue 11): NumPy vs C, Jacobians, batches, byte-identical
+"""Code generation of serial chains: NumPy vs C, Jacobians, batches, byte-identical
 regeneration, the C contract, and the single-link modules' new constants."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Output folders (issue 8): never delete user data, refuse bad --out early, survive SIGKILL, serialise writers.
+"""Output folders: never delete user data, refuse bad --out early, survive SIGKILL, serialise writers.
 
 Crash safety is tested with real processes (tests/atomic_writer.py and the real
 CLI) that SIGKILL themselves at the named points of flmgen.atomic.FAULT_POINTS
@@ -382,3 +382,18 @@ def test_threads_and_nested_writes_in_one_process(tmp_path):
     (dest / "sub" / MARKER).unlink()  # the nested folder is marked as well; _version expects one marker
     assert _version(dest) in {f"t{i}" for i in range(6)}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_closed_stdout_pipe_ends_quietly(tmp_path):
+    """``flmgen derive ... | head -1``: the reader closes the pipe after one line; flmgen stops with the shell's
+    SIGPIPE status and no error line, and the model folder is complete or absent (atomic writes)."""
+    flmgen = Path(sys.executable).with_name("flmgen")
+    proc = subprocess.Popen([str(flmgen), "derive", "--modes", "1", "--out", str(tmp_path / "gen")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+    proc.stdout.readline()
+    proc.stdout.close()  # as head does after its line
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode in (0, 141), err.decode()
+    assert b"internal error" not in err and b"Traceback" not in err, err.decode()
+    folder = tmp_path / "gen" / "flm1"
+    assert not folder.exists() or (folder / "model.json").is_file()

@@ -45,7 +45,7 @@ def test_bad_case_is_a_usage_error(tmp_path):
     assert res.exit_code == 2 and "Invalid value" in res.output
 
 
-# --- output folder, progress, weights (issue 13) ---------------------------------------
+# --- output folder, progress, weights ---------------------------------------
 def test_default_out_is_named_after_the_model(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = invoke("--case", "sdre", "--duration", "0.02", "--no-figures", "-q")

@@ -1,4 +1,4 @@
-"""Coverage of the fast CARE solver: every derivable model, stiff to soft (issue 8).
+"""Coverage of the fast CARE solver: every derivable model, stiff to soft.
 
 The SDRE controller and SDRE Kalman filter Riccati equations of a family of
 beams (paper's Table 1, a stiff steel beam with modes up to 3.9 kHz at N = 6,

@@ -145,7 +145,7 @@ def test_care_embeds_as_private_copy(tmp_path):
     assert out[3] == "0"  # the control solution was a good warm start for the dual
 
 
-# --- nothing in the cache is trusted blindly (flmgen issue 8) ----------------------------------
+# --- nothing in the cache is trusted blindly ----------------------------------
 def _fake_cc(tmp_path, monkeypatch, body: str):
     """Point $CC at a shell script; *body* runs with $out set to the -o argument."""
     script = tmp_path / "fakecc"
