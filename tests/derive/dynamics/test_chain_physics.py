@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from arms import TABLE1_LINK
 from bounds import solve_agreement
 from chain_refs import KaneChain, fe_chain_frequencies_hz, rigid_two_link_mass_matrix, table1_arm, table1_link
 from conftest import import_generated
@@ -36,15 +37,7 @@ N_FINE = 2
 FE_TOL = {2: (1.5e-2, 0.15), 3: (6e-3, 1.3e-2), 4: (2.5e-3, 1e-2), 5: (1.5e-3, 6e-3), 6: (1e-3, 5e-3)}
 ELBOWS = (0.0, np.pi / 4, np.pi / 2)
 
-LINK_TOML = """[[link]]
-length = 0.9
-width = 0.0032
-height = 0.019
-youngs_modulus = 71e9
-density = 2710.0
-second_moment = 5.253e-11
-hub_inertia = 5.8598e-4
-"""
+LINK_TOML = TABLE1_LINK
 
 
 def chain_toml(n_links: int, payload: bool) -> str:

@@ -20,31 +20,15 @@ import subprocess
 
 import numpy as np
 import pytest
+from arms import TABLE1_BEAM, TABLE1_LINK
 from bounds import solve_agreement
 from conftest import C_WARNINGS, GENERATED, ROOT, import_generated
 
 from flmgen.derive.api import derive_model
 
 BEFORE = "a3d1842"
-BEAM = """[beam]
-length = 0.9
-width = 0.0032
-height = 0.019
-youngs_modulus = 71e9
-density = 2710.0
-second_moment = 5.253e-11
-[hub]
-inertia = 5.8598e-4
-"""
-LINK = """[[link]]
-length = 0.9
-width = 0.0032
-height = 0.019
-youngs_modulus = 71e9
-density = 2710.0
-second_moment = 5.253e-11
-hub_inertia = 5.8598e-4
-"""
+BEAM = TABLE1_BEAM
+LINK = TABLE1_LINK
 OPTIONS = "[payload]\nmass = 0.1\ninertia = 1e-4\n[gravity]\ng = 9.81\n[options]\nforeshortening = true\n"
 #: (the [beam] file, the [[link]] file) of one arm with payload, modal damping, gravity and foreshortening
 EVERYTHING = (BEAM + "[damping]\nmodal_ratios = [0.01, 0.02]\n" + OPTIONS,

@@ -8,6 +8,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
+from arms import TABLE1_BEAM
 from click.testing import CliRunner
 from conftest import GENERATED
 from scipy.integrate import solve_ivp
@@ -262,18 +263,7 @@ def test_cli_without_a_compiler_is_an_error(tmp_path, monkeypatch):
     assert not (tmp_path / "o").exists()
 
 
-FEATURES_TOML = """
-[beam]
-length = 0.9
-width = 0.0032
-height = 0.019
-youngs_modulus = 71e9
-density = 2710.0
-second_moment = 5.253e-11
-
-[hub]
-inertia = 5.8598e-4
-
+FEATURES_TOML = TABLE1_BEAM + """
 [payload]
 mass = 0.1
 inertia = 1e-4

@@ -17,6 +17,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from arms import TABLE1_BEAM
 from conftest import GENERATED, import_generated
 
 from flmgen import load_model
@@ -34,16 +35,7 @@ except CompilerError as exc:  # pragma: no cover - environment without a C compi
     pytest.skip(f"no C compiler: {exc}", allow_module_level=True)
 
 #: Table 1 with a payload and foreshortening
-PAYLOAD = """[beam]
-length = 0.9
-width = 0.0032
-height = 0.019
-youngs_modulus = 71e9
-density = 2710.0
-second_moment = 5.253e-11
-[hub]
-inertia = 5.8598e-4
-[payload]
+PAYLOAD = TABLE1_BEAM + """[payload]
 mass = 0.1
 inertia = 1e-4
 [options]
