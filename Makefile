@@ -38,7 +38,8 @@ check-generated: $(STAMP)
 	  diff -r -q -x __pycache__ generated $(FRESH) >&2; exit 1; }
 	@echo "generated/ is fresh"
 
-test: $(STAMP) check-generated
+# the freshness of generated/ is one of the tests (tests/derive/emit/test_generated.py)
+test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 # The numerically sensitive tests (marker `numerics`) once per OpenBLAS kernel in KERNELS,

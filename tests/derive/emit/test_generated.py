@@ -138,17 +138,25 @@ def test_deflection_at_tip_and_root(flm2):
     assert np.isclose(flm2.output(x)[0], flm2.tip_deflection(x)[0] / flm2.L1)
 
 
-@pytest.mark.parametrize("name", ["flm2", "flm2_hub"])
-def test_committed_models_are_fresh_and_deterministic(tmp_path, name):
-    import json
+COMMITTED = sorted(p.parent.name for p in GENERATED.glob("*/model.json"))
 
-    desc = json.loads((GENERATED / name / "model.json").read_text())
-    a = derive_model(desc["n_modes"], family=desc["mode_family"], name=name, out_dir=tmp_path / "a", force=True)
-    b = derive_model(desc["n_modes"], family=desc["mode_family"], name=name, out_dir=tmp_path / "b", force=True)
-    for p in a.files:
+
+@pytest.mark.parametrize("name", COMMITTED)
+def test_committed_models_are_fresh_and_deterministic(tmp_path, name):
+    """Every folder of generated/ derived again from its model.json (what ``--from`` reads) twice: the same
+    bytes both times and the committed bytes (CI's freshness check: ``make generate`` after a change)."""
+    from flmgen.derive.regen import read_inputs
+
+    assert {"flm2", "flm2_hub", "arm2"} <= set(COMMITTED)
+    inputs = read_inputs(GENERATED / name / "model.json")
+    runs = [derive_model(params=inputs["arm"], family=inputs["family"], name=name, out_dir=tmp_path / w,
+                         parametric=inputs["parametric"], force=True) for w in ("a", "b")]
+    committed = sorted(p.name for p in (GENERATED / name).iterdir() if p.name != "__pycache__")
+    assert sorted(p.name for p in runs[0].files) == committed
+    for p in runs[0].files:
         assert p.read_bytes() == (tmp_path / "b" / name / p.name).read_bytes()
-        assert p.read_bytes() == (GENERATED / name / p.name).read_bytes(), f"{p.name} is stale: make generate"
-    assert not b.reused
+        assert p.read_bytes() == (GENERATED / name / p.name).read_bytes(), f"{name}/{p.name} is stale: make generate"
+    assert not runs[1].reused
 
 
 def test_header_and_imports(flm2):
