@@ -69,6 +69,40 @@ def derived(tmp_path_factory):
     return derive
 
 
+#: fmpy's message printer as a ctypes thunk that lives as long as the process, re-installed in fmpy's logger
+#: proxy after a test's own logger (see :func:`fmu_messages`)
+_FMPY_DEFAULT: list = []
+
+
+@pytest.fixture
+def fmu_messages():
+    """``(messages, logger)``: a logger for fmpy (``simulate_fmu(..., logger=logger)``,
+    ``instantiate_fmu(..., logger=logger)``) that appends every FMU log message to *messages*.
+
+    fmpy formats the messages in a native proxy that keeps the LAST logger given to it in a process-wide
+    variable, while the ctypes thunk of that logger dies with the FMU object; an FMU instantiated later
+    with fmpy's default callbacks would then log through a freed thunk (a segmentation fault). So the
+    teardown re-installs a logger that lives as long as the process.
+    """
+    pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
+    from ctypes import byref
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    from fmpy.logging import addLoggerProxy
+
+    messages: list[str] = []
+
+    def logger(env, name, status, category, message):
+        messages.append(message.decode() if isinstance(message, bytes) else str(message))
+
+    yield messages, logger
+    if not _FMPY_DEFAULT:
+        _FMPY_DEFAULT.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    callbacks = fmi2CallbackFunctions()  # a fresh struct: the proxy replaces its logger with itself
+    callbacks.logger = _FMPY_DEFAULT[0]
+    addLoggerProxy(byref(callbacks))
+
+
 @pytest.fixture(scope="session")
 def table1():
     """The paper's Table 1 link (a LinkSpec, modes not set)."""

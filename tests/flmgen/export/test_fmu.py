@@ -202,31 +202,27 @@ def test_closed_loop_rejects_a_step_that_is_not_a_multiple_of_the_control_period
         simulate_fmu(str(loop_fmu), stop_time=0.01, output_interval=1.5e-4)
 
 
-def _slave(fmu_path, tmp_path, messages):
-    """A Co-Simulation instance of *fmu_path*, initialised at t = 0, its log messages appended to *messages*."""
+def _slave(fmu_path, tmp_path, logger):
+    """A Co-Simulation instance of *fmu_path*, initialised at t = 0, logging through *logger*."""
     from fmpy import extract, read_model_description
     from fmpy.simulation import instantiate_fmu
 
     md = read_model_description(str(fmu_path))
     unzipped = extract(str(fmu_path), unzipdir=str(tmp_path / "x"))
-
-    def logger(env, name, status, category, message):
-        messages.append(message.decode() if isinstance(message, bytes) else str(message))
-
     fmu = instantiate_fmu(unzipped, md, fmi_type="CoSimulation", logger=logger)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    return fmu, logger
+    return fmu
 
 
 @pytest.mark.parametrize("which", ["plant", "closed_loop"])
-def test_do_step_at_another_communication_point_is_an_error(plant_fmu, loop_fmu, tmp_path, which):
+def test_do_step_at_another_communication_point_is_an_error(plant_fmu, loop_fmu, tmp_path, which, fmu_messages):
     """FMI 2.0: a step starts at the current time (the last step's end); another point is fmi2Error, logged."""
     from fmpy.fmi1 import FMICallException
 
-    messages = []
-    fmu, keep = _slave(plant_fmu if which == "plant" else loop_fmu, tmp_path, messages)
+    messages, logger = fmu_messages
+    fmu = _slave(plant_fmu if which == "plant" else loop_fmu, tmp_path, logger)
     fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
     fmu.doStep(currentCommunicationPoint=1e-3, communicationStepSize=1e-3)
     for wrong in (0.5, 1e-3, 0.0):
@@ -236,7 +232,6 @@ def test_do_step_at_another_communication_point_is_an_error(plant_fmu, loop_fmu,
     fmu.doStep(currentCommunicationPoint=2e-3, communicationStepSize=1e-3)  # the right point still works
     fmu.terminate()
     fmu.freeInstance()
-    del keep
 
 
 def test_cli_writes_the_archive_and_reports_errors(tmp_path):

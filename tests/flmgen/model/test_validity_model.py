@@ -347,12 +347,6 @@ def test_a_model_that_stays_valid_runs_unchanged():
 
 
 # --- the FMU ------------------------------------------------------------------------------
-def _logger(messages):
-    def logger(env, name, status, category, message):
-        messages.append(message.decode() if isinstance(message, bytes) else str(message))
-    return logger
-
-
 @pytest.fixture(scope="module")
 def fmus(folder, tmp_path_factory):
     pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
@@ -363,25 +357,25 @@ def fmus(folder, tmp_path_factory):
 
 
 @pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
-def test_the_fmu_returns_fmi2error_outside_the_region(fmus, module, states, kind):
+def test_the_fmu_returns_fmi2error_outside_the_region(fmus, module, states, kind, fmu_messages):
     from fmpy import simulate_fmu
 
     _, bad = states
-    messages = []
+    messages, logger = fmu_messages
     with pytest.raises(Exception, match="fmi2GetDerivatives|fmi2DoStep|fmi2GetReal"):
         simulate_fmu(str(fmus[0]), fmi_type=kind, stop_time=0.01, output_interval=1e-3, solver="Euler",
-                     start_values=dict(zip(module.STATE_NAMES, bad.tolist())), logger=_logger(messages))
+                     start_values=dict(zip(module.STATE_NAMES, bad.tolist())), logger=logger)
     assert any("the state left the model's validity region" in m and "mass matrix M(q) is not positive definite"
                in m and f"delta2={bad[4]:.9g}" in m for m in messages), messages
 
 
-def test_the_closed_loop_fmu_stops_with_fmi2error(fmus):
+def test_the_closed_loop_fmu_stops_with_fmi2error(fmus, fmu_messages):
     from fmpy import simulate_fmu
 
-    messages = []
+    messages, logger = fmu_messages
     with pytest.raises(Exception, match="fmi2DoStep"):
         simulate_fmu(str(fmus[1]), stop_time=1.5, output_interval=1e-3, start_values={"theta_ref": 3.0},
-                     logger=_logger(messages))
+                     logger=logger)
     assert any("fmi2DoStep" in m and "the state left the model's validity region at t = " in m
                for m in messages), messages
 
