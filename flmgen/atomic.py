@@ -278,7 +278,7 @@ def check_destination(dest: str | os.PathLike, what: str = "flmgen") -> Path:
 
 # --------------------------------------------------------------------------- locks, faults
 
-def _fault(point: str) -> None:
+def fault_point(point: str) -> None:
     """SIGKILL this process if ``FLMGEN_FAULT_INJECT`` names ``swap:<point>`` (tests only)."""
     spec = os.environ.get("FLMGEN_FAULT_INJECT")
     if spec and f"swap:{point}" in spec.split(","):
@@ -287,7 +287,7 @@ def _fault(point: str) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _flock(fd: int, blocking: bool = True) -> bool:
+def flock(fd: int, blocking: bool = True) -> bool:
     """flock(LOCK_EX) *fd*; False if non-blocking and taken. Where locks are unsupported: True."""
     try:
         import fcntl
@@ -329,7 +329,7 @@ class _ParentLocks:
                     fd = None
                 if fd is not None:
                     try:
-                        _flock(fd)
+                        flock(fd)
                     except BaseException:
                         os.close(fd)
                         raise
@@ -344,7 +344,8 @@ class _ParentLocks:
                     entry[2] = None
 
 
-_PARENT_LOCKS = _ParentLocks()
+#: The process's locks on parent folders: ``with PARENT_LOCKS.hold(parent):`` serialises writers of *parent*.
+PARENT_LOCKS = _ParentLocks()
 
 
 # --------------------------------------------------------------------------- removal, swap
@@ -366,7 +367,7 @@ def _remove(path: Path) -> None:
             p.unlink()
         if first:
             first = False
-            _fault("removing-old")
+            fault_point("removing-old")
     with contextlib.suppress(FileNotFoundError):
         (path / MARKER).unlink()
     path.rmdir()
@@ -405,20 +406,20 @@ def _swap(tmp: Path, dest: Path) -> None:
         os.rename(tmp, dest)
         return
     if _exchange(tmp, dest):
-        _fault("exchanged")
+        fault_point("exchanged")
         with contextlib.suppress(OSError):  # a failed clean-up is retried by the next recover()
             _remove(tmp)  # now the old folder
         return
     old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
     os.rmdir(old)
     os.rename(dest, old)
-    _fault("renamed-old")
+    fault_point("renamed-old")
     try:
         os.rename(tmp, dest)
     except BaseException:
         os.rename(old, dest)
         raise
-    _fault("renamed-new")
+    fault_point("renamed-new")
     with contextlib.suppress(OSError):
         _remove(old)
 
@@ -450,7 +451,7 @@ def recover(parent: str | os.PathLike) -> list[str]:
         except OSError:
             continue
         try:
-            if not _flock(fd, blocking=False):
+            if not flock(fd, blocking=False):
                 continue  # a live writer is filling it
             if not any(p.iterdir()):
                 p.rmdir()
@@ -509,13 +510,13 @@ def atomic_folder(dest: str | os.PathLike, what: str = "flmgen") -> Iterator[Pat
     except OSError as exc:
         raise ParameterError(f"cannot create output folder {os.fspath(dest)}: {exc.strerror or exc}") from exc
     with contextlib.ExitStack() as alive:
-        with _PARENT_LOCKS.hold(parent):
+        with PARENT_LOCKS.hold(parent):
             recover(parent)
             tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
             try:
                 # the alive-lock on tmp goes through the same reentrant registry, so a nested
                 # atomic_folder(tmp / "sub") in this thread reuses it instead of deadlocking
-                alive.enter_context(_PARENT_LOCKS.hold(tmp))
+                alive.enter_context(PARENT_LOCKS.hold(tmp))
                 umask = os.umask(0)
                 os.umask(umask)
                 os.chmod(tmp, 0o777 & ~umask)
@@ -524,13 +525,13 @@ def atomic_folder(dest: str | os.PathLike, what: str = "flmgen") -> Iterator[Pat
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
         try:
-            _fault("tmp-created")
+            fault_point("tmp-created")
             yield tmp
-            _fault("filled")
+            fault_point("filled")
             if not (tmp / MARKER).is_file():
                 (tmp / MARKER).write_text(marker_text(what))
-            with _PARENT_LOCKS.hold(parent):
-                _fault("locked")
+            with PARENT_LOCKS.hold(parent):
+                fault_point("locked")
                 check_destination(dest, what)
                 _swap(tmp, target)
         except BaseException:

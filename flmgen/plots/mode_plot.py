@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from flmgen.errors import ModelError, ParameterError
-from flmgen.plots.animate import atomic_file, check_replaceable, owner_comment
+from flmgen.plots.owned_files import atomic_file, check_replaceable, owner_comment
 
 #: Eigenvalues ``w^2`` below this fraction of the largest are the rigid-body mode.
 RIGID_TOL = 1e-12
@@ -200,8 +200,8 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
     models : sequence of flmgen.model.loader.Model
     out : path-like
         A ``.png`` file (written atomically: temporary sibling, then renamed,
-        :func:`flmgen.plots.animate.atomic_file`). It carries
-        :func:`flmgen.plots.animate.owner_comment` as its ``tEXt`` ``Comment``; an
+        :func:`flmgen.plots.owned_files.atomic_file`). It carries
+        :func:`flmgen.plots.owned_files.owner_comment` as its ``tEXt`` ``Comment``; an
         existing file without it is refused unless *force*.
     n_points : int
         Stations along the beam.

@@ -40,6 +40,7 @@ from flmgen.control.design import Weights, paper_design, paper_weights
 from flmgen.control.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.control.sdre import SDRERegulator
 from flmgen.errors import ModelValidityError, ParameterError, SimulationError
+from flmgen.model.identity import model_identity
 from flmgen.model.layout import torque_columns
 from flmgen.sim.loops import LoopOptions, Run, check_duration, run_continuous, run_sampled
 from flmgen.sim.metrics import run_metrics
@@ -253,12 +254,11 @@ def scenario_metrics(model, runs: dict[str, Run], scenario: Scenario) -> dict:
     The ``model`` entry identifies the model that produced the run: its name, its
     folder (``path``, absolute; None for the built-in ``paper`` preset) and
     description hash (``description_hash``, the ``content_hash`` of its
-    ``model.json``; :func:`flmgen.plots.animate.model_identity`), its module's
+    ``model.json``; :func:`flmgen.model.identity.model_identity`), its module's
     ``source_hash``; ``flmgen animate`` draws with the model found there only if
     it still is that model.
     """
     from flmgen.control.weights_file import weights_to_dict
-    from flmgen.plots.animate import model_identity
 
     return _jsonable(
         {

@@ -85,7 +85,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flmgen.atomic import _PARENT_LOCKS, _flock, atomic_folder, check_destination
+from flmgen.atomic import PARENT_LOCKS, atomic_folder, check_destination, flock
 from flmgen.errors import DependencyError, FlmgenError, ModelValidityError, ParameterError, SimulationError
 from flmgen.sweep.spec import (  # noqa: F401 - re-exported
     CASES,
@@ -240,7 +240,7 @@ class FolderLock:
     def take(self, path: Path) -> None:
         """Lock *path* (created if missing); ParameterError if another process holds it."""
         fd = self._open(path)
-        if not _flock(fd, blocking=False):
+        if not flock(fd, blocking=False):
             os.close(fd)
             raise _busy(self.out)
         self._fds.append(fd)
@@ -275,7 +275,7 @@ def refuse_if_locked(out: str | os.PathLike) -> None:
     except OSError:
         return  # no lock file (a new folder, or one no sweep has locked yet)
     try:
-        if not _flock(fd, blocking=False):
+        if not flock(fd, blocking=False):
             raise _busy(Path(out))
     finally:
         os.close(fd)
@@ -334,7 +334,7 @@ def open_folder(spec: SweepSpec, out: str | os.PathLike, restart: bool = False) 
     except OSError as exc:
         raise ParameterError(f"cannot create output folder {os.fspath(out)}: {exc.strerror or exc}") from exc
     lock = FolderLock(Path(out))
-    with _PARENT_LOCKS.hold(target.parent):
+    with PARENT_LOCKS.hold(target.parent):
         try:
             if (target / LOCK_FILE).is_file():
                 lock.take(target / LOCK_FILE)

@@ -247,7 +247,7 @@ KILLS = [((), "tmp-created", "old"), ((), "filled", "old"), ((), "locked", "old"
 @pytest.mark.parametrize("flags,point,after_kill", KILLS, ids=[f"{'fallback' if f else 'exchange'}-{p}"
                                                                 for f, p, _ in KILLS])
 def test_sigkill_leaves_old_or_new_and_next_run_cleans_up(tmp_path, flags, point, after_kill):
-    from flmgen.atomic import _PARENT_LOCKS, recover
+    from flmgen.atomic import PARENT_LOCKS, recover
 
     dest = tmp_path / "out"
     assert _write(dest, "old", *flags).returncode == 0
@@ -258,7 +258,7 @@ def test_sigkill_leaves_old_or_new_and_next_run_cleans_up(tmp_path, flags, point
         # fallback only, killed between its two renames: the name is empty for a moment, the
         # complete old folder waits under .out.old-*; the next write into the parent restores it
         assert not dest.exists() and any(n.startswith(".out.old-") for n in litter)
-        with _PARENT_LOCKS.hold(tmp_path):
+        with PARENT_LOCKS.hold(tmp_path):
             assert "restored out" in recover(tmp_path)
         assert _version(dest) == "old"
     else:

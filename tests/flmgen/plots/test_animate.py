@@ -1,4 +1,5 @@
-"""``flmgen animate`` and ``flmgen modes`` (flmgen/plots/animate.py, modeplot.py, animate_cli.py).
+"""``flmgen animate`` and ``flmgen modes`` (flmgen/plots/: animate, results, results_model, clip, scene, mode_plot;
+flmgen/cli/animate.py).
 
 The results folders here are written by the tests (a made-up trajectory in the
 ``flmgen simulate`` format), so nothing depends on a simulation run.
@@ -18,8 +19,11 @@ from PIL import Image
 
 from flmgen.cli.main import main
 from flmgen.model.loader import load_model
-from flmgen.plots.animate import Scene, frame_times, load_results, make_clip, results_model
+from flmgen.plots.clip import frame_times, make_clip
 from flmgen.plots.mode_plot import linearised_modes, mode_deflection
+from flmgen.plots.results import load_results
+from flmgen.plots.results_model import results_model
+from flmgen.plots.scene import Scene
 
 T_END, DT = 1.0, 0.01
 REF = 1.57

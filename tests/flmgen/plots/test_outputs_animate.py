@@ -196,7 +196,7 @@ def run_dir(tmp_path_factory):
 
 
 def test_animate_refuses_to_overwrite_a_users_file_and_force_overwrites(run_dir, tmp_path):
-    from flmgen.plots.animate import is_flmgen_file
+    from flmgen.plots.owned_files import is_flmgen_file
 
     for name, make in (("mine.gif", _users_gif), ("mine.png.gif", _users_png)):
         out = tmp_path / name
@@ -215,7 +215,7 @@ def test_animate_refuses_to_overwrite_a_users_file_and_force_overwrites(run_dir,
 
 
 def test_animate_replaces_its_own_file_and_marks_it(run_dir, tmp_path):
-    from flmgen.plots.animate import file_comment
+    from flmgen.plots.owned_files import file_comment
 
     out = tmp_path / "arm.gif"
     assert invoke("animate", run_dir, *FAST, "--out", out).exit_code == 0
@@ -227,7 +227,7 @@ def test_animate_replaces_its_own_file_and_marks_it(run_dir, tmp_path):
 
 
 def test_modes_refuses_to_overwrite_a_users_png_and_force_overwrites(tmp_path):
-    from flmgen.plots.animate import file_comment
+    from flmgen.plots.owned_files import file_comment
 
     out = tmp_path / "modes.png"
     before = _users_png(out)
@@ -298,7 +298,7 @@ def test_a_temporary_file_of_a_live_writer_is_not_removed(tmp_path):
     """Clean-up removes only leftovers no process holds (a writer keeps its temporary file locked)."""
     import fcntl
 
-    from flmgen.plots.animate import atomic_file
+    from flmgen.plots.owned_files import atomic_file
 
     live = tmp_path / ".a.gif.flmgen-tmp-live0001"
     live.write_bytes(b"half")
@@ -329,7 +329,7 @@ def _mp4(comment: str | None) -> bytes:
 
 
 def test_mp4_ownership_is_read_from_its_comment(tmp_path):
-    from flmgen.plots.animate import is_flmgen_file
+    from flmgen.plots.owned_files import is_flmgen_file
 
     ours, theirs, bare = tmp_path / "a.mp4", tmp_path / "b.mp4", tmp_path / "c.mp4"
     ours.write_bytes(_mp4("written by flmgen animate (flmgen 0.1.0)"))
@@ -356,7 +356,7 @@ open(args[-1], "wb").write(box(b"ftyp", b"isom\\0\\0\\2\\0isom") + box(b"mdat", 
 
 def test_mp4_written_through_ffmpeg_carries_the_comment_and_is_replaced_next_time(run_dir, tmp_path, monkeypatch):
     """ffmpeg is asked for the comment (a stand-in ffmpeg writes it where ffmpeg's mp4 muxer does)."""
-    from flmgen.plots.animate import file_comment
+    from flmgen.plots.owned_files import file_comment
 
     bindir = tmp_path / "bin"
     bindir.mkdir()
@@ -489,7 +489,7 @@ def test_missing_state_columns_are_named(tmp_path):
 
 
 def test_a_long_csv_is_read_whole(tmp_path):
-    from flmgen.plots.animate import load_results
+    from flmgen.plots.results import load_results
 
     rows = trajectory_rows(8.0, 1e-4)  # a full paper run at 10 kHz
     path = write_case(tmp_path / "res", "sdre", rows)
