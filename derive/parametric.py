@@ -24,12 +24,15 @@ constant             closed form                             dimensionless numbe
 ``FS_1_j_k``         nd_f_j_k / L                            int phihat_j' phihat_k'
 ``G_1_j_k``          rho A L nd_g_j_k                        int (1 - xi^2)/2 phihat_j' phihat_k'
 ``TG_1_j_k``         rho A nd_tg_j_k                         int (1 - xi) phihat_j' phihat_k'
+``FV_1_j_k_l``       rho A nd_fv_j_k_l                       int Phat_jk phihat_l
+``FF_1_j_k_l_m``     rho A / L nd_ff_j_k_l_m                 int Phat_jk Phat_lm
 ``MP, JP, GRAV``     payload_mass, payload_inertia, gravity
 ``D_1_j_k`` (KV)     kelvin_voigt K_1_j_k
 ``D_1_k_k`` (modal)  2 zeta_k sqrt(K_1_k_k M_1_k_k)
 ===================  ======================================  =====================================
 
-with ``rho A = density width height`` and ``EI = youngs_modulus second_moment``. Damping is a
+with ``rho A = density width height``, ``EI = youngs_modulus second_moment`` and
+``Phat_jk(xi) = int_0^xi phihat_j' phihat_k'`` (foreshortening; P_jk(s) = Phat_jk(s / L) / L). Damping is a
 run-time parameter too: the modal ratios act on the assumed-mode coordinates and Kelvin-Voigt is
 ``c K``; no Rayleigh coefficients fitted to frequencies are involved. A parametric model has one
 link (:func:`flmgen.derive.spec.support.supported`); ``hub-exact`` shapes cannot be parametric (their
@@ -90,16 +93,17 @@ def runtime_params(arm: ArmSpec) -> list[dict]:
     return out
 
 
-def dimensionless_table(n_modes: int) -> dict[str, float]:
+def dimensionless_table(n_modes: int, foreshortening: bool = False) -> dict[str, float]:
     """The dimensionless modal numbers of the clamped-free shapes (module docstring).
 
     Computed by :func:`flmgen.derive.modes.shapes.modal_data` on the unit link (50 digits, rounded
     once). Keys ``s_k, s0_k, t_k, tp_k, beta_k`` (beta_k L) and ``m_j_k, k_j_k, f_j_k, g_j_k, tg_j_k``
-    (j <= k); entries that are exactly zero by orthogonality are 0.0.
+    (j <= k), with *foreshortening* also ``fv_j_k_l`` (j <= k) and ``ff_j_k_l_m`` (j <= k, l <= m,
+    (j, k) <= (l, m)); entries that are exactly zero by orthogonality are 0.0.
     """
     unit = LinkSpec(length=1.0, width=1.0, height=1.0, youngs_modulus=1.0, density=1.0, second_moment=1.0,
                     hub_inertia=1.0, modes=n_modes)
-    md = modal_data(unit, "clamped-free")
+    md = modal_data(unit, "clamped-free", foreshortening=foreshortening)
     out: dict[str, float] = {}
     for i in range(n_modes):
         out |= {f"s_{i + 1}": md.s[i], f"s0_{i + 1}": md.s0[i], f"t_{i + 1}": md.tip[i], f"tp_{i + 1}": md.slope[i],
@@ -107,6 +111,8 @@ def dimensionless_table(n_modes: int) -> dict[str, float]:
         for j in range(i, n_modes):
             for key, mat in (("m", md.m), ("k", md.k), ("f", md.fs), ("g", md.g_cent), ("tg", md.tg)):
                 out[f"{key}_{i + 1}_{j + 1}"] = mat[i][j]
+    out |= {f"fv_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
+    out |= {f"ff_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
     return out
 
 
@@ -150,6 +156,11 @@ def constant_formulas(arm: ArmSpec, params: list[dict], table: dict[str, float])
                 f[f"D_1_{k}_{j}"] = p["kelvin_voigt"] * f[f"K_1_{k}_{j}"]
         if kind == "modal":
             f[f"D_1_{k}_{k}"] = 2 * p[f"damping_ratios_{k}"] * sp.sqrt(f[f"K_1_{k}_{k}"] * f[f"M_1_{k}_{k}"])
+    for key in table:
+        if key.startswith("fv_"):
+            f[f"FV_1_{key[3:]}"] = scaled(key, ra)
+        elif key.startswith("ff_"):
+            f[f"FF_1_{key[3:]}"] = scaled(key, ra / length)
     if features.payload_mass:
         f["MP"] = p["payload_mass"]
     if features.payload_inertia:
@@ -165,7 +176,7 @@ def parametric_section(arm: ArmSpec) -> dict:
     (constant -> expression text) and ``structural_zeros`` (the constants that are zero for every
     parameter set, the only ones emission may drop)."""
     params = runtime_params(arm)
-    table = dimensionless_table(arm.features().modes[0])
+    table = dimensionless_table(arm.features().modes[0], arm.foreshortening)
     formulas = constant_formulas(arm, params, table)
     return {"params": params, "table": table, "formulas": {k: text(v) for k, v in formulas.items()},
             "structural_zeros": sorted(k for k, v in formulas.items() if v == 0)}

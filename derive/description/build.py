@@ -62,9 +62,10 @@ def input_hash(arm: ArmSpec, family: str, parametric: bool, fingerprint: str) ->
 
 
 def link_modal_data(arm: ArmSpec, family: str) -> list[ModalData]:
-    """The modal data of every link (hub-exact shapes of one link see the payload)."""
+    """The modal data of every link (hub-exact shapes of one link see the payload; the integrals of the
+    foreshortened kinetic energy with foreshortening)."""
     payload = {"payload_mass": arm.payload_mass, "payload_inertia": arm.payload_inertia} if arm.n_links == 1 else {}
-    return [modal_data(link, family, **payload) for link in arm.links]
+    return [modal_data(link, family, foreshortening=arm.foreshortening, **payload) for link in arm.links]
 
 
 def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
@@ -93,6 +94,8 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
                 if kind == "modal":
                     values[f"D_{i}_{k}_{k}"] = 2.0 * link.modal_ratios[k - 1] * math.sqrt(
                         md.k[k - 1][k - 1] * md.m[k - 1][k - 1])
+            values |= {f"FV_{i}_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
+            values |= {f"FF_{i}_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
     values |= {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity}
     names = constant_names(features)
     missing = [k for k in names if values.get(k) is None]

@@ -26,12 +26,21 @@ arm:
   ``M_{i}_{j}_{k}``   rho A int phi_j phi_k ds                            kg
   ``K_{i}_{j}_{k}``   EI int phi_j'' phi_k'' ds                           N/m
   ``D_{i}_{j}_{k}``   damping (modal: j = k only; Kelvin-Voigt: c K)      N s/m
-  ``FS_{i}_{j}_{k}``  int phi_j' phi_k' ds (foreshortening)               1/m
-  ``G_{i}_{j}_{k}``   rho A int (L^2 - s^2)/2 phi_j' phi_k' ds            kg m
-  ``TG_{i}_{j}_{k}``  rho A int (L - s) phi_j' phi_k' ds (with gravity)   kg
+  ``FS_{i}_{j}_{k}``  P_jk(L) = int phi_j' phi_k' ds (foreshortening)     1/m
+  ``G_{i}_{j}_{k}``   rho A int s P_jk ds = rho A int (L^2 - s^2)/2       kg
+                      phi_j' phi_k' ds
+  ``TG_{i}_{j}_{k}``  rho A int P_jk ds = rho A int (L - s) phi_j'        kg/m
+                      phi_k' ds (gravity, or a link i >= 2)
+  ``FV_{i}_{j}_{k}_{l}``      rho A int P_jk phi_l ds (j <= k)            kg/m
+  ``FF_{i}_{j}_{k}_{l}_{m}``  rho A int P_jk P_lm ds (j <= k, l <= m,     kg/m^2
+                              (j, k) <= (l, m))
   ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
   ``GRAV``            gravitational acceleration                          m/s^2
   ==================  ==================================================  ========
+
+  with P_jk(s) = int_0^s phi_j' phi_k' dxi (1/m), so that the axial shortening of a point at s is
+  u_f(s) = delta^T P(s) delta / 2 (foreshortening: FS, G, TG, FV, FF; the kinetic energy of
+  :mod:`flmgen.derive.dynamics.kinetic`).
 """
 
 from __future__ import annotations
@@ -115,11 +124,14 @@ def constant_names(features: ArmFeatures) -> list[str]:
             for j in range(k, m + 1):
                 out += [f"M_{i}_{k}_{j}", f"K_{i}_{k}_{j}"]
                 if features.foreshortening:
-                    out += [f"FS_{i}_{k}_{j}", f"G_{i}_{k}_{j}"] + ([f"TG_{i}_{k}_{j}"] if features.gravity else [])
+                    out += [f"FS_{i}_{k}_{j}", f"G_{i}_{k}_{j}"]
+                    out += [f"TG_{i}_{k}_{j}"] if features.gravity or i >= 2 else []
                 if kind == "kelvin_voigt":
                     out.append(f"D_{i}_{k}_{j}")
             if kind == "modal":
                 out.append(f"D_{i}_{k}_{k}")
+        if features.foreshortening:
+            out += foreshortening_names(i, m)
     if features.payload_mass:
         out.append("MP")
     if features.payload_inertia:
@@ -127,6 +139,14 @@ def constant_names(features: ArmFeatures) -> list[str]:
     if features.gravity:
         out.append("GRAV")
     return out
+
+
+def foreshortening_names(link: int, n_modes: int) -> list[str]:
+    """The names of the FV and FF constants of *link* with *n_modes* modes (module docstring)."""
+    pairs = [(j, k) for j in range(1, n_modes + 1) for k in range(j, n_modes + 1)]
+    fv = [f"FV_{link}_{j}_{k}_{m}" for j, k in pairs for m in range(1, n_modes + 1)]
+    ff = [f"FF_{link}_{j}_{k}_{r}_{m}" for a, (j, k) in enumerate(pairs) for r, m in pairs[a:]]
+    return fv + ff
 
 
 @dataclass(frozen=True)

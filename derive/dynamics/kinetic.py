@@ -14,10 +14,26 @@ alpha_j) b_k, so T is a polynomial in the relative-angle placeholders and in q, 
 delta). The hub inertia JH_i turns with alpha_i, the joint mass MH_i moves with P_i, the payload
 (MP, JP) sits at P_{n+1} and turns with alpha_n + v_n'(L_n).
 
-Foreshortening (one link, second order): a point moves to [s - u_f(s), v(s)] in the link frame,
-u_f(s) = 1/2 int_0^s v'^2. Of what it adds to |r'|^2 only -2 alpha_1'^2 s u_f is of second order in
-the elastic coordinates; integrated by parts it is -alpha_1'^2 delta^T G delta / 2 (centrifugal
-stiffening), and the payload mass adds -alpha_1'^2 MP L u_f(L), u_f(L) = delta^T FS delta / 2.
+Foreshortening (exact): a point of link i moves to [s - u_f(s), v_i(s)] in the link frame, the
+arclength kept (inextensible), u_f(s) = 1/2 int_0^s v_i'^2 = delta_i^T P(s) delta_i / 2 with
+P_jk(s) = int_0^s phi_j' phi_k' (:mod:`flmgen.derive.dynamics.features`). Its body-frame velocity is
+
+    w_i + alpha_i' [-v_i, s - u_f] + [-u_f', v_i'],
+
+and rho A int |.|^2 ds is, exactly (' = d/dt, the integrals of u_f by their modal constants),
+
+    MASS |w|^2 + 2 w.x (-alpha' S0.delta - delta^T TG delta') + 2 w.y (alpha' (SR - delta^T TG delta / 2)
+    + S0.delta') + alpha'^2 (JB - delta^T G delta + rho A int u_f^2 + delta^T M delta)
+    + 2 alpha' (S.delta' - rho A int u_f v' + rho A int v u_f') + rho A int u_f'^2 + delta'^T M delta',
+
+rho A int u_f^2 = 1/4 sum FF_jklm delta_j delta_k delta_l delta_m, rho A int u_f'^2 = sum FF_jklm
+delta_j delta_k' delta_l delta_m', rho A int u_f v' = 1/2 sum FV_jkl delta_j delta_k delta_l',
+rho A int v u_f' = sum FV_jkl delta_l delta_j delta_k'. The tip P_{i+1} is at [L_i - u_f(L_i), v_i(L_i)]
+(u_f(L) = delta^T FS delta / 2), so b_i = alpha_i' [-v_i(L_i), L_i - u_f(L_i)] + [-u_f(L_i)', v_i'(L_i)]
+carries the joint masses and the payload there. Then T = 1/2 q'^T M(q) q' with M(q) = int rho A J^T J ds
++ the hub, joint-mass and payload terms, J = dr/dq: a Gram matrix (positive definite for every q,
+README). To second order in the elastic coordinates only -alpha'^2 delta^T G delta / 2 (centrifugal
+stiffening) and the payload's -alpha'^2 MP L u_f(L) remain of it.
 """
 
 from __future__ import annotations
@@ -71,6 +87,7 @@ def kinetic_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
     n = alg.syms.n_links
     half = QQ(1, 2)
     rates = angular_rates(alg)
+    fore = features.foreshortening
     T = alg.R.zero
     w: Frames = []
     for i in range(1, n + 1):
@@ -78,31 +95,64 @@ def kinetic_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
         # rho A int |w + alpha' [-v, s] + [0, v']|^2 ds
         link = (c[f"MASS{i}"] * dot_sum(w, w, alg) + ad**2 * (alg.quadratic("M", i, q, q) + c[f"JB{i}"])
                 + alg.quadratic("M", i, qd, qd) + 2 * ad * alg.linear("S", i, qd))
+        if fore:
+            link += foreshortened_link(alg, i, ad)
         if w:
             wc = components(w, i, alg)
             link += (-2 * wc[0] * ad * alg.linear("S0", i, q)
                      + 2 * wc[1] * (ad * c[f"SR{i}"] + alg.linear("S0", i, qd)))
+            if fore:    # rho A int -u_f' (along x) and -alpha' u_f (along y)
+                link += (-2 * wc[0] * alg.quadratic("TG", i, q, qd)
+                         - wc[1] * ad * alg.quadratic("TG", i, q, q))
         T += half * link + half * c[f"JH{i}"] * ad**2
         if i in features.joint_mass:
             T += half * c[f"MH{i}"] * dot_sum(w, w, alg)
         b = [-ad * alg.linear("TIP", i, q), ad * c[f"L{i}"] + alg.linear("TIP", i, qd)]
+        if fore:        # the tip at [L - u_f(L), v(L)]
+            b = [b[0] - alg.quadratic("FS", i, q, qd), b[1] - ad * tip_shortening(alg, i)]
         w = w + [(i, b)]    # u_i = w_i + b_i, the velocity of P_{i+1} (frame i); w_{i+1} = Rot(phi_i)^T u_i
     if features.payload_mass:
         T += half * c["MP"] * dot_sum(w, w, alg)
     if features.payload_inertia:
         T += half * c["JP"] * (rates[n - 1] + alg.linear("SLOPE", n, qd)) ** 2
-    if features.foreshortening:
-        T += foreshortening_energy(alg, features, rates[0])
     return T
 
 
-def foreshortening_energy(alg: Algebra, features: ArmFeatures, rate: PolyElement) -> PolyElement:
-    """-alpha_1'^2 (delta^T G delta / 2 + MP L u_f(L)), the second-order foreshortening terms of link 1."""
-    q = alg.q
-    stiffening = QQ(1, 2) * alg.quadratic("G", 1, q, q)
-    if features.payload_mass:
-        stiffening += alg.c["MP"] * alg.c["L1"] * tip_shortening(alg, 1)
-    return -rate**2 * stiffening
+def foreshortened_link(alg: Algebra, link: int, rate: PolyElement) -> PolyElement:
+    """What u_f adds to rho A int |r'|^2 ds of *link* in its own frame (module docstring):
+    alpha'^2 (-delta^T G delta + rho A int u_f^2) + rho A int u_f'^2 + 2 alpha' (rho A int v u_f' -
+    rho A int u_f v'), exact."""
+    q, qd = alg.q, alg.qd
+    idx = alg.syms.link_deltas[link - 1]
+    fv, ff = foreshortening_constants(alg, link)
+    zero = alg.R.zero
+    uf2 = ufd2 = cross = zero
+    for (a, ja), (b, jb) in itertools.product(enumerate(idx), enumerate(idx)):
+        for m, jm in enumerate(idx):
+            # rho A int v u_f' - rho A int u_f v' (FV_abm: P_ab against phi_m)
+            cross += fv[a, b, m] * (q[jm] * q[ja] * qd[jb] - QQ(1, 2) * q[ja] * q[jb] * qd[jm])
+        for (d, jd), (e, je) in itertools.product(enumerate(idx), enumerate(idx)):
+            coeff = ff[a, b, d, e]
+            uf2 += coeff * q[ja] * q[jb] * q[jd] * q[je]
+            ufd2 += coeff * q[ja] * qd[jb] * q[jd] * qd[je]
+    return rate**2 * (-alg.quadratic("G", link, q, q) + QQ(1, 4) * uf2) + ufd2 + 2 * rate * cross
+
+
+def foreshortening_constants(alg: Algebra, link: int) -> tuple[dict, dict]:
+    """FV and FF of *link* as full symmetric tables over 0-based mode indices: fv[a, b, m] =
+    FV_{link}_{a}_{b}_{m} (P_ab symmetric), ff[a, b, d, e] = FF (symmetric in each pair and between
+    the pairs)."""
+    n = len(alg.syms.link_deltas[link - 1])
+    c = alg.c
+    fv, ff = {}, {}
+    for a, b in itertools.product(range(n), range(n)):
+        j, k = min(a, b) + 1, max(a, b) + 1
+        for m in range(n):
+            fv[a, b, m] = c[f"FV_{link}_{j}_{k}_{m + 1}"]
+        for d, e in itertools.product(range(n), range(n)):
+            p1, p2 = sorted([(j, k), (min(d, e) + 1, max(d, e) + 1)])
+            ff[a, b, d, e] = c[f"FF_{link}_{p1[0]}_{p1[1]}_{p2[0]}_{p2[1]}"]
+    return fv, ff
 
 
 def tip_shortening(alg: Algebra, link: int) -> PolyElement:

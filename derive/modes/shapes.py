@@ -24,7 +24,7 @@ same on every platform.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mpmath
 
@@ -75,9 +75,16 @@ class ModalData:
     fs : tuple of tuple, (N, N)
         integral phi_j' phi_k' ds (1/m).
     g_cent : tuple of tuple, (N, N)
-        rho A integral (L^2 - s^2)/2 phi_j' phi_k' ds (kg m), centrifugal stiffening.
+        rho A integral (L^2 - s^2)/2 phi_j' phi_k' ds = rho A integral s P_jk(s) ds (kg), centrifugal
+        stiffening.
     tg : tuple of tuple, (N, N)
-        rho A integral (L - s) phi_j' phi_k' ds (kg), gravitational tension.
+        rho A integral (L - s) phi_j' phi_k' ds (kg/m), gravitational tension.
+    fv : dict of (j, k, l) -> float
+        rho A integral P_jk(s) phi_l(s) ds (kg/m), j <= k (0-based), with
+        P_jk(s) = integral_0^s phi_j' phi_k' dxi (empty unless asked for: *foreshortening*).
+    ff : dict of (j, k, l, m) -> float
+        rho A integral P_jk(s) P_lm(s) ds (kg/m^2), j <= k, l <= m, (j, k) <= (l, m) (0-based;
+        empty unless asked for).
     """
 
     family: str
@@ -97,6 +104,8 @@ class ModalData:
     fs: tuple[tuple[float, ...], ...]
     g_cent: tuple[tuple[float, ...], ...]
     tg: tuple[tuple[float, ...], ...]
+    fv: dict[tuple[int, int, int], float] = field(default_factory=dict)
+    ff: dict[tuple[int, int, int, int], float] = field(default_factory=dict)
 
 
 def validate_family(family: object) -> str:
@@ -178,7 +187,8 @@ def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = No
 
 
 def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None = None,
-               payload_mass: float | None = None, payload_inertia: float | None = None) -> ModalData:
+               payload_mass: float | None = None, payload_inertia: float | None = None,
+               foreshortening: bool = False) -> ModalData:
     """Mode shapes and modal integrals of one link.
 
     Parameters
@@ -191,6 +201,8 @@ def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None
         The payload at the tip (kg, kg m^2 about the tip): the hub-exact shapes of the last link
         of an arm of one link are those of the hub-link-payload problem. Clamped-free shapes do not
         depend on it.
+    foreshortening : bool
+        Also compute the integrals of the exact foreshortened kinetic energy (``fv``, ``ff``).
 
     Returns
     -------
@@ -259,7 +271,54 @@ def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None
             fs=_chop(weighted(lambda x: 1)),
             g_cent=_chop(weighted(lambda x: rho_a * (L**2 - x**2) / 2)),
             tg=_chop(weighted(lambda x: rho_a * (L - x))),
+            **(_foreshortening_integrals(coeffs, betas, L, rho_a, nodes, phi) if foreshortening else {}),
         )
+
+
+#: Gauss-Legendre degree of the panels of P_jk(s) = int_0^s phi_j' phi_k': 3 * 2**2 = 12 nodes on each
+#: gap between consecutive nodes of the outer rule (beta h <= 0.3 for every mode up to 12: error far
+#: below 1e-40 relative)
+PANEL_DEGREE = 3
+
+
+def _foreshortening_integrals(coeffs, betas, L, rho_a, nodes, phi) -> dict:
+    """``fv`` and ``ff`` of :class:`ModalData` (mp numbers in; call inside workdps).
+
+    P_jk(s) = int_0^s phi_j' phi_k' dxi at every outer node s_n, accumulated panel by panel over
+    [s_{n-1}, s_n] (s_0 = 0) with a Gauss-Legendre rule of :data:`PANEL_DEGREE`; then the outer
+    rule integrates P_jk phi_l and P_jk P_lm over [0, L].
+    """
+    n = len(coeffs)
+    pairs = [(j, k) for j in range(n) for k in range(j, n)]
+    panel = gl_nodes(PANEL_DEGREE)
+    acc = {jk: mpmath.mpf(0) for jk in pairs}
+    P = {jk: [mpmath.mpf(0)] * len(nodes) for jk in pairs}
+    left = mpmath.mpf(0)
+    for i_node in sorted(range(len(nodes)), key=lambda i: nodes[i][0]):   # left to right
+        x = nodes[i_node][0]
+        half = (x - left) / 2
+        for t, w in panel:
+            y = left + (t + 1) * half
+            d1 = [shape_mp(coeffs[i], betas[i], L, y, 1) for i in range(n)]
+            for j, k in pairs:
+                acc[(j, k)] += w * half * d1[j] * d1[k]
+        for jk in pairs:
+            P[jk][i_node] = acc[jk]
+        left = x
+    ws = [w for _, w in nodes]
+    fv = {(j, k, m): rho_a * mpmath.fsum(w * a * b for w, a, b in zip(ws, P[(j, k)], phi[m]))
+          for j, k in pairs for m in range(n)}
+    ff = {jk + lm: rho_a * mpmath.fsum(w * a * b for w, a, b in zip(ws, P[jk], P[lm]))
+          for a_, jk in enumerate(pairs) for lm in pairs[a_:]}
+    return {"fv": _chop_dict(fv), "ff": _chop_dict(ff)}
+
+
+def _chop_dict(values: dict) -> dict:
+    """:func:`_chop` for a dict of mp numbers (zero below 1e-30 of the largest)."""
+    if not values:
+        return {}
+    big = max(abs(v) for v in values.values())
+    return {k: 0.0 if abs(v) < big * mpmath.mpf(10) ** -30 else float(v) for k, v in values.items()}
 
 
 def _chop(matrix) -> tuple[tuple[float, ...], ...]:

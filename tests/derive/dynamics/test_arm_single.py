@@ -19,6 +19,7 @@ import lagrange_route as lagrange
 import numpy as np
 import pytest
 import sympy as sp
+import truncation
 from bounds import solve_agreement
 
 from flmgen.derive.description.build import constant_values as arm_constant_values
@@ -104,9 +105,28 @@ def routes(c):
               "gamma": arm.gravity_gamma if grav else sp.zeros(N_MODES + 1, N_MODES + 1),
               "emat": arm.equilibrium_matrix, "evec": arm.equilibrium_vector, "torque": arm.equilibrium_torque,
               "F": arm.F, "K": arm.K, "M_rest": arm.M_rest, "C": arm.C, "h": arm.h}
+    if fore:
+        new_ex = second_order_expressions(new_ex, s)
+        md = modal_data(spec.links[0], "clamped-free", foreshortening=True)
     values = arm_constant_values(spec, [md])  # the pipeline's binding (derive/description/build.py)
     new = Route(s.x, s.qdd, s.q_eq, s.constants, {k: values[k] for k in s.constants}, new_ex)
     return old, new, arm
+
+
+def second_order_expressions(ex: dict, syms) -> dict:
+    """With foreshortening the arm route's kinetic energy is exact, the Lagrangian route's the second-order
+    truncation of it: cut the arm route's inertial expressions to what the truncation keeps (module
+    ``truncation``) -- then they agree with the Lagrangian route identically, as polynomials in the elastic
+    coordinates, so the comparison stays at RTOL. The potential, the kinematics and the gravity parts are
+    exact in both routes and stay whole."""
+    elastic = truncation.elastic_symbols(syms)
+    wq, wx = truncation.weights(len(syms.q)), truncation.weights(len(syms.q), states=True)
+    out = dict(ex)
+    for name, cols in (("M", wq), ("C", wq), ("mass_derivative_qdd", wq), ("christoffel", wx), ("paper", wx),
+                       ("jacobian_rhs", wx), ("r", [0]), ("h", [0]), ("energy", [0])):
+        rows = [0] if name == "energy" else wq
+        out[name] = truncation.second_order(sp.Matrix(ex[name]), elastic, rows, cols)
+    return out
 
 
 def _states(count: int, seed: int) -> np.ndarray:
@@ -133,6 +153,7 @@ def _interleave(qd, qdd):
 
 @pytest.mark.parametrize("c", COMBOS, ids=combo_id)
 def test_arm_route_agrees_with_the_lagrangian_route(c):
+    """With foreshortening: the arm route's second-order part (:func:`second_order_expressions`)."""
     old, new, arm = routes(c)
     X = _states(12, seed=11)
     U = np.random.default_rng(12).normal(size=12)
