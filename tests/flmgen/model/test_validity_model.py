@@ -1,13 +1,15 @@
 """The model side of "the state leaves the model's validity region": every factorisation of M(q) is checked.
 
-The model: Table 1 with a payload (0.1 kg, 1e-4 kg m^2) and foreshortening, whose M(q) is positive
-definite only for small deflections (at rest its smallest eigenvalue is 6e-4 of its largest; at
-delta2 = 0.025 m it is -1.1e-3 of it). Every check of positive definiteness here is independent of
-the code under test: numpy.linalg.eigvalsh of the model's M(q) (M itself is not what is tested,
-its factorisation is). Before: NumPy ``f`` returned numbers from an indefinite M, C ``NAME_f`` was
-void and wrote NaN, the embedded step returned a status with a garbage u, the compiled loop reported
-"diverged ... raise the control rate", the FMU returned fmi2OK; the generated C failed -Wshadow and an
-FMU doStep at a wrong communication point was accepted.
+The model: Table 1 with a payload (0.1 kg, 1e-4 kg m^2) and foreshortening. Its M(q) is a Gram matrix,
+positive definite at every finite state where it can be evaluated (README); it leaves the region only
+where it cannot be: at a deflection whose fourth power overflows (rho A int u_f^2 in M_theta_theta),
+M(q) has an infinite entry. Those states, and hand-made matrices at the tolerance's threshold, exercise
+the checks. Every check of positive definiteness here is independent of the code under test:
+numpy.linalg.eigvalsh of the model's M(q) (M itself is not what is tested, its factorisation is).
+Before: NumPy ``f`` returned numbers from an indefinite M, C ``NAME_f`` was void and wrote NaN, the
+embedded step returned a status with a garbage u, the compiled loop reported "diverged ... raise the
+control rate", the FMU returned fmi2OK; the generated C failed -Wshadow and an FMU doStep at a wrong
+communication point was accepted.
 """
 
 from __future__ import annotations
@@ -64,17 +66,21 @@ def _smallest_eigenvalue_ratio(module, x):
 
 @pytest.fixture(scope="module")
 def states(module):
-    """(good, bad): a state where M(q) is clearly positive definite and one where it is clearly indefinite,
-    found by evaluating M at growing deflections (eigenvalue ratio > 1e-4 resp. < -1e-3)."""
+    """(good, bad): a state where M(q) is clearly positive definite and one where it is not finite
+    (delta2^4 overflows in M_theta_theta; every position finite)."""
     good = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02])
-    bad = None
-    for d in np.linspace(0.0, 0.1, 101):
-        x = np.array([0.2, 0.4, 0.0, 0.1, d, -0.3])
-        if _smallest_eigenvalue_ratio(module, x) < -1e-3:
-            bad = x
-            break
-    assert bad is not None and _smallest_eigenvalue_ratio(module, good) > 1e-4
+    bad = np.array([0.2, 0.4, 0.0, 0.1, 1e80, -0.3])
+    assert _smallest_eigenvalue_ratio(module, good) > 1e-4
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert not np.all(np.isfinite(module.mass_matrix(bad[0::2])))
     return good, bad
+
+
+@pytest.fixture(autouse=True)
+def _quiet_overflow():
+    """The overflowing states overflow in NumPy by design (no warning is what is tested)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        yield
 
 
 def _lib(folder):
@@ -140,7 +146,7 @@ def test_a_non_finite_state_is_not_tested(module, states):
 
 
 def test_inside_flmgen_the_error_is_flmgens(folder, module, states):
-    _, bad = states
+    good, bad = states
     for backend in ("numpy", "c"):
         model = load_model(folder, backend=backend)
         with pytest.raises(ModelValidityError) as err:
@@ -148,7 +154,7 @@ def test_inside_flmgen_the_error_is_flmgens(folder, module, states):
         assert np.array_equal(err.value.state, bad)
         assert str(err.value).startswith("the mass matrix M(q) is not positive definite at theta=0.2, ")
         with pytest.raises(ModelValidityError) as err:
-            model.sdc(np.stack([bad * 0.01, bad], axis=1))
+            model.sdc(np.stack([good, bad], axis=1))
         assert "(column 1 of the batch)" in str(err.value)
     cls = load_model(folder).module.ModelValidityError  # flmgen's subclass of the module's own class
     assert issubclass(cls, ModelValidityError)
@@ -157,51 +163,61 @@ def test_inside_flmgen_the_error_is_flmgens(folder, module, states):
 
 
 def test_numpy_and_c_agree_with_the_eigenvalues(folder, module):
-    """At random states both backends raise where M(q) is clearly indefinite and pass where it is clearly
-    positive definite (diagonally scaled condition number below 1e9, ten times inside the tolerance)."""
+    """At random states with tip deflections up to the link's length M(q) is clearly positive definite
+    (eigvalsh: diagonally scaled condition number below 1e9, ten times inside the tolerance) and both
+    backends pass; at random overflowing deflections both raise."""
     cmodel = load_model(folder, backend="c")
     nmodel = load_model(folder)
     rng = np.random.default_rng(5)
-    seen = {True: 0, False: 0}
-    for _ in range(120):
-        x = rng.uniform(-1.0, 1.0, 6) * np.array([3.0, 5.0, 0.06, 1.0, 0.04, 1.0])
+    tip = 2.0   # phi_k(L) of the clamped-free shapes: |delta_k| <= 0.45 m gives |v(L)| <= 0.9 m
+    for _ in range(60):
+        x = rng.uniform(-1.0, 1.0, 6) * np.array([3.0, 5.0, 0.9 / (2 * tip), 1.0, 0.9 / (2 * tip), 1.0])
         M = module.mass_matrix(x[0::2])
         d = 1.0 / np.sqrt(np.diag(M))
         ev = np.linalg.eigvalsh(M * np.outer(d, d))
-        if ev[0] < -1e-6:
-            bad = True
-        elif ev[0] > 0 and ev[-1] / ev[0] < 1e9:
-            bad = False
-        else:
-            continue
-        seen[bad] += 1
+        assert ev[0] > 0 and ev[-1] / ev[0] < 1e9
         for model in (nmodel, cmodel):
-            if bad:
-                with pytest.raises(ModelValidityError):
-                    model.f(x, 0.3)
-            else:
-                assert np.all(np.isfinite(model.f(x, 0.3)))
-    assert seen[True] > 10 and seen[False] > 10
+            assert np.all(np.isfinite(model.f(x, 0.3)))
+    for _ in range(20):
+        x = rng.uniform(-1.0, 1.0, 6)
+        x[2 + 2 * rng.integers(2)] = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(78, 150)
+        assert not np.all(np.isfinite(module.mass_matrix(x[0::2])))
+        for model in (nmodel, cmodel):
+            with pytest.raises(ModelValidityError):
+                model.f(x, 0.3)
 
 
-def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states):
-    """Bisect between a valid and an indefinite state to the NumPy verdict's boundary: there M(q) is still
-    positive definite (eigvalsh), rejected by the relative tolerance alone, and the C model draws the
-    boundary between the very same two states (a different tolerance in either would not)."""
-    good, bad = states
-    lib = _lib(folder)
-    out = np.empty(6)
+def _pivot_lib(folder, work):
+    """The generated C file's own pivot kernel (static) behind an exported wrapper: a harness in *work*
+    includes the file."""
+    name = folder.name
+    harness = work / f"{name}_pivot_harness.c"
+    harness.write_text(f'#include "{name}.c"\n'
+                       f"int {name}_pivot_test(int n, const double *A)\n"
+                       f"{{ double L[{6 * 6}]; return {name}_chol_pivot(n, A, L, {name.upper()}_MASS_PIVOT_RTOL); }}\n")
+    lib = ctypes.CDLL(str(build_shared([harness], f"{name}_pivot", include_dirs=[folder])))
+    getattr(lib, f"{name}_pivot_test").restype = ctypes.c_int
+    return getattr(lib, f"{name}_pivot_test")
+
+
+def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states, tmp_path):
+    """Hand-made matrices from M(q) at a valid state towards an indefinite one, M(s) = M - 1.5 s lambda_min v
+    v^T ((lambda_min, v) the smallest eigenpair): bisect to the NumPy verdict's boundary; there M(s) is
+    still positive definite (eigvalsh), rejected by the relative tolerance alone, and the model's C kernel
+    draws the boundary between the very same two matrices (a different tolerance in either would not)."""
+    good, _ = states
+    pivot_test = _pivot_lib(folder, tmp_path)
+    M0 = module.mass_matrix(good[0::2])
+    ev, vec = np.linalg.eigh(M0)
+    v = vec[:, 0]
 
     def at(s):
-        return good + s * (bad - good)
+        return M0 - 1.5 * s * ev[0] * np.outer(v, v)
 
     def numpy_ok(s):
-        try:
-            module.f(at(s), 0.0)
-            return True
-        except module.ModelValidityError:
-            return False
+        return module._first_bad_pivot(at(s)) is None
 
+    assert numpy_ok(0.0) and not numpy_ok(1.0) and np.linalg.eigvalsh(at(1.0))[0] < 0
     lo, hi = 0.0, 1.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
@@ -209,9 +225,10 @@ def test_numpy_and_c_share_the_tolerance_at_the_threshold(folder, module, states
             break
         lo, hi = (mid, hi) if numpy_ok(mid) else (lo, mid)
     assert numpy_ok(lo) and not numpy_ok(hi)
-    assert np.linalg.eigvalsh(module.mass_matrix(at(hi)[0::2]))[0] > 0      # rejected while still PD
-    assert lib.plf_f(_p(at(lo)), _p(np.array([0.0])), _p(out)) == MODEL_OK
-    assert lib.plf_f(_p(at(hi)), _p(np.array([0.0])), _p(out)) == MASS_NOT_PD
+    assert np.linalg.eigvalsh(at(hi))[0] > 0                      # rejected while still PD
+    n = M0.shape[0]
+    assert pivot_test(n, _p(np.ascontiguousarray(at(lo)))) < 0     # C: every pivot passes
+    assert pivot_test(n, _p(np.ascontiguousarray(at(hi)))) >= 0    # C: rejected too
 
 
 # --- C ------------------------------------------------------------------------------------
@@ -298,35 +315,26 @@ def test_a_filter_rk4_stage_outside_the_region_is_mass_not_pd(folder, module, st
 
 
 # --- the compiled closed loop ---------------------------------------------------------------
-def test_the_compiled_loop_stops_with_the_time_the_state_and_the_rows_so_far(folder, module):
+def test_the_3_rad_step_stays_inside_the_region(folder, module):
+    """The step that took the truncated model out of its region (M(q) indefinite at tip deflections of a
+    few cm) now runs through: every recorded state has a positive definite M(q), at tip deflections far
+    beyond those (the large-deflection regime, above 10 % of the length)."""
     model = load_model(folder, backend="c")
     x_ref = np.array([3.0, 0, 0, 0, 0, 0])
-    with pytest.raises(ModelValidityError) as err:
-        run_sampled_fast(model, SDRERegulator(model), x_ref, 1.5)
-    exc = err.value
-    assert str(exc).startswith(f"the state left the model's validity region at t = {exc.t:.6g} s (the mass "
-                               "matrix M(q) is not positive definite at ")
-    assert 0.0 < exc.t < 1.5 and exc.state.shape == (6,)
-    assert _smallest_eigenvalue_ratio(module, exc.state) < 0                # indeed outside
-    part = exc.partial
-    assert isinstance(part, Run) and part.loop == "sampled-c" and part.case == "sdre"
-    k = len(part.t)
-    assert k >= 2 and part.x.shape == (k, 6) and part.u.shape == (k, 1)
-    assert np.allclose(np.diff(part.t), 1.0 / 500.0) and part.t[-1] <= exc.t < part.t[-1] + 2.0 / 500.0
-    assert np.array_equal(part.x_ref, x_ref) and part.stats["stopped_at_s"] == exc.t
-    assert exc.kind == "left_validity"
+    run = run_sampled_fast(model, SDRERegulator(model), x_ref, 1.5)
+    assert run.loop == "sampled-c" and len(run.t) == 751 and np.all(np.isfinite(run.x))
+    ev = np.linalg.eigvalsh(np.moveaxis(np.asarray(module.mass_matrix(run.x[:, 0::2].T)), -1, 0))
+    assert np.all(ev[:, 0] > 1e-4 * ev[:, -1])
+    assert np.abs(model.tip_deflection(run.x.T)).max() > 0.09
 
 
-def test_a_filter_run_stops_the_same_way(folder):
+def test_a_filter_run_completes_the_same_way(folder):
     from flmgen.control.kalman import SDREKalmanFilter
 
     model = load_model(folder, backend="c")
-    with pytest.raises(ModelValidityError) as err:
-        run_sampled_fast(model, SDRERegulator(model), np.array([3.0, 0, 0, 0, 0, 0]), 1.5,
-                         estimator=SDREKalmanFilter(model, "kf-full"), case="kf-full")
-    part = err.value.partial
-    assert str(err.value).startswith("the state left the model's validity region at t = ")
-    assert part.xhat.shape == part.x.shape and part.y.shape == (len(part.t), 3)
+    run = run_sampled_fast(model, SDRERegulator(model), np.array([3.0, 0, 0, 0, 0, 0]), 1.5,
+                           estimator=SDREKalmanFilter(model, "kf-full"), case="kf-full")
+    assert run.xhat.shape == run.x.shape and run.y.shape == (len(run.t), 3) and len(run.t) == 751
 
 
 def test_other_stops_carry_the_rows_so_far_too():
@@ -369,26 +377,24 @@ def test_the_fmu_returns_fmi2error_outside_the_region(fmus, module, states, kind
                in m and f"delta2={bad[4]:.9g}" in m for m in messages), messages
 
 
-def test_the_closed_loop_fmu_stops_with_fmi2error(fmus, fmu_messages):
+def test_the_closed_loop_fmu_runs_the_3_rad_step(fmus, fmu_messages):
     from fmpy import simulate_fmu
 
     messages, logger = fmu_messages
-    with pytest.raises(Exception, match="fmi2DoStep"):
-        simulate_fmu(str(fmus[1]), stop_time=1.5, output_interval=1e-3, start_values={"theta_ref": 3.0},
-                     logger=logger)
-    assert any("fmi2DoStep" in m and "the state left the model's validity region at t = " in m
-               for m in messages), messages
+    res = simulate_fmu(str(fmus[1]), stop_time=1.5, output_interval=1e-3, start_values={"theta_ref": 3.0},
+                       logger=logger)
+    assert res["time"][-1] == pytest.approx(1.5) and np.all(np.isfinite(res["theta"]))
+    assert not any("validity region" in m for m in messages), messages
 
 
 # --- the parametric loop (flmgen sweep) -----------------------------------------------------
-def test_the_parametric_loop_reports_left_validity(derived):
+def test_the_parametric_loop_runs_the_3_rad_step(derived):
     from flmgen.sim.parametric_loop import STATUSES, load
     from flmgen.sweep.table import STATUSES as TABLE_STATUSES
 
     folder = derived("plfp", PAYLOAD, parametric=True)
     res = load(folder).run({}, case="sdre", duration=1.5, reference=3.0, keep_trajectory=True)
-    assert res["status"] == "left_validity" and "left_validity" in STATUSES and "left_validity" in TABLE_STATUSES
-    assert res["message"].startswith("the state left the model's validity region at t = ")
-    assert 0.0 < res["stop"]["t"] < 1.5 and len(res["stop"]["state"]) == 6
+    assert "left_validity" in STATUSES and "left_validity" in TABLE_STATUSES
+    assert res["status"] == "ok", res.get("message")
     traj = res["trajectory"]
-    assert traj["x"].shape == (len(traj["t"]), 6) and traj["t"][-1] <= res["stop"]["t"]
+    assert traj["x"].shape == (len(traj["t"]), 6) and np.all(np.isfinite(traj["x"]))
