@@ -31,9 +31,10 @@ arm:
                       phi_j' phi_k' ds
   ``TG_{i}_{j}_{k}``  rho A int P_jk ds = rho A int (L - s) phi_j'        kg/m
                       phi_k' ds (gravity, or a link i >= 2)
-  ``FV_{i}_{j}_{k}_{l}``      rho A int P_jk phi_l ds (j <= k)            kg/m
-  ``FF_{i}_{j}_{k}_{l}_{m}``  rho A int P_jk P_lm ds (j <= k, l <= m,     kg/m^2
-                              (j, k) <= (l, m))
+  ``FV_{i}_{j}_{k}_   rho A int P_jk phi_l ds (j <= k; the name ends      kg/m
+  {l}``               in the index l of phi)
+  ``FF_{i}_{j}_{k}_   rho A int P_jk P_lm ds (j <= k, l <= m,             kg/m^2
+  {l}_{m}``           (j, k) <= (l, m))
   ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
   ``GRAV``            gravitational acceleration                          m/s^2
   ==================  ==================================================  ========
