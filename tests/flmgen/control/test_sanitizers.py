@@ -196,9 +196,10 @@ def _model_rec(op, x, v=0.2):
 
 
 def test_states_where_the_mass_matrix_is_not_positive_definite(harness, request):
-    """At a deflection whose square overflows (every model), and for the vertical model (payload,
-    foreshortening) at a moderate one where numpy.linalg.eigvalsh finds M(q) indefinite: NAME_f and
-    NAME_sdc return MODEL_MASS_NOT_PD with zero outputs, the steps MASS_NOT_PD with u = 0 and finite outputs."""
+    """At a deflection whose square overflows (every model; M(q) is positive definite at every finite
+    moderate state, by construction, which the vertical model with payload and foreshortening checks on
+    deflections up to 0.2 m): NAME_f and NAME_sdc return MODEL_MASS_NOT_PD with zero outputs, the steps
+    MASS_NOT_PD with u = 0 and finite outputs."""
     from conftest import import_generated
 
     name = request.node.callspec.params["harness"]
@@ -206,13 +207,9 @@ def test_states_where_the_mass_matrix_is_not_positive_definite(harness, request)
     bad = [np.array([0.3, 0.5, 1e200, 0.01, -0.001, 0.02])]
     if name == "vertical":
         module = import_generated(FOLDERS[name])
-        for d in np.linspace(0.0, 0.2, 201):
-            x = np.array([0.2, 0.4, 0.0, 0.1, d, -0.3])
-            ev = np.linalg.eigvalsh(module.mass_matrix(x[0::2]))
-            if ev[0] < -1e-3 * ev[-1]:
-                bad.append(x)
-                break
-        assert len(bad) == 2
+        q = np.array([[0.2, 0.0, d] for d in np.linspace(0.0, 0.2, 201)]).T
+        ev = np.linalg.eigvalsh(np.moveaxis(np.asarray(module.mass_matrix(q)), -1, 0))
+        assert np.all(ev[:, 0] > 0.0)
     records = [_model_rec(6, good), "8 0", _model_rec(7, good, 1.0), "8 0"]
     for x in bad:
         records += [_model_rec(6, x), f"8 {MODEL_MASS_NOT_PD}", _model_rec(7, x, 1.0), f"8 {MODEL_MASS_NOT_PD}",

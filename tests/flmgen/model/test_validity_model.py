@@ -6,10 +6,9 @@ where it cannot be: at a deflection whose fourth power overflows (rho A int u_f^
 M(q) has an infinite entry. Those states, and hand-made matrices at the tolerance's threshold, exercise
 the checks. Every check of positive definiteness here is independent of the code under test:
 numpy.linalg.eigvalsh of the model's M(q) (M itself is not what is tested, its factorisation is).
-Before: NumPy ``f`` returned numbers from an indefinite M, C ``NAME_f`` was void and wrote NaN, the
-embedded step returned a status with a garbage u, the compiled loop reported "diverged ... raise the
-control rate", the FMU returned fmi2OK; the generated C failed -Wshadow and an FMU doStep at a wrong
-communication point was accepted.
+What must hold: NumPy ``f`` raises ModelValidityError naming the state, C ``NAME_f`` returns
+MODEL_MASS_NOT_PD with zero outputs, the embedded step its own status with the safe u, the FMU
+fmi2Error; the generated C compiles with -Wshadow. The loops' stops are tests/flmgen/sim/test_validity_stops.py.
 """
 
 from __future__ import annotations
