@@ -14,10 +14,12 @@ time is the steadier figure). Aim: 2x2 within 15 s, 3x2 within 60 s.
 One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
 times are noisy there and ratios swing between runs) printed:
 
-* N = 1: 1.31 s, N = 2: 1.41 s, N = 4: 2.01 s, N = 8: 3.82 s (median of 3, wall including
-  interpreter start); with payload, Kelvin-Voigt damping, gravity and foreshortening all on:
-  N = 2: 2.44 s, N = 8: 19.5 s;
-* two links x 2 modes 5.08 s, three links x 2 modes 43.8 s (derive + emit, median).
+* N = 2: 1.42 s, N = 8: 2.29 s plain (median of 3, wall including interpreter start); with payload,
+  Kelvin-Voigt damping, gravity and foreshortening all on: N = 2: 2.37 s, N = 4: 8.50 s,
+  N = 8: 138 s (the exact foreshortened kinetic energy: its quartic terms in the modal coordinates
+  dominate the symbolic stage and the common-subexpression pass; with the second-order truncation it
+  was 5.9 s);
+* two links x 2 modes 5.46 s (derive + emit, median).
 """
 
 from __future__ import annotations
