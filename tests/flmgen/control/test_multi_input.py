@@ -12,10 +12,10 @@ fast loop) -- and the compiled NU = 2 loop must agree with the Python loop.
 from __future__ import annotations
 
 import ctypes
-import subprocess
 
 import numpy as np
 import pytest
+import step_harness
 from conftest import GENERATED
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -327,8 +327,6 @@ def test_the_retry_hook_is_offered_the_two_input_problem(emb, pair):
 
 
 # --- the NU = 2 step under the sanitizers, and a property test ------------------------------
-SAN = ("-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-       "-fno-sanitize-recover=all")
 SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, 1.7976931348623157e308, np.nan, np.inf, -np.inf, 5e-324)
 
 
@@ -336,31 +334,10 @@ SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, 1.7976931348623157e308, np.nan, np.inf
 def harness(request, pair_folder, tmp_path_factory):
     """The step harness on the pair's step and on the derived two-link chain's (generated/arm2: also 12
     states, 2 torques, the same layout), under ASan + UBSan."""
-    from conftest import C_WARNINGS as WARN
-    from conftest import GENERATED
-    from conftest import TESTS as HERE
-
-    from flmgen.errors import CompilerError
-    from flmgen.model.cbuild import build_executable
-
     tmp = tmp_path_factory.mktemp("san_pair")
-    probe = tmp / "probe.c"
-    probe.write_text("int main(void) { return 0; }\n")
-    try:
-        exe = build_executable([probe], "san_probe", flags=SAN, directory=tmp)
-        subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
-    except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
-        pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
     name = request.param
     folder = pair_folder if name == "pair" else GENERATED / name
-    flags = (*SAN, *WARN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
-             f'-DH_MODEL_H="{name}.h"')
-    return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
-                            f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
-
-
-def _f(v) -> str:
-    return repr(float(v))
+    return step_harness.build(folder, name, tmp)
 
 
 X0 = np.array([0.3, 0.5, -0.2, 0.1, 0.002, 0.01, -0.001, 0.02, 0.001, -0.01, 0.0005, 0.01])
@@ -370,7 +347,7 @@ GAIN = tuple(100.0 if i in (4, 6, 8, 10) else 10.0 for i in range(12))  # Sectio
 def sdre_rec(op=0, r=(2.0, 2.0), alpha=1.0, woe=1, fallback=0, q0=(1.0,) * 12, q2=GAIN, x=X0, x_ref=None):
     x_ref = _x_ref(*REFS) if x_ref is None else x_ref
     vals = [*r, alpha, woe, fallback, 1e-8, 1e-6, 1e-4, *q0, *q2, *x, *x_ref]
-    return " ".join([str(op)] + [_f(v) for v in vals])
+    return " ".join([str(op)] + [step_harness.fmt(v) for v in vals])
 
 
 def kf_rec(op=3, p=2, u=(0.2, -0.1), xhat=X0, y=None, dt=1e-4, noi=1):
@@ -382,19 +359,7 @@ def kf_rec(op=3, p=2, u=(0.2, -0.1), xhat=X0, y=None, dt=1e-4, noi=1):
     v[: pp * pp] = np.diag(np.linspace(0.1, 1.5, pp)).ravel()
     y = X0[[0, 2, 4, 6, 8, 10, 1, 3, 5, 7, 9, 11]] if y is None else y
     vals = [p, 1.0, noi, 0.5, 0, 1e-8, 1e-6, 1e-4, *h.ravel(), *v, *(0.5 * np.eye(12)).ravel(), *xhat, *u, *y, dt]
-    return " ".join([str(op)] + [_f(v) for v in vals])
-
-
-def _run(exe, records):
-    import os
-
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
-               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-    proc = subprocess.run([str(exe)], input="\n".join(records) + "\n", capture_output=True, text=True,
-                          timeout=300, env=env)
-    assert proc.returncode == 0, f"harness failed (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr[-4000:]}"
-    assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr[-4000:]
-    return proc.stdout
+    return " ".join([str(op)] + [step_harness.fmt(v) for v in vals])
 
 
 def test_two_input_step_sweep_under_the_sanitizers(harness):
@@ -413,7 +378,7 @@ def test_two_input_step_sweep_under_the_sanitizers(harness):
             recs += [kf_rec(op, u=(v, 0.0)), kf_rec(op, u=(0.0, v)), kf_rec(op, dt=v)]
     for p in (0, -1, 13, 100):
         recs.append(kf_rec(3, p=p))
-    out = _run(harness, recs)
+    out = step_harness.run(harness, recs)
     assert out.strip() == f"ok {sum(1 for r in recs if r != '5')}"
 
 
@@ -444,7 +409,7 @@ def records(draw):
                                                                  HealthCheck.too_slow])
 @given(recs=records())
 def test_two_input_step_random_calls_under_the_sanitizers(harness, recs):
-    assert _run(harness, recs).startswith("ok ")
+    assert step_harness.run(harness, recs).startswith("ok ")
 
 
 def test_the_two_input_step_compiles_cleanly_with_warnings_as_errors(pair_folder, tmp_path):

@@ -13,26 +13,16 @@ a message, only where the compiler cannot build with the sanitizers.
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import C_WARNINGS, GENERATED, TESTS
+import step_harness
+from conftest import GENERATED
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flmgen.errors import CompilerError
-from flmgen.model.cbuild import build_executable
-
-HERE = TESTS
 NS = 6
-SAN = ("-std=c99", "-O1", "-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-       "-fno-sanitize-recover=all")
-#: the warnings the generated C (and the harness) must compile without
-WARN = C_WARNINGS
 DBL_MAX = sys.float_info.max
 SPECIALS = (0.0, 0.1, -1.0, 1e100, 1e200, DBL_MAX, -DBL_MAX, np.nan, np.inf, -np.inf, 5e-324,
             sys.float_info.min / 2, 1e-300)
@@ -70,38 +60,14 @@ def harness(request, tmp_path_factory, derived):
     else:
         folder = GENERATED / name
     FOLDERS[name] = folder
-    probe = tmp / "probe.c"
-    probe.write_text("int main(void) { return 0; }\n")
-    try:
-        exe = build_executable([probe], "san_probe", flags=SAN, directory=tmp)
-        subprocess.run([str(exe)], check=True, capture_output=True, timeout=60)
-    except (CompilerError, subprocess.CalledProcessError, OSError) as exc:
-        pytest.skip(f"the C compiler cannot build/run with -fsanitize=address,undefined: {exc}")
-    flags = (*SAN, *WARN, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}", f'-DH_SDRE_H="{name}_sdre.h"',
-             f'-DH_MODEL_H="{name}.h"')
-    return build_executable([HERE / "csrc" / "step_harness.c", folder / f"{name}.c", folder / f"{name}_sdre.c"],
-                            f"{name}_step_harness", flags=flags, include_dirs=[folder], directory=tmp)
-
-
-def _run(exe: Path, records: list[str]) -> str:
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
-               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-    proc = subprocess.run([str(exe)], input="\n".join(records) + "\n", capture_output=True, text=True,
-                          timeout=300, env=env)
-    assert proc.returncode == 0, f"harness failed (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr[-4000:]}"
-    assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr[-4000:]
-    return proc.stdout
-
-
-def _f(v) -> str:
-    return repr(float(v))
+    return step_harness.build(folder, name, tmp)
 
 
 def sdre_rec(op=0, r=2.0, alpha=1.0, woe=1, fallback=0, eps=EPS, q0=(1.0,) * NS, q2=GAIN, x=None, x_ref=None):
     x = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02]) if x is None else x
     x_ref = np.array([1.57, 0, 0, 0, 0, 0]) if x_ref is None else x_ref
     vals = [r, alpha, woe, fallback, *eps, *q0, *q2, *x, *x_ref]
-    return " ".join([str(op)] + [_f(v) for v in vals])
+    return " ".join([str(op)] + [step_harness.fmt(v) for v in vals])
 
 
 def _h(p):
@@ -126,7 +92,7 @@ def kf_rec(op=3, p=3, alpha=1.0, noi=1, w=0.5, fallback=0, eps=EPS, H=None, V=No
     xhat = np.array([0.3, 0.5, 0.002, 0.01, -0.001, 0.02]) if xhat is None else xhat
     y = np.array([0.3, 0.002, -0.001, 0.5, 0.01, 0.02]) if y is None else y
     vals = [p, alpha, noi, w, fallback, *eps, *H, *V, *KWKt, *xhat, u, *y, dt]
-    return " ".join([str(op)] + [_f(v) for v in vals])
+    return " ".join([str(op)] + [step_harness.fmt(v) for v in vals])
 
 
 def _cases() -> list[str]:
@@ -187,12 +153,12 @@ def test_sweep_fresh_and_after_a_good_step(harness):
     for case in _cases():
         records += ["5", case]                                     # fresh workspaces
         records += ["5", sdre_rec(0), kf_rec(3), kf_rec(3, p=1), case]  # after good steps (p = 1 last)
-    out = _run(harness, records)
+    out = step_harness.run(harness, records)
     assert out.strip() == f"ok {sum(1 for r in records if r != '5')}"
 
 
 def _model_rec(op, x, v=0.2):
-    return " ".join([str(op)] + [_f(z) for z in (*x, v)])
+    return " ".join([str(op)] + [step_harness.fmt(z) for z in (*x, v)])
 
 
 def test_states_where_the_mass_matrix_is_not_positive_definite(harness, request):
@@ -217,7 +183,7 @@ def test_states_where_the_mass_matrix_is_not_positive_definite(harness, request)
         for op in (2, 3):
             records += [kf_rec(op, xhat=x), f"8 {STEP_MASS_NOT_PD}"]
         records += [sdre_rec(0), "8 0"]                                 # a valid state works after it
-    out = _run(harness, records)
+    out = step_harness.run(harness, records)
     assert out.strip() == f"ok {sum(1 for r in records if r != '5' and not r.startswith('8 '))}"
 
 
@@ -262,5 +228,5 @@ def records(draw):
                                                                  HealthCheck.too_slow])
 @given(recs=records())
 def test_random_configs_and_inputs(harness, recs):
-    out = _run(harness, recs)
+    out = step_harness.run(harness, recs)
     assert out.startswith("ok ")
