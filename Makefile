@@ -39,8 +39,10 @@ check-generated: $(STAMP)
 	@echo "generated/ is fresh"
 
 # the freshness of generated/ is one of the tests (tests/derive/emit/test_generated.py)
+# JOBS pytest worker processes (pytest-xdist; JOBS=0 runs in this process)
+JOBS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS)
 
 # The numerically sensitive tests (marker `numerics`) once per OpenBLAS kernel in KERNELS,
 # forced with OPENBLAS_CORETYPE instead of the one OpenBLAS picks for this CPU: each kernel
@@ -75,7 +77,7 @@ test-kernels: $(STAMP)
 	    echo "test-kernels: skipped $$k: OpenBLAS ignores OPENBLAS_CORETYPE (reports $$got; not a DYNAMIC_ARCH build?)"; \
 	    continue; fi; \
 	  echo "== numerics tests under the OpenBLAS kernel $$k (reported: $$got; this machine's default: $$default)"; \
-	  OPENBLAS_CORETYPE=$$k $(BIN)/python -m pytest -q -m numerics || exit 1; \
+	  OPENBLAS_CORETYPE=$$k $(BIN)/python -m pytest -q -n $(JOBS) -m numerics || exit 1; \
 	done
 
 lint: $(STAMP)
