@@ -28,7 +28,7 @@ from pathlib import Path
 from flmgen.derive.description.build import input_hash
 from flmgen.derive.description.schema import FORMAT_VERSION, content_hash
 from flmgen.derive.spec.arm import ArmSpec
-from flmgen.derive.spec.limits import ParameterWarning
+from flmgen.derive.spec.limits import SHAPE_FAMILIES, ParameterWarning
 from flmgen.derive.spec.parse import arm_from_dict
 from flmgen.derive.spec.support import supported
 from flmgen.errors import ParameterError
@@ -93,7 +93,7 @@ def read_inputs(path: str | Path, force: bool = False, notice: Callable[[str], N
     else:
         raise ParameterError(f"--from: {p} has format {fmt!r}, not a model description this flmgen reads "
                              f"(formats 1 and {FORMAT_VERSION})")
-    if not isinstance(inputs["name"], str) or inputs["family"] not in ("clamped-free", "hub-exact"):
+    if not isinstance(inputs["name"], str) or inputs["family"] not in SHAPE_FAMILIES:
         raise ParameterError(f"--from: {p}: 'name' must be a model name and 'mode_family' a mode family")
     try:
         supported(inputs["arm"], inputs["family"], inputs["parametric"])

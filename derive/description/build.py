@@ -25,6 +25,7 @@ import flmgen
 from flmgen.derive.description.schema import FORMAT_VERSION, SDC_PARAMETERISATIONS, expression_text, layout, state_units, with_content_hash
 from flmgen.derive.dynamics.arm import ArmEquations, derive_arm
 from flmgen.derive.dynamics.features import constant_names, coord_names, input_names, link_damping, output_names, state_names
+from flmgen.derive.modes.loads import outboard_loads
 from flmgen.derive.modes.shapes import ModalData, exact_frequencies_hz, modal_data
 from flmgen.derive.parametric import parametric_section
 from flmgen.derive.spec.arm import ArmSpec
@@ -62,10 +63,11 @@ def input_hash(arm: ArmSpec, family: str, parametric: bool, fingerprint: str) ->
 
 
 def link_modal_data(arm: ArmSpec, family: str) -> list[ModalData]:
-    """The modal data of every link (hub-exact shapes of one link see the payload; the integrals of the
-    foreshortened kinetic energy with foreshortening)."""
-    payload = {"payload_mass": arm.payload_mass, "payload_inertia": arm.payload_inertia} if arm.n_links == 1 else {}
-    return [modal_data(link, family, foreshortening=arm.foreshortening, **payload) for link in arm.links]
+    """The modal data of every link: the family of :meth:`ArmSpec.link_shapes`, hub-exact and clamped-loaded
+    shapes carrying the link's tip load (:func:`~flmgen.derive.modes.loads.outboard_loads`), with the
+    integrals of the foreshortened kinetic energy with foreshortening."""
+    return [modal_data(link, fam, foreshortening=arm.foreshortening, tip_load=load)
+            for link, fam, load in zip(arm.links, arm.link_shapes(family), outboard_loads(arm))]
 
 
 def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
@@ -163,7 +165,8 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     ----------
     arm : ArmSpec
         With every link's modes set (:meth:`ArmSpec.with_modes`).
-    family : {"clamped-free", "hub-exact"}
+    family : {"clamped-free", "hub-exact", "clamped-loaded"}
+        The derivation's family (``--shapes``); each link's own is :meth:`ArmSpec.link_shapes`.
     name : str
         Model name (module and C prefix), already validated.
     progress : callable, optional
@@ -210,6 +213,7 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "params_hash": arm.digest(),
         "features": features.as_dict(),
         "mode_family": family,
+        "link_shapes": list(arm.link_shapes(family)),
         "n_links": nl,
         "modes_per_link": list(modes),
         "n_modes": nm,

@@ -6,7 +6,8 @@ render only from it (:mod:`flmgen.derive.emit`). Its keys (:data:`SCHEMA`):
 ``format``, ``name``, ``generator`` {name, version, fingerprint}, ``input_hash`` (what the model was
 derived from: arm, mode family, parametric flag, generator), ``content_hash`` (SHA-256 of the
 canonical JSON of everything else), ``arm`` (:meth:`ArmSpec.as_dict`, modes resolved),
-``params_units``, ``params_hash``, ``features`` (:class:`ArmFeatures` as JSON), ``mode_family``,
+``params_units``, ``params_hash``, ``features`` (:class:`ArmFeatures` as JSON), ``mode_family``
+(the derivation's ``--shapes``), ``link_shapes`` (each link's family, :meth:`ArmSpec.link_shapes`),
 ``n_links``, ``modes_per_link``, ``n_modes``, ``n_coords``, ``n_states``, ``n_inputs``,
 ``state_names``, ``state_units``, ``coord_names``, ``input_names``, ``output_names``,
 ``joint_states``, ``link_mode_states``, ``link_modes`` (per link [{beta, coeffs}]), ``constants``
@@ -38,7 +39,8 @@ FORMAT_VERSION = 2
 #: key -> JSON type of every description
 SCHEMA: dict[str, type] = {
     "format": int, "name": str, "generator": dict, "input_hash": str, "content_hash": str, "arm": dict,
-    "params_units": dict, "params_hash": str, "features": dict, "mode_family": str, "n_links": int,
+    "params_units": dict, "params_hash": str, "features": dict, "mode_family": str, "link_shapes": list,
+    "n_links": int,
     "modes_per_link": list, "n_modes": int, "n_coords": int, "n_states": int, "n_inputs": int,
     "state_names": list, "state_units": dict, "coord_names": list, "input_names": list, "output_names": list,
     "joint_states": list, "link_mode_states": list, "link_modes": list, "constants": dict,
@@ -189,6 +191,8 @@ def validate_description(desc: object) -> str | None:
         return "features / params_hash do not match the arm"
     if desc["mode_family"] not in FAMILIES:
         return f"unknown mode family {desc['mode_family']!r}"
+    if desc["link_shapes"] != list(arm.link_shapes(desc["mode_family"])):
+        return "link_shapes disagree with the arm and mode_family"
     modes = features.modes
     nl, nm = len(modes), sum(modes)
     nq, ns = nl + nm, 2 * (nl + nm)

@@ -111,8 +111,8 @@ def _blocks(targets: dict, cse: CseBlocks, printer_of) -> dict:
 
 
 def _value_repr(value) -> str:
-    """A parameter value as Python source: floats as repr(float), tuples of floats, ints and booleans as repr."""
-    if isinstance(value, bool) or isinstance(value, int):
+    """A parameter value as Python source: floats as repr(float), tuples of floats, ints, booleans and strings as repr."""
+    if isinstance(value, (bool, int, str)):
         return repr(value)
     if isinstance(value, (list, tuple)):
         return "(" + "".join(f"{float(v)!r}, " for v in value) + ")"

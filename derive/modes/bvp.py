@@ -1,42 +1,47 @@
-"""Eigenfunctions of the linearised hub + beam + tip payload system (50-digit mpmath).
+"""Eigenfunctions of a beam carrying a rigid tip body, on a free hub or clamped (50-digit mpmath).
 
 The system: a rigid hub of inertia I_H turning freely (no stiffness) about its
 axis at s = 0, a uniform Euler-Bernoulli beam (rho A, EI, length L) clamped to
-it, and at the tip s = L a payload of mass m_p (a point mass) and rotary
-inertia J_p about the tip (it turns with the tip slope). With
-Y(s, t) = s theta(t) + v(s, t) the total small transverse displacement,
-Hamilton's principle for
+it, and at the tip s = L a rigid body (a payload, or everything a link carries
+outboard) of mass m_p, first moment S_p = int x dm about the tip (x along the
+beam beyond the tip) and rotary inertia J_p about the tip; it turns with the tip
+slope. With Y(s, t) = s theta(t) + v(s, t) the total small transverse
+displacement, Hamilton's principle for
 
-    T = 1/2 I_H Y_t'(0)^2 + 1/2 int rho A Y_t^2 ds + 1/2 m_p Y_t(L)^2 + 1/2 J_p Y_t'(L)^2,
+    T = 1/2 I_H Y_t'(0)^2 + 1/2 int rho A Y_t^2 ds
+        + 1/2 m_p Y_t(L)^2 + S_p Y_t(L) Y_t'(L) + 1/2 J_p Y_t'(L)^2,
     V = 1/2 int EI Y''^2 ds
 
 gives the field equation rho A Y_tt + EI Y'''' = 0 and the boundary conditions
 
     s = 0:  Y = 0,      I_H Y_tt'(0) = EI Y''(0)      (hub moment balance)
-    s = L:  EI Y''(L) = -J_p Y_tt'(L),  EI Y'''(L) = m_p Y_tt(L).
+    s = L:  EI Y''(L) = -(S_p Y_tt(L) + J_p Y_tt'(L)),  EI Y'''(L) = m_p Y_tt(L) + S_p Y_tt'(L).
 
 (Signs: the boundary terms of delta V are [EI Y'' dY']_0^L - [EI Y''' dY]_0^L;
-with m_p = J_p = 0 and I_H -> 0 the hub condition becomes Y''(0) = 0, a pin;
+with no tip body and I_H -> 0 the hub condition becomes Y''(0) = 0, a pin;
 with I_H -> infinity it becomes Y'(0) = 0, a clamp.)
 With Y = Y(s) cos(omega t), beta^4 = rho A omega^2 / EI, u = beta L and the
 dimensionless ratios
 
-    eta = I_H / (rho A L^3),  mu = m_p / (rho A L),  jay = J_p / (rho A L^3),
+    eta = I_H / (rho A L^3),  mu = m_p / (rho A L),  sigma = S_p / (rho A L^2),  jay = J_p / (rho A L^3),
 
 writing Y = A1 cosh(beta s) + A2 sinh(beta s) + A3 cos(beta s) + A4 sin(beta s),
 the conditions Y(0) = 0 (A3 = -A1) and the hub equation (A1 = -r (A2 + A4) / 2,
 r = eta u^3) leave the two tip rows; their determinant divided by cosh u is the
-frequency function
+frequency function (q = sigma u^2)
 
     G(u) = sin u - tanh u cos u + 2 mu u tanh u sin u + 2 jay u^3 cos u
-           + jay mu u^4 (tanh u cos u - sin u)
+           + jay mu u^4 (tanh u cos u - sin u) + q^2 (sin u - tanh u cos u) + 2 q (sin u + tanh u cos u)
            + r [sech u + cos u + mu u (tanh u cos u - sin u)
-                - jay u^3 (sin u + tanh u cos u) + jay mu u^4 (sech u - cos u)].
+                - jay u^3 (sin u + tanh u cos u) + jay mu u^4 (sech u - cos u)
+                + q^2 (cos u - sech u) - 2 q tanh u sin u].
 
-With mu = jay = 0 it is the hub-beam equation of :mod:`flmgen.derive.modes.shapes`;
-the bracket multiplying r alone (times cosh u) is the classical cantilever with
-tip mass and tip inertia, 1 + cos u cosh u + mu u (cos u sinh u - sin u cosh u)
-- jay u^3 (cosh u sin u + sinh u cos u) + jay mu u^4 (1 - cos u cosh u) = 0.
+With mu = sigma = jay = 0 it is the hub-beam equation of :mod:`flmgen.derive.modes.shapes`.
+The bracket multiplying r alone is the frequency function of the beam clamped at s = 0 with the
+tip body (:func:`clamped_equation`, the limit I_H -> infinity); times cosh u and with sigma = 0
+it is the classical cantilever with tip mass and tip inertia,
+1 + cos u cosh u + mu u (cos u sinh u - sin u cosh u) - jay u^3 (cosh u sin u + sinh u cos u)
++ jay mu u^4 (1 - cos u cosh u) = 0.
 
 The assumed modes are the elastic parts phi_i(s) = Y_i(s) - s Y_i'(0) in the
 stable form of :mod:`flmgen.derive.modes.form`
@@ -46,7 +51,8 @@ stable form of :mod:`flmgen.derive.modes.form`
 normalised to int_0^L phi^2 ds = L with phi(L) > 0. Since span{s, phi_1..phi_N}
 contains Y_1..Y_N, an N-mode model built on them reproduces the first N
 frequencies of the linearised hub-beam-payload system exactly. Note
-Y_i(s) = phi_i(s) - e s / L (Y_i'(0) = -e / L).
+Y_i(s) = phi_i(s) - e s / L (Y_i'(0) = -e / L). The clamped modes have Y'(0) = 0, so
+phi = Y and e = 0 (:func:`clamped_raw_coeffs`).
 """
 
 from __future__ import annotations
@@ -57,7 +63,8 @@ from flmgen.derive.modes.form import DPS, GL_DEGREE, ModeShape, gl_nodes, shape_
 from flmgen.derive.modes.roots import first_roots
 from flmgen.derive.spec.limits import MAX_LINK_MODES
 
-__all__ = ["payload_equation", "payload_raw_coeffs", "payload_roots", "hub_payload_shapes", "ratios"]
+__all__ = ["clamped_equation", "clamped_raw_coeffs", "clamped_roots", "hub_payload_shapes", "payload_equation",
+           "payload_raw_coeffs", "payload_roots", "ratios"]
 
 
 def _mpf(value, what: str):
@@ -77,57 +84,98 @@ def ratios(length, rho_a, hub_inertia, tip_mass, tip_inertia):
             _mpf(tip_inertia, "tip_inertia") / (ra * L**3))
 
 
-def payload_equation(eta, mu, jay):
+def payload_equation(eta, mu, jay, sigma=0):
     """The frequency function G(u) of the module docstring (an mp function of u = beta L).
 
     Parameters
     ----------
     eta, mu, jay : mp numbers or floats
         I_H / (rho A L^3), m_p / (rho A L), J_p / (rho A L^3) (dimensionless, >= 0).
+    sigma : mp number or float
+        S_p / (rho A L^2), the first moment of the tip body (dimensionless; 0 for a point payload).
 
     Returns
     -------
     callable
         u -> G(u); its positive roots are beta_i L of the flexible modes.
     """
-    eta, mu, jay = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay)
+    eta, mu, jay, sigma = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
 
     def g(u):
-        t, h = mpmath.tanh(u), mpmath.sech(u)
-        c, s = mpmath.cos(u), mpmath.sin(u)
         r = eta * u**3
-        u3, u4 = u**3, u**4
-        free = s - t * c + 2 * mu * u * t * s + 2 * jay * u3 * c + jay * mu * u4 * (t * c - s)
-        locked = h + c + mu * u * (t * c - s) - jay * u3 * (s + t * c) + jay * mu * u4 * (h - c)
+        free, locked = _brackets(u, mu, jay, sigma)
         return free + r * locked
     return g
 
 
-def _tip_rows(u, eta, mu, jay):
+def clamped_equation(mu, jay, sigma=0):
+    """The frequency function C(u) of the beam clamped at s = 0 and carrying the tip body (module docstring).
+
+    The bracket of :func:`payload_equation` that multiplies r (the limit I_H -> infinity).
+
+    Parameters
+    ----------
+    mu, jay, sigma : mp numbers or floats
+        m_p / (rho A L), J_p / (rho A L^3), S_p / (rho A L^2) (dimensionless).
+
+    Returns
+    -------
+    callable
+        u -> C(u); its positive roots are beta_i L.
+    """
+    mu, jay, sigma = mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
+
+    def g(u):
+        return _brackets(u, mu, jay, sigma)[1]
+    return g
+
+
+def _brackets(u, mu, jay, sigma):
+    """The free and the locked bracket of G(u) (module docstring) at u, mp numbers."""
+    t, h = mpmath.tanh(u), mpmath.sech(u)
+    c, s = mpmath.cos(u), mpmath.sin(u)
+    u3, u4 = u**3, u**4
+    free = s - t * c + 2 * mu * u * t * s + 2 * jay * u3 * c + jay * mu * u4 * (t * c - s)
+    locked = h + c + mu * u * (t * c - s) - jay * u3 * (s + t * c) + jay * mu * u4 * (h - c)
+    if sigma:
+        q = sigma * u**2
+        free += q * q * (s - t * c) + 2 * q * (s + t * c)
+        locked += q * q * (c - h) - 2 * q * t * s
+    return free, locked
+
+
+def _load_rows(u, mu, jay, sigma, y, y1, y2, y3):
+    """The moment and the force row at the tip, from Y, Y_z, Y_zz, Y_zzz at z = u (tuples of coefficients)."""
+    ju3, mk = jay * u**3, mu * u
+    row_m = [y2[k] - ju3 * y1[k] for k in range(len(y))]   # EI Y''(L) = w^2 (J_p Y'(L) + S_p Y(L))
+    row_f = [y3[k] + mk * y[k] for k in range(len(y))]     # EI Y'''(L) = -w^2 (m_p Y(L) + S_p Y'(L))
+    if sigma:
+        q = sigma * u**2
+        row_m = [row_m[k] - q * y[k] for k in range(len(y))]
+        row_f = [row_f[k] + q * y1[k] for k in range(len(y))]
+    return row_m, row_f
+
+
+def _tip_rows(u, eta, mu, jay, sigma=0):
     """The two tip-condition rows in (A2, A4), after Y(0) = 0 and the hub equation."""
     C, S, c, s = mpmath.cosh(u), mpmath.sinh(u), mpmath.cos(u), mpmath.sin(u)
-    r, ju3, mk = eta * u**3, jay * u**3, mu * u
+    r = eta * u**3
     # Y, Y_z, Y_zz, Y_zzz at z = u as (coefficient of A1, of A2, of A4)
-    y = (C - c, S, s)
-    y1 = (S + s, C, c)
-    y2 = (C + c, S, -s)
-    y3 = (S - s, C, -c)
-    row_m = [y2[k] - ju3 * y1[k] for k in range(3)]   # EI Y''(L) = J_p w^2 Y'(L)
-    row_f = [y3[k] + mk * y[k] for k in range(3)]     # EI Y'''(L) = -m_p w^2 Y(L)
+    rows = _load_rows(u, mu, jay, sigma, (C - c, S, s), (S + s, C, c), (C + c, S, -s), (S - s, C, -c))
     # eliminate A1 = -r (A2 + A4) / 2
-    return [(row[1] - r * row[0] / 2, row[2] - r * row[0] / 2) for row in (row_m, row_f)]
+    return [(row[1] - r * row[0] / 2, row[2] - r * row[0] / 2) for row in rows]
 
 
-def payload_raw_coeffs(u, eta, mu, jay):
+def payload_raw_coeffs(u, eta, mu, jay, sigma=0):
     """Unnormalised stable-form coefficients (a, b, c, d, e) of phi for a root u (mp numbers).
 
     The null vector (A2, A4) of the 2 x 2 tip system is taken from the better
     conditioned (larger) row, as :mod:`flmgen.derive.modes.shapes` does. Call inside
     ``mpmath.workdps(...)``.
     """
-    eta, mu, jay = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay)
+    eta, mu, jay, sigma = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
     r = eta * u**3
-    p, q = max(_tip_rows(u, eta, mu, jay), key=lambda row: abs(row[0]) + abs(row[1]))
+    p, q = max(_tip_rows(u, eta, mu, jay, sigma), key=lambda row: abs(row[0]) + abs(row[1]))
     a2, a4 = -q, p
     a1 = -r * (a2 + a4) / 2
     E = mpmath.exp(u)
@@ -135,7 +183,28 @@ def payload_raw_coeffs(u, eta, mu, jay):
     return (0.5 * (a1 + a2) * E, 0.5 * (a1 - a2), -a1, a4, -u * (a2 + a4))
 
 
-def payload_roots(eta, mu, jay, n: int) -> list:
+def clamped_raw_coeffs(u, mu, jay, sigma=0):
+    """Unnormalised stable-form coefficients (a, b, c, d, 0) of the clamped beam's mode for a root u.
+
+    Y = A1 (cosh z - cos z) + A2 (sinh z - sin z) satisfies Y(0) = Y'(0) = 0, so phi = Y; the
+    null vector (A1, A2) of the 2 x 2 tip system is taken from its larger row. Call inside
+    ``mpmath.workdps(...)``.
+    """
+    mu, jay, sigma = mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
+    C, S, c, s = mpmath.cosh(u), mpmath.sinh(u), mpmath.cos(u), mpmath.sin(u)
+    rows = _load_rows(u, mu, jay, sigma, (C - c, S - s), (S + s, C - c), (C + c, S + s), (S - s, C + c))
+    p, q = max(rows, key=lambda row: abs(row[0]) + abs(row[1]))
+    a1, a2 = -q, p
+    return (0.5 * (a1 + a2) * mpmath.exp(u), 0.5 * (a1 - a2), -a1, -a2, mpmath.mpf(0))
+
+
+def clamped_roots(mu, jay, n: int, sigma=0) -> list:
+    """First *n* positive roots u_i = beta_i L of :func:`clamped_equation` (the grid and method of
+    :func:`payload_roots`)."""
+    return first_roots(clamped_equation(mu, jay, sigma), n, step=0.05)
+
+
+def payload_roots(eta, mu, jay, n: int, sigma=0) -> list:
     """First *n* positive roots u_i = beta_i L of G (mp numbers, at the caller's precision).
 
     Bracketing on a 0.05 grid in u, then the Illinois method to 1e-45, like
@@ -144,7 +213,8 @@ def payload_roots(eta, mu, jay, n: int) -> list:
     for every payload: consecutive roots interlace with those of the clamped
     and the pinned problem).
     """
-    return first_roots(payload_equation(eta, mu, jay), n, step=0.05)
+    return first_roots(payload_equation(eta, mu, jay, sigma), n, step=0.05)
+
 
 
 def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n: int):

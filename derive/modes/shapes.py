@@ -1,6 +1,6 @@
 """Assumed-mode shape families of one link, their frequency equations and modal integrals.
 
-Two families of admissible functions phi_k(s), 0 <= s <= L, for a link's deflection
+Three families of admissible functions phi_k(s), 0 <= s <= L, for a link's deflection
 v(s, t) = sum_k phi_k(s) delta_k(t), measured in the frame that turns with the link's joint
 (so phi_k(0) = phi_k'(0) = 0):
 
@@ -8,14 +8,22 @@ v(s, t) = sum_k phi_k(s) delta_k(t), measured in the frame that turns with the l
     Cantilever eigenfunctions, beta_k L the roots of 1 + cos(u) cosh(u) = 0 (every link).
 ``hub-exact``
     Elastic parts of the eigenfunctions Y_k of the linearised hub-link system (hub inertia J_h at
-    the root, free tip, or the tip payload of :mod:`flmgen.derive.modes.bvp`):
+    the root, free tip, or the tip load of :mod:`flmgen.derive.modes.bvp`):
     phi_k(s) = Y_k(s) - s Y_k'(0), with beta_k L the roots of the frequency equation
 
         sin u cosh u - cos u sinh u + eta u^3 (1 + cos u cosh u) = 0,
-        eta = J_h / (rho A L^3).
+        eta = J_h / (rho A L^3)
 
-    Since span{s, phi_1..phi_N} contains Y_1..Y_N, an N-mode model of that one link reproduces
-    its first N exact frequencies (:func:`exact_frequencies_hz`).
+    without a tip load. Since span{s, phi_1..phi_N} contains Y_1..Y_N, an N-mode model of that one
+    link reproduces its first N exact frequencies (:func:`exact_frequencies_hz`).
+``clamped-loaded``
+    Eigenfunctions of the link clamped at its joint and carrying its tip load
+    (:func:`flmgen.derive.modes.bvp.clamped_equation`): for a single link the cantilever with the
+    payload at its tip, in a chain the outboard arm as a rigid body
+    (:func:`flmgen.derive.modes.loads.outboard_loads`).
+
+The tip load is a :class:`~flmgen.derive.modes.loads.TipLoad` (mass, first moment and inertia
+about the tip); clamped-free shapes do not depend on it.
 
 Shapes are in the stable form of :mod:`flmgen.derive.modes.form`. Roots, shape coefficients and
 integrals are computed in mpmath at 50 digits and rounded once to double, so the numbers are the
@@ -28,17 +36,18 @@ from dataclasses import dataclass, field
 
 import mpmath
 
-from flmgen.derive.modes.bvp import payload_raw_coeffs, payload_roots, ratios
+from flmgen.derive.modes.bvp import clamped_raw_coeffs, clamped_roots, payload_raw_coeffs, payload_roots, ratios
 from flmgen.derive.modes.form import DPS, GL_DEGREE, ModeShape, gl_nodes, shape_mp, shape_values
+from flmgen.derive.modes.loads import TipLoad
 from flmgen.derive.modes.roots import first_roots
 from flmgen.derive.spec.arm import LinkSpec
-from flmgen.derive.spec.limits import MAX_LINK_MODES
+from flmgen.derive.spec.limits import MAX_LINK_MODES, SHAPE_FAMILIES, check_value
 from flmgen.errors import ParameterError
 
-__all__ = ["FAMILIES", "MAX_LINK_MODES", "ModalData", "ModeShape", "exact_frequencies_hz", "modal_data",
+__all__ = ["FAMILIES", "MAX_LINK_MODES", "ModalData", "ModeShape", "TipLoad", "exact_frequencies_hz", "modal_data",
            "shape_values", "validate_family"]
 
-FAMILIES = ("clamped-free", "hub-exact")
+FAMILIES = SHAPE_FAMILIES
 
 
 @dataclass(frozen=True)
@@ -114,11 +123,9 @@ def validate_family(family: object) -> str:
     Raises
     ------
     ParameterError
-        If *family* is not one of :data:`FAMILIES`.
+        If *family* is not one of :data:`FAMILIES` (named ``--shapes``).
     """
-    if family not in FAMILIES:
-        raise ParameterError(f"unknown mode-shape family {family!r} (choose from {', '.join(FAMILIES)})")
-    return str(family)
+    return check_value("--shapes", family, "shapes")
 
 
 def _clamped_free_eq(u):
@@ -170,6 +177,20 @@ def _exact_roots(link: LinkSpec, n: int, payload_mass: float | None, payload_ine
     return first_roots(_hub_eq(eta), n)
 
 
+def _family_roots(family: str, link: LinkSpec, n: int, load: TipLoad, rho_a, eta):
+    """beta_k L of *family* and u -> the unnormalised (a, b, c, d, e) (mp numbers; call inside workdps)."""
+    if family == "clamped-free":
+        return (first_roots(_clamped_free_eq, n) if n else []), lambda u: _raw_coeffs(family, u, eta)
+    L = mpmath.mpf(link.length)
+    _, mu, jay = ratios(L, rho_a, link.hub_inertia, load.mass, load.inertia)
+    sigma = mpmath.mpf(load.first_moment) / (rho_a * L**2)
+    if family == "clamped-loaded":
+        return (clamped_roots(mu, jay, n, sigma) if n else []), lambda u: clamped_raw_coeffs(u, mu, jay, sigma)
+    if load.empty:
+        return (first_roots(_hub_eq(eta), n) if n else []), lambda u: _raw_coeffs(family, u, eta)
+    return (payload_roots(eta, mu, jay, n, sigma) if n else []), lambda u: payload_raw_coeffs(u, eta, mu, jay, sigma)
+
+
 def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = None,
                          payload_inertia: float | None = None) -> tuple[float, ...]:
     """First *n* nonzero natural frequencies (Hz) of the linearised hub-link system of one link.
@@ -188,21 +209,22 @@ def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = No
 
 def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None = None,
                payload_mass: float | None = None, payload_inertia: float | None = None,
-               foreshortening: bool = False) -> ModalData:
+               foreshortening: bool = False, tip_load: TipLoad | None = None) -> ModalData:
     """Mode shapes and modal integrals of one link.
 
     Parameters
     ----------
     link : LinkSpec
-    family : {"clamped-free", "hub-exact"}
+    family : {"clamped-free", "hub-exact", "clamped-loaded"}
     n_modes : int, optional
         0..12; default ``link.modes``.
     payload_mass, payload_inertia : float, optional
-        The payload at the tip (kg, kg m^2 about the tip): the hub-exact shapes of the last link
-        of an arm of one link are those of the hub-link-payload problem. Clamped-free shapes do not
-        depend on it.
+        A point payload at the tip (kg, kg m^2 about the tip), the tip load unless *tip_load* is given.
     foreshortening : bool
         Also compute the integrals of the exact foreshortened kinetic energy (``fv``, ``ff``).
+    tip_load : TipLoad, optional
+        The rigid body at the tip (:func:`flmgen.derive.modes.loads.outboard_loads`) that the
+        hub-exact and clamped-loaded shapes carry. Clamped-free shapes do not depend on it.
 
     Returns
     -------
@@ -215,26 +237,21 @@ def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None
     """
     family = validate_family(family)
     n = _count(link, n_modes)
-    payload = _payload(payload_mass, payload_inertia)
+    if tip_load is None:
+        tip_load = TipLoad(payload_mass or 0.0, 0, payload_inertia or 0.0)
     with mpmath.workdps(DPS):
         L = mpmath.mpf(link.length)
         rho_a = mpmath.mpf(link.density) * mpmath.mpf(link.width) * mpmath.mpf(link.height)
         ei = mpmath.mpf(link.youngs_modulus) * mpmath.mpf(link.second_moment)
         eta = mpmath.mpf(link.hub_inertia) / (rho_a * L**3)
-        mu = jay = None
-        if family == "clamped-free":
-            us = first_roots(_clamped_free_eq, n) if n else []
-        else:
-            us = _exact_roots(link, n, payload_mass, payload_inertia) if n else []
-            if payload:
-                _, mu, jay = ratios(link.length, rho_a, link.hub_inertia, payload_mass or 0.0, payload_inertia or 0.0)
+        us, raw_coeffs = _family_roots(family, link, n, tip_load, rho_a, eta)
         nodes = [((x + 1) * L / 2, w * L / 2) for x, w in gl_nodes(GL_DEGREE)]
         xs = [x for x, _ in nodes]
         ws = [w for _, w in nodes]
         coeffs, betas, phi, phi2, phi1 = [], [], [], [], []
         for u in us:
             beta = u / L
-            raw = payload_raw_coeffs(u, eta, mu, jay) if mu is not None else _raw_coeffs(family, u, eta)
+            raw = raw_coeffs(u)
             v0 = [shape_mp(raw, beta, L, x, 0) for x in xs]
             norm = mpmath.sqrt(mpmath.fsum(w * v * v for w, v in zip(ws, v0)) / L)
             scale = (1 if shape_mp(raw, beta, L, L, 0) > 0 else -1) / norm

@@ -55,6 +55,10 @@ class LinkSpec:
         Modal damping ratios zeta_i (dimensionless), one per mode: D_ii = 2 zeta_i sqrt(K_ii M_ii).
     kelvin_voigt : float or None
         Kelvin-Voigt retardation time c (s): D = c K of this link's modes; excludes *modal_ratios*.
+    shapes : str or None
+        The link's assumed-mode family (one of
+        :data:`~flmgen.derive.spec.limits.SHAPE_FAMILIES`); None: the derivation's family
+        (:meth:`ArmSpec.link_shapes`).
 
     Raises
     ------
@@ -73,6 +77,7 @@ class LinkSpec:
     joint_mass: float | None = None
     modal_ratios: tuple[float, ...] | None = None
     kelvin_voigt: float | None = None
+    shapes: str | None = None
 
     def __post_init__(self) -> None:
         checked = check_link({f: getattr(self, f) for f in LINK_FIELDS}, str)
@@ -215,6 +220,20 @@ class ArmSpec:
                 link = LinkSpec(**check_link(values, lambda field, i=i: key_name(field, "link", i)))
             links.append(link)
         return replace(self, links=tuple(links))
+
+    def link_shapes(self, family: str = "clamped-free") -> tuple[str, ...]:
+        """The assumed-mode family of every link when the derivation asks for *family* (``--shapes``).
+
+        A link's own ``shapes`` wins; every other link gets *family* (for ``hub-exact`` in a chain: each
+        link's hub-beam modes about its own free joint, with its hub inertia and its tip load).
+
+        Raises
+        ------
+        ParameterError
+            If *family* is not one of :data:`~flmgen.derive.spec.limits.SHAPE_FAMILIES`.
+        """
+        family = check_value("--shapes", family, "shapes")
+        return tuple(link.shapes or family for link in self.links)
 
     def features(self) -> ArmFeatures:
         """The terms the derivation needs.

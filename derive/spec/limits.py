@@ -58,6 +58,8 @@ ETA_MAX = 1e12
 MAX_LINKS = 6
 #: most modes of one link
 MAX_LINK_MODES = 12
+#: the assumed-mode families (flmgen.derive.modes.shapes): a link's ``shapes`` key and ``--shapes``
+SHAPE_FAMILIES = ("clamped-free", "hub-exact", "clamped-loaded")
 
 #: a field of the schema -> its key as written in the file (and in messages)
 Name = Callable[[str], str]
@@ -93,15 +95,15 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         The key as written (named in the message).
     value : object
         The value as read.
-    limit : {"positive", "nonneg", "ratios", "modes", "bool"}
+    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes"}
         The kind (:data:`flmgen.derive.spec.schema.LIMITS`).
     unit : str
         Its unit, for the message.
 
     Returns
     -------
-    float, tuple of float, int or bool
-        The value in canonical form (a float, a tuple of floats, an int, a bool).
+    float, tuple of float, int, bool or str
+        The value in canonical form (a float, a tuple of floats, an int, a bool, a family name).
 
     Raises
     ------
@@ -111,6 +113,10 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
     if limit == "bool":
         if not isinstance(value, bool):
             raise ParameterError(f"parameter '{key}' must be true or false, got {value!r}")
+        return value
+    if limit == "shapes":
+        if not isinstance(value, str) or value not in SHAPE_FAMILIES:
+            raise ParameterError(f"parameter '{key}' must be one of {', '.join(SHAPE_FAMILIES)}, got {value!r}")
         return value
     if limit == "modes":
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):

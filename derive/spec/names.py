@@ -69,10 +69,12 @@ RESERVED_SUFFIXES = ("_sdre", "_care", "_fastloop")
 
 
 def default_name(arm: ArmSpec, family: str = "clamped-free", parametric: bool = False) -> str:
-    """The default model name of *arm* (modes set): ``flm<N>[_hub][p]`` for one link, ``arm<n>`` for n links."""
+    """The default model name of *arm* (modes set): ``flm<N>[_hub|_loaded][p]`` for one link (its family: the
+    link's own ``shapes`` or *family*), ``arm<n>`` for n links."""
     if arm.n_links > 1:
         return f"arm{arm.n_links}"
-    return f"flm{arm.modes[0]}" + ("" if family == "clamped-free" else "_hub") + ("p" if parametric else "")
+    suffix = {"clamped-free": "", "hub-exact": "_hub", "clamped-loaded": "_loaded"}[arm.link_shapes(family)[0]]
+    return f"flm{arm.modes[0]}" + suffix + ("p" if parametric else "")
 
 
 def validate_name(name: str) -> str:

@@ -266,15 +266,17 @@ def _beam_form(data: object) -> tuple[list[dict], dict]:
         if table not in tables:
             raise ParameterError(f"unknown table [{table}] (expected {', '.join(sorted(tables))})")
     link: dict = {}
+    values: dict = {}
     for table, keys in tables.items():
-        if any(k.scope == "arm" for k in keys.values()):
-            continue
         if table not in data:
-            if any(k.default is None for k in keys.values()):
+            if all(k.scope == "link" for k in keys.values()) and any(k.default is None for k in keys.values()):
                 raise ParameterError(f"missing table [{table}]")
             continue
-        link.update(_read_table(data[table], table, keys, f"{table}."))
-    return [link], _arm_values(data)
+        # a table may hold keys of both scopes ([options]: foreshortening and the link's shapes)
+        for field, value in _read_table(data[table], table, keys, f"{table}.").items():
+            (link if BY_FIELD[field].scope == "link" else values)[field] = value
+    values.setdefault("foreshortening", False)
+    return [link], values
 
 
 def _link_form(data: dict) -> tuple[list[dict], dict]:

@@ -16,10 +16,10 @@ An arm is written in one of two forms (SI units throughout):
     [damping]                 # optional: modal_ratios or kelvin_voigt
     [payload]                 # optional: mass, inertia
     [gravity]                 # optional: g
-    [options]                 # optional: foreshortening
+    [options]                 # optional: foreshortening, shapes
 
 * the ``[[link]]`` form, one ``[[link]]`` table per link (the beam keys, ``hub_inertia``, ``modes``,
-  ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``), with the same ``[payload]``, ``[gravity]``
+  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``), with the same ``[payload]``, ``[gravity]``
   and ``[options]`` tables.
 
 :data:`SCHEMA` is the one table of keys; the parser (:mod:`flmgen.derive.spec.parse`), the
@@ -76,6 +76,7 @@ LIMITS: dict[str, str] = {
     "ratios": "a non-empty list of numbers >= 0, one per mode of the link",
     "modes": "an integer from 0 (a rigid link) to 12",
     "bool": "true or false",
+    "shapes": "one of clamped-free, hub-exact, clamped-loaded",
 }
 
 #: every key of both forms, in the order of the file and of the messages
@@ -103,6 +104,9 @@ SCHEMA: tuple[Key, ...] = (
         "Modal damping ratios zeta_i, one per mode: D_ii = 2 zeta_i sqrt(K_ii M_ii); excludes kelvin_voigt."),
     Key("kelvin_voigt", "link", "kelvin_voigt", "damping.kelvin_voigt", "s", "nonneg", "no damping",
         "Kelvin-Voigt retardation time c: D = c K of the link's modes; excludes modal_ratios."),
+    Key("shapes", "link", "shapes", "options.shapes", "", "shapes", "the derivation's family (--shapes)",
+        "Assumed-mode family of the link: clamped-free, hub-exact (hub-beam modes about its free joint) or clamped-loaded "
+        "(clamped at its joint, carrying everything outboard at its tip)."),
     Key("payload_mass", "arm", "payload.mass", "payload.mass", "kg", "nonneg", "none",
         "Point mass m_p at the tip of the last link."),
     Key("payload_inertia", "arm", "payload.inertia", "payload.inertia", "kg m^2", "nonneg", "none",

@@ -1,9 +1,9 @@
 """What the derivation supports for an arm, decided in one place.
 
-Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link and rigid
-links. Gravity, foreshortening, hub-exact shapes and parametric models are derived for a single
-link only: :func:`supported` refuses them for an arm of more links, naming the feature and what
-to do instead. A parametric model needs clamped-free shapes (for any number of links).
+Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link, rigid
+links and any mode family per link. Gravity, foreshortening and parametric models are derived
+for a single link only: :func:`supported` refuses them for an arm of more links, naming the
+feature and what to do instead. A parametric model needs clamped-free shapes on every link.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from flmgen.errors import ParameterError
 SINGLE_LINK_ONLY: tuple[tuple[str, str, str], ...] = (
     ("gravity", "[gravity] g", "remove [gravity] (a horizontal plane), or describe one link"),
     ("foreshortening", "[options] foreshortening = true", "remove it, or describe one link"),
-    ("hub-exact shapes", "--shapes hub-exact", "use clamped-free shapes (the default), which every link has"),
     ("a parametric model", "--parametric", "derive one model per parameter set instead"),
 )
 
@@ -26,8 +25,8 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     Parameters
     ----------
     arm : ArmSpec
-    family : {"clamped-free", "hub-exact"}
-        The assumed-mode family.
+    family : {"clamped-free", "hub-exact", "clamped-loaded"}
+        The derivation's assumed-mode family (each link's own: :meth:`ArmSpec.link_shapes`).
     parametric : bool
         Whether a parametric model (run-time physical parameters) is asked for.
     source : str, optional
@@ -36,20 +35,23 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     Raises
     ------
     ParameterError
-        A parametric model with hub-exact shapes (their wave numbers depend on the parameters, no
-        closed form exists); for an arm of more than one link gravity, foreshortening, hub-exact
-        shapes or ``parametric``: naming the first such feature, how it was asked for and what to do.
+        A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
+        on the parameters, no closed form exists); for an arm of more than one link gravity,
+        foreshortening or ``parametric``: naming the first such feature, how it was asked for and
+        what to do.
     """
-    if parametric and family != "clamped-free":
+    shapes = arm.link_shapes(family)
+    if parametric and any(fam != "clamped-free" for fam in shapes):
+        other = next(fam for fam in shapes if fam != "clamped-free")
         raise ParameterError(
-            f"--parametric needs clamped-free shapes, got {family!r}: hub-exact shapes are the roots of the "
-            "hub-beam(-payload) frequency equation, which depend on eta = I_H/(rho A L^3) and the payload ratios, "
-            "so the shapes and their modal integrals do not scale in closed form with the parameters "
-            "(derive one hub-exact model per parameter set instead)")
+            f"--parametric needs clamped-free shapes, got {other!r}: {other} shapes are the roots of a "
+            "hub-beam or clamped-beam frequency equation with the tip load, which depend on eta = I_H/(rho A L^3) "
+            "and the payload ratios, so the shapes and their modal integrals do not scale in closed form with "
+            f"the parameters (derive one {other} model per parameter set instead)")
     if arm.n_links == 1:
         return
     wanted = {"gravity": arm.gravity is not None, "foreshortening": arm.foreshortening,
-              "hub-exact shapes": family == "hub-exact", "a parametric model": bool(parametric)}
+              "a parametric model": bool(parametric)}
     for feature, asked, instead in SINGLE_LINK_ONLY:
         if wanted[feature]:
             message = (f"{feature} ({asked}) needs a single link: it is not supported for chains yet "

@@ -13,13 +13,11 @@ from flmgen.atomic import check_destination
 from flmgen.cli.errors import library_errors
 from flmgen.derive.modes.shapes import validate_family
 from flmgen.derive.spec.arm import ArmSpec
-from flmgen.derive.spec.limits import ParameterWarning
+from flmgen.derive.spec.limits import SHAPE_FAMILIES, ParameterWarning
 from flmgen.derive.spec.names import default_name, validate_name
 from flmgen.derive.spec.parse import load_arm, source_name
 from flmgen.derive.spec.support import supported
 from flmgen.errors import ParameterError
-
-FAMILIES = ("clamped-free", "hub-exact")
 
 
 @click.command()
@@ -27,11 +25,12 @@ FAMILIES = ("clamped-free", "hub-exact")
               help="Assumed modes of every link that does not give its own (0..12; 0: rigid).")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
               help="Arm parameter TOML file, [beam] or [[link]] form (default: the paper's Table 1).")
-@click.option("--shapes", type=click.Choice(FAMILIES), default="clamped-free", show_default=True,
-              help="Assumed-mode family.")
+@click.option("--shapes", type=click.Choice(SHAPE_FAMILIES), default="clamped-free", show_default=True,
+              help="Assumed-mode family of every link without its own 'shapes' key (hub-exact: link 1; "
+                   "links 2..n of a chain then get clamped-loaded).")
 @click.option("--name", default=None,
               help="Model name, an identifier that shadows no Python module (default flm<N>, flm<N>_hub for "
-                   "hub-exact, arm<n> for n links).")
+                   "hub-exact, flm<N>_loaded for clamped-loaded, arm<n> for n links).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="generated", show_default=True,
               help="Output folder; the model goes to OUT/NAME/.")
 @click.option("--from", "from_file", type=click.Path(dir_okay=False), default=None,
@@ -92,7 +91,7 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_links']} link(s), modes per link {tuple(d['modes_per_link'])}, "
-                   f"{shapes} shapes, {d['n_states']} states, inputs {', '.join(d['input_names'])}, "
+                   f"{shapes_text(d['link_shapes'])} shapes, {d['n_states']} states, inputs {', '.join(d['input_names'])}, "
                    f"source hash {d['input_hash'][:12]}")
         if parametric:
             click.echo("  parametric: run-time parameters " + ", ".join(p["name"] for p in d["parametric"]["params"])
@@ -110,6 +109,14 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
         click.echo(f"  {state} in {res.seconds:.2f} s; files {'written' if res.changed else 'unchanged'}:")
     for p in res.files:
         click.echo(f"  {p}")
+
+
+def shapes_text(link_shapes: list[str]) -> str:
+    """The links' families in one phrase: ``clamped-free`` when they agree, else ``hub-exact/clamped-loaded
+    (per link)``."""
+    if len(set(link_shapes)) == 1:
+        return link_shapes[0]
+    return "/".join(link_shapes) + " (per link)"
 
 
 def notice(message: str) -> None:

@@ -40,15 +40,17 @@ def _table(header: str, entries: dict) -> str:
     return f"{header}\n" + "".join(f"{k} = {_value(v)}\n" for k, v in entries.items()) + "\n"
 
 
-def _arm_tables(arm: dict) -> str:
+def _arm_tables(arm: dict, options: dict | None = None) -> str:
+    """The arm's tables; *options*: link keys of the [beam] form's [options] table (shapes)."""
     out = ""
     payload = {k: arm[f] for k, f in (("mass", "payload_mass"), ("inertia", "payload_inertia")) if f in arm}
     if payload:
         out += _table("[payload]", payload)
     if "gravity" in arm:
         out += _table("[gravity]", {"g": arm["gravity"]})
-    if "foreshortening" in arm:
-        out += _table("[options]", {"foreshortening": arm["foreshortening"]})
+    options = dict(options or {}) | ({"foreshortening": arm["foreshortening"]} if "foreshortening" in arm else {})
+    if options:
+        out += _table("[options]", options)
     return out
 
 
@@ -60,7 +62,7 @@ def beam_text(link: dict, arm: dict) -> str:
     damping = {k: link[k] for k in ("modal_ratios", "kelvin_voigt") if k in link}
     if damping:
         out += _table("[damping]", damping)
-    return out + _arm_tables(arm)
+    return out + _arm_tables(arm, {"shapes": link["shapes"]} if "shapes" in link else None)
 
 
 def link_text(links: list[dict], arm: dict) -> str:
@@ -326,7 +328,6 @@ REFUSED = [
     ("gravity", ArmSpec(tuple(TWO), gravity=9.81), "clamped-free", False, "[gravity] g"),
     ("foreshortening", ArmSpec(tuple(TWO), foreshortening=True), "clamped-free", False,
      "[options] foreshortening = true"),
-    ("hub-exact shapes", ArmSpec(tuple(TWO)), "hub-exact", False, "--shapes hub-exact"),
     ("a parametric model", ArmSpec(tuple(TWO)), "clamped-free", True, "--parametric"),
 ]
 
@@ -346,7 +347,16 @@ def test_supported_accepts_every_per_link_feature_on_every_arm():
     links = (LinkSpec(**TABLE1, modes=2, modal_ratios=(0.01, 0.02)),
              LinkSpec(**TABLE1, modes=1, joint_mass=0.2, kelvin_voigt=1e-3),
              LinkSpec(**TABLE1, modes=0, joint_mass=0.1))
-    supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", False)
+    for family in ("clamped-free", "hub-exact", "clamped-loaded"):
+        supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), family, False)
+
+
+@pytest.mark.parametrize("family,links", [("hub-exact", ()), ("clamped-free", ("clamped-loaded",))])
+def test_supported_refuses_parametric_models_without_clamped_free_shapes(family, links):
+    """A parametric model needs clamped-free shapes on every link (--shapes or a link's own shapes key)."""
+    one = ArmSpec((LinkSpec(**TABLE1, modes=1, shapes=links[0] if links else None),))
+    with pytest.raises(ParameterError, match="--parametric needs clamped-free shapes"):
+        supported(one, family, True)
 
 
 # --- through the command line: exit 2, one error line starting with the file's name -----------------------
@@ -405,7 +415,7 @@ def test_the_schema_lists_every_field_once_with_unit_limit_and_meaning():
 
 def test_every_schema_key_is_read_in_both_forms(tmp_path):
     """A file with every key of each form parses (the schema and the parser agree)."""
-    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01]}
+    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded"}
     arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True}
     one = _quiet_load(_write(tmp_path, beam_text(link, arm), "beam.toml"), 2)
     second = TABLE1 | {"joint_mass": 0.1, "kelvin_voigt": 1e-3}
