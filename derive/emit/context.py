@@ -127,10 +127,13 @@ def _arm_items(desc: dict) -> tuple[list[list[tuple[str, str]]], list[tuple[str,
 
 
 def _link_table(desc: dict) -> list[str]:
-    """One header line per link, then the payload, gravity and options."""
+    """One header line per link (its shapes where they are not the model's family), then the payload,
+    gravity and options."""
     out = []
     for i, link in enumerate(desc["arm"]["links"], 1):
         extra = f", joint mass {link['joint_mass']!r} kg" if "joint_mass" in link else ""
+        if desc["link_shapes"][i - 1] != desc["mode_family"]:
+            extra += f", {desc['link_shapes'][i - 1]} shapes"
         if "modal_ratios" in link:
             extra += ", modal damping ratios " + ", ".join(repr(float(z)) for z in link["modal_ratios"])
         if "kelvin_voigt" in link:

@@ -4,7 +4,9 @@ Assumed shapes
     ``phi_ik(s)`` of every link (``model.module.mode_shapes(s, deriv, link)``), drawn along the arm's
     arclength ``sigma`` (link i spans ``L_1 + ... + L_{i-1} <= sigma <= ... + L_i``), each labelled with
     ``f = beta^2 sqrt(EI / rho A) / (2 pi)``: for ``clamped-free`` the clamped (cantilever) frequency of
-    that shape, for ``hub-exact`` the exact hub-beam frequency whose elastic part it is.
+    that shape, for ``hub-exact`` the exact hub-beam frequency whose elastic part it is (with the
+    link's tip load), for ``clamped-loaded`` that of the clamped link carrying its tip load. A model
+    whose links have different families names them per link (``LINK_SHAPES``, :func:`family_label`).
 Linearised modes
     From ``M0 = M(q = 0)`` and ``K`` (:func:`linearised_modes`), the generalised eigenproblem
     ``K v = w^2 M0 v`` with ``v = q = [theta_1..theta_n, delta_11.., delta_21.., ...]`` about the straight
@@ -171,7 +173,16 @@ def assumed_frequencies_hz(model, link: int = 1) -> list[float | None]:
 FAMILY_NOTES = {
     "clamped-free": "cantilever eigenfunctions; f = clamped-beam frequency",
     "hub-exact": "elastic parts of the hub-beam modes; f = exact frequency",
+    "clamped-loaded": "clamped link carrying its tip load; f = its exact frequency",
 }
+
+
+def family_label(model) -> str:
+    """The model's mode family, or its links' families (``hub-exact/clamped-loaded``) when they differ."""
+    per_link = tuple(getattr(model.module, "LINK_SHAPES", ()) or ())
+    if len(set(per_link)) > 1:
+        return "/".join(per_link)
+    return model.mode_family
 
 
 def frequency_table(models) -> str:
@@ -181,11 +192,11 @@ def frequency_table(models) -> str:
         lm = linearised_modes(model)
         exact = tuple(getattr(model.module, "EXACT_FREQUENCIES_HZ", ()))
         for _ in range(int(np.count_nonzero(lm.rigid))):
-            rows.append((model.name, model.mode_family, "rigid", "0", "-", "-"))
+            rows.append((model.name, family_label(model), "rigid", "0", "-", "-"))
         for i, f in enumerate(lm.flexible_hz):
             pub = model.natural_frequencies_hz[i] if i < len(model.natural_frequencies_hz) else None
             ex = exact[i] if i < len(exact) else None
-            rows.append((model.name, model.mode_family, str(i + 1), f"{f:.6f}",
+            rows.append((model.name, family_label(model), str(i + 1), f"{f:.6f}",
                          "-" if pub is None else f"{pub:.6f}", "-" if ex is None else f"{ex:.6f}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
@@ -261,8 +272,8 @@ def _plot_row(model, axes, n_points: int, show_rigid: bool, last: bool) -> None:
             ax_a.plot(offsets[i] + s, phi[k], color=f"C{colour % 10}", ls="-" if i % 2 == 0 else "--",
                       label=f"link {i + 1} phi{k + 1}: beta L = {float(beta) * length:.4f}{f}")
             colour += 1
-    note = FAMILY_NOTES.get(model.mode_family, "")
-    ax_a.set_title(f"{model.name}: assumed shapes per link, {model.mode_family}" + (f"\n({note})" if note else ""),
+    note = FAMILY_NOTES.get(family_label(model), "")
+    ax_a.set_title(f"{model.name}: assumed shapes per link, {family_label(model)}" + (f"\n({note})" if note else ""),
                    fontsize=9)
     ax_a.set_ylabel("phi_ik(s) (-)")
     lm = linearised_modes(model)
