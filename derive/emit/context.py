@@ -112,7 +112,9 @@ def _blocks(targets: dict, cse: CseBlocks, printer_of) -> dict:
 
 def _value_repr(value) -> str:
     """A parameter value as Python source: floats as repr(float), tuples of floats, ints, booleans and strings as repr."""
-    if isinstance(value, (bool, int, str)):
+    if isinstance(value, str):    # a mode family: an identifier with hyphens, nothing to escape
+        return f'"{value}"'
+    if isinstance(value, (bool, int)):
         return repr(value)
     if isinstance(value, (list, tuple)):
         return "(" + "".join(f"{float(v)!r}, " for v in value) + ")"
