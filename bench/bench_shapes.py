@@ -2,7 +2,7 @@
 
 For each family (``--shapes``) and modes per link: the first four flexible frequencies of the model
 linearised at rest (joints free) at elbow angles 0, pi/4 and pi/2, as errors against the FE frame
-chain of ``tests/chain_refs.py`` (48 elements per link; 24 agree with it to 4e-7). Models are derived
+chain of ``tests/chain_refs.py`` (48 elements per link; 24 agree with it to 1.2e-6). Models are derived
 into .cache/bench-shapes (reused when their inputs are unchanged). Run ``python bench/bench_shapes.py``
 (optional argument: modes per link, default 2).
 """

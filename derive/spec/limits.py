@@ -11,7 +11,7 @@ dataclasses enforce them on construction, so they also hold for Python callers.
 
 * each value is of the kind its schema entry gives (:data:`flmgen.derive.spec.schema.LIMITS`):
   a finite number, > 0 or >= 0; a list of ratios; an integer mode count 0..:data:`MAX_LINK_MODES`;
-  a flag;
+  a flag; a mode family of :data:`SHAPE_FAMILIES`;
 * every value other than 0, and per link the derived rho*A (kg/m), rho*A*L^3 (kg m^2), E*I (N m^2),
   E*I/L^3 (N/m) and the frequency scale sqrt(E*I/(rho*A))/L^2 (1/s), lies within [1e-60, 1e60]
   (:data:`MAGNITUDE_LIMIT`). The generated double-precision code multiplies a few of these
