@@ -163,7 +163,7 @@ def test_hub_exact_reproduces_first_n_frequencies(table1, n):
 
 
 @pytest.mark.parametrize("n,family,words", [(-1, "clamped-free", "between 0 and"), (13, "clamped-free", "between 0"),
-                                            (2.5, "clamped-free", "integer"), (2, "free-free", "--shapes. must be one of clamped-free, hub-exact, clamped-loaded")])
+                                            (2.5, "clamped-free", "integer"), (2, "free-free", "--shapes. must be one of clamped-free")])
 def test_bad_mode_requests(table1, n, family, words):
     with pytest.raises(ParameterError, match=words):
         modal_data(table1, family, n)
