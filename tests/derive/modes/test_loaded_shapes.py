@@ -27,6 +27,7 @@ from flmgen.derive.modes.form import shape_values
 from flmgen.derive.modes.loads import TipLoad
 from flmgen.derive.modes.shapes import modal_data
 from flmgen.derive.spec.arm import ArmSpec, LinkSpec
+from flmgen.derive.spec.names import default_name
 from flmgen.derive.spec.parse import load_arm
 
 pytestmark = pytest.mark.numerics
@@ -97,6 +98,12 @@ def test_models_report_the_family_of_every_link():
                     **PAYLOAD)
     assert mixed.link_shapes("clamped-free") == ("clamped-free", "clamped-loaded")
     assert arm2("clamped-loaded").MODE_FAMILY == "clamped-loaded"
+    assert tuple(arm2("clamped-loaded").LINK_SHAPES) == ("clamped-loaded", "clamped-loaded")
+    one = ArmSpec((LinkSpec(**TABLE1, modes=2),))
+    assert [default_name(one, fam) for fam in ("clamped-free", "hub-exact", "clamped-loaded")] == [
+        "flm2", "flm2_hub", "flm2_loaded"]
+    own = ArmSpec((LinkSpec(**TABLE1, modes=2, shapes="clamped-loaded"),))
+    assert default_name(own, "clamped-free") == "flm2_loaded" and own.link_shapes("hub-exact") == ("clamped-loaded",)
 
 
 # --------------------------------------------------------------------------- exact frequency equations
