@@ -52,7 +52,7 @@ DEPENDENCY_MODULES: dict[str, dict[str, tuple[str, ...]]] = {
     },
     "installed with flmgen's test extra": {
         "pytest": ("pytest", "_pytest", "py"), "pluggy": ("pluggy",), "iniconfig": ("iniconfig",),
-        "pygments": ("pygments",), "ruff": ("ruff",),
+        "pygments": ("pygments",), "ruff": ("ruff",), "pytest-xdist": ("xdist",), "execnet": ("execnet",),
         "hypothesis": ("hypothesis", "_hypothesis_ftz_detector", "_hypothesis_globals", "_hypothesis_pytestplugin"),
     },
     "one of the build tools": {"setuptools": ("setuptools", "pkg_resources", "_distutils_hack"),
