@@ -1,11 +1,19 @@
 """Parametric models: the physical parameters as run-time arguments (``flmgen derive --parametric``).
 
-For ``clamped-free`` shapes the assumed modes are the cantilever eigenfunctions
+Every arm can be parametric, one link or several. The run-time parameters are named by link, one rule
+for every arm (:func:`runtime_params`): ``link<i>.<field>`` for link i's (``link1.length``,
+``link2.youngs_modulus``, ``link1.hub_inertia``, ``link2.joint_mass``, ``link1.damping_ratios``,
+``link1.kelvin_voigt``), ``payload.mass``, ``payload.inertia`` and ``gravity`` for the arm's. The
+generated module also reads the spellings of :func:`param_aliases` (``payload_mass``; on one link
+``length``, ``youngs_modulus``, ... without ``link1.``).
+
+For ``clamped-free`` shapes the assumed modes of link i are the cantilever eigenfunctions
 ``phi_k(s) = phihat_k(s / L)`` with ``int_0^L phi_k^2 ds = L``: the wave numbers ``beta_k L`` and the
 shape coefficients are pure numbers, so every constant of a link is a product of powers of ``L``,
 ``rho A``, ``EI`` (and the payload, gravity and damping parameters) with a dimensionless number
 computed once, in 50-digit arithmetic, by :func:`flmgen.derive.modes.shapes.modal_data` on the unit
-link (L = rho A = EI = 1), named ``nd_<key>`` in the formulas:
+link (L = rho A = EI = 1), named ``nd_<key>`` in the formulas (shown for link 1; link i's are the same
+with its own parameters):
 
 ===================  ======================================  =====================================
 constant             closed form                             dimensionless number
@@ -26,7 +34,8 @@ constant             closed form                             dimensionless numbe
 ``TG_1_j_k``         rho A nd_tg_j_k                         int (1 - xi) phihat_j' phihat_k'
 ``FV_1_j_k_l``       rho A nd_fv_j_k_l                       int Phat_jk phihat_l
 ``FF_1_j_k_l_m``     rho A / L nd_ff_j_k_l_m                 int Phat_jk Phat_lm
-``MP, JP, GRAV``     payload_mass, payload_inertia, gravity
+``MH{i}`` (i >= 2)   link<i>.joint_mass
+``MP, JP, GRAV``     payload.mass, payload.inertia, gravity
 ``D_1_j_k`` (KV)     kelvin_voigt K_1_j_k
 ``D_1_k_k`` (modal)  2 zeta_k sqrt(K_1_k_k M_1_k_k)
 ===================  ======================================  =====================================
@@ -34,9 +43,9 @@ constant             closed form                             dimensionless numbe
 with ``rho A = density width height``, ``EI = youngs_modulus second_moment`` and
 ``Phat_jk(xi) = int_0^xi phihat_j' phihat_k'`` (foreshortening; P_jk(s) = Phat_jk(s / L) / L). Damping is a
 run-time parameter too: the modal ratios act on the assumed-mode coordinates and Kelvin-Voigt is
-``c K``; no Rayleigh coefficients fitted to frequencies are involved. A parametric model has one
-link (:func:`flmgen.derive.spec.support.supported`); ``hub-exact`` shapes cannot be parametric (their
-wave numbers depend on eta = J_h / (rho A L^3) and the payload ratios, refused there too).
+``c K``; no Rayleigh coefficients fitted to frequencies are involved. ``hub-exact`` shapes cannot be
+parametric (their wave numbers depend on eta = J_h / (rho A L^3) and the payload ratios; refused by
+:func:`flmgen.derive.spec.support.supported`).
 
 This module gives the description's ``parametric`` section (:func:`parametric_section`): the
 run-time parameters, the dimensionless table and every constant as a sympy expression (text) in
@@ -53,17 +62,21 @@ from flmgen.derive.modes.shapes import modal_data
 from flmgen.derive.spec.arm import ArmSpec, LinkSpec
 from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
 
-#: always-present run-time parameters (field of the link, unit)
+#: always-present run-time parameters of every link (field of the link, unit)
 BASE_PARAMS: tuple[tuple[str, str], ...] = (
     ("length", "m"), ("width", "m"), ("height", "m"), ("youngs_modulus", "Pa"), ("density", "kg/m^3"),
     ("second_moment", "m^4"), ("hub_inertia", "kg m^2"))
-#: optional run-time parameters: (name, where it comes from ("link" / "arm" field), unit, kind)
-OPTIONAL_PARAMS: tuple[tuple[str, str, str, str, str], ...] = (
-    ("payload_mass", "arm", "payload_mass", "kg", "nonneg"),
-    ("payload_inertia", "arm", "payload_inertia", "kg m^2", "nonneg"),
-    ("damping_ratios", "link", "modal_ratios", "1", "ratios"),
-    ("kelvin_voigt", "link", "kelvin_voigt", "s", "nonneg"),
-    ("gravity", "arm", "gravity", "m/s^2", "positive"),
+#: optional run-time parameters of a link: (name after ``link<i>.``, field of the link, unit, kind)
+LINK_OPTIONAL: tuple[tuple[str, str, str, str], ...] = (
+    ("joint_mass", "joint_mass", "kg", "nonneg"),
+    ("damping_ratios", "modal_ratios", "1", "ratios"),
+    ("kelvin_voigt", "kelvin_voigt", "s", "nonneg"),
+)
+#: optional run-time parameters of the arm: (name, field of the arm, unit, kind)
+ARM_OPTIONAL: tuple[tuple[str, str, str, str], ...] = (
+    ("payload.mass", "payload_mass", "kg", "nonneg"),
+    ("payload.inertia", "payload_inertia", "kg m^2", "nonneg"),
+    ("gravity", "gravity", "m/s^2", "positive"),
 )
 #: C status codes of NAME_params_check (code, name, meaning)
 PARAM_STATUS: tuple[tuple[int, str, str], ...] = (
@@ -72,35 +85,66 @@ PARAM_STATUS: tuple[tuple[int, str, str], ...] = (
     (2, "NONFINITE", "a parameter is NaN or infinite"),
     (3, "NOT_POSITIVE", "a parameter that must be positive is <= 0 (or a non-negative one < 0)"),
     (4, "MAGNITUDE", f"a parameter is outside [{1 / MAGNITUDE_LIMIT:g}, {MAGNITUDE_LIMIT:g}] (SI)"),
-    (5, "DERIVED_MAGNITUDE", "rho A, rho A L^3, EI, EI/L^3 or sqrt(EI/rho A)/L^2 is outside the same range"),
-    (6, "ETA", f"eta = I_H/(rho A L^3) exceeds {ETA_MAX:g}"),
+    (5, "DERIVED_MAGNITUDE", "rho A, rho A L^3, EI, EI/L^3 or sqrt(EI/rho A)/L^2 of a link is outside the same range"),
+    (6, "ETA", f"eta = I_H/(rho A L^3) of a link exceeds {ETA_MAX:g}"),
 )
 
 
-def runtime_params(arm: ArmSpec) -> list[dict]:
-    """The run-time parameters of the parametric model of *arm* (one link): ``{name, default, unit, kind}``.
+def ident(name: str) -> str:
+    """The identifier of run-time parameter *name* in the generated code (a C field, a Python local):
+    ``link1.length`` -> ``link1_length``, ``payload.mass`` -> ``payload_mass``."""
+    return name.replace(".", "_")
 
-    *kind* is ``"positive"`` (> 0), ``"nonneg"`` (>= 0) or ``"ratios"`` (one value >= 0 per mode).
-    Which optional physics is present stays fixed at derivation.
+
+def runtime_params(arm: ArmSpec) -> list[dict]:
+    """The run-time parameters of the parametric model of *arm*, in a fixed order (every link's, then the arm's).
+
+    Each is ``{name, default, unit, kind, link, field}``: *name* ``link<i>.<field>`` for a link's
+    (``link1.length``, ``link2.youngs_modulus``, ``link2.joint_mass``, ``link1.damping_ratios``,
+    ``link1.kelvin_voigt``), ``payload.mass``, ``payload.inertia`` and ``gravity`` for the arm's; *kind*
+    ``"positive"`` (> 0), ``"nonneg"`` (>= 0) or ``"ratios"`` (one value >= 0 per mode of the link);
+    *link* the link (1-based) or 0 for the arm, *field* the key in ``PARAMS``. Which optional physics is
+    present stays fixed at derivation.
     """
-    link = arm.links[0]
-    out = [{"name": k, "default": getattr(link, k), "unit": u, "kind": "positive"} for k, u in BASE_PARAMS]
-    for name, scope, field, unit, kind in OPTIONAL_PARAMS:
-        value = getattr(link if scope == "link" else arm, field)
+    out = []
+    for i, link in enumerate(arm.links, 1):
+        out += [{"name": f"link{i}.{k}", "default": getattr(link, k), "unit": u, "kind": "positive", "link": i,
+                 "field": k} for k, u in BASE_PARAMS]
+        for name, field, unit, kind in LINK_OPTIONAL:
+            value = getattr(link, field)
+            if value is not None and not (kind == "ratios" and not value):
+                out.append({"name": f"link{i}.{name}", "default": list(value) if isinstance(value, tuple) else value,
+                            "unit": unit, "kind": kind, "link": i, "field": field})
+    for name, field, unit, kind in ARM_OPTIONAL:
+        value = getattr(arm, field)
         if value is not None:
-            out.append({"name": name, "default": list(value) if isinstance(value, tuple) else value, "unit": unit,
-                        "kind": kind})
+            out.append({"name": name, "default": value, "unit": unit, "kind": kind, "link": 0, "field": field})
+    return out
+
+
+def param_aliases(params: list[dict], n_links: int) -> dict[str, str]:
+    """Other accepted spellings of the run-time parameters: ``payload_mass`` and ``payload_inertia`` on every
+    arm; on an arm of one link also the link's field names without ``link1.`` (``length``,
+    ``youngs_modulus``, ``damping_ratios``, ...). Alias -> name."""
+    names = {p["name"] for p in params}
+    out = {old: new for old, new in (("payload_mass", "payload.mass"), ("payload_inertia", "payload.inertia"))
+           if new in names}
+    if n_links == 1:
+        out |= {p["name"].removeprefix("link1."): p["name"] for p in params if p["link"] == 1}
     return out
 
 
 def dimensionless_table(n_modes: int, foreshortening: bool = False) -> dict[str, float]:
-    """The dimensionless modal numbers of the clamped-free shapes (module docstring).
+    """The dimensionless modal numbers of the first *n_modes* clamped-free shapes (module docstring).
 
     Computed by :func:`flmgen.derive.modes.shapes.modal_data` on the unit link (50 digits, rounded
-    once). Keys ``s_k, s0_k, t_k, tp_k, beta_k`` (beta_k L) and ``m_j_k, k_j_k, f_j_k, g_j_k, tg_j_k``
+    once); the k-th shape does not depend on how many are taken, so one table serves every link.
+    Keys ``s_k, s0_k, t_k, tp_k, beta_k`` (beta_k L) and ``m_j_k, k_j_k, f_j_k, g_j_k, tg_j_k``
     (j <= k), with *foreshortening* also ``fv_j_k_l`` (j <= k) and ``ff_j_k_l_m`` (j <= k, l <= m,
-    (j, k) <= (l, m)); entries that are exactly zero by orthogonality are 0.0.
+    (j, k) <= (l, m)); entries that are exactly zero by orthogonality are 0.0. Empty for no modes.
     """
+    if n_modes == 0:
+        return {}
     unit = LinkSpec(length=1.0, width=1.0, height=1.0, youngs_modulus=1.0, density=1.0, second_moment=1.0,
                     hub_inertia=1.0, modes=n_modes)
     md = modal_data(unit, "clamped-free", foreshortening=foreshortening)
@@ -117,10 +161,11 @@ def dimensionless_table(n_modes: int, foreshortening: bool = False) -> dict[str,
 
 
 def parameter_symbols(params: list[dict]) -> dict[str, sp.Symbol]:
-    """The symbol of every run-time parameter value: its name, ``damping_ratios_<k>`` for the k-th ratio."""
+    """The symbol of every run-time parameter value: its :func:`ident`, ``<ident>_<k>`` for the k-th ratio."""
     out = {}
     for p in params:
-        names = [f"{p['name']}_{k}" for k in range(1, len(p["default"]) + 1)] if p["kind"] == "ratios" else [p["name"]]
+        base = ident(p["name"])
+        names = [f"{base}_{k}" for k in range(1, len(p["default"]) + 1)] if p["kind"] == "ratios" else [base]
         out |= {nm: sp.Symbol(nm, real=True) for nm in names}
     return out
 
@@ -130,37 +175,49 @@ def table_symbol(key: str) -> sp.Symbol:
     return sp.Symbol(f"nd_{key}", real=True)
 
 
+def _link_formulas(i: int, n: int, kind: str | None, p: dict[str, sp.Symbol], table: dict[str, float]) -> dict:
+    """The constants of link *i* with *n* modes and damping *kind* (module docstring), every kind of them;
+    :func:`constant_formulas` keeps those the arm has."""
+    pre = f"link{i}_"
+    length, ra = p[pre + "length"], p[pre + "density"] * p[pre + "width"] * p[pre + "height"]
+    ei = p[pre + "youngs_modulus"] * p[pre + "second_moment"]
+
+    def scaled(key: str, scale: sp.Expr) -> sp.Expr:
+        return sp.Integer(0) if table[key] == 0.0 else table_symbol(key) * scale
+
+    f: dict[str, sp.Expr] = {f"L{i}": length, f"MASS{i}": ra * length, f"SR{i}": ra * length**2 / 2,
+                             f"JB{i}": ra * length**3 / 3, f"JH{i}": p[pre + "hub_inertia"]}
+    if pre + "joint_mass" in p:
+        f[f"MH{i}"] = p[pre + "joint_mass"]
+    for k in range(1, n + 1):
+        f |= {f"S0_{i}_{k}": scaled(f"s0_{k}", ra * length), f"S_{i}_{k}": scaled(f"s_{k}", ra * length**2),
+              f"TIP_{i}_{k}": scaled(f"t_{k}", sp.Integer(1)), f"SLOPE_{i}_{k}": scaled(f"tp_{k}", 1 / length)}
+        for j in range(k, n + 1):
+            f |= {f"M_{i}_{k}_{j}": scaled(f"m_{k}_{j}", ra * length),
+                  f"K_{i}_{k}_{j}": scaled(f"k_{k}_{j}", ei / length**3)}
+            if f"f_{k}_{j}" in table:
+                f |= {f"FS_{i}_{k}_{j}": scaled(f"f_{k}_{j}", 1 / length),
+                      f"G_{i}_{k}_{j}": scaled(f"g_{k}_{j}", ra * length), f"TG_{i}_{k}_{j}": scaled(f"tg_{k}_{j}", ra)}
+            if kind == "kelvin_voigt":
+                f[f"D_{i}_{k}_{j}"] = p[pre + "kelvin_voigt"] * f[f"K_{i}_{k}_{j}"]
+        if kind == "modal":
+            f[f"D_{i}_{k}_{k}"] = 2 * p[f"{pre}damping_ratios_{k}"] * sp.sqrt(f[f"K_{i}_{k}_{k}"] * f[f"M_{i}_{k}_{k}"])
+    for key in table:
+        if key.startswith("fv_"):
+            f[f"FV_{i}_{key[3:]}"] = scaled(key, ra)
+        elif key.startswith("ff_"):
+            f[f"FF_{i}_{key[3:]}"] = scaled(key, ra / length)
+    return f
+
+
 def constant_formulas(arm: ArmSpec, params: list[dict], table: dict[str, float]) -> dict[str, sp.Expr]:
     """Every constant of the arm's derivation as an expression in the parameters and the table (module
     docstring); a constant whose table number is exactly zero is 0."""
     p = parameter_symbols(params)
     features = arm.features()
-    n = features.modes[0]
-    length, ra = p["length"], p["density"] * p["width"] * p["height"]
-    ei = p["youngs_modulus"] * p["second_moment"]
-
-    def scaled(key: str, scale: sp.Expr) -> sp.Expr:
-        return sp.Integer(0) if table[key] == 0.0 else table_symbol(key) * scale
-
-    f: dict[str, sp.Expr] = {"L1": length, "MASS1": ra * length, "SR1": ra * length**2 / 2,
-                             "JB1": ra * length**3 / 3, "JH1": p["hub_inertia"]}
-    kind = link_damping(features, 1)
-    for k in range(1, n + 1):
-        f |= {f"S0_1_{k}": scaled(f"s0_{k}", ra * length), f"S_1_{k}": scaled(f"s_{k}", ra * length**2),
-              f"TIP_1_{k}": scaled(f"t_{k}", sp.Integer(1)), f"SLOPE_1_{k}": scaled(f"tp_{k}", 1 / length)}
-        for j in range(k, n + 1):
-            f |= {f"M_1_{k}_{j}": scaled(f"m_{k}_{j}", ra * length), f"K_1_{k}_{j}": scaled(f"k_{k}_{j}", ei / length**3),
-                  f"FS_1_{k}_{j}": scaled(f"f_{k}_{j}", 1 / length), f"G_1_{k}_{j}": scaled(f"g_{k}_{j}", ra * length),
-                  f"TG_1_{k}_{j}": scaled(f"tg_{k}_{j}", ra)}
-            if kind == "kelvin_voigt":
-                f[f"D_1_{k}_{j}"] = p["kelvin_voigt"] * f[f"K_1_{k}_{j}"]
-        if kind == "modal":
-            f[f"D_1_{k}_{k}"] = 2 * p[f"damping_ratios_{k}"] * sp.sqrt(f[f"K_1_{k}_{k}"] * f[f"M_1_{k}_{k}"])
-    for key in table:
-        if key.startswith("fv_"):
-            f[f"FV_1_{key[3:]}"] = scaled(key, ra)
-        elif key.startswith("ff_"):
-            f[f"FF_1_{key[3:]}"] = scaled(key, ra / length)
+    f: dict[str, sp.Expr] = {}
+    for i, n in enumerate(features.modes, 1):
+        f |= _link_formulas(i, n, link_damping(features, i), p, table)
     if features.payload_mass:
         f["MP"] = p["payload_mass"]
     if features.payload_inertia:
@@ -172,11 +229,12 @@ def constant_formulas(arm: ArmSpec, params: list[dict], table: dict[str, float])
 
 def parametric_section(arm: ArmSpec) -> dict:
     """The ``parametric`` entry of a model description (JSON-ready): ``params`` (the run-time
-    parameters, :func:`runtime_params`), ``table`` (:func:`dimensionless_table`), ``formulas``
+    parameters, :func:`runtime_params`), ``aliases`` (:func:`param_aliases`), ``table`` (:func:`dimensionless_table`), ``formulas``
     (constant -> expression text) and ``structural_zeros`` (the constants that are zero for every
     parameter set, the only ones emission may drop)."""
     params = runtime_params(arm)
-    table = dimensionless_table(arm.features().modes[0], arm.foreshortening)
+    table = dimensionless_table(max(arm.features().modes), arm.foreshortening)
     formulas = constant_formulas(arm, params, table)
-    return {"params": params, "table": table, "formulas": {k: text(v) for k, v in formulas.items()},
+    return {"params": params, "aliases": param_aliases(params, arm.n_links), "table": table,
+            "formulas": {k: text(v) for k, v in formulas.items()},
             "structural_zeros": sorted(k for k, v in formulas.items() if v == 0)}

@@ -15,7 +15,7 @@ import sympy as sp
 
 from flmgen.derive.description.parse import parse_expressions, parser
 from flmgen.derive.emit.printers import CPrinter, CseBlocks, PyPrinter, entries, items
-from flmgen.derive.parametric import OPTIONAL_PARAMS, PARAM_STATUS, parameter_symbols, table_symbol
+from flmgen.derive.parametric import PARAM_STATUS, ident, parameter_symbols, table_symbol
 from flmgen.derive.regen import regenerate_command
 from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
 from flmgen.model.contract import MASS_PIVOT_RTOL, MODEL_STATUS
@@ -168,27 +168,30 @@ def _parametric_context(desc: dict) -> dict:
     formulas = {k: parse(v) for k, v in par["formulas"].items()}
     used = set().union(*(e.free_symbols for e in formulas.values()))
     used_names = {s.name for s in used}
-    bindings = []  # (symbol name, parameter, index or None) of every parameter value a formula uses
-    for p in params:
-        if p["kind"] == "ratios":
-            bindings += [(f"{p['name']}_{k + 1}", p["name"], k) for k in range(len(p["default"]))]
-        else:
-            bindings.append((p["name"], p["name"], None))
-    pyp, cp = PyPrinter(), CPrinter({})
+    bindings = []  # (symbol name, parameter, index or None, C field) of every parameter value a formula uses
     fields = []  # (C field, kind) of every scalar of the parameter struct
+    defaults = []  # (C field, default)
     for p in params:
-        n = len(p["default"]) if p["kind"] == "ratios" else 0
-        fields += [(f"{p['name']}[{k}]", "nonneg") for k in range(n)] if n else [(p["name"], p["kind"])]
-    where = {name: (scope, field) for name, scope, field, _, _ in OPTIONAL_PARAMS}
+        base = ident(p["name"])
+        if p["kind"] == "ratios":
+            for k, v in enumerate(p["default"]):
+                bindings.append((f"{base}_{k + 1}", p["name"], k, f"{base}[{k}]"))
+                fields.append((f"{base}[{k}]", "nonneg"))
+                defaults.append((f"{base}[{k}]", repr(float(v))))
+        else:
+            bindings.append((base, p["name"], None, base))
+            fields.append((base, p["kind"]))
+            defaults.append((base, repr(float(p["default"]))))
+    pyp, cp = PyPrinter(), CPrinter({})
     return {
-        "params": params,
+        "params": [{**p, "ident": ident(p["name"])} for p in params],
         "param_kinds": [(p["name"], p["kind"]) for p in params],
         "param_defaults": [(p["name"], _value_repr(p["default"])) for p in params],
-        "param_fields": [(p["name"], *where.get(p["name"], ("link", p["name"]))) for p in params],
+        "param_fields": [(p["name"], p["link"], p["field"]) for p in params],
+        "param_aliases": sorted(par.get("aliases", {}).items()),
+        "links": list(range(1, desc["n_links"] + 1)),
         "c_fields": fields,
-        "c_defaults": [(f, repr(float(v))) for p in params
-                       for f, v in (zip([f"{p['name']}[{k}]" for k in range(len(p["default"]))], p["default"])
-                                    if p["kind"] == "ratios" else [(p["name"], p["default"])])],
+        "c_defaults": defaults,
         "bindings": [b for b in bindings if b[0] in used_names],
         "table_lines": [(k, repr(float(v))) for k, v in sorted(table.items()) if k in used_names],
         "py_formulas": [(k, pyp.doprint(e)) for k, e in formulas.items()],
@@ -198,7 +201,7 @@ def _parametric_context(desc: dict) -> dict:
         "magnitude": f"{1 / MAGNITUDE_LIMIT:g}, {MAGNITUDE_LIMIT:g}",
         "eta_max": f"{ETA_MAX:g}",
         "param_status": PARAM_STATUS,
-        "beta_l": [repr(float(par["table"][f"beta_{k}"])) for k in range(1, desc["n_modes"] + 1)],
+        "beta_l": [repr(float(par["table"][f"beta_{k}"])) for k in range(1, max(desc["modes_per_link"]) + 1)],
     }
 
 

@@ -48,7 +48,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -143,15 +143,30 @@ def param_layout(desc: dict) -> tuple[tuple[str, int, tuple[float, ...]], ...]:
     return tuple(out)
 
 
-def pack_params(layout, values: dict | None) -> list[float]:
-    """The doubles of ``NAME_params`` for *values* (a dict of the model's PARAMS keys; missing keys take the
-    defaults). Unknown keys or wrong counts are a ParameterError; the values themselves are validated by the
-    C step (``NAME_params_check``: a bad value is BAD_CONFIG)."""
-    values = values or {}
+def param_aliases(desc: dict) -> dict[str, str]:
+    """The other spellings a parametric model accepts for its parameters (alias -> name; ``payload_mass``, on
+    one link ``length``, ...: :func:`flmgen.derive.parametric.param_aliases`); ``{}`` for a fixed model."""
+    par = desc.get("parametric") or {}
+    return dict(par.get("aliases", {}))
+
+
+def pack_params(layout, values: dict | None, aliases: dict | None = None) -> list[float]:
+    """The doubles of ``NAME_params`` for *values* (a dict of the model's run-time parameter names, e.g.
+    ``link1.length``, or their *aliases*; missing keys take the defaults). Unknown keys, a parameter given
+    twice or wrong counts are a ParameterError; the values themselves are validated by the C step
+    (``NAME_params_check``: a bad value is BAD_CONFIG)."""
     names = {nm for nm, _, _ in layout}
-    for key in values:
-        if key not in names:
-            raise ParameterError(f"unknown parameter {key!r} (known: {', '.join(sorted(names))})")
+    aliases = aliases or {}
+    given: dict = {}
+    for key, v in (values or {}).items():
+        name = key if key in names else aliases.get(key)
+        if name is None:
+            also = f"; also accepted: {', '.join(sorted(aliases))}" if aliases else ""
+            raise ParameterError(f"unknown parameter {key!r} (known: {', '.join(sorted(names))}{also})")
+        if name in given:
+            raise ParameterError(f"parameter {name!r} is given twice (under two spellings)")
+        given[name] = v
+    values = given
     out: list[float] = []
     for name, count, default in layout:
         v = values.get(name, default)
@@ -192,6 +207,8 @@ class Library:
     nu: int = 1
     #: ``NAME_params`` fields of a parametric model (:func:`param_layout`), () for a fixed one
     params_layout: tuple = ()
+    #: other accepted spellings of its parameters (:func:`param_aliases`)
+    params_aliases: dict = field(default_factory=dict)
 
 
 _LIBS: dict[str, Library] = {}
@@ -213,7 +230,7 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     desc = json.loads((folder / "model.json").read_text())
     ns = int(desc["n_states"])
     nu = int(desc.get("n_inputs", 1))
-    layout = param_layout(desc)
+    layout, aliases = param_layout(desc), param_aliases(desc)
     # NAME_care.c is #included by NAME_sdre.c, not compiled on its own, so the build
     # cache (which hashes sources and headers) would not see an edit to it: its
     # hash enters the flags.
@@ -256,7 +273,8 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     getattr(lib, f"{name}_sdre_config_paper").restype = sdre_t
     getattr(lib, f"{name}_kf_config_paper").restype = kf_t
     getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int]
-    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes, nu=nu, params_layout=layout)
+    out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes, nu=nu, params_layout=layout,
+                                params_aliases=aliases)
     return out
 
 
@@ -275,7 +293,7 @@ class EmbeddedSDRE:
         L = library if library is not None else load_library(folder)
         self.name, self.ns, self.lib, self.nu = L.name, L.ns, L.lib, L.nu
         self._SdreConfig, self._KfConfig = L.SdreConfig, L.KfConfig
-        self.params_layout = L.params_layout
+        self.params_layout, self._aliases = L.params_layout, L.params_aliases
         self._params = pack_params(self.params_layout, None)
         self.sdre_ws = ctypes.create_string_buffer(L.sizes[1])
         self.kf_ws = ctypes.create_string_buffer(L.sizes[3])
@@ -309,11 +327,12 @@ class EmbeddedSDRE:
         return out
 
     def set_params(self, values: dict | None) -> None:
-        """A parametric model's parameters (PARAMS keys; None: the defaults), written into every config made
+        """A parametric model's parameters (its run-time parameter names such as ``link1.length``, or their
+        aliases; None: the defaults), written into every config made
         afterwards (:meth:`sdre_config`, :meth:`kf_config`, the paper configs). ParameterError for a fixed model."""
         if not self.params_layout:
             raise ParameterError(f"model {self.name!r} is not parametric: its parameters are fixed in the code")
-        self._params = pack_params(self.params_layout, values)
+        self._params = pack_params(self.params_layout, values, self._aliases)
 
     def _with_params(self, cfg):
         if self.params_layout:

@@ -15,15 +15,15 @@ Spec
     seed = 1                  # 0 <= seed < 2**63
     noise_seed = 0            # optional: the same noise for every sample; default one noise seed per sample
     rank_by = "settling_time" # optional: the metric that picks the worst and median samples
-    [parameters.youngs_modulus]
+    [parameters.link1.youngs_modulus]
     distribution = "normal"   # mean, std or rel_std, optional lower / upper (truncation; default mean -+ 8 std)
     mean = 71e9
     rel_std = 0.05
-    [parameters.payload_mass]
+    [parameters.payload.mass]
     distribution = "uniform"  # low, high; or nominal, rel (nominal * (1 -/+ rel))
     low = 0.0
     high = 0.5
-    [parameters.length]
+    [parameters."link2.length"]  # the same as [parameters.link2.length]
     distribution = "grid"     # values = [...]; or low, high, count (evenly spaced)
     values = [0.8, 0.9]
 
@@ -32,11 +32,16 @@ Semantics
 The spec is checked against its model before any sample runs or a cluster is
 contacted (:func:`spec_from_mapping`, the one place):
 
-* the model is a parametric model (``flmgen derive --parametric``, one link): a fixed model has no
-  run-time parameters to vary;
+* the model is a parametric model (``flmgen derive --parametric``, any number of links): a fixed model
+  has no run-time parameters to vary;
 * every ``[parameters.NAME]`` is a scalar run-time parameter of that model (its
-  ``PARAM_KINDS``: the beam and hub always, the payload, damping or gravity
-  entries when the model was derived with them);
+  ``PARAM_KINDS``, named by link: ``link<i>.length``, ``link<i>.youngs_modulus``, ...,
+  ``link<i>.hub_inertia`` always, ``link<i>.joint_mass``, ``link<i>.kelvin_voigt``, ``payload.mass``,
+  ``payload.inertia`` and ``gravity`` when the model was derived with them) or an alias the model
+  accepts (its ``PARAM_ALIASES``: ``payload_mass``; on one link ``length``, ``youngs_modulus``, ...
+  without ``link1.``); a dotted name is a nested TOML table (``[parameters.link1.length]``) or a
+  quoted key (``[parameters."link1.length"]``); the samples and the table keep the spelling of the
+  spec; no parameter twice under two spellings;
 * every value a distribution can produce is one the model accepts: each
   distribution's extremes (low / high, lower / upper or the 8-std cut, the
   grid's smallest and largest value) with the other parameters at the model's
@@ -76,7 +81,7 @@ import os
 import re
 import tomllib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -271,6 +276,8 @@ class ModelInfo:
     kinds : dict
         Run-time parameter name -> kind (``"positive"``, ``"nonneg"``, ``"ratios"``): the model's
         ``PARAM_KINDS``.
+    aliases : dict
+        Other accepted spelling -> parameter name: the model's ``PARAM_ALIASES``.
     resolve : callable
         The model's ``resolve_params(params) -> dict``: its one validation of a parameter set (raises
         ParameterError naming the parameter).
@@ -281,6 +288,11 @@ class ModelInfo:
     n_modes: int
     kinds: dict
     resolve: Callable[[dict], dict]
+    aliases: dict = field(default_factory=dict)
+
+    def canonical(self, name: str) -> str | None:
+        """The model's name of the parameter spelled *name* (None: not one of its parameters)."""
+        return name if name in self.kinds else self.aliases.get(name)
 
     @property
     def scalars(self) -> tuple[str, ...]:
@@ -312,10 +324,10 @@ def _read_description(folder: Path) -> tuple[bytes, dict]:
 
 
 def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
-    """The sweep's view of the model in *folder*: a single-link parametric model, or SpecError.
+    """The sweep's view of the model in *folder*: a parametric model, or SpecError.
 
     Reads ``model.json`` and imports the model's NumPy module (NumPy only; the
-    runtime never imports sympy) for its ``PARAM_KINDS``, ``N_MODES`` and
+    runtime never imports sympy) for its ``PARAM_KINDS``, ``PARAM_ALIASES``, ``N_MODES`` and
     ``resolve_params``.
 
     Parameters
@@ -352,7 +364,23 @@ def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
     if not (isinstance(kinds, dict) and callable(resolve) and isinstance(n_modes, int)):
         raise SpecError(f"{what}: its module {folder.name}.py lacks PARAM_KINDS, resolve_params or N_MODES, so it "
                         f"is not a parametric model flmgen wrote; {how}")
-    return ModelInfo(folder=folder, name=folder.name, n_modes=int(n_modes), kinds=dict(kinds), resolve=resolve)
+    aliases = getattr(module, "PARAM_ALIASES", {})
+    return ModelInfo(folder=folder, name=folder.name, n_modes=int(n_modes), kinds=dict(kinds), resolve=resolve,
+                     aliases=dict(aliases) if isinstance(aliases, dict) else {})
+
+
+def _flat_parameters(table: dict) -> dict:
+    """``[parameters]`` with the nested tables of dotted names (``[parameters.link1.length]`` reads as
+    ``{"link1": {"length": {...}}}``) joined back into ``"link1.length"``; a table with a ``distribution``
+    key, or anything that is not a table of tables, is a parameter's own table."""
+    out: dict = {}
+    for name, value in table.items():
+        if isinstance(value, dict) and value and "distribution" not in value \
+                and all(isinstance(v, dict) for v in value.values()):
+            out |= {f"{name}.{k}": v for k, v in _flat_parameters(value).items()}
+        else:
+            out[name] = value
+    return out
 
 
 def _refused(info: ModelInfo, values: dict) -> str | None:
@@ -367,13 +395,15 @@ def _refused(info: ModelInfo, values: dict) -> str | None:
 def _parameter(name: str, table: object, info: ModelInfo) -> Parameter:
     key = f"parameters.{name}"
     scalars = ", ".join(info.scalars)
-    if info.kinds.get(name) == "ratios":
+    canonical = info.canonical(name)
+    if info.kinds.get(canonical) == "ratios":
         raise SpecError(f"'{key}': {name} of model {info.name} is a vector (one value per mode), and a sweep varies "
                         f"scalar parameters (its scalar parameters: {scalars})")
-    if name not in info.kinds:
+    if canonical is None:
+        also = f"; also accepted: {', '.join(info.aliases)}" if info.aliases else ""
         raise SpecError(f"unknown parameter '{key}': model {info.name} has no parameter {name!r} (its run-time "
-                        f"parameters: {scalars}; a payload, damping or gravity is a parameter only of a model "
-                        "derived with it)")
+                        f"parameters: {scalars}{also}; a payload, joint mass, damping or gravity is a parameter "
+                        "only of a model derived with it)")
     t = _table(key, table)
     kind = t.get("distribution")
     if kind not in DISTRIBUTIONS:
@@ -381,7 +411,7 @@ def _parameter(name: str, table: object, info: ModelInfo) -> Parameter:
                         f"got {kind!r}")
     _unknown(key, t, _DIST_KEYS[kind])
     floor = 0.0
-    strict = info.kinds[name] == "positive"
+    strict = info.kinds[canonical] == "positive"
     what = "> 0" if strict else ">= 0"
 
     def need(k):
@@ -571,7 +601,13 @@ def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
     params_t = data["parameters"]
     if not params_t:
         raise SpecError("[parameters] is empty; vary at least one parameter")
-    params = tuple(_parameter(name, t, info) for name, t in params_t.items())
+    params = tuple(_parameter(name, t, info) for name, t in _flat_parameters(params_t).items())
+    seen: dict[str, str] = {}
+    for p in params:
+        first = seen.setdefault(info.canonical(p.name), p.name)
+        if first != p.name:
+            raise SpecError(f"'parameters.{p.name}' and 'parameters.{first}' are the same parameter "
+                            f"{info.canonical(p.name)!r} of model {info.name}; give it once")
     _check_box(params, info)
     sm = data["sampling"]
     grid = math.prod(len(p.values) for p in params if p.kind == "grid")

@@ -95,8 +95,9 @@ def _compare_numpy(pm, ref, params, rng):
         for a, b in zip(pm.jacobian(x, u, params), ref.jacobian(x, u)):
             _close(a, b, "jacobian", rtol=tol)
         _close(pm.tip_position(x, params), ref.tip_position(x), "tip_position")
-        _close(pm.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7), params=params),
-               ref.deflection(x, np.linspace(0, pm.resolve_params(params)["length"], 7)), "deflection", rtol=1e-11)
+        length = pm.resolve_params(params)["link1.length"]
+        _close(pm.deflection(x, np.linspace(0, length, 7), params=params),
+               ref.deflection(x, np.linspace(0, length, 7)), "deflection", rtol=1e-11)
     _close(pm.stiffness(params), ref.stiffness(), "stiffness")
     _close(pm.damping(params) + 1.0, ref.damping() + 1.0, "damping")
     xe, ue = pm.equilibrium(0.4, params)
@@ -151,7 +152,7 @@ def test_params_validation(models):
     assert issubclass(ParameterError, ValueError)
     # zero payload is allowed (>= 0), second_moment None is height * width^3 / 12
     p = pm.resolve_params({"payload_mass": 0.0, "second_moment": None})
-    assert p["second_moment"] == pytest.approx(BASE["height"] * BASE["width"] ** 3 / 12, rel=1e-15)
+    assert p["link1.second_moment"] == pytest.approx(BASE["height"] * BASE["width"] ** 3 / 12, rel=1e-15)
 
 
 def test_constants_cache_follows_the_dict(models):
@@ -189,6 +190,7 @@ class _CParam:
         self.name = name = desc["name"]
         self.par = desc["parametric"]
         self.ns, self.nq = module.N_STATES, module.N_COORDS
+        self.canonical = module.canonical_params  # the single-link spellings (length, payload_mass) read too
         path = build_shared([folder / f"{name}.c"], f"{name}_ptest", flags=("-std=c99", "-O2"),
                             symbols=(f"{name}_f", f"{name}_consts_init"))
         self.lib = ctypes.CDLL(str(path))
@@ -196,6 +198,7 @@ class _CParam:
 
     def params(self, values: dict) -> np.ndarray:
         out = []
+        values = self.canonical(values)
         for p in self.par["params"]:
             v = values.get(p["name"], p["default"])
             out += list(v) if p["kind"] == "ratios" else [v]
@@ -334,7 +337,7 @@ int main(void)
     P_sdre_init(&ws);
     P_kf_init(&kws);
     for (i = 0; i < 40; ++i) { /* the parameters change every call: constants and equilibrium rebuilt */
-        c.params.length = 0.8 + 0.005 * i;
+        c.params.link1_length = 0.8 + 0.005 * i;
         c.params.gravity = 9.0 + 0.02 * i;
         k.params = c.params;
         s = P_sdre_control(&c, x, xr, &ws, &u);
@@ -342,17 +345,17 @@ int main(void)
         s = P_kf_step(&k, x, &u, y, 1e-4, &kws, xn);
         if (s != 0) return 30 + s;
     }
-    c.params.length = NAN;
+    c.params.link1_length = NAN;
     if (P_sdre_control(&c, x, xr, &ws, &u) != 6 || u != 0.0) return 2;
-    c.params.length = 0.9;
-    c.params.damping_ratios[1] = -1.0;
+    c.params.link1_length = 0.9;
+    c.params.link1_damping_ratios[1] = -1.0;
     if (P_sdre_control_held(&c, x, xr, &ws, &u) != 6 || u != 0.0) return 3;
     k.params.gravity = 0.0;
     if (P_kf_step(&k, x, &u, y, 1e-4, &kws, xn) != 6 || xn[2] != x[2]) return 4;
-    c.params.damping_ratios[1] = 0.01;
-    c.params.hub_inertia = 1e300;
+    c.params.link1_damping_ratios[1] = 0.01;
+    c.params.link1_hub_inertia = 1e300;
     if (P_sdre_control(&c, x, xr, &ws, &u) != 6) return 5;
-    c.params.hub_inertia = 5.8598e-4;
+    c.params.link1_hub_inertia = 5.8598e-4;
     if (P_sdre_control(&c, x, xr, &ws, &u) != 0) return 6;
     puts("ok");
     return 0;

@@ -327,7 +327,6 @@ REFUSED = [
     ("foreshortening", ArmSpec(tuple(TWO), foreshortening=True), "clamped-free", False,
      "[options] foreshortening = true"),
     ("hub-exact shapes", ArmSpec(tuple(TWO)), "hub-exact", False, "--shapes hub-exact"),
-    ("a parametric model", ArmSpec(tuple(TWO)), "clamped-free", True, "--parametric"),
 ]
 
 
@@ -346,7 +345,10 @@ def test_supported_accepts_every_per_link_feature_on_every_arm():
     links = (LinkSpec(**TABLE1, modes=2, modal_ratios=(0.01, 0.02)),
              LinkSpec(**TABLE1, modes=1, joint_mass=0.2, kelvin_voigt=1e-3),
              LinkSpec(**TABLE1, modes=0, joint_mass=0.1))
-    supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", False)
+    for parametric in (False, True):  # a chain can be parametric
+        supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", parametric)
+    with pytest.raises(ParameterError, match="--parametric needs clamped-free shapes"):
+        supported(ArmSpec(links), "hub-exact", True)
 
 
 # --- through the command line: exit 2, one error line starting with the file's name -----------------------
