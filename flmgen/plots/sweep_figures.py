@@ -133,7 +133,8 @@ def write_sweep_figures(out: Path, spec, header: list[str], body: list[list], tr
             x = np.asarray(traj["x"], dtype=float).reshape(len(t), -1)
             ax1.plot(t, x[:, 0], label=label, lw=1.0)
             ax2.plot(t, np.asarray(traj["u"], dtype=float), label=label, lw=0.8)
-        ax1.axhline(spec.reference, color="k", ls=":", lw=1, label="reference")
+        ref = spec.reference[0] if isinstance(spec.reference, tuple) else spec.reference  # joint 1's
+        ax1.axhline(ref, color="k", ls=":", lw=1, label="reference")
         ax1.set_ylabel("hub angle theta (rad)")
         ax1.tick_params(labelbottom=False)
         ax1.legend(fontsize=7, loc="lower right")

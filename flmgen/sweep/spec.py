@@ -9,7 +9,7 @@ Spec
     [scenario]
     case = "kf-full"          # sdre | kf-hub | kf-full
     duration = 2.0            # s, 0 < duration <= 60
-    reference = 1.5707963267948966  # rad, |reference| <= 100
+    reference = 1.5707963267948966  # rad, |reference| <= 100; one per joint for a chain: [1.57, 0.5]
     [sampling]
     samples = 200             # 1 .. 1_000_000; with grids a multiple of the grid size (default: the grid size)
     seed = 1                  # 0 <= seed < 2**63
@@ -52,6 +52,8 @@ contacted (:func:`spec_from_mapping`, the one place):
   [1e-60, 1e60], eta = I_H/(rho*A*L^3) <= 1e12). Each of these limits bounds
   a product of powers of the parameters, so the box is valid where its corners
   are;
+* ``scenario.reference`` is one joint angle per joint: a number for one link, a list of N_LINKS numbers
+  for a chain (default pi/2 for joint 1, 0 for the others);
 * ``rank_by`` is a metric the model's samples have: ``decay_<k>`` for its modes
   k = 1..N only, ``estimation_rms`` not in the ``sdre`` case (no estimator).
 
@@ -184,8 +186,10 @@ class SweepSpec:
     model_id : str
         The model's ``content_hash`` from ``model.json`` (or a hash of that file).
     case : str
-    duration, reference : float
-        s, rad.
+    duration : float
+        s.
+    reference : float or tuple of float
+        rad: a number for one joint, one per joint for a chain.
     samples, seed : int
     noise_seed : int or None
         None: one noise seed per sample.
@@ -198,7 +202,7 @@ class SweepSpec:
     model_id: str
     case: str
     duration: float
-    reference: float
+    reference: float | tuple[float, ...]
     samples: int
     seed: int
     noise_seed: int | None
@@ -278,6 +282,8 @@ class ModelInfo:
         ``PARAM_KINDS``.
     aliases : dict
         Other accepted spelling -> parameter name: the model's ``PARAM_ALIASES``.
+    n_links : int
+        The model's ``N_LINKS``.
     resolve : callable
         The model's ``resolve_params(params) -> dict``: its one validation of a parameter set (raises
         ParameterError naming the parameter).
@@ -289,6 +295,7 @@ class ModelInfo:
     kinds: dict
     resolve: Callable[[dict], dict]
     aliases: dict = field(default_factory=dict)
+    n_links: int = 1
 
     def canonical(self, name: str) -> str | None:
         """The model's name of the parameter spelled *name* (None: not one of its parameters)."""
@@ -366,7 +373,22 @@ def model_info(folder: Path, shown: str | None = None) -> ModelInfo:
                         f"is not a parametric model flmgen wrote; {how}")
     aliases = getattr(module, "PARAM_ALIASES", {})
     return ModelInfo(folder=folder, name=folder.name, n_modes=int(n_modes), kinds=dict(kinds), resolve=resolve,
-                     aliases=dict(aliases) if isinstance(aliases, dict) else {})
+                     aliases=dict(aliases) if isinstance(aliases, dict) else {}, n_links=int(getattr(module, "N_LINKS", 1)))
+
+
+def _reference(scenario: dict, n_links: int) -> float | tuple[float, ...]:
+    """``scenario.reference``: a number (one joint) or one angle per joint (a chain), rad."""
+    key = "scenario.reference"
+    if n_links == 1:
+        value = scenario.get("reference", math.pi / 2)
+        if isinstance(value, list) and len(value) == 1:
+            value = value[0]
+        return _real(key, value, low=-MAX_REFERENCE_RAD, high=MAX_REFERENCE_RAD)
+    value = scenario.get("reference", [math.pi / 2] + [0.0] * (n_links - 1))
+    if not isinstance(value, list) or len(value) != n_links:
+        raise SpecError(f"'{key}' must be {n_links} angles, one per joint of the {n_links}-link model "
+                        f"(e.g. reference = [1.57{', 0.0' * (n_links - 1)}]), got {value!r}")
+    return tuple(_real(f"{key}[{i}]", v, low=-MAX_REFERENCE_RAD, high=MAX_REFERENCE_RAD) for i, v in enumerate(value))
 
 
 def _flat_parameters(table: dict) -> dict:
@@ -596,8 +618,7 @@ def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
     if case not in CASES:
         raise SpecError(f"'scenario.case' must be one of {', '.join(CASES)}, got {case!r}")
     duration = _real("scenario.duration", sc.get("duration", 2.0), low=0.0, high=MAX_DURATION_S, strict_low=True)
-    reference = _real("scenario.reference", sc.get("reference", math.pi / 2), low=-MAX_REFERENCE_RAD,
-                      high=MAX_REFERENCE_RAD)
+    reference = _reference(sc, info.n_links)
     params_t = data["parameters"]
     if not params_t:
         raise SpecError("[parameters] is empty; vary at least one parameter")

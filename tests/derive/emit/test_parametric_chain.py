@@ -167,3 +167,48 @@ def test_sweep_over_an_unknown_chain_parameter_exits_2(pair, tmp_path, key):
     assert res.exit_code == 2, res.output
     assert key in res.output and "link2.youngs_modulus" in res.output and "Traceback" not in res.output
     assert not (tmp_path / "out").exists()
+
+
+def _spec(folder, **scenario):
+    return {"model": {"path": str(folder)}, "scenario": {"case": "sdre", "duration": 0.02, **scenario},
+            "sampling": {"samples": 2, "seed": 1},
+            # [parameters.link2.youngs_modulus] and [parameters.payload.mass] as tomllib reads them
+            "parameters": {"link2": {"youngs_modulus": {"distribution": "uniform", "low": 5e10, "high": 7e10}},
+                           "payload": {"mass": {"distribution": "grid", "values": [0.1, 0.3]}}}}
+
+
+def test_sweep_spec_over_chain_parameters(pair):
+    from flmgen.sweep.spec import SpecError, sample_params, spec_from_mapping
+
+    folder, _, _ = pair
+    spec = spec_from_mapping(_spec(folder))
+    assert [p.name for p in spec.parameters] == ["link2.youngs_modulus", "payload.mass"]
+    assert spec.reference == (np.pi / 2, 0.0)  # one angle per joint
+    assert sample_params(spec, 1)["payload.mass"] == 0.3
+    with pytest.raises(SpecError, match=r"'scenario.reference' must be 2 angles"):
+        spec_from_mapping(_spec(folder, reference=1.0))
+    data = _spec(folder)
+    data["parameters"]["payload_mass"] = {"distribution": "uniform", "low": 0.0, "high": 0.2}
+    with pytest.raises(SpecError, match=r"'parameters.payload_mass' and 'parameters.payload.mass' are the same"):
+        spec_from_mapping(data)
+
+
+@pytest.mark.numerics
+def test_sweep_sample_of_a_chain_runs_the_chain_at_its_parameters(pair, derived):
+    """A sample's closed loop (the compiled step on the constants of the sample's parameters) is the fixed
+    chain's closed loop at those parameters, step for step."""
+    from flmgen.model.loader import load_model
+    from flmgen.sim.parametric_loop import load
+    from flmgen.sim.scenario import Scenario, run_case
+
+    folder, _, _ = pair
+    got = load(folder).run(dict(AT), case="sdre", duration=0.02, reference=(0.5, -0.3), keep_trajectory=True)
+    assert got["status"] == "ok", got["message"]
+    fixed = load_model(derived("fchain", AT_TOML, n_modes=2), backend="c")
+    ref = run_case(fixed, "sdre", Scenario(reference=(0.5, -0.3), duration=0.02, seed=0, solver="auto"))
+    t = got["trajectory"]
+    rows = np.searchsorted(ref.t, t["t"])
+    np.testing.assert_allclose(t["x"], ref.x[rows], rtol=1e-9, atol=1e-12)
+    # the defaults give another motion (the comparison sees the parameters)
+    other = load(folder).run({}, case="sdre", duration=0.02, reference=(0.5, -0.3), keep_trajectory=True)
+    assert np.max(np.abs(other["trajectory"]["x"] - ref.x[rows])) > 1e-6 * np.max(np.abs(ref.x[rows]))
