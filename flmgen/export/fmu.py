@@ -172,16 +172,23 @@ def _output_gradients(model) -> tuple[np.ndarray, np.ndarray]:
     return c0[:nl], c0[nl:]
 
 
-def _sparsity(model) -> tuple[np.ndarray, np.ndarray]:
-    """Structural non-zeros of df/dx (NS, NS) and df/du (NS, NU), from the Jacobian at random states."""
+def _sparsity(model, par: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Structural non-zeros of df/dx (NS, NS) and df/du (NS, NU), from the Jacobian at random states; for a
+    parametric model (*par*, its ``parametric`` section) at the defaults with every parameter that is 0 there
+    (no payload, no damping) made positive, so that no term the parameters switch on is missed."""
     ns = model.n_states
     rng = random.Random(12345)
     sa = np.zeros((ns, ns), dtype=bool)
     sb = np.zeros((ns, model.n_inputs), dtype=bool)
     scale = _nominals(model)
+    jacobian = model.jacobian
+    if par:
+        on = {p["name"]: [v or 1e-2 for v in p["default"]] if isinstance(p["default"], list) else (p["default"] or 1e-2)
+              for p in par["params"]}
+        jacobian = lambda x, u: model.module.jacobian(x, u, on)  # noqa: E731
     for _ in range(4):
         x = np.array([rng.uniform(-1.0, 1.0) * scale[i] for i in range(ns)])
-        a, b = model.jacobian(x, np.array([rng.uniform(-1.0, 1.0) for _ in range(model.n_inputs)]))
+        a, b = jacobian(x, np.array([rng.uniform(-1.0, 1.0) for _ in range(model.n_inputs)]))
         sa |= np.asarray(a) != 0.0
         sb |= np.asarray(b).reshape(ns, -1) != 0.0
     return sa, sb
@@ -223,6 +230,28 @@ def _documented_params(meta: dict) -> list[tuple[str, float, str]]:
                 continue
             out.append((f"{name}_{i + 1}" if isinstance(v, (list, tuple)) else name, float(item), units.get(key, "")))
     return sorted(out)
+
+
+def _runtime_params(par: dict) -> list[tuple[str, float, str]]:
+    """(name, default, unit) of every FMI parameter of a parametric model (its ``parametric`` section), in the
+    order of the fields of ``NAME_params``: the run-time parameter names (``link1.length``, ``payload.mass``),
+    ``<name>_<k>`` for the k-th value of a list (``link1.damping_ratios_1``)."""
+    out = []
+    for p in par["params"]:
+        if isinstance(p["default"], list):
+            out += [(f"{p['name']}_{k}", float(v), p["unit"]) for k, v in enumerate(p["default"], 1)]
+        else:
+            out.append((p["name"], float(p["default"]), p["unit"]))
+    return out
+
+
+def _param_fields(par: dict) -> list[str]:
+    """The C fields of ``NAME_params`` (``link1_length``, ``link1_damping_ratios[0]``), in order."""
+    out = []
+    for p in par["params"]:
+        base = p["name"].replace(".", "_")  # flmgen.derive.parametric.ident
+        out += [f"{base}[{k}]" for k in range(len(p["default"]))] if isinstance(p["default"], list) else [base]
+    return out
 
 
 def _check_target(target: Path) -> None:
@@ -290,7 +319,8 @@ def _guid(source_hash: str, ident: str, options: str) -> str:
 
 
 def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: str | None, rate: float,
-              sources: list[str], vr: dict, params: list[tuple[str, float, str]], dy, dtip) -> bytes:
+              sources: list[str], vr: dict, params: list[tuple[str, float, str]], dy, dtip,
+              parametric: bool = False) -> bytes:
     lay = model.layout
     names = list(lay.state_names)
     units = [meta["state_units"][n] for n in names]
@@ -377,7 +407,7 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
         taus = [v.add(n, vr["tau"] + j, "input", "continuous", f"torque of joint {j + 1} (N m)", unit="N m",
                       start="0.0") for j, n in enumerate(lay.input_names)]
         ys, tips = outputs()
-        sa, sb = _sparsity(model)
+        sa, sb = _sparsity(model, meta.get("parametric"))
         for i in range(ns):
             if is_pos[i]:
                 out_items.append((state_idx[i], [state_idx[i]]))
@@ -387,7 +417,13 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
         der_items = [(deriv_idx[i], [state_idx[j] for j in range(ns) if sa[i, j]]
                       + [taus[j] for j in range(nu) if sb[i, j]]) for i in range(ns)]
         init_items = sorted(der_items + gradient_deps)
-    for k, (pname, pval, punit) in enumerate(params):
+    if parametric:  # FMI parameters; fixed: the constants are built from them once, before the run
+        par_idx = [v.add(pname, vr["par0"] + k, "parameter", "fixed",
+                         f"physical parameter {pname} ({punit or '-'}); settable until initialization ends",
+                         initial="exact", unit=punit or None, start=_fmt(pval))
+                   for k, (pname, pval, punit) in enumerate(params)]
+        init_items = [(i, deps + par_idx) for i, deps in init_items]
+    for k, (pname, pval, punit) in enumerate([] if parametric else params):
         v.add(f"params.{pname}", vr["par0"] + k, "local", "constant",
               f"model parameter {pname} ({punit or '-'}); documentation: built into the generated code",
               initial="exact", unit=punit or None, start=_fmt(pval))
@@ -455,14 +491,12 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     if not model.has_jacobian:
         raise ModelError(f"model {name!r} has no jacobian(); regenerate it with this flmgen (flmgen derive --force)")
     meta = json.loads((folder / "model.json").read_text())
-    if "parametric" in meta:
-        raise ParameterError(f"model {name!r} is parametric (flmgen derive --parametric): an FMU has its "
-                             "parameters built in; export a model derived at fixed parameters")
+    par = meta.get("parametric")
     headers = fmi_headers_dir()
     ident = f"{name}_closed_loop" if controller else name
     ns, nu, nl = model.n_states, model.n_inputs, model.n_links
     dy, dtip = _output_gradients(model)
-    params = _documented_params(meta)
+    params = _runtime_params(par) if par else _documented_params(meta)
     if controller:
         vr = {"x0": 0, "xhat0": ns, "ref": 2 * ns, "u": 2 * ns + nu, "y": 2 * ns + 2 * nu, "tip": 2 * ns + 2 * nu + nl,
               "rate": 2 * ns + 2 * nu + 2 * nl, "par0": 2 * ns + 2 * nu + 2 * nl + 1, "status": 0}
@@ -477,10 +511,12 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
            "nl": nl, "state_names": list(model.state_names), "joint_states": list(model.layout.joint_states),
            "guid": guid, "vr": vr, "params": [p[1] for p in params], "dy": dy.tolist(), "dtip": dtip.tolist(),
            "nominals": _nominals(model), "cs_step": CS_STEP, "control_dt": 1.0 / control_rate,
-           "ref_start": REFERENCE, "compile_sources": model_sources}
+           "ref_start": REFERENCE, "compile_sources": model_sources, "parametric": bool(par),
+           "par_fields": _param_fields(par) if par else []}
     wrapper = _render(ctx)
     sources = [f"{ident}_fmi2.c"] + model_sources
-    xml = _describe(model, meta, ident, guid, controller, filter, control_rate, sources, vr, params, dy, dtip)
+    xml = _describe(model, meta, ident, guid, controller, filter, control_rate, sources, vr, params, dy, dtip,
+                    parametric=bool(par))
 
     out = Path(out_dir)
     target = out / f"{ident}.fmu"

@@ -13,39 +13,14 @@ import json
 import numpy as np
 import pytest
 from bounds import solve_agreement
+from chain_models import PCHAIN_AT as AT
+from chain_models import PCHAIN_AT_TOML as AT_TOML
+from chain_models import param_chain as chain
 from click.testing import CliRunner
 from conftest import import_generated
 
 from flmgen.errors import ParameterError
 from flmgen.model.cbuild import build_shared
-
-LINK = """
-[[link]]
-length = {length!r}
-width = 0.0032
-height = 0.019
-youngs_modulus = {e!r}
-density = 2710.0
-second_moment = 5.253e-11
-hub_inertia = {hub!r}
-modes = {modes}
-{extra}
-"""
-
-
-def chain(l1: float = 0.5, e2: float = 71e9, mp: float = 0.1, mh: float = 0.3, kv: float = 1e-3,
-          zeta: float = 0.02) -> str:
-    """A two-link chain (2 + 1 modes) with Kelvin-Voigt damping on link 1, a joint mass and modal damping on
-    link 2, and a payload."""
-    return (LINK.format(length=l1, e=71e9, hub=5.8598e-4, modes=2, extra=f"kelvin_voigt = {kv!r}")
-            + LINK.format(length=0.4, e=e2, hub=2e-4, modes=1, extra=f"joint_mass = {mh!r}\nmodal_ratios = [{zeta!r}]")
-            + f"[payload]\nmass = {mp!r}\ninertia = 2e-5\n")
-
-
-#: the non-default parameters the parametric chain is bound at, by name, and the same chain as a file
-AT = {"link2.youngs_modulus": 60e9, "payload.mass": 0.3, "link1.length": 0.8, "link2.joint_mass": 0.45,
-      "link1.kelvin_voigt": 2e-3, "link2.damping_ratios": [0.03]}
-AT_TOML = chain(l1=0.8, e2=60e9, mp=0.3, mh=0.45, kv=2e-3, zeta=0.03)
 
 
 @pytest.fixture(scope="module")
