@@ -41,7 +41,8 @@ FAMILIES = ("clamped-free", "hub-exact")
               help="Derive again even when model.json is up to date; with --from, also from a model.json whose "
                    "parameters were edited after it was derived.")
 @click.option("--parametric", is_flag=True,
-              help="Physical parameters as run-time arguments (defaults: --params); one link, clamped-free shapes; "
+              help="Physical parameters as run-time arguments (defaults: --params), named by link (link1.length, "
+                   "link2.youngs_modulus, payload.mass, ...); any number of links, clamped-free shapes; "
                    "default name flm<N>p.")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the files written.")
 @library_errors

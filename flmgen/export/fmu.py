@@ -16,7 +16,15 @@ Every model exports, whatever its number of links: NU inputs and NL outputs of e
     ``tip_deflection`` for one link, ``y1..``, ``tip_deflection1..`` for several; ``NAME_output``, rad,
     and ``NAME_tip_deflection``, m), the model's parameters as
     ``params.<name>`` (causality local, variability constant: documentation,
-    the generated code has them built in). ``ModelStructure`` lists every
+    the generated code has them built in). A parametric model's physical parameters
+    (``flmgen derive --parametric``) are instead FMI parameters named as the model names them
+    (``link1.length``, ``link2.youngs_modulus``, ``payload.mass``, ``link1.damping_ratios_1`` for a list):
+    causality ``parameter``, variability ``fixed`` (the constants of ``NAME_consts_init`` are built from
+    them, so they are set before the run, in fmpy by ``start_values``; changing them during a run
+    would need re-initialisation, so they are not ``tunable``), start the defaults; a set that
+    ``NAME_params_check`` refuses makes ``fmi2ExitInitializationMode`` fail naming the status. The
+    output gradients are then computed per instance from the outputs at the unit states (the outputs
+    are linear in x), and the closed loop hands the parameters to the embedded step. ``ModelStructure`` lists every
     output, derivative and initial unknown with its dependencies (the
     sparsity of ``NAME_jacobian`` sampled at random states; outputs from their
     gradients). Directional derivatives come from ``NAME_jacobian`` (derivatives) and the exact,

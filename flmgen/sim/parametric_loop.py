@@ -17,7 +17,7 @@ A distributed sweep ships the model folder's *path* to its workers and calls
 a hash of its files), never a ctypes handle::
 
     from flmgen.sim.parametric_loop import load
-    res = load(Path("models/flm2p")).run({"length": 1.1, "youngs_modulus": 68e9}, case="kf-full")
+    res = load(Path("models/flm2p")).run({"link1.length": 1.1, "link1.youngs_modulus": 68e9}, case="kf-full")
     res["status"], res["metrics"]["settling_time"]
 """
 
@@ -159,18 +159,19 @@ class ParamLoop:
         return Model.from_module(_bind(self.module, merged), name=self.name, folder=self.folder, backend="c")
 
     def run(self, params: dict[str, float], *, case: str = "kf-full", duration: float = 2.0,
-            reference: float = math.pi / 2, seed: int = 0, keep_trajectory: bool = False) -> dict:
+            reference: float | tuple[float, ...] = math.pi / 2, seed: int = 0, keep_trajectory: bool = False) -> dict:
         """One case of the paper's Section 6 scenario at the parameters *params*, compiled.
 
         Parameters
         ----------
         params : dict
-            Overrides of the model's ``PARAMS`` (SI; e.g. ``{"length": 1.1}``; ``{}`` the defaults).
+            Overrides of the model's run-time parameters (SI; keys of its ``PARAM_DEFAULTS`` such as
+            ``{"link1.length": 1.1, "payload.mass": 0.2}``, or their ``PARAM_ALIASES``; ``{}`` the defaults).
         case : {"sdre", "kf-hub", "kf-full"}
         duration : float
             Simulated time (s), 10 kHz sampled loop.
-        reference : float
-            Hub-angle step (rad).
+        reference : float or tuple of float
+            Joint-angle step (rad): a number for one joint, one per joint for a chain.
         seed : int
             Noise seed (the scenario's: case c draws from ``default_rng([seed, index of c])``).
         keep_trajectory : bool

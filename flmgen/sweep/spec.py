@@ -40,8 +40,9 @@ contacted (:func:`spec_from_mapping`, the one place):
   ``payload.inertia`` and ``gravity`` when the model was derived with them) or an alias the model
   accepts (its ``PARAM_ALIASES``: ``payload_mass``; on one link ``length``, ``youngs_modulus``, ...
   without ``link1.``); a dotted name is a nested TOML table (``[parameters.link1.length]``) or a
-  quoted key (``[parameters."link1.length"]``); the samples and the table keep the spelling of the
-  spec; no parameter twice under two spellings;
+  quoted key (``[parameters."link1.length"]``; nested tables group under their first part, as TOML
+  reads them, which fixes the spec's order of parameters); the samples and the table keep the spelling
+  of the spec; no parameter twice under two spellings;
 * every value a distribution can produce is one the model accepts: each
   distribution's extremes (low / high, lower / upper or the 8-std cut, the
   grid's smallest and largest value) with the other parameters at the model's
@@ -595,7 +596,7 @@ def spec_from_mapping(data: dict, base: Path = Path(".")) -> SweepSpec:
     ------
     SpecError
         A ParameterError naming the offending key: unknown keys, a bad distribution, bounds or sample
-        count, a missing model; a model that is not single-link parametric, a parameter it does not have,
+        count, a missing model; a model that is not parametric, a parameter it does not have (or one given twice),
         a range it refuses, a rank key it has no metric for.
     """
     _table("spec", data)
