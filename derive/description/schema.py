@@ -155,7 +155,8 @@ def _parametric_ok(par: object, constants: dict) -> bool:
     return (isinstance(par, dict) and isinstance(par.get("params"), list) and isinstance(par.get("table"), dict)
             and isinstance(par.get("formulas"), dict) and isinstance(par.get("structural_zeros"), list)
             and set(par["formulas"]) == set(constants) and all(isinstance(v, str) for v in par["formulas"].values())
-            and all(isinstance(p, dict) and {"name", "default", "unit", "kind"} <= set(p) for p in par["params"]))
+            and all(isinstance(p, dict) and {"name", "default", "unit", "kind", "link", "field"} <= set(p)
+                    for p in par["params"]))
 
 
 def validate_description(desc: object) -> str | None:

@@ -297,8 +297,9 @@ def test_c_backend_and_fmu_of_a_parametric_model(models, tmp_path):
         _close(cm.jacobian(x, 0.4)[0], pm.jacobian(x, 0.4)[0], "C backend jacobian")
         _close(cm.energy(x), pm.energy(x), "C backend energy")
     _close(cm.equilibrium(0.3)[0], pm.equilibrium(0.3)[0], "C backend equilibrium")
-    with pytest.raises(ParameterError, match="parametric"):
-        export_fmu(folder, out_dir=tmp_path)
+    # its FMU has the parameters as FMI parameters (tests/flmgen/export/test_fmu_parametric.py runs them)
+    validation = pytest.importorskip("fmpy.validation", reason="fmpy is not installed")
+    assert validation.validate_fmu(str(export_fmu(folder, out_dir=tmp_path))) == []
 
 
 def test_regeneration_from_model_json_is_byte_identical(models, tmp_path):
