@@ -103,6 +103,31 @@ def test_invalid_parameters_fail_initialisation_naming_the_problem(one, fmu_mess
     assert any("the parameters are invalid" in m and "NOT_POSITIVE" in m for m in messages), messages
 
 
+def test_a_fixed_parameter_cannot_change_after_initialisation(one, tmp_path, fmu_messages):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.simulation import instantiate_fmu
+
+    fmu_path, _ = one
+    messages, logger = fmu_messages
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = instantiate_fmu(extract(str(fmu_path), unzipdir=str(tmp_path / "x")), md, fmi_type="CoSimulation",
+                          logger=logger)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setReal([vr["payload.mass"]], [0.3])  # before initialisation ends: fine
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    try:
+        with pytest.raises(FMICallException):
+            fmu.setReal([vr["payload.mass"]], [0.4])
+        assert fmu.getReal([vr["payload.mass"]]) == [0.3]
+        assert any("can only be set before initialization ends" in m for m in messages), messages
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
 def test_directional_derivatives_at_other_values_match_finite_differences(one, derived, tmp_path):
     """At another length the output gradients (y = theta + v(L)/L) are those of the new length."""
     from fmpy import extract, read_model_description
