@@ -195,9 +195,8 @@ def _link_formulas(i: int, n: int, kind: str | None, p: dict[str, sp.Symbol], ta
         for j in range(k, n + 1):
             f |= {f"M_{i}_{k}_{j}": scaled(f"m_{k}_{j}", ra * length),
                   f"K_{i}_{k}_{j}": scaled(f"k_{k}_{j}", ei / length**3)}
-            if f"f_{k}_{j}" in table:
-                f |= {f"FS_{i}_{k}_{j}": scaled(f"f_{k}_{j}", 1 / length),
-                      f"G_{i}_{k}_{j}": scaled(f"g_{k}_{j}", ra * length), f"TG_{i}_{k}_{j}": scaled(f"tg_{k}_{j}", ra)}
+            f |= {f"FS_{i}_{k}_{j}": scaled(f"f_{k}_{j}", 1 / length),
+                  f"G_{i}_{k}_{j}": scaled(f"g_{k}_{j}", ra * length), f"TG_{i}_{k}_{j}": scaled(f"tg_{k}_{j}", ra)}
             if kind == "kelvin_voigt":
                 f[f"D_{i}_{k}_{j}"] = p[pre + "kelvin_voigt"] * f[f"K_{i}_{k}_{j}"]
         if kind == "modal":
