@@ -1,9 +1,10 @@
 """What the derivation supports for an arm, decided in one place.
 
 Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link, rigid
-links and any mode family per link. Gravity, foreshortening and parametric models are derived
-for a single link only: :func:`supported` refuses them for an arm of more links, naming the
-feature and what to do instead. A parametric model needs clamped-free shapes on every link.
+links and any mode family per link, and may be parametric (run-time physical parameters).
+Gravity and foreshortening are derived for a single link only: :func:`supported` refuses them
+for an arm of more links, naming the feature and what to do instead. A parametric model needs
+clamped-free shapes on every link.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from flmgen.errors import ParameterError
 SINGLE_LINK_ONLY: tuple[tuple[str, str, str], ...] = (
     ("gravity", "[gravity] g", "remove [gravity] (a horizontal plane), or describe one link"),
     ("foreshortening", "[options] foreshortening = true", "remove it, or describe one link"),
-    ("a parametric model", "--parametric", "derive one model per parameter set instead"),
 )
 
 
@@ -36,8 +36,8 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
-        on the parameters, no closed form exists); for an arm of more than one link gravity,
-        foreshortening or ``parametric``: naming the first such feature, how it was asked for and
+        on the parameters, no closed form exists); for an arm of more than one link gravity or
+        foreshortening: naming the first such feature, how it was asked for and
         what to do.
     """
     shapes = arm.link_shapes(family)
@@ -50,8 +50,7 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             f"the parameters (derive one {other} model per parameter set instead)")
     if arm.n_links == 1:
         return
-    wanted = {"gravity": arm.gravity is not None, "foreshortening": arm.foreshortening,
-              "a parametric model": bool(parametric)}
+    wanted = {"gravity": arm.gravity is not None, "foreshortening": arm.foreshortening}
     for feature, asked, instead in SINGLE_LINK_ONLY:
         if wanted[feature]:
             message = (f"{feature} ({asked}) needs a single link: it is not supported for chains yet "

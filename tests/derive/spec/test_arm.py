@@ -328,7 +328,6 @@ REFUSED = [
     ("gravity", ArmSpec(tuple(TWO), gravity=9.81), "clamped-free", False, "[gravity] g"),
     ("foreshortening", ArmSpec(tuple(TWO), foreshortening=True), "clamped-free", False,
      "[options] foreshortening = true"),
-    ("a parametric model", ArmSpec(tuple(TWO)), "clamped-free", True, "--parametric"),
 ]
 
 
@@ -349,6 +348,7 @@ def test_supported_accepts_every_per_link_feature_on_every_arm():
              LinkSpec(**TABLE1, modes=0, joint_mass=0.1))
     for family in ("clamped-free", "hub-exact", "clamped-loaded"):
         supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), family, False)
+    supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", True)  # a parametric chain
 
 
 @pytest.mark.parametrize("family,links", [("hub-exact", ()), ("clamped-free", ("clamped-loaded",))])
