@@ -150,8 +150,8 @@ def expressions(eqs: ArmEquations) -> dict:
         "damping": eqs.D, "gravity_force": eqs.F, "gravity_gamma": gamma,
         "sdc_numerator": eqs.numerators, "output": eqs.outputs, "tip_deflection": eqs.tips,
         "tip_position": eqs.tip_position, "energy": eqs.energy, "jacobian_rhs": eqs.jacobian_rhs,
-        "mass_derivative_qdd": eqs.mass_derivative_qdd, "equilibrium_matrix": eqs.equilibrium_matrix,
-        "equilibrium_vector": eqs.equilibrium_vector, "equilibrium_torque": eqs.equilibrium_torque,
+        "mass_derivative_qdd": eqs.mass_derivative_qdd, "equilibrium_residual": eqs.equilibrium_residual,
+        "equilibrium_stiffness": eqs.equilibrium_stiffness, "equilibrium_torque": eqs.equilibrium_torque,
     })
 
 

@@ -55,7 +55,7 @@ EXPRESSIONS: dict[str, str] = {
     "mass_matrix": "qq", "coriolis_vector": "q", "coriolis_matrix": "qq", "stiffness": "qq", "damping": "qq",
     "gravity_force": "q", "gravity_gamma": "qq", "sdc_numerator": "qs", "output": "l", "tip_deflection": "l",
     "tip_position": "2", "energy": "", "jacobian_rhs": "qs", "mass_derivative_qdd": "qq",
-    "equilibrium_matrix": "mm", "equilibrium_vector": "m", "equilibrium_torque": "l",
+    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "l",
 }
 #: the SDC parameterisations of every model: alpha -> numerator
 SDC_PARAMETERISATIONS = {"alpha=1": "christoffel", "alpha=0": "paper"}

@@ -31,6 +31,17 @@ from sympy.polys.rings import PolyElement, ring
 from flmgen.derive.dynamics.features import ArmSymbols
 
 
+def absolute_angles(syms: ArmSymbols, v: Sequence[sp.Expr] | None = None) -> list[sp.Expr]:
+    """The absolute angles alpha_1..alpha_n at the coordinates *v* (default q), (NL,):
+    alpha_1 = v_1, alpha_{i+1} = alpha_i + v_{i+1} + sum_k SLOPE_i_k v[j_k] (the modal coordinates j_k of link i)."""
+    v = syms.q if v is None else v
+    out = [v[0]]
+    for i in range(1, syms.n_links):
+        slope = sp.Add(*[syms.constants[f"SLOPE_{i}_{k}"] * v[j] for k, j in enumerate(syms.link_deltas[i - 1], 1)])
+        out.append(out[-1] + v[i] + slope)
+    return out
+
+
 class Algebra:
     """The ring of one arm's derivation.
 

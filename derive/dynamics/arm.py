@@ -13,7 +13,7 @@ constants (:mod:`flmgen.derive.dynamics.features`) and cos/sin of the angles.
 Without gravity only angle differences enter: theta_1 enters nothing, theta_2..theta_n only M and C,
 K and D have zero joint rows and columns, so the joint-angle columns of every numerator vanish and
 A(x) x = A(x) (x - x_ref) for any joint-angle reference (checked). Gravity and foreshortening are
-derived for one link.
+derived for every arm.
 """
 
 from __future__ import annotations
@@ -53,11 +53,12 @@ class ArmEquations:
         ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q), proven.
     gravity_gamma : sympy.Matrix, (NQ, NQ), or None
         Gamma(q, q_eq) with F(q) - F(q_eq) = Gamma (q - q_eq), proven (None without gravity).
-    equilibrium_matrix : sympy.Matrix, (NM, NM)
-    equilibrium_vector : sympy.Matrix, (NM, 1)
+    equilibrium_residual : sympy.Matrix, (NM, 1)
+    equilibrium_stiffness : sympy.Matrix, (NM, NM)
     equilibrium_torque : sympy.Matrix, (NL, 1)
-        The static equilibrium at joint angles theta_eq: matrix delta_eq = vector, holding torques
-        (in theta_eq, delta_eq) (:mod:`flmgen.derive.dynamics.equilibrium`).
+        The static equilibrium at joint angles theta_eq: residual(theta_eq, delta_eq) = 0 (N) with its
+        Jacobian in delta_eq (N/m), the holding torques (N m), all in q_eq
+        (:mod:`flmgen.derive.dynamics.equilibrium`).
     jacobian_rhs : sympy.Matrix, (NQ, NS)
         d r / d x, r = -h - K q - D q' - F(q).
     mass_derivative_qdd : sympy.Matrix, (NQ, NQ)
@@ -81,8 +82,8 @@ class ArmEquations:
     tip_position: sp.Matrix
     numerators: dict
     gravity_gamma: sp.Matrix | None
-    equilibrium_matrix: sp.Matrix
-    equilibrium_vector: sp.Matrix
+    equilibrium_residual: sp.Matrix
+    equilibrium_stiffness: sp.Matrix
     equilibrium_torque: sp.Matrix
     jacobian_rhs: sp.Matrix
     mass_derivative_qdd: sp.Matrix
@@ -95,8 +96,7 @@ def algebra(features: ArmFeatures, syms: ArmSymbols) -> Algebra:
     placeholders of the equilibrium and of the divided differences)."""
     if not features.gravity:
         return Algebra(syms)
-    return Algebra(syms, absolute=True, variables=syms.q_eq,
-                   placeholders={**equilibrium.placeholders(syms), **factorisation.placeholders(syms)})
+    return Algebra(syms, absolute=True, variables=syms.q_eq, placeholders=factorisation.placeholders(syms))
 
 
 @lru_cache(maxsize=32)
@@ -131,7 +131,8 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
             raise DerivationError("theta_1 enters the dynamics (it must not without gravity: rotational invariance)")
     r = acceleration_numerator(alg, mo, K, D, F)
     jac, dmq = jacobian_parts(alg, mo, r)
-    emat, evec, torque = equilibrium.static_equilibrium(alg, K, F, gravity)
+    residual, stiffness, torque = equilibrium.static_equilibrium(alg, K, F)
+    to_eq = dict(zip(syms.q, syms.q_eq))
 
     numerators = {name: alg.matrix(N) for name, N in nums.items()}
     gamma_expr = None
@@ -148,9 +149,9 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         features=features, syms=syms, M=alg.matrix(mo.M), C=alg.matrix(mo.C), K=alg.matrix(K), D=alg.matrix(D),
         h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]),
         outputs=outputs, tips=tips, tip_position=tip_position, numerators=numerators, gravity_gamma=gamma_expr,
-        equilibrium_matrix=alg.matrix(emat) if nm else sp.zeros(0, 0),
-        equilibrium_vector=sp.Matrix(nm, 1, [alg.expr(e) for e in evec]),
-        equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e) for e in torque]),
+        equilibrium_residual=sp.Matrix(nm, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
+        equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
+        equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
         jacobian_rhs=alg.matrix(jac), mass_derivative_qdd=alg.matrix(dmq),
         M_rest=sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in mo.M]),
         energy=alg.expr(T + V + Vg))

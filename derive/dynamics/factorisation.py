@@ -12,20 +12,26 @@ B = [0; M^-1 [I; 0]]. The blend alpha N_1 + (1 - alpha) N_2 is exact for every a
     joint rates (for one link: the centrifugal theta'^2 terms on the theta' column); -K - Gamma(q, 0),
     -D as for N_1.
 
-Gravity (one link) is factored by divided differences, F(q) - F(q_e) = Gamma(q, q_e) (q - q_e),
-telescoping coordinate by coordinate: F is linear in sin/cos(theta), F_r = p_r sin(theta) + c_r
-cos(theta) with p_r, c_r polynomials in delta, and the theta column is
+Gravity is factored by divided differences, F(q) - F(q_e) = Gamma(q, q_e) (q - q_e). F is linear
+in sin/cos of the absolute angles alpha_i (each linear in q), F_r = sum_i p_ri sin(alpha_i) +
+c_ri cos(alpha_i) with p_ri, c_ri polynomials in delta, and by the product rule
 
-    (p_r cos(m) - c_r sin(m)) sinc(d),    m = (theta + theta_e)/2, d = (theta - theta_e)/2
+    p(delta) sin(a) - p(delta_e) sin(a_e) = p(delta) (sin(a) - sin(a_e)) + sin(a_e) (p(delta) - p(delta_e)),
 
-(bounded: |sinc| <= 1), the delta columns exact polynomial divided differences of
-p_r(delta) sin(theta_e) + c_r(delta) cos(theta_e). The numerators use Gamma(q, 0); ``sdc_about`` uses
--K - Gamma(q, q_e), so that N_e (x - x_e) = -h - K (q - q_e) - D q' - F(q) + F(q_e).
+with sin(a) - sin(a_e) = cos(m) sinc(d) (a - a_e), cos(a) - cos(a_e) = -sin(m) sinc(d) (a - a_e),
+m = (a + a_e)/2, d = (a - a_e)/2 per link, and a - a_e = sum_k (d alpha_i/d q_k) (q_k - q_e,k). So
+link i adds (p_ri cos(m_i) - c_ri sin(m_i)) sinc(d_i) d alpha_i/d q_k to column k (bounded: |sinc| <=
+1), and the delta columns are the exact polynomial divided differences, telescoped coordinate by
+coordinate, of sum_i p_ri(delta) sin(alpha_i,e) + c_ri(delta) cos(alpha_i,e). The numerators use
+Gamma(q, 0); ``sdc_about`` uses -K - Gamma(q, q_e), so that N_e (x - x_e) = -h - K (q - q_e) - D q' -
+F(q) + F(q_e).
 
 Proofs (raising :class:`DerivationError`), on the placeholder polynomials: N x = -h - K q - D q' for
 both numerators; without gravity the joint-angle columns of N vanish; Gamma(q, q_e) (q - q_e) =
-F(q) - F(q_e) with sinc(d) (theta - theta_e) = 2 sin(d), theta = m + d, theta_e = m - d and cos, sin
-of m and d independent placeholders (so a polynomial identity); F(0) = 0, whence Gamma(q, 0) q = F(q).
+F(q) - F(q_e): the left side is linear in the sinc placeholders, the coefficient of sinc(d_i) is
+exactly divisible by alpha_i - alpha_i,e, and with sinc(d_i) (alpha_i - alpha_i,e) = 2 sin(d_i),
+alpha_i = m_i + d_i, alpha_i,e = m_i - d_i and cos, sin of m_i and d_i independent placeholders it is a
+polynomial identity; F(0) = 0, whence Gamma(q, 0) q = F(q).
 """
 
 from __future__ import annotations
@@ -33,8 +39,7 @@ from __future__ import annotations
 import sympy as sp
 from sympy.polys.rings import PolyElement
 
-from flmgen.derive.dynamics.algebra import Algebra
-from flmgen.derive.dynamics.equilibrium import COS_EQ, SIN_EQ
+from flmgen.derive.dynamics.algebra import Algebra, absolute_angles
 from flmgen.derive.dynamics.features import ArmSymbols
 from flmgen.errors import DerivationError
 
@@ -45,18 +50,28 @@ PARAMETERISATIONS = ("christoffel", "paper")
 
 Matrix = list  # list of rows of PolyElement
 
-_COS_MEAN, _SIN_MEAN = sp.Symbol("cos_mean", real=True), sp.Symbol("sin_mean", real=True)
-_COS_HALF, _SIN_HALF = sp.Symbol("cos_half", real=True), sp.Symbol("sin_half", real=True)
-_SINC_HALF = sp.Symbol("sinc_half", real=True)
+
+
+def _link_symbols(i: int) -> dict[str, sp.Symbol]:
+    """The placeholders of link *i*'s divided difference: cos, sin of the mean angle m_i and of the
+    half difference d_i, sinc(d_i), and cos, sin(alpha_i,e)."""
+    names = {"cos_mean": f"cos_mean{i}", "sin_mean": f"sin_mean{i}", "cos_half": f"cos_half{i}",
+             "sin_half": f"sin_half{i}", "sinc_half": f"sinc_half{i}", "cos_eq": f"cos_alpha{i}_eq",
+             "sin_eq": f"sin_alpha{i}_eq"}
+    return {k: sp.Symbol(v, real=True) for k, v in names.items()}
 
 
 def placeholders(syms: ArmSymbols) -> dict[sp.Symbol, sp.Expr]:
-    """The half-angle placeholders of the gravity divided differences (one link): cos, sin of
-    m = (theta + theta_eq)/2 and of d = (theta - theta_eq)/2, sinc(d)."""
-    th, the = syms.q[0], syms.q_eq[0]
-    m, d = (th + the) / 2, (th - the) / 2
-    return {_COS_MEAN: sp.cos(m), _SIN_MEAN: sp.sin(m), _COS_HALF: sp.cos(d), _SIN_HALF: sp.sin(d),
-            _SINC_HALF: sinc(d)}
+    """The placeholders of the gravity divided differences, per link i: cos, sin of m_i = (alpha_i +
+    alpha_i,e)/2 and of d_i = (alpha_i - alpha_i,e)/2, sinc(d_i), cos, sin(alpha_i,e) (alpha_i,e the
+    absolute angle at q_eq)."""
+    out = {}
+    for i, (a, ae) in enumerate(zip(absolute_angles(syms), absolute_angles(syms, syms.q_eq)), 1):
+        p = _link_symbols(i)
+        m, d = (a + ae) / 2, (a - ae) / 2
+        out |= {p["cos_mean"]: sp.cos(m), p["sin_mean"]: sp.sin(m), p["cos_half"]: sp.cos(d),
+                p["sin_half"]: sp.sin(d), p["sinc_half"]: sinc(d), p["cos_eq"]: sp.cos(ae), p["sin_eq"]: sp.sin(ae)}
+    return out
 
 
 def christoffel_numerator(alg: Algebra, C: Matrix, K: Matrix, D: Matrix) -> Matrix:
@@ -134,30 +149,45 @@ def divided_difference(alg: Algebra, p: PolyElement, x: sp.Symbol, y: sp.Symbol)
     return alg.R.from_dict({m: c for m, c in out.items() if c})
 
 
-def _sin_cos_parts(alg: Algebra, f: PolyElement, r: int) -> tuple[PolyElement, PolyElement]:
-    """(p, c) with f = p sin(theta) + c cos(theta), p and c free of theta (checked)."""
-    s, c = alg.sin_abs[1], alg.cos_abs[1]
-    ps, pc = f.diff(s), f.diff(c)
-    free = (alg.syms.q[0], alg.sin_abs_sym[1], alg.cos_abs_sym[1])
-    if ps * s + pc * c != f or any(alg.has(e, v) for e in (ps, pc) for v in free):
-        raise DerivationError(f"gravity force row {r} is not linear in sin/cos(theta)")
-    return ps, pc
+def _sin_cos_parts(alg: Algebra, f: PolyElement, r: int) -> dict[int, tuple[PolyElement, PolyElement]]:
+    """Per link i, (p_i, c_i) with f = sum_i p_i sin(alpha_i) + c_i cos(alpha_i), p_i and c_i free of the
+    joint angles and of the absolute-angle placeholders (checked)."""
+    nl = alg.syms.n_links
+    free = list(alg.syms.q[:nl]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
+    out = {i: (f.diff(alg.sin_abs[i]), f.diff(alg.cos_abs[i])) for i in range(1, nl + 1)}
+    rebuilt = sum((ps * alg.sin_abs[i] + pc * alg.cos_abs[i] for i, (ps, pc) in out.items()), alg.R.zero)
+    if rebuilt != f or any(alg.has(e, v) for pair in out.values() for e in pair for v in free):
+        raise DerivationError(f"gravity force row {r} is not linear in sin/cos of the absolute angles")
+    return out
+
+
+def _angle_steps(alg: Algebra) -> dict[int, PolyElement]:
+    """alpha_i(q) - alpha_i(q_e) per link i (linear in q - q_e)."""
+    to_eq = [(alg.q[k], alg.g[v]) for k, v in enumerate(alg.syms.q_eq)]
+    return {i: a - a.compose(to_eq) for i, a in alg.absolute.items()}
 
 
 def gravity_gamma(alg: Algebra, F: list) -> Matrix:
-    """Gamma(q, q_e), (NQ, NQ), with F(q) - F(q_e) = Gamma (q - q_e) (module docstring; one link)."""
+    """Gamma(q, q_e), (NQ, NQ), with F(q) - F(q_e) = Gamma (q - q_e) (module docstring)."""
     syms = alg.syms
-    nq = len(syms.q)
+    nq, nl = len(syms.q), syms.n_links
     g = alg.g
     out = []
     for r in range(nq):
-        ps, pc = _sin_cos_parts(alg, F[r], r)
-        row = [(ps * g[_COS_MEAN] - pc * g[_SIN_MEAN]) * g[_SINC_HALF]]
-        # F(theta_e, delta) - F(theta_e, delta_e), telescoped over delta_1..delta_N
-        P = ps * g[SIN_EQ] + pc * g[COS_EQ]
-        for j in range(1, nq):
-            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(1, j)]) if j > 1 else P
-            row.append(divided_difference(alg, cur, syms.q[j], syms.q_eq[j]))
+        row = [alg.R.zero] * nq
+        P = alg.R.zero   # sum_i p_i(delta) sin(alpha_i,e) + c_i(delta) cos(alpha_i,e)
+        for i, (ps, pc) in _sin_cos_parts(alg, F[r], r).items():
+            p = {k: g[v] for k, v in _link_symbols(i).items()}
+            w = (ps * p["cos_mean"] - pc * p["sin_mean"]) * p["sinc_half"]
+            for k in range(nq):
+                slope = alg.absolute[i].diff(alg.q[k])
+                if slope:
+                    row[k] += w * slope
+            P += ps * p["sin_eq"] + pc * p["cos_eq"]
+        # P(delta) - P(delta_e), telescoped over the modal coordinates
+        for j in range(nl, nq):
+            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, j)]) if j > nl else P
+            row[j] += divided_difference(alg, cur, syms.q[j], syms.q_eq[j])
         out.append(row)
     return out
 
@@ -166,22 +196,34 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
     """Prove Gamma(q, q_e) (q - q_e) = F(q) - F(q_e) and F(0) = 0 (module docstring)."""
     syms = alg.syms
     g = alg.g
-    nq = len(syms.q)
-    cm, sm, ch, sh = g[_COS_MEAN], g[_SIN_MEAN], g[_COS_HALF], g[_SIN_HALF]
-    # theta = m + d, theta_e = m - d
-    at_q = [(alg.cos_abs[1], cm * ch - sm * sh), (alg.sin_abs[1], sm * ch + cm * sh)]
-    at_qe = [(alg.cos_abs[1], cm * ch + sm * sh), (alg.sin_abs[1], sm * ch - cm * sh)]
-    eq_trig = [(g[COS_EQ], cm * ch + sm * sh), (g[SIN_EQ], sm * ch - cm * sh)]
-    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(1, nq)]
-    rest = [(alg.cos_abs[1], 1), (alg.sin_abs[1], 0)] + [(v, 0) for v in alg.q]
+    nq, nl = len(syms.q), syms.n_links
+    steps = _angle_steps(alg)
+    links = {i: {k: g[v] for k, v in _link_symbols(i).items()} for i in range(1, nl + 1)}
+    at_q, at_qe, eq_trig = [], [], []
+    for i, p in links.items():   # alpha_i = m_i + d_i, alpha_i,e = m_i - d_i
+        cm, sm, ch, sh = p["cos_mean"], p["sin_mean"], p["cos_half"], p["sin_half"]
+        at_q += [(alg.cos_abs[i], cm * ch - sm * sh), (alg.sin_abs[i], sm * ch + cm * sh)]
+        at_qe += [(alg.cos_abs[i], cm * ch + sm * sh), (alg.sin_abs[i], sm * ch - cm * sh)]
+        eq_trig += [(p["cos_eq"], cm * ch + sm * sh), (p["sin_eq"], sm * ch - cm * sh)]
+    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, nq)]
+    rest = ([(alg.cos_abs[i], 1) for i in links] + [(alg.sin_abs[i], 0) for i in links]
+            + [(v, 0) for v in alg.q])
+    sincs = [_link_symbols(i)["sinc_half"] for i in links]
     for r in range(nq):
-        theta_col = gamma[r][0]
-        if theta_col.diff(g[_SINC_HALF]) * g[_SINC_HALF] != theta_col:
-            raise DerivationError(f"gravity divided difference of row {r}: the theta column is not sinc-linear")
-        lhs = theta_col.diff(g[_SINC_HALF]) * 2 * sh      # sinc(d) (theta - theta_e) = 2 sin(d)
-        for j in range(1, nq):
-            lhs += gamma[r][j] * (alg.q[j] - g[syms.q_eq[j]])
-        lhs = lhs.compose(eq_trig)
+        lhs = sum((gamma[r][k] * (alg.q[k] - g[syms.q_eq[k]]) for k in range(nq)), alg.R.zero)
+        plain = lhs
+        for i, p in links.items():
+            coeff = lhs.diff(p["sinc_half"])
+            if not coeff:
+                continue
+            quotient, remainder = coeff.div([steps[i]])
+            if remainder or any(alg.has(coeff, s) for s in sincs):
+                raise DerivationError(f"gravity divided difference of row {r}: the sinc(d_{i}) terms are not "
+                                      f"sinc(d_{i}) (alpha_{i} - alpha_{i},e) times a polynomial")
+            plain += quotient[0] * 2 * p["sin_half"] - coeff * p["sinc_half"]  # sinc(d) (a - a_e) = 2 sin(d)
+        if any(alg.has(plain, s) for s in sincs):
+            raise DerivationError(f"gravity divided difference of row {r} is not linear in the sinc placeholders")
+        lhs = plain.compose(eq_trig)
         rhs = F[r].compose(at_q) - F[r].compose(to_eq + at_qe)
         if lhs != rhs:
             raise DerivationError(f"gravity divided differences are not exact in row {r}")

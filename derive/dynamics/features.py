@@ -69,8 +69,6 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"damping needs one entry per link ({n}), got {features.damping!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
-    if n > 1 and (features.gravity or features.foreshortening):
-        raise DerivationError("gravity and foreshortening are derived for one link only")
 
 
 def link_damping(features: ArmFeatures, link: int) -> str | None:

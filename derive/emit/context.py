@@ -25,6 +25,12 @@ PY_FUNCTIONS = ("dynamics", "mass", "stiffness", "damping", "coriolis_vector", "
                 "output_matrix", "output", "tip", "tip_position", "energy", "equilibrium", "sdc_about")
 
 
+#: Newton's method on the static residual in every generated equilibrium: at most this many steps,
+#: converged when max |step| <= EQUILIBRIUM_TOL (1 + max |delta|) (m)
+EQUILIBRIUM_ITERATIONS = 50
+EQUILIBRIUM_TOL = 1e-12
+
+
 def const_c_name(prefix: str, name: str) -> str:
     """The C name of the model constant *name*: ``NAME_k_<name>`` (file scope in NAME.c)."""
     return f"{prefix}_k_{name}"
@@ -99,7 +105,7 @@ def _function_targets(ex: dict, nl: int, gravity: bool, flat: bool) -> dict[str,
         "output_matrix": (e("Cm", _output_matrix(ex, nl)), "w", True),
     }
     if gravity:
-        out["equilibrium"] = (e("Ae", ex["equilibrium_matrix"]) + items("be", ex["equilibrium_vector"]), "w", True)
+        out["equilibrium"] = (e("Ke", ex["equilibrium_stiffness"]) + items("Re", ex["equilibrium_residual"]), "w", True)
         out["equilibrium_torque"] = (items("ue", ex["equilibrium_torque"]), "w", False)
         out["sdc_about"] = (e("M", M, True) + e("N1", _about_numerator(ex, "christoffel"))
                             + e("N2", _about_numerator(ex, "paper")), "w", True)
@@ -266,6 +272,8 @@ def model_context(desc: dict) -> dict:
                        for link in desc["link_modes"]],
         "regen": regenerate_command(desc),
         "has_gravity": gravity,
+        "eq_iterations": EQUILIBRIUM_ITERATIONS,
+        "eq_tol": repr(EQUILIBRIUM_TOL),
         "symmetry": "none" if gravity else "rotation",
         "features_repr": repr({k: (tuple(v) if isinstance(v, list) else v) for k, v in sorted(desc["features"].items())}),
         "pivot_rtol": repr(MASS_PIVOT_RTOL),

@@ -56,16 +56,12 @@ def step_context(desc: dict) -> dict:
     Raises
     ------
     ParameterError
-        When the number of inputs and of joint states disagree, or a model with gravity has several inputs
-        (the step's equilibrium follows one joint's reference).
+        When the number of inputs and of joint states disagree.
     """
     nu, joints, links = _step_layout(desc)
     if nu < 1 or len(joints) != nu:
         raise ParameterError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
     has_gravity = bool((desc.get("features") or {}).get("gravity"))
-    if has_gravity and nu > 1:
-        raise ParameterError(f"model {desc['name']!r}: the embedded step tracks about a gravity equilibrium for one "
-                             f"input only, this model has {nu}")
     ns = int(desc["n_states"])
     return {
         "nu": nu,
@@ -79,6 +75,7 @@ def step_context(desc: dict) -> dict:
         "step_status": STEP_STATUS,
         "paper": _paper_settings(ns, joints, links),
         "has_gravity": has_gravity,
+        "joint_states": joints,
         "parametric": "parametric" in desc,
     }
 

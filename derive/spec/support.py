@@ -1,7 +1,7 @@
 """What the derivation supports for an arm, decided in one place.
 
-Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link and rigid
-links. Gravity, foreshortening, hub-exact shapes and parametric models are derived for a single
+Every arm may have a payload, joint masses, modal or Kelvin-Voigt damping per link, rigid
+links, gravity and foreshortening. Hub-exact shapes and parametric models are derived for a single
 link only: :func:`supported` refuses them for an arm of more links, naming the feature and what
 to do instead. A parametric model needs clamped-free shapes (for any number of links).
 """
@@ -13,8 +13,6 @@ from flmgen.errors import ParameterError
 
 #: features that need a single link: (name, how a user asks for it, what to do instead)
 SINGLE_LINK_ONLY: tuple[tuple[str, str, str], ...] = (
-    ("gravity", "[gravity] g", "remove [gravity] (a horizontal plane), or describe one link"),
-    ("foreshortening", "[options] foreshortening = true", "remove it, or describe one link"),
     ("hub-exact shapes", "--shapes hub-exact", "use clamped-free shapes (the default), which every link has"),
     ("a parametric model", "--parametric", "derive one model per parameter set instead"),
 )
@@ -37,8 +35,8 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with hub-exact shapes (their wave numbers depend on the parameters, no
-        closed form exists); for an arm of more than one link gravity, foreshortening, hub-exact
-        shapes or ``parametric``: naming the first such feature, how it was asked for and what to do.
+        closed form exists); for an arm of more than one link hub-exact shapes or ``parametric``:
+        naming the first such feature, how it was asked for and what to do.
     """
     if parametric and family != "clamped-free":
         raise ParameterError(
@@ -48,8 +46,7 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             "(derive one hub-exact model per parameter set instead)")
     if arm.n_links == 1:
         return
-    wanted = {"gravity": arm.gravity is not None, "foreshortening": arm.foreshortening,
-              "hub-exact shapes": family == "hub-exact", "a parametric model": bool(parametric)}
+    wanted = {"hub-exact shapes": family == "hub-exact", "a parametric model": bool(parametric)}
     for feature, asked, instead in SINGLE_LINK_ONLY:
         if wanted[feature]:
             message = (f"{feature} ({asked}) needs a single link: it is not supported for chains yet "

@@ -167,7 +167,7 @@ class CompiledModel:
                 "mass_matrix": [d, d], "output": [d, d], "tip_deflection": [d, d], "tip_position": [d, d],
                 "damping": [d]}
         if self._gravity:
-            sigs.update({"sdc_about": [d, d, c, d, d], "equilibrium": [c, d, d]})
+            sigs.update({"sdc_about": [d, d, c, d, d], "equilibrium": [d, d, d]})
         self._c = {}
         for what, args in sigs.items():
             fn = lib[f"{name}_{what}"]
@@ -252,13 +252,14 @@ class CompiledModel:
         return self._np.Linearization(A, B, lin[2], lin[3])
 
     def equilibrium(self, theta_ref):
-        """(x_eq, u_eq (NU,)) at the joint angles theta_ref (in C with gravity, one joint)."""
+        """(x_eq, u_eq (NU,)) at the joint angles theta_ref (rad, a number or (NL,); in C with gravity)."""
         if not self._gravity:
             return self._np.equilibrium(theta_ref)
-        theta = np.asarray(theta_ref, dtype=float).reshape(-1)
+        theta = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_ref, dtype=float), (self._nl,)))
         xe, ue = np.empty(self._ns), np.zeros(self._nu)
-        if theta.shape != (1,) or self._c["equilibrium"](float(theta[0]), _ptr(xe), _ptr(ue)) != 0:
-            raise ModelError(f"no static equilibrium at theta_ref = {theta_ref}: singular static stiffness")
+        if self._c["equilibrium"](_ptr(theta), _ptr(xe), _ptr(ue)) != 0:
+            raise ModelError(f"no static equilibrium at theta_ref = {theta_ref}: the static stiffness is singular "
+                             "or Newton's method on the static residual does not converge")
         return xe, ue
 
     def mass_matrix(self, q):

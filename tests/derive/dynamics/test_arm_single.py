@@ -88,9 +88,11 @@ def routes(c):
               "paper": nums["paper"], "output": _vector(eqs.output), "tip": _vector(eqs.tip),
               "tip_position": eqs.tip_position, "energy": _vector(eqs.energy), "jacobian_rhs": extra["jacobian_rhs"],
               "mass_derivative_qdd": extra["mass_derivative_qdd"], "gamma": extra["gravity_gamma"],
-              "emat": extra["equilibrium_matrix"], "evec": extra["equilibrium_vector"],
               "torque": _vector(extra["equilibrium_torque"]), "F": eqs.F, "K": eqs.K}
     qe = lagrange.equilibrium_symbols(eqs)
+    # the Lagrangian route's linear equilibrium equations as the residual and its Jacobian in delta_eq
+    old_ex["emat"] = extra["equilibrium_matrix"]
+    old_ex["eres"] = extra["equilibrium_matrix"] * sp.Matrix(qe[1:]) - extra["equilibrium_vector"]
     old = Route(eqs.syms.x, eqs.syms.qdd, qe, eqs.syms.constants, lagrange.constant_values(md, spec), old_ex)
     # the arm route
     arm = derive_arm(ArmFeatures(modes=(N_MODES,), damping=(damping,) if damping else (), payload_mass=pm,
@@ -103,7 +105,7 @@ def routes(c):
               "energy": _vector(arm.energy), "jacobian_rhs": arm.jacobian_rhs,
               "mass_derivative_qdd": arm.mass_derivative_qdd,
               "gamma": arm.gravity_gamma if grav else sp.zeros(N_MODES + 1, N_MODES + 1),
-              "emat": arm.equilibrium_matrix, "evec": arm.equilibrium_vector, "torque": arm.equilibrium_torque,
+              "emat": arm.equilibrium_stiffness, "eres": arm.equilibrium_residual, "torque": arm.equilibrium_torque,
               "F": arm.F, "K": arm.K, "M_rest": arm.M_rest, "C": arm.C, "h": arm.h}
     if fore:
         new_ex = second_order_expressions(new_ex, s)
@@ -185,7 +187,7 @@ def test_arm_route_agrees_with_the_lagrangian_route(c):
         _close(new("mass_derivative_qdd", x, qdd=qdd), old("mass_derivative_qdd", x, qdd=qdd))
         _close(new("gamma", x, q_eq=qe), old("gamma", x, q_eq=qe))
         _close(new("emat", x, q_eq=qe), old("emat", x, q_eq=qe))
-        _close(new("evec", x, q_eq=qe), old("evec", x, q_eq=qe))
+        _close(new("eres", x, q_eq=qe), old("eres", x, q_eq=qe))
         _close(new("torque", x, q_eq=qe), old("torque", x, q_eq=qe))
     _close(new("M_rest", np.zeros(X.shape[1])), old("M", np.zeros(X.shape[1])))
     # the Christoffel matrix reproduces h numerically too (the symbolic checks ran in derive_arm)
@@ -201,8 +203,9 @@ def test_gravity_equilibrium_and_the_sdc_about_it(c):
     for theta_eq in rng.uniform(-3, 3, 4):
         qe = np.zeros(nq)
         qe[0] = theta_eq
-        emat, evec = new("emat", np.zeros(2 * nq), q_eq=qe), new("evec", np.zeros(2 * nq), q_eq=qe)[:, 0]
-        qe[1:] = np.linalg.solve(emat, evec)
+        # one link: the static residual is linear in delta, one Newton step from delta = 0 is exact
+        emat, res0 = new("emat", np.zeros(2 * nq), q_eq=qe), new("eres", np.zeros(2 * nq), q_eq=qe)[:, 0]
+        qe[1:] = -np.linalg.solve(emat, res0)
         u_eq = new("torque", np.zeros(2 * nq), q_eq=qe)[0, 0]
         x_eq = _interleave(qe, np.zeros(nq))
         # f(x_eq, u_eq) = 0: the acceleration numerator vanishes (to the rounding of the solve for delta_eq)
@@ -230,7 +233,7 @@ def test_rigid_link_by_hand():
     assert sp.expand(arm.F[0] - c["GRAV"] * (c["SR1"] + c["MP"] * c["L1"]) * sp.sin(th)) == 0
     assert sp.expand(arm.energy - (J * thd**2 / 2 - c["GRAV"] * (c["SR1"] + c["MP"] * c["L1"]) * sp.cos(th))) == 0
     assert sp.expand(arm.equilibrium_torque[0] - c["GRAV"] * (c["SR1"] + c["MP"] * c["L1"]) * sp.sin(s.q_eq[0])) == 0
-    assert arm.equilibrium_matrix.shape == (0, 0) and arm.equilibrium_vector.shape == (0, 1)
+    assert arm.equilibrium_stiffness.shape == (0, 0) and arm.equilibrium_residual.shape == (0, 1)
     assert sp.expand(arm.tip_position[0] - c["L1"] * sp.cos(th)) == 0
     # both numerators: -Gamma(theta, 0) = -GRAV (SR1 + MP L1) cos(theta/2) sinc(theta/2) on theta, N x = -F
     values = {v: 1.0 + 0.1 * k for k, v in enumerate(c.values())}

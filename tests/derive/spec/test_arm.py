@@ -323,9 +323,6 @@ def test_with_modes_names_the_link_whose_ratios_do_not_fit():
 # --- supported: the one place that refuses what the derivation cannot do yet -----------------------------
 TWO = [LinkSpec(**TABLE1, modes=1), LinkSpec(**TABLE1, modes=1, joint_mass=0.2)]
 REFUSED = [
-    ("gravity", ArmSpec(tuple(TWO), gravity=9.81), "clamped-free", False, "[gravity] g"),
-    ("foreshortening", ArmSpec(tuple(TWO), foreshortening=True), "clamped-free", False,
-     "[options] foreshortening = true"),
     ("hub-exact shapes", ArmSpec(tuple(TWO)), "hub-exact", False, "--shapes hub-exact"),
     ("a parametric model", ArmSpec(tuple(TWO)), "clamped-free", True, "--parametric"),
 ]
@@ -347,6 +344,7 @@ def test_supported_accepts_every_per_link_feature_on_every_arm():
              LinkSpec(**TABLE1, modes=1, joint_mass=0.2, kelvin_voigt=1e-3),
              LinkSpec(**TABLE1, modes=0, joint_mass=0.1))
     supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", False)
+    supported(ArmSpec(links, payload_mass=0.1, gravity=9.81, foreshortening=True), "clamped-free", False)
 
 
 # --- through the command line: exit 2, one error line starting with the file's name -----------------------
@@ -362,8 +360,8 @@ def _cli(args, cwd: Path):
 
 
 CLI_BAD = [
-    ("gravity on two links", CHAIN + "[gravity]\ng = 9.81\n", "gravity ([gravity] g) needs a single link"),
-    ("foreshortening on two links", CHAIN + "[options]\nforeshortening = true\n", "foreshortening"),
+    ("negative gravity on two links", CHAIN + "[gravity]\ng = -9.81\n[options]\nforeshortening = true\n",
+     "gravity.g"),
     ("[damping] with [[link]]", CHAIN + "[damping]\nmodal_ratios = [0.01]\n", "give modal_ratios, kelvin_voigt"),
     ("ratio count in the [beam] form", T1 + "[damping]\nmodal_ratios = [0.01]\n", "'damping.modal_ratios' has 1"),
     ("Kelvin-Voigt and modal ratios on a link", CHAIN + "modal_ratios = [0.01, 0.01]\nkelvin_voigt = 1e-3\n",

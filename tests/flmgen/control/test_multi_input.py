@@ -556,14 +556,14 @@ def test_one_input_step_renders_exactly_the_committed_files(name):
         assert files[fname] == (folder / fname).read_text(), fname
 
 
-def test_the_step_refuses_gravity_with_several_inputs(pair_module):
+def test_the_step_tracks_a_gravity_equilibrium_per_joint(pair_module):
     from pair_model import description
 
     from flmgen.derive.emit.step import step_context
 
     desc = {**description(pair_module), "features": {"gravity": True}}
-    with pytest.raises(ValueError, match="gravity equilibrium for one input only"):
-        step_context(desc)
+    ctx = step_context(desc)
+    assert ctx["has_gravity"] and ctx["joint_states"] == [0, 2]  # the equilibrium of every joint's reference
     ctx = step_context(description(pair_module))
     assert ctx["nu"] == 2 and ctx["paper"]["kf_full_idx"] == [0, 2, 4, 6, 8, 10] and ctx["paper"]["kf_hub_p"] == 2
 
