@@ -149,8 +149,6 @@ def test_constant_names_follow_the_features():
 
 
 @pytest.mark.parametrize("feats,words", [
-    (ArmFeatures(modes=(1, 1), gravity=True), "one link"),
-    (ArmFeatures(modes=(1, 1), foreshortening=True), "one link"),
     (ArmFeatures(modes=(1,), joint_mass=(1,)), "joint masses"),
     (ArmFeatures(modes=(1, 1), damping=("modal",)), "one entry per link"),
     (ArmFeatures(modes=(1,), damping=("viscous",)), "damping kinds"),
@@ -162,7 +160,7 @@ def test_what_the_derivation_refuses(feats, words):
 
 
 def test_gravity_potential_of_a_two_link_chain_by_hand():
-    # the potential is exact for any number of links (derive_arm refuses n > 1 with gravity only for the SDC)
+    # the potential is exact for any number of links
     feats = ArmFeatures(modes=(1, 1), joint_mass=(2,), payload_mass=True, gravity=True)
     syms = make_symbols(feats)
     alg = Algebra(syms, absolute=True)

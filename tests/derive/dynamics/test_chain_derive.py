@@ -142,8 +142,8 @@ GOOD = LINK.format(length=0.9, hub=5.8598e-4, extra="") + LINK.format(length=0.9
     (GOOD.replace("joint_mass = 0.5", "joint_mass = 0.5\nmodes = -1"), ["link[2].modes"]),
     (GOOD.replace("length = 0.9", "length = -0.9", 1), ["link[1].length", "positive"]),
     (GOOD.replace("length = 0.9", "length = nan", 1), ["link[1].length", "finite"]),
-    (GOOD + "[gravity]\ng = 9.81\n", ["arm.toml: gravity", "not supported for chains"]),
-    (GOOD + "[options]\nforeshortening = true\n", ["not supported for chains"]),
+    (GOOD + "[gravity]\ng = -9.81\n", ["arm.toml", "gravity.g", "positive"]),
+    (GOOD + "[options]\nforeshortening = 1\n", ["arm.toml", "foreshortening"]),
     (GOOD.replace("hub_inertia = 0.00058598", "hub_inertia = 1e80", 1), ["link[1].hub_inertia"]),
     (GOOD.replace("joint_mass = 0.5", "joint_mass = 0.5\nmodal_ratios = [0.01]"), ["link[2].modal_ratios", "2 mode"]),
 ])

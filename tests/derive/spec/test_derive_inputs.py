@@ -341,8 +341,8 @@ BAD_FILES = [
     # chains
     ("chain with [beam]", "[beam]\nlength = 0.9\n" + CHAIN, []),
     ("chain with [hub]", CHAIN + "[hub]\ninertia = 1e-4\n", []),
-    ("chain with [gravity]", CHAIN + "[gravity]\ng = 9.81\n", []),
-    ("chain with [options]", CHAIN + "[options]\nforeshortening = true\n", []),
+    ("chain with negative gravity", CHAIN + "[gravity]\ng = -9.81\n", []),
+    ("chain with foreshortening not a bool", CHAIN + "[options]\nforeshortening = 1\n", []),
     ("chain with [damping]", CHAIN + "[damping]\nkelvin_voigt = 1e-3\n", []),
     ("chain with an unknown table", CHAIN + "[motor]\nx = 1\n", []),
     ("link not an array of tables", "link = 3\n", []),
