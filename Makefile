@@ -88,7 +88,9 @@ lint: $(STAMP)
 # to 1e-6; the sdre case for 8 s in the continuous LSODA loop: differs by the
 # 10 kHz zero-order hold, below 1e-2); the audit of the paper's printed model;
 # the printed model side by side with the derived one (both compiled); an
-# animation of the arm and the mode-shape figure.
+# animation of the arm and the mode-shape figure; the two-link chain arm2 and
+# examples/vertical2.toml (the same arm in a vertical plane, foreshortening),
+# each a step on both joints in the compiled loop.
 REF := $(DEMO)/reference-check
 demo: $(STAMP)
 	mkdir -p $(DEMO)
@@ -111,12 +113,16 @@ demo: $(STAMP)
 	$(BIN)/flmgen simulate --model arm2 --reference 1.57,-0.785 --case sdre --backend c --solver fast \
 	  --out $(DEMO)/arm2-scenario
 	$(BIN)/flmgen animate $(DEMO)/arm2-scenario --duration 3 --fps 10 --out $(DEMO)/arm2-scenario.gif
+	$(BIN)/flmgen derive -q --params examples/vertical2.toml --modes 2 --name vertical2 --out $(DEMO)/models
+	$(BIN)/flmgen simulate --model $(DEMO)/models/vertical2 --reference 1.0,0.5 --case sdre --backend c --solver fast \
+	  --duration 12 --out $(DEMO)/vertical2-scenario
 	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
 	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
 	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt,"
 	@echo "  arm-paper-scenario.gif (3 s of the sdre case), modes.png / modes.txt (mode shapes and frequencies),"
 	@echo "  arm2-scenario/ (the two-link chain generated/arm2, a step on each joint, compiled path),"
-	@echo "  arm2-scenario.gif (3 s of it)"
+	@echo "  arm2-scenario.gif (3 s of it), vertical2-scenario/ (examples/vertical2.toml: the two-link arm in a"
+	@echo "  vertical plane with foreshortening, derived into models/, a step to 1.0, 0.5 rad, compiled path)"
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
