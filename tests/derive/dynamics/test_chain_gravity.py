@@ -15,6 +15,7 @@ The flexible model is examples/vertical2.toml (the two Table-1 links of examples
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -151,6 +152,20 @@ def test_the_compiled_sdre_step_reaches_the_reference(flexible):
     x_eq, _ = cmod.equilibrium((1.0, 0.5))
     modes = [i for link in cmod.layout.link_mode_states for i in link]
     np.testing.assert_allclose(run.x[-1, modes], x_eq[modes], atol=0.05 * np.abs(x_eq[modes]).max())
+
+
+@pytest.mark.numerics
+@pytest.mark.parametrize("case", ["sdre", "kf-full"])
+def test_the_python_and_the_compiled_loops_track_the_same_equilibrium(flexible, case):
+    mod, cmod, folder = flexible
+    scenario = Scenario(reference=(1.0, 0.5), duration=0.05, loop="sampled")
+    run_py = run_case(load_model(folder), case, replace(scenario, solver="scipy"))
+    run_c = run_case(cmod, case, replace(scenario, solver="fast"))
+    assert run_py.x.shape == run_c.x.shape
+    # the same loop, noise and law about the same equilibrium; they differ by the Riccati solvers' rounding
+    np.testing.assert_allclose(run_c.x, run_py.x, rtol=0, atol=1e-6 * np.abs(run_py.x).max())
+    np.testing.assert_allclose(run_c.u, run_py.u, rtol=0, atol=1e-6 * np.abs(run_py.u).max())
+    assert np.all(run_py.u[0] > 1.0)  # at the start both joints push towards the reference against gravity
 
 
 CLI_ARGS = {"hub-exact shapes": ["--shapes", "hub-exact"], "a parametric model": ["--parametric"]}
