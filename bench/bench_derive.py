@@ -6,7 +6,8 @@ Then N = 2 and N = 8 with every optional physics on (tip payload,
 Kelvin-Voigt damping, gravity, foreshortening), against the plain model of the
 same N measured in the same run.
 Then arms of several links (``[[link]]``): two links x 2 modes (``examples/arm2.toml``) and
-three links x 2 modes (the same links plus a third with a joint mass), derive + emit, against
+three links x 2 modes (the same links plus a third with a joint mass), and the two links in a
+vertical plane with foreshortening (``examples/vertical2.toml``), derive + emit, against
 the single-link N = 2 model of the same run; wall and child CPU time (on a loaded machine the CPU
 time is the steadier figure). Aim: 2x2 within 15 s, 3x2 within 60 s.
 ``python bench/bench_derive.py --chains`` runs only the chain part (with its N = 2 baseline).
@@ -19,7 +20,10 @@ times are noisy there and ratios swing between runs) printed:
   N = 8: 138 s (the exact foreshortened kinetic energy: its quartic terms in the modal coordinates
   dominate the symbolic stage and the common-subexpression pass; with the second-order truncation it
   was 5.9 s);
-* two links x 2 modes 5.46 s (derive + emit, median).
+* two links x 2 modes 5.46 s (derive + emit, median); in a later run (--chains): two links x 2 modes
+  6.85 s, three links x 2 modes 43.3 s, the vertical two links x 2 modes with foreshortening 30.6 s
+  (23.9 s CPU; most of it the common-subexpression pass and printing of the exact foreshortened
+  expressions and reading the description back, the symbolic derivation about 3 s).
 """
 
 from __future__ import annotations
@@ -78,7 +82,8 @@ def chain_files(folder: str) -> dict[str, str]:
     links, payload = arm2.split("[payload]")
     path3 = Path(folder) / "arm3.toml"
     path3.write_text(links + THIRD_LINK + "\n[payload]" + payload)
-    return {"2 links x 2 modes": str(ROOT / "examples" / "arm2.toml"), "3 links x 2 modes": str(path3)}
+    return {"2 links x 2 modes": str(ROOT / "examples" / "arm2.toml"), "3 links x 2 modes": str(path3),
+            "vertical 2 x 2 + fs": str(ROOT / "examples" / "vertical2.toml")}
 
 
 def chain_run(params: str, out: str, name: str) -> tuple[float, float]:
