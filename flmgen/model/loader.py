@@ -239,8 +239,17 @@ class Model:
 
     def equilibrium(self, theta_ref) -> tuple[np.ndarray, np.ndarray]:
         """Static equilibrium at the joint angles *theta_ref* (rad, (NL,)): ``(x_eq (NS,), u_eq (NU,))``
-        (the holding torques, N m). Without gravity ``x_eq`` sets the joint angles, ``u_eq = 0``."""
-        x_eq, u_eq = self.module.equilibrium(np.asarray(theta_ref, dtype=float))
+        (the holding torques, N m). Without gravity ``x_eq`` sets the joint angles, ``u_eq = 0``.
+
+        Raises
+        ------
+        ModelError
+            There is no static equilibrium at *theta_ref* (the static stiffness is singular or the model's
+            Newton iteration on the static residual does not converge; the same for both backends)."""
+        try:
+            x_eq, u_eq = self.module.equilibrium(np.asarray(theta_ref, dtype=float))
+        except np.linalg.LinAlgError as exc:
+            raise ModelError(f"model {self.name!r}: {exc}") from None
         return np.asarray(x_eq, dtype=float), np.asarray(u_eq, dtype=float).reshape(self.n_inputs)
 
     def sdc_about(self, x: np.ndarray, x_eq: np.ndarray, alpha: float = 1.0) -> tuple[np.ndarray, np.ndarray]:

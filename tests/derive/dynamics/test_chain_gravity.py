@@ -25,6 +25,7 @@ from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
 from flmgen.derive.spec.support import SINGLE_LINK_ONLY
+from flmgen.errors import ModelError
 from flmgen.model.loader import load_model
 from flmgen.sim.scenario import Scenario, run_case
 
@@ -98,6 +99,15 @@ def test_the_equilibrium_is_a_static_solution_and_a_stationary_point_of_the_ener
     # the sag is real: a holding torque on both joints and static deflections
     x_eq, u_eq = mod.equilibrium([1.0, 0.5])
     assert np.all(u_eq > 0.5) and np.abs(x_eq[2 * nl::2]).min() > 1e-3
+
+
+def test_no_equilibrium_is_the_error_status_on_both_backends(flexible):
+    _, cmod, folder = flexible
+    for model in (load_model(folder), cmod):
+        with pytest.raises(ModelError, match="no static equilibrium"):
+            model.equilibrium([np.nan, 0.5])
+    with pytest.raises(ModelError, match="no static equilibrium"):
+        cmod.module.equilibrium([0.3, np.inf])
 
 
 @pytest.mark.numerics
