@@ -322,26 +322,7 @@ def test_with_modes_names_the_link_whose_ratios_do_not_fit():
         arm.with_modes(13)
 
 
-# --- supported: the one place that refuses what the derivation cannot do yet -----------------------------
-TWO = [LinkSpec(**TABLE1, modes=1), LinkSpec(**TABLE1, modes=1, joint_mass=0.2)]
-REFUSED = [
-    ("gravity", ArmSpec(tuple(TWO), gravity=9.81), "clamped-free", False, "[gravity] g"),
-    ("foreshortening", ArmSpec(tuple(TWO), foreshortening=True), "clamped-free", False,
-     "[options] foreshortening = true"),
-]
-
-
-@pytest.mark.parametrize("feature,arm,family,parametric,asked", REFUSED, ids=[r[0] for r in REFUSED])
-def test_supported_refuses_single_link_features_on_longer_arms(feature, arm, family, parametric, asked):
-    with pytest.raises(ParameterError) as err:
-        supported(arm, family, parametric)
-    message = str(err.value)
-    assert message.startswith(f"{feature} ({asked}) needs a single link"), message
-    assert "(this arm has 2 links)" in message, message
-    one = ArmSpec(arm.links[:1], gravity=arm.gravity, foreshortening=arm.foreshortening)
-    supported(one, family, parametric)  # the same request on one link is fine
-
-
+# --- supported: the one place that refuses what the derivation cannot do ----------------------------------
 def test_supported_accepts_every_per_link_feature_on_every_arm():
     links = (LinkSpec(**TABLE1, modes=2, modal_ratios=(0.01, 0.02)),
              LinkSpec(**TABLE1, modes=1, joint_mass=0.2, kelvin_voigt=1e-3),
@@ -349,6 +330,7 @@ def test_supported_accepts_every_per_link_feature_on_every_arm():
     for family in ("clamped-free", "hub-exact", "clamped-loaded"):
         supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), family, False)
     supported(ArmSpec(links, payload_mass=0.1, payload_inertia=1e-4), "clamped-free", True)  # a parametric chain
+    supported(ArmSpec(links, payload_mass=0.1, gravity=9.81, foreshortening=True), "clamped-free", True)
 
 
 @pytest.mark.parametrize("family,links", [("hub-exact", ()), ("clamped-free", ("clamped-loaded",))])
@@ -372,8 +354,8 @@ def _cli(args, cwd: Path):
 
 
 CLI_BAD = [
-    ("gravity on two links", CHAIN + "[gravity]\ng = 9.81\n", "gravity ([gravity] g) needs a single link"),
-    ("foreshortening on two links", CHAIN + "[options]\nforeshortening = true\n", "foreshortening"),
+    ("negative gravity on two links", CHAIN + "[gravity]\ng = -9.81\n[options]\nforeshortening = true\n",
+     "gravity.g"),
     ("[damping] with [[link]]", CHAIN + "[damping]\nmodal_ratios = [0.01]\n", "give modal_ratios, kelvin_voigt"),
     ("ratio count in the [beam] form", T1 + "[damping]\nmodal_ratios = [0.01]\n", "'damping.modal_ratios' has 1"),
     ("Kelvin-Voigt and modal ratios on a link", CHAIN + "modal_ratios = [0.01, 0.01]\nkelvin_voigt = 1e-3\n",
