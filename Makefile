@@ -115,16 +115,18 @@ demo: $(STAMP)
 	$(BIN)/flmgen simulate --model arm2 --reference 1.57,-0.785 --case sdre --backend c --solver fast \
 	  --out $(DEMO)/arm2-scenario
 	$(BIN)/flmgen animate $(DEMO)/arm2-scenario --duration 3 --fps 10 --out $(DEMO)/arm2-scenario.gif
-	$(BIN)/flmgen derive -q --params examples/vertical2.toml --modes 2 --name vertical2 --out $(DEMO)/models
+	$(BIN)/flmgen derive -q --params examples/vertical2.toml --modes 1 --name vertical2 --out $(DEMO)/models
 	$(BIN)/flmgen simulate --model $(DEMO)/models/vertical2 --reference 1.0,0.5 --case sdre --backend c --solver fast \
-	  --duration 12 --out $(DEMO)/vertical2-scenario
+	  --duration 12 --weights examples/vertical2_weights.toml --out $(DEMO)/vertical2-scenario
+	$(BIN)/flmgen animate $(DEMO)/vertical2-scenario --duration 4 --fps 10 --out $(DEMO)/vertical2-scenario.gif
 	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
 	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
 	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt,"
 	@echo "  arm-paper-scenario.gif (3 s of the sdre case), modes.png / modes.txt (mode shapes and frequencies),"
 	@echo "  arm2-scenario/ (the two-link chain generated/arm2, a step on each joint, compiled path),"
 	@echo "  arm2-scenario.gif (3 s of it), vertical2-scenario/ (examples/vertical2.toml: the two-link arm in a"
-	@echo "  vertical plane with foreshortening, derived into models/, a step to 1.0, 0.5 rad, compiled path)"
+	@echo "  vertical plane with foreshortening, one mode per link, derived into models/, a step to 1.0, 0.5 rad,"
+	@echo "  compiled path) and vertical2-scenario.gif (4 s of it)"
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

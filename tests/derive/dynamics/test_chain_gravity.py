@@ -8,8 +8,9 @@
 * the compiled SDRE step (the whole loop in C) reaches the reference (1.0, 0.5) rad;
 * what stays refused for a chain is refused by support.py with exit 2.
 
-The flexible model is examples/vertical2.toml (the two Table-1 links of examples/arm2.toml, joint mass
-0.5 kg, payload 0.1 kg, g = 9.81 m/s^2, foreshortening) with one mode per link, derived once per session.
+The flexible model is examples/vertical2.toml (the arm of examples/arm2.toml with links 8 mm wide in the
+plane of motion, joint mass 0.5 kg, payload 0.1 kg, g = 9.81 m/s^2, foreshortening) with one mode per
+link, derived once per session; the SDRE step uses examples/vertical2_weights.toml.
 """
 
 from __future__ import annotations
@@ -24,13 +25,16 @@ from conftest import ROOT, import_generated
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
+from flmgen.control.design import paper_weights
+from flmgen.control.weights_file import load_weights
 from flmgen.errors import ModelError
 from flmgen.model.loader import load_model
 from flmgen.sim.scenario import Scenario, run_case
 
 VERTICAL2 = (ROOT / "examples" / "vertical2.toml").read_text()
-#: Table 1's link: length (m), rho A (kg/m), hub inertia (kg m^2); the arm's joint mass, payload, g
-L, RHO_A, J_H = 0.9, 2710.0 * 0.0032 * 0.019, 5.8598e-4
+WEIGHTS = ROOT / "examples" / "vertical2_weights.toml"
+#: the example's link: length (m), rho A (kg/m), hub inertia (kg m^2); the arm's joint mass, payload, g
+L, RHO_A, J_H = 0.9, 2710.0 * 0.008 * 0.019, 5.8598e-4
 M_JOINT, M_P, J_P, G = 0.5, 0.1, 1e-4, 9.81
 RIGID = VERTICAL2.replace("hub_inertia = 5.8598e-4   # kg m^2, motor hub at joint 1",
                           "hub_inertia = 5.8598e-4\nmodes = 0").replace(
@@ -48,7 +52,13 @@ def test_the_example_is_the_two_link_arm_in_a_vertical_plane():
     assert "[gravity]\ng = 9.81" in VERTICAL2 and "foreshortening = true" in VERTICAL2
     arm2 = (ROOT / "examples" / "arm2.toml").read_text()
     body = arm2[arm2.index("[[link]]"):]
-    assert body in VERTICAL2  # the links and payload of arm2.toml, unchanged
+    wider = (body.replace("width = 0.0032            # m, in the plane of motion",
+                          "width = 0.008             # m, in the plane of motion (arm2.toml: 0.0032)")
+             .replace("width = 0.0032\n", "width = 0.008\n")
+             .replace("second_moment = 5.253e-11 # m^4", "second_moment = 8.1067e-10 # m^4, height * width^3 / 12")
+             .replace("second_moment = 5.253e-11\n", "second_moment = 8.1067e-10\n"))
+    assert wider != body and wider in VERTICAL2  # the links and payload of arm2.toml, only wider in the plane
+    assert 0.019 * 0.008**3 / 12 == pytest.approx(8.1067e-10, rel=1e-4)
 
 
 @pytest.mark.numerics
@@ -152,7 +162,8 @@ def test_the_energy_is_conserved_without_damping_and_torque(flexible):
 @pytest.mark.numerics
 def test_the_compiled_sdre_step_reaches_the_reference(flexible):
     _, cmod, _ = flexible
-    run = run_case(cmod, "sdre", Scenario(reference=(1.0, 0.5), duration=12.0, solver="fast"))
+    weights = load_weights(WEIGHTS, cmod.state_names, paper_weights(cmod.layout))
+    run = run_case(cmod, "sdre", Scenario(reference=(1.0, 0.5), duration=12.0, solver="fast", weights=weights))
     joints = list(cmod.layout.joint_states)
     assert run.t[-1] == pytest.approx(12.0)
     err = np.abs(run.x[-1, joints] - (1.0, 0.5))
