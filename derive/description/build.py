@@ -98,6 +98,9 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
                         md.k[k - 1][k - 1] * md.m[k - 1][k - 1])
             values |= {f"FV_{i}_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
             values |= {f"FF_{i}_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
+        for i, link in enumerate(arm.links, 1):
+            values |= {f"BV{i}": link.viscous_friction, f"TC{i}": link.coulomb_friction, f"EPS{i}": link.smoothing,
+                       f"KM{i}": link.motor_gain, f"KE{i}": link.motor_emf}
     values |= {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity}
     names = constant_names(features)
     missing = [k for k in names if values.get(k) is None]
@@ -154,6 +157,7 @@ def expressions(eqs: ArmEquations) -> dict:
         "tip_position": eqs.tip_position, "energy": eqs.energy, "jacobian_rhs": eqs.jacobian_rhs,
         "mass_derivative_qdd": eqs.mass_derivative_qdd, "equilibrium_residual": eqs.equilibrium_residual,
         "equilibrium_stiffness": eqs.equilibrium_stiffness, "equilibrium_torque": eqs.equilibrium_torque,
+        "friction_force": eqs.friction, "input_matrix": eqs.input_matrix,
     })
 
 
@@ -223,7 +227,7 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "state_names": list(state_names(modes)),
         "state_units": state_units(modes),
         "coord_names": list(coord_names(modes)),
-        "input_names": list(input_names(modes)),
+        "input_names": list(input_names(modes, features.motor)),
         "output_names": list(output_names(modes)),
         "joint_states": joints,
         "link_mode_states": link_states,

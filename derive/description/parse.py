@@ -1,7 +1,7 @@
 """Reading a description's expressions back into sympy: :func:`parse_expressions`.
 
 The inverse of :func:`flmgen.derive.description.schema.expression_text`. The grammar is restricted
-(the arm's symbols, integer literals, ``+ - * / **`` and calls of ``sin``, ``cos``, ``sinc``, ``sqrt``): such a
+(the arm's symbols, integer literals, ``+ - * / **`` and calls of ``sin``, ``cos``, ``sinc``, ``sqrt``, ``tanh``, ``tanhc``): such a
 text is evaluated directly on the symbol table (much faster than :func:`sympy.parse_expr` on the long
 sums of big models), anything else goes to :func:`sympy.parse_expr` with the same table.
 """
@@ -13,6 +13,7 @@ import re
 import sympy as sp
 
 from flmgen.derive.description.schema import EXPRESSIONS, features_from_dict
+from flmgen.derive.dynamics.drive import tanhc
 from flmgen.derive.dynamics.factorisation import sinc
 from flmgen.derive.dynamics.features import ArmSymbols, make_symbols
 
@@ -22,10 +23,11 @@ _INT = re.compile(r"(?<![A-Za-z0-9_.])(\d+)(?![A-Za-z0-9_.])")
 
 def symbol_table(syms: ArmSymbols) -> dict[str, sp.Basic]:
     """Name -> symbol of every name an arm's expressions use (states, accelerations, an equilibrium's
-    coordinates ``NAME_eq``, constants, ``sinc``)."""
+    coordinates ``NAME_eq``, constants, ``sinc``, ``tanhc``)."""
     table = {str(s): s for s in syms.x + syms.qdd + syms.q_eq}
     table.update(syms.constants)
     table["sinc"] = sinc
+    table["tanhc"] = tanhc
     return table
 
 
@@ -53,7 +55,7 @@ def top_level_terms(text: str) -> list[str]:
 
 def parser(table: dict[str, sp.Basic]):
     """A function text -> sympy expression over *table* (module docstring)."""
-    namespace = {**table, "sin": sp.sin, "cos": sp.cos, "sqrt": sp.sqrt, "Integer": sp.Integer, "__builtins__": {}}
+    namespace = {**table, "sin": sp.sin, "cos": sp.cos, "sqrt": sp.sqrt, "tanh": sp.tanh, "Integer": sp.Integer, "__builtins__": {}}
 
     def term(text: str) -> sp.Expr:
         if _SAFE.fullmatch(text):

@@ -58,6 +58,7 @@ EXPRESSIONS: dict[str, str] = {
     "gravity_force": "q", "gravity_gamma": "qq", "sdc_numerator": "qs", "output": "l", "tip_deflection": "l",
     "tip_position": "2", "energy": "", "jacobian_rhs": "qs", "mass_derivative_qdd": "qq",
     "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "l",
+    "friction_force": "q", "input_matrix": "ql",
 }
 #: the SDC parameterisations of every model: alpha -> numerator
 SDC_PARAMETERISATIONS = {"alpha=1": "christoffel", "alpha=0": "paper"}
@@ -205,7 +206,7 @@ def validate_description(desc: object) -> str | None:
     joints, links = layout(modes)
     if (desc["state_names"], desc["state_units"], desc["coord_names"], desc["input_names"], desc["output_names"],
             desc["joint_states"], desc["link_mode_states"]) != (
-            list(state_names(modes)), state_units(modes), list(coord_names(modes)), list(input_names(modes)),
+            list(state_names(modes)), state_units(modes), list(coord_names(modes)), list(input_names(modes, features.motor)),
             list(output_names(modes)), joints, links):
         return "state, input or output names or the layout disagree with the arm"
     if len(desc["link_modes"]) != nl or not all(_shapes_ok(s, m) for s, m in zip(desc["link_modes"], modes)):

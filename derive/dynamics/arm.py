@@ -1,6 +1,9 @@
 """The one derivation of an arm: :func:`derive_arm` (n >= 1 links, every option), checked and proven.
 
-    M(q) q'' + h(q, q') + K q + D q' + F(q) = [tau; 0]
+    M(q) q'' + h(q, q') + K q + D q' + F(q) + Ff(q') = E u
+
+(E = [I; 0] for torque inputs; the joints' drives, friction and motors:
+:mod:`flmgen.derive.dynamics.drive`)
 
 from the exact kinetic energy of the chain kinematics (:mod:`flmgen.derive.dynamics.kinetic`), the
 bending, damping and gravity terms (:mod:`flmgen.derive.dynamics.potential`) and Lagrange's equations
@@ -23,7 +26,7 @@ from functools import lru_cache
 
 import sympy as sp
 
-from flmgen.derive.dynamics import equilibrium, factorisation
+from flmgen.derive.dynamics import drive, equilibrium, factorisation
 from flmgen.derive.dynamics.algebra import Algebra
 from flmgen.derive.dynamics.equations import acceleration_numerator, jacobian_parts, motion
 from flmgen.derive.dynamics.features import ArmFeatures, ArmSymbols, check_features, make_symbols
@@ -45,22 +48,26 @@ class ArmEquations:
         Mass matrix, Christoffel matrix (C q' = h, M' - 2C skew), stiffness, damping.
     h, F : sympy.Matrix, (NQ, 1)
         Coriolis and centrifugal vector; gravity force dV_g/dq (zero without gravity).
+    friction : sympy.Matrix, (NQ, 1)
+        The joints' Coulomb friction Ff (:mod:`flmgen.derive.dynamics.drive`; zero without it).
+    input_matrix : sympy.Matrix, (NQ, NL)
+        E: the inputs enter as E u (the identity on the joint rows; a motor's gain KM_i).
     outputs, tips : list of sympy.Expr, (NL,)
         y_i = alpha_i + v_i(L_i)/L_i (rad) and v_i(L_i) (m).
     tip_position : sympy.Matrix, (2, 1)
         Position of the last tip (m), x along theta_1 = 0.
     numerators : dict of str -> sympy.Matrix, (NQ, NS)
-        ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q), proven.
+        ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q) - Ff(q'), proven.
     gravity_gamma : sympy.Matrix, (NQ, NQ), or None
         Gamma(q, q_eq) with F(q) - F(q_eq) = Gamma (q - q_eq), proven (None without gravity).
     equilibrium_residual : sympy.Matrix, (NM, 1)
     equilibrium_stiffness : sympy.Matrix, (NM, NM)
     equilibrium_torque : sympy.Matrix, (NL, 1)
         The static equilibrium at joint angles theta_eq: residual(theta_eq, delta_eq) = 0 (N) with its
-        Jacobian in delta_eq (N/m), the holding torques (N m), all in q_eq
+        Jacobian in delta_eq (N/m), the holding inputs (N m, or V for a motor), all in q_eq
         (:mod:`flmgen.derive.dynamics.equilibrium`).
     jacobian_rhs : sympy.Matrix, (NQ, NS)
-        d r / d x, r = -h - K q - D q' - F(q).
+        d r / d x, r = -h - K q - D q' - F(q) - Ff(q').
     mass_derivative_qdd : sympy.Matrix, (NQ, NQ)
         [i, k] = sum_j dM_ij/dq_k q''_j (in the symbols ``NAME_ddot``).
     M_rest : sympy.Matrix, (NQ, NQ)
@@ -77,6 +84,8 @@ class ArmEquations:
     D: sp.Matrix
     h: sp.Matrix
     F: sp.Matrix
+    friction: sp.Matrix
+    input_matrix: sp.Matrix
     outputs: list
     tips: list
     tip_position: sp.Matrix
@@ -143,16 +152,26 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
             for i in range(nq):
                 for k in range(nq):
                     N[i, 2 * k] -= gamma0[i, k]
+    Ff, E = drive.coulomb_force(features, syms), drive.input_matrix(features, syms)
+    if features.coulomb_friction:
+        Nf = drive.coulomb_numerator(features, syms)
+        drive.prove_coulomb(Ff, Nf, syms)
+        numerators = {name: N + Nf for name, N in numerators.items()}
     outputs, tips, tip_position = kinematics(alg, features)
     nm = nq - nl
+    jac_expr = alg.matrix(jac)
+    if features.coulomb_friction:
+        jac_expr -= Ff.jacobian(sp.Matrix(syms.x))
+    holding = [alg.expr(e).xreplace(to_eq) / E[i, i] for i, e in enumerate(torque)]
     return ArmEquations(
         features=features, syms=syms, M=alg.matrix(mo.M), C=alg.matrix(mo.C), K=alg.matrix(K), D=alg.matrix(D),
-        h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]),
+        h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]), friction=Ff,
+        input_matrix=E,
         outputs=outputs, tips=tips, tip_position=tip_position, numerators=numerators, gravity_gamma=gamma_expr,
         equilibrium_residual=sp.Matrix(nm, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
         equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
-        equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
-        jacobian_rhs=alg.matrix(jac), mass_derivative_qdd=alg.matrix(dmq),
+        equilibrium_torque=sp.Matrix(nl, 1, holding),
+        jacobian_rhs=jac_expr, mass_derivative_qdd=alg.matrix(dmq),
         M_rest=sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in mo.M]),
         energy=alg.expr(T + V + Vg))
 

@@ -7,7 +7,8 @@ arm:
 * states (:func:`state_names`): one link ``theta, theta_dot, delta1, delta1_dot, ...`` (the paper's
   names); n links ``theta1, theta1_dot, ..., thetan, thetan_dot, delta1_1, delta1_1_dot, ...``
   (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state;
-* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``;
+* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``; a joint with a DC motor is driven
+  by its armature voltage, ``voltage`` (one joint) or ``voltage{i}``;
 * outputs (:func:`output_names`, the rows of the linearisation's C): the joint angles, the normalised
   outputs y_i = alpha_i + v_i(L_i)/L_i, the tip deflections v_i(L_i), the tip position (x, y);
 * constants (:func:`constant_names`), per link i and mode j <= k:
@@ -35,6 +36,11 @@ arm:
   {l}``               in the index l of phi)
   ``FF_{i}_{j}_{k}_   rho A int P_jk P_lm ds (j <= k, l <= m,             kg/m^2
   {l}_{m}``           (j, k) <= (l, m))
+  ``BV{i}``           viscous friction of joint i                         N m s/rad
+  ``TC{i}``           Coulomb friction of joint i                         N m
+  ``EPS{i}``          its smoothing rate: -TC tanh(theta'/EPS)            rad/s
+  ``KM{i}``           motor gain n K_t / R of joint i                     N m/V
+  ``KE{i}``           motor back-emf n K_b (torque KM (V - KE theta'))    V s/rad
   ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
   ``GRAV``            gravitational acceleration                          m/s^2
   ==================  ==================================================  ========
@@ -67,6 +73,9 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"joint masses sit at joints 2..{n}, got {features.joint_mass!r}")
     if features.damping and len(features.damping) != n:
         raise DerivationError(f"damping needs one entry per link ({n}), got {features.damping!r}")
+    for what in ("viscous_friction", "coulomb_friction", "motor"):
+        if any(not isinstance(i, int) or not 1 <= i <= n for i in getattr(features, what)):
+            raise DerivationError(f"{what} sits at joints 1..{n}, got {getattr(features, what)!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
 
@@ -94,10 +103,13 @@ def coord_names(modes: tuple[int, ...]) -> tuple[str, ...]:
     return state_names(modes)[::2]
 
 
-def input_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Joint-torque names: ``tau`` for one joint, ``tau1..taun``."""
+def input_names(modes: tuple[int, ...], motor: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Input names, one per joint: the torque ``tau`` (one joint), ``tau1..taun``; the armature voltage
+    ``voltage`` (one joint), ``voltage{i}`` of a joint with a motor (1-based indices *motor*)."""
     n = len(modes)
-    return ("tau",) if n == 1 else tuple(f"tau{i}" for i in range(1, n + 1))
+    if n == 1:
+        return ("voltage",) if motor else ("tau",)
+    return tuple(f"voltage{i}" if i in motor else f"tau{i}" for i in range(1, n + 1))
 
 
 def output_names(modes: tuple[int, ...]) -> tuple[str, ...]:
@@ -131,6 +143,7 @@ def constant_names(features: ArmFeatures) -> list[str]:
                 out.append(f"D_{i}_{k}_{k}")
         if features.foreshortening:
             out += foreshortening_names(i, m)
+        out += drive_names(features, i)
     if features.payload_mass:
         out.append("MP")
     if features.payload_inertia:
@@ -138,6 +151,13 @@ def constant_names(features: ArmFeatures) -> list[str]:
     if features.gravity:
         out.append("GRAV")
     return out
+
+
+def drive_names(features: ArmFeatures, link: int) -> list[str]:
+    """The constants of joint *link*'s drive (module docstring)."""
+    out = [f"BV{link}"] if link in features.viscous_friction else []
+    out += [f"TC{link}", f"EPS{link}"] if link in features.coulomb_friction else []
+    return out + ([f"KM{link}", f"KE{link}"] if link in features.motor else [])
 
 
 def foreshortening_names(link: int, n_modes: int) -> list[str]:
@@ -161,7 +181,7 @@ class ArmSymbols:
     x : tuple of Symbol, (NS,)
         The state, q_k and q'_k interleaved.
     tau : tuple of Symbol, (NL,)
-        The joint torques.
+        The inputs (joint torques, or armature voltages of the joints with a motor).
     constants : dict of str -> Symbol
     link_deltas : tuple of tuple of int, (NL,)
         Per link, the indices into q of its modal coordinates.
@@ -198,6 +218,6 @@ def make_symbols(features: ArmFeatures) -> ArmSymbols:
     return ArmSymbols(
         n_links=n, modes=tuple(features.modes), q=q, qd=qd,
         qdd=tuple(sp.Symbol(f"{s.name}_ddot", real=True) for s in q), x=x,
-        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes)),
+        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes, features.motor)),
         constants={nm: sp.Symbol(nm, real=True) for nm in constant_names(features)},
         link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q))

@@ -2,7 +2,11 @@
 
 Bending: V = q^T K q / 2 with K block diagonal over the links' modal coordinates (K_i_j_k), zero on
 the joint angles. Damping, per link: modal (D_i_k_k on the diagonal) or Kelvin-Voigt (D_i_j_k, a
-full block, the constants' values c K_i_j_k); the generalised force is -D q'.
+full block, the constants' values c K_i_j_k); the generalised force is -D q'. The drive of joint i adds
+to D on its joint angle the viscous friction BV_i and the motor's back-emf damping: the motor torque
+KM_i (V_i - KE_i theta_i') is the generalised force of the input KM_i V_i and of the damping
+KM_i KE_i theta_i' (KM = n K_t / R, KE = n K_b). The Coulomb friction, not linear, is
+:func:`flmgen.derive.dynamics.drive.coulomb_force`.
 
 Gravity (the inertial x axis along the downward vertical, theta_1 from it): a point of link i at
 arclength s is at height x = P_i.x + cos(alpha_i) (s - u_f(s)) - sin(alpha_i) v_i(s) with
@@ -30,7 +34,7 @@ Matrix = list  # list of rows of PolyElement
 
 
 def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, Matrix]:
-    """K and D, (NQ, NQ) each, zero on the joint angles."""
+    """K and D, (NQ, NQ) each; K zero on the joint angles, D there the drive's linear damping."""
     nq = len(alg.q)
     zero = alg.R.zero
     K = [[zero] * nq for _ in range(nq)]
@@ -42,6 +46,11 @@ def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, 
                 K[ia][ib] = alg.c[f"K_{i}_{min(a, b)}_{max(a, b)}"]
                 if kind == "kelvin_voigt" or (kind == "modal" and a == b):
                     D[ia][ib] = alg.c[f"D_{i}_{min(a, b)}_{max(a, b)}"]
+    for i in range(1, alg.syms.n_links + 1):
+        if i in features.viscous_friction:
+            D[i - 1][i - 1] += alg.c[f"BV{i}"]
+        if i in features.motor:
+            D[i - 1][i - 1] += alg.c[f"KM{i}"] * alg.c[f"KE{i}"]
     return K, D
 
 

@@ -57,10 +57,10 @@ def expressions(desc: dict) -> dict:
 
 
 def _numerator_rhs(ex: dict) -> sp.Matrix:
-    """r = -h - K q - D q' - F(q): the numerator of the accelerations."""
+    """r = -h - K q - D q' - F(q) - Ff(q'): the numerator of the accelerations."""
     syms = ex["syms"]
     return (-ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q) - ex["damping"] * sp.Matrix(syms.qd)
-            - ex["gravity_force"]).applyfunc(sp.expand)
+            - ex["gravity_force"] - ex["friction_force"]).applyfunc(sp.expand)
 
 
 def _about_numerator(ex: dict, which: str) -> sp.Matrix:
@@ -216,6 +216,16 @@ def _parametric_context(desc: dict) -> dict:
     }
 
 
+def _input_gain(ex: dict, consts: dict) -> list[str] | None:
+    """The diagonal of the input matrix E at the constants (numbers as source), None without a motor
+    (the identity: the templates print the torque inputs as they always did)."""
+    if not ex["features"].motor:
+        return None
+    sub = {sp.Symbol(k, real=True): v for k, v in consts.items()}
+    E = ex["input_matrix"]
+    return [repr(float(E[i, i].xreplace(sub))) for i in range(E.shape[1])]
+
+
 def model_context(desc: dict) -> dict:
     """Everything the model templates print (module docstring)."""
     ex = expressions(desc)
@@ -244,6 +254,7 @@ def model_context(desc: dict) -> dict:
     c_used = set().union(*(b.names() for b in cblocks.values()))
     names = desc["state_names"]
     link_items, arm_items = _arm_items(desc)
+    gain = _input_gain(ex, consts)
     return {
         "d": desc,
         "prefix": name,
@@ -280,6 +291,11 @@ def model_context(desc: dict) -> dict:
                        for link in desc["link_modes"]],
         "regen": regenerate_command(desc),
         "has_gravity": gravity,
+        "has_coulomb": bool(ex["features"].coulomb_friction),
+        "input_gain": gain,
+        "py_gain_u": "INPUT_GAIN.reshape((N_INPUTS,) + (1,) * (u.ndim - 1)) * u" if gain else "u",
+        "c_gain_u": "input_gain[i] * u[i]" if gain else "u[i]",
+        "c_gain_i": "input_gain[i]" if gain else "1.0",
         "eq_iterations": EQUILIBRIUM_ITERATIONS,
         "eq_tol": repr(EQUILIBRIUM_TOL),
         "symmetry": "none" if gravity else "rotation",

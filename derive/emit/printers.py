@@ -42,7 +42,7 @@ class Block:
 
 
 class PyPrinter(PythonCodePrinter):
-    """Plain Python arithmetic: NumPy sin, cos and sqrt, the module's ``_sinc``, small powers as products."""
+    """Plain Python arithmetic: NumPy sin, cos, tanh and sqrt, the module's ``_sinc`` and ``_tanhc``, small powers as products."""
 
     def __init__(self):
         super().__init__(dict(_ORDER))
@@ -53,9 +53,14 @@ class PyPrinter(PythonCodePrinter):
     def _print_cos(self, expr):
         return f"np.cos({self._print(expr.args[0])})"
 
+    def _print_tanh(self, expr):
+        return f"np.tanh({self._print(expr.args[0])})"
+
     def _print_Function(self, expr):
         if expr.func.__name__ == "sinc":
             return f"_sinc({self._print(expr.args[0])})"
+        if expr.func.__name__ == "tanhc":
+            return f"_tanhc({self._print(expr.args[0])})"
         return super()._print_Function(expr)
 
     def _print_Pow(self, expr, rational=False):
@@ -82,6 +87,8 @@ class CPrinter(C99CodePrinter):
     def _print_Function(self, expr):
         if expr.func.__name__ == "sinc":
             return f"sinc_({self._print(expr.args[0])})"
+        if expr.func.__name__ == "tanhc":
+            return f"tanhc_({self._print(expr.args[0])})"
         return super()._print_Function(expr)
 
     def _print_Pow(self, expr):

@@ -24,6 +24,9 @@ from flmgen.derive.spec.schema import ARM_FIELDS, LINK_FIELDS, key_name
 from flmgen.derive.spec.schema import units as schema_units
 from flmgen.errors import ParameterError
 
+#: the default rate eps (rad/s) of the Coulomb smoothing tanh(rate/eps)
+COULOMB_SMOOTHING = 1e-3
+
 
 @dataclass(frozen=True)
 class LinkSpec:
@@ -78,6 +81,13 @@ class LinkSpec:
     modal_ratios: tuple[float, ...] | None = None
     kelvin_voigt: float | None = None
     shapes: str | None = None
+    viscous_friction: float | None = None
+    coulomb_friction: float | None = None
+    coulomb_smoothing: float | None = None
+    torque_constant: float | None = None
+    back_emf: float | None = None
+    resistance: float | None = None
+    gear_ratio: float | None = None
 
     def __post_init__(self) -> None:
         checked = check_link({f: getattr(self, f) for f in LINK_FIELDS}, str)
@@ -108,6 +118,25 @@ class LinkSpec:
             return "modal"
         return "kelvin_voigt" if self.kelvin_voigt is not None else None
 
+    @property
+    def motor_gain(self) -> float | None:
+        """n K_t / R (N m/V): the joint torque per armature volt (None without a motor)."""
+        if self.torque_constant is None:
+            return None
+        return (self.gear_ratio or 1.0) * self.torque_constant / self.resistance
+
+    @property
+    def motor_emf(self) -> float | None:
+        """n K_b (V s/rad): the back-emf per joint rate (None without a motor)."""
+        if self.torque_constant is None:
+            return None
+        return (self.gear_ratio or 1.0) * self.back_emf
+
+    @property
+    def smoothing(self) -> float:
+        """eps of the Coulomb smoothing (rad/s)."""
+        return COULOMB_SMOOTHING if self.coulomb_smoothing is None else self.coulomb_smoothing
+
     def as_dict(self) -> dict:
         """The link as plain JSON: sorted keys, only the optional entries present (ratios a list)."""
         out = {}
@@ -132,6 +161,8 @@ class ArmFeatures:
         Per link: None, ``"modal"`` or ``"kelvin_voigt"``; empty when no link is damped.
     payload_mass, payload_inertia, gravity, foreshortening : bool
         Whether the arm has a payload mass, a payload inertia, gravity, foreshortening.
+    viscous_friction, coulomb_friction, motor : tuple of int
+        1-based indices of the links whose joint has viscous friction, Coulomb friction, a DC motor.
     """
 
     modes: tuple[int, ...]
@@ -141,11 +172,16 @@ class ArmFeatures:
     payload_inertia: bool = False
     gravity: bool = False
     foreshortening: bool = False
+    viscous_friction: tuple[int, ...] = ()
+    coulomb_friction: tuple[int, ...] = ()
+    motor: tuple[int, ...] = ()
 
     def as_dict(self) -> dict:
-        """Plain JSON (tuples as lists, sorted keys)."""
+        """Plain JSON (tuples as lists, sorted keys; the drive's entries only where a joint has them, so
+        the features of an arm without a drive are what they were before the drive existed)."""
+        drive = ("viscous_friction", "coulomb_friction", "motor")
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
-                for f in sorted(fields(self), key=lambda f: f.name)}
+                for f in sorted(fields(self), key=lambda f: f.name) if f.name not in drive or getattr(self, f.name)}
 
 
 @dataclass(frozen=True)
@@ -253,7 +289,13 @@ class ArmSpec:
             joint_mass=tuple(i for i, link in enumerate(self.links, 1) if link.joint_mass is not None),
             damping=damping if any(d is not None for d in damping) else (),
             payload_mass=self.payload_mass is not None, payload_inertia=self.payload_inertia is not None,
-            gravity=self.gravity is not None, foreshortening=self.foreshortening)
+            gravity=self.gravity is not None, foreshortening=self.foreshortening,
+            viscous_friction=self._joints("viscous_friction"), coulomb_friction=self._joints("coulomb_friction"),
+            motor=self._joints("torque_constant"))
+
+    def _joints(self, field: str) -> tuple[int, ...]:
+        """1-based indices of the links that have *field*."""
+        return tuple(i for i, link in enumerate(self.links, 1) if getattr(link, field) is not None)
 
     def as_dict(self) -> dict:
         """The canonical plain-JSON form: sorted keys, only what is present.

@@ -24,6 +24,8 @@ dataclasses enforce them on construction, so they also hold for Python callers.
   model is already a clamped beam to 12 digits;
 * a link has modal ratios or a Kelvin-Voigt time, not both; one ratio per mode; no Kelvin-Voigt
   time on a rigid link (``modes = 0``);
+* a motor has a torque constant, a back-emf constant and a resistance, all three (the gear ratio
+  needs them); a Coulomb smoothing needs a Coulomb friction;
 * an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground).
 
 Soft limits
@@ -188,8 +190,26 @@ def check_link(values: Mapping[str, object], name: Name) -> dict:
     if out["kelvin_voigt"] is not None and out["modes"] == 0:
         raise ParameterError(f"parameter '{name('kelvin_voigt')}' is given for a rigid link (modes = 0), which "
                              "does not bend: remove it, or give the link modes")
+    _check_drive(out, name)
     _check_derived(out, name)
     return out
+
+
+#: the motor's keys that must be given together, and the one with a default
+MOTOR_FIELDS = ("torque_constant", "back_emf", "resistance")
+
+
+def _check_drive(link: Mapping[str, object], name: Name) -> None:
+    """The drive's keys that belong together: the motor's three constants (the gear ratio needs
+    them), the Coulomb smoothing only with a Coulomb friction."""
+    given = [f for f in MOTOR_FIELDS if link[f] is not None]
+    if given and len(given) < len(MOTOR_FIELDS) or (link["gear_ratio"] is not None and not given):
+        missing = [f for f in MOTOR_FIELDS if link[f] is None]
+        raise ParameterError(f"parameter '{name(missing[0])}' is missing: a motor needs "
+                             f"{', '.join(name(f) for f in MOTOR_FIELDS)} (and optionally '{name('gear_ratio')}')")
+    if link["coulomb_smoothing"] is not None and link["coulomb_friction"] is None:
+        raise ParameterError(f"parameter '{name('coulomb_smoothing')}' is given without "
+                             f"'{name('coulomb_friction')}': remove it, or give the Coulomb friction")
 
 
 def _check_derived(link: Mapping[str, float], name: Name) -> None:

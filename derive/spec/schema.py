@@ -14,12 +14,16 @@ An arm is written in one of two forms (SI units throughout):
     [hub]
     inertia = 5.8598e-4       # kg m^2
     [damping]                 # optional: modal_ratios or kelvin_voigt
+    [joint]                   # optional: viscous_friction, coulomb_friction, coulomb_smoothing
+    [motor]                   # optional: torque_constant, back_emf, resistance, gear_ratio
     [payload]                 # optional: mass, inertia
     [gravity]                 # optional: g
     [options]                 # optional: foreshortening, shapes
 
 * the ``[[link]]`` form, one ``[[link]]`` table per link (the beam keys, ``hub_inertia``, ``modes``,
-  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``), with the same ``[payload]``, ``[gravity]``
+  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``, ``viscous_friction``, ``coulomb_friction``,
+  ``coulomb_smoothing``, ``motor_torque_constant``, ``motor_back_emf``, ``motor_resistance``,
+  ``motor_gear_ratio``), with the same ``[payload]``, ``[gravity]``
   and ``[options]`` tables.
 
 :data:`SCHEMA` is the one table of keys; the parser (:mod:`flmgen.derive.spec.parse`), the
@@ -107,6 +111,21 @@ SCHEMA: tuple[Key, ...] = (
     Key("shapes", "link", "shapes", "options.shapes", "", "shapes", "the derivation's family (--shapes)",
         "Assumed-mode family of the link: clamped-free, hub-exact (hub-beam modes about its free joint) or clamped-loaded "
         "(clamped at its joint, carrying everything outboard at its tip)."),
+    Key("viscous_friction", "link", "viscous_friction", "joint.viscous_friction", "N m s/rad", "nonneg", "none",
+        "Viscous friction b of the joint: the generalised force -b theta' on the joint angle."),
+    Key("coulomb_friction", "link", "coulomb_friction", "joint.coulomb_friction", "N m", "nonneg", "none",
+        "Coulomb friction tau_c of the joint, smoothed: the generalised force -tau_c tanh(theta'/eps)."),
+    Key("coulomb_smoothing", "link", "coulomb_smoothing", "joint.coulomb_smoothing", "rad/s", "positive", "1e-3",
+        "The joint rate eps of the Coulomb smoothing tanh(theta'/eps) (only with coulomb_friction)."),
+    Key("torque_constant", "link", "motor_torque_constant", "motor.torque_constant", "N m/A", "positive", "none",
+        "Torque constant K_t of the joint's DC motor; with the motor the input is its armature voltage V and "
+        "the joint torque n K_t (V - K_b n theta')/R (needs back_emf and resistance)."),
+    Key("back_emf", "link", "motor_back_emf", "motor.back_emf", "V s/rad", "nonneg", "none",
+        "Back-emf constant K_b of the motor (motor side)."),
+    Key("resistance", "link", "motor_resistance", "motor.resistance", "ohm", "positive", "none",
+        "Armature resistance R of the motor."),
+    Key("gear_ratio", "link", "motor_gear_ratio", "motor.gear_ratio", "1", "positive", "1",
+        "Gear ratio n between the motor and the joint (motor turns per joint turn)."),
     Key("payload_mass", "arm", "payload.mass", "payload.mass", "kg", "nonneg", "none",
         "Point mass m_p at the tip of the last link."),
     Key("payload_inertia", "arm", "payload.inertia", "payload.inertia", "kg m^2", "nonneg", "none",

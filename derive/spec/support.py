@@ -2,8 +2,9 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters). The one combination refused: a parametric model needs
-clamped-free shapes on every link.
+(run-time physical parameters), and each joint friction and a DC motor. The combinations refused: a
+parametric model needs clamped-free shapes on every link, and takes no joint friction or motor (their
+constants are not run-time parameters).
 """
 
 from __future__ import annotations
@@ -29,8 +30,15 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
-        on the parameters, no closed form exists), naming the family and what to do instead.
+        on the parameters, no closed form exists), naming the family and what to do instead; a
+        parametric model with a joint's friction or motor.
     """
+    drive = [f for f in ("viscous_friction", "coulomb_friction", "torque_constant")
+             if any(getattr(link, f) is not None for link in arm.links)]
+    if parametric and drive:
+        message = (f"--parametric does not take the joints' drive ({drive[0]} is given): friction and motor "
+                   "constants are not run-time parameters; derive a fixed model, or remove the [joint] and [motor] keys")
+        raise ParameterError(f"{source}: {message}" if source else message)
     shapes = arm.link_shapes(family)
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")

@@ -147,6 +147,15 @@ def arm_summary(arm: ArmSpec) -> list[str]:
                 " (D_kk = 2 zeta_k sqrt(K_kk M_kk))"
         elif link.kelvin_voigt is not None:
             extra += f", damping: Kelvin-Voigt c = {link.kelvin_voigt:g} s (D = c K)"
+        if link.viscous_friction is not None:
+            extra += f", viscous friction b = {link.viscous_friction:g} N m s/rad"
+        if link.coulomb_friction is not None:
+            extra += (f", Coulomb friction {link.coulomb_friction:g} N m smoothed as tanh(rate/{link.smoothing:g} "
+                      "rad/s)")
+        if link.torque_constant is not None:
+            extra += (f", DC motor K_t = {link.torque_constant:g} N m/A, K_b = {link.back_emf:g} V s/rad, "
+                      f"R = {link.resistance:g} ohm, gear ratio {link.gear_ratio or 1.0:g} (input: voltage, "
+                      f"{link.motor_gain:.4g} N m/V, back-emf damping {link.motor_gain * link.motor_emf:.4g} N m s/rad)")
         out.append(f"link {i}: {link.modes} mode(s), L = {link.length:g} m, I = {link.second_moment:.4g} m^4, "
                    f"EI = {link.ei:.4g} N m^2, rho*A = {link.rho_a:.4g} kg/m, J_h = {link.hub_inertia:g} kg m^2, "
                    f"eta = J_h/(rho A L^3) = {link.eta:.4g}{extra}")

@@ -62,12 +62,23 @@ def beam_text(link: dict, arm: dict) -> str:
     damping = {k: link[k] for k in ("modal_ratios", "kelvin_voigt") if k in link}
     if damping:
         out += _table("[damping]", damping)
+    joint = {k: link[k] for k in ("viscous_friction", "coulomb_friction", "coulomb_smoothing") if k in link}
+    if joint:
+        out += _table("[joint]", joint)
+    motor = {k: link[k] for k in MOTOR_KEYS if k in link}
+    if motor:
+        out += _table("[motor]", motor)
     return out + _arm_tables(arm, {"shapes": link["shapes"]} if "shapes" in link else None)
+
+
+#: the motor's fields; in a [[link]] table they are written motor_<field>
+MOTOR_KEYS = ("torque_constant", "back_emf", "resistance", "gear_ratio")
 
 
 def link_text(links: list[dict], arm: dict) -> str:
     """Links in the [[link]] form."""
-    return "".join(_table("[[link]]", link) for link in links) + _arm_tables(arm)
+    return "".join(_table("[[link]]", {f"motor_{k}" if k in MOTOR_KEYS else k: v for k, v in link.items()})
+                   for link in links) + _arm_tables(arm)
 
 
 def _write(tmp_path: Path, text: str, name: str = "arm.toml") -> Path:
@@ -157,7 +168,7 @@ CHAIN = link_text([TABLE1, TABLE1 | {"joint_mass": 0.5}], {})
 BAD = [
     # (what, text, n_modes, words in the message after "FILE: ")
     ("malformed TOML", T1.replace("[hub]", "[hub"), None, "malformed TOML"),
-    ("unknown table", T1 + "[motor]\nx = 1\n", None, "unknown table [motor]"),
+    ("unknown table", T1 + "[gearbox]\nx = 1\n", None, "unknown table [gearbox]"),
     ("missing table", T1.split("[hub]")[0], None, "missing table [hub]"),
     ("table not a table", "beam = 3\n[hub]\ninertia = 1e-4\n", None, "[beam] must be a table"),
     ("unknown key", T1.replace("length =", "lenght ="), None, "unknown parameter 'beam.lenght'"),
@@ -190,7 +201,7 @@ BAD = [
      "[hub] and [[link]] exclude each other: give hub_inertia in each [[link]]"),
     ("[damping] with [[link]]", CHAIN + "[damping]\nkelvin_voigt = 1e-3\n", None,
      "[damping] and [[link]] exclude each other: give modal_ratios, kelvin_voigt in each [[link]]"),
-    ("unknown table with [[link]]", CHAIN + "[motor]\nx = 1\n", None, "unknown table [motor]"),
+    ("unknown table with [[link]]", CHAIN + "[gearbox]\nx = 1\n", None, "unknown table [gearbox]"),
     ("link not an array of tables", "link = 3\n", None, "'link' must be an array of tables"),
     ("no links", "link = []\n", None, "at least one link"),
     ("seven links", link_text([TABLE1] + [TABLE1 | {"joint_mass": 0.1}] * 6, {}), None,
@@ -397,7 +408,9 @@ def test_the_schema_lists_every_field_once_with_unit_limit_and_meaning():
 
 def test_every_schema_key_is_read_in_both_forms(tmp_path):
     """A file with every key of each form parses (the schema and the parser agree)."""
-    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded"}
+    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded", "viscous_friction": 0.01,
+                     "coulomb_friction": 0.02, "coulomb_smoothing": 0.01, "torque_constant": 0.05, "back_emf": 0.05,
+                     "resistance": 2.0, "gear_ratio": 10.0}
     arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True}
     one = _quiet_load(_write(tmp_path, beam_text(link, arm), "beam.toml"), 2)
     second = TABLE1 | {"joint_mass": 0.1, "kelvin_voigt": 1e-3}
