@@ -117,6 +117,7 @@ _BASE = {
     "N m": {"kg": 1, "m": 2, "s": -2}, "N m s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "kg/m^3": {"kg": 1, "m": -3}, "kg m^2": {"kg": 1, "m": 2}, "m^4": {"m": 4}, "Pa": {"kg": 1, "m": -1, "s": -2},
     "kg": {"kg": 1}, "m/s^2": {"m": 1, "s": -2}, "Hz": {"s": -1}, "s": {"s": 1}, "1/s": {"s": -1}, "N s/m": {"kg": 1, "s": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
 }
 
 
@@ -360,7 +361,7 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
     sf = ET.SubElement(cs, "SourceFiles")
     for s in sources:
         ET.SubElement(sf, "File", name=s)
-    all_units = units + [u for _, _, u in params] + ["N m", "rad", "m"] + (["Hz"] if controller else [])
+    all_units = units + [u for _, _, u in params] + ["N m", "rad", "m"] + list(lay.input_units) + (["Hz"] if controller else [])
     all_units += [_der_unit(u) for u in units]
     _unit_definitions(root, [u for u in all_units if u])
     de = {"startTime": "0.0", "stopTime": "8.0" if controller else "1.0"}
@@ -394,8 +395,9 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
                       initial="calculated", unit=u or None)
         refs = [v.add(f"{n}_ref", vr["ref"] + j, "input", "continuous", f"reference of the joint angle {n} (rad)",
                       unit="rad", start=_fmt(REFERENCE)) for j, n in enumerate(lay.joint_names)]
-        us = [v.add(n, vr["u"] + j, "output", "continuous", f"torque {lay.input_names[j]} of the current sample "
-                    "(N m), SDRE step", initial="calculated", unit="N m") for j, n in enumerate(lay.torque_columns)]
+        us = [v.add(n, vr["u"] + j, "output", "continuous", f"{'voltage' if lay.input_units[j] == 'V' else 'torque'} {lay.input_names[j]} of the current sample "
+                    f"({lay.input_units[j]}), SDRE step", initial="calculated", unit=lay.input_units[j])
+              for j, n in enumerate(lay.torque_columns)]
         ys, tips = outputs()
         v.add("control_rate", vr["rate"], "local", "constant", "control rate of the embedded SDRE step (Hz)",
               initial="exact", unit="Hz", start=_fmt(rate))
@@ -412,8 +414,10 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
             du = _der_unit(u) or None
             deriv_idx.append(v.add(f"der({n})", vr["dx0"] + i, "local", "continuous", f"time derivative of {n}",
                                    initial="calculated", unit=du, derivative=str(state_idx[i])))
-        taus = [v.add(n, vr["tau"] + j, "input", "continuous", f"torque of joint {j + 1} (N m)", unit="N m",
-                      start="0.0") for j, n in enumerate(lay.input_names)]
+        taus = [v.add(n, vr["tau"] + j, "input", "continuous",
+                      f"{'armature voltage' if lay.input_units[j] == 'V' else 'torque'} of joint {j + 1} "
+                      f"({lay.input_units[j]})", unit=lay.input_units[j], start="0.0")
+                for j, n in enumerate(lay.input_names)]
         ys, tips = outputs()
         sa, sb = _sparsity(model, meta.get("parametric"))
         for i in range(ns):

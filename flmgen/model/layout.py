@@ -79,6 +79,12 @@ class Layout:
         return tuple(self.state_names[i] for i in self.joint_states)
 
     @property
+    def input_units(self) -> tuple[str, ...]:
+        """The unit of each input: ``V`` for a motor's armature voltage (``voltage``, ``voltage{i}``), else
+        ``N m`` (a joint torque)."""
+        return tuple("V" if n.startswith("voltage") else "N m" for n in self.input_names)
+
+    @property
     def torque_columns(self) -> tuple[str, ...]:
         """The CSV columns of the torques (:func:`torque_columns`)."""
         return torque_columns(self.n_inputs)
