@@ -395,7 +395,8 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
                       initial="calculated", unit=u or None)
         refs = [v.add(f"{n}_ref", vr["ref"] + j, "input", "continuous", f"reference of the joint angle {n} (rad)",
                       unit="rad", start=_fmt(REFERENCE)) for j, n in enumerate(lay.joint_names)]
-        us = [v.add(n, vr["u"] + j, "output", "continuous", f"{'voltage' if lay.input_units[j] == 'V' else 'torque'} {lay.input_names[j]} of the current sample "
+        kinds = ["voltage" if unit == "V" else "torque" for unit in lay.input_units]
+        us = [v.add(n, vr["u"] + j, "output", "continuous", f"{kinds[j]} {lay.input_names[j]} of the current sample "
                     f"({lay.input_units[j]}), SDRE step", initial="calculated", unit=lay.input_units[j])
               for j, n in enumerate(lay.torque_columns)]
         ys, tips = outputs()
