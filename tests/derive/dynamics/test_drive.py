@@ -195,3 +195,32 @@ def test_link_form_names_the_key_in_its_link(tmp_path):
                     + "motor_torque_constant = 0.05\n")
     res = CliRunner().invoke(main, ["derive", "--params", str(path), "--modes", "0", "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "link[2].motor_back_emf" in res.output, res.output
+
+
+def test_a_motor_holds_a_vertical_link_with_the_hand_voltage(tmp_path_factory):
+    """Rigid link in a vertical plane: the holding torque g rho A L^2/2 sin(theta) needs the voltage
+    torque / (n K_t / R) (the back-emf vanishes at rest); NumPy and C agree."""
+    g, theta = 9.81, 0.7
+    km = MOTOR["gear_ratio"] * MOTOR["torque_constant"] / MOTOR["resistance"]
+    key = "vmotor0"
+    if key not in _CACHE:
+        arm = dataclasses.replace(_arm(1, [{"viscous_friction": 0.01, "coulomb_friction": 0.02, **MOTOR}]), gravity=g)
+        _CACHE[key] = derive_model(n_modes=0, params=arm, name=key, out_dir=tmp_path_factory.mktemp("drive")).folder
+    for backend in ("numpy", "c"):
+        m = load_model(_CACHE[key], backend)
+        x_eq, u_eq = m.equilibrium(theta)
+        assert float(np.ravel(u_eq)[0]) == pytest.approx(g * RHO_A * L**2 / 2 * np.sin(theta) / km, rel=1e-12)
+        assert np.allclose(m.f(x_eq, u_eq), 0.0, atol=1e-12)
+
+
+def test_the_sdre_loop_drives_a_motor_by_its_voltage(tmp_path_factory, tmp_path):
+    _model(tmp_path_factory, "motor1", 1, [{"viscous_friction": 0.003, **MOTOR}])
+    for backend in ("numpy", "c"):
+        out = tmp_path / backend
+        res = CliRunner().invoke(main, ["simulate", "--model", str(_CACHE["motor1"]), "--backend", backend,
+                                        "--case", "sdre", "--duration", "1.5", "--no-figures", "--out", str(out)])
+        assert res.exit_code == 0, res.output
+        rows = np.genfromtxt(out / "sdre.csv", delimiter=",", names=True)
+        # the default 1.57 rad step: the voltage starts positive, the angle climbs towards it, no overshoot
+        assert rows["u"][0] > 0 and 0.5 * 1.57 < rows["theta"][-1] < 1.57 * 1.02
+        assert np.all(np.diff(rows["theta"]) > -1e-9)
