@@ -22,7 +22,15 @@ import mpmath
 import sympy as sp
 
 import flmgen
-from flmgen.derive.description.schema import FORMAT_VERSION, SDC_PARAMETERISATIONS, expression_text, layout, state_units, with_content_hash
+from flmgen.derive.description.schema import (
+    FORMAT_VERSION,
+    SDC_PARAMETERISATIONS,
+    expression_text,
+    layout,
+    rotor_states,
+    state_units,
+    with_content_hash,
+)
 from flmgen.derive.dynamics.arm import ArmEquations, derive_arm
 from flmgen.derive.dynamics.features import constant_names, coord_names, input_names, link_damping, output_names, state_names
 from flmgen.derive.modes.loads import outboard_loads
@@ -99,6 +107,7 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
             values |= {f"FV_{i}_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
             values |= {f"FF_{i}_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
         for i, link in enumerate(arm.links, 1):
+            values |= {f"KJ{i}": link.joint_stiffness, f"CJ{i}": link.joint_damping, f"JR{i}": link.rotor_inertia}
             values |= {f"BV{i}": link.viscous_friction, f"TC{i}": link.coulomb_friction, f"EPS{i}": link.smoothing,
                        f"KM{i}": link.motor_gain, f"KE{i}": link.motor_emf}
     values |= {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity}
@@ -121,11 +130,13 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
     Without gravity the joints are free (no stiffness) and are condensed out: M_eff = M_dd -
     M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
     linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NL lowest
-    frequencies (the pendulum modes) are left out, so NM flexible ones remain either way.
+    frequencies (the pendulum modes) are left out, so NM flexible ones remain either way. With elastic
+    joints the whole system is solved and its NL rigid modes (0 Hz) left out: NM + (one per elastic
+    joint) remain.
     """
     syms = eqs.syms
     nl, nm = syms.n_links, syms.n_modes
-    if nm == 0:
+    if nm + len(syms.rotors) == 0:
         return []
     with mpmath.workdps(50):
         sub = {sp.Symbol(k, real=True): sp.Float(mpmath.mpf(v), 50) for k, v in values.items()}
@@ -134,6 +145,8 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
         if eqs.features.gravity:
             at_rest = {s: 0 for s in syms.x}
             K += _mp_matrix(eqs.F.jacobian(sp.Matrix(syms.q)).xreplace(at_rest), sub)
+            drop = nl
+        elif syms.rotors:   # the joints are free, the springs of the elastic joints not: NL rigid modes at 0 Hz
             drop = nl
         else:
             Mtt, Mtd, Mdd = M[0:nl, 0:nl], M[0:nl, nl:nl + nm], M[nl:nl + nm, nl:nl + nm]
@@ -202,10 +215,13 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     eqs = derive_arm(features)
     say("natural frequencies (50-digit)")
     natural = rest_frequencies_hz(eqs, values)
+    elastic = features.elastic
     exact = (list(exact_frequencies_hz(arm.links[0], modes[0], arm.payload_mass, arm.payload_inertia))
-             if arm.n_links == 1 else [])
+             if arm.n_links == 1 and not elastic else [])
     nl, nm = arm.n_links, sum(modes)
-    joints, link_states = layout(modes)
+    joints, link_states = layout(modes, elastic)
+    if elastic:
+        section["rotor_states"] = rotor_states(modes, elastic)
     fingerprint = generator_fingerprint()
     return with_content_hash({
         "format": FORMAT_VERSION,
@@ -221,12 +237,12 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "n_links": nl,
         "modes_per_link": list(modes),
         "n_modes": nm,
-        "n_coords": nl + nm,
-        "n_states": 2 * (nl + nm),
+        "n_coords": nl + nm + len(elastic),
+        "n_states": 2 * (nl + nm + len(elastic)),
         "n_inputs": nl,
-        "state_names": list(state_names(modes)),
-        "state_units": state_units(modes),
-        "coord_names": list(coord_names(modes)),
+        "state_names": list(state_names(modes, elastic)),
+        "state_units": state_units(modes, elastic),
+        "coord_names": list(coord_names(modes, elastic)),
         "input_names": list(input_names(modes, features.motor)),
         "output_names": list(output_names(modes)),
         "joint_states": joints,

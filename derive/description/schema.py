@@ -13,7 +13,8 @@ canonical JSON of everything else), ``arm`` (:meth:`ArmSpec.as_dict`, modes reso
 ``joint_states``, ``link_mode_states``, ``link_modes`` (per link [{beta, coeffs}]), ``constants``
 (name -> value), ``natural_frequencies_hz``, ``exact_frequencies_hz`` ([] when unknown: arms of
 several links), ``sdc_parameterisations``, ``expressions`` (:data:`EXPRESSIONS`, sympy text) and,
-for a parametric model, ``parametric``.
+for a parametric model, ``parametric``; with elastic joints, ``rotor_states`` (the index in x of each
+rotor angle).
 
 :func:`validate_description` says why a stored description may not be reused (a hand-edited or
 damaged model.json never is).
@@ -27,7 +28,7 @@ import warnings
 
 import sympy as sp
 
-from flmgen.derive.dynamics.features import constant_names, coord_names, input_names, output_names, state_names
+from flmgen.derive.dynamics.features import constant_names, coord_names, input_names, joint_coordinates, output_names, state_names
 from flmgen.derive.modes.shapes import FAMILIES
 from flmgen.derive.spec.arm import ArmFeatures
 from flmgen.derive.spec.limits import ParameterWarning
@@ -47,8 +48,8 @@ SCHEMA: dict[str, type] = {
     "natural_frequencies_hz": list, "exact_frequencies_hz": list, "sdc_parameterisations": dict,
     "expressions": dict,
 }
-#: the key of a parametric model's section (:mod:`flmgen.derive.parametric`)
-OPTIONAL = {"parametric": dict}
+#: the optional keys: a parametric model's section (:mod:`flmgen.derive.parametric`)
+OPTIONAL = {"parametric": dict, "rotor_states": list}
 
 #: expression -> its shape, in the dimensions "l" (NL links), "q" (NQ coordinates), "s" (NS states),
 #: "m" (NM modal coordinates), "2" (two); "" a scalar. ``sdc_numerator`` holds one (q, s) matrix
@@ -67,21 +68,28 @@ JOINT_UNITS = ("rad", "rad/s")
 MODE_UNITS = ("m", "m/s")
 
 
-def state_units(modes: tuple[int, ...]) -> dict[str, str]:
-    """Unit of every state: rad, rad/s for the joints, m, m/s for the modal coordinates."""
-    nl = len(modes)
-    return {nm: (JOINT_UNITS if k < 2 * nl else MODE_UNITS)[k % 2] for k, nm in enumerate(state_names(modes))}
+def state_units(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> dict[str, str]:
+    """Unit of every state: rad, rad/s for the joint and rotor angles, m, m/s for the modal coordinates."""
+    nr = len(modes) + len(elastic)
+    return {nm: (JOINT_UNITS if k < 2 * nr else MODE_UNITS)[k % 2]
+            for k, nm in enumerate(state_names(modes, elastic))}
 
 
-def layout(modes: tuple[int, ...]) -> tuple[list[int], list[list[int]]]:
+def layout(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[list[int], list[list[int]]]:
     """(joint_states, link_mode_states): the index of each joint angle in x, and per link the
-    indices of its modal displacements in x."""
+    indices of its modal displacements in x (:func:`~flmgen.derive.dynamics.features.joint_coordinates`)."""
     nl = len(modes)
-    links, k0 = [], 2 * nl
+    joints, _ = joint_coordinates(nl, elastic)
+    links, k0 = [], 2 * (nl + len(elastic))
     for m in modes:
         links.append(list(range(k0, k0 + 2 * m, 2)))
         k0 += 2 * m
-    return [2 * i for i in range(nl)], links
+    return [2 * j for j in joints], links
+
+
+def rotor_states(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> list[int]:
+    """The index in x of each elastic joint's rotor angle."""
+    return [2 * r for r in joint_coordinates(len(modes), elastic)[1]]
 
 
 def features_from_dict(d: dict) -> ArmFeatures:
@@ -195,27 +203,29 @@ def validate_description(desc: object) -> str | None:
         return f"unknown mode family {desc['mode_family']!r}"
     if desc["link_shapes"] != list(arm.link_shapes(desc["mode_family"])):
         return "link_shapes disagree with the arm and mode_family"
-    modes = features.modes
+    modes, elastic = features.modes, features.elastic
     nl, nm = len(modes), sum(modes)
-    nq, ns = nl + nm, 2 * (nl + nm)
+    nq = nl + nm + len(elastic)
+    ns = 2 * nq
     expected = {"n_links": nl, "modes_per_link": list(modes), "n_modes": nm, "n_coords": nq, "n_states": ns,
                 "n_inputs": nl}
     for key, value in expected.items():
         if desc[key] != value:
             return f"{key!r} = {desc[key]!r} disagrees with the arm ({value!r})"
-    joints, links = layout(modes)
+    joints, links = layout(modes, elastic)
     if (desc["state_names"], desc["state_units"], desc["coord_names"], desc["input_names"], desc["output_names"],
-            desc["joint_states"], desc["link_mode_states"]) != (
-            list(state_names(modes)), state_units(modes), list(coord_names(modes)), list(input_names(modes, features.motor)),
-            list(output_names(modes)), joints, links):
+            desc["joint_states"], desc["link_mode_states"], desc.get("rotor_states", [])) != (
+            list(state_names(modes, elastic)), state_units(modes, elastic), list(coord_names(modes, elastic)),
+            list(input_names(modes, features.motor)), list(output_names(modes)), joints, links,
+            rotor_states(modes, elastic)):
         return "state, input or output names or the layout disagree with the arm"
     if len(desc["link_modes"]) != nl or not all(_shapes_ok(s, m) for s, m in zip(desc["link_modes"], modes)):
         return "link_modes do not match the modes per link"
     if set(desc["constants"]) != set(constant_names(features)) or not all(
             _is_number(v) for v in desc["constants"].values()):
         return "constants do not match the arm"
-    if not _numbers(desc["natural_frequencies_hz"], nm):
-        return "natural_frequencies_hz does not have n_modes finite numbers"
+    if not _numbers(desc["natural_frequencies_hz"], nm + len(elastic)):
+        return "natural_frequencies_hz does not have n_modes (plus one per elastic joint) finite numbers"
     if not any(_numbers(desc["exact_frequencies_hz"], count) for count in (0, nm)):
         return "exact_frequencies_hz does not have n_modes (or no) finite numbers"
     if desc["sdc_parameterisations"] != SDC_PARAMETERISATIONS:

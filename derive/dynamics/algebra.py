@@ -1,6 +1,6 @@
 """The placeholder ring the derivation computes in: sparse polynomials and the chain rule through the angles.
 
-Kinematics: relative joint angles theta_i; absolute frame angles alpha_1 = theta_1,
+Kinematics: relative joint angles theta_i (the coordinates ``syms.joints``); absolute frame angles alpha_1 = theta_1,
 alpha_{i+1} = alpha_i + phi_i with phi_i = v_i'(L_i) + theta_{i+1} (the tip slope used directly as an
 angle), v_i'(L_i) = sum_k SLOPE_i_k delta_i_k. Every angle is linear in q.
 
@@ -35,10 +35,11 @@ def absolute_angles(syms: ArmSymbols, v: Sequence[sp.Expr] | None = None) -> lis
     """The absolute angles alpha_1..alpha_n at the coordinates *v* (default q), (NL,):
     alpha_1 = v_1, alpha_{i+1} = alpha_i + v_{i+1} + sum_k SLOPE_i_k v[j_k] (the modal coordinates j_k of link i)."""
     v = syms.q if v is None else v
-    out = [v[0]]
+    jt = syms.joints
+    out = [v[jt[0]]]
     for i in range(1, syms.n_links):
         slope = sp.Add(*[syms.constants[f"SLOPE_{i}_{k}"] * v[j] for k, j in enumerate(syms.link_deltas[i - 1], 1)])
-        out.append(out[-1] + v[i] + slope)
+        out.append(out[-1] + v[jt[i]] + slope)
     return out
 
 
@@ -100,13 +101,14 @@ class Algebra:
         self.sin_abs = {i: self.g[v] for i, v in self.sin_abs_sym.items()}
         # phi_l = theta_{l+1} + v_l'(L_l) (l = 1..n-1) and the absolute angles, as polynomials and as sympy
         zero = self.R.zero
-        phi = {ln: self.q[ln] + self.linear("SLOPE", ln, self.q) for ln in range(1, n)}
-        phi_expr = {ln: syms.q[ln] + self.linear_expr("SLOPE", ln) for ln in range(1, n)}
+        jt = syms.joints
+        phi = {ln: self.q[jt[ln]] + self.linear("SLOPE", ln, self.q) for ln in range(1, n)}
+        phi_expr = {ln: syms.q[jt[ln]] + self.linear_expr("SLOPE", ln) for ln in range(1, n)}
         self.angle = {ab: sum((phi[ln] for ln in range(ab[0], ab[1])), zero) for ab in self.pairs}
         self.angle_expr = {ab: sp.Add(*[phi_expr[ln] for ln in range(ab[0], ab[1])]) for ab in self.pairs}
         every = range(1, n + 1)
-        self.absolute = {i: self.q[0] + sum((phi[ln] for ln in range(1, i)), zero) for i in every}
-        self.absolute_expr = {i: syms.q[0] + sp.Add(*[phi_expr[ln] for ln in range(1, i)]) for i in every}
+        self.absolute = {i: self.q[jt[0]] + sum((phi[ln] for ln in range(1, i)), zero) for i in every}
+        self.absolute_expr = {i: syms.q[jt[0]] + sp.Add(*[phi_expr[ln] for ln in range(1, i)]) for i in every}
         # per q_k: (cos, sin, d angle / d q_k) of every angle that depends on q_k
         self._dangle: list[list[tuple]] = []
         for k in range(len(self.q)):

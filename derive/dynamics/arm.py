@@ -134,7 +134,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         gamma = factorisation.gravity_gamma(alg, F)
         factorisation.prove_gravity(alg, F, gamma)
     else:
-        th1 = syms.q[0]
+        th1 = syms.q[syms.joints[0]]
         polys = [e for m in (mo.M, mo.C, *nums.values()) for row in m for e in row] + mo.h
         if any(alg.has(e, th1) for e in polys):
             raise DerivationError("theta_1 enters the dynamics (it must not without gravity: rotational invariance)")
@@ -158,7 +158,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         drive.prove_coulomb(Ff, Nf, syms)
         numerators = {name: N + Nf for name, N in numerators.items()}
     outputs, tips, tip_position = kinematics(alg, features)
-    nm = nq - nl
+    nm = syms.n_modes
     jac_expr = alg.matrix(jac)
     if features.coulomb_friction:
         jac_expr -= Ff.jacobian(sp.Matrix(syms.x))

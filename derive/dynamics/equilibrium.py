@@ -28,8 +28,9 @@ Matrix = list  # list of rows of PolyElement
 def static_equilibrium(alg: Algebra, K: Matrix, F: list) -> tuple[list, Matrix, list]:
     """equilibrium_residual (NM,), equilibrium_stiffness (NM, NM), equilibrium_torque (NL,), as
     polynomials in q (module docstring; the caller renames q to q_eq)."""
-    nl, nq = alg.syms.n_links, len(alg.q)
+    nq = len(alg.q)
     zero = alg.R.zero
-    residual: list[PolyElement] = [sum((K[i][k] * alg.q[k] for k in range(nq)), zero) + F[i] for i in range(nl, nq)]
-    stiffness = [[alg.dq(e, k) for k in range(nl, nq)] for e in residual]
-    return residual, stiffness, [F[i] for i in range(nl)]
+    modal = [k for link in alg.syms.link_deltas for k in link]
+    residual: list[PolyElement] = [sum((K[i][k] * alg.q[k] for k in range(nq)), zero) + F[i] for i in modal]
+    stiffness = [[alg.dq(e, k) for k in modal] for e in residual]
+    return residual, stiffness, [F[i] for i in alg.syms.joints]

@@ -89,8 +89,9 @@ def paper_numerator(alg: Algebra, h: list, K: Matrix, D: Matrix) -> Matrix:
     """N_2 without gravity: each monomial of -h on the column of the first velocity it contains (modal
     rates, then joint rates), -K and -D as N_1, (NQ, NS)."""
     syms = alg.syms
-    nq, nl = len(syms.q), syms.n_links
-    order = [alg.index[syms.qd[k]] for k in list(range(nl, nq)) + list(range(nl))]
+    nq = len(syms.q)
+    modal = [k for link in syms.link_deltas for k in link]
+    order = [alg.index[syms.qd[k]] for k in modal + [k for k in range(nq) if k not in modal]]
     col = {alg.index[syms.qd[k]]: 2 * k + 1 for k in range(nq)}
     N = [[alg.R.zero for _ in range(2 * nq)] for _ in range(nq)]
     for r in range(nq):
@@ -113,7 +114,8 @@ def paper_numerator(alg: Algebra, h: list, K: Matrix, D: Matrix) -> Matrix:
 
 
 def prove_numerator(alg: Algebra, N: Matrix, h: list, K: Matrix, D: Matrix, name: str, gravity: bool) -> None:
-    """Prove N x = -h - K q - D q' (and, without gravity, that the joint-angle columns vanish)."""
+    """Prove N x = -h - K q - D q' (and, without gravity, that the joint-angle columns vanish, an elastic
+    joint's together with its rotor's)."""
     syms = alg.syms
     nq = len(syms.q)
     zero = alg.R.zero
@@ -123,8 +125,14 @@ def prove_numerator(alg: Algebra, N: Matrix, h: list, K: Matrix, D: Matrix, name
         rhs = -h[r] - sum((K[r][k] * alg.q[k] + D[r][k] * alg.qd[k] for k in range(nq)), zero)
         if lhs != rhs:
             raise DerivationError(f"SDC parameterisation '{name}' is not exact in row {r}")
-    if not gravity and any(N[r][2 * k] for r in range(nq) for k in range(syms.n_links)):
-        raise DerivationError(f"SDC '{name}': a joint-angle column of A does not vanish")
+    # a joint angle's column vanishes; an elastic joint's column cancels its rotor's (the spring sees only
+    # theta_m - theta, so shifting both by a reference leaves A x unchanged)
+    rotor_of = dict(zip((syms.joints[r] for r in range(syms.n_links) if syms.joints[r] != r), syms.rotors))
+    for k in syms.joints:
+        for r in range(nq):
+            col = N[r][2 * k] + (N[r][2 * rotor_of[k]] if k in rotor_of else zero)
+            if not gravity and col:
+                raise DerivationError(f"SDC '{name}': a joint-angle column of A does not vanish")
 
 
 def numerators(alg: Algebra, h: list, C: Matrix, K: Matrix, D: Matrix, gravity: bool) -> dict[str, Matrix]:

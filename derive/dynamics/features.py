@@ -6,7 +6,11 @@ arm:
 
 * states (:func:`state_names`): one link ``theta, theta_dot, delta1, delta1_dot, ...`` (the paper's
   names); n links ``theta1, theta1_dot, ..., thetan, thetan_dot, delta1_1, delta1_1_dot, ...``
-  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state;
+  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state. An elastic joint i
+  adds its rotor angle: the first NL coordinates are the driven ones (``theta_m{i}`` for an elastic
+  joint, where the input and the drive act, else ``theta{i}``), then the joint angles ``theta{i}`` of
+  the elastic joints in order, then the modal coordinates (one link: ``theta_m, theta_m_dot, theta,
+  theta_dot, delta1, ...``; every joint elastic: ``theta_m1..theta_mn, theta1..thetan, ...``);
 * inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``; a joint with a DC motor is driven
   by its armature voltage, ``voltage`` (one joint) or ``voltage{i}``;
 * outputs (:func:`output_names`, the rows of the linearisation's C): the joint angles, the normalised
@@ -36,6 +40,9 @@ arm:
   {l}``               in the index l of phi)
   ``FF_{i}_{j}_{k}_   rho A int P_jk P_lm ds (j <= k, l <= m,             kg/m^2
   {l}_{m}``           (j, k) <= (l, m))
+  ``KJ{i}``           stiffness of elastic joint i                        N m/rad
+  ``CJ{i}``           its damping                                         N m s/rad
+  ``JR{i}``           its rotor inertia (turns with theta_m_i)            kg m^2
   ``BV{i}``           viscous friction of joint i                         N m s/rad
   ``TC{i}``           Coulomb friction of joint i                         N m
   ``EPS{i}``          its smoothing rate: -TC tanh(theta'/EPS)            rad/s
@@ -73,9 +80,13 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"joint masses sit at joints 2..{n}, got {features.joint_mass!r}")
     if features.damping and len(features.damping) != n:
         raise DerivationError(f"damping needs one entry per link ({n}), got {features.damping!r}")
-    for what in ("viscous_friction", "coulomb_friction", "motor"):
+    for what in ("viscous_friction", "coulomb_friction", "motor", "elastic", "joint_damping"):
         if any(not isinstance(i, int) or not 1 <= i <= n for i in getattr(features, what)):
             raise DerivationError(f"{what} sits at joints 1..{n}, got {getattr(features, what)!r}")
+    if not set(features.joint_damping) <= set(features.elastic) or features.elastic and features.gravity:
+        raise DerivationError(f"joint damping needs an elastic joint and an elastic joint no gravity, got {features!r}")
+    if tuple(sorted(features.elastic)) != features.elastic:
+        raise DerivationError(f"elastic joints must be listed in order, got {features.elastic!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
 
@@ -85,12 +96,20 @@ def link_damping(features: ArmFeatures, link: int) -> str | None:
     return features.damping[link - 1] if features.damping else None
 
 
-def state_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """State names, each coordinate followed by its rate (see the module docstring)."""
+def state_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """State names, each coordinate followed by its rate (see the module docstring); the joints
+    *elastic* (1-based) add their rotor angles."""
     one = len(modes) == 1
+
+    def joint(i: int, rotor: bool) -> list[str]:
+        name = ("theta_m" if rotor else "theta") + ("" if one else str(i))
+        return [name, f"{name}_dot"]
+
     out: list[str] = []
     for i in range(1, len(modes) + 1):
-        out += ["theta", "theta_dot"] if one else [f"theta{i}", f"theta{i}_dot"]
+        out += joint(i, i in elastic)
+    for i in elastic:
+        out += joint(i, False)
     for i, m in enumerate(modes, 1):
         for k in range(1, m + 1):
             name = f"delta{k}" if one else f"delta{i}_{k}"
@@ -98,9 +117,17 @@ def state_names(modes: tuple[int, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def coord_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Generalised-coordinate names: the joint angles, then the modal coordinates link by link."""
-    return state_names(modes)[::2]
+def coord_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Generalised-coordinate names: the driven coordinates (the rotor angle of an elastic joint, else the
+    joint angle), the joint angles of the elastic joints, then the modal coordinates link by link."""
+    return state_names(modes, elastic)[::2]
+
+
+def joint_coordinates(n_links: int, elastic: tuple[int, ...] = ()) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(joints, rotors): the index in q of each joint angle theta_i (NL,), and of each elastic joint's
+    rotor angle theta_m_i (in the order of *elastic*). The driven coordinate of joint i is q[i - 1]."""
+    joints = tuple(n_links + elastic.index(i) if i in elastic else i - 1 for i in range(1, n_links + 1))
+    return joints, tuple(i - 1 for i in elastic)
 
 
 def input_names(modes: tuple[int, ...], motor: tuple[int, ...] = ()) -> tuple[str, ...]:
@@ -155,7 +182,9 @@ def constant_names(features: ArmFeatures) -> list[str]:
 
 def drive_names(features: ArmFeatures, link: int) -> list[str]:
     """The constants of joint *link*'s drive (module docstring)."""
-    out = [f"BV{link}"] if link in features.viscous_friction else []
+    out = [f"KJ{link}", f"JR{link}"] if link in features.elastic else []
+    out += [f"CJ{link}"] if link in features.joint_damping else []
+    out += [f"BV{link}"] if link in features.viscous_friction else []
     out += [f"TC{link}", f"EPS{link}"] if link in features.coulomb_friction else []
     return out + ([f"KM{link}", f"KE{link}"] if link in features.motor else [])
 
@@ -185,6 +214,10 @@ class ArmSymbols:
     constants : dict of str -> Symbol
     link_deltas : tuple of tuple of int, (NL,)
         Per link, the indices into q of its modal coordinates.
+    joints : tuple of int, (NL,)
+        The index into q of each joint angle theta_i (:func:`joint_coordinates`).
+    rotors : tuple of int
+        The index into q of each elastic joint's rotor angle.
     q_eq : tuple of Symbol, (NQ,)
         An equilibrium's coordinates (``NAME_eq``), for the SDC about it.
     """
@@ -199,6 +232,8 @@ class ArmSymbols:
     constants: dict[str, sp.Symbol]
     link_deltas: tuple[tuple[int, ...], ...]
     q_eq: tuple[sp.Symbol, ...]
+    joints: tuple[int, ...] = ()
+    rotors: tuple[int, ...] = ()
 
     @property
     def n_modes(self) -> int:
@@ -207,11 +242,12 @@ class ArmSymbols:
 
 def make_symbols(features: ArmFeatures) -> ArmSymbols:
     """The symbols of the arm of *features*, named by the one rule (module docstring)."""
-    names = state_names(features.modes)
+    names = state_names(features.modes, features.elastic)
     x = tuple(sp.Symbol(nm, real=True) for nm in names)
     q, qd = x[::2], x[1::2]
     n = len(features.modes)
-    link_deltas, k0 = [], n
+    joints, rotors = joint_coordinates(n, features.elastic)
+    link_deltas, k0 = [], n + len(rotors)
     for m in features.modes:
         link_deltas.append(tuple(range(k0, k0 + m)))
         k0 += m
@@ -220,4 +256,5 @@ def make_symbols(features: ArmFeatures) -> ArmSymbols:
         qdd=tuple(sp.Symbol(f"{s.name}_ddot", real=True) for s in q), x=x,
         tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes, features.motor)),
         constants={nm: sp.Symbol(nm, real=True) for nm in constant_names(features)},
-        link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q))
+        link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q),
+        joints=joints, rotors=rotors)

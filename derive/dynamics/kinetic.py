@@ -75,7 +75,7 @@ def angular_rates(alg: Algebra) -> list[PolyElement]:
     """alpha_i' = sum_{j<=i} theta_j' + sum_{j<i} v_j'(L_j)' (i = 1..n)."""
     out, acc = [], alg.R.zero
     for i in range(1, alg.syms.n_links + 1):
-        acc = acc + alg.qd[i - 1]
+        acc = acc + alg.qd[alg.syms.joints[i - 1]]
         out.append(acc)
         acc = acc + alg.linear("SLOPE", i, alg.qd)
     return out
@@ -115,6 +115,8 @@ def kinetic_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
         T += half * c["MP"] * dot_sum(w, w, alg)
     if features.payload_inertia:
         T += half * c["JP"] * (rates[n - 1] + alg.linear("SLOPE", n, qd)) ** 2
+    for i in features.elastic:  # the rotor turns with its carrier (alpha_i - theta_i) and by its own theta_m_i
+        T += half * c[f"JR{i}"] * (rates[i - 1] - qd[alg.syms.joints[i - 1]] + qd[i - 1]) ** 2
     return T
 
 

@@ -1,11 +1,13 @@
 """Potential energy of an arm: bending stiffness, damping, and gravity exact in the chain kinematics.
 
 Bending: V = q^T K q / 2 with K block diagonal over the links' modal coordinates (K_i_j_k), zero on
-the joint angles. Damping, per link: modal (D_i_k_k on the diagonal) or Kelvin-Voigt (D_i_j_k, a
-full block, the constants' values c K_i_j_k); the generalised force is -D q'. The drive of joint i adds
-to D on its joint angle the viscous friction BV_i and the motor's back-emf damping: the motor torque
-KM_i (V_i - KE_i theta_i') is the generalised force of the input KM_i V_i and of the damping
-KM_i KE_i theta_i' (KM = n K_t / R, KE = n K_b). The Coulomb friction, not linear, is
+the joint angles but for the elastic joints: V_i = KJ_i (theta_m_i - theta_i)^2 / 2 between rotor and
+hub, and its damping CJ_i (theta_m_i' - theta_i') in D. Damping, per link: modal (D_i_k_k on the
+diagonal) or Kelvin-Voigt (D_i_j_k, a full block, the constants' values c K_i_j_k); the generalised
+force is -D q'. The drive of joint i adds to D on its driven coordinate w_i (the rotor angle of an
+elastic joint, else the joint angle: q[i - 1]) the viscous friction BV_i and the motor's back-emf
+damping: the motor torque KM_i (V_i - KE_i w_i') is the generalised force of the input KM_i V_i and
+of the damping KM_i KE_i w_i' (KM = n K_t / R, KE = n K_b). The Coulomb friction, not linear, is
 :func:`flmgen.derive.dynamics.drive.coulomb_force`.
 
 Gravity (the inertial x axis along the downward vertical, theta_1 from it): a point of link i at
@@ -34,7 +36,8 @@ Matrix = list  # list of rows of PolyElement
 
 
 def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, Matrix]:
-    """K and D, (NQ, NQ) each; K zero on the joint angles, D there the drive's linear damping."""
+    """K and D, (NQ, NQ) each; on the joints only the elastic joints' springs and dampers and the drive's
+    linear damping."""
     nq = len(alg.q)
     zero = alg.R.zero
     K = [[zero] * nq for _ in range(nq)]
@@ -46,6 +49,14 @@ def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, 
                 K[ia][ib] = alg.c[f"K_{i}_{min(a, b)}_{max(a, b)}"]
                 if kind == "kelvin_voigt" or (kind == "modal" and a == b):
                     D[ia][ib] = alg.c[f"D_{i}_{min(a, b)}_{max(a, b)}"]
+    for i in features.elastic:     # k (theta_m - theta) and c (theta_m' - theta') between rotor and hub
+        m, j = i - 1, alg.syms.joints[i - 1]
+        for mat, name, present in ((K, f"KJ{i}", True), (D, f"CJ{i}", i in features.joint_damping)):
+            if present:
+                mat[m][m] += alg.c[name]
+                mat[j][j] += alg.c[name]
+                mat[m][j] -= alg.c[name]
+                mat[j][m] -= alg.c[name]
     for i in range(1, alg.syms.n_links + 1):
         if i in features.viscous_friction:
             D[i - 1][i - 1] += alg.c[f"BV{i}"]

@@ -76,7 +76,7 @@ def _about_numerator(ex: dict, which: str) -> sp.Matrix:
 def _output_matrix(ex: dict, nl: int) -> sp.Matrix:
     """d(outputs)/dx, (NO, NS): the joint angles, y_i, v_i(L_i) and the tip position (rows OUTPUT_NAMES)."""
     syms = ex["syms"]
-    rows = list(syms.q[:nl]) + list(ex["output"]) + list(ex["tip_deflection"]) + list(ex["tip_position"])
+    rows = [syms.q[j] for j in syms.joints] + list(ex["output"]) + list(ex["tip_deflection"]) + list(ex["tip_position"])
     return sp.Matrix(rows).jacobian(sp.Matrix(syms.x)).applyfunc(sp.expand)
 
 
@@ -270,8 +270,9 @@ def model_context(desc: dict) -> dict:
         "joint_states": desc["joint_states"],
         "link_mode_states": desc["link_mode_states"],
         "eq_names": [f"{s}_eq" for s in names],
-        "joint_eq_names": [s.name for s in syms.q_eq[:nl]],
-        "mode_eq_names": [s.name for s in syms.q_eq[nl:]],
+        "joint_eq_names": [syms.q_eq[j].name for j in syms.joints],
+        "mode_eq_names": [syms.q_eq[k].name for link in syms.link_deltas for k in link],
+        "rotor_states": desc.get("rotor_states", []),
         "qdd_names": [s.name for s in syms.qdd],
         "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],

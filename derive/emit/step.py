@@ -34,7 +34,8 @@ def _step_layout(desc: dict) -> tuple[int, list[int], list[list[int]]]:
 
 def _paper_settings(ns: int, joints: list[int], links: list[list[int]]) -> dict:
     """Section 6's weights and filter design for the C initialisers (mirrors flmgen.control.sdre.paper_weights
-    and flmgen.control.kalman.paper_design, joint by joint and link by link; a test checks it)."""
+    and flmgen.control.kalman.paper_design, joint by joint and link by link; a test checks it); *joints* the
+    encoders' states (the rotor angle of an elastic joint)."""
     modes = [i for link in links for i in link]
     q2 = [100.0 if i in modes else 10.0 for i in range(ns)]
     v = [0.1] * len(joints) + [0.3 if k == 0 else 1.5 for link in links for k in range(len(link))]
@@ -61,6 +62,8 @@ def step_context(desc: dict) -> dict:
     nu, joints, links = _step_layout(desc)
     if nu < 1 or len(joints) != nu:
         raise ParameterError(f"model {desc['name']!r}: {nu} inputs but joint states {joints}")
+    rotors = {int(r) for r in desc.get("rotor_states", [])}
+    encoders = [2 * j if 2 * j in rotors else i for j, i in enumerate(joints)]  # an elastic joint: theta_m
     has_gravity = bool((desc.get("features") or {}).get("gravity"))
     ns = int(desc["n_states"])
     return {
@@ -73,7 +76,7 @@ def step_context(desc: dict) -> dict:
         "state_names": desc["state_names"],
         "state_units": [desc["state_units"][s] for s in desc["state_names"]],
         "step_status": STEP_STATUS,
-        "paper": _paper_settings(ns, joints, links),
+        "paper": _paper_settings(ns, encoders, links),
         "has_gravity": has_gravity,
         "joint_states": joints,
         "parametric": "parametric" in desc,

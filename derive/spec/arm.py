@@ -81,6 +81,9 @@ class LinkSpec:
     modal_ratios: tuple[float, ...] | None = None
     kelvin_voigt: float | None = None
     shapes: str | None = None
+    joint_stiffness: float | None = None
+    joint_damping: float | None = None
+    rotor_inertia: float | None = None
     viscous_friction: float | None = None
     coulomb_friction: float | None = None
     coulomb_smoothing: float | None = None
@@ -163,6 +166,8 @@ class ArmFeatures:
         Whether the arm has a payload mass, a payload inertia, gravity, foreshortening.
     viscous_friction, coulomb_friction, motor : tuple of int
         1-based indices of the links whose joint has viscous friction, Coulomb friction, a DC motor.
+    elastic, joint_damping : tuple of int
+        1-based indices of the links whose joint is elastic (a rotor coordinate), and has a joint damping.
     """
 
     modes: tuple[int, ...]
@@ -175,11 +180,13 @@ class ArmFeatures:
     viscous_friction: tuple[int, ...] = ()
     coulomb_friction: tuple[int, ...] = ()
     motor: tuple[int, ...] = ()
+    elastic: tuple[int, ...] = ()
+    joint_damping: tuple[int, ...] = ()
 
     def as_dict(self) -> dict:
         """Plain JSON (tuples as lists, sorted keys; the drive's entries only where a joint has them, so
         the features of an arm without a drive are what they were before the drive existed)."""
-        drive = ("viscous_friction", "coulomb_friction", "motor")
+        drive = ("viscous_friction", "coulomb_friction", "motor", "elastic", "joint_damping")
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
                 for f in sorted(fields(self), key=lambda f: f.name) if f.name not in drive or getattr(self, f.name)}
 
@@ -291,7 +298,8 @@ class ArmSpec:
             payload_mass=self.payload_mass is not None, payload_inertia=self.payload_inertia is not None,
             gravity=self.gravity is not None, foreshortening=self.foreshortening,
             viscous_friction=self._joints("viscous_friction"), coulomb_friction=self._joints("coulomb_friction"),
-            motor=self._joints("torque_constant"))
+            motor=self._joints("torque_constant"), elastic=self._joints("joint_stiffness"),
+            joint_damping=self._joints("joint_damping"))
 
     def _joints(self, field: str) -> tuple[int, ...]:
         """1-based indices of the links that have *field*."""

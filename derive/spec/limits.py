@@ -25,7 +25,8 @@ dataclasses enforce them on construction, so they also hold for Python callers.
 * a link has modal ratios or a Kelvin-Voigt time, not both; one ratio per mode; no Kelvin-Voigt
   time on a rigid link (``modes = 0``);
 * a motor has a torque constant, a back-emf constant and a resistance, all three (the gear ratio
-  needs them); a Coulomb smoothing needs a Coulomb friction;
+  needs them); a Coulomb smoothing needs a Coulomb friction; an elastic joint (a stiffness) needs a
+  rotor inertia, and a joint damping or rotor inertia needs a stiffness;
 * an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground).
 
 Soft limits
@@ -207,6 +208,13 @@ def _check_drive(link: Mapping[str, object], name: Name) -> None:
         missing = [f for f in MOTOR_FIELDS if link[f] is None]
         raise ParameterError(f"parameter '{name(missing[0])}' is missing: a motor needs "
                              f"{', '.join(name(f) for f in MOTOR_FIELDS)} (and optionally '{name('gear_ratio')}')")
+    for field in ("joint_damping", "rotor_inertia"):
+        if link[field] is not None and link["joint_stiffness"] is None:
+            raise ParameterError(f"parameter '{name(field)}' is given without '{name('joint_stiffness')}': an "
+                                 "elastic joint needs its stiffness (a rigid joint's rotor is part of hub_inertia)")
+    if link["joint_stiffness"] is not None and link["rotor_inertia"] is None:
+        raise ParameterError(f"parameter '{name('rotor_inertia')}' is missing: an elastic joint "
+                             f"('{name('joint_stiffness')}') needs the rotor's inertia (kg m^2, > 0)")
     if link["coulomb_smoothing"] is not None and link["coulomb_friction"] is None:
         raise ParameterError(f"parameter '{name('coulomb_smoothing')}' is given without "
                              f"'{name('coulomb_friction')}': remove it, or give the Coulomb friction")

@@ -14,14 +14,16 @@ An arm is written in one of two forms (SI units throughout):
     [hub]
     inertia = 5.8598e-4       # kg m^2
     [damping]                 # optional: modal_ratios or kelvin_voigt
-    [joint]                   # optional: viscous_friction, coulomb_friction, coulomb_smoothing
+    [joint]                   # optional: stiffness, damping, rotor_inertia, viscous_friction,
+                              # coulomb_friction, coulomb_smoothing
     [motor]                   # optional: torque_constant, back_emf, resistance, gear_ratio
     [payload]                 # optional: mass, inertia
     [gravity]                 # optional: g
     [options]                 # optional: foreshortening, shapes
 
 * the ``[[link]]`` form, one ``[[link]]`` table per link (the beam keys, ``hub_inertia``, ``modes``,
-  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``, ``viscous_friction``, ``coulomb_friction``,
+  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``, ``joint_stiffness``, ``joint_damping``,
+  ``rotor_inertia``, ``viscous_friction``, ``coulomb_friction``,
   ``coulomb_smoothing``, ``motor_torque_constant``, ``motor_back_emf``, ``motor_resistance``,
   ``motor_gear_ratio``), with the same ``[payload]``, ``[gravity]``
   and ``[options]`` tables.
@@ -111,10 +113,20 @@ SCHEMA: tuple[Key, ...] = (
     Key("shapes", "link", "shapes", "options.shapes", "", "shapes", "the derivation's family (--shapes)",
         "Assumed-mode family of the link: clamped-free, hub-exact (hub-beam modes about its free joint) or clamped-loaded "
         "(clamped at its joint, carrying everything outboard at its tip)."),
+    Key("joint_stiffness", "link", "joint_stiffness", "joint.stiffness", "N m/rad", "positive", "a rigid joint",
+        "Stiffness k of an elastic joint between the motor rotor and the link hub: the rotor angle theta_m joins "
+        "the state, the input and the drive act on it, k (theta_m - theta) between rotor and hub (needs rotor_inertia)."),
+    Key("joint_damping", "link", "joint_damping", "joint.damping", "N m s/rad", "nonneg", "none",
+        "Damping c of the elastic joint: c (theta_m' - theta') between rotor and hub (only with joint_stiffness)."),
+    Key("rotor_inertia", "link", "rotor_inertia", "joint.rotor_inertia", "kg m^2", "positive", "none",
+        "Inertia J_r of the motor rotor referred to the link side (n^2 J_motor), turning with theta_m "
+        "(only with joint_stiffness)."),
     Key("viscous_friction", "link", "viscous_friction", "joint.viscous_friction", "N m s/rad", "nonneg", "none",
-        "Viscous friction b of the joint: the generalised force -b theta' on the joint angle."),
+        "Viscous friction b of the joint: the generalised force -b w on the driven coordinate (the rotor angle of "
+        "an elastic joint, else the joint angle), w its rate."),
     Key("coulomb_friction", "link", "coulomb_friction", "joint.coulomb_friction", "N m", "nonneg", "none",
-        "Coulomb friction tau_c of the joint, smoothed: the generalised force -tau_c tanh(theta'/eps)."),
+        "Coulomb friction tau_c of the joint, smoothed: the generalised force -tau_c tanh(w/eps) on the driven "
+        "coordinate."),
     Key("coulomb_smoothing", "link", "coulomb_smoothing", "joint.coulomb_smoothing", "rad/s", "positive", "1e-3",
         "The joint rate eps of the Coulomb smoothing tanh(theta'/eps) (only with coulomb_friction)."),
     Key("torque_constant", "link", "motor_torque_constant", "motor.torque_constant", "N m/A", "positive", "none",

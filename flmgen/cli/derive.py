@@ -147,6 +147,9 @@ def arm_summary(arm: ArmSpec) -> list[str]:
                 " (D_kk = 2 zeta_k sqrt(K_kk M_kk))"
         elif link.kelvin_voigt is not None:
             extra += f", damping: Kelvin-Voigt c = {link.kelvin_voigt:g} s (D = c K)"
+        if link.joint_stiffness is not None:
+            extra += (f", elastic joint k = {link.joint_stiffness:g} N m/rad, c = {link.joint_damping or 0.0:g} "
+                      f"N m s/rad, rotor J_r = {link.rotor_inertia:g} kg m^2 (state theta_m)")
         if link.viscous_friction is not None:
             extra += f", viscous friction b = {link.viscous_friction:g} N m s/rad"
         if link.coulomb_friction is not None:

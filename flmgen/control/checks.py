@@ -83,7 +83,7 @@ def measurement_matrix(model, which: str) -> np.ndarray:
     ns = model.n_states
     lay = model.layout
     if which in ("hub", "hub-modes"):
-        idx = lay.joint_states + (lay.mode_states if which == "hub-modes" else ())
+        idx = lay.encoder_states + (lay.mode_states if which == "hub-modes" else ())
         H = np.zeros((len(idx), ns))
         H[np.arange(len(idx)), idx] = 1.0
         return H
@@ -104,8 +104,8 @@ def sample_states(model, count: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     lay = model.layout
     hi = np.zeros(model.n_states)
-    hi[list(lay.joint_states)] = np.pi
-    hi[list(lay.joint_rate_states)] = 5.0
+    hi[list(lay.joint_states + lay.rotor_states)] = np.pi
+    hi[[i + 1 for i in lay.joint_states + lay.rotor_states]] = 5.0
     freqs = tuple(model.natural_frequencies_hz)
     for k, i in enumerate(lay.mode_states):
         f = freqs[k] if k < len(freqs) else (freqs[-1] if freqs else 0.0)

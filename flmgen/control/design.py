@@ -124,11 +124,11 @@ def paper_weights(layout: Layout, on: str = "error", r: float = 2.0) -> Weights:
 
 # --- filter design (Section 6.2) -----------------------------------------------------
 def measured_indices(layout: Layout, case: str) -> tuple[int, ...]:
-    """State indices measured in *case* (see the module docstring): the joint angles (kf-hub), then
-    every link's modal displacements (kf-full)."""
+    """State indices measured in *case* (see the module docstring): the joint encoders (kf-hub; the motor
+    side, theta_m, of an elastic joint), then every link's modal displacements (kf-full)."""
     if case not in CASES:
         raise ParameterError(f"unknown measurement case {case!r}; use one of {CASES}")
-    return layout.joint_states + (layout.mode_states if case == "kf-full" else ())
+    return layout.encoder_states + (layout.mode_states if case == "kf-full" else ())
 
 
 def selection_matrix(n_states: int, indices: tuple[int, ...]) -> np.ndarray:

@@ -64,7 +64,8 @@ class TrueNoise:
 
     def sensor_std(self, indices: tuple[int, ...], angle_states: tuple[int, ...] = (0,)) -> np.ndarray:
         """Per-sample standard deviation of each measured state; *angle_states* are the encoders'
-        states (the joint angles, :attr:`flmgen.model.layout.Layout.joint_states`), the rest strain gauges."""
+        states (the joint angles, or the rotor angles of elastic joints: :attr:`flmgen.model.layout.Layout.encoder_states`),
+        the rest strain gauges."""
         return np.array([self.hub_angle_std if i in angle_states else self.delta_std for i in indices])
 
 

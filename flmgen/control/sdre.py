@@ -86,7 +86,8 @@ def check_joint_columns(model, alpha: float = 1.0, samples: int = 8, seed: int =
         a = np.asarray(a, dtype=float)
         if not np.all(np.isfinite(a)):
             continue
-        cols = a[:, list(layout.joint_states)]
+        cols = a[:, list(layout.joint_states)] + np.where(     # an elastic joint's column with its rotor's
+            np.array(layout.encoder_states) != np.array(layout.joint_states), a[:, list(layout.encoder_states)], 0.0)
         if np.abs(cols).max() > rtol * (1.0 + np.abs(a).max()):
             raise ModelError(f"model {model.name!r}: the SDC A(x) has nonzero joint-angle columns, so regulating "
                              "x - x_ref is not exact for a joint-angle reference")

@@ -334,7 +334,7 @@ def _describe(model, meta: dict, ident: str, guid: str, controller: bool, filt: 
     names = list(lay.state_names)
     units = [meta["state_units"][n] for n in names]
     ns, nu, nl = len(names), lay.n_inputs, lay.n_links
-    is_pos = [i in lay.joint_states or i in lay.mode_states for i in range(ns)]  # joint angles, deltas
+    is_pos = [i in lay.joint_states or i in lay.rotor_states or i in lay.mode_states for i in range(ns)]  # angles, deltas
     y_names, tip_names = output_rows(model)
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=ident, guid=guid,
                       description=(f"flmgen model {model.name} ({nl} link(s), {model.n_modes} modes, "
@@ -522,6 +522,7 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
     ctx = {"ident": ident, "name": name, "uname": name.upper(), "version": flmgen.__version__,
            "source_hash": model.source_hash, "controller": controller, "filter": filter, "ns": ns, "nu": nu,
            "nl": nl, "state_names": list(model.state_names), "joint_states": list(model.layout.joint_states),
+           "encoder_states": list(model.layout.encoder_states),
            "guid": guid, "vr": vr, "params": [p[1] for p in params], "dy": dy.tolist(), "dtip": dtip.tolist(),
            "nominals": _nominals(model), "cs_step": CS_STEP, "control_dt": 1.0 / control_rate,
            "ref_start": REFERENCE, "compile_sources": model_sources, "parametric": bool(par),

@@ -144,7 +144,7 @@ class CompiledModel:
     #: bound from the NumPy module
     _BOUND = ("stiffness", "coriolis_vector", "coriolis_matrix", "mode_shapes", "deflection", "Linearization",
               "LINK_MODE_SHAPES", "PARAMS_HASH", "EXACT_FREQUENCIES_HZ", "HAS_GRAVITY", "SYMMETRY", "FEATURES",
-              "MASS_PIVOT_RTOL", "ModelValidityError")
+              "MASS_PIVOT_RTOL", "ModelValidityError", "ROTOR_STATES")
     #: the C functions that solve with M(q) and return a NAME_MODEL_* status
     _SOLVING = ("f", "g", "sdc", "jacobian", "sdc_about")
 

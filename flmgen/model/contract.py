@@ -159,7 +159,8 @@ def check_module(module: Any, name: str) -> None:
     """Raise :class:`ModelError` unless *module* follows :class:`ModelModule`.
 
     Checks presence, the constants' types and the dimensions' consistency
-    (``N_STATES = 2 N_COORDS``, ``N_COORDS = N_MODES + N_LINKS``, one name and one unit per state).
+    (``N_STATES = 2 N_COORDS``, ``N_COORDS = N_MODES + N_LINKS`` plus one per rotor angle of an elastic
+    joint, ``ROTOR_STATES`` where the model has any; one name and one unit per state).
     """
     missing = [a for a in (*CONSTANTS, *FUNCTIONS) if not hasattr(module, a)]
     if missing:
@@ -169,7 +170,8 @@ def check_module(module: Any, name: str) -> None:
     if wrong:
         raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
     n, ns, nq, nl = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS), int(module.N_LINKS)
-    if (ns != 2 * n + 2 * nl or nq != n + nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns
+    nr = len(getattr(module, "ROTOR_STATES", ()))
+    if (ns != 2 * n + 2 * nl + 2 * nr or nq != n + nl + nr or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns
             or sum(module.MODES_PER_LINK) != n or len(module.MODES_PER_LINK) != nl):
         raise ModelError(
             f"model {name!r} is inconsistent: N_LINKS={nl}, N_MODES={n}, MODES_PER_LINK={module.MODES_PER_LINK}, "

@@ -43,6 +43,9 @@ class Layout:
         L_i (m).
     state_names, input_names, output_names : tuple of str
         ``STATE_NAMES`` (NS), ``INPUT_NAMES`` (NU) and ``OUTPUT_NAMES`` (the rows of ``linearize``'s C).
+    rotor_states : tuple of int
+        Index in x of each elastic joint's rotor angle theta_m (``ROTOR_STATES``; its rate is the next
+        index); the input and the drive of that joint act on it.
     """
 
     n_inputs: int
@@ -52,6 +55,20 @@ class Layout:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
+    rotor_states: tuple[int, ...] = ()
+
+    @property
+    def encoder_states(self) -> tuple[int, ...]:
+        """The joint angle each joint's encoder reads, per joint: the rotor angle of an elastic joint (the
+        encoder sits on the motor side, ``theta_m``), else the joint angle."""
+        rotors = dict(zip(self._elastic_joints, self.rotor_states))
+        return tuple(rotors.get(j, i) for j, i in enumerate(self.joint_states))
+
+    @property
+    def _elastic_joints(self) -> tuple[int, ...]:
+        """0-based joints with a rotor angle: the rotor of joint j is state 2 j (the driven coordinates
+        come first), its joint angle elsewhere."""
+        return tuple(r // 2 for r in self.rotor_states)
 
     @property
     def n_links(self) -> int:
@@ -121,9 +138,11 @@ def layout_of(module) -> Layout:
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"model PARAMS must list the links with their lengths (PARAMS['links'][i]['length']): "
                          f"{exc}") from None
+    rotors = tuple(int(i) for i in getattr(module, "ROTOR_STATES", ()))
     lay = Layout(nu, joints, links, lengths, tuple(module.STATE_NAMES), tuple(module.INPUT_NAMES),
-                 tuple(module.OUTPUT_NAMES))
-    used = [*lay.joint_states, *lay.joint_rate_states, *lay.mode_states, *(i + 1 for i in lay.mode_states)]
+                 tuple(module.OUTPUT_NAMES), rotors)
+    used = [*lay.joint_states, *lay.joint_rate_states, *lay.mode_states, *(i + 1 for i in lay.mode_states),
+            *rotors, *(i + 1 for i in rotors)]
     if (len(joints) != nu or nu < 1 or len(links) != nu or len(lengths) != nu or len(lay.mode_states) != n_modes
             or sorted(used) != list(range(ns)) or len(lay.input_names) != nu or not all(v > 0 for v in lengths)):
         raise ModelError(f"model layout does not fit its {ns} states: N_INPUTS = {nu}, JOINT_STATES = {joints}, "

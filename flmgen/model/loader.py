@@ -294,7 +294,8 @@ class Model:
 
     # --- checks -------------------------------------------------------------
     def theta_enters_dynamics(self, samples: int = 8, seed: int = 0, rtol: float = 1e-9) -> bool:
-        """Whether ``f`` or ``sdc`` depend on ``x[0]`` (theta_1; checked numerically).
+        """Whether ``f`` or ``sdc`` depend on theta_1 (checked numerically; an elastic joint 1 turns its rotor
+        angle with it: the spring sees only their difference).
 
         Evaluates ``f`` and ``A, B = sdc(x)`` at *samples* seeded random states
         and again with ``theta`` shifted by several values (skipping a state where ``f`` is
@@ -307,6 +308,8 @@ class Model:
         scale = np.ones(self.n_states)
         scale[list(lay.joint_states)], scale[list(lay.joint_rate_states)] = np.pi, 3.0
         scale[list(lay.mode_states)] = 0.02
+        # the arm turned as a whole: theta_1 and, for an elastic joint 1, its rotor angle with it
+        turn = sorted({lay.joint_states[0], lay.encoder_states[0]})
         for _ in range(samples):
             x = rng.uniform(-1.0, 1.0, self.n_states) * scale
             u = rng.uniform(-1.0, 1.0, self.n_inputs)
@@ -316,7 +319,7 @@ class Model:
                 shifted = []
                 for shift in (0.7, -2.3, 10.0):
                     xs = x.copy()
-                    xs[0] += shift
+                    xs[turn] += shift
                     shifted.append((self.f(xs, u), *self.sdc(xs)))
             except ModelValidityError:
                 # outside the model's validity (with foreshortening the second-order kinetic energy

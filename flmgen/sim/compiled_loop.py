@@ -212,7 +212,7 @@ def run_sampled_fast(model, regulator, x_ref, duration: float, x0=None, estimato
     else:
         idx = np.zeros(0, dtype=np.intc)
         kcfg = emb.paper_kf_config(False)  # unused
-    sens_std = noise.sensor_std(tuple(int(i) for i in idx), lay.joint_states) if has_f else np.zeros(0)
+    sens_std = noise.sensor_std(tuple(int(i) for i in idx), lay.encoder_states) if has_f else np.zeros(0)
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
     noise_arr = draw_noise(rng, n_steps, np.asarray(sens_std, dtype=float), torque_std, nu)
 

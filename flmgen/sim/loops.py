@@ -323,7 +323,7 @@ def run_sampled(
     has_f = estimator is not None
     idx = list(estimator.indices) if has_f else []
     xhat = (np.zeros(ns) if xhat0 is None else np.array(xhat0, dtype=float)) if has_f else x
-    sens_std = noise.sensor_std(tuple(idx), lay.joint_states) if has_f else np.zeros(0)
+    sens_std = noise.sensor_std(tuple(idx), lay.encoder_states) if has_f else np.zeros(0)
     torque_std = float(np.sqrt(noise.torque_psd * opts.control_rate_hz))
 
     t_rec = np.empty(n_rec)

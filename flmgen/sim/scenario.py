@@ -151,9 +151,12 @@ class Scenario:
         return tuple(float(r) for r in refs)
 
     def x_ref_for(self, model) -> np.ndarray:
-        """The reference state: the joint angles of :meth:`reference_for`, every other state 0."""
+        """The reference state: the joint angles of :meth:`reference_for` (and the rotor angles of the elastic
+        joints equal to them: the springs unloaded), every other state 0."""
+        lay = model.layout
         x_ref = np.zeros(model.n_states)
-        x_ref[list(model.layout.joint_states)] = self.reference_for(model)
+        x_ref[list(lay.joint_states)] = self.reference_for(model)
+        x_ref[list(lay.encoder_states)] = self.reference_for(model)
         return x_ref
 
     def as_dict(self) -> dict:

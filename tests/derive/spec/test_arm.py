@@ -62,7 +62,9 @@ def beam_text(link: dict, arm: dict) -> str:
     damping = {k: link[k] for k in ("modal_ratios", "kelvin_voigt") if k in link}
     if damping:
         out += _table("[damping]", damping)
-    joint = {k: link[k] for k in ("viscous_friction", "coulomb_friction", "coulomb_smoothing") if k in link}
+    joint = {JOINT_KEYS.get(k, k): link[k] for k in ("joint_stiffness", "joint_damping", "rotor_inertia",
+                                                  "viscous_friction", "coulomb_friction", "coulomb_smoothing")
+             if k in link}
     if joint:
         out += _table("[joint]", joint)
     motor = {k: link[k] for k in MOTOR_KEYS if k in link}
@@ -71,6 +73,8 @@ def beam_text(link: dict, arm: dict) -> str:
     return out + _arm_tables(arm, {"shapes": link["shapes"]} if "shapes" in link else None)
 
 
+#: the elastic joint's fields as the [joint] table of the [beam] form writes them
+JOINT_KEYS = {"joint_stiffness": "stiffness", "joint_damping": "damping"}
 #: the motor's fields; in a [[link]] table they are written motor_<field>
 MOTOR_KEYS = ("torque_constant", "back_emf", "resistance", "gear_ratio")
 
@@ -409,6 +413,7 @@ def test_the_schema_lists_every_field_once_with_unit_limit_and_meaning():
 def test_every_schema_key_is_read_in_both_forms(tmp_path):
     """A file with every key of each form parses (the schema and the parser agree)."""
     link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded", "viscous_friction": 0.01,
+                     "joint_stiffness": 5.0, "joint_damping": 0.01, "rotor_inertia": 1e-3,
                      "coulomb_friction": 0.02, "coulomb_smoothing": 0.01, "torque_constant": 0.05, "back_emf": 0.05,
                      "resistance": 2.0, "gear_ratio": 10.0}
     arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True}
