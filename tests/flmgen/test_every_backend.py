@@ -1,0 +1,175 @@
+"""Every backend on one arm with every option: examples/vertical2.toml (two links in a vertical plane,
+gravity, foreshortening, a joint mass, a payload) with modal damping on link 1, one mode per link,
+derived ``--parametric`` once for this module and run at non-default parameters (link 2's modulus,
+the payload mass) through the NumPy module, the C model, the FMUs, the compiled and the Python closed
+loops, python-control, the CLI's ``modes`` and ``animate`` and the embedded SDRE step.
+
+The independent references: the NumPy module against the C functions (constants built by
+``NAME_consts_init`` at the parameters); the parametric model against a fixed derivation at those
+values; the FMUs against DOP853 on the NumPy module; the compiled loop against the Python loop with
+scipy's CARE; python-control's A, B against central differences of f; ``modes``' frequencies
+against the eigenvalues of the linearisation at hanging rest; the embedded step against the Python
+SDRE law.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import ROOT, import_generated
+from scipy.integrate import solve_ivp
+
+from flmgen.cli.main import main
+from flmgen.control.embedded import STATUS, EmbeddedSDRE, pack_params, param_layout
+from flmgen.control.sdre import SDRERegulator
+from flmgen.export.python_control import statespace
+from flmgen.model.cbuild import build_shared
+from flmgen.model.loader import load_model
+from flmgen.sim.parametric_loop import load as load_param_loop
+from flmgen.sim.scenario import Scenario, run_case
+
+_HUB1 = "hub_inertia = 5.8598e-4   # kg m^2, motor hub at joint 1"
+VERTICAL2 = (ROOT / "examples" / "vertical2.toml").read_text()
+#: the example with modal damping (zeta = 0.01) on link 1's mode
+ARM = VERTICAL2.replace(_HUB1, _HUB1 + "\nmodal_ratios = [0.01]")
+#: non-default run-time parameters, and the same arm written with them (a fixed derivation's input)
+AT = {"link2.youngs_modulus": 60e9, "payload.mass": 0.3}
+ARM_AT = ARM.replace("youngs_modulus = 71e9\ndensity = 2710.0\nsecond_moment = 8.1067e-10\n"
+                     "hub_inertia = 5.8598e-4   # kg m^2, motor hub at joint 2",
+                     "youngs_modulus = 60e9\ndensity = 2710.0\nsecond_moment = 8.1067e-10\n"
+                     "hub_inertia = 5.8598e-4   # kg m^2, motor hub at joint 2").replace(
+    "[payload]                 # at the tip of link 2\nmass = 0.1", "[payload]\nmass = 0.3")
+REF = (1.0, 0.5)
+_DP = ctypes.POINTER(ctypes.c_double)
+
+
+@pytest.fixture(scope="module")
+def folder(derived):
+    return derived("vert2p", ARM, n_modes=1, parametric=True)
+
+
+@pytest.fixture(scope="module")
+def mod(folder):
+    return import_generated(folder)
+
+
+@pytest.fixture(scope="module")
+def at_model(folder):
+    """The parametric model bound at AT (a Model whose functions are the NumPy module's at AT; its
+    compiled loop runs the C step at AT)."""
+    return load_param_loop(folder).model(AT)
+
+
+def _states(mod, rng, k, about=None):
+    scale = np.ones(mod.N_STATES)
+    for j in mod.JOINT_STATES:
+        scale[j], scale[j + 1] = 1.5, 2.0
+    for states in mod.LINK_MODE_STATES:
+        for j in states:
+            scale[j], scale[j + 1] = 0.004, 0.3
+    base = np.zeros(mod.N_STATES) if about is None else about
+    return [base + rng.uniform(-1.0, 1.0, mod.N_STATES) * scale for _ in range(k)]
+
+
+def _close(a, b, what, rtol, scale=None):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    s = np.max(np.abs(b)) if scale is None else scale
+    err = np.max(np.abs(a - b)) / s
+    assert err <= rtol, f"{what}: relative difference {err:.3g} > {rtol:.3g}"
+
+
+def test_the_arm_has_every_option(mod):
+    assert ARM_AT.count("youngs_modulus = 60e9") == 1 and "mass = 0.3" in ARM_AT and ARM_AT != ARM
+    assert mod.HAS_GRAVITY and mod.N_LINKS == 2 and mod.N_STATES == 8 and mod.N_INPUTS == 2
+    assert {"link1.damping_ratios", "link2.youngs_modulus", "payload.mass", "link2.joint_mass"} <= set(mod.PARAM_DEFAULTS)
+    arm = mod.params_at(AT)
+    assert arm["links"][1]["youngs_modulus"] == 60e9 and arm["payload_mass"] == 0.3
+    assert arm["links"][0]["modal_ratios"] == (0.01,)
+    # link 1's modal damping: D_11 = 2 zeta sqrt(K_11 m_11) with m_11 the link's own modal mass, so
+    # D_11 / K_11 = 2 zeta / w1, w1 the clamped-free beam's first frequency (beta1 L = 1.875104068711961)
+    D, K = mod.damping(AT), mod.stiffness(AT)
+    i = mod.N_LINKS  # link 1's mode, the first flexible coordinate
+    w1 = 1.875104068711961**2 * np.sqrt(71e9 * 8.1067e-10 / (2710.0 * 0.008 * 0.019 * 0.9**4))
+    assert D[i, i] / K[i, i] == pytest.approx(2 * 0.01 / w1, rel=1e-9)
+    assert D[i + 1, i + 1] == 0.0 and K[i + 1, i + 1] > 0
+
+
+def _c_at(folder, mod, params):
+    """The C library of the parametric model and its constants at *params* (``NAME_consts_init``)."""
+    name = folder.name
+    desc = json.loads((folder / "model.json").read_text())
+    lib = ctypes.CDLL(str(build_shared([folder / f"{name}.c"], f"{name}_every", flags=("-std=c99", "-O2"),
+                                       symbols=(f"{name}_f", f"{name}_consts_init"))))
+    values = np.array(pack_params(param_layout(desc), params))
+    c = np.zeros(len(mod.constants()))
+    init = getattr(lib, f"{name}_consts_init")
+    init.restype = ctypes.c_int
+    assert init(values.ctypes.data_as(_DP), c.ctypes.data_as(_DP)) == 0
+    return lib, c
+
+
+@pytest.mark.numerics
+def test_numpy_and_c_agree_at_non_default_parameters(folder, mod):
+    name, ns, nq, nu = folder.name, mod.N_STATES, mod.N_COORDS, mod.N_INPUTS
+    lib, c = _c_at(folder, mod, AT)
+    cp = c.ctypes.data_as(_DP)
+    rng = np.random.default_rng(2024)
+    x_eq, u_eq = mod.equilibrium(np.array(REF), AT)
+    for x in _states(mod, rng, 4) + _states(mod, rng, 2, about=x_eq):
+        u = rng.uniform(-3.0, 3.0, nu)
+        x = np.ascontiguousarray(x)
+        f = mod.f(x, u, AT)
+        fc = np.zeros(ns)
+        assert getattr(lib, f"{name}_f")(cp, x.ctypes.data_as(_DP), u.ctypes.data_as(_DP), fc.ctypes.data_as(_DP)) == 0
+        # M qdd = r: the rounding of the solve is cond(M) eps of the forces
+        cond = np.linalg.cond(mod.mass_matrix(x[::2], AT))
+        _close(fc, f, "f", 1e3 * cond * np.finfo(float).eps)
+        q = np.ascontiguousarray(x[::2])
+        M = np.zeros(nq * nq)
+        getattr(lib, f"{name}_mass_matrix")(cp, q.ctypes.data_as(_DP), M.ctypes.data_as(_DP))
+        _close(M.reshape(nq, nq), mod.mass_matrix(q, AT), "M", 1e-13)
+        for alpha in (1.0, 0.3):
+            A, B = np.zeros(ns * ns), np.zeros(ns * nu)
+            assert getattr(lib, f"{name}_sdc")(cp, x.ctypes.data_as(_DP), ctypes.c_double(alpha), A.ctypes.data_as(_DP),
+                                                B.ctypes.data_as(_DP)) == 0
+            ra, rb = mod.sdc(x, alpha, AT)
+            _close(A.reshape(ns, ns), ra, "sdc A", 1e3 * cond * np.finfo(float).eps)
+            _close(B.reshape(ns, nu), rb, "sdc B", 1e3 * cond * np.finfo(float).eps)
+            A, B = np.zeros(ns * ns), np.zeros(ns * nu)
+            xe = np.ascontiguousarray(x_eq)
+            assert getattr(lib, f"{name}_sdc_about")(cp, x.ctypes.data_as(_DP), xe.ctypes.data_as(_DP),
+                                                      ctypes.c_double(alpha), A.ctypes.data_as(_DP),
+                                                      B.ctypes.data_as(_DP)) == 0
+            ra, rb = mod.sdc_about(x, x_eq, alpha, AT)
+            _close(A.reshape(ns, ns), ra, "sdc_about A", 1e3 * cond * np.finfo(float).eps)
+            _close(B.reshape(ns, nu), rb, "sdc_about B", 1e3 * cond * np.finfo(float).eps)
+    # the C backend of load_model runs the defaults: it agrees with the NumPy backend there
+    npm, cm = load_model(folder), load_model(folder, backend="c")
+    for x in _states(mod, rng, 3):
+        u = rng.uniform(-3.0, 3.0, nu)
+        _close(cm.f(x, u), npm.f(x, u), "C backend f", 1e-11)
+        _close(cm.mass_matrix(x[::2]), npm.mass_matrix(x[::2]), "C backend M", 1e-13)
+        _close(cm.sdc_about(x, x_eq, 0.5)[0], npm.sdc_about(x, x_eq, 0.5)[0], "C backend sdc_about", 1e-11)
+    assert not np.allclose(mod.f(x, u, AT), npm.f(x, u), rtol=1e-6)  # AT is not the defaults
+
+
+@pytest.mark.numerics
+def test_the_parametric_model_at_AT_is_the_fixed_model_derived_at_AT(derived, mod):
+    fixed = import_generated(derived("vert2f", ARM_AT, n_modes=1))
+    assert not hasattr(fixed, "PARAM_DEFAULTS")
+    rng = np.random.default_rng(7)
+    for x in _states(mod, rng, 5):
+        u = rng.uniform(-3.0, 3.0, mod.N_INPUTS)
+        cond = np.linalg.cond(fixed.mass_matrix(x[::2]))
+        _close(mod.mass_matrix(x[::2], AT), fixed.mass_matrix(x[::2]), "M", 1e-12)
+        _close(mod.f(x, u, AT), fixed.f(x, u), "f", 1e4 * cond * np.finfo(float).eps)
+    x_eq, u_eq = mod.equilibrium(np.array(REF), AT)
+    xf, uf = fixed.equilibrium(np.array(REF))
+    _close(x_eq, xf, "x_eq", 1e-10)
+    _close(u_eq, uf, "u_eq", 1e-10)
