@@ -26,6 +26,7 @@ from conftest import ROOT, import_generated
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
+from flmgen.control.kalman import NO_NOISE
 from flmgen.control.embedded import STATUS, EmbeddedSDRE, pack_params, param_layout
 from flmgen.control.sdre import SDRERegulator
 from flmgen.export.python_control import statespace
@@ -173,3 +174,70 @@ def test_the_parametric_model_at_AT_is_the_fixed_model_derived_at_AT(derived, mo
     xf, uf = fixed.equilibrium(np.array(REF))
     _close(x_eq, xf, "x_eq", 1e-10)
     _close(u_eq, uf, "u_eq", 1e-10)
+
+
+# --- the FMUs ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def plant_fmu(folder, tmp_path_factory):
+    pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
+    from flmgen.export.fmu import export_fmu
+
+    return export_fmu(folder, tmp_path_factory.mktemp("fmu"))
+
+
+X0 = {"theta1": 0.6, "theta2": -0.4, "theta1_dot": 0.5, "delta1_1": 0.004, "delta2_1": -0.002}
+TAU = {"tau1": 1.5, "tau2": -0.3}
+STOP = 0.2
+
+
+@pytest.mark.numerics
+@pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
+def test_the_plant_fmu_at_AT_matches_the_numpy_module(plant_fmu, mod, at_model, fmu_messages, kind):
+    from fmpy import simulate_fmu
+
+    messages, logger = fmu_messages
+    names = list(at_model.state_names)
+    extra = {"relative_tolerance": 1e-10} if kind == "ModelExchange" else {}
+    res = simulate_fmu(str(plant_fmu), fmi_type=kind, stop_time=STOP, output_interval=1e-3, output=names,
+                       start_values={**AT, **X0, **TAU}, logger=logger, **extra)
+    x0 = np.array([X0.get(n, 0.0) for n in names])
+    u = np.array([TAU["tau1"], TAU["tau2"]])
+    sol = solve_ivp(lambda t, x: at_model.f(x, u), (0.0, STOP), x0, method="DOP853", rtol=1e-10, atol=1e-13,
+                    dense_output=True)
+    ref = sol.sol(res["time"]).T
+    x = np.array([res[n] for n in names]).T
+    scale = np.abs(ref).max(axis=0)
+    err = np.abs(x - ref).max(axis=0) / scale
+    assert np.all(err <= 1e-6), dict(zip(names, err))
+    # the start values reached the FMU: at the default parameters the arm moves differently
+    off = solve_ivp(lambda t, x: mod.f(x, u), (0.0, STOP), x0, method="DOP853", rtol=1e-8, atol=1e-11)
+    assert np.abs(off.y[:, -1] - ref[-1]).max() > 1e-3 * scale.max()
+
+
+def test_the_fmus_validate_and_the_closed_loop_moves_toward_the_reference(folder, plant_fmu, at_model,
+                                                                         fmu_messages, tmp_path):
+    from fmpy import simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from flmgen.export.fmu import export_fmu
+
+    messages, logger = fmu_messages
+    loop = export_fmu(folder, tmp_path, controller=True, filter="full")
+    assert validate_fmu(str(plant_fmu)) == []
+    assert validate_fmu(str(loop)) == []
+    res = simulate_fmu(str(loop), stop_time=STOP, output_interval=1e-3, logger=logger,
+                       output=["theta1", "theta2", "u1", "u2"],
+                       start_values={**AT, "theta1_ref": REF[0], "theta2_ref": REF[1]})
+    for k in ("theta1", "theta2", "u1", "u2"):
+        assert np.all(np.isfinite(res[k])), k
+    # the outer link lags at first (theta2 is relative: it dips while link 1 swings up); link 1's angle and
+    # link 2's absolute angle theta1 + theta2 move toward the reference
+    for got, r in ((res["theta1"], REF[0]), (res["theta1"] + res["theta2"], REF[0] + REF[1])):
+        assert abs(got[-1] - r) < abs(got[0] - r) - 0.05 * abs(r), (got[0], got[-1], r)
+    # the same per-sample calls as the compiled loop of the noise-free filter case at AT
+    run = run_case(at_model, "kf-full", Scenario(reference=REF, duration=STOP, solver="fast", noise=NO_NOISE))
+    at = {round(t, 6): i for i, t in enumerate(res["time"])}
+    k = np.array([at[round(t, 6)] for t in run.t])
+    for j, name in enumerate(("theta1", "theta2")):
+        np.testing.assert_allclose(res[name][k], run.x[:, 2 * j], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res[f"u{j + 1}"][k], run.u[:, j], rtol=0, atol=1e-9 * np.abs(run.u).max())
