@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import re
 from dataclasses import replace
 
 import numpy as np
@@ -26,8 +25,8 @@ from conftest import ROOT, import_generated
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
-from flmgen.control.kalman import NO_NOISE
 from flmgen.control.embedded import STATUS, EmbeddedSDRE, pack_params, param_layout
+from flmgen.control.kalman import NO_NOISE
 from flmgen.control.sdre import SDRERegulator
 from flmgen.export.python_control import statespace
 from flmgen.model.cbuild import build_shared
@@ -241,3 +240,112 @@ def test_the_fmus_validate_and_the_closed_loop_moves_toward_the_reference(folder
     for j, name in enumerate(("theta1", "theta2")):
         np.testing.assert_allclose(res[name][k], run.x[:, 2 * j], rtol=0, atol=1e-9)
         np.testing.assert_allclose(res[f"u{j + 1}"][k], run.u[:, j], rtol=0, atol=1e-9 * np.abs(run.u).max())
+
+
+# --- the closed loops, python-control ------------------------------------------------------------
+@pytest.mark.numerics
+def test_the_compiled_and_the_python_loops_agree_at_AT(at_model):
+    scenario = Scenario(reference=REF, duration=0.05, loop="sampled")
+    run_py = run_case(at_model, "sdre", replace(scenario, solver="scipy"))
+    run_c = run_case(at_model, "sdre", replace(scenario, solver="fast"))
+    assert run_py.x.shape == run_c.x.shape and run_py.t[-1] == pytest.approx(0.05)
+    # the same loop and law about the same equilibrium; they differ by the Riccati solvers' rounding
+    np.testing.assert_allclose(run_c.x, run_py.x, rtol=0, atol=1e-6 * np.abs(run_py.x).max())
+    np.testing.assert_allclose(run_c.u, run_py.u, rtol=0, atol=1e-6 * np.abs(run_py.u).max())
+    assert np.all(run_py.u[0] > 1.0)  # both joints push towards the reference against gravity
+
+
+@pytest.mark.numerics
+def test_python_control_at_the_equilibrium_is_the_jacobian_of_f(at_model):
+    pytest.importorskip("control", reason="python-control is not installed")
+    x_eq, u_eq = at_model.equilibrium(np.array(REF))
+    ss = statespace(at_model, x_eq, u_eq)
+    A, B = np.asarray(ss.A), np.asarray(ss.B)
+    z0 = np.concatenate([x_eq, u_eq])
+    ns = at_model.n_states
+    # steps ~ eps^(1/3) of each variable's scale (angles and torques ~1, deflections ~1e-2)
+    scale = np.ones(len(z0))
+    for states in at_model.layout.link_mode_states:
+        scale[list(states)] = 1e-2
+    h = 1e-5 * scale
+    J = np.empty((ns, len(z0)))
+    for j in range(len(z0)):
+        e = np.zeros(len(z0))
+        e[j] = h[j]
+        J[:, j] = (at_model.f((z0 + e)[:ns], (z0 + e)[ns:]) - at_model.f((z0 - e)[:ns], (z0 - e)[ns:])) / (2 * h[j])
+    # truncation ~ h^2 f''' and rounding ~ eps |f| / h, both ~1e-10 relative to the columns
+    for got, want in ((A, J[:, :ns]), (B, J[:, ns:])):
+        tol = 1e-7 * np.abs(want).max(axis=0)
+        assert np.all(np.abs(got - want) <= tol + 1e-12), np.abs(got - want).max(axis=0) / np.abs(want).max(axis=0)
+
+
+# --- the CLI: modes and animate ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def modes_run(folder, tmp_path_factory):
+    out = tmp_path_factory.mktemp("modes") / "modes.png"
+    return CliRunner().invoke(main, ["modes", "--model", str(folder), "--out", str(out)]), out
+
+
+def test_modes_writes_the_figure(modes_run):
+    res, out = modes_run
+    assert res.exit_code == 0, res.output
+    assert out.is_file() and out.stat().st_size > 0
+
+
+@pytest.mark.xfail(strict=True, reason="flmgen modes solves K v = w^2 M(0) v without gravity's stiffness: for "
+                   "this arm it prints two rigid modes at 0 Hz and 32.84, 38.99 Hz where the linearisation at "
+                   "hanging rest has 0.449, 0.871, 33.00, 39.02 Hz (flmgen/plots/mode_plot.py linearised_modes)")
+def test_modes_prints_the_frequencies_of_the_arm_hanging_at_rest(modes_run, mod):
+    res, _ = modes_run
+    x_eq, u_eq = mod.equilibrium(np.zeros(mod.N_LINKS))
+    lam = np.linalg.eigvals(mod.linearize(x_eq, u_eq).A)
+    hz = np.sort(np.abs(lam[lam.imag > 0])) / (2 * np.pi)  # the two pendulum modes and the two flexible ones
+    assert len(hz) == 4 and hz[0] > 0.1
+    # the "linearised Hz" column of the table rows (model, family, mode, linearised Hz, ...)
+    printed = np.sort([float(line.split()[3]) for line in res.output.splitlines() if line.startswith("vert2p ")])
+    assert len(printed) == 4, res.output
+    # lightly damped (zeta = 0.01 on one mode): |lambda| is the natural frequency to ~zeta^2
+    np.testing.assert_allclose(printed, hz, rtol=1e-3)
+
+
+def test_simulate_then_animate_writes_a_gif(folder, tmp_path):
+    runner = CliRunner()
+    results = tmp_path / "run"
+    res = runner.invoke(main, ["simulate", "--model", str(folder), "--reference", "1.0,0.5", "--case", "sdre",
+                               "--duration", "0.1", "--out", str(results), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    gif = tmp_path / "arm.gif"
+    res = runner.invoke(main, ["animate", str(results), "--case", "sdre", "--out", str(gif), "--fps", "20"])
+    assert res.exit_code == 0, res.output
+    assert gif.is_file() and gif.stat().st_size > 0 and gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+# --- the embedded step ---------------------------------------------------------------------------
+@pytest.mark.numerics
+def test_the_embedded_step_at_AT_drives_the_arm_toward_the_reference(folder, at_model):
+    emb = EmbeddedSDRE(folder)
+    emb.set_params(AT)
+    reg = SDRERegulator(at_model, solver="scipy")
+    w = reg.weights
+    cfg = emb.sdre_config(w.base, w.gain, w.r)
+    x_ref = np.zeros(at_model.n_states)
+    x_ref[list(at_model.layout.joint_states)] = REF
+    x = np.zeros(at_model.n_states)
+    dt, samples = 1e-4, 300  # the paper's 10 kHz control rate
+    u_py = reg.control(x, x_ref)
+    for k in range(samples):
+        u, status = emb.control(cfg, x, x_ref)
+        assert status == STATUS["OK"], (k, status)
+        assert np.all(np.isfinite(u))
+        if k == 0:
+            np.testing.assert_allclose(u, u_py, rtol=1e-8, atol=0)
+        for _ in range(2):  # RK4 on the NumPy module at AT, u held over the sample
+            h = dt / 2
+            k1 = at_model.f(x, u)
+            k2 = at_model.f(x + h / 2 * k1, u)
+            k3 = at_model.f(x + h / 2 * k2, u)
+            k4 = at_model.f(x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # 30 ms: link 1 and link 2's absolute angle have started toward the reference, every state finite
+    assert np.all(np.isfinite(x)) and 0.0 < x[0] < REF[0] and x[1] > 0.0
+    assert 0.0 < x[0] + x[2] < sum(REF)
