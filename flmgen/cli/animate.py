@@ -60,13 +60,13 @@ def animate(results_dir, case, out, model_name, force, exaggerate, fps, speed, s
               help="PNG file to write.")
 @click.option("--force", is_flag=True,
               help="Overwrite --out even if flmgen did not write it (flmgen's own images are replaced anyway).")
-@click.option("--no-rigid", is_flag=True, help="Leave out the rigid-body mode (0 Hz).")
+@click.option("--no-rigid", is_flag=True, help="Leave out the rigid-body mode (0 Hz; with gravity the pendulum modes).")
 @library_errors
 def modes(model_names, out, force, no_rigid):
     """Plot the assumed mode shapes and the linearised system's modes, and print their frequencies.
 
     Every link's assumed shapes along the arm and the modes of the straight arm at rest (one
-    rigid-body mode per free joint).
+    rigid-body mode per free joint; with gravity the arm hanging at rest, one pendulum mode per joint).
     """
     from flmgen.model.loader import load_model
     from flmgen.plots.mode_plot import frequency_table, plot_modes

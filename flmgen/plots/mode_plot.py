@@ -10,7 +10,8 @@ Assumed shapes
 Linearised modes
     From ``M0 = M(q = 0)`` and ``K`` (:func:`linearised_modes`), the generalised eigenproblem
     ``K v = w^2 M0 v`` with ``v = q = [theta_1..theta_n, delta_11.., delta_21.., ...]`` about the straight
-    arm at rest (joints free, so one rigid-body mode per joint at 0 Hz); mode k's shape is the
+    arm at rest (joints free, so one rigid-body mode per joint at 0 Hz); with gravity about the arm hanging
+    at rest, with ``K`` replaced by ``K + dF/dq`` (the joints' modes are then pendulum modes); mode k's shape is the
     first-order transverse displacement of the arm (:func:`mode_deflection`): on link i,
     ``w_i(s) = Y_i + A_i s + v_i(s)`` with ``Y_1 = 0``, ``A_1 = theta_1``, ``Y_{i+1} = Y_i + A_i L_i +
     v_i(L_i)``, ``A_{i+1} = A_i + v_i'(L_i) + theta_{i+1}`` (one link: ``w(s) = theta s + sum_i phi_i(s)
@@ -46,7 +47,8 @@ class LinearModes:
     vectors : ndarray, (n_coords, n_coords)
         Column k is mode k, ``q`` (rad, m), ``M0``-normalised.
     rigid : ndarray of bool, (n_coords,)
-        Which modes are rigid-body (zero-frequency) modes.
+        Which modes are the joints' modes: rigid-body (zero-frequency) modes, or with gravity the
+        N_LINKS pendulum modes (the lowest).
     """
 
     frequencies_hz: np.ndarray
@@ -72,7 +74,9 @@ def require_shapes(model) -> None:
 
 
 def linearised_modes(model) -> LinearModes:
-    """Solve ``K v = w^2 M0 v`` at the origin (``M0 = mass_matrix(0)``, ``K = stiffness()``).
+    """Solve ``K v = w^2 M0 v`` at the origin (``M0 = mass_matrix(0)``, ``K = stiffness()``); with gravity
+    at the equilibrium of zero joint angles (hanging) with ``K_eff = -M0 J``, ``J`` (N_COORDS, N_COORDS) the
+    Jacobian of the accelerations by the coordinates there (``model.linearize``; ``K + dF/dq``).
 
     Raises
     ------
@@ -83,8 +87,15 @@ def linearised_modes(model) -> LinearModes:
 
     require_shapes(model)
     n = int(model.module.N_COORDS)
-    m0 = np.asarray(model.mass_matrix(np.zeros(n)), dtype=float)
-    k = np.asarray(model.stiffness(), dtype=float)
+    gravity = model.has_gravity
+    if gravity:
+        x_eq, u_eq = model.equilibrium(np.zeros(model.n_links))
+        m0 = np.asarray(model.mass_matrix(x_eq[::2]), dtype=float)
+        k = -m0 @ np.asarray(model.linearize(x_eq, u_eq).A, dtype=float)[1::2, ::2]  # x interleaves q, q_dot
+        k = (k + k.T) / 2
+    else:
+        m0 = np.asarray(model.mass_matrix(np.zeros(n)), dtype=float)
+        k = np.asarray(model.stiffness(), dtype=float)
     if m0.shape != (n, n) or k.shape != (n, n):
         raise ModelError(f"model {model.name!r}: M(0) {m0.shape} and K {k.shape} must be ({n}, {n})")
     try:
@@ -92,8 +103,11 @@ def linearised_modes(model) -> LinearModes:
     except np.linalg.LinAlgError as exc:
         raise ModelError(f"model {model.name!r}: M(0) is not positive definite ({exc})") from exc
     scale = max(float(np.max(np.abs(w2))), 1e-300)
-    rigid = np.abs(w2) <= RIGID_TOL * scale
-    w2 = np.where(rigid, 0.0, w2)
+    if gravity:
+        rigid = np.argsort(np.argsort(w2)) < model.n_links  # the N_LINKS lowest: the pendulum modes
+    else:
+        rigid = np.abs(w2) <= RIGID_TOL * scale
+        w2 = np.where(rigid, 0.0, w2)
     if np.any(w2 < 0):
         raise ModelError(f"model {model.name!r}: K is not positive semi-definite (w^2 = {w2.min():.3g})")
     order = np.argsort(w2)
@@ -191,8 +205,9 @@ def frequency_table(models) -> str:
     for model in models:
         lm = linearised_modes(model)
         exact = tuple(getattr(model.module, "EXACT_FREQUENCIES_HZ", ()))
-        for _ in range(int(np.count_nonzero(lm.rigid))):
-            rows.append((model.name, family_label(model), "rigid", "0", "-", "-"))
+        label = "pendulum" if model.has_gravity else "rigid"
+        for f in lm.frequencies_hz[lm.rigid]:
+            rows.append((model.name, family_label(model), label, f"{f:.6f}" if f else "0", "-", "-"))
         for i, f in enumerate(lm.flexible_hz):
             pub = model.natural_frequencies_hz[i] if i < len(model.natural_frequencies_hz) else None
             ex = exact[i] if i < len(exact) else None
@@ -217,7 +232,7 @@ def plot_modes(models, out: str | os.PathLike, n_points: int = 201, show_rigid: 
     n_points : int
         Stations along the beam.
     show_rigid : bool
-        Also draw the rigid-body mode (0 Hz, a straight line), dashed.
+        Also draw the joints' modes (rigid-body, 0 Hz, straight lines; with gravity the pendulum modes), dashed.
     force : bool
         Overwrite an existing *out* that flmgen did not write.
 
@@ -285,11 +300,14 @@ def _plot_row(model, axes, n_points: int, show_rigid: bool, last: bool) -> None:
         if lm.rigid[k]:
             rigid += 1
             if show_rigid:
-                ax_l.plot(sigma, w, color="0.5", ls=(0, (4, 2 * rigid)), label=f"rigid body {rigid}, 0 Hz")
+                what = (f"pendulum {rigid}, {lm.frequencies_hz[k]:.3f} Hz" if model.has_gravity
+                        else f"rigid body {rigid}, 0 Hz")
+                ax_l.plot(sigma, w, color="0.5", ls=(0, (4, 2 * rigid)), label=what)
             continue
         flex += 1
         ax_l.plot(sigma, w, color=f"C{flex - 1}", label=f"mode {flex}: {lm.frequencies_hz[k]:.3f} Hz")
-    ax_l.set_title(f"{model.name}: modes of the arm linearised at rest (straight, joints free)\n"
+    rest = "hanging straight, gravity" if model.has_gravity else "straight, joints free"
+    ax_l.set_title(f"{model.name}: modes of the arm linearised at rest ({rest})\n"
                    "transverse w(sigma) along the arm, scaled to max |w| = 1", fontsize=9)
     ax_l.set_ylabel("w(sigma) (-)")
     for ax in (ax_a, ax_l):

@@ -101,20 +101,19 @@ def _bind(module, params: dict) -> SimpleNamespace:
 
 
 def natural_frequencies_hz(bound) -> tuple[float, ...]:
-    """Flexible natural frequencies (Hz) of a bound model linearised at rest (hanging, with gravity).
+    """Flexible natural frequencies (Hz) of a bound model linearised at rest (hanging, with gravity), as the
+    derivation's ``NATURAL_FREQUENCIES_HZ`` (``derive/description/build.py``, ``rest_frequencies_hz``).
 
-    The moduli of the eigenvalues with positive imaginary part of the Jacobian at the
-    equilibrium of zero joint angles; with gravity the lowest (the pendulum) is left out, as in
-    ``NATURAL_FREQUENCIES_HZ``. NaN where a mode is overdamped.
+    The undamped frequencies ``sqrt(eig(M0^-1 K_eff))`` at the equilibrium of zero joint angles, where
+    ``-M0^-1 K_eff`` is the Jacobian of the accelerations by the coordinates there (``K_eff = K + dF/dq``
+    with gravity, ``K`` without); the N_LINKS lowest (the joints' modes: 0 Hz with free joints, the
+    pendulum modes with gravity) are left out. NaN where a mode is missing.
     """
-    n = int(bound.N_MODES)
-    x_eq, u_eq = bound.equilibrium(np.zeros(int(bound.N_LINKS)))
-    A = bound.linearize(x_eq, u_eq)[0]
-    lam = np.linalg.eigvals(A)
-    w = np.sort(np.abs(lam[lam.imag > 1e-9 * max(1.0, float(np.max(np.abs(lam))))]))
-    if bound.HAS_GRAVITY:
-        w = w[1:]
-    out = [float(v / (2 * np.pi)) for v in w[:n]]
+    n, nl = int(bound.N_MODES), int(bound.N_LINKS)
+    x_eq, u_eq = bound.equilibrium(np.zeros(nl))
+    A = np.asarray(bound.linearize(x_eq, u_eq)[0], dtype=float)
+    w2 = np.sort(np.linalg.eigvals(-A[1::2, ::2]).real)[nl:]  # x interleaves q and q_dot
+    out = [float(np.sqrt(max(v, 0.0)) / (2 * np.pi)) for v in w2[:n]]
     return tuple(out + [math.nan] * (n - len(out)))
 
 

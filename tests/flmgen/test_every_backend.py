@@ -160,7 +160,7 @@ def test_numpy_and_c_agree_at_non_default_parameters(folder, mod):
 
 
 @pytest.mark.numerics
-def test_the_parametric_model_at_AT_is_the_fixed_model_derived_at_AT(derived, mod):
+def test_the_parametric_model_at_AT_is_the_fixed_model_derived_at_AT(derived, mod, at_model):
     fixed = import_generated(derived("vert2f", ARM_AT, n_modes=1))
     assert not hasattr(fixed, "PARAM_DEFAULTS")
     rng = np.random.default_rng(7)
@@ -173,6 +173,8 @@ def test_the_parametric_model_at_AT_is_the_fixed_model_derived_at_AT(derived, mo
     xf, uf = fixed.equilibrium(np.array(REF))
     _close(x_eq, xf, "x_eq", 1e-10)
     _close(u_eq, uf, "u_eq", 1e-10)
+    # the bound model's natural frequencies (computed at run time) are the fixed derivation's (50-digit)
+    np.testing.assert_allclose(at_model.natural_frequencies_hz, fixed.NATURAL_FREQUENCIES_HZ, rtol=1e-9)
 
 
 # --- the FMUs ---------------------------------------------------------------------------------
@@ -292,20 +294,21 @@ def test_modes_writes_the_figure(modes_run):
     assert out.is_file() and out.stat().st_size > 0
 
 
-@pytest.mark.xfail(strict=True, reason="flmgen modes solves K v = w^2 M(0) v without gravity's stiffness: for "
-                   "this arm it prints two rigid modes at 0 Hz and 32.84, 38.99 Hz where the linearisation at "
-                   "hanging rest has 0.449, 0.871, 33.00, 39.02 Hz (flmgen/plots/mode_plot.py linearised_modes)")
 def test_modes_prints_the_frequencies_of_the_arm_hanging_at_rest(modes_run, mod):
     res, _ = modes_run
     x_eq, u_eq = mod.equilibrium(np.zeros(mod.N_LINKS))
-    lam = np.linalg.eigvals(mod.linearize(x_eq, u_eq).A)
-    hz = np.sort(np.abs(lam[lam.imag > 0])) / (2 * np.pi)  # the two pendulum modes and the two flexible ones
-    assert len(hz) == 4 and hz[0] > 0.1
-    # the "linearised Hz" column of the table rows (model, family, mode, linearised Hz, ...)
-    printed = np.sort([float(line.split()[3]) for line in res.output.splitlines() if line.startswith("vert2p ")])
-    assert len(printed) == 4, res.output
-    # lightly damped (zeta = 0.01 on one mode): |lambda| is the natural frequency to ~zeta^2
-    np.testing.assert_allclose(printed, hz, rtol=1e-3)
+    A = np.array(mod.linearize(x_eq, u_eq).A)
+    A[1::2, 1::2] = 0.0  # undamped (at rest the rate columns of the accelerations are -M^-1 D)
+    lam = np.linalg.eigvals(A)
+    assert np.abs(lam.real).max() <= 1e-9 * np.abs(lam).max()  # a centre: the arm hangs stably
+    hz = np.sort(lam.imag[lam.imag > 0]) / (2 * np.pi)  # the two pendulum modes and the two flexible ones
+    assert len(hz) == 4 and 0.1 < hz[0] < hz[1] < 5.0 < hz[2]
+    # the "linearised Hz" column of the table rows (model, family, mode, linearised Hz, ...), 6 decimals
+    rows = [line.split() for line in res.output.splitlines() if line.startswith("vert2p ")]
+    assert [r[2] for r in rows] == ["pendulum", "pendulum", "1", "2"], res.output
+    np.testing.assert_allclose([float(r[3]) for r in rows], hz, rtol=0, atol=1e-6)
+    # the NATURAL_FREQUENCIES_HZ column: the derivation's 50-digit frequencies of the same linearisation
+    np.testing.assert_allclose([float(r[4]) for r in rows[2:]], hz[2:], rtol=0, atol=1e-6)
 
 
 def test_simulate_then_animate_writes_a_gif(folder, tmp_path):
