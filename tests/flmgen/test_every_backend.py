@@ -67,6 +67,7 @@ def at_model(folder):
 
 
 def _states(mod, rng, k, about=None):
+    """*k* seeded states about *about* (None: rest): angles within 1.5 rad, rates 2 rad/s, deflections 4 mm."""
     scale = np.ones(mod.N_STATES)
     for j in mod.JOINT_STATES:
         scale[j], scale[j + 1] = 1.5, 2.0
@@ -77,10 +78,10 @@ def _states(mod, rng, k, about=None):
     return [base + rng.uniform(-1.0, 1.0, mod.N_STATES) * scale for _ in range(k)]
 
 
-def _close(a, b, what, rtol, scale=None):
+def _close(a, b, what, rtol):
+    """max |a - b| <= rtol max |b|."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    s = np.max(np.abs(b)) if scale is None else scale
-    err = np.max(np.abs(a - b)) / s
+    err = np.max(np.abs(a - b)) / np.max(np.abs(b))
     assert err <= rtol, f"{what}: relative difference {err:.3g} > {rtol:.3g}"
 
 
