@@ -26,4 +26,8 @@ def __getattr__(name):
         from flmgen.model.loader import load_model
 
         return load_model
+    if name == "prescribed":  # the joint motion prescribed: flmgen.sim.prescribed
+        from flmgen.sim.prescribed import prescribed
+
+        return prescribed
     raise AttributeError(f"module 'flmgen' has no attribute {name!r}")

@@ -1,4 +1,5 @@
-"""``flmgen simulate``: run the paper's Section 6 scenario and write CSV, metrics and figures."""
+"""``flmgen simulate``: run the paper's Section 6 scenario and write CSV, metrics and figures; with ``--motion``
+the joint motion prescribed instead (:mod:`flmgen.cli.prescribed`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import click
 
 from flmgen.cli.errors import EXIT_INCOMPLETE, library_errors
+from flmgen.cli.prescribed import refuse_controller_options, run_motion
 from flmgen.errors import SimulationError
 
 
@@ -48,21 +50,33 @@ from flmgen.errors import SimulationError
               help="CARE solver (auto: the C solver, a solve it cannot certify retried with scipy; scipy alone without a C compiler).")
 @click.option("--fallback", default="hold", show_default=True, type=click.Choice(["hold", "regularize", "raise"]),
               help="What to do when a CARE has no valid stabilising solution.")
+@click.option("--motion", default=None, metavar="PROFILE",
+              help="Prescribe the joint motion instead of running the controller: spinup:rate=OMEGA,ramp=T (Kane, "
+                   "Ryan and Banerjee's spin-up), step:angle=A[,rise=T] (cycloidal rest-to-rest), or csv:PATH (t and "
+                   "one angle per joint, splined); a value per joint joined by '/'. Writes prescribed.csv (t, "
+                   "states, torques), run.json and prescribed.png.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
 @library_errors
 def simulate(model_name, backend, case, duration, reference, seed, out, loop, control_rate, substeps, record_rate,
-             weights_on, weights_file, weights_r, weights_q0, weights_q2, solver, fallback, no_figures, quiet):
+             weights_on, weights_file, weights_r, weights_q0, weights_q2, solver, fallback, motion, no_figures, quiet):
     """Run the paper's scenario (hub step, SDRE with/without Kalman filter) on a model.
 
     Writes <case>.csv, metrics.json and PNG figures (paper Figures 2-8) into --out
     (default results/<model name>) and prints a table of the metrics. Progress
     goes to stderr: a bar on a terminal, otherwise one line per case (and per
     10 % of a case that runs longer than a few seconds).
+
+    With --motion the joint angles follow the profile, the elastic coordinates are
+    integrated under it and the joint torques that produce it are recorded.
     """
     from flmgen.atomic import check_destination
 
     out = out if out is not None else default_out(model_name)
+    if motion is not None:
+        refuse_controller_options(click.get_current_context())
+        run_motion(model_name, backend, motion, duration, record_rate, out, not no_figures, quiet)
+        return
     check_destination(out, "flmgen simulate")  # before any simulation (flmgen.atomic)
     from flmgen.model.loader import load_model
     from flmgen.model.validity import first_large_deflection, large_deflection_warning
