@@ -11,7 +11,7 @@ FRESH  := .cache/generated-check
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: all venv generate check-generated test test-kernels lint demo bench install-check clean
+.PHONY: all venv generate check-generated test test-kernels lint demo spinup bench install-check clean
 
 all: test
 
@@ -119,6 +119,7 @@ demo: $(STAMP)
 	$(BIN)/flmgen simulate --model $(DEMO)/models/vertical2 --reference 1.0,0.5 --case sdre --backend c --solver fast \
 	  --duration 12 --weights examples/vertical2_weights.toml --out $(DEMO)/vertical2-scenario
 	$(BIN)/flmgen animate $(DEMO)/vertical2-scenario --duration 4 --fps 10 --out $(DEMO)/vertical2-scenario.gif
+	$(MAKE) --no-print-directory spinup
 	@echo "demo outputs are in $(DEMO)/: paper-scenario/ (figures 2-8, CSV, metrics.json; compiled path),"
 	@echo "  reference-check/ (Python reference runs and their differences to the compiled ones),"
 	@echo "  audit-paper.txt/.json, paper-vs-derived/ (overlaid figures, metrics), check-flm2.txt,"
@@ -126,7 +127,18 @@ demo: $(STAMP)
 	@echo "  arm2-scenario/ (the two-link chain generated/arm2, a step on each joint, compiled path),"
 	@echo "  arm2-scenario.gif (3 s of it), vertical2-scenario/ (examples/vertical2.toml: the two-link arm in a"
 	@echo "  vertical plane with foreshortening, one mode per link, derived into models/, a step to 1.0, 0.5 rad,"
-	@echo "  compiled path) and vertical2-scenario.gif (4 s of it)"
+	@echo "  compiled path), vertical2-scenario.gif (4 s of it), spinup.png (the spin-up benchmark with and"
+	@echo "  without foreshortening, examples/spinup.py) and spinup-prescribed/ (flmgen simulate --motion on it)"
+
+# The spin-up of Kane, Ryan and Banerjee (examples/spinup.toml, two modes; a few seconds): the tip
+# deflection with and without foreshortening (results/spinup.png), and the same prescribed motion through
+# the command line (results/spinup-prescribed/: prescribed.csv, run.json, prescribed.png).
+spinup: $(STAMP)
+	mkdir -p $(DEMO)
+	$(BIN)/python examples/spinup.py $(DEMO)
+	$(BIN)/flmgen derive -q --params examples/spinup.toml --modes 2 --name spinup --out $(DEMO)/models
+	$(BIN)/flmgen simulate --model $(DEMO)/models/spinup --motion spinup:rate=6,ramp=15 --duration 20 -q \
+	  --out $(DEMO)/spinup-prescribed
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
