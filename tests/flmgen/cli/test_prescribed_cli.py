@@ -69,3 +69,20 @@ def test_csv_motion_runs(tmp_path):
     rows = np.loadtxt(out / "prescribed.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(rows[:, 2], rows[:, 0], atol=1e-12)  # theta_dot = t
     assert not (out / "prescribed.png").exists()
+
+
+@pytest.mark.filterwarnings("ignore:.*are width and height swapped")  # the benchmark's wide section
+def test_a_diverging_run_writes_its_rows_and_exits_3(tmp_path, derived):
+    from tests.conftest import ROOT
+
+    linear = (ROOT / "examples" / "spinup.toml").read_text().replace("foreshortening = true", "foreshortening = false")
+    folder = derived("spinup_cli_lin", linear, 1)
+    out = tmp_path / "o"
+    res = invoke("--model", str(folder), "--motion", "spinup:rate=6,ramp=15", "--duration", "15",
+                 "--record-rate", "10", "--out", str(out), "-q", "--no-figures")
+    assert res.exit_code == 3, res.output
+    assert "diverged" in res.output and "marked incomplete" in res.output
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["incomplete"] is True and doc["stopped"]["kind"] == "stopped" and doc["stopped"]["t_s"] < 15
+    rows = np.loadtxt(out / "prescribed.csv", delimiter=",", skiprows=1)
+    assert rows[-1, 0] < 15 and rows.shape[0] == doc["rows"]

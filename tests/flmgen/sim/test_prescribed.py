@@ -178,3 +178,45 @@ def test_bad_arguments_are_parameter_errors():
         prescribed(model, motion, 1.0, 0.1, method="Euler")
     with pytest.raises(ParameterError, match="1 value"):
         prescribed(model, lambda t: (np.zeros(2), np.zeros(2), np.zeros(2)), 1.0, 0.1)
+
+
+# --- backends and stops ---------------------------------------------------------------------------------
+def test_both_backends_give_the_same_run():
+    from flmgen.sim.prescribed import prescribed
+
+    motion = parse_motion("step:angle=1.2,rise=0.3", 1)
+    runs = [prescribed(load_model("flm2", backend=b), motion, 0.6, 0.01) for b in ("numpy", "c")]
+    scale = np.abs(runs[0].x).max(axis=0) + 1e-300
+    assert np.abs(runs[0].x[:, 2]).max() > 1e-4  # the step excites the modes
+    np.testing.assert_allclose(runs[1].x / scale, runs[0].x / scale, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(runs[1].torque, runs[0].torque, rtol=0, atol=1e-8 * np.abs(runs[0].torque).max())
+
+
+class _Leaving:
+    """flm2 whose f reports M(q) not positive definite once theta_dot exceeds 1 rad/s (a stand-in for a
+    state outside the validity region)."""
+
+    def __init__(self, model):
+        self._model = model
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def f(self, x, u=None):
+        from flmgen.errors import ModelValidityError
+
+        if abs(x[1]) > 1.0:
+            raise ModelValidityError("the mass matrix M(q) is not positive definite (stand-in)", state=x)
+        return self._model.f(x, u)
+
+
+def test_leaving_the_validity_region_stops_with_the_time_and_the_rows():
+    from flmgen.errors import ModelValidityError
+    from flmgen.sim.prescribed import prescribed
+
+    motion = parse_motion("spinup:rate=2,ramp=1", 1)  # theta_dot = 1 rad/s at t = 0.5 s
+    with pytest.raises(ModelValidityError, match=r"validity region at t = 0\.[45]\d* s") as info:
+        prescribed(_Leaving(load_model(GENERATED / "flm2")), motion, 1.0, 0.01)
+    part = info.value.partial
+    assert part is not None and 0.4 < part.t[-1] <= 0.5 and np.all(np.abs(part.x[:, 1]) <= 1.0)
+    assert info.value.t == pytest.approx(0.5, abs=0.02)
