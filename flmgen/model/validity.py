@@ -57,3 +57,9 @@ def large_deflection_warning(case: str, t_first: float, peak: float) -> str:
     return (f"case {case}: the tip deflection exceeds {DEFLECTION_WARN_RATIO:g} of the link length from t = "
             f"{t_first:.4g} s (peak |v(L)|/L = {peak:.3g}); the assumed-modes model is a small-deflection model, "
             "so the results beyond it are approximate")
+
+
+def validity_message(t: float, exc: Exception) -> str:
+    """``the state left the model's validity region at t = ... s (cause)``: the one wording of that stop
+    (the loops' and the prescribed runs')."""
+    return f"the state left the model's validity region at t = {t:.4g} s ({exc})"

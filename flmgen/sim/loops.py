@@ -66,7 +66,7 @@ from flmgen.control.checks import PointwiseChecks
 from flmgen.control.kalman import NO_NOISE, SDREKalmanFilter, TrueNoise
 from flmgen.control.sdre import SDRERegulator
 from flmgen.errors import FlmgenError, ModelValidityError, ParameterError, SimulationError
-from flmgen.model.validity import DEFLECTION_WARN_RATIO, deflection_ratio
+from flmgen.model.validity import DEFLECTION_WARN_RATIO, deflection_ratio, validity_message
 from flmgen.sim.rate_advice import divergence_advice, loop_pieces
 
 Progress = Callable[[float], None]
@@ -219,11 +219,6 @@ class Run:
         return Run(case=self.case, loop=self.loop, t=self.t[:n], u=self.u[:n], x=self.x[:n], x_ref=self.x_ref,
                    state_names=self.state_names, xhat=cut(self.xhat), y=cut(self.y), measured=self.measured,
                    stats=dict(self.stats), wall_s=self.wall_s)
-
-
-def validity_message(t: float, exc: ModelValidityError) -> str:
-    """``the state left the model's validity region at t = ... s (cause)``: the one wording of that stop."""
-    return f"the state left the model's validity region at t = {t:.4g} s ({exc})"
 
 
 def _stopped(exc: SimulationError, t: float, partial: Run) -> SimulationError:

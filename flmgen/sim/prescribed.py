@@ -24,8 +24,8 @@ import numpy as np
 from scipy.integrate import DOP853, LSODA
 from threadpoolctl import threadpool_limits
 
-from flmgen.errors import ModelValidityError, ParameterError, SimulationError
-from flmgen.sim.loops import validity_message
+from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
+from flmgen.model.validity import validity_message
 
 #: |delta_ik| above this fraction of link i's length stops a run as diverged
 MAX_DELTA_FRACTION = 0.5
@@ -72,6 +72,11 @@ class _Split:
         self.mode_x = np.array(lay.mode_states, dtype=int)
         self.jq = self.joint_x // 2
         self.eq = self.mode_x // 2
+        covered = sorted([*self.jq.tolist(), *self.eq.tolist()])
+        if covered != list(range(self.ns // 2)):
+            raise ModelError(f"model {model.name!r}: a prescribed motion needs coordinates that are the joint angles "
+                             f"and the modal displacements, and its coordinates {model.state_names[0::2]} are not "
+                             "only those")
         limits = [MAX_DELTA_FRACTION * lay.link_lengths[lay.link_of_mode(int(i))] for i in self.mode_x]
         self.limits = np.array(limits, dtype=float)
 

@@ -220,3 +220,16 @@ def test_leaving_the_validity_region_stops_with_the_time_and_the_rows():
     part = info.value.partial
     assert part is not None and 0.4 < part.t[-1] <= 0.5 and np.all(np.abs(part.x[:, 1]) <= 1.0)
     assert info.value.t == pytest.approx(0.5, abs=0.02)
+
+
+def test_a_model_with_other_coordinates_is_refused():
+    import dataclasses
+
+    from flmgen.errors import ModelError
+    from flmgen.sim.prescribed import prescribed
+
+    model = load_model(GENERATED / "flm2")
+    other = _Leaving(model)  # the same model, its delta2 not declared as a mode
+    other.layout = dataclasses.replace(model.layout, link_mode_states=((2,),))
+    with pytest.raises(ModelError, match="joint angles and the modal displacements"):
+        prescribed(other, parse_motion("step:angle=1", 1), 0.1, 0.01)
