@@ -54,7 +54,7 @@ from flmgen.errors import SimulationError
               help="Prescribe the joint motion instead of running the controller: spinup:rate=OMEGA,ramp=T (Kane, "
                    "Ryan and Banerjee's spin-up), step:angle=A[,rise=T] (cycloidal rest-to-rest), or csv:PATH (t and "
                    "one angle per joint, splined); a value per joint joined by '/'. Writes prescribed.csv (t, "
-                   "states, torques), run.json and prescribed.png.")
+                   "states, torques), run.json and prescribed.png, by default into results/<model name>-prescribed.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
 @library_errors
@@ -72,11 +72,12 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     """
     from flmgen.atomic import check_destination
 
-    out = out if out is not None else default_out(model_name)
     if motion is not None:
         refuse_controller_options(click.get_current_context())
+        out = out if out is not None else Path(f"{default_out(model_name)}-prescribed")
         run_motion(model_name, backend, motion, duration, record_rate, out, not no_figures, quiet)
         return
+    out = out if out is not None else default_out(model_name)
     check_destination(out, "flmgen simulate")  # before any simulation (flmgen.atomic)
     from flmgen.model.loader import load_model
     from flmgen.model.validity import first_large_deflection, large_deflection_warning

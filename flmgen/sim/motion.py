@@ -15,8 +15,8 @@ rad/s^2), one entry per joint. :func:`parse_motion` builds one from the command 
     joint, with an optional header row; rates and accelerations by a cubic spline through the samples
     (not-a-knot ends), so the samples should be smooth and dense enough for two derivatives.
 
-A profile parameter is one number (for joint 1, the other joints held at 0) or one number per joint
-joined by ``/`` (``step:angle=1.0/0.5,rise=2``).
+A profile parameter is one number or one number per joint joined by ``/`` (``step:angle=1.0/0.5,rise=2``);
+one angle or rate is joint 1's (the other joints held at 0), one duration every joint's.
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def _example(name: str) -> str:
 
 
 def _per_joint(value: str, key: str, n_joints: int, raw: str, source: str) -> np.ndarray:
-    """One number (joint 1; the others 0, durations 1 s) or NJ numbers joined by ``/``, as an (NJ,) array."""
+    """One number (joint 1's, the others 0; a duration every joint's) or NJ numbers joined by ``/``, as (NJ,)."""
     parts = [p.strip() for p in str(value).split("/")]
     try:
         numbers = [float(p) for p in parts]

@@ -86,3 +86,11 @@ def test_a_diverging_run_writes_its_rows_and_exits_3(tmp_path, derived):
     assert doc["incomplete"] is True and doc["stopped"]["kind"] == "stopped" and doc["stopped"]["t_s"] < 15
     rows = np.loadtxt(out / "prescribed.csv", delimiter=",", skiprows=1)
     assert rows[-1, 0] < 15 and rows.shape[0] == doc["rows"]
+
+
+def test_default_out_is_beside_the_scenario_results(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = invoke("--model", "flm2", "--motion", "step:angle=0.5,rise=0.1", "--duration", "0.1", "-q", "--no-figures")
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "results" / "flm2-prescribed" / "prescribed.csv").is_file()
+    assert not (tmp_path / "results" / "flm2").exists()
