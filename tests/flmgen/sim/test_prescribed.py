@@ -149,11 +149,11 @@ def test_work_of_the_torques_equals_the_change_of_energy(which, spinup_models):
     from flmgen.sim.prescribed import prescribed
 
     if which == "spinup":
-        model, motion, t_end = spinup_models[0], parse_motion("spinup:rate=4,ramp=4", 1), 5.0
+        model, motion, t_end = spinup_models[0], parse_motion("spinup:rate=2,ramp=4", 1), 5.0
     else:  # a chain: both joints move, no damping
         model = load_model(GENERATED / "arm2")
         assert not np.any(model.module.damping())
-        motion, t_end = parse_motion("step:angle=1.0/-0.8,rise=0.6", 2), 1.0
+        motion, t_end = parse_motion("step:angle=0.5/-0.4,rise=2", 2), 2.5
     run = prescribed(model, motion, t_end, 1e-3)
     rates = run.x[:, list(model.layout.joint_rate_states)]
     power = np.sum(run.torque * rates, axis=1)
@@ -162,6 +162,25 @@ def test_work_of_the_torques_equals_the_change_of_energy(which, spinup_models):
     scale = simpson(np.abs(power), x=run.t)
     assert scale > 1e-3
     assert abs(work - (energy[-1] - energy[0])) < 1e-6 * scale
+
+
+@pytest.mark.numerics
+@pytest.mark.filterwarnings("ignore:.*are width and height swapped")
+def test_with_damping_the_work_is_the_change_of_energy_plus_the_dissipation(derived):
+    from flmgen.sim.prescribed import prescribed
+
+    damped = SPINUP + "\n[damping]\nmodal_ratios = [0.05, 0.05]\n"
+    model = load_model(derived("spinup_damped", damped, 2))
+    D = np.asarray(model.module.damping(), dtype=float)
+    assert np.abs(D).max() > 0
+    run = prescribed(model, parse_motion("spinup:rate=2,ramp=4", 1), 5.0, 1e-3)
+    rates = run.x[:, 1::2]  # q' in the order of q
+    power = run.torque[:, 0] * run.x[:, 1]
+    dissipated = np.einsum("ki,ij,kj->k", rates, D, rates)
+    energy = np.asarray(model.energy(run.x.T), dtype=float)
+    scale = simpson(np.abs(power), x=run.t)
+    assert simpson(dissipated, x=run.t) > 1e-3 * scale  # the damping matters
+    assert abs(simpson(power - dissipated, x=run.t) - (energy[-1] - energy[0])) < 1e-6 * scale
 
 
 # --- arguments ------------------------------------------------------------------------------------------
