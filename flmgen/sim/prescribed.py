@@ -18,6 +18,7 @@ definite (:mod:`flmgen.model.validity`).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,8 +153,9 @@ def prescribed(model, motion, t_end: float, dt: float, method: str = "DOP853", r
     if method not in METHODS:
         raise ParameterError(f"method {method!r}: use one of {', '.join(METHODS)}")
     for what, v in (("t_end", t_end), ("dt", dt)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+        if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0.0):
             raise ParameterError(f"{what} must be a finite number > 0 s, got {v!r}")
+    t_end, dt = float(t_end), float(dt)
     if t_end > 1e6:
         raise ParameterError(f"t_end must be at most 1e6 s, got {t_end:g}")
     if dt > t_end:
