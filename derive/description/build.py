@@ -83,6 +83,8 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
                        f"JB{i}": float(rho_a * L**3 / 3), f"JH{i}": link.hub_inertia}
             if link.joint_mass is not None:
                 values[f"MH{i}"] = link.joint_mass
+            if link.hub_radius:
+                values[f"R0{i}"] = link.hub_radius
             kind = link_damping(features, i)
             for k in range(1, md.n_modes + 1):
                 values |= {f"S0_{i}_{k}": md.s0[k - 1], f"S_{i}_{k}": md.s[k - 1], f"TIP_{i}_{k}": md.tip[k - 1],
@@ -99,6 +101,8 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
             values |= {f"FV_{i}_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
             values |= {f"FF_{i}_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
     values |= {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity}
+    if arm.payload_offset is not None:
+        values |= {"PA": arm.payload_offset[0], "PB": arm.payload_offset[1]}
     names = constant_names(features)
     missing = [k for k in names if values.get(k) is None]
     if missing:  # pragma: no cover (programming error: the naming rule and the binding disagree)
@@ -198,8 +202,9 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     eqs = derive_arm(features)
     say("natural frequencies (50-digit)")
     natural = rest_frequencies_hz(eqs, values)
+    # the hub-beam frequency equation has no hub radius and no payload offset
     exact = (list(exact_frequencies_hz(arm.links[0], modes[0], arm.payload_mass, arm.payload_inertia))
-             if arm.n_links == 1 else [])
+             if arm.n_links == 1 and not (features.hub_radius or features.payload_offset) else [])
     nl, nm = arm.n_links, sum(modes)
     joints, link_states = layout(modes)
     fingerprint = generator_fingerprint()

@@ -54,6 +54,9 @@ class Algebra:
         Further plain variables (e.g. an equilibrium's coordinates).
     placeholders : mapping of Symbol -> sympy.Expr
         Further placeholders and the expressions they stand for in :meth:`expr`.
+    tip_frame : bool
+        Add the frame n + 1 of the last tip, alpha_{n+1} = alpha_n + v_n'(L_n) (a payload offset): the
+        placeholders c_a_{n+1}, s_a_{n+1} (a <= n) and :meth:`rot` to it.
 
     Attributes
     ----------
@@ -74,10 +77,11 @@ class Algebra:
     """
 
     def __init__(self, syms: ArmSymbols, absolute: bool = False, variables: Sequence[sp.Symbol] = (),
-                 placeholders: Mapping[sp.Symbol, sp.Expr] | None = None):
+                 placeholders: Mapping[sp.Symbol, sp.Expr] | None = None, tip_frame: bool = False):
         self.syms = syms
         n = syms.n_links
-        self.pairs = list(itertools.combinations(range(1, n + 1), 2))
+        frames = n + 1 if tip_frame else n
+        self.pairs = list(itertools.combinations(range(1, frames + 1), 2))
         self.cos_sym = {ab: sp.Symbol(f"c_{ab[0]}_{ab[1]}", real=True) for ab in self.pairs}
         self.sin_sym = {ab: sp.Symbol(f"s_{ab[0]}_{ab[1]}", real=True) for ab in self.pairs}
         links = range(1, n + 1) if absolute else ()
@@ -98,10 +102,13 @@ class Algebra:
         self.sin = {ab: self.g[v] for ab, v in self.sin_sym.items()}
         self.cos_abs = {i: self.g[v] for i, v in self.cos_abs_sym.items()}
         self.sin_abs = {i: self.g[v] for i, v in self.sin_abs_sym.items()}
-        # phi_l = theta_{l+1} + v_l'(L_l) (l = 1..n-1) and the absolute angles, as polynomials and as sympy
+        # phi_l = theta_{l+1} + v_l'(L_l) (l = 1..n-1; phi_n = v_n'(L_n) to the tip frame) and the absolute
+        # angles, as polynomials and as sympy
         zero = self.R.zero
         phi = {ln: self.q[ln] + self.linear("SLOPE", ln, self.q) for ln in range(1, n)}
         phi_expr = {ln: syms.q[ln] + self.linear_expr("SLOPE", ln) for ln in range(1, n)}
+        if tip_frame:
+            phi[n], phi_expr[n] = self.linear("SLOPE", n, self.q), self.linear_expr("SLOPE", n)
         self.angle = {ab: sum((phi[ln] for ln in range(ab[0], ab[1])), zero) for ab in self.pairs}
         self.angle_expr = {ab: sp.Add(*[phi_expr[ln] for ln in range(ab[0], ab[1])]) for ab in self.pairs}
         every = range(1, n + 1)

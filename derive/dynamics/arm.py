@@ -48,7 +48,8 @@ class ArmEquations:
     outputs, tips : list of sympy.Expr, (NL,)
         y_i = alpha_i + v_i(L_i)/L_i (rad) and v_i(L_i) (m).
     tip_position : sympy.Matrix, (2, 1)
-        Position of the last tip (m), x along theta_1 = 0.
+        Position of the last tip (m, the beam's tip: r0 + L - u_f(L) along its link, without a payload
+        offset), x along theta_1 = 0.
     numerators : dict of str -> sympy.Matrix, (NQ, NS)
         ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q), proven.
     gravity_gamma : sympy.Matrix, (NQ, NQ), or None
@@ -95,7 +96,7 @@ def algebra(features: ArmFeatures, syms: ArmSymbols) -> Algebra:
     """The ring of the derivation of *features* (with gravity: the absolute angles, q_eq and the
     placeholders of the equilibrium and of the divided differences)."""
     if not features.gravity:
-        return Algebra(syms)
+        return Algebra(syms, tip_frame=features.payload_offset)
     return Algebra(syms, absolute=True, variables=syms.q_eq, placeholders=factorisation.placeholders(syms))
 
 
@@ -169,6 +170,8 @@ def kinematics(alg: Algebra, features: ArmFeatures) -> tuple[list, list, sp.Matr
         outputs.append(sp.expand(alpha + tip / cs[f"L{i}"]))
         tips.append(sp.expand(tip))
         length = cs[f"L{i}"] - (alg.expr(tip_shortening(alg, i)) if features.foreshortening else 0)
+        if i in features.hub_radius:
+            length += cs[f"R0{i}"]
         rot = sp.Matrix([[sp.cos(alpha), -sp.sin(alpha)], [sp.sin(alpha), sp.cos(alpha)]])
         pos += rot * sp.Matrix([length, tip])
     return outputs, tips, pos.applyfunc(sp.expand)

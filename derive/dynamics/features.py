@@ -18,6 +18,7 @@ arm:
   ``SR{i}``           rho A L^2 / 2                                       kg m
   ``JB{i}``           rho A L^3 / 3                                       kg m^2
   ``JH{i}``           hub inertia at joint i (turns with alpha_i)         kg m^2
+  ``R0{i}``           hub radius of link i (links with one only)          m
   ``MH{i}``           joint mass at joint i (tip of link i-1), i >= 2     kg
   ``S0_{i}_{k}``      rho A int phi_k ds                                  kg
   ``S_{i}_{k}``       rho A int s phi_k ds                                kg m
@@ -30,12 +31,13 @@ arm:
   ``G_{i}_{j}_{k}``   rho A int s P_jk ds = rho A int (L^2 - s^2)/2       kg
                       phi_j' phi_k' ds
   ``TG_{i}_{j}_{k}``  rho A int P_jk ds = rho A int (L - s) phi_j'        kg/m
-                      phi_k' ds (gravity, or a link i >= 2)
+                      phi_k' ds (gravity, a link i >= 2 or a hub radius)
   ``FV_{i}_{j}_{k}_   rho A int P_jk phi_l ds (j <= k; the name ends      kg/m
   {l}``               in the index l of phi)
   ``FF_{i}_{j}_{k}_   rho A int P_jk P_lm ds (j <= k, l <= m,             kg/m^2
   {l}_{m}``           (j, k) <= (l, m))
   ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
+  ``PA``, ``PB``      payload centre of mass in the tip frame (offset)    m
   ``GRAV``            gravitational acceleration                          m/s^2
   ==================  ==================================================  ========
 
@@ -69,6 +71,12 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"damping needs one entry per link ({n}), got {features.damping!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
+    if any(not isinstance(i, int) or not 1 <= i <= n for i in features.hub_radius):
+        raise DerivationError(f"hub radii belong to links 1..{n}, got {features.hub_radius!r}")
+    if features.payload_offset and not features.payload_mass:
+        raise DerivationError("a payload offset needs a payload mass")
+    if features.payload_offset and features.gravity:
+        raise DerivationError("a payload offset is not derived with gravity")
 
 
 def link_damping(features: ArmFeatures, link: int) -> str | None:
@@ -117,6 +125,8 @@ def constant_names(features: ArmFeatures) -> list[str]:
         out += [f"L{i}", f"MASS{i}", f"SR{i}", f"JB{i}", f"JH{i}"]
         if i in features.joint_mass:
             out.append(f"MH{i}")
+        if i in features.hub_radius:
+            out.append(f"R0{i}")
         kind = link_damping(features, i)
         for k in range(1, m + 1):
             out += [f"S0_{i}_{k}", f"S_{i}_{k}", f"TIP_{i}_{k}", f"SLOPE_{i}_{k}"]
@@ -124,7 +134,7 @@ def constant_names(features: ArmFeatures) -> list[str]:
                 out += [f"M_{i}_{k}_{j}", f"K_{i}_{k}_{j}"]
                 if features.foreshortening:
                     out += [f"FS_{i}_{k}_{j}", f"G_{i}_{k}_{j}"]
-                    out += [f"TG_{i}_{k}_{j}"] if features.gravity or i >= 2 else []
+                    out += [f"TG_{i}_{k}_{j}"] if features.gravity or i >= 2 or i in features.hub_radius else []
                 if kind == "kelvin_voigt":
                     out.append(f"D_{i}_{k}_{j}")
             if kind == "modal":
@@ -135,6 +145,8 @@ def constant_names(features: ArmFeatures) -> list[str]:
         out.append("MP")
     if features.payload_inertia:
         out.append("JP")
+    if features.payload_offset:
+        out += ["PA", "PB"]
     if features.gravity:
         out.append("GRAV")
     return out

@@ -1,7 +1,8 @@
 """The kinetic energy of an arm, exact in the chain kinematics, built recursively in link frames.
 
 Kinematics (:mod:`flmgen.derive.dynamics.algebra`): P_1 = 0, P_{i+1} = P_i + Rot(alpha_i) [L_i, v_i(L_i)],
-a point of link i at arclength s is P_i + Rot(alpha_i) [s, v_i(s)], v_i(s, t) = sum_k phi_ik(s)
+a point of link i at arclength s is P_i + Rot(alpha_i) [s, v_i(s)] (with a hub radius r0_i: s -> r0_i + s
+in the first component, :func:`hub_radius_link`, and P_{i+1} = P_i + Rot(alpha_i) [r0_i + L_i, v_i(L_i)]), v_i(s, t) = sum_k phi_ik(s)
 delta_ik(t). With w_i = Rot(alpha_i)^T P_i', that point has the body-frame velocity
 
     w_i + alpha_i' [-v_i(s), s] + [0, v_i'(s)]        (' = d/dt),
@@ -12,7 +13,8 @@ and w_{i+1} = Rot(phi_i)^T u_i with u_i = w_i + b_i, b_i = alpha_i' [-v_i(L_i), 
 Rot(alpha_i - alpha_j)^T b_j, and a dot product of two such sums is sum_{j,k} b_j^T Rot(alpha_k -
 alpha_j) b_k, so T is a polynomial in the relative-angle placeholders and in q, q' (no truncation in
 delta). The hub inertia JH_i turns with alpha_i, the joint mass MH_i moves with P_i, the payload
-(MP, JP) sits at P_{n+1} and turns with alpha_n + v_n'(L_n).
+(MP, JP) sits at P_{n+1} and turns with alpha_{n+1} = alpha_n + v_n'(L_n); with an offset [a, b] its
+centre of mass is at P_{n+1} + Rot(alpha_{n+1}) [a, b] (the tip frame n + 1 of the algebra), JP about it.
 
 Foreshortening (exact): a point of link i moves to [s - u_f(s), v_i(s)] in the link frame, the
 arclength kept (inextensible), u_f(s) = 1/2 int_0^s v_i'^2 = delta_i^T P(s) delta_i / 2 with
@@ -104,18 +106,46 @@ def kinetic_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
             if fore:    # rho A int -u_f' (along x) and -alpha' u_f (along y)
                 link += (-2 * wc[0] * alg.quadratic("TG", i, q, qd)
                          - wc[1] * ad * alg.quadratic("TG", i, q, q))
+        if i in features.hub_radius:
+            link += hub_radius_link(alg, i, ad, w, fore)
         T += half * link + half * c[f"JH{i}"] * ad**2
         if i in features.joint_mass:
             T += half * c[f"MH{i}"] * dot_sum(w, w, alg)
         b = [-ad * alg.linear("TIP", i, q), ad * c[f"L{i}"] + alg.linear("TIP", i, qd)]
         if fore:        # the tip at [L - u_f(L), v(L)]
             b = [b[0] - alg.quadratic("FS", i, q, qd), b[1] - ad * tip_shortening(alg, i)]
+        if i in features.hub_radius:    # ... + [r0, 0]
+            b = [b[0], b[1] + ad * c[f"R0{i}"]]
         w = w + [(i, b)]    # u_i = w_i + b_i, the velocity of P_{i+1} (frame i); w_{i+1} = Rot(phi_i)^T u_i
+    tip_rate = rates[n - 1] + alg.linear("SLOPE", n, qd)
     if features.payload_mass:
         T += half * c["MP"] * dot_sum(w, w, alg)
+        if features.payload_offset:
+            # the centre of mass at P_{n+1} + Rot(alpha_{n+1}) [a, b]: its velocity in the tip frame n + 1
+            # is Rot(alpha_{n+1})^T P_{n+1}' + alpha_{n+1}' [-b, a]
+            a_, b_ = c["PA"], c["PB"]
+            T += c["MP"] * dot_sum(w, [(n + 1, [-b_ * tip_rate, a_ * tip_rate])], alg)
+            T += half * c["MP"] * (a_**2 + b_**2) * tip_rate**2
     if features.payload_inertia:
-        T += half * c["JP"] * (rates[n - 1] + alg.linear("SLOPE", n, qd)) ** 2
+        T += half * c["JP"] * tip_rate**2
     return T
+
+
+def hub_radius_link(alg: Algebra, link: int, rate: PolyElement, w: Frames, fore: bool) -> PolyElement:
+    """What the hub radius r0 adds to rho A int |r'|^2 ds of *link* in its own frame, exact.
+
+    The beam point at [r0 + s - u_f, v] adds alpha' r0 to the y component of the body-frame velocity
+    (module docstring), so rho A int |.|^2 gains 2 alpha' r0 (MASS w.y + alpha' (SR - delta^T TG delta / 2)
+    + S0.delta') + alpha'^2 r0^2 MASS (the TG term with foreshortening only).
+    """
+    c, q, qd = alg.c, alg.q, alg.qd
+    r0 = c[f"R0{link}"]
+    along = rate * c[f"SR{link}"] + alg.linear("S0", link, qd)
+    if w:
+        along += c[f"MASS{link}"] * components(w, link, alg)[1]
+    if fore:
+        along -= rate * QQ(1, 2) * alg.quadratic("TG", link, q, q)
+    return 2 * rate * r0 * along + rate**2 * r0**2 * c[f"MASS{link}"]
 
 
 def foreshortened_link(alg: Algebra, link: int, rate: PolyElement) -> PolyElement:

@@ -5,11 +5,11 @@ the joint angles. Damping, per link: modal (D_i_k_k on the diagonal) or Kelvin-V
 full block, the constants' values c K_i_j_k); the generalised force is -D q'.
 
 Gravity (the inertial x axis along the downward vertical, theta_1 from it): a point of link i at
-arclength s is at height x = P_i.x + cos(alpha_i) (s - u_f(s)) - sin(alpha_i) v_i(s) with
-P_{i+1}.x = P_i.x + cos(alpha_i) (L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i) (u_f the foreshortening of
-:mod:`flmgen.derive.dynamics.kinetic`, zero without it), so
+arclength s is at height x = P_i.x + cos(alpha_i) (r0_i + s - u_f(s)) - sin(alpha_i) v_i(s) with
+P_{i+1}.x = P_i.x + cos(alpha_i) (r0_i + L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i) (u_f the foreshortening of
+:mod:`flmgen.derive.dynamics.kinetic`, zero without it; r0_i the hub radius, zero without it), so
 
-    V_g = -GRAV [sum_i (MASS_i P_i.x + SR_i cos alpha_i - sin alpha_i S0_i . delta_i
+    V_g = -GRAV [sum_i (MASS_i P_i.x + (SR_i + r0_i MASS_i) cos alpha_i - sin alpha_i S0_i . delta_i
                         - cos alpha_i delta_i^T TG_i delta_i / 2)
                  + sum_i MH_i P_i.x + MP P_{n+1}.x],
 
@@ -64,6 +64,9 @@ def gravity_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
         if i in features.joint_mass:
             mass += c[f"MH{i}"] * height
         length = c[f"L{i}"]
+        if i in features.hub_radius:    # the beam from r0 to r0 + L
+            mass += c[f"R0{i}"] * c[f"MASS{i}"] * ca
+            length = length + c[f"R0{i}"]
         if features.foreshortening:
             mass -= ca * QQ(1, 2) * alg.quadratic("TG", i, q, q)
             length = length - tip_shortening(alg, i)

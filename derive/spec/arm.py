@@ -78,6 +78,7 @@ class LinkSpec:
     modal_ratios: tuple[float, ...] | None = None
     kelvin_voigt: float | None = None
     shapes: str | None = None
+    hub_radius: float | None = None
 
     def __post_init__(self) -> None:
         checked = check_link({f: getattr(self, f) for f in LINK_FIELDS}, str)
@@ -132,6 +133,10 @@ class ArmFeatures:
         Per link: None, ``"modal"`` or ``"kelvin_voigt"``; empty when no link is damped.
     payload_mass, payload_inertia, gravity, foreshortening : bool
         Whether the arm has a payload mass, a payload inertia, gravity, foreshortening.
+    hub_radius : tuple of int
+        1-based indices of the links with a nonzero hub radius.
+    payload_offset : bool
+        Whether the payload's centre of mass is offset from the last tip.
     """
 
     modes: tuple[int, ...]
@@ -141,11 +146,14 @@ class ArmFeatures:
     payload_inertia: bool = False
     gravity: bool = False
     foreshortening: bool = False
+    hub_radius: tuple[int, ...] = ()
+    payload_offset: bool = False
 
     def as_dict(self) -> dict:
-        """Plain JSON (tuples as lists, sorted keys)."""
+        """Plain JSON (tuples as lists, sorted keys); ``hub_radius`` and ``payload_offset`` only when set."""
+        optional = ("hub_radius", "payload_offset")
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
-                for f in sorted(fields(self), key=lambda f: f.name)}
+                for f in sorted(fields(self), key=lambda f: f.name) if f.name not in optional or getattr(self, f.name)}
 
 
 @dataclass(frozen=True)
@@ -159,7 +167,10 @@ class ArmSpec:
     payload_mass : float or None
         Point mass m_p at the last tip (kg).
     payload_inertia : float or None
-        Inertia J_p of the payload about the last tip (kg m^2), turning with the tip slope.
+        Inertia J_p of the payload about its centre of mass (kg m^2), turning with the tip slope.
+    payload_offset : tuple of float or None
+        The payload's centre of mass [a, b] in the tip frame (m): a along the deformed tip tangent, b
+        along its normal; None: at the tip. Needs *payload_mass*.
     gravity : float or None
         Gravitational acceleration g in the plane of motion (m/s^2); theta_1 is measured from
         the downward vertical. None: a horizontal plane.
@@ -178,6 +189,7 @@ class ArmSpec:
     payload_inertia: float | None = None
     gravity: float | None = None
     foreshortening: bool = False
+    payload_offset: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.links, LinkSpec) or not hasattr(self.links, "__iter__"):
@@ -253,19 +265,21 @@ class ArmSpec:
             joint_mass=tuple(i for i, link in enumerate(self.links, 1) if link.joint_mass is not None),
             damping=damping if any(d is not None for d in damping) else (),
             payload_mass=self.payload_mass is not None, payload_inertia=self.payload_inertia is not None,
-            gravity=self.gravity is not None, foreshortening=self.foreshortening)
+            gravity=self.gravity is not None, foreshortening=self.foreshortening,
+            hub_radius=tuple(i for i, link in enumerate(self.links, 1) if link.hub_radius),
+            payload_offset=bool(self.payload_offset and any(self.payload_offset)))
 
     def as_dict(self) -> dict:
         """The canonical plain-JSON form: sorted keys, only what is present.
 
         ``{"links": [LinkSpec.as_dict(), ...], "payload_mass"?, "payload_inertia"?, "gravity"?,
-        "foreshortening"?: true}``; the same arm gives the same dict whichever file form it came from.
+        "foreshortening"?: true, "payload_offset"?}``; the same arm gives the same dict whichever file form it came from.
         """
         out: dict = {"links": [link.as_dict() for link in self.links]}
         for field in ARM_FIELDS:
             value = getattr(self, field)
             if value is not None and value is not False:
-                out[field] = value
+                out[field] = list(value) if isinstance(value, tuple) else value
         return dict(sorted(out.items()))
 
     def units(self) -> dict[str, str]:

@@ -95,7 +95,7 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         The key as written (named in the message).
     value : object
         The value as read.
-    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes"}
+    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes", "offset"}
         The kind (:data:`flmgen.derive.spec.schema.LIMITS`).
     unit : str
         Its unit, for the message.
@@ -124,6 +124,16 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         if not 0 <= int(value) <= MAX_LINK_MODES:
             raise ParameterError(f"parameter '{key}' must be between 0 and {MAX_LINK_MODES}, got {value}")
         return int(value)
+    if limit == "offset":
+        if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
+            raise ParameterError(f"parameter '{key}' must be a list of two numbers [a, b], got {value!r}")
+        items = list(value)
+        if len(items) != 2:
+            raise ParameterError(f"parameter '{key}' must have two entries [a, b], got {len(items)}")
+        out = tuple(_number(key, v) for v in items)
+        for v in out:
+            _box(key, abs(v), unit)
+        return out
     if limit == "ratios":
         if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
             raise ParameterError(f"parameter '{key}' must be a list of numbers, got {value!r}")
@@ -262,6 +272,9 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
         key, value = BY_FIELD[field], values.get(field)
         out[field] = None if value is None and key.limit != "bool" else check_value(
             name(field), value, key.limit, key.unit)
+    if out.get("payload_offset") is not None and out.get("payload_mass") is None:
+        raise ParameterError(f"parameter '{name('payload_offset')}' needs '{name('payload_mass')}': it places the "
+                             "payload's centre of mass")
     return out
 
 

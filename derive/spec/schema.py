@@ -77,6 +77,7 @@ LIMITS: dict[str, str] = {
     "modes": "an integer from 0 (a rigid link) to 12",
     "bool": "true or false",
     "shapes": "one of clamped-free, hub-exact, clamped-loaded",
+    "offset": "a list of two numbers [a, b], each 0 or within [1e-60, 1e60] in magnitude",
 }
 
 #: every key of both forms, in the order of the file and of the messages
@@ -107,15 +108,22 @@ SCHEMA: tuple[Key, ...] = (
     Key("shapes", "link", "shapes", "options.shapes", "", "shapes", "the derivation's family (--shapes)",
         "Assumed-mode family of the link: clamped-free, hub-exact (hub-beam modes about its free joint) or clamped-loaded "
         "(clamped at its joint, carrying everything outboard at its tip)."),
+    Key("hub_radius", "link", "hub_radius", "hub.radius", "m", "nonneg", "0",
+        "Hub radius r0: the beam is clamped at r0 from the joint axis, a beam point at (r0 + s - u_f(s), v(s)) "
+        "in the link frame; the next joint sits at the tip, r0 + L from the joint."),
     Key("payload_mass", "arm", "payload.mass", "payload.mass", "kg", "nonneg", "none",
         "Point mass m_p at the tip of the last link."),
     Key("payload_inertia", "arm", "payload.inertia", "payload.inertia", "kg m^2", "nonneg", "none",
-        "Inertia J_p of the payload about the last tip, turning with the tip slope."),
+        "Inertia J_p of the payload about its centre of mass (the last tip unless offset), turning with the tip "
+        "slope."),
     Key("gravity", "arm", "gravity.g", "gravity.g", "m/s^2", "positive", None,
         "Gravitational acceleration g in the plane of motion, theta_1 from the downward vertical "
         "(required in [gravity]; without [gravity] the plane is horizontal)."),
     Key("foreshortening", "arm", "options.foreshortening", "options.foreshortening", "", "bool", "false",
         "Second-order axial shortening of the links (centrifugal and gravitational stiffening)."),
+    Key("payload_offset", "arm", "payload.offset", "payload.offset", "m", "offset", "[0, 0]",
+        "Centre of mass [a, b] of the payload in the tip frame: a along the deformed tip tangent, b along its "
+        "normal (needs payload.mass)."),
 )
 
 #: field -> its key

@@ -2,13 +2,16 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters). The one combination refused: a parametric model needs
-clamped-free shapes on every link.
+(run-time physical parameters), a hub radius per link and a payload offset. Refused: a parametric
+model needs clamped-free shapes on every link and no hub radius or payload offset; a hub radius or a
+payload offset needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip
+loads carry neither); a payload offset is not derived with gravity.
 """
 
 from __future__ import annotations
 
 from flmgen.derive.spec.arm import ArmSpec
+from flmgen.derive.spec.schema import key_name
 from flmgen.errors import ParameterError
 
 
@@ -29,9 +32,32 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
-        on the parameters, no closed form exists), naming the family and what to do instead.
+        on the parameters, no closed form exists), naming the family and what to do instead; a hub
+        radius or a payload offset with those shapes or with --parametric; a payload offset with gravity.
     """
     shapes = arm.link_shapes(family)
+
+    def refuse(message: str) -> None:
+        raise ParameterError(f"{source}: {message}" if source else message)
+
+    # one link: named in both file forms
+    geometry = [f"'{key_name('hub_radius', 'link', i)}'" if arm.n_links > 1 else
+                f"'{key_name('hub_radius', 'beam')}' ('{key_name('hub_radius', 'link', 1)}')"
+                for i, link in enumerate(arm.links, 1) if link.hub_radius]
+    if arm.payload_offset is not None and any(arm.payload_offset):
+        geometry.append(f"'{key_name('payload_offset')}'")
+        if arm.gravity is not None:
+            refuse("'payload.offset' with [gravity] is not supported: the gravity potential is derived for a "
+                   "payload at the tip (remove the offset or the [gravity] table)")
+    if geometry:
+        other = next((fam for fam in shapes if fam != "clamped-free"), None)
+        if other is not None:
+            refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
+                   "tip loads are written for a beam clamped on the joint axis with the payload at the tip "
+                   "(use --shapes clamped-free)")
+        if parametric:
+            refuse(f"--parametric does not take {geometry[0]}: the hub radius and payload offset are not "
+                   "run-time parameters (derive one model per geometry)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (
@@ -39,4 +65,4 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             "hub-beam or clamped-beam frequency equation with the tip load, which depend on eta = I_H/(rho A L^3) "
             "and the payload ratios, so the shapes and their modal integrals do not scale in closed form with "
             f"the parameters (derive one {other} model per parameter set instead)")
-        raise ParameterError(f"{source}: {message}" if source else message)
+        refuse(message)

@@ -147,12 +147,20 @@ def arm_summary(arm: ArmSpec) -> list[str]:
                 " (D_kk = 2 zeta_k sqrt(K_kk M_kk))"
         elif link.kelvin_voigt is not None:
             extra += f", damping: Kelvin-Voigt c = {link.kelvin_voigt:g} s (D = c K)"
+        if link.hub_radius:
+            extra += f", hub radius r0 = {link.hub_radius:g} m (beam from r0 to r0 + L)"
         out.append(f"link {i}: {link.modes} mode(s), L = {link.length:g} m, I = {link.second_moment:.4g} m^4, "
                    f"EI = {link.ei:.4g} N m^2, rho*A = {link.rho_a:.4g} kg/m, J_h = {link.hub_inertia:g} kg m^2, "
                    f"eta = J_h/(rho A L^3) = {link.eta:.4g}{extra}")
     if arm.payload_mass is not None or arm.payload_inertia is not None:
-        out.append(f"payload: mass {arm.payload_mass or 0.0:g} kg at the last tip, inertia "
-                   f"{arm.payload_inertia or 0.0:g} kg m^2 about it")
+        if arm.payload_offset is not None and any(arm.payload_offset):
+            a, b = arm.payload_offset
+            out.append(f"payload: mass {arm.payload_mass or 0.0:g} kg, centre of mass at [{a:g}, {b:g}] m in the tip "
+                       f"frame (along the tip tangent, along its normal), inertia {arm.payload_inertia or 0.0:g} kg m^2 "
+                       "about it")
+        else:
+            out.append(f"payload: mass {arm.payload_mass or 0.0:g} kg at the last tip, inertia "
+                       f"{arm.payload_inertia or 0.0:g} kg m^2 about it")
     if arm.gravity is not None:
         out.append(f"gravity: g = {arm.gravity:g} m/s^2, vertical plane, theta from the downward vertical")
     if arm.foreshortening:

@@ -43,7 +43,8 @@ def _table(header: str, entries: dict) -> str:
 def _arm_tables(arm: dict, options: dict | None = None) -> str:
     """The arm's tables; *options*: link keys of the [beam] form's [options] table (shapes)."""
     out = ""
-    payload = {k: arm[f] for k, f in (("mass", "payload_mass"), ("inertia", "payload_inertia")) if f in arm}
+    payload = {k: arm[f] for k, f in (("mass", "payload_mass"), ("inertia", "payload_inertia"),
+                                      ("offset", "payload_offset")) if f in arm}
     if payload:
         out += _table("[payload]", payload)
     if "gravity" in arm:
@@ -58,7 +59,8 @@ def beam_text(link: dict, arm: dict) -> str:
     """One link in the [beam] form."""
     beam = {k: link[k] for k in ("length", "width", "height", "youngs_modulus", "density", "second_moment")
             if k in link}
-    out = _table("[beam]", beam) + _table("[hub]", {"inertia": link["hub_inertia"]})
+    hub = {"inertia": link["hub_inertia"]} | ({"radius": link["hub_radius"]} if "hub_radius" in link else {})
+    out = _table("[beam]", beam) + _table("[hub]", hub)
     damping = {k: link[k] for k in ("modal_ratios", "kelvin_voigt") if k in link}
     if damping:
         out += _table("[damping]", damping)
@@ -187,7 +189,7 @@ BAD = [
     # the [[link]] form
     ("[beam] with [[link]]", "[beam]\nlength = 0.9\n" + CHAIN, None, "[beam] and [[link]] exclude each other"),
     ("[hub] with [[link]]", CHAIN + "[hub]\ninertia = 1e-4\n", None,
-     "[hub] and [[link]] exclude each other: give hub_inertia in each [[link]]"),
+     "[hub] and [[link]] exclude each other: give hub_inertia, hub_radius in each [[link]]"),
     ("[damping] with [[link]]", CHAIN + "[damping]\nkelvin_voigt = 1e-3\n", None,
      "[damping] and [[link]] exclude each other: give modal_ratios, kelvin_voigt in each [[link]]"),
     ("unknown table with [[link]]", CHAIN + "[motor]\nx = 1\n", None, "unknown table [motor]"),
@@ -397,8 +399,9 @@ def test_the_schema_lists_every_field_once_with_unit_limit_and_meaning():
 
 def test_every_schema_key_is_read_in_both_forms(tmp_path):
     """A file with every key of each form parses (the schema and the parser agree)."""
-    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded"}
-    arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True}
+    link = TABLE1 | {"modes": 2, "modal_ratios": [0.01, 0.01], "shapes": "clamped-loaded", "hub_radius": 0.02}
+    arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True,
+           "payload_offset": [0.01, 0.0]}
     one = _quiet_load(_write(tmp_path, beam_text(link, arm), "beam.toml"), 2)
     second = TABLE1 | {"joint_mass": 0.1, "kelvin_voigt": 1e-3}
     chain = _quiet_load(_write(tmp_path, link_text([link, second], arm), "chain.toml"))
