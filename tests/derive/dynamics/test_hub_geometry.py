@@ -50,6 +50,7 @@ inertia = {hub_inertia!r}
 """.format(**TABLE1)
 MODELS = {
     "r0_fs": f"radius = {R0!r}\n[options]\nforeshortening = true\n",
+    "r0_hang": f"radius = {R0!r}\n[payload]\nmass = 0.1\n[gravity]\ng = 9.81\n[options]\nforeshortening = true\n",
     "r0_off": f"radius = {R0!r}\n[payload]\nmass = 0.1\ninertia = 1e-4\noffset = [{OFFSET[0]!r}, {OFFSET[1]!r}]\n",
 }
 
@@ -75,9 +76,13 @@ def model(tmp_path_factory):
 # ------------------------------------------------------------------ the reference
 
 
-def fe_hub_beam(n_el=48, r0=R0, tip_mass=0.0, tip_inertia=0.0, offset=(0.0, 0.0), spin=0.0,
+def fe_hub_beam(n_el=48, r0=R0, tip_mass=0.0, tip_inertia=0.0, offset=(0.0, 0.0), spin=0.0, gravity=0.0,
                 length=TABLE1["length"], rho_a=RHO_A, ei=EI, hub_inertia=TABLE1["hub_inertia"]):
-    """(M, K) of the module docstring's FE model, dofs z = (theta, Y_1, Y_1', ..., Y_n, Y_n')."""
+    """(M, K) of the module docstring's FE model, dofs z = (theta, Y_1, Y_1', ..., Y_n, Y_n').
+
+    *gravity* g along the link hanging at rest (theta from the downward vertical, the beam inextensible):
+    the height of a beam point is r0 cos theta + int_0^s cos Y', so the potential's quadratic part is
+    g/2 [(rho A L + m_p) r0 theta^2 + int (rho A (L - s) + m_p) Y'^2 ds]."""
     L = length
     M, K, _ = fe_matrices(n_el, L, rho_a, ei)
     size = M.shape[0]
@@ -104,6 +109,10 @@ def fe_hub_beam(n_el=48, r0=R0, tip_mass=0.0, tip_inertia=0.0, offset=(0.0, 0.0)
         soft = M.copy()
         soft[-2, -2] += tip_mass
         Kz = Kz + spin**2 * (C.T @ (G - soft) @ C)
+    if gravity:
+        _, _, Gg = fe_matrices(n_el, L, rho_a, ei, lambda s: gravity * (rho_a * (L - s) + tip_mass))
+        Kz = Kz + B.T @ Gg @ B
+        Kz[0, 0] += gravity * (rho_a * L + tip_mass) * r0
     return Mz, Kz
 
 
@@ -118,7 +127,7 @@ def fe_hz(n, **kw):
     return rigid_dropped_hz(sl.eigh(Kz, Mz, eigvals_only=True))[:n]
 
 
-def ritz_hz(n_modes, n_el=48, **kw):
+def ritz_hz(n_modes, n_el=48, rigid_mode=True, **kw):
     """The FE model projected onto the rigid rotation and the first *n_modes* eigenvectors of the bare
     cantilever (hub locked, no payload): the trial space of an N-mode clamped-free model."""
     Mz, Kz = fe_hub_beam(n_el=n_el, **kw)
@@ -130,7 +139,8 @@ def ritz_hz(n_modes, n_el=48, **kw):
     rigid[0] = 1.0
     rigid[1::2], rigid[2::2] = kw.get("r0", R0) + nodes, 1.0
     B = np.column_stack([rigid, np.vstack([np.zeros((1, n_modes)), V[:, :n_modes]])])
-    return rigid_dropped_hz(sl.eigh(B.T @ Kz @ B, B.T @ Mz @ B, eigvals_only=True))
+    w2 = sl.eigh(B.T @ Kz @ B, B.T @ Mz @ B, eigvals_only=True)
+    return rigid_dropped_hz(w2) if rigid_mode else np.sqrt(np.sort(w2)) / (2 * np.pi)
 
 
 def test_reference_converges_and_reduces_to_the_point_hub():
@@ -187,6 +197,25 @@ def test_hub_radius_steady_spin(model, spin):
 
     assert coefficient(got, rest) == pytest.approx(coefficient(fe_hz(1, spin=spin), fe_hz(1)), rel=1e-2)
     assert coefficient(got, rest) > 1.05 * coefficient(fe_hz(1, spin=spin, r0=0.0), fe_hz(1, r0=0.0))
+
+
+def test_hub_radius_hanging(model):
+    """Hanging under gravity (with foreshortening: the tension stiffening), the pendulum mode included."""
+    mod = model("r0_hang")
+    x0 = np.zeros(2 * N + 2)
+    assert np.max(abs(np.asarray(mod.f(x0, 0.0)))) < 1e-12
+    M, K = second_order(mod, x0)
+    got = np.sqrt(np.sort(sl.eigvals(K, M).real)) / (2 * np.pi)
+    kw = dict(gravity=9.81, tip_mass=0.1)
+    assert np.allclose(got, ritz_hz(N, rigid_mode=False, **kw), rtol=1e-4)
+    Mz, Kz = fe_hub_beam(**kw)
+    fe = np.sqrt(np.sort(sl.eigh(Kz, Mz, eigvals_only=True))[:3]) / (2 * np.pi)
+    assert got[0] == pytest.approx(fe[0], rel=1e-6)     # the pendulum: a rigid-body mode, in the trial space
+    assert np.allclose(got[1:3], fe[1:3], rtol=1e-2)
+    # the hub radius's pendulum term g (rho A L + m_p) r0 theta^2 / 2 is seen
+    Mz, Kz = fe_hub_beam(**kw)
+    Kz[0, 0] -= 9.81 * (RHO_A * TABLE1["length"] + 0.1) * R0
+    assert abs(np.sqrt(sl.eigh(Kz, Mz, eigvals_only=True)[0]) / (2 * np.pi) / got[0] - 1) > 1e-2
 
 
 # ------------------------------------------------------------------ payload offset
