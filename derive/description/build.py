@@ -85,6 +85,8 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
                 values[f"MH{i}"] = link.joint_mass
             if link.hub_radius:
                 values[f"R0{i}"] = link.hub_radius
+            if link.locked:
+                values[f"ANGLE{i}"] = link.angle
             kind = link_damping(features, i)
             for k in range(1, md.n_modes + 1):
                 values |= {f"S0_{i}_{k}": md.s0[k - 1], f"S_{i}_{k}": md.s[k - 1], f"TIP_{i}_{k}": md.tip[k - 1],
@@ -119,13 +121,13 @@ def _mp_matrix(m: sp.Matrix, sub: dict) -> mpmath.matrix:
 def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[float]:
     """Flexible natural frequencies (Hz) of the model linearised at rest, 50-digit.
 
-    Without gravity the joints are free (no stiffness) and are condensed out: M_eff = M_dd -
+    Without gravity the free joints (no stiffness; a locked joint is no coordinate) are condensed out: M_eff = M_dd -
     M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
     linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NL lowest
     frequencies (the pendulum modes) are left out, so NM flexible ones remain either way.
     """
     syms = eqs.syms
-    nl, nm = syms.n_links, syms.n_modes
+    nl, nm = syms.n_joints, syms.n_modes
     if nm == 0:
         return []
     with mpmath.workdps(50):
@@ -206,7 +208,9 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     exact = (list(exact_frequencies_hz(arm.links[0], modes[0], arm.payload_mass, arm.payload_inertia))
              if arm.n_links == 1 and not (features.hub_radius or features.payload_offset) else [])
     nl, nm = arm.n_links, sum(modes)
-    joints, link_states = layout(modes)
+    locked = features.locked
+    nj = nl - len(locked)
+    joints, link_states = layout(modes, locked)
     fingerprint = generator_fingerprint()
     return with_content_hash({
         "format": FORMAT_VERSION,
@@ -222,14 +226,14 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "n_links": nl,
         "modes_per_link": list(modes),
         "n_modes": nm,
-        "n_coords": nl + nm,
-        "n_states": 2 * (nl + nm),
-        "n_inputs": nl,
-        "state_names": list(state_names(modes)),
-        "state_units": state_units(modes),
-        "coord_names": list(coord_names(modes)),
-        "input_names": list(input_names(modes)),
-        "output_names": list(output_names(modes)),
+        "n_coords": nj + nm,
+        "n_states": 2 * (nj + nm),
+        "n_inputs": nj,
+        "state_names": list(state_names(modes, locked)),
+        "state_units": state_units(modes, locked),
+        "coord_names": list(coord_names(modes, locked)),
+        "input_names": list(input_names(modes, locked)),
+        "output_names": list(output_names(modes, locked)),
         "joint_states": joints,
         "link_mode_states": link_states,
         "link_modes": [[shape.as_dict() for shape in md.shapes] for md in data],

@@ -50,14 +50,14 @@ SCHEMA: dict[str, type] = {
 #: the key of a parametric model's section (:mod:`flmgen.derive.parametric`)
 OPTIONAL = {"parametric": dict}
 
-#: expression -> its shape, in the dimensions "l" (NL links), "q" (NQ coordinates), "s" (NS states),
+#: expression -> its shape, in the dimensions "l" (NL links), "j" (NJ free joints), "q" (NQ coordinates), "s" (NS states),
 #: "m" (NM modal coordinates), "2" (two); "" a scalar. ``sdc_numerator`` holds one (q, s) matrix
 #: per parameterisation.
 EXPRESSIONS: dict[str, str] = {
     "mass_matrix": "qq", "coriolis_vector": "q", "coriolis_matrix": "qq", "stiffness": "qq", "damping": "qq",
     "gravity_force": "q", "gravity_gamma": "qq", "sdc_numerator": "qs", "output": "l", "tip_deflection": "l",
     "tip_position": "2", "energy": "", "jacobian_rhs": "qs", "mass_derivative_qdd": "qq",
-    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "l",
+    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "j",
 }
 #: the SDC parameterisations of every model: alpha -> numerator
 SDC_PARAMETERISATIONS = {"alpha=1": "christoffel", "alpha=0": "paper"}
@@ -66,21 +66,21 @@ JOINT_UNITS = ("rad", "rad/s")
 MODE_UNITS = ("m", "m/s")
 
 
-def state_units(modes: tuple[int, ...]) -> dict[str, str]:
-    """Unit of every state: rad, rad/s for the joints, m, m/s for the modal coordinates."""
-    nl = len(modes)
-    return {nm: (JOINT_UNITS if k < 2 * nl else MODE_UNITS)[k % 2] for k, nm in enumerate(state_names(modes))}
+def state_units(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> dict[str, str]:
+    """Unit of every state: rad, rad/s for the free joints, m, m/s for the modal coordinates."""
+    nj = len(modes) - len(locked)
+    return {nm: (JOINT_UNITS if k < 2 * nj else MODE_UNITS)[k % 2] for k, nm in enumerate(state_names(modes, locked))}
 
 
-def layout(modes: tuple[int, ...]) -> tuple[list[int], list[list[int]]]:
-    """(joint_states, link_mode_states): the index of each joint angle in x, and per link the
+def layout(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[list[int], list[list[int]]]:
+    """(joint_states, link_mode_states): the index of each free joint's angle in x, and per link the
     indices of its modal displacements in x."""
-    nl = len(modes)
-    links, k0 = [], 2 * nl
+    nj = len(modes) - len(locked)
+    links, k0 = [], 2 * nj
     for m in modes:
         links.append(list(range(k0, k0 + 2 * m, 2)))
         k0 += 2 * m
-    return [2 * i for i in range(nl)], links
+    return [2 * i for i in range(nj)], links
 
 
 def features_from_dict(d: dict) -> ArmFeatures:
@@ -194,19 +194,20 @@ def validate_description(desc: object) -> str | None:
         return f"unknown mode family {desc['mode_family']!r}"
     if desc["link_shapes"] != list(arm.link_shapes(desc["mode_family"])):
         return "link_shapes disagree with the arm and mode_family"
-    modes = features.modes
+    modes, locked = features.modes, features.locked
     nl, nm = len(modes), sum(modes)
-    nq, ns = nl + nm, 2 * (nl + nm)
+    nj = nl - len(locked)
+    nq, ns = nj + nm, 2 * (nj + nm)
     expected = {"n_links": nl, "modes_per_link": list(modes), "n_modes": nm, "n_coords": nq, "n_states": ns,
-                "n_inputs": nl}
+                "n_inputs": nj}
     for key, value in expected.items():
         if desc[key] != value:
             return f"{key!r} = {desc[key]!r} disagrees with the arm ({value!r})"
-    joints, links = layout(modes)
+    joints, links = layout(modes, locked)
     if (desc["state_names"], desc["state_units"], desc["coord_names"], desc["input_names"], desc["output_names"],
             desc["joint_states"], desc["link_mode_states"]) != (
-            list(state_names(modes)), state_units(modes), list(coord_names(modes)), list(input_names(modes)),
-            list(output_names(modes)), joints, links):
+            list(state_names(modes, locked)), state_units(modes, locked), list(coord_names(modes, locked)),
+            list(input_names(modes, locked)), list(output_names(modes, locked)), joints, links):
         return "state, input or output names or the layout disagree with the arm"
     if len(desc["link_modes"]) != nl or not all(_shapes_ok(s, m) for s, m in zip(desc["link_modes"], modes)):
         return "link_modes do not match the modes per link"
@@ -222,7 +223,7 @@ def validate_description(desc: object) -> str | None:
     ex = desc["expressions"]
     if set(ex) != set(EXPRESSIONS):
         return "unknown or missing expressions"
-    dims = {"l": nl, "q": nq, "s": ns, "m": nm}
+    dims = {"l": nl, "j": nj, "q": nq, "s": ns, "m": nm}
     for key, kind in EXPRESSIONS.items():
         shape = shape_of(kind, dims)
         value = ex[key]

@@ -2,7 +2,8 @@
 
 Kinematics: relative joint angles theta_i; absolute frame angles alpha_1 = theta_1,
 alpha_{i+1} = alpha_i + phi_i with phi_i = v_i'(L_i) + theta_{i+1} (the tip slope used directly as an
-angle), v_i'(L_i) = sum_k SLOPE_i_k delta_i_k. Every angle is linear in q.
+angle), v_i'(L_i) = sum_k SLOPE_i_k delta_i_k. Every angle is linear in q (a locked joint's theta_i is
+the constant ANGLE{i}).
 
 Trigonometry stays polynomial while deriving: cos and sin of an angle are ring generators
 (*placeholders*), here
@@ -105,8 +106,8 @@ class Algebra:
         # phi_l = theta_{l+1} + v_l'(L_l) (l = 1..n-1; phi_n = v_n'(L_n) to the tip frame) and the absolute
         # angles, as polynomials and as sympy
         zero = self.R.zero
-        phi = {ln: self.q[ln] + self.linear("SLOPE", ln, self.q) for ln in range(1, n)}
-        phi_expr = {ln: syms.q[ln] + self.linear_expr("SLOPE", ln) for ln in range(1, n)}
+        phi = {ln: self.joint_angle(ln + 1) + self.linear("SLOPE", ln, self.q) for ln in range(1, n)}
+        phi_expr = {ln: self.joint_angle_expr(ln + 1) + self.linear_expr("SLOPE", ln) for ln in range(1, n)}
         if tip_frame:
             phi[n], phi_expr[n] = self.linear("SLOPE", n, self.q), self.linear_expr("SLOPE", n)
         self.angle = {ab: sum((phi[ln] for ln in range(ab[0], ab[1])), zero) for ab in self.pairs}
@@ -123,6 +124,19 @@ class Algebra:
         self._sub = self._substitutions()
         self._coeffs: dict = {}     # memo of expr(): coefficient polynomials in the constants,
         self._factors: dict = {}    # and monomials of the variables, as sympy
+
+    def joint_angle(self, joint: int, v: Sequence[PolyElement] | None = None) -> PolyElement:
+        """theta_joint (1-based): the coordinate in *v* (default q), or the constant ANGLE{joint} of a locked
+        joint (zero in rates: pass ``v = qd`` for theta_joint')."""
+        k = self.syms.joints[joint - 1]
+        if k is None:
+            return self.c[f"ANGLE{joint}"] if v is None else self.R.zero
+        return (self.q if v is None else v)[k]
+
+    def joint_angle_expr(self, joint: int) -> sp.Expr:
+        """:meth:`joint_angle` as a sympy expression."""
+        k = self.syms.joints[joint - 1]
+        return self.syms.constants[f"ANGLE{joint}"] if k is None else self.syms.q[k]
 
     def linear(self, prefix: str, link: int, v: Sequence[PolyElement]) -> PolyElement:
         """sum_k PREFIX_link_k v[j_k] over the modal coordinates j_k of *link* (1-based)."""

@@ -34,8 +34,8 @@ from flmgen.errors import DerivationError
 
 @dataclass(frozen=True)
 class ArmEquations:
-    """The equations of an arm as sympy expressions (NQ coordinates, NS = 2 NQ states, NL links,
-    NM = NQ - NL modal coordinates).
+    """The equations of an arm as sympy expressions (NQ coordinates, NS = 2 NQ states, NL links, NJ free
+    joints (NL without locked joints), NM = NQ - NJ modal coordinates).
 
     Attributes
     ----------
@@ -56,7 +56,7 @@ class ArmEquations:
         Gamma(q, q_eq) with F(q) - F(q_eq) = Gamma (q - q_eq), proven (None without gravity).
     equilibrium_residual : sympy.Matrix, (NM, 1)
     equilibrium_stiffness : sympy.Matrix, (NM, NM)
-    equilibrium_torque : sympy.Matrix, (NL, 1)
+    equilibrium_torque : sympy.Matrix, (NJ, 1)
         The static equilibrium at joint angles theta_eq: residual(theta_eq, delta_eq) = 0 (N) with its
         Jacobian in delta_eq (N/m), the holding torques (N m), all in q_eq
         (:mod:`flmgen.derive.dynamics.equilibrium`).
@@ -112,7 +112,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
     check_features(features)
     syms = make_symbols(features)
     alg = algebra(features, syms)
-    nq, nl = len(syms.q), syms.n_links
+    nq, nl = len(syms.q), syms.n_joints
     gravity = features.gravity
     T = kinetic_energy(alg, features)
     K, D = stiffness_and_damping(alg, features)
@@ -154,8 +154,16 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
         equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
         jacobian_rhs=alg.matrix(jac), mass_derivative_qdd=alg.matrix(dmq),
-        M_rest=sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in mo.M]),
+        M_rest=m_rest(alg, mo.M),
         energy=alg.expr(T + V + Vg))
+
+
+def m_rest(alg: Algebra, M: list) -> sp.Matrix:
+    """M at q = 0, constants only: the placeholders at 1 and 0, or, with locked joints (angles ANGLE{i} in
+    the frames at rest), M's expression at q = 0."""
+    if not any(j is None for j in alg.syms.joints):
+        return sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in M])
+    return alg.matrix(M).xreplace({v: sp.Integer(0) for v in alg.syms.q})
 
 
 def kinematics(alg: Algebra, features: ArmFeatures) -> tuple[list, list, sp.Matrix]:

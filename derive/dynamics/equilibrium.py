@@ -26,9 +26,9 @@ Matrix = list  # list of rows of PolyElement
 
 
 def static_equilibrium(alg: Algebra, K: Matrix, F: list) -> tuple[list, Matrix, list]:
-    """equilibrium_residual (NM,), equilibrium_stiffness (NM, NM), equilibrium_torque (NL,), as
+    """equilibrium_residual (NM,), equilibrium_stiffness (NM, NM), equilibrium_torque (NJ,), as
     polynomials in q (module docstring; the caller renames q to q_eq)."""
-    nl, nq = alg.syms.n_links, len(alg.q)
+    nl, nq = alg.syms.n_joints, len(alg.q)
     zero = alg.R.zero
     residual: list[PolyElement] = [sum((K[i][k] * alg.q[k] for k in range(nq)), zero) + F[i] for i in range(nl, nq)]
     stiffness = [[alg.dq(e, k) for k in range(nl, nq)] for e in residual]

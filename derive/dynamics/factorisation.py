@@ -89,8 +89,8 @@ def paper_numerator(alg: Algebra, h: list, K: Matrix, D: Matrix) -> Matrix:
     """N_2 without gravity: each monomial of -h on the column of the first velocity it contains (modal
     rates, then joint rates), -K and -D as N_1, (NQ, NS)."""
     syms = alg.syms
-    nq, nl = len(syms.q), syms.n_links
-    order = [alg.index[syms.qd[k]] for k in list(range(nl, nq)) + list(range(nl))]
+    nq, nj = len(syms.q), syms.n_joints
+    order = [alg.index[syms.qd[k]] for k in list(range(nj, nq)) + list(range(nj))]
     col = {alg.index[syms.qd[k]]: 2 * k + 1 for k in range(nq)}
     N = [[alg.R.zero for _ in range(2 * nq)] for _ in range(nq)]
     for r in range(nq):
@@ -123,7 +123,7 @@ def prove_numerator(alg: Algebra, N: Matrix, h: list, K: Matrix, D: Matrix, name
         rhs = -h[r] - sum((K[r][k] * alg.q[k] + D[r][k] * alg.qd[k] for k in range(nq)), zero)
         if lhs != rhs:
             raise DerivationError(f"SDC parameterisation '{name}' is not exact in row {r}")
-    if not gravity and any(N[r][2 * k] for r in range(nq) for k in range(syms.n_links)):
+    if not gravity and any(N[r][2 * k] for r in range(nq) for k in range(syms.n_joints)):
         raise DerivationError(f"SDC '{name}': a joint-angle column of A does not vanish")
 
 
@@ -153,7 +153,7 @@ def _sin_cos_parts(alg: Algebra, f: PolyElement, r: int) -> dict[int, tuple[Poly
     """Per link i, (p_i, c_i) with f = sum_i p_i sin(alpha_i) + c_i cos(alpha_i), p_i and c_i free of the
     joint angles and of the absolute-angle placeholders (checked)."""
     nl = alg.syms.n_links
-    free = list(alg.syms.q[:nl]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
+    free = list(alg.syms.q[:alg.syms.n_joints]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
     out = {i: (f.diff(alg.sin_abs[i]), f.diff(alg.cos_abs[i])) for i in range(1, nl + 1)}
     rebuilt = sum((ps * alg.sin_abs[i] + pc * alg.cos_abs[i] for i, (ps, pc) in out.items()), alg.R.zero)
     if rebuilt != f or any(alg.has(e, v) for pair in out.values() for e in pair for v in free):
@@ -170,7 +170,7 @@ def _angle_steps(alg: Algebra) -> dict[int, PolyElement]:
 def gravity_gamma(alg: Algebra, F: list) -> Matrix:
     """Gamma(q, q_e), (NQ, NQ), with F(q) - F(q_e) = Gamma (q - q_e) (module docstring)."""
     syms = alg.syms
-    nq, nl = len(syms.q), syms.n_links
+    nq, nj = len(syms.q), syms.n_joints
     g = alg.g
     out = []
     for r in range(nq):
@@ -185,8 +185,8 @@ def gravity_gamma(alg: Algebra, F: list) -> Matrix:
                     row[k] += w * slope
             P += ps * p["sin_eq"] + pc * p["cos_eq"]
         # P(delta) - P(delta_e), telescoped over the modal coordinates
-        for j in range(nl, nq):
-            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, j)]) if j > nl else P
+        for j in range(nj, nq):
+            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nj, j)]) if j > nj else P
             row[j] += divided_difference(alg, cur, syms.q[j], syms.q_eq[j])
         out.append(row)
     return out
@@ -205,7 +205,7 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
         at_q += [(alg.cos_abs[i], cm * ch - sm * sh), (alg.sin_abs[i], sm * ch + cm * sh)]
         at_qe += [(alg.cos_abs[i], cm * ch + sm * sh), (alg.sin_abs[i], sm * ch - cm * sh)]
         eq_trig += [(p["cos_eq"], cm * ch + sm * sh), (p["sin_eq"], sm * ch - cm * sh)]
-    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, nq)]
+    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(syms.n_joints, nq)]
     rest = ([(alg.cos_abs[i], 1) for i in links] + [(alg.sin_abs[i], 0) for i in links]
             + [(v, 0) for v in alg.q])
     sincs = [_link_symbols(i)["sinc_half"] for i in links]

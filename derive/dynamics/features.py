@@ -6,8 +6,9 @@ arm:
 
 * states (:func:`state_names`): one link ``theta, theta_dot, delta1, delta1_dot, ...`` (the paper's
   names); n links ``theta1, theta1_dot, ..., thetan, thetan_dot, delta1_1, delta1_1_dot, ...``
-  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state;
-* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``;
+  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state; a locked joint i has
+  no theta{i}, the others keep their numbers (joint 2 of two locked: ``theta1, theta1_dot, delta1_1, ...``);
+* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun`` (a locked joint's left out);
 * outputs (:func:`output_names`, the rows of the linearisation's C): the joint angles, the normalised
   outputs y_i = alpha_i + v_i(L_i)/L_i, the tip deflections v_i(L_i), the tip position (x, y);
 * constants (:func:`constant_names`), per link i and mode j <= k:
@@ -19,6 +20,7 @@ arm:
   ``JB{i}``           rho A L^3 / 3                                       kg m^2
   ``JH{i}``           hub inertia at joint i (turns with alpha_i)         kg m^2
   ``R0{i}``           hub radius of link i (links with one only)          m
+  ``ANGLE{i}``        the fixed angle of a locked joint i                 rad
   ``MH{i}``           joint mass at joint i (tip of link i-1), i >= 2     kg
   ``S0_{i}_{k}``      rho A int phi_k ds                                  kg
   ``S_{i}_{k}``       rho A int s phi_k ds                                kg m
@@ -73,6 +75,8 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
     if any(not isinstance(i, int) or not 1 <= i <= n for i in features.hub_radius):
         raise DerivationError(f"hub radii belong to links 1..{n}, got {features.hub_radius!r}")
+    if any(not isinstance(i, int) or not 2 <= i <= n for i in features.locked):
+        raise DerivationError(f"locked joints are joints 2..{n}, got {features.locked!r}")
     if features.payload_offset and not features.payload_mass:
         raise DerivationError("a payload offset needs a payload mass")
     if features.payload_offset and features.gravity:
@@ -84,12 +88,14 @@ def link_damping(features: ArmFeatures, link: int) -> str | None:
     return features.damping[link - 1] if features.damping else None
 
 
-def state_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """State names, each coordinate followed by its rate (see the module docstring)."""
+def state_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """State names, each coordinate followed by its rate (see the module docstring); the locked joints
+    (1-based) have none, the others keep their joint's number."""
     one = len(modes) == 1
     out: list[str] = []
     for i in range(1, len(modes) + 1):
-        out += ["theta", "theta_dot"] if one else [f"theta{i}", f"theta{i}_dot"]
+        if i not in locked:
+            out += ["theta", "theta_dot"] if one else [f"theta{i}", f"theta{i}_dot"]
     for i, m in enumerate(modes, 1):
         for k in range(1, m + 1):
             name = f"delta{k}" if one else f"delta{i}_{k}"
@@ -97,24 +103,24 @@ def state_names(modes: tuple[int, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def coord_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Generalised-coordinate names: the joint angles, then the modal coordinates link by link."""
-    return state_names(modes)[::2]
+def coord_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Generalised-coordinate names: the free joint angles, then the modal coordinates link by link."""
+    return state_names(modes, locked)[::2]
 
 
-def input_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Joint-torque names: ``tau`` for one joint, ``tau1..taun``."""
+def input_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Joint-torque names: ``tau`` for one joint, ``tau{i}`` for each free joint i of a chain."""
     n = len(modes)
-    return ("tau",) if n == 1 else tuple(f"tau{i}" for i in range(1, n + 1))
+    return ("tau",) if n == 1 else tuple(f"tau{i}" for i in range(1, n + 1) if i not in locked)
 
 
-def output_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Names of the rows of the linearisation's C: joint angles, y_i, tip deflections, tip x and y."""
+def output_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Names of the rows of the linearisation's C: free joint angles, y_i, tip deflections, tip x and y."""
     n = len(modes)
     if n == 1:
         return ("theta", "y", "tip_deflection", "tip_x", "tip_y")
     rng = range(1, n + 1)
-    return (tuple(f"theta{i}" for i in rng) + tuple(f"y{i}" for i in rng)
+    return (tuple(f"theta{i}" for i in rng if i not in locked) + tuple(f"y{i}" for i in rng)
             + tuple(f"tip_deflection{i}" for i in rng) + ("tip_x", "tip_y"))
 
 
@@ -127,6 +133,8 @@ def constant_names(features: ArmFeatures) -> list[str]:
             out.append(f"MH{i}")
         if i in features.hub_radius:
             out.append(f"R0{i}")
+        if i in features.locked:
+            out.append(f"ANGLE{i}")
         kind = link_damping(features, i)
         for k in range(1, m + 1):
             out += [f"S0_{i}_{k}", f"S_{i}_{k}", f"TIP_{i}_{k}", f"SLOPE_{i}_{k}"]
@@ -177,6 +185,8 @@ class ArmSymbols:
     constants : dict of str -> Symbol
     link_deltas : tuple of tuple of int, (NL,)
         Per link, the indices into q of its modal coordinates.
+    joints : tuple of (int or None), (NL,)
+        Per joint, the index into q of its angle (None: locked, its angle the constant ``ANGLE{i}``).
     q_eq : tuple of Symbol, (NQ,)
         An equilibrium's coordinates (``NAME_eq``), for the SDC about it.
     """
@@ -191,25 +201,36 @@ class ArmSymbols:
     constants: dict[str, sp.Symbol]
     link_deltas: tuple[tuple[int, ...], ...]
     q_eq: tuple[sp.Symbol, ...]
+    joints: tuple[int | None, ...] = ()
 
     @property
     def n_modes(self) -> int:
         return sum(self.modes)
 
+    @property
+    def n_joints(self) -> int:
+        """Number of free joints NJ (the joint-angle coordinates q[:NJ], the inputs)."""
+        return sum(j is not None for j in self.joints)
+
 
 def make_symbols(features: ArmFeatures) -> ArmSymbols:
     """The symbols of the arm of *features*, named by the one rule (module docstring)."""
-    names = state_names(features.modes)
+    names = state_names(features.modes, features.locked)
     x = tuple(sp.Symbol(nm, real=True) for nm in names)
     q, qd = x[::2], x[1::2]
     n = len(features.modes)
-    link_deltas, k0 = [], n
+    joints, k0 = [], 0
+    for i in range(1, n + 1):
+        joints.append(None if i in features.locked else k0)
+        k0 += i not in features.locked
+    link_deltas = []
     for m in features.modes:
         link_deltas.append(tuple(range(k0, k0 + m)))
         k0 += m
     return ArmSymbols(
         n_links=n, modes=tuple(features.modes), q=q, qd=qd,
         qdd=tuple(sp.Symbol(f"{s.name}_ddot", real=True) for s in q), x=x,
-        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes)),
+        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes, features.locked)),
         constants={nm: sp.Symbol(nm, real=True) for nm in constant_names(features)},
-        link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q))
+        link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q),
+        joints=tuple(joints))

@@ -74,10 +74,10 @@ def components(vs: Frames, i: int, alg: Algebra) -> list[PolyElement]:
 
 
 def angular_rates(alg: Algebra) -> list[PolyElement]:
-    """alpha_i' = sum_{j<=i} theta_j' + sum_{j<i} v_j'(L_j)' (i = 1..n)."""
+    """alpha_i' = sum_{j<=i} theta_j' + sum_{j<i} v_j'(L_j)' (i = 1..n; a locked theta_j' is zero)."""
     out, acc = [], alg.R.zero
     for i in range(1, alg.syms.n_links + 1):
-        acc = acc + alg.qd[i - 1]
+        acc = acc + alg.joint_angle(i, alg.qd)
         out.append(acc)
         acc = acc + alg.linear("SLOPE", i, alg.qd)
     return out

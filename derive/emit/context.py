@@ -146,13 +146,19 @@ def _link_table(desc: dict) -> list[str]:
             extra += ", modal damping ratios " + ", ".join(repr(float(z)) for z in link["modal_ratios"])
         if "kelvin_voigt" in link:
             extra += f", Kelvin-Voigt time {link['kelvin_voigt']!r} s"
+        if link.get("hub_radius"):
+            extra += f", hub radius {link['hub_radius']!r} m"
+        if link.get("locked"):
+            extra += f", joint locked at {link['angle']!r} rad"
         out.append(f"link {i}: L = {link['length']!r} m, width = {link['width']!r} m, height = {link['height']!r} m, "
                    f"E = {link['youngs_modulus']!r} Pa, rho = {link['density']!r} kg/m^3, "
                    f"I = {link['second_moment']!r} m^4, J_h = {link['hub_inertia']!r} kg m^2, "
                    f"{link['modes']} mode(s){extra}")
     arm = desc["arm"]
     if "payload_mass" in arm or "payload_inertia" in arm:
-        out.append(f"payload at the last tip: mass {arm.get('payload_mass', 0.0)!r} kg, "
+        where = (f"its centre of mass at {arm['payload_offset']!r} m in the tip frame"
+                 if any(arm.get("payload_offset") or ()) else "at the last tip")
+        out.append(f"payload {where}: mass {arm.get('payload_mass', 0.0)!r} kg, "
                    f"inertia {arm.get('payload_inertia', 0.0)!r} kg m^2")
     if "gravity" in arm:
         out.append(f"gravity: g = {arm['gravity']!r} m/s^2 in the plane of motion, theta_1 from the downward vertical")
@@ -237,8 +243,9 @@ def model_context(desc: dict) -> dict:
                  "sdc_about": pa}
     cse = CseBlocks()
     py = PyPrinter()
-    blocks = _blocks(_function_targets(ex, nl, gravity, False), cse, lambda fn: py)
-    c_targets = {k: v for k, v in _function_targets(ex, nl, gravity, True).items()
+    nj = desc["n_inputs"]    # the free joints' angles are q[:NJ]
+    blocks = _blocks(_function_targets(ex, nj, gravity, False), cse, lambda fn: py)
+    c_targets = {k: v for k, v in _function_targets(ex, nj, gravity, True).items()
                  if k not in ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix")}
     cblocks = _blocks(c_targets, cse, lambda fn: c_printer.get(fn, px))
     c_used = set().union(*(b.names() for b in cblocks.values()))
@@ -250,6 +257,8 @@ def model_context(desc: dict) -> dict:
         "uprefix": name.upper(),
         "guard": name.upper() + "_H",
         "nl": nl, "nq": nq, "ns": ns, "nm": nm, "nu": desc["n_inputs"],
+        # the number of free joints in the NumPy module (N_LINKS when no joint is locked)
+        "joints_const": "N_LINKS" if nj == nl else "N_INPUTS",
         "modes_per_link": desc["modes_per_link"],
         "state_names": names,
         "state_units": [desc["state_units"][s] for s in names],
@@ -259,8 +268,8 @@ def model_context(desc: dict) -> dict:
         "joint_states": desc["joint_states"],
         "link_mode_states": desc["link_mode_states"],
         "eq_names": [f"{s}_eq" for s in names],
-        "joint_eq_names": [s.name for s in syms.q_eq[:nl]],
-        "mode_eq_names": [s.name for s in syms.q_eq[nl:]],
+        "joint_eq_names": [s.name for s in syms.q_eq[:nj]],
+        "mode_eq_names": [s.name for s in syms.q_eq[nj:]],
         "qdd_names": [s.name for s in syms.qdd],
         "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
         "c_velocity_rows": [(2 * k, 2 * k + 1, k) for k in range(nq)],

@@ -79,6 +79,8 @@ class LinkSpec:
     kelvin_voigt: float | None = None
     shapes: str | None = None
     hub_radius: float | None = None
+    locked: bool | None = None
+    angle: float | None = None
 
     def __post_init__(self) -> None:
         checked = check_link({f: getattr(self, f) for f in LINK_FIELDS}, str)
@@ -137,6 +139,8 @@ class ArmFeatures:
         1-based indices of the links with a nonzero hub radius.
     payload_offset : bool
         Whether the payload's centre of mass is offset from the last tip.
+    locked : tuple of int
+        1-based indices (>= 2) of the locked joints.
     """
 
     modes: tuple[int, ...]
@@ -148,10 +152,12 @@ class ArmFeatures:
     foreshortening: bool = False
     hub_radius: tuple[int, ...] = ()
     payload_offset: bool = False
+    locked: tuple[int, ...] = ()
 
     def as_dict(self) -> dict:
-        """Plain JSON (tuples as lists, sorted keys); ``hub_radius`` and ``payload_offset`` only when set."""
-        optional = ("hub_radius", "payload_offset")
+        """Plain JSON (tuples as lists, sorted keys); ``hub_radius``, ``payload_offset`` and ``locked`` only
+        when set."""
+        optional = ("hub_radius", "payload_offset", "locked")
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
                 for f in sorted(fields(self), key=lambda f: f.name) if f.name not in optional or getattr(self, f.name)}
 
@@ -200,7 +206,7 @@ class ArmSpec:
                 raise ParameterError(f"link {i} of the arm must be a LinkSpec, got {type(link).__name__}")
         object.__setattr__(self, "links", links)
         checked = check_arm({f: getattr(self, f) for f in ARM_FIELDS}, tuple(link.joint_mass for link in links),
-                            lambda field: key_name(field, "link", 1))
+                            lambda field: key_name(field, "link", 1), tuple(bool(link.locked) for link in links))
         for field, value in checked.items():
             object.__setattr__(self, field, value)
 
@@ -267,7 +273,8 @@ class ArmSpec:
             payload_mass=self.payload_mass is not None, payload_inertia=self.payload_inertia is not None,
             gravity=self.gravity is not None, foreshortening=self.foreshortening,
             hub_radius=tuple(i for i, link in enumerate(self.links, 1) if link.hub_radius),
-            payload_offset=bool(self.payload_offset and any(self.payload_offset)))
+            payload_offset=bool(self.payload_offset and any(self.payload_offset)),
+            locked=tuple(i for i, link in enumerate(self.links, 1) if link.locked))
 
     def as_dict(self) -> dict:
         """The canonical plain-JSON form: sorted keys, only what is present.

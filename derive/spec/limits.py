@@ -24,7 +24,9 @@ dataclasses enforce them on construction, so they also hold for Python callers.
   model is already a clamped beam to 12 digits;
 * a link has modal ratios or a Kelvin-Voigt time, not both; one ratio per mode; no Kelvin-Voigt
   time on a rigid link (``modes = 0``);
-* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground).
+* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground) and
+  is not locked (the arm keeps an input); a locked joint has its angle, an unlocked one none;
+* a payload offset is two numbers and needs a payload mass.
 
 Soft limits
 -----------
@@ -95,7 +97,7 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         The key as written (named in the message).
     value : object
         The value as read.
-    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes", "offset"}
+    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes", "offset", "real"}
         The kind (:data:`flmgen.derive.spec.schema.LIMITS`).
     unit : str
         Its unit, for the message.
@@ -134,6 +136,10 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         for v in out:
             _box(key, abs(v), unit)
         return out
+    if limit == "real":
+        number = _number(key, value)
+        _box(key, abs(number), unit)
+        return number
     if limit == "ratios":
         if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
             raise ParameterError(f"parameter '{key}' must be a list of numbers, got {value!r}")
@@ -195,6 +201,12 @@ def check_link(values: Mapping[str, object], name: Name) -> dict:
         raise ParameterError(f"parameters '{name('modal_ratios')}' and '{name('kelvin_voigt')}' exclude each "
                              "other: give at most one kind of damping")
     check_ratio_count(name("modal_ratios"), out["modal_ratios"], out["modes"])
+    if out["locked"] and out["angle"] is None:
+        raise ParameterError(f"parameter '{name('locked')}' needs '{name('angle')}': the angle (rad) the joint is "
+                             "held at")
+    if out["angle"] is not None and not out["locked"]:
+        raise ParameterError(f"parameter '{name('angle')}' is given for a joint that is not locked: add "
+                             f"'{name('locked')} = true', or remove it")
     if out["kelvin_voigt"] is not None and out["modes"] == 0:
         raise ParameterError(f"parameter '{name('kelvin_voigt')}' is given for a rigid link (modes = 0), which "
                              "does not bend: remove it, or give the link modes")
@@ -237,7 +249,7 @@ def _fmt_log(log_value: float) -> str:
     return f"{10 ** (exponent - e):.3g}e{e:+d}"
 
 
-def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> dict:
+def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name, locks: tuple = ()) -> dict:
     """The arm-scope values (payload, gravity, foreshortening) and the limits on the links as a whole.
 
     Parameters
@@ -249,6 +261,8 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
         Each link's joint mass (kg, or None), in order: gives the number of links.
     name : callable
         Field -> the key as written (link-scope keys name link 1).
+    locks : tuple of bool
+        Whether each link's joint is locked, in order (empty: none).
 
     Returns
     -------
@@ -258,12 +272,15 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
     Raises
     ------
     ParameterError
-        No link, more than :data:`MAX_LINKS`, a joint mass on link 1, or an invalid value.
+        No link, more than :data:`MAX_LINKS`, a joint mass or a lock on link 1, or an invalid value.
     """
     if not joint_masses:
         raise ParameterError("an arm needs at least one link ([[link]] table)")
     if len(joint_masses) > MAX_LINKS:
         raise ParameterError(f"an arm has at most {MAX_LINKS} links, got {len(joint_masses)}")
+    if locks and locks[0]:
+        raise ParameterError(f"parameter '{name('locked')}' is not allowed on link 1: the arm would have no input "
+                             "(lock joints 2..n; joint 1 carries the arm)")
     if joint_masses[0] is not None:
         raise ParameterError(f"parameter '{name('joint_mass')}' is not allowed: joint 1 is fixed to the ground "
                              "(a joint mass belongs to links 2..n, carried at the previous tip)")

@@ -78,6 +78,7 @@ LIMITS: dict[str, str] = {
     "bool": "true or false",
     "shapes": "one of clamped-free, hub-exact, clamped-loaded",
     "offset": "a list of two numbers [a, b], each 0 or within [1e-60, 1e60] in magnitude",
+    "real": "a number, 0 or within [1e-60, 1e60] in magnitude",
 }
 
 #: every key of both forms, in the order of the file and of the messages
@@ -111,6 +112,10 @@ SCHEMA: tuple[Key, ...] = (
     Key("hub_radius", "link", "hub_radius", "hub.radius", "m", "nonneg", "0",
         "Hub radius r0: the beam is clamped at r0 from the joint axis, a beam point at (r0 + s - u_f(s), v(s)) "
         "in the link frame; the next joint sits at the tip, r0 + L from the joint."),
+    Key("locked", "link", "locked", None, "", "bool", "false",
+        "Joint held fixed at its angle (links 2..n): its coordinate and its input are removed."),
+    Key("angle", "link", "angle", None, "rad", "real", "none",
+        "The fixed angle theta_i of a locked joint (required with locked = true, only then)."),
     Key("payload_mass", "arm", "payload.mass", "payload.mass", "kg", "nonneg", "none",
         "Point mass m_p at the tip of the last link."),
     Key("payload_inertia", "arm", "payload.inertia", "payload.inertia", "kg m^2", "nonneg", "none",

@@ -2,10 +2,11 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters), a hub radius per link and a payload offset. Refused: a parametric
-model needs clamped-free shapes on every link and no hub radius or payload offset; a hub radius or a
-payload offset needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip
-loads carry neither); a payload offset is not derived with gravity.
+(run-time physical parameters), a hub radius per link, a payload offset and locked joints 2..n.
+Refused: a parametric model needs clamped-free shapes on every link and no hub radius, payload offset
+or locked joint; those three need clamped-free shapes (the hub-exact and clamped-loaded frequency
+equations and tip loads carry none of them); a payload offset or a locked joint is not derived with
+gravity.
 """
 
 from __future__ import annotations
@@ -49,15 +50,20 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
         if arm.gravity is not None:
             refuse("'payload.offset' with [gravity] is not supported: the gravity potential is derived for a "
                    "payload at the tip (remove the offset or the [gravity] table)")
+    locks = [f"'{key_name('locked', 'link', i)}'" for i, link in enumerate(arm.links, 1) if link.locked]
+    if locks and arm.gravity is not None:
+        refuse(f"{locks[0]} with [gravity] is not supported: the gravity factorisation and the equilibrium are "
+               "written about the origin of free joints (remove the lock or the [gravity] table)")
+    geometry += locks
     if geometry:
         other = next((fam for fam in shapes if fam != "clamped-free"), None)
         if other is not None:
             refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
-                   "tip loads are written for a beam clamped on the joint axis with the payload at the tip "
-                   "(use --shapes clamped-free)")
+                   "tip loads are written for a beam clamped on the joint axis, free joints and the payload at the "
+                   "tip (use --shapes clamped-free)")
         if parametric:
-            refuse(f"--parametric does not take {geometry[0]}: the hub radius and payload offset are not "
-                   "run-time parameters (derive one model per geometry)")
+            refuse(f"--parametric does not take {geometry[0]}: hub radii, payload offsets and locked joints "
+                   "are not run-time parameters (derive one model per geometry)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (

@@ -149,6 +149,8 @@ def arm_summary(arm: ArmSpec) -> list[str]:
             extra += f", damping: Kelvin-Voigt c = {link.kelvin_voigt:g} s (D = c K)"
         if link.hub_radius:
             extra += f", hub radius r0 = {link.hub_radius:g} m (beam from r0 to r0 + L)"
+        if link.locked:
+            extra += f", joint {i} locked at theta{i} = {link.angle:g} rad (no coordinate, no input)"
         out.append(f"link {i}: {link.modes} mode(s), L = {link.length:g} m, I = {link.second_moment:.4g} m^4, "
                    f"EI = {link.ei:.4g} N m^2, rho*A = {link.rho_a:.4g} kg/m, J_h = {link.hub_inertia:g} kg m^2, "
                    f"eta = J_h/(rho A L^3) = {link.eta:.4g}{extra}")

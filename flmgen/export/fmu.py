@@ -153,9 +153,9 @@ def _platform() -> str:
 
 def output_rows(model) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The names of the ``y`` and the ``tip_deflection`` rows of ``OUTPUT_NAMES`` (NL each): ``OUTPUT_NAMES``
-    lists the joint angles, the outputs y, the tip deflections (one per link each), then tip_x, tip_y."""
-    nl, names = model.n_links, model.output_names
-    return tuple(names[nl:2 * nl]), tuple(names[2 * nl:3 * nl])
+    lists the free joints' angles, the outputs y, the tip deflections (one per link each), then tip_x, tip_y."""
+    nl, nj, names = model.n_links, model.n_inputs, model.output_names
+    return tuple(names[nj:nj + nl]), tuple(names[nj + nl:nj + 2 * nl])
 
 
 def _output_gradients(model) -> tuple[np.ndarray, np.ndarray]:
@@ -167,15 +167,15 @@ def _output_gradients(model) -> tuple[np.ndarray, np.ndarray]:
     ModelError
         When a row differs at another state (an output that is not linear in the state).
     """
-    ns, nl = model.n_states, model.n_links
-    c0 = np.asarray(model.linearize().C, dtype=float)[nl:3 * nl]
+    ns, nl, nj = model.n_states, model.n_links, model.n_inputs
+    c0 = np.asarray(model.linearize().C, dtype=float)[nj:nj + 2 * nl]
     rng = np.random.default_rng(12345)
     for _ in range(2):  # states of the size of the nominals (within the small-deflection range)
         x = rng.uniform(-1.0, 1.0, ns) * np.array(_nominals(model))
-        c = np.asarray(model.linearize(x).C, dtype=float)[nl:3 * nl]
+        c = np.asarray(model.linearize(x).C, dtype=float)[nj:nj + 2 * nl]
         bad = np.flatnonzero(np.any(c != c0, axis=1))
         if bad.size:
-            raise ModelError(f"the model's output {model.output_names[nl + bad[0]]} is not linear in the state; "
+            raise ModelError(f"the model's output {model.output_names[nj + bad[0]]} is not linear in the state; "
                              "the FMU export needs linear outputs")
     return c0[:nl], c0[nl:]
 

@@ -100,8 +100,8 @@ class ModelModule(Protocol):
     N_LINKS: int  #: number of links NL
     N_INPUTS: int  #: number of joint torques NU (= NL)
     N_MODES: int  #: number of assumed modes, every link's
-    N_STATES: int  #: 2 N_MODES + 2 N_LINKS
-    N_COORDS: int  #: N_MODES + N_LINKS
+    N_STATES: int  #: 2 N_MODES + 2 N_INPUTS
+    N_COORDS: int  #: N_MODES + N_INPUTS (the free joints and the modal coordinates)
     MODES_PER_LINK: tuple  #: modes of each link
     STATE_NAMES: tuple  #: ("theta", "theta_dot", "delta1", "delta1_dot", ...) for one link
     STATE_UNITS: tuple  #: ("rad", "rad/s", "m", "m/s", ...)
@@ -159,7 +159,8 @@ def check_module(module: Any, name: str) -> None:
     """Raise :class:`ModelError` unless *module* follows :class:`ModelModule`.
 
     Checks presence, the constants' types and the dimensions' consistency
-    (``N_STATES = 2 N_COORDS``, ``N_COORDS = N_MODES + N_LINKS``, one name and one unit per state).
+    (``N_STATES = 2 N_COORDS``, ``N_COORDS = N_MODES + N_INPUTS``, ``N_INPUTS <= N_LINKS`` (locked joints
+    have no coordinate), one name and one unit per state).
     """
     missing = [a for a in (*CONSTANTS, *FUNCTIONS) if not hasattr(module, a)]
     if missing:
@@ -169,7 +170,8 @@ def check_module(module: Any, name: str) -> None:
     if wrong:
         raise ModelError(f"model {name!r} has attributes of the wrong type: {', '.join(wrong)}")
     n, ns, nq, nl = int(module.N_MODES), int(module.N_STATES), int(module.N_COORDS), int(module.N_LINKS)
-    if (ns != 2 * n + 2 * nl or nq != n + nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns
+    nj = int(module.N_INPUTS)   # the free joints (N_LINKS unless a joint is locked)
+    if (ns != 2 * n + 2 * nj or nq != n + nj or nj > nl or len(module.STATE_NAMES) != ns or len(module.STATE_UNITS) != ns
             or sum(module.MODES_PER_LINK) != n or len(module.MODES_PER_LINK) != nl):
         raise ModelError(
             f"model {name!r} is inconsistent: N_LINKS={nl}, N_MODES={n}, MODES_PER_LINK={module.MODES_PER_LINK}, "

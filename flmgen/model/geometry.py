@@ -2,8 +2,9 @@
 
 Every drawing of the arm (``flmgen animate``, figures) goes through :func:`arm_geometry`, for every
 model: absolute frame angles ``alpha_1 = theta_1``, ``alpha_i = alpha_{i-1} + v'_{i-1}(L_{i-1}) +
-theta_i``; link i's root ``P_1 = 0``, ``P_{i+1} = P_i + Rot(alpha_i) [L_i, v_i(L_i)]``; a point of
-link i at ``P_i + Rot(alpha_i) [s, v_i(s)]``, ``0 <= s <= L_i``, with ``v_i(s) = sum_k phi_ik(s)
+theta_i`` (a locked joint's theta_i its angle); link i's root ``P_1 = 0``,
+``P_{i+1} = P_i + Rot(alpha_i) [r0_i + L_i, v_i(L_i)]``; a point of link i at
+``P_i + Rot(alpha_i) [r0_i + s, v_i(s)]``, ``0 <= s <= L_i`` (r0_i the hub radius), with ``v_i(s) = sum_k phi_ik(s)
 delta_ik`` (``mode_shapes(s, deriv, link)``). One link: a beam point at ``Rot(theta) [s, v(s)]``.
 The exaggeration multiplies every modal coordinate ``delta_ik`` by ``K``, so the drawn arm is the
 arm's own kinematics at ``K delta`` (each link's deflection and the tip slopes that turn the links
@@ -91,6 +92,7 @@ def _links_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> A
     alpha = 0.0
     slope_prev = 0.0
     links, joints, angles = [], [], []
+    thetas = lay.joint_angles(x)
     for i, length in enumerate(lay.link_lengths):
         s = _stations(n_points, length)
         idx = list(lay.link_mode_states[i])
@@ -101,8 +103,8 @@ def _links_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> A
                                                          dtype=float), axes=(0, 0))[0])
         else:  # a rigid link
             v, slope = np.zeros_like(s), 0.0
-        alpha = alpha + slope_prev + float(x[lay.joint_states[i]])
-        pts = root + _rotate(alpha, np.column_stack((s, v)))
+        alpha = alpha + slope_prev + float(thetas[i])
+        pts = root + _rotate(alpha, np.column_stack((lay.radius(i) + s, v)))
         angles.append(alpha)
         if i > 0:
             joints.append(root.copy())
@@ -114,15 +116,19 @@ def _links_geometry(model, x: np.ndarray, n_points: int, exaggerate: float) -> A
 
 
 def rigid_chain(model, angles) -> np.ndarray:
-    """Joint and tip positions of the undeformed arm at joint angles *angles* (rad), ``(n_links + 1, 2)`` m.
+    """Joint and tip positions of the undeformed arm at the free joint angles *angles* (rad, locked joints at
+    their angles), ``(n_links + 1, 2)`` m.
 
-    ``alpha_i = theta_1 + ... + theta_i``, ``P_{i+1} = P_i + L_i [cos alpha_i, sin alpha_i]``,
+    ``alpha_i = theta_1 + ... + theta_i``, ``P_{i+1} = P_i + (r0_i + L_i) [cos alpha_i, sin alpha_i]``,
     ``P_1 = 0`` (one link: ``[[0, 0], L [cos theta, sin theta]]``).
     """
-    lengths = model.layout.link_lengths
-    angles = np.broadcast_to(np.asarray(angles, dtype=float), (len(lengths),))
-    alpha = np.cumsum(angles)
-    steps = np.column_stack((np.array(lengths) * np.cos(alpha), np.array(lengths) * np.sin(alpha)))
+    lay = model.layout
+    free = np.broadcast_to(np.asarray(angles, dtype=float), (lay.n_inputs,))
+    x = np.zeros(lay.n_states)
+    x[list(lay.joint_states)] = free
+    alpha = np.cumsum(lay.joint_angles(x))
+    reach = np.array(lay.link_lengths) + np.array([lay.radius(i) for i in range(lay.n_links)])
+    steps = np.column_stack((reach * np.cos(alpha), reach * np.sin(alpha)))
     return np.vstack((np.zeros(2), np.cumsum(steps, axis=0)))
 
 

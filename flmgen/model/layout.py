@@ -1,7 +1,7 @@
 """Where the joints, the inputs and each link's modes sit in a model's state, computed once per model.
 
-Every model is an arm of ``N_LINKS`` links with one joint torque per link (``N_INPUTS = N_LINKS``,
-one input for one link) and the state ``[theta_1, theta_1_dot, ..., theta_n, theta_n_dot, delta_1_1,
+Every model is an arm of ``N_LINKS`` links with one joint torque per free joint (``N_INPUTS = N_LINKS``
+unless a joint is locked, one input for one link) and the state ``[theta_1, theta_1_dot, ..., theta_n, theta_n_dot, delta_1_1,
 delta_1_1_dot, ...]`` (one link: ``[theta, theta_dot, delta1, delta1_dot, ...]``). :func:`layout_of`
 reads it from a model module (``N_INPUTS``, ``JOINT_STATES``, ``LINK_MODE_STATES``, ``PARAMS["links"]``,
 ``STATE_NAMES``, ``INPUT_NAMES``, ``OUTPUT_NAMES``) when :class:`flmgen.model.loader.Model` is built;
@@ -43,6 +43,10 @@ class Layout:
         L_i (m).
     state_names, input_names, output_names : tuple of str
         ``STATE_NAMES`` (NS), ``INPUT_NAMES`` (NU) and ``OUTPUT_NAMES`` (the rows of ``linearize``'s C).
+    locked_angles : tuple of (float or None), one per link
+        The fixed angle of each locked joint (rad), None for a free one (empty: every joint free).
+    hub_radii : tuple of float, one per link
+        Each link's hub radius r0 (m; empty: all 0).
     """
 
     n_inputs: int
@@ -52,6 +56,18 @@ class Layout:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
+    locked_angles: tuple[float | None, ...] = ()
+    hub_radii: tuple[float, ...] = ()
+
+    def joint_angles(self, x: np.ndarray) -> np.ndarray:
+        """theta_i of every joint (NL,) at the state *x* (NS,): the free joints' states, the locked angles."""
+        free = iter(self.joint_states)
+        locks = self.locked_angles or (None,) * self.n_links
+        return np.array([float(x[next(free)]) if a is None else a for a in locks])
+
+    def radius(self, link: int) -> float:
+        """Hub radius of *link* (0-based), m."""
+        return self.hub_radii[link] if self.hub_radii else 0.0
 
     @property
     def n_links(self) -> int:
@@ -112,13 +128,17 @@ def layout_of(module) -> Layout:
     links = tuple(tuple(int(i) for i in link) for link in module.LINK_MODE_STATES)
     try:
         lengths = tuple(float(lp["length"]) for lp in module.PARAMS["links"])
-    except (KeyError, TypeError, ValueError) as exc:
+        locks = tuple(float(lp["angle"]) if lp.get("locked") else None for lp in module.PARAMS["links"])
+        radii = tuple(float(lp.get("hub_radius") or 0.0) for lp in module.PARAMS["links"])
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ModelError(f"model PARAMS must list the links with their lengths (PARAMS['links'][i]['length']): "
                          f"{exc}") from None
     lay = Layout(nu, joints, links, lengths, tuple(module.STATE_NAMES), tuple(module.INPUT_NAMES),
-                 tuple(module.OUTPUT_NAMES))
+                 tuple(module.OUTPUT_NAMES), locks if any(a is not None for a in locks) else (),
+                 radii if any(radii) else ())
     used = [*lay.joint_states, *lay.joint_rate_states, *lay.mode_states, *(i + 1 for i in lay.mode_states)]
-    if (len(joints) != nu or nu < 1 or len(links) != nu or len(lengths) != nu or len(lay.mode_states) != n_modes
+    n_free = sum(a is None for a in locks)
+    if (len(joints) != nu or nu < 1 or len(links) != len(lengths) or n_free != nu or len(lay.mode_states) != n_modes
             or sorted(used) != list(range(ns)) or len(lay.input_names) != nu or not all(v > 0 for v in lengths)):
         raise ModelError(f"model layout does not fit its {ns} states: N_INPUTS = {nu}, JOINT_STATES = {joints}, "
                          f"LINK_MODE_STATES = {links}, N_MODES = {n_modes}, link lengths {lengths}, "

@@ -403,7 +403,7 @@ def test_every_schema_key_is_read_in_both_forms(tmp_path):
     arm = {"payload_mass": 0.1, "payload_inertia": 1e-4, "gravity": 9.81, "foreshortening": True,
            "payload_offset": [0.01, 0.0]}
     one = _quiet_load(_write(tmp_path, beam_text(link, arm), "beam.toml"), 2)
-    second = TABLE1 | {"joint_mass": 0.1, "kelvin_voigt": 1e-3}
+    second = TABLE1 | {"joint_mass": 0.1, "kelvin_voigt": 1e-3, "locked": True, "angle": 0.3}
     chain = _quiet_load(_write(tmp_path, link_text([link, second], arm), "chain.toml"))
     assert one.links[0] == chain.links[0] and chain.links[1].kelvin_voigt == 1e-3
     assert {k for ln in chain.as_dict()["links"] for k in ln} == set(LINK_FIELDS)
