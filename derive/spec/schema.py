@@ -13,14 +13,15 @@ An arm is written in one of two forms (SI units throughout):
     second_moment = 5.253e-11 # m^4, optional
     [hub]
     inertia = 5.8598e-4       # kg m^2
+    radius = 0.0              # m, optional
     [damping]                 # optional: modal_ratios or kelvin_voigt
-    [payload]                 # optional: mass, inertia
+    [payload]                 # optional: mass, inertia, offset
     [gravity]                 # optional: g
     [options]                 # optional: foreshortening, shapes
 
-* the ``[[link]]`` form, one ``[[link]]`` table per link (the beam keys, ``hub_inertia``, ``modes``,
-  ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``), with the same ``[payload]``, ``[gravity]``
-  and ``[options]`` tables.
+* the ``[[link]]`` form, one ``[[link]]`` table per link (the beam keys, ``hub_inertia``, ``hub_radius``,
+  ``modes``, ``shapes``, ``joint_mass``, ``modal_ratios``, ``kelvin_voigt``, ``locked`` and ``angle``), with the
+  same ``[payload]``, ``[gravity]`` and ``[options]`` tables.
 
 :data:`SCHEMA` is the one table of keys; the parser (:mod:`flmgen.derive.spec.parse`), the
 validation (:mod:`flmgen.derive.spec.limits`) and the messages name keys through it
