@@ -441,3 +441,12 @@ def test_refused_combinations_exit_2(tmp_path, args, extra, what):
                                     *args])
     assert res.exit_code == 2, res.output
     assert what in res.output and "Traceback" not in res.output
+
+
+def test_derive_prints_the_geometry_it_used(tmp_path):
+    params = tmp_path / "used.toml"
+    params.write_text(BASE + MODELS["r0_off"])
+    res = CliRunner().invoke(main, ["derive", "--modes", "1", "--params", str(params), "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert f"hub radius r0 = {R0:g} m" in res.output
+    assert f"centre of mass at [{OFFSET[0]:g}, {OFFSET[1]:g}] m in the tip frame" in res.output
