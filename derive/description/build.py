@@ -121,13 +121,13 @@ def _mp_matrix(m: sp.Matrix, sub: dict) -> mpmath.matrix:
 def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[float]:
     """Flexible natural frequencies (Hz) of the model linearised at rest, 50-digit.
 
-    Without gravity the free joints (no stiffness; a locked joint is no coordinate) are condensed out: M_eff = M_dd -
-    M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
-    linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NL lowest
+    Without gravity the NJ free joints (no stiffness; a locked joint is no coordinate) are condensed out:
+    M_eff = M_dd - M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
+    linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NJ lowest
     frequencies (the pendulum modes) are left out, so NM flexible ones remain either way.
     """
     syms = eqs.syms
-    nl, nm = syms.n_joints, syms.n_modes
+    nj, nm = syms.n_joints, syms.n_modes
     if nm == 0:
         return []
     with mpmath.workdps(50):
@@ -137,10 +137,10 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
         if eqs.features.gravity:
             at_rest = {s: 0 for s in syms.x}
             K += _mp_matrix(eqs.F.jacobian(sp.Matrix(syms.q)).xreplace(at_rest), sub)
-            drop = nl
+            drop = nj
         else:
-            Mtt, Mtd, Mdd = M[0:nl, 0:nl], M[0:nl, nl:nl + nm], M[nl:nl + nm, nl:nl + nm]
-            M, K = Mdd - Mtd.T * mpmath.inverse(Mtt) * Mtd, K[nl:nl + nm, nl:nl + nm]
+            Mtt, Mtd, Mdd = M[0:nj, 0:nj], M[0:nj, nj:nj + nm], M[nj:nj + nm, nj:nj + nm]
+            M, K = Mdd - Mtd.T * mpmath.inverse(Mtt) * Mtd, K[nj:nj + nm, nj:nj + nm]
             drop = 0
         Li = mpmath.inverse(mpmath.cholesky((M + M.T) / 2))
         S = Li * K * Li.T

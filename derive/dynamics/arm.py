@@ -112,7 +112,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
     check_features(features)
     syms = make_symbols(features)
     alg = algebra(features, syms)
-    nq, nl = len(syms.q), syms.n_joints
+    nq, nj = len(syms.q), syms.n_joints
     gravity = features.gravity
     T = kinetic_energy(alg, features)
     K, D = stiffness_and_damping(alg, features)
@@ -145,14 +145,14 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
                 for k in range(nq):
                     N[i, 2 * k] -= gamma0[i, k]
     outputs, tips, tip_position = kinematics(alg, features)
-    nm = nq - nl
+    nm = nq - nj
     return ArmEquations(
         features=features, syms=syms, M=alg.matrix(mo.M), C=alg.matrix(mo.C), K=alg.matrix(K), D=alg.matrix(D),
         h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]),
         outputs=outputs, tips=tips, tip_position=tip_position, numerators=numerators, gravity_gamma=gamma_expr,
         equilibrium_residual=sp.Matrix(nm, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
         equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
-        equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
+        equilibrium_torque=sp.Matrix(nj, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
         jacobian_rhs=alg.matrix(jac), mass_derivative_qdd=alg.matrix(dmq),
         M_rest=m_rest(alg, mo.M),
         energy=alg.expr(T + V + Vg))
