@@ -83,6 +83,10 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
                        f"JB{i}": float(rho_a * L**3 / 3), f"JH{i}": link.hub_inertia}
             if link.joint_mass is not None:
                 values[f"MH{i}"] = link.joint_mass
+            if link.hub_radius:
+                values[f"R0{i}"] = link.hub_radius
+            if link.locked:
+                values[f"ANGLE{i}"] = link.angle
             kind = link_damping(features, i)
             for k in range(1, md.n_modes + 1):
                 values |= {f"S0_{i}_{k}": md.s0[k - 1], f"S_{i}_{k}": md.s[k - 1], f"TIP_{i}_{k}": md.tip[k - 1],
@@ -99,6 +103,8 @@ def constant_values(arm: ArmSpec, data: list[ModalData]) -> dict[str, float]:
             values |= {f"FV_{i}_{j + 1}_{k + 1}_{m + 1}": v for (j, k, m), v in md.fv.items()}
             values |= {f"FF_{i}_{j + 1}_{k + 1}_{p + 1}_{m + 1}": v for (j, k, p, m), v in md.ff.items()}
     values |= {"MP": arm.payload_mass, "JP": arm.payload_inertia, "GRAV": arm.gravity}
+    if arm.payload_offset is not None:
+        values |= {"PA": arm.payload_offset[0], "PB": arm.payload_offset[1]}
     names = constant_names(features)
     missing = [k for k in names if values.get(k) is None]
     if missing:  # pragma: no cover (programming error: the naming rule and the binding disagree)
@@ -115,13 +121,13 @@ def _mp_matrix(m: sp.Matrix, sub: dict) -> mpmath.matrix:
 def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[float]:
     """Flexible natural frequencies (Hz) of the model linearised at rest, 50-digit.
 
-    Without gravity the joints are free (no stiffness) and are condensed out: M_eff = M_dd -
-    M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
-    linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NL lowest
+    Without gravity the NJ free joints (no stiffness; a locked joint is no coordinate) are condensed out:
+    M_eff = M_dd - M_dt M_tt^-1 M_td, and the frequencies solve det(K_dd - w^2 M_eff) = 0. With gravity the
+    linearisation is about hanging (q = 0) with the stiffness K + dF/dq(0); its NJ lowest
     frequencies (the pendulum modes) are left out, so NM flexible ones remain either way.
     """
     syms = eqs.syms
-    nl, nm = syms.n_links, syms.n_modes
+    nj, nm = syms.n_joints, syms.n_modes
     if nm == 0:
         return []
     with mpmath.workdps(50):
@@ -131,10 +137,10 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
         if eqs.features.gravity:
             at_rest = {s: 0 for s in syms.x}
             K += _mp_matrix(eqs.F.jacobian(sp.Matrix(syms.q)).xreplace(at_rest), sub)
-            drop = nl
+            drop = nj
         else:
-            Mtt, Mtd, Mdd = M[0:nl, 0:nl], M[0:nl, nl:nl + nm], M[nl:nl + nm, nl:nl + nm]
-            M, K = Mdd - Mtd.T * mpmath.inverse(Mtt) * Mtd, K[nl:nl + nm, nl:nl + nm]
+            Mtt, Mtd, Mdd = M[0:nj, 0:nj], M[0:nj, nj:nj + nm], M[nj:nj + nm, nj:nj + nm]
+            M, K = Mdd - Mtd.T * mpmath.inverse(Mtt) * Mtd, K[nj:nj + nm, nj:nj + nm]
             drop = 0
         Li = mpmath.inverse(mpmath.cholesky((M + M.T) / 2))
         S = Li * K * Li.T
@@ -198,10 +204,13 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     eqs = derive_arm(features)
     say("natural frequencies (50-digit)")
     natural = rest_frequencies_hz(eqs, values)
+    # the hub-beam frequency equation has no hub radius and no payload offset
     exact = (list(exact_frequencies_hz(arm.links[0], modes[0], arm.payload_mass, arm.payload_inertia))
-             if arm.n_links == 1 else [])
+             if arm.n_links == 1 and not (features.hub_radius or features.payload_offset) else [])
     nl, nm = arm.n_links, sum(modes)
-    joints, link_states = layout(modes)
+    locked = features.locked
+    nj = nl - len(locked)
+    joints, link_states = layout(modes, locked)
     fingerprint = generator_fingerprint()
     return with_content_hash({
         "format": FORMAT_VERSION,
@@ -217,14 +226,14 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "n_links": nl,
         "modes_per_link": list(modes),
         "n_modes": nm,
-        "n_coords": nl + nm,
-        "n_states": 2 * (nl + nm),
-        "n_inputs": nl,
-        "state_names": list(state_names(modes)),
-        "state_units": state_units(modes),
-        "coord_names": list(coord_names(modes)),
-        "input_names": list(input_names(modes)),
-        "output_names": list(output_names(modes)),
+        "n_coords": nj + nm,
+        "n_states": 2 * (nj + nm),
+        "n_inputs": nj,
+        "state_names": list(state_names(modes, locked)),
+        "state_units": state_units(modes, locked),
+        "coord_names": list(coord_names(modes, locked)),
+        "input_names": list(input_names(modes, locked)),
+        "output_names": list(output_names(modes, locked)),
         "joint_states": joints,
         "link_mode_states": link_states,
         "link_modes": [[shape.as_dict() for shape in md.shapes] for md in data],

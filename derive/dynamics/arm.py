@@ -34,8 +34,8 @@ from flmgen.errors import DerivationError
 
 @dataclass(frozen=True)
 class ArmEquations:
-    """The equations of an arm as sympy expressions (NQ coordinates, NS = 2 NQ states, NL links,
-    NM = NQ - NL modal coordinates).
+    """The equations of an arm as sympy expressions (NQ coordinates, NS = 2 NQ states, NL links, NJ free
+    joints (NL without locked joints), NM = NQ - NJ modal coordinates).
 
     Attributes
     ----------
@@ -48,14 +48,15 @@ class ArmEquations:
     outputs, tips : list of sympy.Expr, (NL,)
         y_i = alpha_i + v_i(L_i)/L_i (rad) and v_i(L_i) (m).
     tip_position : sympy.Matrix, (2, 1)
-        Position of the last tip (m), x along theta_1 = 0.
+        Position of the last tip (m, the beam's tip: r0 + L - u_f(L) along its link, without a payload
+        offset), x along theta_1 = 0.
     numerators : dict of str -> sympy.Matrix, (NQ, NS)
         ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q), proven.
     gravity_gamma : sympy.Matrix, (NQ, NQ), or None
         Gamma(q, q_eq) with F(q) - F(q_eq) = Gamma (q - q_eq), proven (None without gravity).
     equilibrium_residual : sympy.Matrix, (NM, 1)
     equilibrium_stiffness : sympy.Matrix, (NM, NM)
-    equilibrium_torque : sympy.Matrix, (NL, 1)
+    equilibrium_torque : sympy.Matrix, (NJ, 1)
         The static equilibrium at joint angles theta_eq: residual(theta_eq, delta_eq) = 0 (N) with its
         Jacobian in delta_eq (N/m), the holding torques (N m), all in q_eq
         (:mod:`flmgen.derive.dynamics.equilibrium`).
@@ -95,7 +96,7 @@ def algebra(features: ArmFeatures, syms: ArmSymbols) -> Algebra:
     """The ring of the derivation of *features* (with gravity: the absolute angles, q_eq and the
     placeholders of the equilibrium and of the divided differences)."""
     if not features.gravity:
-        return Algebra(syms)
+        return Algebra(syms, tip_frame=features.payload_offset)
     return Algebra(syms, absolute=True, variables=syms.q_eq, placeholders=factorisation.placeholders(syms))
 
 
@@ -111,7 +112,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
     check_features(features)
     syms = make_symbols(features)
     alg = algebra(features, syms)
-    nq, nl = len(syms.q), syms.n_links
+    nq, nj = len(syms.q), syms.n_joints
     gravity = features.gravity
     T = kinetic_energy(alg, features)
     K, D = stiffness_and_damping(alg, features)
@@ -144,17 +145,25 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
                 for k in range(nq):
                     N[i, 2 * k] -= gamma0[i, k]
     outputs, tips, tip_position = kinematics(alg, features)
-    nm = nq - nl
+    nm = nq - nj
     return ArmEquations(
         features=features, syms=syms, M=alg.matrix(mo.M), C=alg.matrix(mo.C), K=alg.matrix(K), D=alg.matrix(D),
         h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]),
         outputs=outputs, tips=tips, tip_position=tip_position, numerators=numerators, gravity_gamma=gamma_expr,
         equilibrium_residual=sp.Matrix(nm, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
         equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
-        equilibrium_torque=sp.Matrix(nl, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
+        equilibrium_torque=sp.Matrix(nj, 1, [alg.expr(e).xreplace(to_eq) for e in torque]),
         jacobian_rhs=alg.matrix(jac), mass_derivative_qdd=alg.matrix(dmq),
-        M_rest=sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in mo.M]),
+        M_rest=m_rest(alg, mo.M),
         energy=alg.expr(T + V + Vg))
+
+
+def m_rest(alg: Algebra, M: list) -> sp.Matrix:
+    """M at q = 0, constants only: the placeholders at 1 and 0, or, with locked joints (angles ANGLE{i} in
+    the frames at rest), M's expression at q = 0."""
+    if not any(j is None for j in alg.syms.joints):
+        return sp.Matrix([[alg.at_rest(e).as_expr() for e in row] for row in M])
+    return alg.matrix(M).xreplace({v: sp.Integer(0) for v in alg.syms.q})
 
 
 def kinematics(alg: Algebra, features: ArmFeatures) -> tuple[list, list, sp.Matrix]:
@@ -169,6 +178,8 @@ def kinematics(alg: Algebra, features: ArmFeatures) -> tuple[list, list, sp.Matr
         outputs.append(sp.expand(alpha + tip / cs[f"L{i}"]))
         tips.append(sp.expand(tip))
         length = cs[f"L{i}"] - (alg.expr(tip_shortening(alg, i)) if features.foreshortening else 0)
+        if i in features.hub_radius:
+            length += cs[f"R0{i}"]
         rot = sp.Matrix([[sp.cos(alpha), -sp.sin(alpha)], [sp.sin(alpha), sp.cos(alpha)]])
         pos += rot * sp.Matrix([length, tip])
     return outputs, tips, pos.applyfunc(sp.expand)
