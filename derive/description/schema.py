@@ -51,15 +51,15 @@ SCHEMA: dict[str, type] = {
 #: the optional keys: a parametric model's section (:mod:`flmgen.derive.parametric`)
 OPTIONAL = {"parametric": dict, "rotor_states": list}
 
-#: expression -> its shape, in the dimensions "l" (NL links), "q" (NQ coordinates), "s" (NS states),
+#: expression -> its shape, in the dimensions "l" (NL links), "j" (NJ free joints), "q" (NQ coordinates), "s" (NS states),
 #: "m" (NM modal coordinates), "2" (two); "" a scalar. ``sdc_numerator`` holds one (q, s) matrix
 #: per parameterisation.
 EXPRESSIONS: dict[str, str] = {
     "mass_matrix": "qq", "coriolis_vector": "q", "coriolis_matrix": "qq", "stiffness": "qq", "damping": "qq",
     "gravity_force": "q", "gravity_gamma": "qq", "sdc_numerator": "qs", "output": "l", "tip_deflection": "l",
     "tip_position": "2", "energy": "", "jacobian_rhs": "qs", "mass_derivative_qdd": "qq",
-    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "l",
-    "friction_force": "q", "input_matrix": "ql",
+    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "j",
+    "friction_force": "q", "input_matrix": "qj",
 }
 #: the SDC parameterisations of every model: alpha -> numerator
 SDC_PARAMETERISATIONS = {"alpha=1": "christoffel", "alpha=0": "paper"}
@@ -68,28 +68,29 @@ JOINT_UNITS = ("rad", "rad/s")
 MODE_UNITS = ("m", "m/s")
 
 
-def state_units(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> dict[str, str]:
-    """Unit of every state: rad, rad/s for the joint and rotor angles, m, m/s for the modal coordinates."""
-    nr = len(modes) + len(elastic)
+def state_units(modes: tuple[int, ...], locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()) -> dict[str, str]:
+    """Unit of every state: rad, rad/s for the free joints' and the rotors' angles, m, m/s for the modal
+    coordinates."""
+    nr = len(modes) - len(locked) + len(elastic)
     return {nm: (JOINT_UNITS if k < 2 * nr else MODE_UNITS)[k % 2]
-            for k, nm in enumerate(state_names(modes, elastic))}
+            for k, nm in enumerate(state_names(modes, locked, elastic))}
 
 
-def layout(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[list[int], list[list[int]]]:
-    """(joint_states, link_mode_states): the index of each joint angle in x, and per link the
+def layout(modes: tuple[int, ...], locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()
+           ) -> tuple[list[int], list[list[int]]]:
+    """(joint_states, link_mode_states): the index of each free joint's angle in x, and per link the
     indices of its modal displacements in x (:func:`~flmgen.derive.dynamics.features.joint_coordinates`)."""
-    nl = len(modes)
-    joints, _ = joint_coordinates(nl, elastic)
-    links, k0 = [], 2 * (nl + len(elastic))
+    joints, _, rotors = joint_coordinates(len(modes), locked, elastic)
+    links, k0 = [], 2 * (len(modes) - len(locked) + len(rotors))
     for m in modes:
         links.append(list(range(k0, k0 + 2 * m, 2)))
         k0 += 2 * m
-    return [2 * j for j in joints], links
+    return [2 * j for j in joints if j is not None], links
 
 
-def rotor_states(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> list[int]:
+def rotor_states(modes: tuple[int, ...], locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()) -> list[int]:
     """The index in x of each elastic joint's rotor angle."""
-    return [2 * r for r in joint_coordinates(len(modes), elastic)[1]]
+    return [2 * r for r in joint_coordinates(len(modes), locked, elastic)[2]]
 
 
 def features_from_dict(d: dict) -> ArmFeatures:
@@ -203,21 +204,22 @@ def validate_description(desc: object) -> str | None:
         return f"unknown mode family {desc['mode_family']!r}"
     if desc["link_shapes"] != list(arm.link_shapes(desc["mode_family"])):
         return "link_shapes disagree with the arm and mode_family"
-    modes, elastic = features.modes, features.elastic
+    modes, locked, elastic = features.modes, features.locked, features.elastic
     nl, nm = len(modes), sum(modes)
-    nq = nl + nm + len(elastic)
+    nj = nl - len(locked)
+    nq = nj + nm + len(elastic)
     ns = 2 * nq
     expected = {"n_links": nl, "modes_per_link": list(modes), "n_modes": nm, "n_coords": nq, "n_states": ns,
-                "n_inputs": nl}
+                "n_inputs": nj}
     for key, value in expected.items():
         if desc[key] != value:
             return f"{key!r} = {desc[key]!r} disagrees with the arm ({value!r})"
-    joints, links = layout(modes, elastic)
+    joints, links = layout(modes, locked, elastic)
     if (desc["state_names"], desc["state_units"], desc["coord_names"], desc["input_names"], desc["output_names"],
             desc["joint_states"], desc["link_mode_states"], desc.get("rotor_states", [])) != (
-            list(state_names(modes, elastic)), state_units(modes, elastic), list(coord_names(modes, elastic)),
-            list(input_names(modes, features.motor)), list(output_names(modes)), joints, links,
-            rotor_states(modes, elastic)):
+            list(state_names(modes, locked, elastic)), state_units(modes, locked, elastic),
+            list(coord_names(modes, locked, elastic)), list(input_names(modes, locked, features.motor)),
+            list(output_names(modes, locked)), joints, links, rotor_states(modes, locked, elastic)):
         return "state, input or output names or the layout disagree with the arm"
     if len(desc["link_modes"]) != nl or not all(_shapes_ok(s, m) for s, m in zip(desc["link_modes"], modes)):
         return "link_modes do not match the modes per link"
@@ -233,7 +235,7 @@ def validate_description(desc: object) -> str | None:
     ex = desc["expressions"]
     if set(ex) != set(EXPRESSIONS):
         return "unknown or missing expressions"
-    dims = {"l": nl, "q": nq, "s": ns, "m": nm}
+    dims = {"l": nl, "j": nj, "q": nq, "s": ns, "m": nm}
     for key, kind in EXPRESSIONS.items():
         shape = shape_of(kind, dims)
         value = ex[key]

@@ -1,6 +1,7 @@
 """The drive of each joint: its Coulomb friction and its input, as generalised forces.
 
-The drive of joint i acts on its joint angle theta_i (the driven coordinate), rate w = theta_i':
+The drive of joint i acts on its driven coordinate (``syms.driven``: the rotor angle theta_m_i of an
+elastic joint, else the joint angle theta_i; a locked joint has none and no drive), rate w:
 
 * viscous friction BV_i and the motor's back-emf KM_i KE_i are linear damping, in D
   (:mod:`flmgen.derive.dynamics.potential`);
@@ -31,7 +32,8 @@ def coulomb_force(features: ArmFeatures, syms: ArmSymbols) -> sp.Matrix:
     out = sp.zeros(len(syms.q), 1)
     for i in features.coulomb_friction:
         c = syms.constants
-        out[i - 1] = c[f"TC{i}"] * sp.tanh(syms.qd[i - 1] / c[f"EPS{i}"])
+        w = syms.driven[i - 1]
+        out[w] = c[f"TC{i}"] * sp.tanh(syms.qd[w] / c[f"EPS{i}"])
     return out
 
 
@@ -40,7 +42,8 @@ def coulomb_numerator(features: ArmFeatures, syms: ArmSymbols) -> sp.Matrix:
     out = sp.zeros(len(syms.q), len(syms.x))
     for i in features.coulomb_friction:
         c = syms.constants
-        out[i - 1, 2 * (i - 1) + 1] = -c[f"TC{i}"] / c[f"EPS{i}"] * tanhc(syms.qd[i - 1] / c[f"EPS{i}"])
+        w = syms.driven[i - 1]
+        out[w, 2 * w + 1] = -c[f"TC{i}"] / c[f"EPS{i}"] * tanhc(syms.qd[w] / c[f"EPS{i}"])
     return out
 
 
@@ -58,16 +61,18 @@ def prove_coulomb(Ff: sp.Matrix, Nf: sp.Matrix, syms: ArmSymbols) -> None:
 
 
 def input_matrix(features: ArmFeatures, syms: ArmSymbols) -> sp.Matrix:
-    """E, (NQ, NU): d(generalised force)/du; the identity on the joint rows, KM_i for a motor's voltage."""
-    nl = syms.n_links
-    out = sp.zeros(len(syms.q), nl)
+    """E, (NQ, NU): d(generalised force)/du; the identity on the driven rows (q[k] for the k-th free joint,
+    NU = NJ), KM_i for a motor's voltage."""
+    out = sp.zeros(len(syms.q), len(syms.tau))
     w = sp.Dummy("w")
-    for i in range(1, nl + 1):
-        u = syms.tau[i - 1]
+    for i, k in enumerate(syms.driven, 1):
+        if k is None:   # a locked joint: no input
+            continue
+        u = syms.tau[k]
         if i in features.motor:
             c = syms.constants
             torque = c[f"KM{i}"] * (u - c[f"KE{i}"] * w)
         else:
             torque = u
-        out[i - 1, i - 1] = sp.diff(torque, u)
+        out[k, k] = sp.diff(torque, u)
     return out

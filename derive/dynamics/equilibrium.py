@@ -26,11 +26,11 @@ Matrix = list  # list of rows of PolyElement
 
 
 def static_equilibrium(alg: Algebra, K: Matrix, F: list) -> tuple[list, Matrix, list]:
-    """equilibrium_residual (NM,), equilibrium_stiffness (NM, NM), equilibrium_torque (NL,), as
+    """equilibrium_residual (NM,), equilibrium_stiffness (NM, NM), equilibrium_torque (NJ,), as
     polynomials in q (module docstring; the caller renames q to q_eq)."""
     nq = len(alg.q)
     zero = alg.R.zero
     modal = [k for link in alg.syms.link_deltas for k in link]
     residual: list[PolyElement] = [sum((K[i][k] * alg.q[k] for k in range(nq)), zero) + F[i] for i in modal]
     stiffness = [[alg.dq(e, k) for k in modal] for e in residual]
-    return residual, stiffness, [F[i] for i in alg.syms.joints]
+    return residual, stiffness, [F[i] for i in alg.syms.joints if i is not None]

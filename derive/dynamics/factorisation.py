@@ -126,9 +126,9 @@ def prove_numerator(alg: Algebra, N: Matrix, h: list, K: Matrix, D: Matrix, name
         if lhs != rhs:
             raise DerivationError(f"SDC parameterisation '{name}' is not exact in row {r}")
     # a joint angle's column vanishes; an elastic joint's column cancels its rotor's (the spring sees only
-    # theta_m - theta, so shifting both by a reference leaves A x unchanged)
-    rotor_of = dict(zip((syms.joints[r] for r in range(syms.n_links) if syms.joints[r] != r), syms.rotors))
-    for k in syms.joints:
+    # theta_m - theta, so shifting both by a reference leaves A x unchanged); a locked joint has no column
+    rotor_of = {j: d for j, d in zip(syms.joints, syms.driven) if j is not None and j != d}
+    for k in (j for j in syms.joints if j is not None):
         for r in range(nq):
             col = N[r][2 * k] + (N[r][2 * rotor_of[k]] if k in rotor_of else zero)
             if not gravity and col:
@@ -161,7 +161,7 @@ def _sin_cos_parts(alg: Algebra, f: PolyElement, r: int) -> dict[int, tuple[Poly
     """Per link i, (p_i, c_i) with f = sum_i p_i sin(alpha_i) + c_i cos(alpha_i), p_i and c_i free of the
     joint angles and of the absolute-angle placeholders (checked)."""
     nl = alg.syms.n_links
-    free = list(alg.syms.q[:nl]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
+    free = list(alg.syms.q[:alg.syms.n_joints]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
     out = {i: (f.diff(alg.sin_abs[i]), f.diff(alg.cos_abs[i])) for i in range(1, nl + 1)}
     rebuilt = sum((ps * alg.sin_abs[i] + pc * alg.cos_abs[i] for i, (ps, pc) in out.items()), alg.R.zero)
     if rebuilt != f or any(alg.has(e, v) for pair in out.values() for e in pair for v in free):
@@ -178,7 +178,7 @@ def _angle_steps(alg: Algebra) -> dict[int, PolyElement]:
 def gravity_gamma(alg: Algebra, F: list) -> Matrix:
     """Gamma(q, q_e), (NQ, NQ), with F(q) - F(q_e) = Gamma (q - q_e) (module docstring)."""
     syms = alg.syms
-    nq, nl = len(syms.q), syms.n_links
+    nq, nj = len(syms.q), syms.n_joints
     g = alg.g
     out = []
     for r in range(nq):
@@ -193,8 +193,8 @@ def gravity_gamma(alg: Algebra, F: list) -> Matrix:
                     row[k] += w * slope
             P += ps * p["sin_eq"] + pc * p["cos_eq"]
         # P(delta) - P(delta_e), telescoped over the modal coordinates
-        for j in range(nl, nq):
-            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, j)]) if j > nl else P
+        for j in range(nj, nq):
+            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nj, j)]) if j > nj else P
             row[j] += divided_difference(alg, cur, syms.q[j], syms.q_eq[j])
         out.append(row)
     return out
@@ -213,7 +213,7 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
         at_q += [(alg.cos_abs[i], cm * ch - sm * sh), (alg.sin_abs[i], sm * ch + cm * sh)]
         at_qe += [(alg.cos_abs[i], cm * ch + sm * sh), (alg.sin_abs[i], sm * ch - cm * sh)]
         eq_trig += [(p["cos_eq"], cm * ch + sm * sh), (p["sin_eq"], sm * ch - cm * sh)]
-    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(nl, nq)]
+    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(syms.n_joints, nq)]
     rest = ([(alg.cos_abs[i], 1) for i in links] + [(alg.sin_abs[i], 0) for i in links]
             + [(v, 0) for v in alg.q])
     sincs = [_link_symbols(i)["sinc_half"] for i in links]

@@ -6,13 +6,15 @@ arm:
 
 * states (:func:`state_names`): one link ``theta, theta_dot, delta1, delta1_dot, ...`` (the paper's
   names); n links ``theta1, theta1_dot, ..., thetan, thetan_dot, delta1_1, delta1_1_dot, ...``
-  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state. An elastic joint i
-  adds its rotor angle: the first NL coordinates are the driven ones (``theta_m{i}`` for an elastic
-  joint, where the input and the drive act, else ``theta{i}``), then the joint angles ``theta{i}`` of
-  the elastic joints in order, then the modal coordinates (one link: ``theta_m, theta_m_dot, theta,
-  theta_dot, delta1, ...``; every joint elastic: ``theta_m1..theta_mn, theta1..thetan, ...``);
-* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun``; a joint with a DC motor is driven
-  by its armature voltage, ``voltage`` (one joint) or ``voltage{i}``;
+  (delta{link}_{mode}); coordinates (:func:`coord_names`) are every other state. A locked joint i has
+  no theta{i}, the others keep their numbers (joint 2 of two locked: ``theta1, theta1_dot, delta1_1, ...``).
+  An elastic joint i adds its rotor angle: the first NJ coordinates are the driven ones of the free joints
+  (``theta_m{i}`` for an elastic joint, where the input and the drive act, else ``theta{i}``), then the
+  joint angles ``theta{i}`` of the elastic joints in order, then the modal coordinates (one link:
+  ``theta_m, theta_m_dot, theta, theta_dot, delta1, ...``; every joint elastic: ``theta_m1..theta_mn,
+  theta1..thetan, ...``);
+* inputs (:func:`input_names`): ``tau`` (one joint), ``tau1..taun`` (a locked joint's left out); a joint
+  with a DC motor is driven by its armature voltage, ``voltage`` (one joint) or ``voltage{i}``;
 * outputs (:func:`output_names`, the rows of the linearisation's C): the joint angles, the normalised
   outputs y_i = alpha_i + v_i(L_i)/L_i, the tip deflections v_i(L_i), the tip position (x, y);
 * constants (:func:`constant_names`), per link i and mode j <= k:
@@ -23,6 +25,8 @@ arm:
   ``SR{i}``           rho A L^2 / 2                                       kg m
   ``JB{i}``           rho A L^3 / 3                                       kg m^2
   ``JH{i}``           hub inertia at joint i (turns with alpha_i)         kg m^2
+  ``R0{i}``           hub radius of link i (links with one only)          m
+  ``ANGLE{i}``        the fixed angle of a locked joint i                 rad
   ``MH{i}``           joint mass at joint i (tip of link i-1), i >= 2     kg
   ``S0_{i}_{k}``      rho A int phi_k ds                                  kg
   ``S_{i}_{k}``       rho A int s phi_k ds                                kg m
@@ -35,7 +39,7 @@ arm:
   ``G_{i}_{j}_{k}``   rho A int s P_jk ds = rho A int (L^2 - s^2)/2       kg
                       phi_j' phi_k' ds
   ``TG_{i}_{j}_{k}``  rho A int P_jk ds = rho A int (L - s) phi_j'        kg/m
-                      phi_k' ds (gravity, or a link i >= 2)
+                      phi_k' ds (gravity, a link i >= 2 or a hub radius)
   ``FV_{i}_{j}_{k}_   rho A int P_jk phi_l ds (j <= k; the name ends      kg/m
   {l}``               in the index l of phi)
   ``FF_{i}_{j}_{k}_   rho A int P_jk P_lm ds (j <= k, l <= m,             kg/m^2
@@ -49,6 +53,7 @@ arm:
   ``KM{i}``           motor gain n K_t / R of joint i                     N m/V
   ``KE{i}``           motor back-emf n K_b (torque KM (V - KE theta'))    V s/rad
   ``MP``, ``JP``      payload mass at the last tip, its inertia           kg, kg m^2
+  ``PA``, ``PB``      payload centre of mass in the tip frame (offset)    m
   ``GRAV``            gravitational acceleration                          m/s^2
   ==================  ==================================================  ========
 
@@ -89,6 +94,17 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"elastic joints must be listed in order, got {features.elastic!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
+    if any(not isinstance(i, int) or not 1 <= i <= n for i in features.hub_radius):
+        raise DerivationError(f"hub radii belong to links 1..{n}, got {features.hub_radius!r}")
+    if any(not isinstance(i, int) or not 2 <= i <= n for i in features.locked):
+        raise DerivationError(f"locked joints are joints 2..{n}, got {features.locked!r}")
+    driven = ("viscous_friction", "coulomb_friction", "motor", "elastic")
+    if any(set(getattr(features, what)) & set(features.locked) for what in driven):
+        raise DerivationError(f"a locked joint has no drive (friction, motor, elastic joint), got {features!r}")
+    if features.payload_offset and not features.payload_mass:
+        raise DerivationError("a payload offset needs a payload mass")
+    if features.payload_offset and features.gravity:
+        raise DerivationError("a payload offset is not derived with gravity")
 
 
 def link_damping(features: ArmFeatures, link: int) -> str | None:
@@ -96,9 +112,10 @@ def link_damping(features: ArmFeatures, link: int) -> str | None:
     return features.damping[link - 1] if features.damping else None
 
 
-def state_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
-    """State names, each coordinate followed by its rate (see the module docstring); the joints
-    *elastic* (1-based) add their rotor angles."""
+def state_names(modes: tuple[int, ...], locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """State names, each coordinate followed by its rate (see the module docstring); the locked joints
+    (1-based) have none, the others keep their joint's number; the joints *elastic* (1-based) add their
+    rotor angles."""
     one = len(modes) == 1
 
     def joint(i: int, rotor: bool) -> list[str]:
@@ -107,7 +124,8 @@ def state_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[
 
     out: list[str] = []
     for i in range(1, len(modes) + 1):
-        out += joint(i, i in elastic)
+        if i not in locked:
+            out += joint(i, i in elastic)
     for i in elastic:
         out += joint(i, False)
     for i, m in enumerate(modes, 1):
@@ -117,35 +135,44 @@ def state_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[
     return tuple(out)
 
 
-def coord_names(modes: tuple[int, ...], elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
-    """Generalised-coordinate names: the driven coordinates (the rotor angle of an elastic joint, else the
-    joint angle), the joint angles of the elastic joints, then the modal coordinates link by link."""
-    return state_names(modes, elastic)[::2]
+def coord_names(modes: tuple[int, ...], locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Generalised-coordinate names: the driven coordinates of the free joints (the rotor angle of an
+    elastic joint, else the joint angle), the joint angles of the elastic joints, then the modal
+    coordinates link by link."""
+    return state_names(modes, locked, elastic)[::2]
 
 
-def joint_coordinates(n_links: int, elastic: tuple[int, ...] = ()) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """(joints, rotors): the index in q of each joint angle theta_i (NL,), and of each elastic joint's
-    rotor angle theta_m_i (in the order of *elastic*). The driven coordinate of joint i is q[i - 1]."""
-    joints = tuple(n_links + elastic.index(i) if i in elastic else i - 1 for i in range(1, n_links + 1))
-    return joints, tuple(i - 1 for i in elastic)
+def joint_coordinates(n_links: int, locked: tuple[int, ...] = (), elastic: tuple[int, ...] = ()
+                      ) -> tuple[tuple[int | None, ...], tuple[int | None, ...], tuple[int, ...]]:
+    """(joints, driven, rotors): per joint (NL,) the index in q of its angle theta_i and of its driven
+    coordinate (the rotor angle of an elastic joint, else theta_i; both None for a locked joint), and the
+    index of each elastic joint's rotor angle theta_m_i (in the order of *elastic*). The driven coordinate
+    of the k-th free joint is q[k], where its input acts."""
+    free = [i for i in range(1, n_links + 1) if i not in locked]
+    nj = len(free)
+    driven = tuple(free.index(i) if i in free else None for i in range(1, n_links + 1))
+    joints = tuple(None if d is None else (nj + elastic.index(i) if i in elastic else d)
+                   for i, d in enumerate(driven, 1))
+    return joints, driven, tuple(driven[i - 1] for i in elastic)
 
 
-def input_names(modes: tuple[int, ...], motor: tuple[int, ...] = ()) -> tuple[str, ...]:
-    """Input names, one per joint: the torque ``tau`` (one joint), ``tau1..taun``; the armature voltage
-    ``voltage`` (one joint), ``voltage{i}`` of a joint with a motor (1-based indices *motor*)."""
+def input_names(modes: tuple[int, ...], locked: tuple[int, ...] = (), motor: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Input names, one per free joint: the torque ``tau`` (one joint), ``tau{i}`` for each free joint i of
+    a chain; the armature voltage ``voltage`` (one joint), ``voltage{i}`` of a joint with a motor (1-based
+    indices *motor*)."""
     n = len(modes)
     if n == 1:
         return ("voltage",) if motor else ("tau",)
-    return tuple(f"voltage{i}" if i in motor else f"tau{i}" for i in range(1, n + 1))
+    return tuple(f"voltage{i}" if i in motor else f"tau{i}" for i in range(1, n + 1) if i not in locked)
 
 
-def output_names(modes: tuple[int, ...]) -> tuple[str, ...]:
-    """Names of the rows of the linearisation's C: joint angles, y_i, tip deflections, tip x and y."""
+def output_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """Names of the rows of the linearisation's C: free joint angles, y_i, tip deflections, tip x and y."""
     n = len(modes)
     if n == 1:
         return ("theta", "y", "tip_deflection", "tip_x", "tip_y")
     rng = range(1, n + 1)
-    return (tuple(f"theta{i}" for i in rng) + tuple(f"y{i}" for i in rng)
+    return (tuple(f"theta{i}" for i in rng if i not in locked) + tuple(f"y{i}" for i in rng)
             + tuple(f"tip_deflection{i}" for i in rng) + ("tip_x", "tip_y"))
 
 
@@ -156,6 +183,10 @@ def constant_names(features: ArmFeatures) -> list[str]:
         out += [f"L{i}", f"MASS{i}", f"SR{i}", f"JB{i}", f"JH{i}"]
         if i in features.joint_mass:
             out.append(f"MH{i}")
+        if i in features.hub_radius:
+            out.append(f"R0{i}")
+        if i in features.locked:
+            out.append(f"ANGLE{i}")
         kind = link_damping(features, i)
         for k in range(1, m + 1):
             out += [f"S0_{i}_{k}", f"S_{i}_{k}", f"TIP_{i}_{k}", f"SLOPE_{i}_{k}"]
@@ -163,7 +194,7 @@ def constant_names(features: ArmFeatures) -> list[str]:
                 out += [f"M_{i}_{k}_{j}", f"K_{i}_{k}_{j}"]
                 if features.foreshortening:
                     out += [f"FS_{i}_{k}_{j}", f"G_{i}_{k}_{j}"]
-                    out += [f"TG_{i}_{k}_{j}"] if features.gravity or i >= 2 else []
+                    out += [f"TG_{i}_{k}_{j}"] if features.gravity or i >= 2 or i in features.hub_radius else []
                 if kind == "kelvin_voigt":
                     out.append(f"D_{i}_{k}_{j}")
             if kind == "modal":
@@ -175,6 +206,8 @@ def constant_names(features: ArmFeatures) -> list[str]:
         out.append("MP")
     if features.payload_inertia:
         out.append("JP")
+    if features.payload_offset:
+        out += ["PA", "PB"]
     if features.gravity:
         out.append("GRAV")
     return out
@@ -214,8 +247,12 @@ class ArmSymbols:
     constants : dict of str -> Symbol
     link_deltas : tuple of tuple of int, (NL,)
         Per link, the indices into q of its modal coordinates.
-    joints : tuple of int, (NL,)
-        The index into q of each joint angle theta_i (:func:`joint_coordinates`).
+    joints : tuple of (int or None), (NL,)
+        Per joint, the index into q of its angle theta_i (None: locked, its angle the constant
+        ``ANGLE{i}``; :func:`joint_coordinates`).
+    driven : tuple of (int or None), (NL,)
+        Per joint, the index into q of its driven coordinate (the rotor angle of an elastic joint, else
+        theta_i; None: locked), where its input and drive act.
     rotors : tuple of int
         The index into q of each elastic joint's rotor angle.
     q_eq : tuple of Symbol, (NQ,)
@@ -232,29 +269,35 @@ class ArmSymbols:
     constants: dict[str, sp.Symbol]
     link_deltas: tuple[tuple[int, ...], ...]
     q_eq: tuple[sp.Symbol, ...]
-    joints: tuple[int, ...] = ()
+    joints: tuple[int | None, ...] = ()
+    driven: tuple[int | None, ...] = ()
     rotors: tuple[int, ...] = ()
 
     @property
     def n_modes(self) -> int:
         return sum(self.modes)
 
+    @property
+    def n_joints(self) -> int:
+        """Number of free joints NJ (their driven coordinates q[:NJ], the inputs)."""
+        return sum(j is not None for j in self.joints)
+
 
 def make_symbols(features: ArmFeatures) -> ArmSymbols:
     """The symbols of the arm of *features*, named by the one rule (module docstring)."""
-    names = state_names(features.modes, features.elastic)
+    names = state_names(features.modes, features.locked, features.elastic)
     x = tuple(sp.Symbol(nm, real=True) for nm in names)
     q, qd = x[::2], x[1::2]
     n = len(features.modes)
-    joints, rotors = joint_coordinates(n, features.elastic)
-    link_deltas, k0 = [], n + len(rotors)
+    joints, driven, rotors = joint_coordinates(n, features.locked, features.elastic)
+    link_deltas, k0 = [], n - len(features.locked) + len(rotors)
     for m in features.modes:
         link_deltas.append(tuple(range(k0, k0 + m)))
         k0 += m
     return ArmSymbols(
         n_links=n, modes=tuple(features.modes), q=q, qd=qd,
         qdd=tuple(sp.Symbol(f"{s.name}_ddot", real=True) for s in q), x=x,
-        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes, features.motor)),
+        tau=tuple(sp.Symbol(nm, real=True) for nm in input_names(features.modes, features.locked, features.motor)),
         constants={nm: sp.Symbol(nm, real=True) for nm in constant_names(features)},
         link_deltas=tuple(link_deltas), q_eq=tuple(sp.Symbol(f"{s.name}_eq", real=True) for s in q),
-        joints=joints, rotors=rotors)
+        joints=joints, driven=driven, rotors=rotors)

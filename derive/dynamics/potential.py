@@ -5,17 +5,17 @@ the joint angles but for the elastic joints: V_i = KJ_i (theta_m_i - theta_i)^2 
 hub, and its damping CJ_i (theta_m_i' - theta_i') in D. Damping, per link: modal (D_i_k_k on the
 diagonal) or Kelvin-Voigt (D_i_j_k, a full block, the constants' values c K_i_j_k); the generalised
 force is -D q'. The drive of joint i adds to D on its driven coordinate w_i (the rotor angle of an
-elastic joint, else the joint angle: q[i - 1]) the viscous friction BV_i and the motor's back-emf
+elastic joint, else the joint angle: ``syms.driven``) the viscous friction BV_i and the motor's back-emf
 damping: the motor torque KM_i (V_i - KE_i w_i') is the generalised force of the input KM_i V_i and
 of the damping KM_i KE_i w_i' (KM = n K_t / R, KE = n K_b). The Coulomb friction, not linear, is
 :func:`flmgen.derive.dynamics.drive.coulomb_force`.
 
 Gravity (the inertial x axis along the downward vertical, theta_1 from it): a point of link i at
-arclength s is at height x = P_i.x + cos(alpha_i) (s - u_f(s)) - sin(alpha_i) v_i(s) with
-P_{i+1}.x = P_i.x + cos(alpha_i) (L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i) (u_f the foreshortening of
-:mod:`flmgen.derive.dynamics.kinetic`, zero without it), so
+arclength s is at height x = P_i.x + cos(alpha_i) (r0_i + s - u_f(s)) - sin(alpha_i) v_i(s) with
+P_{i+1}.x = P_i.x + cos(alpha_i) (r0_i + L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i) (u_f the foreshortening of
+:mod:`flmgen.derive.dynamics.kinetic`, zero without it; r0_i the hub radius, zero without it), so
 
-    V_g = -GRAV [sum_i (MASS_i P_i.x + SR_i cos alpha_i - sin alpha_i S0_i . delta_i
+    V_g = -GRAV [sum_i (MASS_i P_i.x + (SR_i + r0_i MASS_i) cos alpha_i - sin alpha_i S0_i . delta_i
                         - cos alpha_i delta_i^T TG_i delta_i / 2)
                  + sum_i MH_i P_i.x + MP P_{n+1}.x],
 
@@ -50,18 +50,18 @@ def stiffness_and_damping(alg: Algebra, features: ArmFeatures) -> tuple[Matrix, 
                 if kind == "kelvin_voigt" or (kind == "modal" and a == b):
                     D[ia][ib] = alg.c[f"D_{i}_{min(a, b)}_{max(a, b)}"]
     for i in features.elastic:     # k (theta_m - theta) and c (theta_m' - theta') between rotor and hub
-        m, j = i - 1, alg.syms.joints[i - 1]
+        m, j = alg.syms.driven[i - 1], alg.syms.joints[i - 1]
         for mat, name, present in ((K, f"KJ{i}", True), (D, f"CJ{i}", i in features.joint_damping)):
             if present:
                 mat[m][m] += alg.c[name]
                 mat[j][j] += alg.c[name]
                 mat[m][j] -= alg.c[name]
                 mat[j][m] -= alg.c[name]
-    for i in range(1, alg.syms.n_links + 1):
+    for i, w in enumerate(alg.syms.driven, 1):     # on the driven coordinate w (none: a locked joint)
         if i in features.viscous_friction:
-            D[i - 1][i - 1] += alg.c[f"BV{i}"]
+            D[w][w] += alg.c[f"BV{i}"]
         if i in features.motor:
-            D[i - 1][i - 1] += alg.c[f"KM{i}"] * alg.c[f"KE{i}"]
+            D[w][w] += alg.c[f"KM{i}"] * alg.c[f"KE{i}"]
     return K, D
 
 
@@ -84,6 +84,9 @@ def gravity_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
         if i in features.joint_mass:
             mass += c[f"MH{i}"] * height
         length = c[f"L{i}"]
+        if i in features.hub_radius:    # the beam from r0 to r0 + L
+            mass += c[f"R0{i}"] * c[f"MASS{i}"] * ca
+            length = length + c[f"R0{i}"]
         if features.foreshortening:
             mass -= ca * QQ(1, 2) * alg.quadratic("TG", i, q, q)
             length = length - tip_shortening(alg, i)

@@ -81,6 +81,9 @@ class LinkSpec:
     modal_ratios: tuple[float, ...] | None = None
     kelvin_voigt: float | None = None
     shapes: str | None = None
+    hub_radius: float | None = None
+    locked: bool | None = None
+    angle: float | None = None
     joint_stiffness: float | None = None
     joint_damping: float | None = None
     rotor_inertia: float | None = None
@@ -164,6 +167,12 @@ class ArmFeatures:
         Per link: None, ``"modal"`` or ``"kelvin_voigt"``; empty when no link is damped.
     payload_mass, payload_inertia, gravity, foreshortening : bool
         Whether the arm has a payload mass, a payload inertia, gravity, foreshortening.
+    hub_radius : tuple of int
+        1-based indices of the links with a nonzero hub radius.
+    payload_offset : bool
+        Whether the payload's centre of mass is offset from the last tip.
+    locked : tuple of int
+        1-based indices (>= 2) of the locked joints.
     viscous_friction, coulomb_friction, motor : tuple of int
         1-based indices of the links whose joint has viscous friction, Coulomb friction, a DC motor.
     elastic, joint_damping : tuple of int
@@ -177,6 +186,9 @@ class ArmFeatures:
     payload_inertia: bool = False
     gravity: bool = False
     foreshortening: bool = False
+    hub_radius: tuple[int, ...] = ()
+    payload_offset: bool = False
+    locked: tuple[int, ...] = ()
     viscous_friction: tuple[int, ...] = ()
     coulomb_friction: tuple[int, ...] = ()
     motor: tuple[int, ...] = ()
@@ -184,11 +196,13 @@ class ArmFeatures:
     joint_damping: tuple[int, ...] = ()
 
     def as_dict(self) -> dict:
-        """Plain JSON (tuples as lists, sorted keys; the drive's entries only where a joint has them, so
-        the features of an arm without a drive are what they were before the drive existed)."""
-        drive = ("viscous_friction", "coulomb_friction", "motor", "elastic", "joint_damping")
+        """Plain JSON (tuples as lists, sorted keys); the geometry's (``hub_radius``, ``payload_offset``,
+        ``locked``) and the drive's entries only when set, so the features of an arm without them are what
+        they were before those features existed."""
+        optional = ("hub_radius", "payload_offset", "locked",
+                    "viscous_friction", "coulomb_friction", "motor", "elastic", "joint_damping")
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
-                for f in sorted(fields(self), key=lambda f: f.name) if f.name not in drive or getattr(self, f.name)}
+                for f in sorted(fields(self), key=lambda f: f.name) if f.name not in optional or getattr(self, f.name)}
 
 
 @dataclass(frozen=True)
@@ -202,7 +216,10 @@ class ArmSpec:
     payload_mass : float or None
         Point mass m_p at the last tip (kg).
     payload_inertia : float or None
-        Inertia J_p of the payload about the last tip (kg m^2), turning with the tip slope.
+        Inertia J_p of the payload about its centre of mass (kg m^2), turning with the tip slope.
+    payload_offset : tuple of float or None
+        The payload's centre of mass [a, b] in the tip frame (m): a along the deformed tip tangent, b
+        along its normal; None: at the tip. Needs *payload_mass*.
     gravity : float or None
         Gravitational acceleration g in the plane of motion (m/s^2); theta_1 is measured from
         the downward vertical. None: a horizontal plane.
@@ -221,6 +238,7 @@ class ArmSpec:
     payload_inertia: float | None = None
     gravity: float | None = None
     foreshortening: bool = False
+    payload_offset: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.links, LinkSpec) or not hasattr(self.links, "__iter__"):
@@ -231,7 +249,7 @@ class ArmSpec:
                 raise ParameterError(f"link {i} of the arm must be a LinkSpec, got {type(link).__name__}")
         object.__setattr__(self, "links", links)
         checked = check_arm({f: getattr(self, f) for f in ARM_FIELDS}, tuple(link.joint_mass for link in links),
-                            lambda field: key_name(field, "link", 1))
+                            lambda field: key_name(field, "link", 1), tuple(bool(link.locked) for link in links))
         for field, value in checked.items():
             object.__setattr__(self, field, value)
 
@@ -297,6 +315,9 @@ class ArmSpec:
             damping=damping if any(d is not None for d in damping) else (),
             payload_mass=self.payload_mass is not None, payload_inertia=self.payload_inertia is not None,
             gravity=self.gravity is not None, foreshortening=self.foreshortening,
+            hub_radius=tuple(i for i, link in enumerate(self.links, 1) if link.hub_radius),
+            payload_offset=bool(self.payload_offset and any(self.payload_offset)),
+            locked=tuple(i for i, link in enumerate(self.links, 1) if link.locked),
             viscous_friction=self._joints("viscous_friction"), coulomb_friction=self._joints("coulomb_friction"),
             motor=self._joints("torque_constant"), elastic=self._joints("joint_stiffness"),
             joint_damping=self._joints("joint_damping"))
@@ -309,13 +330,13 @@ class ArmSpec:
         """The canonical plain-JSON form: sorted keys, only what is present.
 
         ``{"links": [LinkSpec.as_dict(), ...], "payload_mass"?, "payload_inertia"?, "gravity"?,
-        "foreshortening"?: true}``; the same arm gives the same dict whichever file form it came from.
+        "foreshortening"?: true, "payload_offset"?}``; the same arm gives the same dict whichever file form it came from.
         """
         out: dict = {"links": [link.as_dict() for link in self.links]}
         for field in ARM_FIELDS:
             value = getattr(self, field)
             if value is not None and value is not False:
-                out[field] = value
+                out[field] = list(value) if isinstance(value, tuple) else value
         return dict(sorted(out.items()))
 
     def units(self) -> dict[str, str]:

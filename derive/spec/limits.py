@@ -27,7 +27,9 @@ dataclasses enforce them on construction, so they also hold for Python callers.
 * a motor has a torque constant, a back-emf constant and a resistance, all three (the gear ratio
   needs them); a Coulomb smoothing needs a Coulomb friction; an elastic joint (a stiffness) needs a
   rotor inertia, and a joint damping or rotor inertia needs a stiffness;
-* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground).
+* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground) and
+  is not locked (the arm keeps an input); a locked joint has its angle, an unlocked one none;
+* a payload offset is two numbers and needs a payload mass.
 
 Soft limits
 -----------
@@ -98,7 +100,7 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         The key as written (named in the message).
     value : object
         The value as read.
-    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes"}
+    limit : {"positive", "nonneg", "ratios", "modes", "bool", "shapes", "offset", "real"}
         The kind (:data:`flmgen.derive.spec.schema.LIMITS`).
     unit : str
         Its unit, for the message.
@@ -127,6 +129,20 @@ def check_value(key: str, value: object, limit: str, unit: str = ""):
         if not 0 <= int(value) <= MAX_LINK_MODES:
             raise ParameterError(f"parameter '{key}' must be between 0 and {MAX_LINK_MODES}, got {value}")
         return int(value)
+    if limit == "offset":
+        if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
+            raise ParameterError(f"parameter '{key}' must be a list of two numbers [a, b], got {value!r}")
+        items = list(value)
+        if len(items) != 2:
+            raise ParameterError(f"parameter '{key}' must have two entries [a, b], got {len(items)}")
+        out = tuple(_number(key, v) for v in items)
+        for v in out:
+            _box(key, abs(v), unit)
+        return out
+    if limit == "real":
+        number = _number(key, value)
+        _box(key, abs(number), unit)
+        return number
     if limit == "ratios":
         if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
             raise ParameterError(f"parameter '{key}' must be a list of numbers, got {value!r}")
@@ -188,6 +204,12 @@ def check_link(values: Mapping[str, object], name: Name) -> dict:
         raise ParameterError(f"parameters '{name('modal_ratios')}' and '{name('kelvin_voigt')}' exclude each "
                              "other: give at most one kind of damping")
     check_ratio_count(name("modal_ratios"), out["modal_ratios"], out["modes"])
+    if out["locked"] and out["angle"] is None:
+        raise ParameterError(f"parameter '{name('locked')}' needs '{name('angle')}': the angle (rad) the joint is "
+                             "held at")
+    if out["angle"] is not None and not out["locked"]:
+        raise ParameterError(f"parameter '{name('angle')}' is given for a joint that is not locked: add "
+                             f"'{name('locked')} = true', or remove it")
     if out["kelvin_voigt"] is not None and out["modes"] == 0:
         raise ParameterError(f"parameter '{name('kelvin_voigt')}' is given for a rigid link (modes = 0), which "
                              "does not bend: remove it, or give the link modes")
@@ -255,7 +277,7 @@ def _fmt_log(log_value: float) -> str:
     return f"{10 ** (exponent - e):.3g}e{e:+d}"
 
 
-def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> dict:
+def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name, locks: tuple = ()) -> dict:
     """The arm-scope values (payload, gravity, foreshortening) and the limits on the links as a whole.
 
     Parameters
@@ -267,6 +289,8 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
         Each link's joint mass (kg, or None), in order: gives the number of links.
     name : callable
         Field -> the key as written (link-scope keys name link 1).
+    locks : tuple of bool
+        Whether each link's joint is locked, in order (empty: none).
 
     Returns
     -------
@@ -276,12 +300,15 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
     Raises
     ------
     ParameterError
-        No link, more than :data:`MAX_LINKS`, a joint mass on link 1, or an invalid value.
+        No link, more than :data:`MAX_LINKS`, a joint mass or a lock on link 1, or an invalid value.
     """
     if not joint_masses:
         raise ParameterError("an arm needs at least one link ([[link]] table)")
     if len(joint_masses) > MAX_LINKS:
         raise ParameterError(f"an arm has at most {MAX_LINKS} links, got {len(joint_masses)}")
+    if locks and locks[0]:
+        raise ParameterError(f"parameter '{name('locked')}' is not allowed on link 1: the arm would have no input "
+                             "(lock joints 2..n; joint 1 carries the arm)")
     if joint_masses[0] is not None:
         raise ParameterError(f"parameter '{name('joint_mass')}' is not allowed: joint 1 is fixed to the ground "
                              "(a joint mass belongs to links 2..n, carried at the previous tip)")
@@ -290,6 +317,9 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> 
         key, value = BY_FIELD[field], values.get(field)
         out[field] = None if value is None and key.limit != "bool" else check_value(
             name(field), value, key.limit, key.unit)
+    if out.get("payload_offset") is not None and out.get("payload_mass") is None:
+        raise ParameterError(f"parameter '{name('payload_offset')}' needs '{name('payload_mass')}': it places the "
+                             "payload's centre of mass")
     return out
 
 

@@ -2,15 +2,24 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters), and each joint friction and a DC motor. The combinations refused: a
-parametric model needs clamped-free shapes on every link, and takes no joint friction or motor (their
-constants are not run-time parameters), and an elastic joint takes no gravity.
+(run-time physical parameters), a hub radius per link, a payload offset and locked joints 2..n, and
+each joint friction, a DC motor and an elastic joint. Refused: a parametric model needs clamped-free
+shapes on every link and no hub radius, payload offset or locked joint, and takes no joint friction or
+motor (their constants are not run-time parameters); a hub radius, a payload offset or a locked joint
+needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip loads carry none
+of them); a payload offset, a locked joint or an elastic joint is not derived with gravity; a locked
+joint has no drive (no elastic joint, friction or motor: it does not turn).
 """
 
 from __future__ import annotations
 
 from flmgen.derive.spec.arm import ArmSpec
+from flmgen.derive.spec.schema import key_name
 from flmgen.errors import ParameterError
+
+#: the keys of a joint's drive (its elastic joint, friction and motor)
+_DRIVE_FIELDS = ("joint_stiffness", "joint_damping", "rotor_inertia", "viscous_friction", "coulomb_friction",
+                 "coulomb_smoothing", "torque_constant", "back_emf", "resistance", "gear_ratio")
 
 
 def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = False, source: str | None = None) -> None:
@@ -31,19 +40,56 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
         on the parameters, no closed form exists), naming the family and what to do instead; a
-        parametric model with a joint's drive (elastic joint, friction, motor); an elastic joint with gravity.
+        parametric model with a joint's drive (elastic joint, friction, motor); an elastic joint with
+        gravity; a hub radius or a payload offset with those shapes or with --parametric; a payload offset
+        with gravity; a locked joint with an elastic joint, friction or a motor.
     """
+
+    def refuse(message: str) -> None:
+        raise ParameterError(f"{source}: {message}" if source else message)
+
     drive = [f for f in ("joint_stiffness", "viscous_friction", "coulomb_friction", "torque_constant")
              if any(getattr(link, f) is not None for link in arm.links)]
     if parametric and drive:
         message = (f"--parametric does not take the joints' drive ({drive[0]} is given): friction and motor "
                    "constants are not run-time parameters; derive a fixed model, or remove the [joint] and [motor] keys")
-        raise ParameterError(f"{source}: {message}" if source else message)
+        refuse(message)
     if arm.gravity is not None and any(link.joint_stiffness is not None for link in arm.links):
         message = ("an elastic joint (joint_stiffness) in a vertical plane ([gravity]) is not derived: its static "
                    "equilibrium would need the rotor angles theta_m = theta + tau/k; remove [gravity] or the stiffness")
-        raise ParameterError(f"{source}: {message}" if source else message)
+        refuse(message)
     shapes = arm.link_shapes(family)
+    # one link: named in both file forms
+    geometry = [f"'{key_name('hub_radius', 'link', i)}'" if arm.n_links > 1 else
+                f"'{key_name('hub_radius', 'beam')}' ('{key_name('hub_radius', 'link', 1)}')"
+                for i, link in enumerate(arm.links, 1) if link.hub_radius]
+    if arm.payload_offset is not None and any(arm.payload_offset):
+        geometry.append(f"'{key_name('payload_offset')}'")
+        if arm.gravity is not None:
+            refuse("'payload.offset' with [gravity] is not supported: the gravity potential is derived for a "
+                   "payload at the tip (remove the offset or the [gravity] table)")
+    locks = [f"'{key_name('locked', 'link', i)}'" for i, link in enumerate(arm.links, 1) if link.locked]
+    for i, link in enumerate(arm.links, 1):
+        driven = [f for f in _DRIVE_FIELDS if link.locked and getattr(link, f) is not None]
+        if driven:
+            keys = ", ".join(f"'{key_name(f, 'link', i)}'" for f in driven)
+            what = "an elastic joint" if link.joint_stiffness is not None else "a joint drive"
+            refuse(f"{keys} on the locked joint {i} ('{key_name('locked', 'link', i)}') is not supported: {what} "
+                   "needs the joint to turn, a locked joint has no coordinate and no input (remove the lock or "
+                   "those keys)")
+    if locks and arm.gravity is not None:
+        refuse(f"{locks[0]} with [gravity] is not supported: the gravity factorisation and the equilibrium are "
+               "written about the origin of free joints (remove the lock or the [gravity] table)")
+    geometry += locks
+    if geometry:
+        other = next((fam for fam in shapes if fam != "clamped-free"), None)
+        if other is not None:
+            refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
+                   "tip loads are written for a beam clamped on the joint axis, free joints and the payload at the "
+                   "tip (use --shapes clamped-free)")
+        if parametric:
+            refuse(f"--parametric does not take {geometry[0]}: hub radii, payload offsets and locked joints "
+                   "are not run-time parameters (derive one model per geometry)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (
@@ -51,4 +97,4 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             "hub-beam or clamped-beam frequency equation with the tip load, which depend on eta = I_H/(rho A L^3) "
             "and the payload ratios, so the shapes and their modal integrals do not scale in closed form with "
             f"the parameters (derive one {other} model per parameter set instead)")
-        raise ParameterError(f"{source}: {message}" if source else message)
+        refuse(message)
