@@ -50,6 +50,9 @@ from flmgen.errors import SimulationError
               help="CARE solver (auto: the C solver, a solve it cannot certify retried with scipy; scipy alone without a C compiler).")
 @click.option("--fallback", default="hold", show_default=True, type=click.Choice(["hold", "regularize", "raise"]),
               help="What to do when a CARE has no valid stabilising solution.")
+@click.option("--limit", type=float, default=None, metavar="U_MAX",
+              help="Saturate every input at |u_i| <= U_MAX, in the input's unit (N m for a joint torque, V for a "
+                   "motor's armature voltage); default none (the paper has none).")
 @click.option("--motion", default=None, metavar="PROFILE",
               help="Prescribe the joint motion instead of running the controller: spinup:rate=OMEGA,ramp=T (Kane, "
                    "Ryan and Banerjee's spin-up), step:angle=A[,rise=T] (cycloidal rest-to-rest), or csv:PATH (t and "
@@ -59,7 +62,8 @@ from flmgen.errors import SimulationError
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
 @library_errors
 def simulate(model_name, backend, case, duration, reference, seed, out, loop, control_rate, substeps, record_rate,
-             weights_on, weights_file, weights_r, weights_q0, weights_q2, solver, fallback, motion, no_figures, quiet):
+             weights_on, weights_file, weights_r, weights_q0, weights_q2, solver, fallback, limit, motion, no_figures,
+             quiet):
     """Run the paper's scenario (hub step, SDRE with/without Kalman filter) on a model.
 
     Writes <case>.csv, metrics.json and PNG figures (paper Figures 2-8) into --out
@@ -85,7 +89,7 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     from flmgen.sim.scenario import Scenario, expand_cases, format_table, run_scenario, write_outputs
 
     cases = expand_cases(case)
-    options = LoopOptions(control_rate_hz=control_rate, substeps=substeps, record_rate_hz=record_rate)
+    options = LoopOptions(control_rate_hz=control_rate, substeps=substeps, record_rate_hz=record_rate, u_max=limit)
     model = load_model(model_name, backend=backend)
     weights = _weights(model, weights_on, weights_file, weights_r, weights_q0, weights_q2)
     scenario = Scenario(reference=parse_reference(reference), duration=duration, seed=seed, weights_on=weights_on,

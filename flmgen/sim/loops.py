@@ -88,7 +88,8 @@ class LoopOptions:
         Recompute the SDRE and Kalman gains every this many control samples
         (1 = every sample, the paper's law; larger trades accuracy for speed).
     u_max : float or None
-        Torque saturation (N m); None = none (the paper has none).
+        Input saturation, |u_i| <= u_max in each input's own unit (N m for a torque, V for a motor's
+        armature voltage; ``flmgen simulate --limit``); None = none (the paper has none).
     method, rtol, atol : continuous loop's solve_ivp settings.
     check_every_s : float
         Period of the pointwise controllability / observability checks, s.
@@ -116,7 +117,7 @@ class LoopOptions:
             raise ParameterError(f"record rate (--record-rate) {self.record_rate_hz:g} Hz cannot exceed the control "
                                  f"rate (--control-rate) {self.control_rate_hz:g} Hz")
         if self.u_max is not None:
-            _real("u_max", self.u_max, 0.0, None, "N m")
+            _real("input limit (--limit)", self.u_max, 0.0, None, "")
         if not isinstance(self.method, str):
             raise ParameterError(f"method must be a solve_ivp method name, got {self.method!r}")
         for what, value in (("rtol", self.rtol), ("atol", self.atol), ("check_every_s", self.check_every_s),

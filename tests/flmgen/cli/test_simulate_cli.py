@@ -157,3 +157,24 @@ def test_help_names_the_defaults_and_every_option():
     assert "Section 6.1" in text and "results/<model name>" in text
     for opt in ("--substeps", "--record-rate", "--no-figures", "-q", "--weights", "--weights-r", "--weights-q0"):
         assert opt in text
+
+
+# --- input limit --------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_limit_saturates_every_input(tmp_path, backend):
+    """The paper's step asks for 5.6 N m at the start; --limit 2 holds every recorded input within 2 N m."""
+    import numpy as np
+
+    out = tmp_path / backend
+    res = invoke("--case", "sdre", "--duration", "0.05", "--backend", backend, "--solver", "fast", "--limit", "2",
+                 "--out", str(out), "--no-figures", "-q")
+    assert res.exit_code == 0, res.output
+    u = np.genfromtxt(out / "sdre.csv", delimiter=",", names=True)["u"]
+    assert np.abs(u).max() == pytest.approx(2.0)  # saturated from the first sample
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf"])
+def test_a_bad_limit_exits_2_naming_it(tmp_path, value):
+    res = invoke("--case", "sdre", "--duration", "0.05", "--limit", value, "--out", str(tmp_path / "o"), "-q")
+    assert res.exit_code == 2 and "--limit" in res.output and "Traceback" not in res.output, res.output
+    assert not (tmp_path / "o").exists()
