@@ -278,7 +278,8 @@ def figure_plan(layout, freqs=()) -> tuple[list[Panel], list[Panel]]:
     if layout.n_links == 1:
         modes = layout.link_mode_states[0][:2]
         zoom = [float(freqs[k]) if k < len(freqs) else None for k in range(len(modes))]
-        sdre = [Panel("fig2_control_input", "Control input (SDRE)", "hub torque u (N m)", True, 0),
+        what = "armature voltage u (V)" if layout.input_units[0] == "V" else "hub torque u (N m)"
+        sdre = [Panel("fig2_control_input", "Control input (SDRE)", what, True, 0),
                 Panel("fig3_hub_angle", "Hub angle (SDRE)", "hub angle theta (rad)", False, layout.joint_states[0],
                       reference=True, label=names[layout.joint_states[0]])]
         sdre += [Panel(f"fig{4 + k}_mode{k + 1}", f"Mode {k + 1} of vibration (SDRE)",
@@ -290,7 +291,9 @@ def figure_plan(layout, freqs=()) -> tuple[list[Panel], list[Panel]]:
         return sdre, kf
     sdre, kf = [], []
     for j, i in enumerate(layout.joint_states):
-        sdre += [Panel(f"sdre_torque_joint{j + 1}", f"Torque of joint {j + 1} (SDRE)", f"joint torque u_{j + 1} (N m)",
+        volts = layout.input_units[j] == "V"
+        sdre += [Panel(f"sdre_torque_joint{j + 1}", f"{'Voltage' if volts else 'Torque'} of joint {j + 1} (SDRE)",
+                       f"{'armature voltage' if volts else 'joint torque'} u_{j + 1} ({layout.input_units[j]})",
                        True, j),
                  Panel(f"sdre_angle_joint{j + 1}", f"Joint angle {j + 1} (SDRE)", f"joint angle {names[i]} (rad)",
                        False, i, reference=True, label=names[i])]

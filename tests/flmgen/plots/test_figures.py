@@ -108,3 +108,19 @@ def test_a_reused_figure_carries_nothing_over(tmp_path):
     c.mkdir()
     write_figures({"kf-hub": synthetic_runs()["kf-hub"], "kf-full": synthetic_runs()["kf-full"]}, c, MODEL)
     assert (a / "fig8_kf_mode2.png").read_bytes() == (c / "fig8_kf_mode2.png").read_bytes()
+
+
+def test_the_input_panels_name_each_input_by_its_unit():
+    """A motor's input is its armature voltage (V), a joint's a torque (N m): the figure labels say which."""
+    from flmgen.model.layout import Layout
+    from flmgen.plots.figures import figure_plan
+
+    one = Layout(n_inputs=1, joint_states=(0,), link_mode_states=((2,),), link_lengths=(0.9,),
+                 state_names=("theta", "theta_dot", "delta1", "delta1_dot"), input_names=("voltage",),
+                 output_names=("theta", "y", "tip_deflection", "tip_x", "tip_y"))
+    assert figure_plan(one)[0][0].ylabel == "armature voltage u (V)"
+    names = ("theta1", "theta1_dot", "theta2", "theta2_dot", "delta1_1", "delta1_1_dot", "delta2_1", "delta2_1_dot")
+    two = Layout(n_inputs=2, joint_states=(0, 2), link_mode_states=((4,), (6,)), link_lengths=(0.9, 0.9),
+                 state_names=names, input_names=("tau1", "voltage2"), output_names=())
+    labels = [p.ylabel for p in figure_plan(two)[0] if p.stem.startswith("sdre_torque")]
+    assert labels == ["joint torque u_1 (N m)", "armature voltage u_2 (V)"]
