@@ -41,7 +41,8 @@ from flmgen.errors import SimulationError
               help="TOML file with a [weights] table: r, on, q0, q2 (Q(z) = diag(q0 + q2 z^2)). Without it (and "
                    "without --weights-r/-q0/-q2) the weights are the paper's Section 6.1: q0 = 1, q2 = 10 "
                    "(angles, rates) and 100 (modal displacements), R = 2, whatever the model.")
-@click.option("--weights-r", type=float, default=None, help="R (> 0, in 1/(N m)^2, or 1/V^2 for a motor's voltage); overrides the file. [default: 2]")
+@click.option("--weights-r", type=float, default=None,
+              help="R (> 0, in 1/(N m)^2, or 1/V^2 for a motor's voltage); overrides the file. [default: 2]")
 @click.option("--weights-q0", default=None, metavar="LIST",
               help="q0: one value per state ('1,1,1,1,1,1') or 'name=value,...'; overrides the file.")
 @click.option("--weights-q2", default=None, metavar="LIST",
