@@ -29,6 +29,7 @@ from fractions import Fraction
 import mpmath
 import numpy as np
 import scipy.linalg as sl
+from scipy.integrate import solve_ivp
 
 #: Table 1 of the reference paper (SI)
 TABLE1 = dict(length=0.9, width=0.0032, height=0.019, youngs_modulus=71e9, density=2710.0,
@@ -385,6 +386,36 @@ def hub_exact_basis(n_modes: int, n_el: int = 24, **kwargs) -> np.ndarray:
     v[0::2] -= np.outer(nodes, Y[1])
     v[1::2] -= Y[1]
     return v[2:]
+
+
+def two_mass_state_matrix(j_rotor: float, j_link: float, c_joint: float, b_rotor: float, k: float) -> np.ndarray:
+    """The state matrix of a rotor (inertia j_rotor, damping b_rotor to ground) joined to a rigid link (j_link)
+    by a spring k and damper c_joint, by hand: [[J_r, 0], [0, J_l]] s^2 + [[c + b, -c], [-c, c]] s +
+    k [[1, -1], [-1, 1]], in the interleaved state order (theta_m, theta_m', theta, theta'), (4, 4)."""
+    Mh = np.diag([j_rotor, j_link])
+    Dh = np.array([[c_joint + b_rotor, -c_joint], [-c_joint, c_joint]])
+    Kh = k * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(Mh, Kh), -np.linalg.solve(Mh, Dh)]])
+    perm = [0, 2, 1, 3]     # (theta_m, theta, rates) -> interleaved
+    return A[np.ix_(perm, perm)]
+
+
+def driven_run(f, n_states: int, t_end: float = 1.0, samples: int = 20001):
+    """The model x' = f(x, v(t)) from rest under the input v(t) = 4 sin(7 t), DOP853 (rtol 1e-12), sampled
+    densely: (t, v(t), q, q') with q, q' of shape (NQ, samples), the state interleaved as (q_k, q_k')."""
+    def volts(t):
+        return 4.0 * np.sin(7.0 * t)
+
+    sol = solve_ivp(lambda t, x: f(x, volts(t)), (0.0, t_end), np.zeros(n_states), method="DOP853", rtol=1e-12,
+                    atol=1e-14, dense_output=True)
+    t = np.linspace(0.0, t_end, samples)
+    X = sol.sol(t)
+    return t, volts(t), X[0::2], X[1::2]
+
+
+def cumulative_work(t: np.ndarray, power: np.ndarray) -> np.ndarray:
+    """int_0^t power, by the trapezoid rule at every sample (J), shape of *t*."""
+    return np.concatenate([[0.0], np.cumsum((power[1:] + power[:-1]) / 2 * np.diff(t))])
 
 
 def _report() -> None:  # pragma: no cover - ``python tests/physics_refs.py`` prints the reference numbers

@@ -48,3 +48,45 @@ def run(exe: Path, records: list[str]) -> str:
     assert proc.returncode == 0, f"harness failed (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr[-4000:]}"
     assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, proc.stderr[-4000:]
     return proc.stdout
+
+
+#: one call of NAME_sdre_control with the paper's config from rest towards theta_1 = 0.5 rad; prints NU and u[0]
+_FIRST_STEP = r"""
+#include <math.h>
+#include <stdio.h>
+#include H_MODEL_H
+#include H_SDRE_H
+#define H_CAT_(a, b) a##b
+#define H_CAT(a, b) H_CAT_(a, b)
+#define P(x) H_CAT(H_PREFIX, x)
+#define U(x) H_CAT(H_UPREFIX, x)
+int main(void)
+{
+    P(_sdre_workspace) ws;
+    P(_sdre_config) c = P(_sdre_config_paper)();
+    double x[P(_SDRE_NS)] = {0.0}, x_ref[P(_SDRE_NS)] = {0.0}, u[P(_SDRE_NU)];
+    int s;
+    x_ref[0] = 0.5;
+    P(_sdre_init)(&ws);
+    s = P(_sdre_control)(&c, x, x_ref, &ws, u);
+    if (s != U(_STEP_OK) || !isfinite(u[0])) return 10 + s;
+    printf("%d %.17g\n", (int)P(_SDRE_NU), u[0]);
+    return 0;
+}
+"""
+
+
+def first_step(folder: Path, name: str, tmp: Path) -> tuple[int, float]:
+    """(NU, u[0]) of the embedded step of the model *name* in *folder* at its first call from rest towards
+    theta_1 = 0.5 rad (the paper's config), built with the warnings the generated C must compile without;
+    fails the test on a build error or a status other than STEP_OK."""
+    src = tmp / "first_step.c"
+    src.write_text(_FIRST_STEP)
+    flags = ("-std=c99", "-O2", *C_WARNINGS, f"-DH_PREFIX={name}", f"-DH_UPREFIX={name.upper()}",
+             f'-DH_SDRE_H="{name}_sdre.h"', f'-DH_MODEL_H="{name}.h"')
+    exe = build_executable([src, folder / f"{name}.c", folder / f"{name}_sdre.c"], f"{name}_first_step",
+                           flags=flags, include_dirs=[folder], directory=tmp)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, f"the step failed (exit {proc.returncode}): {proc.stderr}"
+    nu, u0 = proc.stdout.split()
+    return int(nu), float(u0)

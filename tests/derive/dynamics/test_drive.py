@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from arms import TABLE1_BEAM
 from click.testing import CliRunner
+from physics_refs import cumulative_work, driven_run
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
@@ -93,22 +94,15 @@ def test_energy_balance_with_friction_damping_and_motor(tmp_path_factory):
     km, ke = n * kt / r, n * kb
     b, tc, eps, c = ALL["viscous_friction"], ALL["coulomb_friction"], ALL["coulomb_smoothing"], ALL["kelvin_voigt"]
 
-    def volts(t):
-        return 4.0 * np.sin(7.0 * t)
-
     K = mod.stiffness()
-    sol = solve_ivp(lambda t, x: m.f(x, volts(t)), (0.0, 1.0), np.zeros(m.n_states), method="DOP853", rtol=1e-12,
-                    atol=1e-14, dense_output=True)
-    t = np.linspace(0.0, 1.0, 20001)
-    X = sol.sol(t)
-    q, qd = X[0::2], X[1::2]
+    t, v, q, qd = driven_run(m.f, m.n_states)
     M = mod.mass_matrix(q)
     energy = 0.5 * np.einsum("ik,ijk,jk->k", qd, M, qd) + 0.5 * np.einsum("ik,ij,jk->k", q, K, q)
     w, dd = qd[0], qd[1:]
-    power = (volts(t) * km * w - (b + km * ke) * w**2 - tc * w * np.tanh(w / eps)
+    power = (v * km * w - (b + km * ke) * w**2 - tc * w * np.tanh(w / eps)
              - c * np.einsum("ik,ij,jk->k", dd, K[1:, 1:], dd))
-    work = np.concatenate([[0.0], np.cumsum((power[1:] + power[:-1]) / 2 * np.diff(t))])
-    scale = np.trapezoid(np.abs(volts(t) * km * w), t)
+    work = cumulative_work(t, power)
+    scale = np.trapezoid(np.abs(v * km * w), t)
     assert scale > 1e-3
     assert np.max(np.abs(energy - energy[0] - work)) < 1e-7 * scale
 

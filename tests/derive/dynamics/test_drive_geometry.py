@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from physics_refs import RHO_A, TABLE1
+from physics_refs import RHO_A, TABLE1, two_mass_state_matrix
 
 from flmgen.cli.main import main
 from flmgen.derive.api import derive_model
@@ -72,14 +72,9 @@ def test_the_rigid_limit_is_the_two_mass_system_with_the_arm_inertia(geometry_dr
     j_arm = _arm_inertia()
     km = MOTOR["gear_ratio"] * MOTOR["torque_constant"] / MOTOR["resistance"]
     ke = MOTOR["gear_ratio"] * MOTOR["back_emf"]
-    Mh = np.diag([J_R, j_arm])
-    Dh = np.array([[C_J + B_V + km * ke, -C_J], [-C_J, C_J]])
-    Kh = K_J * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    Ah = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(Mh, Kh), -np.linalg.solve(Mh, Dh)]])
-    perm = [0, 2, 1, 3]     # (theta_m1, theta1, rates) -> the model's interleaved order
     lin = m.linearize()
     # the trapezoid rule on 20000 intervals: J_arm to ~1e-10
-    assert np.allclose(lin.A, Ah[np.ix_(perm, perm)], rtol=1e-8, atol=1e-10)
+    assert np.allclose(lin.A, two_mass_state_matrix(J_R, j_arm, C_J, B_V + km * ke, K_J), rtol=1e-8, atol=1e-10)
     assert np.allclose(lin.B[:, 0], [0.0, km / J_R, 0.0, 0.0], rtol=1e-12, atol=1e-14)
     w = np.sqrt(K_J * (1 / J_R + 1 / j_arm))
     assert np.allclose(m.natural_frequencies_hz, [w / (2 * np.pi)], rtol=1e-8)

@@ -15,7 +15,7 @@ import pytest
 import scipy.linalg as sl
 from arms import TABLE1_BEAM
 from click.testing import CliRunner
-from physics_refs import EI, RHO_A, TABLE1, fe_model
+from physics_refs import EI, RHO_A, TABLE1, cumulative_work, driven_run, fe_model, two_mass_state_matrix
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
@@ -63,13 +63,8 @@ def test_rigid_limit_with_the_joint_damper_and_the_motor(tmp_path_factory):
     km, ke = MOTOR["gear_ratio"] * MOTOR["torque_constant"] / MOTOR["resistance"], MOTOR["gear_ratio"] * MOTOR["back_emf"]
     m = _model(tmp_path_factory, "ej0m", 0, [{**ELASTIC, "joint_damping": c, "viscous_friction": b, **MOTOR}])
     assert m.input_names == ("voltage",)
-    Mh = np.diag([J_R, J_LINK])
-    Dh = np.array([[c + b + km * ke, -c], [-c, c]])
-    Kh = K_J * np.array([[1.0, -1.0], [-1.0, 1.0]])
-    Ah = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(Mh, Kh), -np.linalg.solve(Mh, Dh)]])
-    perm = [0, 2, 1, 3]     # (theta_m, theta, rates) -> the model's interleaved order
     lin = m.linearize()
-    assert np.allclose(lin.A, Ah[np.ix_(perm, perm)], rtol=1e-12, atol=1e-12)
+    assert np.allclose(lin.A, two_mass_state_matrix(J_R, J_LINK, c, b + km * ke, K_J), rtol=1e-12, atol=1e-12)
     assert np.allclose(lin.B[:, 0], [0.0, km / J_R, 0.0, 0.0], rtol=1e-12, atol=1e-14)
 
 
@@ -108,23 +103,16 @@ def test_energy_balance_with_spring_damper_friction_and_motor(tmp_path_factory):
                                              **MOTOR}])
     mod = m.module
 
-    def volts(t):
-        return 4.0 * np.sin(7.0 * t)
-
     K = mod.stiffness()
-    sol = solve_ivp(lambda t, x: m.f(x, volts(t)), (0.0, 1.0), np.zeros(m.n_states), method="DOP853", rtol=1e-12,
-                    atol=1e-14, dense_output=True)
-    t = np.linspace(0.0, 1.0, 20001)
-    X = sol.sol(t)
-    q, qd = X[0::2], X[1::2]
+    t, v, q, qd = driven_run(m.f, m.n_states)
     th_m, th, dm, dth, dd, d = q[0], q[1], qd[0], qd[1], qd[2:], q[2:]
     Km = K[2:, 2:]  # the beam's modal stiffness
     energy = (0.5 * np.einsum("ik,ijk,jk->k", qd, mod.mass_matrix(q), qd) + 0.5 * K_J * (th_m - th) ** 2
               + 0.5 * np.einsum("ik,ij,jk->k", d, Km, d))
-    power = (volts(t) * km * dm - (b + km * ke) * dm**2 - tc * dm * np.tanh(dm / eps) - c * (dm - dth) ** 2
+    power = (v * km * dm - (b + km * ke) * dm**2 - tc * dm * np.tanh(dm / eps) - c * (dm - dth) ** 2
              - kv * np.einsum("ik,ij,jk->k", dd, Km, dd))
-    work = np.concatenate([[0.0], np.cumsum((power[1:] + power[:-1]) / 2 * np.diff(t))])
-    scale = np.trapezoid(np.abs(volts(t) * km * dm), t)
+    work = cumulative_work(t, power)
+    scale = np.trapezoid(np.abs(v * km * dm), t)
     assert scale > 1e-3
     assert np.max(np.abs(energy - energy[0] - work)) < 1e-7 * scale
 

@@ -29,6 +29,7 @@ import scipy.linalg as sl
 from click.testing import CliRunner
 from conftest import import_generated
 from physics_refs import EI, RHO_A, TABLE1, determinant_roots, fe_matrices
+from step_harness import first_step
 
 from flmgen.cli.main import main
 
@@ -321,53 +322,18 @@ def test_c_backend_agrees_with_numpy(model):
         assert np.allclose(cmodel.f(x, u), want, rtol=1e-11, atol=1e-11 * np.max(abs(want)))
 
 
-_STEP = r"""
-#include <math.h>
-#include <stdio.h>
-#include "P.h"
-#include "P_sdre.h"
-int main(void)
-{
-    P_sdre_workspace ws;
-    P_sdre_config c = P_sdre_config_paper();
-    double x[P_SDRE_NS] = {0.0}, x_ref[P_SDRE_NS] = {0.0}, u[P_SDRE_NU];
-    int s;
-    x_ref[0] = 0.5;
-    P_sdre_init(&ws);
-    s = P_sdre_control(&c, x, x_ref, &ws, u);
-    if (s != P_UP_STEP_OK || !isfinite(u[0])) return 10 + s;
-    printf("%.17g\n", u[0]);
-    return 0;
-}
-"""
-
-
 def test_embedded_step_and_fmu(model, tmp_path):
     """The embedded SDRE step compiles and steps towards a reference; the plant FMU integrates a torque pulse
     like the NumPy module (Co-Simulation, DOP853 reference)."""
-    import re
-    import shutil
-    import subprocess
 
-    from conftest import C_WARNINGS
     from scipy.integrate import solve_ivp
 
     from flmgen.export.fmu import export_fmu
     from flmgen.model.loader import load_model
 
     folder = model("r0_off", folder=True)
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    name = folder.name
-    src = tmp_path / "driver.c"
-    src.write_text(re.sub(r"\bP(?=[_.])", name, re.sub(r"\bP_UP_", name.upper() + "_", _STEP)))
-    exe = tmp_path / "driver"
-    build = subprocess.run([cc, "-std=c99", "-O2", *C_WARNINGS, f"-I{folder}", str(src), str(folder / f"{name}.c"),
-                            str(folder / f"{name}_sdre.c"), "-lm", "-o", str(exe)], capture_output=True, text=True)
-    assert build.returncode == 0, build.stderr
-    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and float(run.stdout) > 0      # a positive torque towards theta = 0.5
+    _, u0 = first_step(folder, folder.name, tmp_path)
+    assert u0 > 0      # a positive torque towards theta = 0.5
     fmpy = pytest.importorskip("fmpy")
     fmu = export_fmu(folder, tmp_path / "fmu")
     signal = np.array([(0.0, 0.02), (0.05, 0.02), (0.05, 0.0), (0.2, 0.0)], dtype=[("time", float), ("tau", float)])

@@ -24,6 +24,7 @@ from arms import TABLE1_LINK
 from chain_refs import _frame_element, table1_link
 from conftest import import_generated
 from scipy.integrate import simpson
+from step_harness import first_step
 
 pytestmark = pytest.mark.numerics
 
@@ -247,11 +248,7 @@ def test_locked_frequencies_bound_the_welded_fe_chain(locked):
 
 def test_locked_arm_runs_on_every_backend(locked, tmp_path):
     """C against NumPy, the embedded SDRE step (one input) and the plant FMU (Co-Simulation)."""
-    import re
-    import shutil
-    import subprocess
 
-    from conftest import C_WARNINGS
 
     from flmgen.export.fmu import export_fmu
     from flmgen.model.loader import load_model
@@ -264,18 +261,8 @@ def test_locked_arm_runs_on_every_backend(locked, tmp_path):
         u = rng.uniform(-0.2, 0.2, 1)
         want = np.asarray(nmodel.f(x, u))
         assert np.allclose(cmodel.f(x, u), want, rtol=1e-11, atol=1e-11 * np.max(abs(want)))
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    name = folder.name
-    driver = STEP.replace("P_UP_", name.upper() + "_")
-    (tmp_path / "driver.c").write_text(re.sub(r"\bP(?=[_.])", name, driver))
-    build = subprocess.run([cc, "-std=c99", "-O2", *C_WARNINGS, f"-I{folder}", str(tmp_path / "driver.c"),
-                            str(folder / f"{name}.c"), str(folder / f"{name}_sdre.c"), "-lm", "-o",
-                            str(tmp_path / "driver")], capture_output=True, text=True)
-    assert build.returncode == 0, build.stderr
-    run = subprocess.run([str(tmp_path / "driver")], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and float(run.stdout) > 0, run.stdout
+    nu, u0 = first_step(folder, folder.name, tmp_path)
+    assert nu == 1 and u0 > 0, (nu, u0)
     fmpy = pytest.importorskip("fmpy")
     fmu = export_fmu(folder, tmp_path / "fmu")
     signal = np.array([(0.0, 0.02), (0.1, 0.02)], dtype=[("time", float), ("tau1", float)])
@@ -321,27 +308,6 @@ def ritz_locked_hz(modes, n_el=48):
 #: relative tolerance of the locked arm's two lowest flexible frequencies against the welded FE chain:
 #: link 1's cantilever shapes (no moment at the tip) carry the welded outboard arm slowly (measured +17 %)
 TOL_LOCKED = 0.2
-
-STEP = r"""
-#include <math.h>
-#include <stdio.h>
-#include "P.h"
-#include "P_sdre.h"
-int main(void)
-{
-    P_sdre_workspace ws;
-    P_sdre_config c = P_sdre_config_paper();
-    double x[P_SDRE_NS] = {0.0}, x_ref[P_SDRE_NS] = {0.0}, u[P_SDRE_NU];
-    int s;
-    x_ref[0] = 0.5;
-    P_sdre_init(&ws);
-    s = P_sdre_control(&c, x, x_ref, &ws, u);
-    if (P_SDRE_NU != 1 || s != P_UP_STEP_OK || !isfinite(u[0])) return 10 + s;
-    printf("%.17g\n", u[0]);
-    return 0;
-}
-"""
-
 
 @pytest.mark.parametrize("link2,args,key", [
     ("locked = true\n", [], "link[2].angle"),
