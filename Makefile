@@ -5,6 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+CORE   := $(VENV)/.core-stamp
 DEMO   := results
 FRESH  := .cache/generated-check
 
@@ -15,9 +16,15 @@ export MPLBACKEND ?= Agg
 
 all: test
 
-$(STAMP): pyproject.toml
+# Two stamps: the core dependencies (enough for derive, simulate and the demo) and, on top, the test
+# extra (pytest, hypothesis, ruff, python-control, fmpy, dask) for the targets that need it.
+$(CORE): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e .
+	touch $(CORE)
+
+$(STAMP): $(CORE)
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
@@ -26,11 +33,11 @@ venv: $(STAMP)
 # The models committed under generated/, one `flmgen derive` argument list each.
 MODELS := "--modes 2 --name flm2" "--modes 2 --shapes hub-exact --name flm2_hub" "--params examples/arm2.toml --modes 2 --name arm2"
 
-generate: $(STAMP)
+generate: $(CORE)
 	@for args in $(MODELS); do $(BIN)/flmgen derive -q $$args || exit 1; done
 
 # Regenerate every committed model into a scratch folder and compare byte for byte.
-check-generated: $(STAMP)
+check-generated: $(CORE)
 	rm -rf $(FRESH) && mkdir -p $(FRESH)
 	@for args in $(MODELS); do $(BIN)/flmgen derive -q --force $$args --out $(FRESH) >/dev/null || exit 1; done
 	@diff -r -x __pycache__ generated $(FRESH) >/dev/null || { \
@@ -94,7 +101,7 @@ lint: $(STAMP)
 # examples/vertical2.toml (the same arm in a vertical plane, foreshortening),
 # each a step on both joints in the compiled loop.
 REF := $(DEMO)/reference-check
-demo: $(STAMP)
+demo: $(CORE)
 	mkdir -p $(DEMO)
 	$(BIN)/flmgen derive --modes 2
 	$(BIN)/flmgen check --model flm2 | tee $(DEMO)/check-flm2.txt
@@ -133,7 +140,7 @@ demo: $(STAMP)
 # The spin-up of Kane, Ryan and Banerjee (examples/spinup.toml, two modes; a few seconds): the tip
 # deflection with and without foreshortening (results/spinup.png), and the same prescribed motion through
 # the command line (results/spinup-prescribed/: prescribed.csv, run.json, prescribed.png).
-spinup: $(STAMP)
+spinup: $(CORE)
 	mkdir -p $(DEMO)
 	$(BIN)/python examples/spinup.py $(DEMO)
 	$(BIN)/flmgen derive -q --params examples/spinup.toml --modes 2 --name spinup --out $(DEMO)/models

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import functools
-import tempfile
 from pathlib import Path
 
 from conftest import ROOT, import_generated
+from derive_cache import derived_folder, derived_text
 
 LINK = """
 [[link]]
@@ -60,22 +59,12 @@ PCHAIN_AT = {"link2.youngs_modulus": 60e9, "payload.mass": 0.3, "link1.length": 
 PCHAIN_AT_TOML = param_chain(l1=0.8, e2=60e9, mp=0.3, mh=0.45, kv=2e-3, zeta=0.03)
 
 
-@functools.cache
-def _tmp() -> Path:
-    return Path(tempfile.mkdtemp(prefix="flmgen-chain-tests-"))
-
-
-@functools.cache
 def derived(name: str, text: str | None = None, n_modes: int = 2) -> Path:
-    """Derive the chain *text* (None: examples/arm2.toml) as *name*; return its folder."""
-    from flmgen.derive.api import derive_model
-
+    """Derive the chain *text* (None: examples/arm2.toml) as *name*, once per test run
+    (:mod:`derive_cache`); return its folder (shared: copy it before changing its files)."""
     if text is None:
-        path = ROOT / "examples" / "arm2.toml"
-    else:
-        path = _tmp() / f"{name}.toml"
-        path.write_text(text)
-    return derive_model(n_modes=n_modes, params=path, name=name, out_dir=_tmp() / "out").folder
+        return derived_folder(n_modes, ROOT / "examples" / "arm2.toml", name=name)
+    return derived_text(text, name, n_modes)
 
 
 def module(name: str, text: str | None = None, n_modes: int = 2):

@@ -4,9 +4,13 @@ runtime tests derive, each derived once per test session (:func:`derived`)."""
 from __future__ import annotations
 
 import importlib.util
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+from derive_cache import ENV, derived_text
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests"
@@ -45,26 +49,14 @@ def flm2_hub():
 
 
 @pytest.fixture(scope="session")
-def derived(tmp_path_factory):
+def derived():
     """``derived(name, arm_toml=None, n_modes=2, **options)`` -> the folder of that model, derived once per
-    session (the same arguments give the same folder): *arm_toml* the arm file's text (None: Table 1),
-    *options* those of :func:`flmgen.derive.api.derive_model` (``family``, ``parametric``)."""
-    from flmgen.derive.api import derive_model
-
-    root = tmp_path_factory.mktemp("derived")
-    folders: dict = {}
+    test run for every worker (:func:`derive_cache.derived_text`; the same arguments give the same folder,
+    shared: copy it before changing its files): *arm_toml* the arm file's text (None: Table 1), *options*
+    those of :func:`flmgen.derive.api.derive_model` (``family``, ``parametric``)."""
 
     def derive(name: str, arm_toml: str | None = None, n_modes: int = 2, **options) -> Path:
-        key = (name, arm_toml, n_modes, tuple(sorted(options.items())))
-        if key not in folders:
-            where = root / f"{len(folders)}"
-            where.mkdir()
-            params = None
-            if arm_toml is not None:
-                params = where / f"{name}.toml"
-                params.write_text(arm_toml)
-            folders[key] = derive_model(n_modes, params=params, name=name, out_dir=where, **options).folder
-        return folders[key]
+        return derived_text(arm_toml, name, n_modes, **options)
 
     return derive
 
@@ -120,3 +112,19 @@ def pytest_report_header(config):
     kernels = sorted({f"{i.get('internal_api')} {i.get('architecture', '?')}" for i in threadpool_info()
                       if i.get("user_api") == "blas"})
     return "BLAS: " + (", ".join(kernels) or "none found")
+
+
+def pytest_configure(config):
+    """One derivation cache folder for the whole run (:mod:`derive_cache`): made by the controller (or the
+    only process) before the xdist workers start, which inherit its name through the environment."""
+    if not hasattr(config, "workerinput") and not os.environ.get(ENV):
+        where = tempfile.mkdtemp(prefix="flmgen-test-derive-")
+        os.environ[ENV] = where
+        config._flmgen_derive_cache = where
+
+
+def pytest_unconfigure(config):
+    """Remove the run's derivation cache (only the folder this run made)."""
+    where = getattr(config, "_flmgen_derive_cache", None)
+    if where:
+        shutil.rmtree(where, ignore_errors=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import os
 import pkgutil
 import subprocess
 import sys
@@ -40,11 +41,52 @@ def _runtime_modules() -> list[str]:
     return [m for m in _modules() if m != "flmgen.derive" and not m.startswith("flmgen.derive.")]
 
 
-@pytest.mark.slow  # one interpreter per module
+#: imports every module named on the command line in a child forked from one interpreter that holds the
+#: third-party libraries flmgen uses and none of flmgen's own modules: each child starts with no flmgen
+#: module loaded, so a module that works only after another flmgen module was imported fails, as in a fresh
+#: interpreter, without paying numpy's, scipy's, sympy's and matplotlib's import once per module
+FORKED_IMPORTS = """
+import importlib, os, sys
+import click, jinja2, matplotlib, numpy, scipy.integrate, scipy.interpolate, scipy.linalg, scipy.optimize, sympy
+matplotlib.use("Agg")
+import matplotlib.pyplot
+loaded = sorted(m for m in sys.modules if m == "flmgen" or m.startswith("flmgen."))
+if loaded:
+    sys.exit(f"flmgen modules loaded before the fork: {loaded}")
+bad = []
+for name in sys.argv[1:]:
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try:
+            importlib.import_module(name)
+            code = 0
+        except BaseException as exc:
+            os.write(w, f"{type(exc).__name__}: {exc}".encode())
+            code = 1
+        os._exit(code)
+    os.close(w)
+    with os.fdopen(r, "rb") as fh:
+        message = fh.read().decode(errors="replace")
+    _, status = os.waitpid(pid, 0)
+    if status != 0:
+        bad.append(f"{name}: {message or f'exit status {status}'}")
+print("\\n".join(bad))
+"""
+
+
+@pytest.mark.slow  # one child process per module
 def test_every_module_imports_alone_in_a_fresh_interpreter():
     mods = _modules()
     assert {"flmgen.cli.main", "flmgen.cli.derive", "flmgen.cli.simulate", "flmgen.cli.audit_paper",
             "flmgen.cli.compare_paper", "flmgen.model.loader", "flmgen.model.compiled", "flmgen.derive.api"} <= set(mods)
+    if hasattr(os, "fork"):
+        out = subprocess.run([sys.executable, "-c", FORKED_IMPORTS, *mods], capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.strip() == "", f"modules that do not import on their own:\n{out.stdout}"
+        return
 
     def run(name):
         proc = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True, text=True, timeout=120)

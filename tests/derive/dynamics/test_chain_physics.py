@@ -21,6 +21,7 @@ from arms import TABLE1_LINK
 from bounds import solve_agreement
 from chain_refs import KaneChain, fe_chain_frequencies_hz, rigid_two_link_mass_matrix, table1_arm, table1_link
 from conftest import import_generated
+from derive_cache import derived_text
 from scipy.integrate import solve_ivp
 
 pytestmark = pytest.mark.numerics  # run under other BLAS kernels by make test-kernels
@@ -49,13 +50,7 @@ def chain_toml(n_links: int, payload: bool) -> str:
 
 
 def derive(tmp_path_factory, name: str, n_modes: int, n_links: int = 2, payload: bool = True):
-    from flmgen.derive.api import derive_model
-
-    folder = tmp_path_factory.mktemp(name)
-    toml = folder / f"{name}.toml"
-    toml.write_text(chain_toml(n_links, payload))
-    derive_model(n_modes=n_modes, params=toml, name=name, out_dir=folder / "out")
-    return import_generated(folder / "out" / name)
+    return import_generated(derived_text(chain_toml(n_links, payload), name, n_modes))
 
 
 @pytest.fixture(scope="module")

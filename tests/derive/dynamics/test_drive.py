@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from arms import TABLE1_BEAM
 from click.testing import CliRunner
+from derive_cache import derived_folder
 from physics_refs import cumulative_work, driven_run
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
-from flmgen.derive.api import derive_model
 from flmgen.derive.spec.arm import ArmSpec
 from flmgen.derive.spec.parse import load_arm
 from flmgen.model.loader import load_model
@@ -43,8 +43,7 @@ def _arm(n_links: int = 1, drives=None) -> ArmSpec:
 
 def _model(tmp_path_factory, key: str, n_modes: int, drives, n_links: int = 1, backend: str = "numpy"):
     if key not in _CACHE:
-        out = tmp_path_factory.mktemp("drive")
-        _CACHE[key] = derive_model(n_modes=n_modes, params=_arm(n_links, drives), name=key, out_dir=out).folder
+        _CACHE[key] = derived_folder(n_modes, _arm(n_links, drives), name=key)
     return load_model(_CACHE[key], backend)
 
 
@@ -199,7 +198,7 @@ def test_a_motor_holds_a_vertical_link_with_the_hand_voltage(tmp_path_factory):
     key = "vmotor0"
     if key not in _CACHE:
         arm = dataclasses.replace(_arm(1, [{"viscous_friction": 0.01, "coulomb_friction": 0.02, **MOTOR}]), gravity=g)
-        _CACHE[key] = derive_model(n_modes=0, params=arm, name=key, out_dir=tmp_path_factory.mktemp("drive")).folder
+        _CACHE[key] = derived_folder(0, arm, name=key)
     for backend in ("numpy", "c"):
         m = load_model(_CACHE[key], backend)
         x_eq, u_eq = m.equilibrium(theta)

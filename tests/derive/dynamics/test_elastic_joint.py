@@ -15,12 +15,12 @@ import pytest
 import scipy.linalg as sl
 from arms import TABLE1_BEAM
 from click.testing import CliRunner
+from derive_cache import derived_folder
 from physics_refs import EI, RHO_A, TABLE1, cumulative_work, driven_run, fe_model, two_mass_state_matrix
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
 from flmgen.control.design import measured_indices
-from flmgen.derive.api import derive_model
 from flmgen.derive.spec.arm import ArmSpec
 from flmgen.derive.spec.parse import load_arm
 from flmgen.model.loader import load_model
@@ -40,8 +40,7 @@ def _model(tmp_path_factory, key: str, n_modes: int, drives, backend: str = "num
     if key not in _CACHE:
         base = load_arm().links[0]
         spec = ArmSpec(tuple(dataclasses.replace(base, **d) for d in drives), **arm)
-        _CACHE[key] = derive_model(n_modes=n_modes, params=spec, name=key,
-                                   out_dir=tmp_path_factory.mktemp("elastic")).folder
+        _CACHE[key] = derived_folder(n_modes, spec, name=key)
     return load_model(_CACHE[key], backend)
 
 

@@ -12,10 +12,10 @@ import pytest
 from arms import one_link
 from bounds import solve_agreement
 from click.testing import CliRunner
+from derive_cache import derived_folder
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
-from flmgen.derive.api import derive_model
 from flmgen.model.loader import load_model
 from flmgen.model.numpy_import import import_numpy_module
 
@@ -39,9 +39,8 @@ _CACHE: dict = {}
 def _model(tmp_path_factory, key: str, n: int = 2, family: str = "clamped-free", **extra):
     """A derived model (NumPy module) for *extra* features, cached for the session."""
     if key not in _CACHE:
-        out = tmp_path_factory.mktemp("phys")
-        res = derive_model(n_modes=n, params=_params(**extra), family=family, name=key, out_dir=out)
-        _CACHE[key] = (import_numpy_module(res.folder, key), res.folder)
+        folder = derived_folder(n, _params(**extra), family, key)
+        _CACHE[key] = (import_numpy_module(folder, key), folder)
     return _CACHE[key]
 
 

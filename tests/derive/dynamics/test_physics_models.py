@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 from conftest import import_generated
+from derive_cache import derived_text
 from physics_refs import (
     CANTILEVER_ROOTS,
     TABLE1,
@@ -73,18 +74,13 @@ MODELS = {
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
     """model(name) -> the generated NumPy module of MODELS[name], derived once per module."""
-    from flmgen.derive.api import derive_model
-
-    out = tmp_path_factory.mktemp("models")
     cache = {}
 
     def get(name):
         if name not in cache:
             family, tables = MODELS[name]
-            toml = out / f"{name}.toml"
-            toml.write_text(BASE + "".join(TABLES[t] for t in tables))
-            result = derive_model(n_modes=N, params=toml, family=family, name=name, out_dir=out)
-            cache[name] = import_generated(result.folder)
+            cache[name] = import_generated(derived_text(BASE + "".join(TABLES[t] for t in tables), name, N,
+                                                        family=family))
         return cache[name]
     return get
 

@@ -23,6 +23,7 @@ import pytest
 from arms import TABLE1_BEAM, TABLE1_LINK
 from bounds import solve_agreement
 from conftest import C_WARNINGS, GENERATED, ROOT, import_generated
+from derive_cache import derived_text
 
 from flmgen.derive.api import derive_model
 
@@ -45,12 +46,7 @@ def _cc() -> str:
 @pytest.fixture(scope="module")
 def both(tmp_path_factory):
     """The arm with every option derived from its [beam] and its [[link]] file: (beam folder, link folder)."""
-    tmp = tmp_path_factory.mktemp("one-arm")
-    folders = []
-    for name, text in zip(("beamform", "linkform"), EVERYTHING):
-        (tmp / f"{name}.toml").write_text(text)
-        folders.append(derive_model(2, params=tmp / f"{name}.toml", name=name, out_dir=tmp).folder)
-    return tuple(folders)
+    return tuple(derived_text(text, name, 2) for name, text in zip(("beamform", "linkform"), EVERYTHING))
 
 
 def test_both_forms_give_the_same_description(both):
