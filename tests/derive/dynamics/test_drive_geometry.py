@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from derive_cache import derived_folder
 from physics_refs import RHO_A, TABLE1, two_mass_state_matrix
 
 from flmgen.cli.main import main
@@ -50,8 +51,7 @@ def geometry_drive(tmp_path_factory):
                                 viscous_friction=B_V, **MOTOR)
     second = dataclasses.replace(base, hub_radius=R2, joint_mass=MH2, locked=True, angle=PHI)
     spec = ArmSpec((first, second), payload_mass=MP, payload_inertia=JP, payload_offset=OFFSET)
-    folder = derive_model(n_modes=0, params=spec, name="drivegeo", out_dir=tmp_path_factory.mktemp("drivegeo")).folder
-    return folder
+    return derived_folder(0, spec, name="drivegeo")
 
 
 def test_the_locked_arm_with_an_elastic_joint_has_the_rotor_and_one_input(geometry_drive):

@@ -28,6 +28,7 @@ import pytest
 import scipy.linalg as sl
 from click.testing import CliRunner
 from conftest import import_generated
+from derive_cache import derived_text
 from physics_refs import EI, RHO_A, TABLE1, determinant_roots, fe_matrices
 from step_harness import first_step
 
@@ -59,17 +60,12 @@ MODELS = {
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
     """model(name) -> the generated NumPy module of MODELS[name], derived once per module."""
-    from flmgen.derive.api import derive_model
-
-    out = tmp_path_factory.mktemp("geometry")
     cache = {}
 
     def get(name, folder=False):
         if name not in cache:
-            toml = out / f"{name}.toml"
-            toml.write_text(BASE + MODELS[name])
-            result = derive_model(n_modes=N, params=toml, family="clamped-free", name=name, out_dir=out)
-            cache[name] = (import_generated(result.folder), result.folder)
+            where = derived_text(BASE + MODELS[name], name, N)
+            cache[name] = (import_generated(where), where)
         return cache[name][1] if folder else cache[name][0]
     return get
 

@@ -23,6 +23,7 @@ import scipy.linalg as sl
 from arms import TABLE1_LINK
 from chain_refs import _frame_element, table1_link
 from conftest import import_generated
+from derive_cache import derived_text
 from scipy.integrate import simpson
 from step_harness import first_step
 
@@ -36,14 +37,10 @@ L = 0.9
 
 @pytest.fixture(scope="module")
 def arm(tmp_path_factory):
-    from flmgen.derive.api import derive_model
-
-    folder = tmp_path_factory.mktemp("r0chain")
     text = (TABLE1_LINK + f"hub_radius = {R0[0]!r}\n\n" + TABLE1_LINK + f"hub_radius = {R0[1]!r}\n"
             + f"joint_mass = {JOINT_MASS!r}\n\n[payload]\nmass = {PAYLOAD[0]!r}\ninertia = {PAYLOAD[1]!r}\n")
-    (folder / "r0chain.toml").write_text(text)
-    result = derive_model(n_modes=2, params=folder / "r0chain.toml", name="r0chain", out_dir=folder / "out")
-    return import_generated(result.folder), json.loads((result.folder / "model.json").read_text())
+    folder = derived_text(text, "r0chain", 2)
+    return import_generated(folder), json.loads((folder / "model.json").read_text())
 
 
 def rot(a):
@@ -198,15 +195,11 @@ LOCK = 0.7     # rad, joint 2 held there
 
 @pytest.fixture(scope="module")
 def locked(tmp_path_factory):
-    from flmgen.derive.api import derive_model
-
-    folder = tmp_path_factory.mktemp("locked")
     text = (TABLE1_LINK + f"hub_radius = {R0[0]!r}\n\n" + TABLE1_LINK + f"hub_radius = {R0[1]!r}\n"
             + f"joint_mass = {JOINT_MASS!r}\nlocked = true\nangle = {LOCK!r}\n\n"
             + f"[payload]\nmass = {PAYLOAD[0]!r}\ninertia = {PAYLOAD[1]!r}\n")
-    (folder / "locked2.toml").write_text(text)
-    result = derive_model(n_modes=2, params=folder / "locked2.toml", name="locked2", out_dir=folder / "out")
-    return import_generated(result.folder), result.folder
+    folder = derived_text(text, "locked2", 2)
+    return import_generated(folder), folder
 
 
 def test_a_locked_joint_has_no_coordinate_and_no_input(locked):

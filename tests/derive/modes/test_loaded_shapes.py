@@ -8,8 +8,6 @@ precision, and the finite-element frame chain of tests/chain_refs.py (joints fre
 from __future__ import annotations
 
 import functools
-import tempfile
-from pathlib import Path
 
 import mpmath
 import numpy as np
@@ -18,10 +16,10 @@ import scipy.linalg as sl
 from chain_refs import fe_chain_frequencies_hz, table1_arm
 from click.testing import CliRunner
 from conftest import ROOT, import_generated
+from derive_cache import derived_folder
 from physics_refs import cantilever_tip_mass_eq
 
 from flmgen.cli.main import main
-from flmgen.derive.api import derive_model
 from flmgen.derive.description.build import link_modal_data
 from flmgen.derive.modes.form import shape_values
 from flmgen.derive.modes.loads import TipLoad
@@ -42,9 +40,8 @@ PAYLOAD = dict(payload_mass=0.1, payload_inertia=1e-4)
 @functools.cache
 def arm2(family: str):
     """examples/arm2.toml with 2 modes per link and *family* shapes, derived once per session."""
-    out = Path(tempfile.mkdtemp(prefix="flmgen-shapes-tests-"))
     name = "arm2_" + family.replace("-", "_")
-    return import_generated(derive_model(n_modes=2, params=ARM2, family=family, name=name, out_dir=out).folder)
+    return import_generated(derived_folder(2, ARM2, family, name))
 
 
 @functools.cache
