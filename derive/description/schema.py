@@ -52,13 +52,14 @@ SCHEMA: dict[str, type] = {
 OPTIONAL = {"parametric": dict, "rotor_states": list}
 
 #: expression -> its shape, in the dimensions "l" (NL links), "j" (NJ free joints), "q" (NQ coordinates), "s" (NS states),
-#: "m" (NM modal coordinates), "2" (two); "" a scalar. ``sdc_numerator`` holds one (q, s) matrix
+#: "m" (NM modal coordinates), "r" (NR = NE + NM unknowns of the static equilibrium: the elastic joints'
+#: rotor angles and the modal coordinates), "2" (two); "" a scalar. ``sdc_numerator`` holds one (q, s) matrix
 #: per parameterisation.
 EXPRESSIONS: dict[str, str] = {
     "mass_matrix": "qq", "coriolis_vector": "q", "coriolis_matrix": "qq", "stiffness": "qq", "damping": "qq",
     "gravity_force": "q", "gravity_gamma": "qq", "sdc_numerator": "qs", "output": "l", "tip_deflection": "l",
     "tip_position": "2", "energy": "", "jacobian_rhs": "qs", "mass_derivative_qdd": "qq",
-    "equilibrium_residual": "m", "equilibrium_stiffness": "mm", "equilibrium_torque": "j",
+    "equilibrium_residual": "r", "equilibrium_stiffness": "rr", "equilibrium_torque": "j",
     "friction_force": "q", "input_matrix": "qj",
 }
 #: the SDC parameterisations of every model: alpha -> numerator
@@ -235,7 +236,7 @@ def validate_description(desc: object) -> str | None:
     ex = desc["expressions"]
     if set(ex) != set(EXPRESSIONS):
         return "unknown or missing expressions"
-    dims = {"l": nl, "j": nj, "q": nq, "s": ns, "m": nm}
+    dims = {"l": nl, "j": nj, "q": nq, "s": ns, "m": nm, "r": nm + len(elastic)}
     for key, kind in EXPRESSIONS.items():
         shape = shape_of(kind, dims)
         value = ex[key]

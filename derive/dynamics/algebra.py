@@ -9,7 +9,8 @@ Trigonometry stays polynomial while deriving: cos and sin of an angle are ring g
 (*placeholders*), here
 
 * c_a_b, s_a_b = cos, sin(alpha_b - alpha_a) (a < b, 1-based), for the kinetic energy;
-* cos_alpha_i, sin_alpha_i = cos, sin(alpha_i) (with *absolute*), for the gravity potential;
+* cos_alpha_i, sin_alpha_i = cos, sin(alpha_i) (with *absolute*), for the gravity potential (the tip frame
+  n + 1 of an offset payload is one more absolute angle);
 * any further placeholders a caller names with the expression each stands for (outside the chain rule:
   never differentiate a polynomial containing them).
 
@@ -32,15 +33,19 @@ from sympy.polys.rings import PolyElement, ring
 from flmgen.derive.dynamics.features import ArmSymbols
 
 
-def absolute_angles(syms: ArmSymbols, v: Sequence[sp.Expr] | None = None) -> list[sp.Expr]:
-    """The absolute angles alpha_1..alpha_n at the coordinates *v* (default q), (NL,):
-    alpha_1 = v_1, alpha_{i+1} = alpha_i + v_{i+1} + sum_k SLOPE_i_k v[j_k] (the modal coordinates j_k of link i)."""
+def absolute_angles(syms: ArmSymbols, v: Sequence[sp.Expr] | None = None, tip_frame: bool = False) -> list[sp.Expr]:
+    """The absolute angles alpha_1..alpha_n at the coordinates *v* (default q), (NL,), and with *tip_frame*
+    alpha_{n+1} of the last tip's frame, (NL + 1,): alpha_1 = v_1, alpha_{i+1} = alpha_i + theta_{i+1} + sum_k
+    SLOPE_i_k v[j_k] (the modal coordinates j_k of link i; theta_{n+1} = 0, a locked theta_i the constant ANGLE{i})."""
     v = syms.q if v is None else v
     jt = syms.joints
     out = [v[jt[0]]]
-    for i in range(1, syms.n_links):
+    for i in range(1, syms.n_links + (1 if tip_frame else 0)):
         slope = sp.Add(*[syms.constants[f"SLOPE_{i}_{k}"] * v[j] for k, j in enumerate(syms.link_deltas[i - 1], 1)])
-        theta = syms.constants[f"ANGLE{i + 1}"] if jt[i] is None else v[jt[i]]   # a locked joint's angle
+        if i == syms.n_links:
+            theta = sp.Integer(0)
+        else:
+            theta = syms.constants[f"ANGLE{i + 1}"] if jt[i] is None else v[jt[i]]   # a locked joint's angle
         out.append(out[-1] + theta + slope)
     return out
 
@@ -52,7 +57,7 @@ class Algebra:
     ----------
     syms : ArmSymbols
     absolute : bool
-        Add the absolute-angle placeholders cos_alpha_i, sin_alpha_i.
+        Add the absolute-angle placeholders cos_alpha_i, sin_alpha_i (i = 1..n, and n + 1 with *tip_frame*).
     variables : sequence of Symbol
         Further plain variables (e.g. an equilibrium's coordinates).
     placeholders : mapping of Symbol -> sympy.Expr
@@ -76,7 +81,7 @@ class Algebra:
     angle, angle_expr : dict of (a, b) -> PolyElement, sympy.Expr
         The relative angles alpha_b - alpha_a (linear in q).
     absolute, absolute_expr : dict of int -> PolyElement, sympy.Expr
-        The absolute angles alpha_i (linear in q).
+        The absolute angles alpha_i (linear in q; i = 1..n, and n + 1 with *tip_frame*).
     """
 
     def __init__(self, syms: ArmSymbols, absolute: bool = False, variables: Sequence[sp.Symbol] = (),
@@ -87,7 +92,7 @@ class Algebra:
         self.pairs = list(itertools.combinations(range(1, frames + 1), 2))
         self.cos_sym = {ab: sp.Symbol(f"c_{ab[0]}_{ab[1]}", real=True) for ab in self.pairs}
         self.sin_sym = {ab: sp.Symbol(f"s_{ab[0]}_{ab[1]}", real=True) for ab in self.pairs}
-        links = range(1, n + 1) if absolute else ()
+        links = range(1, frames + 1) if absolute else ()
         self.cos_abs_sym = {i: sp.Symbol(f"cos_alpha{i}", real=True) for i in links}
         self.sin_abs_sym = {i: sp.Symbol(f"sin_alpha{i}", real=True) for i in links}
         self.extra = dict(placeholders or {})
@@ -114,7 +119,7 @@ class Algebra:
             phi[n], phi_expr[n] = self.linear("SLOPE", n, self.q), self.linear_expr("SLOPE", n)
         self.angle = {ab: sum((phi[ln] for ln in range(ab[0], ab[1])), zero) for ab in self.pairs}
         self.angle_expr = {ab: sp.Add(*[phi_expr[ln] for ln in range(ab[0], ab[1])]) for ab in self.pairs}
-        every = range(1, n + 1)
+        every = range(1, frames + 1)
         self.absolute = {i: self.joint_angle(1) + sum((phi[ln] for ln in range(1, i)), zero) for i in every}
         self.absolute_expr = {i: self.joint_angle_expr(1) + sp.Add(*[phi_expr[ln] for ln in range(1, i)]) for i in every}
         # per q_k: (cos, sin, d angle / d q_k) of every angle that depends on q_k

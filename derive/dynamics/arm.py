@@ -38,7 +38,8 @@ from flmgen.errors import DerivationError
 @dataclass(frozen=True)
 class ArmEquations:
     """The equations of an arm as sympy expressions (NQ coordinates, NS = 2 NQ states, NL links, NJ free
-    joints (NL without locked joints), NE elastic joints, NM = NQ - NJ - NE modal coordinates).
+    joints (NL without locked joints), NE elastic joints, NM = NQ - NJ - NE modal coordinates, NR = NE + NM
+    unknowns of the static equilibrium).
 
     Attributes
     ----------
@@ -61,11 +62,12 @@ class ArmEquations:
         ``christoffel`` and ``paper``: N x = -h - K q - D q' - F(q) - Ff(q'), proven.
     gravity_gamma : sympy.Matrix, (NQ, NQ), or None
         Gamma(q, q_eq) with F(q) - F(q_eq) = Gamma (q - q_eq), proven (None without gravity).
-    equilibrium_residual : sympy.Matrix, (NM, 1)
-    equilibrium_stiffness : sympy.Matrix, (NM, NM)
+    equilibrium_residual : sympy.Matrix, (NR, 1)
+    equilibrium_stiffness : sympy.Matrix, (NR, NR)
     equilibrium_torque : sympy.Matrix, (NJ, 1)
-        The static equilibrium at joint angles theta_eq: residual(theta_eq, delta_eq) = 0 (N) with its
-        Jacobian in delta_eq (N/m), the holding inputs (N m, or V for a motor), all in q_eq
+        The static equilibrium at joint angles theta_eq: residual(theta_eq, z_eq) = 0 (N m on the elastic
+        joints' rows, N on the modal ones) with its Jacobian in the unknowns z_eq (the rotor angles and
+        delta_eq), the holding inputs (N m, or V for a motor), all in q_eq
         (:mod:`flmgen.derive.dynamics.equilibrium`).
     jacobian_rhs : sympy.Matrix, (NQ, NS)
         d r / d x, r = -h - K q - D q' - F(q) - Ff(q').
@@ -104,9 +106,11 @@ class ArmEquations:
 def algebra(features: ArmFeatures, syms: ArmSymbols) -> Algebra:
     """The ring of the derivation of *features* (with gravity: the absolute angles, q_eq and the
     placeholders of the equilibrium and of the divided differences)."""
+    tip = features.payload_offset
     if not features.gravity:
-        return Algebra(syms, tip_frame=features.payload_offset)
-    return Algebra(syms, absolute=True, variables=syms.q_eq, placeholders=factorisation.placeholders(syms))
+        return Algebra(syms, tip_frame=tip)
+    return Algebra(syms, absolute=True, variables=syms.q_eq, placeholders=factorisation.placeholders(syms, tip),
+                   tip_frame=tip)
 
 
 @lru_cache(maxsize=32)
@@ -133,7 +137,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
     gamma = None
     if gravity:
         gamma = factorisation.gravity_gamma(alg, F)
-        factorisation.prove_gravity(alg, F, gamma)
+        factorisation.prove_gravity(alg, F, gamma, unloaded=not (features.locked or features.payload_offset))
     else:
         th1 = syms.q[syms.joints[0]]
         polys = [e for m in (mo.M, mo.C, *nums.values()) for row in m for e in row] + mo.h
@@ -159,7 +163,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         drive.prove_coulomb(Ff, Nf, syms)
         numerators = {name: N + Nf for name, N in numerators.items()}
     outputs, tips, tip_position = kinematics(alg, features)
-    nm = syms.n_modes
+    nr = len(equilibrium.unknowns(syms))
     jac_expr = alg.matrix(jac)
     if features.coulomb_friction:
         jac_expr -= Ff.jacobian(sp.Matrix(syms.x))
@@ -169,8 +173,8 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
         h=sp.Matrix([alg.expr(e) for e in mo.h]), F=sp.Matrix([alg.expr(e) for e in F]), friction=Ff,
         input_matrix=E,
         outputs=outputs, tips=tips, tip_position=tip_position, numerators=numerators, gravity_gamma=gamma_expr,
-        equilibrium_residual=sp.Matrix(nm, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
-        equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nm else sp.zeros(0, 0),
+        equilibrium_residual=sp.Matrix(nr, 1, [alg.expr(e).xreplace(to_eq) for e in residual]),
+        equilibrium_stiffness=alg.matrix(stiffness).xreplace(to_eq) if nr else sp.zeros(0, 0),
         equilibrium_torque=sp.Matrix(nj, 1, holding),
         jacobian_rhs=jac_expr, mass_derivative_qdd=alg.matrix(dmq),
         M_rest=m_rest(alg, mo.M),

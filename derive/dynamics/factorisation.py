@@ -13,7 +13,8 @@ B = [0; M^-1 [I; 0]]. The blend alpha N_1 + (1 - alpha) N_2 is exact for every a
     -D as for N_1.
 
 Gravity is factored by divided differences, F(q) - F(q_e) = Gamma(q, q_e) (q - q_e). F is linear
-in sin/cos of the absolute angles alpha_i (each linear in q), F_r = sum_i p_ri sin(alpha_i) +
+in sin/cos of the absolute angles alpha_i (each linear in q plus the locked joints' constant angles; the
+links' frames and, for an offset payload, the last tip's frame n + 1), F_r = sum_i p_ri sin(alpha_i) +
 c_ri cos(alpha_i) with p_ri, c_ri polynomials in delta, and by the product rule
 
     p(delta) sin(a) - p(delta_e) sin(a_e) = p(delta) (sin(a) - sin(a_e)) + sin(a_e) (p(delta) - p(delta_e)),
@@ -22,16 +23,19 @@ with sin(a) - sin(a_e) = cos(m) sinc(d) (a - a_e), cos(a) - cos(a_e) = -sin(m) s
 m = (a + a_e)/2, d = (a - a_e)/2 per link, and a - a_e = sum_k (d alpha_i/d q_k) (q_k - q_e,k). So
 link i adds (p_ri cos(m_i) - c_ri sin(m_i)) sinc(d_i) d alpha_i/d q_k to column k (bounded: |sinc| <=
 1), and the delta columns are the exact polynomial divided differences, telescoped coordinate by
-coordinate, of sum_i p_ri(delta) sin(alpha_i,e) + c_ri(delta) cos(alpha_i,e). The numerators use
-Gamma(q, 0); ``sdc_about`` uses -K - Gamma(q, q_e), so that N_e (x - x_e) = -h - K (q - q_e) - D q' -
-F(q) + F(q_e).
+coordinate, of sum_i p_ri(delta) sin(alpha_i,e) + c_ri(delta) cos(alpha_i,e) (an elastic joint's rotor
+angle enters no absolute angle: its columns carry only the spring). The numerators use
+Gamma(q, 0), exact when the origin is unloaded (F(0) = 0, proven for an arm without locked joints and
+payload offset; a joint locked at an angle or a payload off the tip's axis loads the origin, N x is then
+r + F(0) and the exact factorisation is ``sdc_about``'s about an equilibrium); ``sdc_about`` uses
+-K - Gamma(q, q_e), so that N_e (x - x_e) = -h - K (q - q_e) - D q' - F(q) + F(q_e).
 
 Proofs (raising :class:`DerivationError`), on the placeholder polynomials: N x = -h - K q - D q' for
 both numerators; without gravity the joint-angle columns of N vanish; Gamma(q, q_e) (q - q_e) =
 F(q) - F(q_e): the left side is linear in the sinc placeholders, the coefficient of sinc(d_i) is
 exactly divisible by alpha_i - alpha_i,e, and with sinc(d_i) (alpha_i - alpha_i,e) = 2 sin(d_i),
 alpha_i = m_i + d_i, alpha_i,e = m_i - d_i and cos, sin of m_i and d_i independent placeholders it is a
-polynomial identity; F(0) = 0, whence Gamma(q, 0) q = F(q).
+polynomial identity; for an arm unloaded at the origin F(0) = 0, whence Gamma(q, 0) q = F(q).
 """
 
 from __future__ import annotations
@@ -61,12 +65,13 @@ def _link_symbols(i: int) -> dict[str, sp.Symbol]:
     return {k: sp.Symbol(v, real=True) for k, v in names.items()}
 
 
-def placeholders(syms: ArmSymbols) -> dict[sp.Symbol, sp.Expr]:
-    """The placeholders of the gravity divided differences, per link i: cos, sin of m_i = (alpha_i +
-    alpha_i,e)/2 and of d_i = (alpha_i - alpha_i,e)/2, sinc(d_i), cos, sin(alpha_i,e) (alpha_i,e the
-    absolute angle at q_eq)."""
+def placeholders(syms: ArmSymbols, tip_frame: bool = False) -> dict[sp.Symbol, sp.Expr]:
+    """The placeholders of the gravity divided differences, per absolute angle i (the links', and with
+    *tip_frame* the last tip's frame n + 1): cos, sin of m_i = (alpha_i + alpha_i,e)/2 and of d_i = (alpha_i -
+    alpha_i,e)/2, sinc(d_i), cos, sin(alpha_i,e) (alpha_i,e the absolute angle at q_eq)."""
     out = {}
-    for i, (a, ae) in enumerate(zip(absolute_angles(syms), absolute_angles(syms, syms.q_eq)), 1):
+    pairs = zip(absolute_angles(syms, tip_frame=tip_frame), absolute_angles(syms, syms.q_eq, tip_frame))
+    for i, (a, ae) in enumerate(pairs, 1):
         p = _link_symbols(i)
         m, d = (a + ae) / 2, (a - ae) / 2
         out |= {p["cos_mean"]: sp.cos(m), p["sin_mean"]: sp.sin(m), p["cos_half"]: sp.cos(d),
@@ -157,12 +162,18 @@ def divided_difference(alg: Algebra, p: PolyElement, x: sp.Symbol, y: sp.Symbol)
     return alg.R.from_dict({m: c for m, c in out.items() if c})
 
 
+def _modal(syms: ArmSymbols) -> list[int]:
+    """The indices in q of the modal coordinates (after the joints' and the rotors' angles)."""
+    return [k for link in syms.link_deltas for k in link]
+
+
 def _sin_cos_parts(alg: Algebra, f: PolyElement, r: int) -> dict[int, tuple[PolyElement, PolyElement]]:
-    """Per link i, (p_i, c_i) with f = sum_i p_i sin(alpha_i) + c_i cos(alpha_i), p_i and c_i free of the
-    joint angles and of the absolute-angle placeholders (checked)."""
-    nl = alg.syms.n_links
-    free = list(alg.syms.q[:alg.syms.n_joints]) + list(alg.sin_abs_sym.values()) + list(alg.cos_abs_sym.values())
-    out = {i: (f.diff(alg.sin_abs[i]), f.diff(alg.cos_abs[i])) for i in range(1, nl + 1)}
+    """Per absolute angle i, (p_i, c_i) with f = sum_i p_i sin(alpha_i) + c_i cos(alpha_i), p_i and c_i free of
+    the joint and rotor angles and of the absolute-angle placeholders (checked)."""
+    modal = set(_modal(alg.syms))
+    free = ([v for k, v in enumerate(alg.syms.q) if k not in modal] + list(alg.sin_abs_sym.values())
+            + list(alg.cos_abs_sym.values()))
+    out = {i: (f.diff(alg.sin_abs[i]), f.diff(alg.cos_abs[i])) for i in alg.cos_abs}
     rebuilt = sum((ps * alg.sin_abs[i] + pc * alg.cos_abs[i] for i, (ps, pc) in out.items()), alg.R.zero)
     if rebuilt != f or any(alg.has(e, v) for pair in out.values() for e in pair for v in free):
         raise DerivationError(f"gravity force row {r} is not linear in sin/cos of the absolute angles")
@@ -178,7 +189,8 @@ def _angle_steps(alg: Algebra) -> dict[int, PolyElement]:
 def gravity_gamma(alg: Algebra, F: list) -> Matrix:
     """Gamma(q, q_e), (NQ, NQ), with F(q) - F(q_e) = Gamma (q - q_e) (module docstring)."""
     syms = alg.syms
-    nq, nj = len(syms.q), syms.n_joints
+    nq = len(syms.q)
+    modal = _modal(syms)
     g = alg.g
     out = []
     for r in range(nq):
@@ -193,27 +205,28 @@ def gravity_gamma(alg: Algebra, F: list) -> Matrix:
                     row[k] += w * slope
             P += ps * p["sin_eq"] + pc * p["cos_eq"]
         # P(delta) - P(delta_e), telescoped over the modal coordinates
-        for j in range(nj, nq):
-            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in range(nj, j)]) if j > nj else P
+        for n, j in enumerate(modal):
+            cur = P.compose([(alg.q[k], g[syms.q_eq[k]]) for k in modal[:n]]) if n else P
             row[j] += divided_difference(alg, cur, syms.q[j], syms.q_eq[j])
         out.append(row)
     return out
 
 
-def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
-    """Prove Gamma(q, q_e) (q - q_e) = F(q) - F(q_e) and F(0) = 0 (module docstring)."""
+def prove_gravity(alg: Algebra, F: list, gamma: Matrix, unloaded: bool = True) -> None:
+    """Prove Gamma(q, q_e) (q - q_e) = F(q) - F(q_e) and, for an arm *unloaded* at the origin (no locked
+    joint, no payload offset), F(0) = 0 (module docstring)."""
     syms = alg.syms
     g = alg.g
-    nq, nl = len(syms.q), syms.n_links
+    nq = len(syms.q)
     steps = _angle_steps(alg)
-    links = {i: {k: g[v] for k, v in _link_symbols(i).items()} for i in range(1, nl + 1)}
+    links = {i: {k: g[v] for k, v in _link_symbols(i).items()} for i in alg.cos_abs}
     at_q, at_qe, eq_trig = [], [], []
     for i, p in links.items():   # alpha_i = m_i + d_i, alpha_i,e = m_i - d_i
         cm, sm, ch, sh = p["cos_mean"], p["sin_mean"], p["cos_half"], p["sin_half"]
         at_q += [(alg.cos_abs[i], cm * ch - sm * sh), (alg.sin_abs[i], sm * ch + cm * sh)]
         at_qe += [(alg.cos_abs[i], cm * ch + sm * sh), (alg.sin_abs[i], sm * ch - cm * sh)]
         eq_trig += [(p["cos_eq"], cm * ch + sm * sh), (p["sin_eq"], sm * ch - cm * sh)]
-    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in range(syms.n_joints, nq)]
+    to_eq = [(alg.q[k], g[syms.q_eq[k]]) for k in _modal(syms)]
     rest = ([(alg.cos_abs[i], 1) for i in links] + [(alg.sin_abs[i], 0) for i in links]
             + [(v, 0) for v in alg.q])
     sincs = [_link_symbols(i)["sinc_half"] for i in links]
@@ -235,7 +248,7 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix) -> None:
         rhs = F[r].compose(at_q) - F[r].compose(to_eq + at_qe)
         if lhs != rhs:
             raise DerivationError(f"gravity divided differences are not exact in row {r}")
-        if F[r].subs(rest) != 0:
+        if unloaded and F[r].subs(rest) != 0:
             raise DerivationError(f"gravity force row {r} does not vanish at the origin")
 
 

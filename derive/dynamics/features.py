@@ -88,8 +88,8 @@ def check_features(features: ArmFeatures) -> None:
     for what in ("viscous_friction", "coulomb_friction", "motor", "elastic", "joint_damping"):
         if any(not isinstance(i, int) or not 1 <= i <= n for i in getattr(features, what)):
             raise DerivationError(f"{what} sits at joints 1..{n}, got {getattr(features, what)!r}")
-    if not set(features.joint_damping) <= set(features.elastic) or features.elastic and features.gravity:
-        raise DerivationError(f"joint damping needs an elastic joint and an elastic joint no gravity, got {features!r}")
+    if not set(features.joint_damping) <= set(features.elastic):
+        raise DerivationError(f"joint damping needs an elastic joint, got {features!r}")
     if tuple(sorted(features.elastic)) != features.elastic:
         raise DerivationError(f"elastic joints must be listed in order, got {features.elastic!r}")
     if any(kind not in DAMPING_KINDS for kind in features.damping):
@@ -103,8 +103,6 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"a locked joint has no drive (friction, motor, elastic joint), got {features!r}")
     if features.payload_offset and not features.payload_mass:
         raise DerivationError("a payload offset needs a payload mass")
-    if features.payload_offset and features.gravity:
-        raise DerivationError("a payload offset is not derived with gravity")
 
 
 def link_damping(features: ArmFeatures, link: int) -> str | None:

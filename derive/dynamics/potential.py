@@ -17,10 +17,12 @@ P_{i+1}.x = P_i.x + cos(alpha_i) (r0_i + L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i)
 
     V_g = -GRAV [sum_i (MASS_i P_i.x + (SR_i + r0_i MASS_i) cos alpha_i - sin alpha_i S0_i . delta_i
                         - cos alpha_i delta_i^T TG_i delta_i / 2)
-                 + sum_i MH_i P_i.x + MP P_{n+1}.x],
+                 + sum_i MH_i P_i.x + MP (P_{n+1}.x + PA cos alpha_{n+1} - PB sin alpha_{n+1})],
 
-exact (no truncation), linear in the absolute-angle placeholders cos/sin(alpha_i). Its force is
-F(q) = dV_g/dq (chain rule through alpha_i).
+exact (no truncation), linear in the absolute-angle placeholders cos/sin(alpha_i) (alpha_{n+1} = alpha_n +
+v_n'(L_n) the tip frame of an offset payload, its centre of mass at [PA, PB] there; PA = PB = 0
+without an offset; a locked joint's angle ANGLE{i} enters alpha_i as a constant; an elastic joint's rotor
+turns about its axis and has no height). Its force is F(q) = dV_g/dq (chain rule through alpha_i).
 """
 
 from __future__ import annotations
@@ -93,6 +95,9 @@ def gravity_energy(alg: Algebra, features: ArmFeatures) -> PolyElement:
         height = height + ca * length - sa * alg.linear("TIP", i, q)
     if features.payload_mass:
         mass += c["MP"] * height
+    if features.payload_offset:     # the centre of mass at P_{n+1} + Rot(alpha_{n+1}) [PA, PB]
+        tip = n + 1
+        mass += c["MP"] * (c["PA"] * alg.cos_abs[tip] - c["PB"] * alg.sin_abs[tip])
     return -c["GRAV"] * mass
 
 

@@ -14,6 +14,7 @@ import math
 import sympy as sp
 
 from flmgen.derive.description.parse import parse_expressions, parser
+from flmgen.derive.dynamics.equilibrium import unknowns
 from flmgen.derive.emit.printers import CPrinter, CseBlocks, PyPrinter, entries, items
 from flmgen.derive.parametric import PARAM_STATUS, ident, parameter_symbols, table_symbol
 from flmgen.derive.regen import regenerate_command
@@ -281,6 +282,12 @@ def model_context(desc: dict) -> dict:
         "eq_names": [f"{s}_eq" for s in names],
         "joint_eq_names": [syms.q_eq[j].name for j in syms.joints if j is not None],
         "mode_eq_names": [syms.q_eq[k].name for link in syms.link_deltas for k in link],
+        # the static equilibrium's Newton unknowns (the rotor angles, then the modal coordinates): names, states
+        "nr": len(unknowns(syms)),
+        "eq_unknown_names": [syms.q_eq[k].name for k in unknowns(syms)],
+        "eq_states": [2 * k for k in unknowns(syms)],
+        # each rotor's joint-angle state (its spring unloaded: Newton's start)
+        "rotor_joint_states": [2 * j for j, d in zip(syms.joints, syms.driven) if j is not None and j != d],
         "rotor_states": desc.get("rotor_states", []),
         "qdd_names": [s.name for s in syms.qdd],
         "velocity_rows": [(2 * k, 2 * k + 1) for k in range(nq)],
@@ -301,6 +308,8 @@ def model_context(desc: dict) -> dict:
                        for link in desc["link_modes"]],
         "regen": regenerate_command(desc),
         "has_gravity": gravity,
+        # gravity loads the origin (no equilibrium there): sdc is exact only up to F(0), sdc_about exactly
+        "origin_loaded": gravity and bool(ex["features"].locked or ex["features"].payload_offset),
         "has_coulomb": bool(ex["features"].coulomb_friction),
         "input_gain": gain,
         "py_gain_u": "INPUT_GAIN.reshape((N_INPUTS,) + (1,) * (u.ndim - 1)) * u" if gain else "u",

@@ -7,8 +7,8 @@ each joint friction, a DC motor and an elastic joint. Refused: a parametric mode
 shapes on every link and no hub radius, payload offset or locked joint, and takes no joint friction or
 motor (their constants are not run-time parameters); a hub radius, a payload offset or a locked joint
 needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip loads carry none
-of them); a payload offset, a locked joint or an elastic joint is not derived with gravity; a locked
-joint has no drive (no elastic joint, friction or motor: it does not turn).
+of them); a locked joint has no drive (no elastic joint, friction or motor: it does not turn). Gravity
+combines with every other feature (elastic joints, payload offsets, locked joints, hub radii).
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
         on the parameters, no closed form exists), naming the family and what to do instead; a
-        parametric model with a joint's drive (elastic joint, friction, motor); an elastic joint with
-        gravity; a hub radius or a payload offset with those shapes or with --parametric; a payload offset
-        with gravity; a locked joint with an elastic joint, friction or a motor.
+        parametric model with a joint's drive (elastic joint, friction, motor); a hub radius, a payload
+        offset or a locked joint with those shapes or with --parametric; a locked joint with an elastic
+        joint, friction or a motor.
     """
 
     def refuse(message: str) -> None:
@@ -54,10 +54,6 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
         message = (f"--parametric does not take the joints' drive ({drive[0]} is given): friction and motor "
                    "constants are not run-time parameters; derive a fixed model, or remove the [joint] and [motor] keys")
         refuse(message)
-    if arm.gravity is not None and any(link.joint_stiffness is not None for link in arm.links):
-        message = ("an elastic joint (joint_stiffness) in a vertical plane ([gravity]) is not derived: its static "
-                   "equilibrium would need the rotor angles theta_m = theta + tau/k; remove [gravity] or the stiffness")
-        refuse(message)
     shapes = arm.link_shapes(family)
     # one link: named in both file forms
     geometry = [f"'{key_name('hub_radius', 'link', i)}'" if arm.n_links > 1 else
@@ -65,9 +61,6 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
                 for i, link in enumerate(arm.links, 1) if link.hub_radius]
     if arm.payload_offset is not None and any(arm.payload_offset):
         geometry.append(f"'{key_name('payload_offset')}'")
-        if arm.gravity is not None:
-            refuse("'payload.offset' with [gravity] is not supported: the gravity potential is derived for a "
-                   "payload at the tip (remove the offset or the [gravity] table)")
     locks = [f"'{key_name('locked', 'link', i)}'" for i, link in enumerate(arm.links, 1) if link.locked]
     for i, link in enumerate(arm.links, 1):
         driven = [f for f in _DRIVE_FIELDS if link.locked and getattr(link, f) is not None]
@@ -77,9 +70,6 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             refuse(f"{keys} on the locked joint {i} ('{key_name('locked', 'link', i)}') is not supported: {what} "
                    "needs the joint to turn, a locked joint has no coordinate and no input (remove the lock or "
                    "those keys)")
-    if locks and arm.gravity is not None:
-        refuse(f"{locks[0]} with [gravity] is not supported: the gravity factorisation and the equilibrium are "
-               "written about the origin of free joints (remove the lock or the [gravity] table)")
     geometry += locks
     if geometry:
         other = next((fam for fam in shapes if fam != "clamped-free"), None)

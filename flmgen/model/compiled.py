@@ -252,10 +252,10 @@ class CompiledModel:
         return self._np.Linearization(A, B, lin[2], lin[3])
 
     def equilibrium(self, theta_ref):
-        """(x_eq, u_eq (NU,)) at the joint angles theta_ref (rad, a number or (NL,); in C with gravity)."""
+        """(x_eq, u_eq (NU,)) at the free joints' angles theta_ref (rad, a number or (NU,); in C with gravity)."""
         if not self._gravity:
             return self._np.equilibrium(theta_ref)
-        theta = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_ref, dtype=float), (self._nl,)))
+        theta = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_ref, dtype=float), (self._nu,)))
         xe, ue = np.empty(self._ns), np.zeros(self._nu)
         if self._c["equilibrium"](_ptr(theta), _ptr(xe), _ptr(ue)) != 0:
             raise ModelError(f"no static equilibrium at theta_ref = {theta_ref}: the static stiffness is singular "

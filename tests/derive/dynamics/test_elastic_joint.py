@@ -171,7 +171,6 @@ BAD = {
     "damping without stiffness": ("[joint]\ndamping = 1e-3\n", "joint.damping"),
     "stiffness without rotor": ("[joint]\nstiffness = 2.0\n", "joint.rotor_inertia"),
     "zero stiffness": ("[joint]\nstiffness = 0.0\nrotor_inertia = 1e-3\n", "joint.stiffness"),
-    "with gravity": ("[joint]\nstiffness = 2.0\nrotor_inertia = 1e-3\n[gravity]\ng = 9.81\n", "joint_stiffness"),
 }
 
 
