@@ -149,7 +149,7 @@ class ModelModule(Protocol):
         torques), the rows of C and D ``OUTPUT_NAMES``."""
 
     def equilibrium(self, theta_ref: Any) -> tuple:
-        """``(x_eq (N_STATES,), u_eq (N_INPUTS,))`` at the joint angles *theta_ref* (N_LINKS,)."""
+        """``(x_eq (N_STATES,), u_eq (N_INPUTS,))`` at the free joints' angles *theta_ref* (N_INPUTS,)."""
 
     def sdc_about(self, x: Any, x_eq: Any, alpha: float = 1.0) -> tuple:
         """``(A, B)`` with ``f(x, u_eq + v) == A (x - x_eq) + B v``."""

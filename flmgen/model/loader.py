@@ -238,8 +238,9 @@ class Model:
         return self.module.jacobian(x, u)
 
     def equilibrium(self, theta_ref) -> tuple[np.ndarray, np.ndarray]:
-        """Static equilibrium at the joint angles *theta_ref* (rad, (NL,)): ``(x_eq (NS,), u_eq (NU,))``
-        (the holding torques, N m). Without gravity ``x_eq`` sets the joint angles, ``u_eq = 0``.
+        """Static equilibrium at the free joints' angles *theta_ref* (rad, (NU,)): ``(x_eq (NS,), u_eq (NU,))``
+        (the holding inputs, N m or V for a motor; an elastic joint's rotor angle in ``x_eq`` is theta + tau/k).
+        Without gravity ``x_eq`` sets the joint angles (and the rotors with them), ``u_eq = 0``.
 
         Raises
         ------
