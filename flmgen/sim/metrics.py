@@ -175,7 +175,8 @@ def run_metrics(run, model) -> dict:
 
     For a model with gravity (``symmetry == "none"``) the vibration decay is measured about the static
     equilibrium of the reference (``delta - delta_eq``: the links settle to their sag, not to zero),
-    and ``equilibrium`` records the holding torques (``u_eq_Nm``, one per input) and the sag (by state name).
+    and ``equilibrium`` records the holding inputs (``u_eq_Nm``, one per input; V for a motor), the elastic
+    joints' rotor angles and the sag (by state name).
     """
     t, x, u = run.t, run.x, np.asarray(run.u).reshape(len(run.t), -1)
     lay = model.layout
@@ -190,7 +191,8 @@ def run_metrics(run, model) -> dict:
     out: dict = {"loop": run.loop}
     if model.symmetry == "none":
         x_eq, u_eq = model.equilibrium(np.asarray(run.x_ref)[list(lay.joint_states)])
-        out["equilibrium"] = {"u_eq_Nm": [float(v) for v in u_eq], **{names[i]: float(x_eq[i]) for i in lay.mode_states}}
+        held = [*lay.rotor_states, *lay.mode_states]    # the elastic joints' rotors (theta + tau/k) and the sag
+        out["equilibrium"] = {"u_eq_Nm": [float(v) for v in u_eq], **{names[i]: float(x_eq[i]) for i in held}}
     tip = np.abs(np.asarray(model.tip_deflection(x.T))).reshape(lay.n_links, -1)
     links: dict = {}
     for k, modes in enumerate(lay.link_mode_states):

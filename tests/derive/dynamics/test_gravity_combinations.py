@@ -14,6 +14,7 @@ SDRE law, and closed-loop runs reaching the reference with the rotor at theta + 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -154,8 +155,13 @@ def test_closed_loop_reaches_the_reference_with_the_spring_loaded(tmp_path_facto
     assert res.exit_code == 0, res.output
     rows = np.genfromtxt(tmp_path / f"{case}.csv", delimiter=",", names=True)
     ref = 1.57      # the runs' default reference
+    tau = MGL * np.sin(ref)
     assert abs(rows["theta"][-1] - ref) < 0.01
-    assert abs(rows["theta_m"][-1] - (ref + MGL * np.sin(ref) / K_J)) < 0.01
+    assert abs(rows["theta_m"][-1] - (ref + tau / K_J)) < 0.01
+    held = json.loads((tmp_path / "metrics.json").read_text())["cases"][case]["equilibrium"]
+    km = MOTOR["gear_ratio"] * MOTOR["torque_constant"] / MOTOR["resistance"]
+    assert held["theta_m"] == pytest.approx(ref + tau / K_J, rel=1e-12)
+    assert held["u_eq_Nm"] == pytest.approx([tau / km], rel=1e-12)
 
 
 # -- 2. a payload offset under gravity ------------------------------------------------------------------
