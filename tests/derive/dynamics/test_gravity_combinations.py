@@ -61,6 +61,9 @@ def _arm(key: str) -> tuple[ArmSpec, int]:
         # a chain: elastic joint 1, joint 2 locked, an offset payload
         "chain": (ArmSpec((elastic, locked), payload_mass=MP, payload_inertia=JP, payload_offset=OFFSET,
                           gravity=G), 1),
+        # both joints elastic (springs 2 and 3 N m/rad), an offset payload
+        "chain2": (ArmSpec((elastic, dataclasses.replace(elastic, joint_stiffness=1.5 * K_J)), payload_mass=MP,
+                           payload_inertia=JP, payload_offset=OFFSET, gravity=G), 1),
     }
     return arms[key]
 
@@ -216,7 +219,7 @@ def test_locked_elbow_is_one_rigid_body(tmp_path_factory, theta):
 
 # -- the flexible arms: energy, the exact factorisation, NumPy against C --------------------------------
 
-@pytest.mark.parametrize("key", ["ej1", "chain", "lock0", "off0"])
+@pytest.mark.parametrize("key", ["ej1", "chain", "chain2", "lock0", "off0"])
 def test_factorisation_about_the_equilibrium_is_exact_and_c_matches_numpy(tmp_path_factory, key):
     """f(x, u_eq + v) = A(x) (x - x_eq) + B(x) v at seeded random states about a random equilibrium; the
     equilibrium is at rest; C against NumPy (f, sdc_about, equilibrium)."""
@@ -241,7 +244,18 @@ def test_factorisation_about_the_equilibrium_is_exact_and_c_matches_numpy(tmp_pa
         assert np.allclose(cm.f(x, u_eq + v), want, rtol=0, atol=1e-11 * np.abs(want).max())
 
 
-@pytest.mark.parametrize("key", ["ej1", "chain"])
+def test_chain_springs_hold_the_holding_torques(tmp_path_factory):
+    """Each elastic joint's spring carries its joint's holding torque: theta_m,i - theta_i = tau_i / k_i."""
+    for backend in ("numpy", "c"):
+        m = _model(tmp_path_factory, "chain2", backend)
+        assert m.state_names[:8] == ("theta_m1", "theta_m1_dot", "theta_m2", "theta_m2_dot", "theta1", "theta1_dot",
+                                     "theta2", "theta2_dot")
+        x_eq, u_eq = m.equilibrium([0.8, 0.6])
+        assert np.all(np.abs(u_eq) > 0.05)
+        assert np.allclose(x_eq[[0, 2]] - x_eq[[4, 6]], u_eq / [K_J, 1.5 * K_J], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("key", ["ej1", "chain", "chain2"])
 def test_free_swing_conserves_energy(tmp_path_factory, key):
     """Released from a displaced state without input (no damping), T + V + V_g stays constant: the gravity
     force in f is the gradient of the potential in energy()."""
