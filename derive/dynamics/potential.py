@@ -20,7 +20,7 @@ P_{i+1}.x = P_i.x + cos(alpha_i) (r0_i + L_i - u_f(L_i)) - sin(alpha_i) v_i(L_i)
                  + sum_i MH_i P_i.x + MP (P_{n+1}.x + PA cos alpha_{n+1} - PB sin alpha_{n+1})],
 
 exact (no truncation), linear in the absolute-angle placeholders cos/sin(alpha_i) (alpha_{n+1} = alpha_n +
-v_n'(L_n) the tip frame of an offset payload, its centre of mass at [PA, PB] there; PA = PB = 0
+v_n'(L_n) the tip frame of an offset payload, its centre of mass at [PA, PB] there; no PA, PB term
 without an offset; a locked joint's angle ANGLE{i} enters alpha_i as a constant; an elastic joint's rotor
 turns about its axis and has no height). Its force is F(q) = dV_g/dq (chain rule through alpha_i).
 """
