@@ -273,3 +273,24 @@ def test_free_swing_conserves_energy(tmp_path_factory, key):
     swing = np.ptp([m.energy(x) for x in at_rest.T])   # the potential energy exchanged with the kinetic
     assert swing > 1e-3
     assert np.ptp(e) < 1e-8 * swing
+
+
+@pytest.mark.parametrize("key", ["lock0", "off0", "chain"])
+def test_sdc_about_the_loaded_origin_misses_only_its_load(tmp_path_factory, key):
+    """A joint locked at an angle or an offset payload loads the origin (f(0, 0) != 0): sdc(x) factors f up to
+    that load, A(x) x + B(x) u - f(x, u) = [0; M(q)^-1 F(0)] with F(0) = -M(0) q''(0) from f at the origin."""
+    for backend in ("numpy", "c"):
+        m = _model(tmp_path_factory, key, backend)
+        nu = m.n_inputs
+        origin = np.zeros(m.n_states)
+        F0 = -m.mass_matrix(origin[0::2]) @ m.f(origin, np.zeros(nu))[1::2]
+        assert np.abs(F0).max() > 1e-3
+        rng = np.random.default_rng(5)
+        for _ in range(4):
+            x = rng.normal(size=m.n_states) * 0.3
+            u = rng.normal(size=nu)
+            A, B = m.sdc(x)
+            gap = A @ x + B @ u - m.f(x, u)
+            want = np.linalg.solve(m.mass_matrix(x[0::2]), F0)
+            assert np.allclose(gap[0::2], 0.0, atol=1e-14)
+            assert np.allclose(gap[1::2], want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
