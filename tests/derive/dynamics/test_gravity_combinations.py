@@ -19,13 +19,13 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from derive_cache import derived_folder
 from physics_refs import RHO_A, TABLE1
 from scipy.integrate import solve_ivp
 
 from flmgen.cli.main import main
 from flmgen.control.embedded import EmbeddedSDRE
 from flmgen.control.sdre import SDRERegulator
-from flmgen.derive.api import derive_model
 from flmgen.derive.spec.arm import ArmSpec
 from flmgen.derive.spec.parse import load_arm
 from flmgen.model.loader import load_model
@@ -71,8 +71,7 @@ def _arm(key: str) -> tuple[ArmSpec, int]:
 def _folder(tmp_path_factory, key: str):
     if key not in _CACHE:
         spec, modes = _arm(key)
-        _CACHE[key] = derive_model(n_modes=modes, params=spec, name=f"g_{key}",
-                                   out_dir=tmp_path_factory.mktemp("gravity")).folder
+        _CACHE[key] = derived_folder(modes, spec, name=f"g_{key}")
     return _CACHE[key]
 
 
