@@ -276,6 +276,11 @@ def model_context(desc: dict) -> dict:
         "state_units": [desc["state_units"][s] for s in names],
         "coord_names": desc["coord_names"],
         "input_names": desc["input_names"],
+        # what the equilibrium's u_eq holds, in the inputs' units (a motor's input is its armature voltage)
+        "holding_inputs": ("the holding voltages (V)" if all(n.startswith("voltage") for n in desc["input_names"])
+                           else "the holding torques (N m)" if not any(n.startswith("voltage")
+                                                                        for n in desc["input_names"])
+                           else "the holding inputs (N m for a torque, V for a voltage)"),
         "output_names": desc["output_names"],
         "joint_states": desc["joint_states"],
         "link_mode_states": desc["link_mode_states"],
