@@ -3,9 +3,16 @@
 Every arm can be parametric, one link or several. The run-time parameters are named by link, one rule
 for every arm (:func:`runtime_params`): ``link<i>.<field>`` for link i's (``link1.length``,
 ``link2.youngs_modulus``, ``link1.hub_inertia``, ``link2.joint_mass``, ``link1.damping_ratios``,
-``link1.kelvin_voigt``), ``payload.mass``, ``payload.inertia`` and ``gravity`` for the arm's. The
-generated module also reads the spellings of :func:`param_aliases` (``payload_mass``; on one link
-``length``, ``youngs_modulus``, ... without ``link1.``).
+``link1.kelvin_voigt``; the geometry ``link1.hub_radius``, a locked joint's ``link2.angle``; the joint's
+drive ``link1.joint_stiffness``, ``link1.joint_damping``, ``link1.rotor_inertia``,
+``link1.viscous_friction``, ``link1.coulomb_friction``, ``link1.coulomb_smoothing``,
+``link1.torque_constant``, ``link1.back_emf``, ``link1.resistance``, ``link1.gear_ratio``),
+``payload.mass``, ``payload.inertia``, ``payload.offset_a``, ``payload.offset_b`` (the payload offset
+[a, b] as two scalars, so that a sweep or an FMU sets each) and ``gravity`` for the arm's. Which of them
+a model has is fixed at derivation (a hub radius, a payload offset, a locked joint, each drive key: the
+arm's own); their values are run-time. The generated module also reads the spellings of
+:func:`param_aliases` (``payload_mass``; on one link ``length``, ``youngs_modulus``,
+``joint_stiffness``, ``torque_constant``, ... without ``link1.``).
 
 For ``clamped-free`` shapes the assumed modes of link i are the cantilever eigenfunctions
 ``phi_k(s) = phihat_k(s / L)`` with ``int_0^L phi_k^2 ds = L``: the wave numbers ``beta_k L`` and the
@@ -36,6 +43,13 @@ constant             closed form                             dimensionless numbe
 ``FF_1_j_k_l_m``     rho A / L nd_ff_j_k_l_m                 int Phat_jk Phat_lm
 ``MH{i}`` (i >= 2)   link<i>.joint_mass
 ``MP, JP, GRAV``     payload.mass, payload.inertia, gravity
+``PA, PB``           payload.offset_a, payload.offset_b
+``R0{i}``            link<i>.hub_radius
+``ANGLE{i}``         link<i>.angle (a locked joint)
+``KJ, CJ, JR{i}``    joint_stiffness, joint_damping, rotor_inertia
+``BV, TC, EPS{i}``   viscous_friction, coulomb_friction, coulomb_smoothing
+``KM{i}``            n K_t / R: gear_ratio torque_constant / resistance
+``KE{i}``            n K_b: gear_ratio back_emf
 ``D_1_j_k`` (KV)     kelvin_voigt K_1_j_k
 ``D_1_k_k`` (modal)  2 zeta_k sqrt(K_1_k_k M_1_k_k)
 ===================  ======================================  =====================================
@@ -43,7 +57,9 @@ constant             closed form                             dimensionless numbe
 with ``rho A = density width height``, ``EI = youngs_modulus second_moment`` and
 ``Phat_jk(xi) = int_0^xi phihat_j' phihat_k'`` (foreshortening; P_jk(s) = Phat_jk(s / L) / L). Damping is a
 run-time parameter too: the modal ratios act on the assumed-mode coordinates and Kelvin-Voigt is
-``c K``; no Rayleigh coefficients fitted to frequencies are involved. ``hub-exact`` shapes cannot be
+``c K``; no Rayleigh coefficients fitted to frequencies are involved. The clamped-free shapes do not
+depend on the hub radius, the payload offset, a locked joint's angle or the drive, so those constants
+are the parameters themselves (KM, KE the motor's products). ``hub-exact`` shapes cannot be
 parametric (their wave numbers depend on eta = J_h / (rho A L^3) and the payload ratios; refused by
 :func:`flmgen.derive.spec.support.supported`).
 
@@ -59,7 +75,7 @@ import sympy as sp
 from flmgen.derive.description.schema import text
 from flmgen.derive.dynamics.features import constant_names, link_damping
 from flmgen.derive.modes.shapes import modal_data
-from flmgen.derive.spec.arm import ArmSpec, LinkSpec
+from flmgen.derive.spec.arm import COULOMB_SMOOTHING, ArmSpec, LinkSpec
 from flmgen.derive.spec.limits import ETA_MAX, MAGNITUDE_LIMIT
 
 #: always-present run-time parameters of every link (field of the link, unit)
@@ -72,12 +88,31 @@ LINK_OPTIONAL: tuple[tuple[str, str, str, str], ...] = (
     ("damping_ratios", "modal_ratios", "1", "ratios"),
     ("kelvin_voigt", "kelvin_voigt", "s", "nonneg"),
 )
+#: run-time parameters of a link's geometry and joint drive: (field of the link, unit, kind, the link field
+#: whose presence brings it in); a default that is None in the arm is the key's default
+#: (``coulomb_smoothing`` 1e-3 rad/s, ``gear_ratio`` 1)
+LINK_DRIVE: tuple[tuple[str, str, str, str], ...] = (
+    ("hub_radius", "m", "nonneg", "hub_radius"),
+    ("angle", "rad", "real", "locked"),
+    ("joint_stiffness", "N m/rad", "positive", "joint_stiffness"),
+    ("joint_damping", "N m s/rad", "nonneg", "joint_damping"),
+    ("rotor_inertia", "kg m^2", "positive", "joint_stiffness"),
+    ("viscous_friction", "N m s/rad", "nonneg", "viscous_friction"),
+    ("coulomb_friction", "N m", "nonneg", "coulomb_friction"),
+    ("coulomb_smoothing", "rad/s", "positive", "coulomb_friction"),
+    ("torque_constant", "N m/A", "positive", "torque_constant"),
+    ("back_emf", "V s/rad", "nonneg", "torque_constant"),
+    ("resistance", "ohm", "positive", "torque_constant"),
+    ("gear_ratio", "1", "positive", "torque_constant"),
+)
 #: optional run-time parameters of the arm: (name, field of the arm, unit, kind)
 ARM_OPTIONAL: tuple[tuple[str, str, str, str], ...] = (
     ("payload.mass", "payload_mass", "kg", "nonneg"),
     ("payload.inertia", "payload_inertia", "kg m^2", "nonneg"),
     ("gravity", "gravity", "m/s^2", "positive"),
 )
+#: the payload offset [a, b] in the tip frame as two scalar parameters: (name, index in payload_offset)
+OFFSET_PARAMS: tuple[tuple[str, int], ...] = (("payload.offset_a", 0), ("payload.offset_b", 1))
 #: C status codes of NAME_params_check (code, name, meaning)
 PARAM_STATUS: tuple[tuple[int, str, str], ...] = (
     (0, "OK", "the parameters are valid"),
@@ -101,9 +136,11 @@ def runtime_params(arm: ArmSpec) -> list[dict]:
 
     Each is ``{name, default, unit, kind, link, field}``: *name* ``link<i>.<field>`` for a link's
     (``link1.length``, ``link2.youngs_modulus``, ``link2.joint_mass``, ``link1.damping_ratios``,
-    ``link1.kelvin_voigt``), ``payload.mass``, ``payload.inertia`` and ``gravity`` for the arm's; *kind*
-    ``"positive"`` (> 0), ``"nonneg"`` (>= 0) or ``"ratios"`` (one value >= 0 per mode of the link);
-    *link* the link (1-based) or 0 for the arm, *field* the key in ``PARAMS``. Which optional physics is
+    ``link1.kelvin_voigt``, the geometry and drive keys of :data:`LINK_DRIVE`), ``payload.mass``,
+    ``payload.inertia``, ``payload.offset_a``, ``payload.offset_b`` and ``gravity`` for the arm's; *kind*
+    ``"positive"`` (> 0), ``"nonneg"`` (>= 0), ``"real"`` (any sign) or ``"ratios"`` (one value >= 0 per
+    mode of the link); *link* the link (1-based) or 0 for the arm, *field* the key in ``PARAMS`` (with
+    *index*, the entry of that pair: the payload offset's a and b). Which optional physics is
     present stays fixed at derivation.
     """
     out = []
@@ -115,11 +152,25 @@ def runtime_params(arm: ArmSpec) -> list[dict]:
             if value is not None and not (kind == "ratios" and not value):
                 out.append({"name": f"link{i}.{name}", "default": list(value) if isinstance(value, tuple) else value,
                             "unit": unit, "kind": kind, "link": i, "field": field})
+        for field, unit, kind, present in LINK_DRIVE:
+            value = getattr(link, present)
+            if value if present in ("hub_radius", "locked") else value is not None:
+                value = getattr(link, field)
+                default = _DRIVE_DEFAULTS[field] if value is None else value
+                out.append({"name": f"link{i}.{field}", "default": float(default), "unit": unit, "kind": kind,
+                            "link": i, "field": field})
     for name, field, unit, kind in ARM_OPTIONAL:
         value = getattr(arm, field)
         if value is not None:
             out.append({"name": name, "default": value, "unit": unit, "kind": kind, "link": 0, "field": field})
+    if arm.features().payload_offset:
+        out += [{"name": name, "default": float(arm.payload_offset[k]), "unit": "m", "kind": "real", "link": 0,
+                 "field": "payload_offset", "index": k} for name, k in OFFSET_PARAMS]
     return out
+
+
+#: the value of a drive parameter the arm leaves out (the key's default)
+_DRIVE_DEFAULTS = {"coulomb_smoothing": COULOMB_SMOOTHING, "gear_ratio": 1.0}
 
 
 def param_aliases(params: list[dict], n_links: int) -> dict[str, str]:
@@ -175,6 +226,20 @@ def table_symbol(key: str) -> sp.Symbol:
     return sp.Symbol(f"nd_{key}", real=True)
 
 
+def _drive_formulas(i: int, p: dict[str, sp.Symbol]) -> dict[str, sp.Expr]:
+    """The geometry and drive constants of link and joint *i* (R0, ANGLE, KJ, CJ, JR, BV, TC, EPS, KM, KE) from
+    the parameters *p* that are present; :func:`constant_formulas` keeps those the arm has."""
+    pre = f"link{i}_"
+    direct = {"R0": "hub_radius", "ANGLE": "angle", "KJ": "joint_stiffness", "CJ": "joint_damping",
+              "JR": "rotor_inertia", "BV": "viscous_friction", "TC": "coulomb_friction", "EPS": "coulomb_smoothing"}
+    f = {f"{name}{i}": p[pre + field] for name, field in direct.items() if pre + field in p}
+    if pre + "torque_constant" in p:
+        n = p[pre + "gear_ratio"]
+        f[f"KM{i}"] = n * p[pre + "torque_constant"] / p[pre + "resistance"]
+        f[f"KE{i}"] = n * p[pre + "back_emf"]
+    return f
+
+
 def _link_formulas(i: int, n: int, kind: str | None, p: dict[str, sp.Symbol], table: dict[str, float]) -> dict:
     """The constants of link *i* with *n* modes and damping *kind* (module docstring), every kind of them;
     :func:`constant_formulas` keeps those the arm has."""
@@ -189,6 +254,7 @@ def _link_formulas(i: int, n: int, kind: str | None, p: dict[str, sp.Symbol], ta
                              f"JB{i}": ra * length**3 / 3, f"JH{i}": p[pre + "hub_inertia"]}
     if pre + "joint_mass" in p:
         f[f"MH{i}"] = p[pre + "joint_mass"]
+    f |= _drive_formulas(i, p)
     for k in range(1, n + 1):
         f |= {f"S0_{i}_{k}": scaled(f"s0_{k}", ra * length), f"S_{i}_{k}": scaled(f"s_{k}", ra * length**2),
               f"TIP_{i}_{k}": scaled(f"t_{k}", sp.Integer(1)), f"SLOPE_{i}_{k}": scaled(f"tp_{k}", 1 / length)}
@@ -223,6 +289,8 @@ def constant_formulas(arm: ArmSpec, params: list[dict], table: dict[str, float])
         f["JP"] = p["payload_inertia"]
     if features.gravity:
         f["GRAV"] = p["gravity"]
+    if features.payload_offset:
+        f["PA"], f["PB"] = p["payload_offset_a"], p["payload_offset_b"]
     return {name: f[name] for name in sorted(constant_names(features))}
 
 

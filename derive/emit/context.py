@@ -207,7 +207,9 @@ def _parametric_context(desc: dict) -> dict:
         "param_fields": [(p["name"], p["link"], p["field"]) for p in params],
         "param_aliases": sorted(par.get("aliases", {}).items()),
         "links": list(range(1, desc["n_links"] + 1)),
+        "param_index": [(p["name"], p["index"]) for p in params if "index" in p],
         "c_fields": fields,
+        "c_signed_fields": [(f, kind) for f, kind in fields if kind != "real"],
         "c_defaults": defaults,
         "bindings": [b for b in bindings if b[0] in used_names],
         "table_lines": [(k, repr(float(v))) for k, v in sorted(table.items()) if k in used_names],
@@ -230,6 +232,17 @@ def _input_gain(ex: dict, consts: dict) -> list[str] | None:
     sub = {sp.Symbol(k, real=True): v for k, v in consts.items()}
     E = ex["input_matrix"]
     return [repr(float(E[i, i].xreplace(sub))) for i in range(E.shape[1])]
+
+
+def _input_gain_code(ex: dict, c_printer: CPrinter) -> dict:
+    """A parametric model's input gain, the diagonal of E in its constants: ``{"py": [Python source],
+    "c": [C source], "consts": [the constants it reads]}``; empty without a motor."""
+    if not ex["features"].motor:
+        return {}
+    E = ex["input_matrix"]
+    gains = [E[i, i] for i in range(E.shape[1])]
+    used = sorted({s.name for g in gains for s in g.free_symbols})
+    return {"py": [PyPrinter().doprint(g) for g in gains], "c": [c_printer.doprint(g) for g in gains], "consts": used}
 
 
 def model_context(desc: dict) -> dict:
@@ -262,6 +275,15 @@ def model_context(desc: dict) -> dict:
     names = desc["state_names"]
     link_items, arm_items = _arm_items(desc)
     gain = _input_gain(ex, consts)
+    pgain = _input_gain_code(ex, CPrinter(k_slots)) if par else {}
+    if par and gain:    # the gain follows the run-time parameters: computed from the caller's constants
+        py_gain_u = "_input_gain(params).reshape((N_INPUTS,) + (1,) * (u.ndim - 1)) * u"
+        c_gain_u, c_gain_i = "input_gain(c, i) * u[i]", "input_gain(c, i)"
+    elif gain:
+        py_gain_u = "INPUT_GAIN.reshape((N_INPUTS,) + (1,) * (u.ndim - 1)) * u"
+        c_gain_u, c_gain_i = "input_gain[i] * u[i]", "input_gain[i]"
+    else:
+        py_gain_u, c_gain_u, c_gain_i = "u", "u[i]", "1.0"
     return {
         "d": desc,
         "prefix": name,
@@ -303,9 +325,10 @@ def model_context(desc: dict) -> dict:
         "has_gravity": gravity,
         "has_coulomb": bool(ex["features"].coulomb_friction),
         "input_gain": gain,
-        "py_gain_u": "INPUT_GAIN.reshape((N_INPUTS,) + (1,) * (u.ndim - 1)) * u" if gain else "u",
-        "c_gain_u": "input_gain[i] * u[i]" if gain else "u[i]",
-        "c_gain_i": "input_gain[i]" if gain else "1.0",
+        "par_gain": pgain,
+        "py_gain_u": py_gain_u,
+        "c_gain_u": c_gain_u,
+        "c_gain_i": c_gain_i,
         "eq_iterations": EQUILIBRIUM_ITERATIONS,
         "eq_tol": repr(EQUILIBRIUM_TOL),
         "symmetry": "none" if gravity else "rotation",

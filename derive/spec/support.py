@@ -2,10 +2,10 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters), a hub radius per link, a payload offset and locked joints 2..n, and
-each joint friction, a DC motor and an elastic joint. Refused: a parametric model needs clamped-free
-shapes on every link and no hub radius, payload offset or locked joint, and takes no joint friction or
-motor (their constants are not run-time parameters); a hub radius, a payload offset or a locked joint
+(run-time physical parameters, the geometry and the joints' drive among them: hub radii, the payload
+offset, a locked joint's angle, elastic joints, friction and motors), a hub radius per link, a payload
+offset and locked joints 2..n, and each joint friction, a DC motor and an elastic joint. Refused: a
+parametric model needs clamped-free shapes on every link; a hub radius, a payload offset or a locked joint
 needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip loads carry none
 of them); a payload offset, a locked joint or an elastic joint is not derived with gravity; a locked
 joint has no drive (no elastic joint, friction or motor: it does not turn).
@@ -39,21 +39,14 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
-        on the parameters, no closed form exists), naming the family and what to do instead; a
-        parametric model with a joint's drive (elastic joint, friction, motor); an elastic joint with
-        gravity; a hub radius or a payload offset with those shapes or with --parametric; a payload offset
-        with gravity; a locked joint with an elastic joint, friction or a motor.
+        on the parameters, no closed form exists), naming the family and what to do instead; an elastic
+        joint with gravity; a hub radius, a payload offset or a locked joint with those shapes; a payload
+        offset or a locked joint with gravity; a locked joint with an elastic joint, friction or a motor.
     """
 
     def refuse(message: str) -> None:
         raise ParameterError(f"{source}: {message}" if source else message)
 
-    drive = [f for f in ("joint_stiffness", "viscous_friction", "coulomb_friction", "torque_constant")
-             if any(getattr(link, f) is not None for link in arm.links)]
-    if parametric and drive:
-        message = (f"--parametric does not take the joints' drive ({drive[0]} is given): friction and motor "
-                   "constants are not run-time parameters; derive a fixed model, or remove the [joint] and [motor] keys")
-        refuse(message)
     if arm.gravity is not None and any(link.joint_stiffness is not None for link in arm.links):
         message = ("an elastic joint (joint_stiffness) in a vertical plane ([gravity]) is not derived: its static "
                    "equilibrium would need the rotor angles theta_m = theta + tau/k; remove [gravity] or the stiffness")
@@ -87,9 +80,6 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
                    "tip loads are written for a beam clamped on the joint axis, free joints and the payload at the "
                    "tip (use --shapes clamped-free)")
-        if parametric:
-            refuse(f"--parametric does not take {geometry[0]}: hub radii, payload offsets and locked joints "
-                   "are not run-time parameters (derive one model per geometry)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (

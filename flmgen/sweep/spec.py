@@ -91,8 +91,9 @@ import numpy as np
 
 from flmgen.errors import ParameterError
 
-#: the kinds of run-time parameter (a parametric model's ``PARAM_KINDS``) a sweep can vary: > 0 and >= 0
-SCALAR_KINDS = ("positive", "nonneg")
+#: the kinds of run-time parameter (a parametric model's ``PARAM_KINDS``) a sweep can vary: > 0, >= 0 and any
+#: sign (a payload offset, a locked joint's angle)
+SCALAR_KINDS = ("positive", "nonneg", "real")
 #: the runner's metrics in table order (``decay_*``: ``decay_<k>`` for each mode k, after peak_torque)
 METRIC_ORDER = ("settling_time", "overshoot", "peak_torque", "decay_*", "estimation_rms", "care_failures", "diverged")
 CASES = ("sdre", "kf-hub", "kf-full")
@@ -279,7 +280,7 @@ class ModelInfo:
     name : str
     n_modes : int
     kinds : dict
-        Run-time parameter name -> kind (``"positive"``, ``"nonneg"``, ``"ratios"``): the model's
+        Run-time parameter name -> kind (``"positive"``, ``"nonneg"``, ``"real"``, ``"ratios"``): the model's
         ``PARAM_KINDS``.
     aliases : dict
         Other accepted spelling -> parameter name: the model's ``PARAM_ALIASES``.
@@ -433,7 +434,7 @@ def _parameter(name: str, table: object, info: ModelInfo) -> Parameter:
         raise SpecError(f"'{key}.distribution' must be one of {', '.join(DISTRIBUTIONS)}, "
                         f"got {kind!r}")
     _unknown(key, t, _DIST_KEYS[kind])
-    floor = 0.0
+    floor = -math.inf if info.kinds[canonical] == "real" else 0.0
     strict = info.kinds[canonical] == "positive"
     what = "> 0" if strict else ">= 0"
 

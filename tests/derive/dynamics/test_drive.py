@@ -166,7 +166,6 @@ BAD = {
     "negative friction": ("[joint]\nviscous_friction = -1.0\n", [], "joint.viscous_friction"),
     "zero resistance": ("[motor]\ntorque_constant = 0.05\nback_emf = 0.05\nresistance = 0.0\n", [],
                         "motor.resistance"),
-    "parametric": ("[joint]\nviscous_friction = 0.01\n", ["--parametric"], "viscous_friction"),
 }
 
 
