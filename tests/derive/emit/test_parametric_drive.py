@@ -202,3 +202,46 @@ def test_a_negative_offset_and_angle_are_accepted_a_huge_one_is_not(geometry):
     assert pm.resolve_params({"payload.offset_b": -0.3, "link2.angle": -2.0})["link2.angle"] == -2.0
     with pytest.raises(ParameterError, match="payload.offset_a"):
         pm.resolve_params({"payload.offset_a": -1e70})
+
+
+
+def test_fmu_takes_the_drive_parameters_as_fmi_parameters(drive, derived, tmp_path):
+    """The FMU of the parametric drive started at DRIVE_AT runs the arm derived at those values (DOP853)."""
+    fmpy = pytest.importorskip("fmpy", reason="fmpy is not installed (pip install fmpy, in the test extra)")
+    from scipy.integrate import solve_ivp
+
+    from flmgen import load_model
+    from flmgen.export.fmu import export_fmu
+
+    folder, _, _ = drive
+    fmu = export_fmu(folder, tmp_path)
+    md = fmpy.read_model_description(str(fmu))
+    kinds = {v.name: (v.causality, v.variability) for v in md.modelVariables}
+    assert all(kinds[k] == ("parameter", "fixed") for k in DRIVE_AT)
+    fixed = load_model(derived("fdrive", _toml(DRIVE, {"mass": 0.1, "inertia": 1e-4}, DRIVE_AT), n_modes=1))
+    u = np.array([1.5, -0.8])
+    names = list(fixed.state_names)
+    res = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=0.05, output_interval=1e-3,
+                            relative_tolerance=1e-10, output=names,
+                            start_values={**DRIVE_AT, "voltage1": u[0], "voltage2": u[1]})
+    x = np.array([res[n] for n in names]).T
+    ref = solve_ivp(lambda t, z: fixed.f(z, u), (0.0, 0.05), np.zeros(fixed.n_states), method="DOP853", rtol=1e-12,
+                    atol=1e-15, t_eval=res["time"]).y.T
+    err = np.abs(x - ref).max(axis=0) / np.abs(ref).max(axis=0)
+    assert np.all(err <= 1e-6), f"relative state errors {err}"
+
+
+def test_a_sweep_varies_drive_and_signed_geometry_parameters(drive, geometry):
+    """The sweep spec takes the drive's and the geometry's scalars (a signed offset below 0 too) and refuses a
+    negative resistance naming it."""
+    from flmgen.sweep.spec import SpecError, _parameter, model_info
+
+    info = model_info(drive[0])
+    assert {"link1.joint_stiffness", "link2.torque_constant", "link1.gear_ratio"} <= set(info.scalars)
+    p = _parameter("link1.joint_stiffness", {"distribution": "uniform", "low": 30.0, "high": 60.0}, info)
+    assert (p.low, p.high) == (30.0, 60.0)
+    with pytest.raises(SpecError, match="link1.resistance"):
+        _parameter("link1.resistance", {"distribution": "uniform", "low": -1.0, "high": 2.0}, info)
+    ginfo = model_info(geometry[0])
+    q = _parameter("payload.offset_b", {"distribution": "uniform", "low": -0.05, "high": 0.05}, ginfo)
+    assert q.low == -0.05
