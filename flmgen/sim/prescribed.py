@@ -1,10 +1,16 @@
 """Prescribed joint motion (inverse dynamics): the elastic coordinates under a given joint motion, and the torques.
 
-With ``q = [q_J; q_E]`` (joint angles, modal displacements) the model's equations ``M(q) q'' = r(q, q') +
-[tau; 0]`` split into joint rows J and modal rows E. With ``q_J(t), q_J'(t), q_J''(t)`` given by the motion,
+The motion prescribes each free joint's driven coordinate, where its input acts: the joint angle theta_i,
+or for an elastic joint the motor's rotor angle theta_m_i (a real drive commands the motor; the link
+angle theta_i then follows through the joint's spring and damper, like the modes). With ``q = [q_J; q_E]``
+(the driven coordinates J, every other coordinate E: the link angles of the elastic joints and the modal
+displacements) the model's equations ``M(q) q'' = r(q, q') + [tau; 0]`` split into rows J and E. With
+``q_J(t), q_J'(t), q_J''(t)`` given by the motion,
 
-* the modal rows ``M_EE q_E'' = r_E - M_EJ q_J''`` are integrated for ``q_E`` (from rest), and
-* the joint rows give the torques ``tau = M_JJ q_J'' + M_JE q_E'' - r_J``.
+* the rows ``M_EE q_E'' = r_E - M_EJ q_J''`` are integrated for ``q_E`` (from rest), and
+* the driven rows give the torques ``tau = M_JJ q_J'' + M_JE q_E'' - r_J`` (N m, at the driven
+  coordinate: on the rotor of an elastic joint; for a DC motor the generalised force of its voltage,
+  n K_t V / R, the back-emf being part of r).
 
 ``r`` comes from the model's public functions: ``r = M(q) f_qdd(x, u = 0)`` (the accelerations of ``f``
 with zero torques, multiplied back by ``M``), so every backend and every arm is handled the same way.
@@ -43,11 +49,12 @@ class PrescribedRun:
     t : ndarray (K,)
         Times, s.
     x : ndarray (K, NS)
-        States, columns ``state_names``; the joint columns are the motion's.
+        States, columns ``state_names``; the driven columns (joint angles, rotor angles of elastic joints)
+        are the motion's.
     torque : ndarray (K, NU)
-        The joint torques that produce the motion, N m, columns ``input_names``.
+        The torques at the driven coordinates that produce the motion, N m, columns ``input_names``.
     qdd : ndarray (K, NC)
-        The accelerations ``q''`` (the joints' the motion's), columns the coordinates ``state_names[0::2]``.
+        The accelerations ``q''`` (the driven ones the motion's), columns the coordinates ``state_names[0::2]``.
     state_names, input_names : tuple of str
     motion : str
         What the motion was (its text, when it has one).
@@ -63,26 +70,42 @@ class PrescribedRun:
 
 
 class _Split:
-    """The joint / modal partition of a model's coordinates and the evaluation of both row blocks."""
+    """The driven / free partition of a model's coordinates and the evaluation of both row blocks."""
 
     def __init__(self, model):
         lay = model.layout
         self.model = model
         self.ns = model.n_states
-        self.joint_x = np.array(lay.joint_states, dtype=int)
-        self.mode_x = np.array(lay.mode_states, dtype=int)
+        self.joint_x = np.array(lay.encoder_states, dtype=int)   # the driven coordinates' states
+        modes = set(lay.mode_states)
+        links = [i for i in lay.joint_states if i not in lay.encoder_states]   # the elastic joints' link angles
+        self.mode_x = np.array(sorted([*links, *modes]), dtype=int)
         self.jq = self.joint_x // 2
         self.eq = self.mode_x // 2
         covered = sorted([*self.jq.tolist(), *self.eq.tolist()])
         if covered != list(range(self.ns // 2)):
             raise ModelError(f"model {model.name!r}: a prescribed motion needs coordinates that are the joint angles "
-                             f"and the modal displacements, and its coordinates {model.state_names[0::2]} are not "
-                             "only those")
-        limits = [MAX_DELTA_FRACTION * lay.link_lengths[lay.link_of_mode(int(i))] for i in self.mode_x]
+                             "and the modal displacements (and the rotor angles of elastic joints), and its "
+                             f"coordinates {model.state_names[0::2]} are not only those")
+        # a modal coordinate diverges above a fraction of its link's length; a link angle has no such bound
+        limits = [MAX_DELTA_FRACTION * lay.link_lengths[lay.link_of_mode(int(i))] if i in modes else math.inf
+                  for i in self.mode_x]
         self.limits = np.array(limits, dtype=float)
+        # per elastic joint (its place among the driven coordinates, its link angle's place in z)
+        self.followers = tuple((j, int(np.flatnonzero(self.mode_x == i)[0]))
+                               for j, i in enumerate(lay.joint_states) if i != lay.encoder_states[j])
+
+    def start(self, angles, rates) -> np.ndarray:
+        """``z`` at rest at the start: the modes undeformed, each elastic joint's link angle and rate its
+        rotor's (the spring relaxed)."""
+        ne = self.mode_x.size
+        z = np.zeros(2 * ne)
+        for j, k in self.followers:
+            z[k], z[ne + k] = angles[j], rates[j]
+        return z
 
     def state(self, angles, rates, z) -> np.ndarray:
-        """The full state (NS,) from the joints' angles and rates and ``z = [q_E, q_E']``."""
+        """The full state (NS,) from the driven coordinates' angles and rates and ``z = [q_E, q_E']``."""
         x = np.empty(self.ns)
         ne = self.mode_x.size
         x[self.joint_x], x[self.joint_x + 1] = angles, rates
@@ -90,7 +113,7 @@ class _Split:
         return x
 
     def solve(self, x, accel) -> tuple[np.ndarray, np.ndarray]:
-        """``(q'' (NC,), tau (NJ,))`` at the state *x* with the joint accelerations *accel*."""
+        """``(q'' (NC,), tau (NJ,))`` at the state *x* with the driven coordinates' accelerations *accel*."""
         model = self.model
         M = np.asarray(model.mass_matrix(x[0::2]), dtype=float)
         r = M @ np.asarray(model.f(x, None), dtype=float)[1::2]
@@ -117,13 +140,15 @@ def _motion_at(motion, t: float, nj: int) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def prescribed(model, motion, t_end: float, dt: float, method: str = "DOP853", rtol: float = 1e-9,
                atol: float = 1e-12) -> PrescribedRun:
-    """Integrate the elastic coordinates of *model* under the joint motion *motion*, from rest.
+    """Integrate the elastic coordinates of *model* under the motion *motion* of its driven coordinates, from
+    rest (the modes undeformed, each elastic joint's spring relaxed: its link moving with its rotor).
 
     Parameters
     ----------
     model : flmgen.model.loader.Model
     motion : callable
-        ``motion(t) -> (angles, rates, accelerations)``, each (NJ,) (rad, rad/s, rad/s^2), one entry per joint
+        ``motion(t) -> (angles, rates, accelerations)``, each (NJ,) (rad, rad/s, rad/s^2), one entry per free
+        joint: its driven coordinate (the rotor angle theta_m of an elastic joint, else the joint angle)
         (a :class:`flmgen.sim.motion.Motion`, or any callable). Its ``t_max`` attribute, where present, bounds
         *t_end*.
     t_end : float
@@ -177,12 +202,14 @@ def prescribed(model, motion, t_end: float, dt: float, method: str = "DOP853", r
         return np.concatenate([z[ne:], qdd[split.eq]])
 
     z = np.zeros((n_rec, 2 * ne))
+    angles0, rates0, _ = _motion_at(motion, 0.0, nj)
+    z[0] = split.start(angles0, rates0)
     done = 1
     t_now = 0.0
     with threadpool_limits(limits=1):
         try:
             if ne:
-                solver = METHODS[method](rhs, 0.0, np.zeros(2 * ne), float(t_eval[-1]), rtol=rtol, atol=atol)
+                solver = METHODS[method](rhs, 0.0, z[0].copy(), float(t_eval[-1]), rtol=rtol, atol=atol)
                 while solver.status == "running":
                     message = solver.step()
                     t_now = solver.t

@@ -1,8 +1,9 @@
 """What ``flmgen simulate --motion`` writes: ``prescribed.csv``, ``run.json`` and ``prescribed.png``, atomically.
 
 ``prescribed.csv``
-    Columns ``t`` (s), the model's ``STATE_NAMES`` (the joint columns the prescribed motion) and one torque
-    column per joint named by ``INPUT_NAMES`` (N m), 10 significant digits.
+    Columns ``t`` (s), the model's ``STATE_NAMES`` (the driven columns the prescribed motion: the joint angles,
+    the rotor angles of elastic joints) and one torque column per joint at its driven coordinate named by
+    ``INPUT_NAMES`` (N m), 10 significant digits.
 ``run.json``
     The model (name, folder, source hash), the motion's text, the duration and output step, the peak tip
     deflection per link and peak torque per joint, and ``"incomplete": true`` with ``"stopped": {"t_s",
@@ -56,8 +57,9 @@ def figure(model, run: PrescribedRun, path: Path) -> None:
     fig = Figure(figsize=(7.0, 7.5), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(3, 1, sharex=True)
-    for i in lay.joint_rate_states:
-        axes[0].plot(run.t, run.x[:, i], label=run.state_names[i])
+    # the driven rates (the motion's: a rotor's for an elastic joint), then the link rates that follow them
+    for i in dict.fromkeys([*lay.encoder_states, *lay.joint_states]):
+        axes[0].plot(run.t, run.x[:, i + 1], label=run.state_names[i + 1])
     axes[0].set_ylabel("joint rate (rad/s)")
     tips = np.asarray(model.tip_deflection(run.x.T), dtype=float).reshape(model.n_links, -1)
     for k, v in enumerate(tips):
