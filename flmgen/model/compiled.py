@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from flmgen.errors import ModelError, ModelValidityError
+from flmgen.errors import ModelError, ModelValidityError, ParameterError
+from flmgen.model.bound import bind
 from flmgen.model.cbuild import build_shared
 from flmgen.model.contract import CONSTANTS, MASS_PIVOT_RTOL, MODEL_STATUS
 from flmgen.model.numpy_import import import_numpy_module
@@ -139,6 +140,11 @@ class CompiledModel:
     name : str
     numpy_module : module
         The NumPy module of the same model (constants and the functions without a C version).
+    params : dict, optional
+        A parametric model's run-time parameters, as the module's ``resolve_params`` returns them: the C
+        functions run on the constants ``NAME_consts_init`` builds from them, the NumPy ones are bound to them
+        (:func:`flmgen.model.bound.bind`) and ``PARAM_VALUES`` holds them (the compiled closed loop's
+        parameters). None: the defaults.
     """
 
     #: bound from the NumPy module
@@ -148,17 +154,19 @@ class CompiledModel:
     #: the C functions that solve with M(q) and return a NAME_MODEL_* status
     _SOLVING = ("f", "g", "sdc", "jacobian", "sdc_about")
 
-    def __init__(self, folder: Path, name: str, numpy_module: Any):
+    def __init__(self, folder: Path, name: str, numpy_module: Any, params: dict | None = None):
         source = Path(folder) / f"{name}.c"
         if not source.is_file():
             raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
-        self._np = numpy_module
+        self._np = numpy_module if params is None else bind(numpy_module, params)
         for item in (*CONSTANTS, *self._BOUND):
-            if hasattr(numpy_module, item):
-                setattr(self, item, getattr(numpy_module, item))
+            if hasattr(self._np, item):
+                setattr(self, item, getattr(self._np, item))
+        if params is not None:
+            self.PARAM_VALUES = dict(params)
         self.library_path = build_shared([source], name, flags=("-std=c99", "-O2"),
                                          symbols=(f"{name}_f", f"{name}_sdc", f"{name}_g"))
-        lib = _parametric_defaults(ctypes.CDLL(str(self.library_path)), name, Path(folder), numpy_module)
+        lib = _parametric_constants(ctypes.CDLL(str(self.library_path)), name, Path(folder), numpy_module, params)
         self._ns, self._nq = int(numpy_module.N_STATES), int(numpy_module.N_COORDS)
         self._nu, self._nl = int(numpy_module.N_INPUTS), int(numpy_module.N_LINKS)
         self._gravity = bool(getattr(numpy_module, "HAS_GRAVITY", False))
@@ -322,12 +330,21 @@ class _BoundLibrary:
         return self._Fn(self._lib[key], self._consts)
 
 
-def _parametric_defaults(lib, name: str, folder: Path, numpy_module: Any):
+def _parametric_constants(lib, name: str, folder: Path, numpy_module: Any, params: dict | None = None):
     """*lib* itself for a fixed model; for a parametric one (``parametric`` in its ``model.json``) the
-    library bound to the constants of the defaults (``NAME_consts_init(NAME_params_default())``): the C
-    backend runs a parametric model at its default parameters (:mod:`flmgen.sim.parametric_loop` runs others)."""
+    library bound to the constants ``NAME_consts_init`` builds from *params* (keys of ``PARAM_DEFAULTS``,
+    resolved) or, for None, from ``NAME_params_default()``.
+
+    Raises
+    ------
+    ParameterError
+        *params* for a model that is not parametric, or parameters ``NAME_params_check`` refuses (its status).
+    """
     par = json.loads((folder / "model.json").read_text()).get("parametric")
     if not par:
+        if params is not None:
+            raise ParameterError(f"model {name!r} is not parametric, so it takes no params: derive it with "
+                                 "flmgen derive --parametric")
         return lib
     n_par = sum(len(p["default"]) if isinstance(p["default"], list) else 1 for p in par["params"])
 
@@ -335,13 +352,23 @@ def _parametric_defaults(lib, name: str, folder: Path, numpy_module: Any):
         _fields_ = [("v", ctypes.c_double * n_par)]
 
     consts = (ctypes.c_double * len(numpy_module.constants()))()
-    default = lib[f"{name}_params_default"]
-    default.restype, default.argtypes = Params, []
-    p = default()
+    if params is None:
+        default = lib[f"{name}_params_default"]
+        default.restype, default.argtypes = Params, []
+        p = default()
+    else:   # the fields of NAME_params in the order of the parametric section, a list's values in turn
+        values = [v for q in par["params"] for v in
+                  (params[q["name"]] if isinstance(q["default"], list) else [params[q["name"]]])]
+        p = Params((ctypes.c_double * n_par)(*values))
     init = lib[f"{name}_consts_init"]
     init.restype, init.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p]
-    if init(ctypes.byref(p), consts) != 0:
+    status = init(ctypes.byref(p), consts)
+    if status != 0 and params is None:
         raise ModelError(f"{name}_consts_init rejected the model's own default parameters: regenerate it")
+    if status != 0:
+        what = lib[f"{name}_params_status_name"]
+        what.restype, what.argtypes = ctypes.c_char_p, [ctypes.c_int]
+        raise ParameterError(f"{name}_params_check refused the parameters: {what(status).decode()}")
     return _BoundLibrary(lib, consts)
 def finite_state(x, size: int) -> np.ndarray:
     """*x* as a float vector of *size* entries (ValueError otherwise)."""
@@ -351,6 +378,7 @@ def finite_state(x, size: int) -> np.ndarray:
     return x
 
 
-def c_backend(folder: Path, name: str) -> CompiledModel:
-    """Backend loader for :data:`flmgen.model.loader.BACKENDS` (key ``"c"``)."""
-    return CompiledModel(folder, name, import_numpy_module(folder, name))
+def c_backend(folder: Path, name: str, params: dict | None = None) -> CompiledModel:
+    """Backend loader for :data:`flmgen.model.loader.BACKENDS` (key ``"c"``); *params* a parametric model's
+    run-time parameters (resolved; None: the defaults)."""
+    return CompiledModel(folder, name, import_numpy_module(folder, name), params)

@@ -28,7 +28,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 import flmgen
-from flmgen.errors import ModelError, ModelValidityError
+from flmgen.errors import ModelError, ModelValidityError, ParameterError
+from flmgen.model.bound import bind
 from flmgen.model.compiled import c_backend
 from flmgen.model.contract import check_module
 from flmgen.model.layout import Layout, layout_of
@@ -98,7 +99,7 @@ def _resolve(name_or_path: str | os.PathLike) -> Path:
     )
 
 
-def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy") -> Model:
+def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy", params: dict | None = None) -> Model:
     """Load a generated model or a preset.
 
     Parameters
@@ -111,6 +112,12 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
     backend : str
         A key of :data:`BACKENDS`: ``"numpy"`` (the generated NumPy module) or
         ``"c"`` (the generated C, compiled and cached; :mod:`flmgen.model.compiled`).
+    params : dict, optional
+        A parametric model's run-time parameters (SI; keys of its ``PARAM_DEFAULTS`` such as
+        ``{"link1.length": 1.1, "link1.joint_stiffness": 40.0}``, or their ``PARAM_ALIASES``), validated by
+        its ``resolve_params``: every function of either backend runs at them (:func:`flmgen.model.bound.bind`;
+        the C constants built by ``NAME_consts_init``), ``PARAMS`` and ``NATURAL_FREQUENCIES_HZ`` are theirs
+        and the compiled closed loop takes them. None: the defaults.
 
     Returns
     -------
@@ -120,6 +127,8 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
     ------
     ModelError
         Unknown name / backend, missing files, or a module that breaks the contract.
+    ParameterError
+        *params* for a model that is not parametric (or a preset), or parameters it refuses (naming the key).
     """
     if backend not in BACKENDS:
         raise ModelError(f"unknown backend {backend!r}; available: {', '.join(sorted(BACKENDS))}")
@@ -127,13 +136,29 @@ def load_model(name_or_path: str | os.PathLike = "flm2", backend: str = "numpy")
     if not _is_path(name_or_path) and not Path(text, f"{text}.py").is_file():
         module = preset_module(text)
         if module is not None:
+            if params is not None:
+                raise ParameterError(f"the preset {text!r} takes no params (it is not a parametric model)")
             if backend != "numpy":
                 raise ModelError(f"the preset {text!r} is only available with the numpy backend")
             return Model.from_module(module, name=text, folder=None, backend=backend)
     folder = _resolve(name_or_path)
     name = folder.name
-    module = BACKENDS[backend](folder, name)
+    module = BACKENDS[backend](folder, name) if params is None else _at_params(folder, name, backend, params)
     return Model.from_module(module, name=name, folder=folder, backend=backend)
+
+
+def _at_params(folder: Path, name: str, backend: str, params: dict) -> Any:
+    """The model in *folder* on *backend* at the run-time parameters *params* (validated by its module)."""
+    module = import_numpy_module(folder, name)
+    if not hasattr(module, "resolve_params"):
+        raise ParameterError(f"model {name!r} is not parametric, so it takes no params: derive it with "
+                             "flmgen derive --parametric")
+    resolved = module.resolve_params(params)
+    if backend == "numpy":
+        return bind(module, resolved)
+    if backend == "c":
+        return c_backend(folder, name, resolved)
+    raise ModelError(f"the backend {backend!r} takes no params")  # pragma: no cover (a backend added later)
 
 
 class Linearization(NamedTuple):

@@ -23,16 +23,14 @@ a hash of its files), never a ctypes handle::
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import math
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
 from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
-from flmgen.model.contract import CONSTANTS, FUNCTIONS, GENERATED_EXTRAS
+from flmgen.model.bound import bind
 from flmgen.model.loader import Model
 from flmgen.model.numpy_import import import_numpy_module
 from flmgen.sim.compiled_loop import _library
@@ -41,9 +39,6 @@ from flmgen.sim.scenario import CASES, Scenario, run_case
 
 #: statuses of :meth:`ParamLoop.run`
 STATUSES = ("ok", "diverged", "care_failed", "left_validity", "invalid_params")
-#: functions of the parametric NumPy module bound to one parameter set
-_BOUND = tuple(dict.fromkeys((*FUNCTIONS, "jacobian", "tip_position", "damping", "mode_shapes", "deflection")))
-
 _LOOPS: dict[tuple[str, str], ParamLoop] = {}
 
 
@@ -85,38 +80,6 @@ def load(model_dir: str | Path) -> ParamLoop:
     return _LOOPS[key]
 
 
-def _bind(module, params: dict) -> SimpleNamespace:
-    """A module-like object following :mod:`flmgen.model.contract`: *module* at the parameters *params*."""
-    ns = SimpleNamespace()
-    for item in (*CONSTANTS, *GENERATED_EXTRAS, "ModelValidityError"):
-        if hasattr(module, item) and item not in _BOUND:
-            setattr(ns, item, getattr(module, item))
-    for fn in _BOUND:
-        setattr(ns, fn, functools.partial(getattr(module, fn), params=params))
-    ns.PARAMS = module.params_at(params)
-    ns.PARAM_VALUES = dict(params)  # the run-time parameters (keys of PARAM_DEFAULTS) the compiled step takes
-    ns.LINK_MODE_SHAPES = tuple(module.link_shapes(i + 1, params)[0] for i in range(int(module.N_LINKS)))
-    ns.NATURAL_FREQUENCIES_HZ = natural_frequencies_hz(ns)
-    return ns
-
-
-def natural_frequencies_hz(bound) -> tuple[float, ...]:
-    """Flexible natural frequencies (Hz) of a bound model linearised at rest (hanging, with gravity), as the
-    derivation's ``NATURAL_FREQUENCIES_HZ`` (``derive/description/build.py``, ``rest_frequencies_hz``).
-
-    The undamped frequencies ``sqrt(eig(M0^-1 K_eff))`` at the equilibrium of zero joint angles, where
-    ``-M0^-1 K_eff`` is the Jacobian of the accelerations by the coordinates there (``K_eff = K + dF/dq``
-    with gravity, ``K`` without); the N_LINKS lowest (the joints' modes: 0 Hz with free joints, the
-    pendulum modes with gravity) are left out. NaN where a mode is missing.
-    """
-    n, nl = int(bound.N_MODES), int(bound.N_LINKS)
-    x_eq, u_eq = bound.equilibrium(np.zeros(nl))
-    A = np.asarray(bound.linearize(x_eq, u_eq)[0], dtype=float)
-    w2 = np.sort(np.linalg.eigvals(-A[1::2, ::2]).real)[nl:]  # x interleaves q and q_dot
-    out = [float(np.sqrt(max(v, 0.0)) / (2 * np.pi)) for v in w2[:n]]
-    return tuple(out + [math.nan] * (n - len(out)))
-
-
 def _empty_metrics(n_modes: int, diverged: bool) -> dict:
     return {"settling_time": math.nan, "overshoot": math.nan, "peak_torque": math.nan,
             **{f"decay_{k}": math.nan for k in range(1, n_modes + 1)},
@@ -155,7 +118,7 @@ class ParamLoop:
         """A :class:`flmgen.model.loader.Model` of this model at *params* (validated; ParameterError if invalid),
         on the compiled path (backend "c": :func:`flmgen.sim.scenario.run_case` runs it in C)."""
         merged = self.module.resolve_params(dict(params or {}))
-        return Model.from_module(_bind(self.module, merged), name=self.name, folder=self.folder, backend="c")
+        return Model.from_module(bind(self.module, merged), name=self.name, folder=self.folder, backend="c")
 
     def run(self, params: dict[str, float], *, case: str = "kf-full", duration: float = 2.0,
             reference: float | tuple[float, ...] = math.pi / 2, seed: int = 0, keep_trajectory: bool = False) -> dict:

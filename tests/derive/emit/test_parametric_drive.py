@@ -245,3 +245,38 @@ def test_a_sweep_varies_drive_and_signed_geometry_parameters(drive, geometry):
     ginfo = model_info(geometry[0])
     q = _parameter("payload.offset_b", {"distribution": "uniform", "low": -0.05, "high": 0.05}, ginfo)
     assert q.low == -0.05
+
+
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_load_model_with_params_runs_either_backend_at_them(drive, derived, backend):
+    """``load_model(folder, backend, params=...)``: every function, PARAMS and the natural frequencies at the
+    values (the fixed derivation's own 50-digit frequencies, the rotor's on its spring among them)."""
+    from flmgen.model.loader import load_model
+
+    folder, _, _ = drive
+    at = load_model(folder, backend, params=DRIVE_AT)
+    ref = load_model(derived("fdrive", _toml(DRIVE, {"mass": 0.1, "inertia": 1e-4}, DRIVE_AT), n_modes=1))
+    assert at.params["links"][0]["joint_stiffness"] == 55.0 and at.module.PARAM_VALUES["link1.gear_ratio"] == 7.0
+    np.testing.assert_allclose(at.natural_frequencies_hz, ref.natural_frequencies_hz, rtol=1e-9)
+    rng = np.random.default_rng(34)
+    for x in _states(at.module, rng, 3):
+        u = rng.uniform(-2.0, 2.0, at.n_inputs)
+        tol = max(1e-12, solve_agreement(ref.mass_matrix(x[::2])))
+        _close(at.f(x, u), ref.f(x, u), "f", tol)
+        _close(at.mass_matrix(x[::2]), ref.mass_matrix(x[::2]), "M", 1e-12)
+        _close(at.energy(x), ref.energy(x), "energy", 1e-12)
+        for a, b in zip(at.linearize(x, u)[:2], ref.linearize(x, u)[:2]):
+            _close(a, b, "linearize", tol)
+    _close(at.module.damping(), ref.module.damping(), "D", 1e-12)
+
+
+def test_params_on_a_fixed_model_or_bad_values_are_parameter_errors(drive, derived):
+    from flmgen.model.loader import load_model
+
+    folder, _, _ = drive
+    fixed = derived("fdrive", _toml(DRIVE, {"mass": 0.1, "inertia": 1e-4}, DRIVE_AT), n_modes=1)
+    for backend in ("numpy", "c"):
+        with pytest.raises(ParameterError, match="not parametric"):
+            load_model(fixed, backend, params={"link1.joint_stiffness": 1.0})
+        with pytest.raises(ParameterError, match="'link1.resistance'"):
+            load_model(folder, backend, params={"link1.resistance": -2.0})
