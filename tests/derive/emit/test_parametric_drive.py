@@ -280,3 +280,27 @@ def test_params_on_a_fixed_model_or_bad_values_are_parameter_errors(drive, deriv
             load_model(fixed, backend, params={"link1.joint_stiffness": 1.0})
         with pytest.raises(ParameterError, match="'link1.resistance'"):
             load_model(folder, backend, params={"link1.resistance": -2.0})
+
+
+def test_one_link_cli_prints_the_drive_parameters_and_reads_them_without_link1(tmp_path):
+    """``flmgen derive --parametric`` of one link with [joint] and [motor]: the run-time parameters listed,
+    the one-link spellings accepted, the motor's input gain n K_t/R following them."""
+    from click.testing import CliRunner
+
+    from flmgen.cli.main import main
+
+    path = tmp_path / "one.toml"
+    path.write_text(TABLE1_LINK.replace("[[link]]", "[beam]").replace("hub_inertia = 5.8598e-4\n", "[hub]\ninertia = 5.8598e-4\n")
+                    + "[joint]\nstiffness = 30.0\nrotor_inertia = 2e-3\ncoulomb_friction = 0.01\n"
+                    + "[motor]\ntorque_constant = 0.05\nback_emf = 0.06\nresistance = 2.0\n")
+    res = CliRunner().invoke(main, ["derive", "--params", str(path), "--modes", "0", "--parametric",
+                                    "--name", "one_p", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "link1.joint_stiffness" in res.output and "link1.gear_ratio" in res.output
+    pm = import_generated(tmp_path / "one_p")
+    assert pm.resolve_params({"joint_stiffness": 3.0, "gear_ratio": 4.0})["link1.joint_stiffness"] == 3.0
+    # at rest with the spring relaxed the rotor's acceleration is n K_t V / (R J_r)
+    x, v = np.zeros(pm.N_STATES), 1.5
+    for n, kt, r in ((1.0, 0.05, 2.0), (4.0, 0.03, 1.2)):
+        xd = pm.f(x, v, {"gear_ratio": n, "torque_constant": kt, "resistance": r})
+        assert xd[1] == pytest.approx(n * kt * v / (r * 2e-3), rel=1e-13)
