@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from arms import TABLE1_BEAM
+from arms import TABLE1_BEAM, TABLE1_LINK
 from click.testing import CliRunner
 from scipy.integrate import simpson
 
@@ -67,6 +67,24 @@ def test_work_of_the_rotor_torque_is_the_energy_change_plus_the_dissipation(deri
     scale = simpson(np.abs(power), x=run.t)
     assert simpson(dissipated, x=run.t) > 1e-2 * scale and np.abs(run.x[:, 4]).max() > 1e-5   # both matter
     assert abs(simpson(power - dissipated, x=run.t) - (energy[-1] - energy[0])) < 1e-6 * scale
+
+
+@pytest.mark.numerics
+def test_on_a_chain_the_rotor_and_the_other_joint_are_driven_and_the_work_is_the_energy(derived):
+    """Two links, joint 1 elastic: the motion drives theta_m1 and theta2; theta1 and the modes follow, and the
+    work of both torques on their driven rates equals the change of energy (no dissipation)."""
+    chain = TABLE1_LINK + f"joint_stiffness = {K_J!r}\nrotor_inertia = {J_R!r}\n" + TABLE1_LINK
+    model = load_model(derived("spring_chain", chain, 1))
+    lay = model.layout
+    assert [model.state_names[i] for i in lay.encoder_states] == ["theta_m1", "theta2"]
+    run = prescribed(model, parse_motion("step:angle=0.6/-0.4,rise=0.5", 2), 0.8, 5e-4, rtol=1e-11, atol=1e-13)
+    driven = run.x[:, [i + 1 for i in lay.encoder_states]]
+    np.testing.assert_allclose(run.x[-1, list(lay.encoder_states)], [0.6, -0.4], rtol=0, atol=1e-12)
+    power = np.sum(run.torque * driven, axis=1)
+    energy = np.asarray(model.energy(run.x.T), dtype=float)
+    scale = simpson(np.abs(power), x=run.t)
+    assert np.abs(run.x[:, 4] - run.x[:, 0]).max() > 1e-3   # theta1 lags its rotor
+    assert abs(simpson(power, x=run.t) - (energy[-1] - energy[0])) < 1e-6 * scale
 
 
 def test_simulate_motion_on_an_elastic_joint_writes_the_rotor_torque(derived, tmp_path):
