@@ -9,8 +9,9 @@ displacements) the model's equations ``M(q) q'' = r(q, q') + [tau; 0]`` split in
 
 * the rows ``M_EE q_E'' = r_E - M_EJ q_J''`` are integrated for ``q_E`` (from rest), and
 * the driven rows give the torques ``tau = M_JJ q_J'' + M_JE q_E'' - r_J`` (N m, at the driven
-  coordinate: on the rotor of an elastic joint; for a DC motor the generalised force of its voltage,
-  n K_t V / R, the back-emf being part of r).
+  coordinate: on the rotor of an elastic joint), and the inputs ``u = tau / E_jj`` in their own units: the
+  torque itself, or for a DC motor the armature voltage, E_jj = n K_t / R (the back-emf is part of r),
+  read from the model as ``E = M(q) g(x)`` on the driven rows.
 
 ``r`` comes from the model's public functions: ``r = M(q) f_qdd(x, u = 0)`` (the accelerations of ``f``
 with zero torques, multiplied back by ``M``), so every backend and every arm is handled the same way.
@@ -52,12 +53,15 @@ class PrescribedRun:
         States, columns ``state_names``; the driven columns (joint angles, rotor angles of elastic joints)
         are the motion's.
     torque : ndarray (K, NU)
-        The torques at the driven coordinates that produce the motion, N m, columns ``input_names``.
+        The torques at the driven coordinates that produce the motion, N m, one column per input.
     qdd : ndarray (K, NC)
         The accelerations ``q''`` (the driven ones the motion's), columns the coordinates ``state_names[0::2]``.
     state_names, input_names : tuple of str
     motion : str
         What the motion was (its text, when it has one).
+    u : ndarray (K, NU)
+        The inputs that produce the motion in their own units, columns ``input_names``: the torque (N m),
+        or a DC motor's armature voltage (V).
     """
 
     t: np.ndarray
@@ -67,6 +71,7 @@ class PrescribedRun:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     motion: str = ""
+    u: np.ndarray | None = None
 
 
 class _Split:
@@ -91,6 +96,14 @@ class _Split:
         limits = [MAX_DELTA_FRACTION * lay.link_lengths[lay.link_of_mode(int(i))] if i in modes else math.inf
                   for i in self.mode_x]
         self.limits = np.array(limits, dtype=float)
+        # d(generalised force)/d(input) on each driven row: 1 for a torque, n K_t / R for a motor's voltage
+        gain = np.ones(self.joint_x.size)
+        volts = [k for k, unit in enumerate(lay.input_units) if unit != "N m"]
+        if volts:
+            x0 = np.zeros(self.ns)
+            E = np.asarray(model.mass_matrix(x0[0::2]), dtype=float) @ np.asarray(model.g(x0), dtype=float)[1::2]
+            gain[volts] = E[self.jq[volts], volts]
+        self.gain = gain
         # per elastic joint (its place among the driven coordinates, its link angle's place in z)
         self.followers = tuple((j, int(np.flatnonzero(self.mode_x == i)[0]))
                                for j, i in enumerate(lay.joint_states) if i != lay.encoder_states[j])
@@ -260,4 +273,4 @@ def _record(model, split: _Split, motion, t_eval, z, n: int, text: str, partial:
         return None
     x, qdd, tau = x[:n], qdd[:n], tau[:n]
     return PrescribedRun(t=t_eval[:n].copy(), x=x, torque=tau, qdd=qdd, state_names=tuple(model.state_names),
-                         input_names=tuple(model.input_names), motion=text)
+                         input_names=tuple(model.input_names), motion=text, u=tau / split.gain)

@@ -2,8 +2,8 @@
 
 ``prescribed.csv``
     Columns ``t`` (s), the model's ``STATE_NAMES`` (the driven columns the prescribed motion: the joint angles,
-    the rotor angles of elastic joints) and one torque column per joint at its driven coordinate named by
-    ``INPUT_NAMES`` (N m), 10 significant digits.
+    the rotor angles of elastic joints) and one input column per joint named by ``INPUT_NAMES``: the torque
+    at its driven coordinate (N m), or a DC motor's armature voltage (V); 10 significant digits.
 ``run.json``
     The model (name, folder, source hash), the motion's text, the duration and output step, the peak tip
     deflection per link and peak torque per joint, and ``"incomplete": true`` with ``"stopped": {"t_s",
@@ -27,7 +27,7 @@ from flmgen.sim.prescribed import PrescribedRun
 def run_table(run: PrescribedRun) -> tuple[list[str], np.ndarray]:
     """``(header, rows (K, 1 + NS + NU))`` of ``prescribed.csv``."""
     header = ["t", *run.state_names, *run.input_names]
-    return header, np.column_stack([run.t, run.x, run.torque])
+    return header, np.column_stack([run.t, run.x, run.torque if run.u is None else run.u])
 
 
 def summary(model, run: PrescribedRun, duration: float, dt: float, stopped: SimulationError | None) -> dict:

@@ -87,6 +87,25 @@ def test_on_a_chain_the_rotor_and_the_other_joint_are_driven_and_the_work_is_the
     assert abs(simpson(power, x=run.t) - (energy[-1] - energy[0])) < 1e-6 * scale
 
 
+def test_a_motor_driven_link_records_the_voltage_worked_out_by_hand(derived, tmp_path):
+    """Rigid link, viscous friction b, DC motor, a prescribed step: by hand the armature voltage is
+    V = (J theta'' + b theta') R / (n K_t) + n K_b theta' (the back-emf on top), the torque the voltage's
+    n K_t V / R; the CSV's input column holds V."""
+    b, kt, kb, r, n = 0.003, 0.05, 0.06, 2.0, 5.0
+    text = TABLE1_BEAM + (f"[joint]\nviscous_friction = {b!r}\n[motor]\ntorque_constant = {kt!r}\n"
+                          f"back_emf = {kb!r}\nresistance = {r!r}\ngear_ratio = {n!r}\n")
+    model = load_model(derived("motor_p", text, 0))
+    run = prescribed(model, parse_motion("step:angle=0.8,rise=0.5", 1), 0.6, 1e-3)
+    w, a = run.x[:, 1], run.qdd[:, 0]
+    volts = (J_LINK * a + b * w) * r / (n * kt) + n * kb * w
+    np.testing.assert_allclose(run.u[:, 0], volts, rtol=0, atol=1e-12 * np.abs(volts).max())
+    np.testing.assert_allclose(run.torque[:, 0], n * kt / r * volts, rtol=0, atol=1e-12 * np.abs(volts).max())
+    from flmgen.sim.prescribed_out import run_table
+
+    header, rows = run_table(run)
+    assert header[-1] == "voltage" and np.array_equal(rows[:, -1], run.u[:, 0])
+
+
 def test_simulate_motion_on_an_elastic_joint_writes_the_rotor_torque(derived, tmp_path):
     from flmgen.cli.main import main
 
