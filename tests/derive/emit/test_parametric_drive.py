@@ -126,7 +126,9 @@ def _agree(pm, ref, at, seed):
         u = rng.uniform(-2.0, 2.0, pm.N_INPUTS)
         tol = max(1e-12, solve_agreement(ref.mass_matrix(x[::2])))
         _close(pm.mass_matrix(x[::2], at), ref.mass_matrix(x[::2]), "M", 1e-12)
-        _close(pm.f(x, u, at), ref.f(x, u), "f", tol)
+        # both solve with the same LAPACK: f differs only through the constants' last bits (M agrees to
+        # ~3e-16) times cond(M), 1.4e-13 measured, so f holds to 1e-12 (the general bound tol is 4e-11)
+        _close(pm.f(x, u, at), ref.f(x, u), "f", 1e-12)
         for a, b in zip(pm.sdc(x, 0.3, at), ref.sdc(x, 0.3)):
             _close(a, b, "sdc", tol)
         _close(pm.energy(x, at), ref.energy(x), "energy", 1e-12)
