@@ -11,7 +11,7 @@ FRESH  := .cache/generated-check
 export OPENBLAS_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: all venv generate check-generated test test-kernels lint demo spinup bench install-check clean
+.PHONY: all venv generate check-generated test test-kernels lint demo spinup bench docs install-check clean
 
 all: test
 
@@ -143,6 +143,18 @@ spinup: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
 
+# The Sphinx site (docs/) into docs/_build/html, warnings as errors; the gallery (docs/gallery/) is executed,
+# its derived models cached in .cache/docs-models; then every link inside the site is checked. The docs extra
+# is installed into .venv for this target only.
+DOCSTAMP := $(VENV)/.docs-stamp
+$(DOCSTAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[test,docs]'
+	touch $(DOCSTAMP)
+
+docs: $(DOCSTAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+	$(BIN)/python docs/check_links.py docs/_build/html
+
 # A non-editable install into a fresh venv must find its templates and data.
 install-check:
 	rm -rf .cache/install-check && $(PYTHON) -m venv .cache/install-check/venv
@@ -151,4 +163,4 @@ install-check:
 	  venv/bin/python -c "import sys; sys.path.insert(0, 'gen/flm1'); import flm1; print('installed flmgen OK:', flm1.NATURAL_FREQUENCIES_HZ)"
 
 clean:
-	rm -rf .cache $(DEMO) build *.egg-info
+	rm -rf .cache $(DEMO) build *.egg-info docs/_build docs/auto_examples

@@ -48,7 +48,7 @@ from flmgen.errors import ParameterError
 def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet, parametric):
     """Derive a model of an arm: its NumPy module, C module, embedded SDRE step and model.json.
 
-    Writes OUT/NAME/ (see the README for the files) and prints the natural
+    Writes OUT/NAME/ (the files: docs/guide/models.md) and prints the natural
     frequencies of the linearised model next to the exact hub-link ones (one link).
     """
     # the symbolic pipeline (sympy) is imported when a derivation runs: the other commands never load it

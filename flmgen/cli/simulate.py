@@ -23,7 +23,7 @@ from flmgen.errors import SimulationError
               type=click.Choice(["sdre", "kf-hub", "kf-full", "all"]), help="Which case(s) to run.")
 @click.option("--duration", default=8.0, show_default=True, type=float, help="Simulated time (s), finite, at most 1e6.")
 @click.option("--reference", default="1.57", show_default=True, metavar="RAD[,RAD...]",
-              help="Joint-angle step (rad), finite, |step| <= 100; one step per joint, comma-separated "
+              help="Joint-angle step (rad), finite, abs(step) <= 100; one step per joint, comma-separated "
                    "(e.g. 1.57,-0.785).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the simulated noise (>= 0).")
 @click.option("--out", default=None, type=click.Path(path_type=Path),
@@ -52,7 +52,7 @@ from flmgen.errors import SimulationError
 @click.option("--fallback", default="hold", show_default=True, type=click.Choice(["hold", "regularize", "raise"]),
               help="What to do when a CARE has no valid stabilising solution.")
 @click.option("--limit", type=float, default=None, metavar="U_MAX",
-              help="Saturate every input at |u_i| <= U_MAX, in the input's unit (N m for a joint torque, V for a "
+              help="Saturate every input at abs(u_i) <= U_MAX, in the input's unit (N m for a joint torque, V for a "
                    "motor's armature voltage); default none (the paper has none).")
 @click.option("--motion", default=None, metavar="PROFILE",
               help="Prescribe the joint motion instead of running the controller: spinup:rate=OMEGA,ramp=T (Kane, "

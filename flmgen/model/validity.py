@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: |v_i(L_i)| / L_i above which a run warns that the small-deflection model is approximate
+#: ``|v_i(L_i)| / L_i`` above which a run warns that the small-deflection model is approximate
 DEFLECTION_WARN_RATIO = 0.1
 
 

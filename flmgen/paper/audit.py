@@ -13,7 +13,7 @@ difference into a :class:`Comparison`:
   + a float floor of 1e-9 of the element's magnitude;
 * status ``finding`` if ``|printed - implied| > tolerance``; ``indeterminate``
   if not, and the printed precision does not even fix the implied value's size
-  (tolerance >= |implied|); ``ok`` otherwise; ``info`` if there is no reference.
+  (tolerance ``>= |implied|``); ``ok`` otherwise; ``info`` if there is no reference.
 
 Where printed polynomials carry an unknown overall scale (Section 5's z and H;
 Section 2.2's D and numerators), the scale is fitted as the median of the

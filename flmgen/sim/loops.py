@@ -12,7 +12,7 @@ Sampled loop (:func:`run_sampled`, the default)
     spins up at once). On the default model (sdre case, ``bench/bench_sampling.py``)
     the ZOH loop diverges at 2 and 3 kHz, is bounded but off by up to 4.6 N m
     at 4 kHz and 0.11 N m at 5 kHz; the default is 10 kHz with one RK4 step
-    per sample (|lambda h| < 0.5, torque within ~4e-3 N m of the continuous
+    per sample (``|lambda h| < 0.5``, torque within ~4e-3 N m of the continuous
     loop).
 
 Continuous loop (:func:`run_continuous`)
@@ -88,7 +88,7 @@ class LoopOptions:
         Recompute the SDRE and Kalman gains every this many control samples
         (1 = every sample, the paper's law; larger trades accuracy for speed).
     u_max : float or None
-        Input saturation, |u_i| <= u_max in each input's own unit (N m for a torque, V for a motor's
+        Input saturation, ``|u_i| <= u_max`` in each input's own unit (N m for a torque, V for a motor's
         armature voltage; ``flmgen simulate --limit``); None = none (the paper has none).
     method, rtol, atol : continuous loop's solve_ivp settings.
     check_every_s : float

@@ -170,6 +170,7 @@ def run_metrics(run, model) -> dict:
         state name, ``peak_tip_deflection_m`` (the largest) and ``peak_tip_deflection_ratio`` (the
         largest ``|v_i(L_i)| / L_i``, :func:`flmgen.model.validity.deflection_ratio`; the
         small-deflection model holds to about 0.1; with modes only);
+
     plus ``loop``, ``estimation_rms`` (per state) and ``measurement_rms`` (raw sensor error per measured
     state) in the filter cases, the run's CARE counters and pointwise checks, and ``wall_s``.
 

@@ -28,7 +28,7 @@ from threadpoolctl import threadpool_limits
 from flmgen.errors import ModelError, ModelValidityError, ParameterError, SimulationError
 from flmgen.model.validity import validity_message
 
-#: |delta_ik| above this fraction of link i's length stops a run as diverged
+#: ``|delta_ik|`` above this fraction of link i's length stops a run as diverged
 MAX_DELTA_FRACTION = 0.5
 #: the integrators :func:`prescribed` accepts
 METHODS = {"DOP853": DOP853, "LSODA": LSODA}

@@ -213,10 +213,10 @@ def test_a_bad_gravity_on_a_chain_exits_2(tmp_path):
     assert res.exit_code == 2 and "gravity.g" in res.stderr and "Traceback" not in res.output, res.output
 
 
-def test_the_readme_quotes_the_vertical_arm(flexible):
+def test_the_docs_quote_the_vertical_arm(flexible):
     mod, _, _ = flexible
-    readme = (ROOT / "README.md").read_text()
-    text = readme[readme.index("**Two links in a vertical plane.**"):]
+    page = (ROOT / "docs" / "guide" / "chains.md").read_text()
+    text = page[page.index("**Two links in a vertical plane.**"):]
     f1, f2 = mod.NATURAL_FREQUENCIES_HZ
     x_eq, u_eq = mod.equilibrium([1.0, 0.5])
     sag = -mod.tip_deflection(x_eq)[0] / L

@@ -130,7 +130,7 @@ def test_fe_single_link_is_the_exact_pinned_free_beam(payload):
     mp, jp = payload.get("payload_mass", 0.0), payload.get("payload_inertia", 0.0)
     eta, mu, jay = LINK.hub_inertia / (RHO_A * L**3), mp / (RHO_A * L), jp / (RHO_A * L**3)
     exact = to_hz(first_roots(lambda u: pinned_free_determinant(u, eta, mu, jay), 3))
-    if not payload:  # the README's exact hub-beam frequencies of Table 1
+    if not payload:  # the exact hub-beam frequencies of docs/guide/modes.md of Table 1
         assert np.allclose(exact[:2], [13.3909, 35.3159], atol=1e-4)
     errors = []
     for n_el in (4, 8, 16):

@@ -186,7 +186,7 @@ def test_bad_elastic_joint_keys_exit_2_naming_the_key(tmp_path, case):
 
 def test_fe_reference_is_the_hub_beam_without_the_spring():
     """The extension's base: without the rotor the FE model reproduces the classical hub-beam frequencies
-    (first one 13.39 Hz for Table 1, README)."""
+    (first one 13.39 Hz for Table 1, docs/guide/modes.md)."""
     M, K = fe_model(n_el=48)
     w2 = np.sort(sl.eigh(K, M, eigvals_only=True))
     assert np.sqrt(w2[1]) / (2 * np.pi) == pytest.approx(13.3909, abs=2e-4)

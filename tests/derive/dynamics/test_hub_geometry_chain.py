@@ -1,6 +1,6 @@
 """Hub radii on a two-link chain: the exact chain kinematics with r0_i, and the frequencies against FE.
 
-Kinematics (the README's physics conventions): alpha_1 = theta_1, alpha_2 = alpha_1 + v_1'(L_1) + theta_2,
+Kinematics (docs/theory/conventions.md): alpha_1 = theta_1, alpha_2 = alpha_1 + v_1'(L_1) + theta_2,
 P_1 = 0, P_2 = Rot(alpha_1) [r0_1 + L_1, v_1(L_1)], a point of link i at P_i + Rot(alpha_i) [r0_i + s, v_i(s)];
 the hub inertia J_hi turns with alpha_i, the joint mass sits at P_2, the payload at the last tip. References
 written here:

@@ -217,7 +217,7 @@ def fake_chain(lengths, modes):
 
 
 def test_three_link_chain_with_a_rigid_link_by_hand():
-    """n = 3 (link 2 rigid): two joints, and every point from the README kinematics written out with
+    """n = 3 (link 2 rigid): two joints, and every point from the kinematics of docs/theory/conventions.md written out with
     complex numbers here (phi = (s/L)^2 and (s/L)^3: v(L) = sum delta, v'(L) = sum p delta / L)."""
     lengths, modes = (0.5, 0.4, 0.3), (2, 0, 1)
     model = fake_chain(lengths, modes)

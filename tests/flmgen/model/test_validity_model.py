@@ -1,7 +1,7 @@
 """The model side of "the state leaves the model's validity region": every factorisation of M(q) is checked.
 
 The model: Table 1 with a payload (0.1 kg, 1e-4 kg m^2) and foreshortening. Its M(q) is a Gram matrix,
-positive definite at every finite state where it can be evaluated (README); it leaves the region only
+positive definite at every finite state where it can be evaluated (docs/theory/conventions.md); it leaves the region only
 where it cannot be: at a deflection whose fourth power overflows (rho A int u_f^2 in M_theta_theta),
 M(q) has an infinite entry. Those states, and hand-made matrices at the tolerance's threshold, exercise
 the checks. Every check of positive definiteness here is independent of the code under test:

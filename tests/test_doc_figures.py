@@ -1,10 +1,10 @@
-"""The README's deterministic figures are computed again here, so they cannot drift.
+"""The deterministic figures the documentation prints are computed again here, so they cannot drift.
 
-Pinned: the frequency table, the audit count, the scenario metrics table, the
-compare-paper numbers, and the two-link chain's frequency table and scenario figures
-quoted in the README. Each number is recomputed from the models (the scenario on the
-compiled path, which is what ``make demo`` writes) and compared at the precision the
-README prints.
+Pinned: the frequency table (docs/guide/modes.md), the audit count and the compare-paper numbers
+(docs/guide/paper.md), the scenario metrics table and the two-link chain's scenario figures
+(docs/guide/control.md), and the two-link chain's frequency table (docs/guide/chains.md). Each
+number is recomputed from the models (the scenario on the compiled path, which is what ``make demo``
+writes) and compared at the precision the page prints; the README cites the paper by its title.
 """
 
 from __future__ import annotations
@@ -16,16 +16,19 @@ import numpy as np
 import pytest
 from conftest import GENERATED, import_generated
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+MODES, PAPER, CONTROL, CHAINS = ((ROOT / "docs" / "guide" / f"{page}.md").read_text()
+                                 for page in ("modes", "paper", "control", "chains"))
 
 
-def _row(label: str) -> list[str]:
-    """The cells after the first of the README table row whose first cell is *label*."""
-    for line in README.splitlines():
+def _row(label: str, page: str) -> list[str]:
+    """The cells after the first of the table row of *page* whose first cell is *label*."""
+    for line in page.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if line.lstrip().startswith("|") and cells[0] == label:
             return cells[1:]
-    raise AssertionError(f"README has no table row {label!r}")
+    raise AssertionError(f"the page has no table row {label!r}")
 
 
 def test_frequency_table():
@@ -34,7 +37,7 @@ def test_frequency_table():
     for label, freqs in (("exact hub–beam frequency equation", flm2.EXACT_FREQUENCIES_HZ),
                          ("`flm2` (clamped-free, N = 2)", flm2.NATURAL_FREQUENCIES_HZ),
                          ("`flm2_hub` (hub-exact, N = 2)", hub.NATURAL_FREQUENCIES_HZ)):
-        assert _row(label) == [f"{f:.4f}" for f in freqs]
+        assert _row(label, MODES) == [f"{f:.4f}" for f in freqs]
 
 
 def test_audit_count():
@@ -43,7 +46,7 @@ def test_audit_count():
 
     audit = run_audit(load_transcription(None), ref="derive")
     total = sum(len(r.comparisons) for r in audit.results)
-    quoted = re.findall(r"\*\*(\d+) findings in (\d+) comparisons\*\*", README)
+    quoted = re.findall(r"\*\*(\d+) findings in (\d+) comparisons\*\*", PAPER)
     assert quoted == [(str(len(audit.findings)), str(total))]
 
 
@@ -72,7 +75,7 @@ def scenario_metrics():
 @pytest.mark.parametrize("case,label", [("sdre", "sdre"), ("kf-hub", "kf-hub (i)"), ("kf-full", "kf-full (ii)")])
 def test_scenario_metrics_table(scenario_metrics, case, label):
     m = scenario_metrics[case]
-    settle, over, peak, decay, est, fails = _row(label)
+    settle, over, peak, decay, est, fails = _row(label, CONTROL)
     assert settle == f"{m['settling_time_s']:.2f} s"
     assert over == "0" and m["overshoot_pct"] < 0.005
     assert peak == f"{m['peak_torque_Nm']:.2f} N m"
@@ -96,7 +99,7 @@ def test_compare_paper_numbers():
     scen = Scenario(solver="fast")
     mp = run_metrics(run_case(paper, "sdre", scen), paper)
     md = run_metrics(run_case(derived, "sdre", scen), derived)
-    text = " ".join(README.split())
+    text = " ".join(PAPER.split())
     decay_p = max(mp["vibration_decay_s"].values())
     assert f"the printed model's vibrations decay in {decay_p:.2f} s" in text
     d1, d2 = md["vibration_decay_s"].values()
@@ -107,11 +110,11 @@ def test_compare_paper_numbers():
 
 
 def test_the_paper_is_cited_by_title_not_by_a_path_outside_the_repository():
-    """A clone has no ../shared: README, data files and sources cite the paper by its title."""
+    """A clone has no ../shared: README, docs, data files and sources cite the paper by its title."""
     root = Path(__file__).resolve().parents[1]
     assert "Vibration Control of Flexible Link Manipulator Using SDRE Controller and Kalman Filtering" in " ".join(README.split())
     bad = []
-    for folder in ("flmgen", "derive", "templates", "generated", "bench", "examples"):
+    for folder in ("flmgen", "derive", "templates", "generated", "bench", "examples", "docs"):
         for path in (root / folder).rglob("*"):
             if path.is_file() and path.suffix in {".py", ".toml", ".md", ".j2", ".c", ".h", ".json", ".txt"}:
                 if "shared/paper" in path.read_text(errors="replace"):
@@ -122,14 +125,14 @@ def test_the_paper_is_cited_by_title_not_by_a_path_outside_the_repository():
 
 
 def test_chain_frequency_table():
-    """The README's rest frequencies of examples/arm2.toml: the FE column from the frame model, the N = 2
+    """The rest frequencies of examples/arm2.toml (docs/guide/chains.md): the FE column from the frame model, the N = 2
     column from the derived generated/arm2 (eigenvalues of its Jacobian at rest, elbow set), N = 4 and 6
     from Kane's model (tests/chain_refs.py), and the NATURAL_FREQUENCIES_HZ sentence."""
     from chain_refs import KaneChain, fe_chain_frequencies_hz, table1_arm
 
     arm2 = import_generated(GENERATED / "arm2")
     quoted = ", ".join(f"{f:.4f}" for f in arm2.NATURAL_FREQUENCIES_HZ)
-    assert f"`NATURAL_FREQUENCIES_HZ` = {quoted}" in README.replace("\n", " ")
+    assert f"`NATURAL_FREQUENCIES_HZ` = {quoted}" in CHAINS.replace("\n", " ")
     kane = {n: KaneChain(table1_arm(modes=n), 0.1, 1e-4) for n in (4, 6)}
     for label, th2 in (("0", 0.0), ("π/4", np.pi / 4), ("π/2", np.pi / 2)):
         fe = fe_chain_frequencies_hz(table1_arm(), [0.0, th2], 3, payload_mass=0.1, payload_inertia=1e-4, n_el=32)
@@ -139,11 +142,11 @@ def test_chain_frequency_table():
         derived = np.sort(np.abs(lam[lam.imag > 1e-6]))[:3] / (2 * np.pi)
         cells = [", ".join(f"{f:.4f}" for f in v) for v in
                  (fe, derived, *(kane[n].rest_frequencies_hz([0.0, th2])[:3] for n in (4, 6)))]
-        assert _row(label) == cells
+        assert _row(label, CHAINS) == cells
 
 
 def test_chain_scenario_sentence():
-    """The README's arm2 scenario figures (compiled sdre case, 8 s, seed 0, as make demo runs it)."""
+    """The arm2 scenario figures (docs/guide/control.md) (compiled sdre case, 8 s, seed 0, as make demo runs it)."""
     from flmgen.sim.metrics import run_metrics
     from flmgen.sim.scenario import Scenario, run_case
 
@@ -151,7 +154,7 @@ def test_chain_scenario_sentence():
     run = run_case(arm, "sdre", Scenario(reference=(1.57, -0.785), solver="fast"))
     m = run_metrics(run, arm)
     j1, j2 = m["joints"]["theta1"], m["joints"]["theta2"]
-    text = README.replace("\n", " ")
+    text = CONTROL.replace("\n", " ")
     assert (f"joint 1 settles (2 %) in {j1['settling_time_s']:.2f} s with {j1['overshoot_pct']:.1f} % overshoot and "
             f"{j1['peak_torque_Nm']:.2f} N m peak torque") in text
     assert f"joint 2 in {j2['settling_time_s']:.2f} s without overshoot and {j2['peak_torque_Nm']:.2f} N m" in text
