@@ -155,12 +155,22 @@ docs: $(DOCSTAMP)
 	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 	$(BIN)/python docs/check_links.py docs/_build/html
 
-# A non-editable install into a fresh venv must find its templates and data.
+# A wheel and an sdist (python -m build, in a venv of its own), then the wheel installed into a fresh venv
+# must find its templates and data: flmgen --version, a derivation, the generated module imported and run
+# from Python, and a short closed loop on it.
+IC := .cache/install-check
 install-check:
-	rm -rf .cache/install-check && $(PYTHON) -m venv .cache/install-check/venv
-	.cache/install-check/venv/bin/python -m pip install -q .
-	cd .cache/install-check && venv/bin/flmgen derive --modes 1 --out gen -q && \
-	  venv/bin/python -c "import sys; sys.path.insert(0, 'gen/flm1'); import flm1; print('installed flmgen OK:', flm1.NATURAL_FREQUENCIES_HZ)"
+	rm -rf $(IC) && $(PYTHON) -m venv $(IC)/build-venv
+	$(IC)/build-venv/bin/python -m pip install -q build
+	$(IC)/build-venv/bin/python -m build -q --outdir $(IC)/dist . > /dev/null
+	@ls $(IC)/dist/flmgen-*.whl $(IC)/dist/flmgen-*.tar.gz
+	$(PYTHON) -m venv $(IC)/venv
+	$(IC)/venv/bin/python -m pip install -q $(IC)/dist/flmgen-*.whl
+	cd $(IC) && venv/bin/flmgen --version && venv/bin/flmgen derive --modes 1 --out gen -q && \
+	  venv/bin/python -c "import sys; sys.path.insert(0, 'gen/flm1'); import flm1, numpy as np; \
+	    x = np.array([0.0, 0.0, 1e-3, 0.0]); print('installed flmgen OK:', flm1.NATURAL_FREQUENCIES_HZ, flm1.f(x, [0.1]))" && \
+	  venv/bin/flmgen simulate --model gen/flm1 --case sdre --duration 0.5 --no-figures -q --out sim > /dev/null && \
+	  echo "installed flmgen OK: flmgen simulate on gen/flm1 wrote $$(ls sim | tr '\n' ' ')"
 
 clean:
 	rm -rf .cache $(DEMO) build *.egg-info docs/_build docs/auto_examples

@@ -37,6 +37,7 @@ class ChunkProgress:
                       f"({time.perf_counter() - self.t0:.1f} s)")
 
     def close(self) -> None:
+        """Close the progress bar (if one is shown)."""
         if self.bar is not None:
             self.bar.__exit__(None, None, None)
             self.bar = None

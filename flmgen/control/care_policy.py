@@ -179,6 +179,7 @@ class CareStats:
 
     @property
     def fallbacks(self) -> int:
+        """Solves that used a fallback: held + initial + regularised + retried."""
         return self.held + self.initial + self.regularized + self.retried
 
     def as_dict(self, prefix: str) -> dict:
@@ -228,6 +229,7 @@ class CarePolicy:
 
     @property
     def solver_name(self) -> str:
+        """The solver's name ("scipy", "fast", "auto", or a callable's ``__name__``)."""
         return self.solver if isinstance(self.solver, str) else getattr(self.solver, "__name__", "custom")
 
     def new_state(self, warm_start: bool = True) -> CareState:

@@ -127,6 +127,7 @@ class CheckReport:
     observable_everywhere: dict
 
     def as_dict(self) -> dict:
+        """The report as a JSON-ready dict."""
         return {
             "samples": self.samples,
             "alpha": self.alpha,
@@ -179,6 +180,20 @@ class PointwiseChecks:
 
     def update(self, model, x: np.ndarray, alpha: float = 1.0, gain: np.ndarray | None = None,
                h: np.ndarray | None = None) -> None:
+        """Fold in the checks at one state.
+
+        Parameters
+        ----------
+        model : flmgen.model.loader.Model
+        x : ndarray, shape (NS,)
+            The state (rad, rad/s, m, m/s).
+        alpha : float
+            The SDC blend of ``model.sdc``.
+        gain : ndarray, shape (NU, NS), optional
+            The regulator gain at *x*: the fastest closed-loop pole of ``A - B gain`` is recorded (rad/s).
+        h : ndarray, shape (p, NS), optional
+            The measurement matrix: the observability margin of ``(A, h)`` is recorded.
+        """
         a, b = model.sdc(x, alpha)
         self.ctrb_min_margin = min(self.ctrb_min_margin, pbh_margin(a, b))
         if h is not None:
@@ -189,6 +204,7 @@ class PointwiseChecks:
         self.samples += 1
 
     def as_dict(self) -> dict:
+        """The worst conditions seen so far, JSON-ready (the ``checks`` entry of ``metrics.json``)."""
         out = {"ctrb_worst_condition": _inv(self.ctrb_min_margin), "pointwise_samples": self.samples}
         if np.isfinite(self.obsv_min_margin):
             out["obsv_worst_condition"] = _inv(self.obsv_min_margin)

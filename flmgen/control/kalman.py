@@ -82,6 +82,7 @@ class FilterData:
 
     @property
     def stats(self):
+        """The CARE counters of this run (:class:`flmgen.control.care_policy.CareStats`)."""
         return self.care.stats
 
 

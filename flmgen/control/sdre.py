@@ -50,6 +50,7 @@ class RegulatorData:
 
     @property
     def stats(self):
+        """The CARE counters of this run (:class:`flmgen.control.care_policy.CareStats`)."""
         return self.care.stats
 
 
@@ -137,6 +138,7 @@ class SDRERegulator:
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs NU of the model (the length of ``u``)."""
         return self.model.n_inputs
 
     @property

@@ -263,23 +263,29 @@ class CompiledModel:
         return xe, ue
 
     def mass_matrix(self, q):
+        """``M(q)`` (NQ, NQ) at the coordinates q (NQ,) (rad, m), from the C model."""
         return self._run("mass_matrix", q, [(self._nq, self._nq)], size=self._nq)
 
     def output(self, x):
+        """``y_i = alpha_i + v_i(L_i)/L_i`` (rad), (NL,) or (NL, K), from the C model."""
         return self._run("output", x, [(self._nl,)])
 
     def tip_deflection(self, x):
+        """``v_i(L_i)`` in the link frames (m), (NL,) or (NL, K), from the C model."""
         return self._run("tip_deflection", x, [(self._nl,)])
 
     def tip_position(self, x):
+        """Position of the last tip in the base frame (m), (2,) or (2, K), from the C model."""
         return self._run("tip_position", x, [(2,)])
 
     def energy(self, x):
+        """``T + V`` (J), a float for x (NS,) or (K,) for x (NS, K), from the C model."""
         x, cols = self._cols(x, self._ns)
         vals = np.array([self._energy(_ptr(xk)) for xk in cols])
         return vals[0] if x.ndim == 1 else vals
 
     def damping(self):
+        """The damping matrix ``D`` (NQ, NQ), N m s/rad and N s/m, from the C model."""
         D = np.empty((self._nq, self._nq))
         self._c["damping"](_ptr(D))
         return D

@@ -71,11 +71,13 @@ class Comparison:
 
     @property
     def is_finding(self) -> bool:
+        """Whether the comparison is a finding (``status == "finding"``)."""
         return self.status == "finding"
 
 
 @dataclass(frozen=True)
 class CheckResult:
+    """One check of the audit: its id, title, comparisons and notes."""
     id: str
     title: str
     comparisons: tuple[Comparison, ...]
@@ -83,6 +85,7 @@ class CheckResult:
 
     @property
     def findings(self) -> tuple[Comparison, ...]:
+        """The comparisons of this check that are findings."""
         return tuple(c for c in self.comparisons if c.is_finding)
 
 
@@ -273,6 +276,7 @@ def rhs_polys(tr: Transcription) -> list[Poly]:
 
 
 def det3(m):
+    """Determinant of a 3 x 3 matrix given as nested sequences (works on numbers and polynomials)."""
     return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
             - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
@@ -663,15 +667,18 @@ CHECKS: tuple[Callable[[Transcription, Reference | None], CheckResult], ...] = (
 
 @dataclass(frozen=True)
 class Audit:
+    """The audit of a transcription: every check's result, the transcription's hash and the reference used."""
     results: tuple[CheckResult, ...]
     source_hash: str
     reference: str
 
     @property
     def findings(self) -> tuple[Comparison, ...]:
+        """Every finding of every check, in check order."""
         return tuple(c for r in self.results for c in r.findings)
 
     def to_dict(self) -> dict:
+        """The audit as a JSON-ready dict (``flmgen audit-paper --json``)."""
         return {
             "source_hash": self.source_hash,
             "reference": self.reference,

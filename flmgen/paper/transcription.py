@@ -79,10 +79,12 @@ class Poly:
 
     @classmethod
     def const(cls, value: float) -> Poly:
+        """The constant polynomial *value*."""
         return cls({ONE: value})
 
     @classmethod
     def var(cls, name: str) -> Poly:
+        """The polynomial of the single variable *name* (one of :data:`VARIABLES`)."""
         mono = [0] * len(VARIABLES)
         mono[VARIABLES.index(name)] = 1
         return cls({tuple(mono): 1.0})
@@ -138,9 +140,11 @@ class Poly:
         return Poly(out)
 
     def coeff(self, mono: Monomial) -> float:
+        """The coefficient of the monomial *mono* (0.0 if absent)."""
         return self.terms.get(mono, 0.0)
 
     def monomials(self) -> set[Monomial]:
+        """The monomials with a stored coefficient."""
         return set(self.terms)
 
     def __call__(self, values: Mapping[str, float]) -> float:
@@ -218,6 +222,7 @@ class Printed:
 
 @dataclass(frozen=True)
 class Term:
+    """One printed term: the key of its coefficient in :attr:`Transcription.numbers` and its monomial."""
     key: str  # key of the coefficient in Transcription.numbers
     monomial: Monomial
 
@@ -248,9 +253,11 @@ class Transcription:
     raw: Mapping = field(default_factory=dict, repr=False, compare=False)
 
     def value(self, key: str) -> float:
+        """The printed number *key* as a float."""
         return self.numbers[key].value
 
     def element(self, name: str) -> Element:
+        """The element *name*, its aliases followed (ParameterError on an alias cycle)."""
         el = self.elements[name]
         seen = {name}
         while el.alias is not None:
@@ -279,6 +286,7 @@ class Transcription:
         raise ParameterError(f"{name} prints no {monomial} term")
 
     def has(self, name: str) -> bool:
+        """Whether the transcription has an element *name*."""
         return name in self.elements
 
     def table1(self) -> dict[str, float]:

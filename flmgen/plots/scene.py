@@ -191,6 +191,7 @@ class Scene:
         return np.asarray(self.canvas.buffer_rgba()).copy()
 
     def close(self) -> None:
+        """Release the figure."""
         self.fig.clear()
 
 

@@ -56,6 +56,7 @@ def compare_runs(ref: tuple[list[str], np.ndarray], other: tuple[list[str], np.n
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line: compare two run CSVs; exit 0 within ``--tol``, 1 beyond it, 2 on unreadable input."""
     ap = argparse.ArgumentParser(prog="python -m flmgen.sim.crosscheck", description=__doc__.splitlines()[0])
     ap.add_argument("reference")
     ap.add_argument("other")

@@ -149,6 +149,19 @@ def decay_time_2pct(t: np.ndarray, d: np.ndarray, fraction: float = DECAY_FRACTI
 
 
 def rms(e: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square of *e* along *axis*.
+
+    Parameters
+    ----------
+    e : ndarray, shape (K, ...)
+        Samples (any unit).
+    axis : int
+
+    Returns
+    -------
+    ndarray
+        RMS in the unit of *e*, *axis* removed.
+    """
     return np.sqrt(np.mean(np.square(e), axis=axis))
 
 

@@ -160,6 +160,7 @@ class Scenario:
         return x_ref
 
     def as_dict(self) -> dict:
+        """The settings as a JSON-ready dict (the ``scenario`` entry of ``metrics.json``)."""
         d = dataclasses.asdict(self)
         d["noise"] = {k: float(v) for k, v in d["noise"].items()}
         w = self.weights

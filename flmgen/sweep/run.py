@@ -232,6 +232,7 @@ class FolderLock:
 
     @property
     def held(self) -> bool:
+        """Whether the lock is held."""
         return bool(self._fds)
 
     def _open(self, path: Path) -> int:
@@ -256,6 +257,7 @@ class FolderLock:
         del self._fds[:-1]
 
     def release(self) -> None:
+        """Release the lock (closing its file descriptors); idempotent."""
         for fd in self._fds:
             os.close(fd)
         self._fds.clear()
@@ -384,6 +386,7 @@ def require_dask():
 
 
 def cpu_count() -> int:
+    """CPUs this process may run on (its affinity set; at least 1)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):

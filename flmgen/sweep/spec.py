@@ -168,6 +168,7 @@ class Parameter:
         return min(max(x, self.low), self.high)
 
     def as_dict(self) -> dict:
+        """The parameter as a JSON-ready dict (its distribution and bounds)."""
         if self.kind == "grid":
             return {"name": self.name, "distribution": "grid", "values": list(self.values)}
         if self.kind == "uniform":
@@ -212,10 +213,12 @@ class SweepSpec:
 
     @property
     def grid(self) -> tuple[Parameter, ...]:
+        """The grid parameters, in spec order."""
         return tuple(p for p in self.parameters if p.kind == "grid")
 
     @property
     def grid_size(self) -> int:
+        """Number of grid points (the product of the grids' lengths; 1 without grids)."""
         return math.prod(len(p.values) for p in self.grid)
 
     def identity(self) -> dict:
@@ -231,6 +234,7 @@ class SweepSpec:
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     def as_dict(self) -> dict:
+        """The spec as a JSON-ready dict (its identity, samples, rank_by, hash and model folder)."""
         return {**self.identity(), "samples": self.samples, "rank_by": self.rank_by, "hash": self.hash,
                 "model_dir": str(self.model_dir)}
 

@@ -38,6 +38,7 @@ PERCENTILES = (5, 25, 50, 75, 95)
 
 
 def clean_metrics(metrics: object) -> dict:
+    """The numeric entries of *metrics* (flags as 0/1, None as NaN), keys as strings; {} for a non-dict."""
     out = {}
     if isinstance(metrics, dict):
         for k, v in metrics.items():
@@ -86,6 +87,7 @@ def table(spec: SweepSpec, rows: Sequence[dict]) -> tuple[list[str], list[list]]
 
 
 def write_table(path: Path, header: list[str], body: list[list]) -> None:
+    """Write *header* and the rows of *body* to the CSV file *path* (numbers formatted by the table's rule)."""
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
@@ -197,6 +199,7 @@ def summarise(spec: SweepSpec, rows: Sequence[dict]) -> dict:
 
 
 def state_names(model_dir: Path, n: int) -> list[str]:
+    """The state names of the model in *model_dir* (its ``model.json``), or ``x0 .. x{n-1}`` if unreadable or not *n*."""
     try:
         names = json.loads((Path(model_dir) / "model.json").read_text()).get("state_names")
     except (OSError, ValueError, AttributeError):
@@ -205,6 +208,16 @@ def state_names(model_dir: Path, n: int) -> list[str]:
 
 
 def write_trajectory(path: Path, traj: dict, names: list[str]) -> None:
+    """Write one sample's trajectory to the CSV file *path*.
+
+    Parameters
+    ----------
+    path : Path
+    traj : dict
+        ``t`` (K,) s, ``u`` (K, NU) N m (or V), ``x`` (K, NS) in SI units, optionally ``xhat`` (K, NS).
+    names : list of str
+        The NS state names (the columns of ``x``; ``<name>_hat`` for ``xhat``).
+    """
     t = np.asarray(traj["t"], dtype=float)
     x = np.asarray(traj["x"], dtype=float).reshape(len(t), -1)
     u = np.asarray(traj["u"], dtype=float).reshape(len(t), -1)
@@ -216,6 +229,7 @@ def write_trajectory(path: Path, traj: dict, names: list[str]) -> None:
 
 
 def same_metrics(a: dict, b: dict) -> bool:
+    """Whether two metric dicts agree exactly on their numeric entries (NaN equal to NaN)."""
     a, b = clean_metrics(a), clean_metrics(b)
     if a.keys() != b.keys():
         return False
