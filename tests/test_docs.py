@@ -46,7 +46,7 @@ def test_every_schema_key_is_in_the_generated_key_table():
         assert row[1] == (f"``{key.beam_key}``" if key.beam_key else "–")
         assert row[2] == flmgen_keys._unit(key.unit)
         assert row[3] == schema.LIMITS[key.limit]
-        assert row[4] == ("required" if key.default is None else key.default.replace("*", "\\*"))
+        assert row[4] == ("required" if key.default is None else key.default)
     runtime = {row[6] for row in rows}
     for field, _unit in parametric.BASE_PARAMS:
         assert f"``link<i>.{field}``" in runtime
@@ -54,6 +54,10 @@ def test_every_schema_key_is_in_the_generated_key_table():
         assert f"``link<i>.{name}``" in runtime
     for name, _field, _unit, _kind in parametric.ARM_OPTIONAL:
         assert f"``{name}``" in runtime
+    table = flmgen_keys._table_node(flmgen_keys.HEADER, rows, [1] * len(flmgen_keys.HEADER))
+    body_rows = [n for n in table.findall() if n.tagname == "row"][1:]
+    assert len(body_rows) == len(schema.SCHEMA)
+    assert body_rows[0].astext().startswith("length")
     limit_text = " ".join(v for _, v in flmgen_keys.limit_rows())
     assert f"1 to {limits.MAX_LINKS}" in limit_text and f"to {limits.MAX_LINK_MODES}" in limit_text
 

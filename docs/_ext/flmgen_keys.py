@@ -10,6 +10,8 @@ drift from the parser. :func:`key_rows` is what the tests check.
 
 from __future__ import annotations
 
+import re
+
 from docutils import nodes
 from docutils.parsers.rst import Directive
 
@@ -33,11 +35,6 @@ def _unit(text: str) -> str:
     return text.replace("^2", "²").replace("^3", "³").replace("^4", "⁴").replace("ohm", "Ω") if text else "–"
 
 
-def _text(text: str) -> str:
-    """*text* safe as reStructuredText (``*`` is markup there)."""
-    return text.replace("*", "\\*")
-
-
 def key_rows() -> list[tuple[str, ...]]:
     """One row of cells per key of the schema, in the schema's order (cells as in :data:`HEADER`)."""
     runtime = runtime_names()
@@ -48,8 +45,8 @@ def key_rows() -> list[tuple[str, ...]]:
             f"``{key.beam_key}``" if key.beam_key else "–",
             _unit(key.unit),
             schema.LIMITS[key.limit],
-            "required" if key.default is None else _text(key.default),
-            _text(key.meaning),
+            "required" if key.default is None else key.default,
+            key.meaning,
             f"``{runtime[key.field]}``" if key.field in runtime else "– (fixed when derived)",
         ))
     return rows
@@ -67,32 +64,56 @@ def limit_rows() -> list[tuple[str, str]]:
     ]
 
 
-def _table(header: tuple[str, ...], rows: list[tuple[str, ...]], widths: list[int]) -> list[str]:
-    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {' '.join(map(str, widths))}", ""]
-    for row in (header, *rows):
-        lines.append(f"   * - {row[0]}")
-        lines.extend(f"     - {cell}" for cell in row[1:])
-    return lines
+def _table(header: tuple[str, ...], rows: list[tuple[str, ...]], widths: list[int]) -> tuple:
+    """The table as (header, rows, widths): cells are text with ``literal`` spans."""
+    return header, rows, widths
+
+
+def _cell(text: str) -> nodes.entry:
+    """A table cell of *text*, double-backquoted spans as literals (the same under every parser)."""
+    para = nodes.paragraph()
+    for k, part in enumerate(re.split(r"``(.+?)``", text)):
+        if k % 2:
+            para += nodes.literal(part, part)
+        elif part:
+            para += nodes.Text(part)
+    entry = nodes.entry()
+    entry += para
+    return entry
+
+
+def _table_node(header: tuple[str, ...], rows: list[tuple[str, ...]], widths: list[int]) -> nodes.table:
+    table = nodes.table(classes=["flmgen-generated"])
+    group = nodes.tgroup(cols=len(header))
+    table += group
+    for w in widths:
+        group += nodes.colspec(colwidth=w)
+    head, body = nodes.thead(), nodes.tbody()
+    for parent, cells_list in ((head, [header]), (body, rows)):
+        for cells in cells_list:
+            row = nodes.row()
+            for cell in cells:
+                row += _cell(cell)
+            parent += row
+    group += head
+    group += body
+    return table
 
 
 class _Generated(Directive):
     has_content = False
 
-    def lines(self) -> list[str]:  # pragma: no cover - overridden
+    def lines(self) -> tuple:  # pragma: no cover - overridden
         raise NotImplementedError
 
     def run(self):
-        from docutils.statemachine import StringList
-
-        node = nodes.container()
-        self.state.nested_parse(StringList(self.lines(), source="flmgen_keys"), self.content_offset, node)
-        return node.children
+        return [_table_node(*self.lines())]
 
 
 class KeysDirective(_Generated):
     """The key table of :data:`flmgen.derive.spec.schema.SCHEMA`."""
 
-    def lines(self) -> list[str]:
+    def lines(self) -> tuple:
         return _table(HEADER, key_rows(), [12, 12, 6, 14, 10, 34, 12])
 
 
@@ -100,7 +121,7 @@ class LimitsDirective(_Generated):
     """The numeric limits of :mod:`flmgen.derive.spec.limits`; ``.. flmgen-status:: model|step`` the status codes of
 :mod:`flmgen.model.contract`."""
 
-    def lines(self) -> list[str]:
+    def lines(self) -> tuple:
         return _table(("limit", "value"), limit_rows(), [40, 60])
 
 
@@ -109,10 +130,10 @@ class StatusDirective(_Generated):
 
     required_arguments = 1
 
-    def lines(self) -> list[str]:
+    def lines(self) -> tuple:
         table = {"model": contract.MODEL_STATUS, "step": contract.STEP_STATUS}[self.arguments[0]]
         prefix = "MODEL" if self.arguments[0] == "model" else "STEP"
-        return _table(("code", "name", "meaning"), [(str(c), f"``NAME_{prefix}_{n}``", _text(m)) for c, n, m in table],
+        return _table(("code", "name", "meaning"), [(str(c), f"``NAME_{prefix}_{n}``", m) for c, n, m in table],
                       [6, 24, 70])
 
 
