@@ -125,6 +125,9 @@ def test_the_embedded_step_example_gives_the_sdre_torque():
     u = -(b.T @ p @ z) / w.r
     # the CARE's conditioning at this state (|P| ~ 1e2, closed-loop poles to 4.6e3 rad/s) leaves ~1e-10
     assert float(fields["u"]) == pytest.approx(float(u[0]), rel=1e-8)
+    page = " ".join((DOCS / "guide" / "interop.md").read_text().split())
+    assert f"a first torque of {float(fields['u']):.4f} N m" in page
+    assert f"`bytes: {fields['bytes:']}`" in page
 
 
 def test_the_link_checker_finds_a_broken_link(tmp_path):
