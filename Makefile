@@ -1,4 +1,4 @@
-# flmgen -- make demo | make test | make generate | make bench
+# flmgen -- make demo | make test | make generate | make bench | make docs
 # Every target creates or reuses the virtual environment .venv.
 
 PYTHON ?= python3
@@ -173,4 +173,4 @@ install-check:
 	  echo "installed flmgen OK: flmgen simulate on gen/flm1 wrote $$(ls sim | tr '\n' ' ')"
 
 clean:
-	rm -rf .cache $(DEMO) build *.egg-info docs/_build docs/auto_examples
+	rm -rf .cache $(DEMO) build *.egg-info docs/_build docs/auto_examples docs/sg_execution_times.rst

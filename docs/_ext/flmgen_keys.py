@@ -70,12 +70,14 @@ def _table(header: tuple[str, ...], rows: list[tuple[str, ...]], widths: list[in
 
 
 def _cell(text: str) -> nodes.entry:
-    """A table cell of *text*, double-backquoted spans as literals (the same under every parser)."""
+    """A table cell of *text*, double-backquoted spans and ``--options`` as literals (the same under every parser)."""
     para = nodes.paragraph()
-    for k, part in enumerate(re.split(r"``(.+?)``", text)):
-        if k % 2:
+    for k, part in enumerate(re.split(r"``(.+?)``|(?<![\w-])(--[a-z][a-z-]*)", text)):
+        if part is None or not part:
+            continue
+        if k % 3:   # a ``literal`` or a command-line option (kept from the smart quotes' en dash)
             para += nodes.literal(part, part)
-        elif part:
+        else:
             para += nodes.Text(part)
     entry = nodes.entry()
     entry += para
