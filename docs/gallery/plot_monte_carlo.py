@@ -22,6 +22,7 @@ from flmgen.sweep.spec import spec_from_mapping
 
 ROOT = next(p for p in Path.cwd().resolve().parents if (p / "pyproject.toml").exists())
 CACHE = ROOT / ".cache" / "docs-models"
+CACHE.mkdir(parents=True, exist_ok=True)
 
 folder = derive_model(2, params=ROOT / "examples" / "sweep_beam.toml", name="flm2p", out_dir=CACHE,
                       parametric=True).folder

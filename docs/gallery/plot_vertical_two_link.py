@@ -22,6 +22,7 @@ from flmgen.sim.scenario import Scenario, run_case
 
 ROOT = next(p for p in Path.cwd().resolve().parents if (p / "pyproject.toml").exists())
 CACHE = ROOT / ".cache" / "docs-models"
+CACHE.mkdir(parents=True, exist_ok=True)
 
 folder = derive_model(1, params=ROOT / "examples" / "vertical2.toml", name="vertical2", out_dir=CACHE).folder
 model = flmgen.load_model(folder, backend="c")
