@@ -93,6 +93,7 @@ def test_the_readme_example_runs_and_its_comments_hold():
     exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102 - the README's own example
     model, x, xdot, A, B = (namespace[k] for k in ("model", "x", "xdot", "A", "B"))
     assert model.name == "arm2" and model.n_states == 12 and x[4] == 0.002
+    assert model.state_names[:5] == ("theta1", "theta1_dot", "theta2", "theta2_dot", "delta1_1")
     u = np.array([0.5, 0.0])
     assert np.allclose(A @ x + B @ u, xdot, rtol=1e-12, atol=1e-9 * np.max(np.abs(xdot)))
     assert np.all(np.isfinite(xdot)) and abs(xdot[1]) > 0
