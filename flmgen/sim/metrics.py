@@ -149,6 +149,19 @@ def decay_time_2pct(t: np.ndarray, d: np.ndarray, fraction: float = DECAY_FRACTI
 
 
 def rms(e: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square of *e* along *axis*.
+
+    Parameters
+    ----------
+    e : ndarray, shape (K, ...)
+        Samples (any unit).
+    axis : int
+
+    Returns
+    -------
+    ndarray
+        RMS in the unit of *e*, *axis* removed.
+    """
     return np.sqrt(np.mean(np.square(e), axis=axis))
 
 
@@ -170,6 +183,7 @@ def run_metrics(run, model) -> dict:
         state name, ``peak_tip_deflection_m`` (the largest) and ``peak_tip_deflection_ratio`` (the
         largest ``|v_i(L_i)| / L_i``, :func:`flmgen.model.validity.deflection_ratio`; the
         small-deflection model holds to about 0.1; with modes only);
+
     plus ``loop``, ``estimation_rms`` (per state) and ``measurement_rms`` (raw sensor error per measured
     state) in the filter cases, the run's CARE counters and pointwise checks, and ``wall_s``.
 
