@@ -46,10 +46,15 @@ constant             closed form                             dimensionless numbe
 ``PA, PB``           payload.offset_a, payload.offset_b
 ``R0{i}``            link<i>.hub_radius
 ``ANGLE{i}``         link<i>.angle (a locked joint)
-``KJ, CJ, JR{i}``    joint_stiffness, joint_damping, rotor_inertia
-``BV, TC, EPS{i}``   viscous_friction, coulomb_friction, coulomb_smoothing
-``KM{i}``            n K_t / R: gear_ratio torque_constant / resistance
-``KE{i}``            n K_b: gear_ratio back_emf
+``KJ{i}``            link<i>.joint_stiffness
+``CJ{i}``            link<i>.joint_damping
+``JR{i}``            link<i>.rotor_inertia
+``BV{i}``            link<i>.viscous_friction
+``TC{i}``            link<i>.coulomb_friction
+``EPS{i}``           link<i>.coulomb_smoothing
+``KM{i}``            n K_t / R (gear_ratio torque_constant
+                     / resistance)
+``KE{i}``            n K_b (gear_ratio back_emf)
 ``D_1_j_k`` (KV)     kelvin_voigt K_1_j_k
 ``D_1_k_k`` (modal)  2 zeta_k sqrt(K_1_k_k M_1_k_k)
 ===================  ======================================  =====================================
