@@ -159,8 +159,8 @@ def _strings(rows: object, shape: tuple[int, ...]) -> bool:
 
 def _shapes_ok(shapes: object, count: int) -> bool:
     return isinstance(shapes, list) and len(shapes) == count and all(
-        isinstance(m, dict) and set(m) == {"beta", "coeffs"} and _is_number(m["beta"]) and _numbers(m["coeffs"], 5)
-        for m in shapes)
+        isinstance(m, dict) and set(m) == {"beta", "coeffs"} and _is_number(m["beta"])
+        and (_numbers(m["coeffs"], 5) or _numbers(m["coeffs"], 6)) for m in shapes)
 
 
 def _parametric_ok(par: object, constants: dict) -> bool:

@@ -299,6 +299,8 @@ def model_context(desc: dict) -> dict:
         "exact_freqs": [repr(float(f)) for f in desc["exact_frequencies_hz"]],
         "link_modes": [[(repr(float(m["beta"])), [repr(float(c)) for c in m["coeffs"]]) for m in link]
                        for link in desc["link_modes"]],
+        # a hub-exact shape at a hub radius has the constant term f (six coefficients)
+        "shape_constant": any(len(m["coeffs"]) > 5 for link in desc["link_modes"] for m in link),
         "regen": regenerate_command(desc),
         "has_gravity": gravity,
         "has_coulomb": bool(ex["features"].coulomb_friction),

@@ -53,6 +53,25 @@ contains Y_1..Y_N, an N-mode model built on them reproduces the first N
 frequencies of the linearised hub-beam-payload system exactly. Note
 Y_i(s) = phi_i(s) - e s / L (Y_i'(0) = -e / L). The clamped modes have Y'(0) = 0, so
 phi = Y and e = 0 (:func:`clamped_raw_coeffs`).
+
+Hub radius. With the beam clamped at r0 from the hub axis, its root moves on the circle of radius
+r0: linearised, Y(s, t) = (r0 + s) theta(t) + v(s, t) across the beam point at r0 + s from the axis, so
+Y(0) = r0 theta and Y'(0) = theta, and T is the one above with theta = Y'(0) in the hub term. The root
+terms of delta V, -EI Y''(0) dY'(0) + EI Y'''(0) dY(0), become (-EI Y''(0) + r0 EI Y'''(0)) d theta, so the
+hub's moment balance about its axis (the shear force EI Y'''(0) acting at the arm r0) reads
+
+    s = 0:  Y(0) = r0 Y'(0),      I_H Y_tt'(0) = EI Y''(0) - r0 EI Y'''(0).
+
+With rho = r0 / L the two root conditions give A1 = rho u A2 - r (A2 + A4) / 2 and
+A3 = rho u A4 + r (A2 + A4) / 2, and the frequency function is the determinant of the two tip rows in
+(A2, A4) divided by cosh u (:func:`payload_equation`; rho = 0 gives the closed form above). The elastic
+part is phi = Y - (r0 + s) Y'(0), with the constant term f = -rho u (A2 + A4) (the six-coefficient stable
+form of :mod:`flmgen.derive.modes.form`).
+
+An offset tip body (centre of mass at a along the tip tangent and b along its normal, mass m, rotary
+inertia J_c about its centre of mass) moves, linearised, by Y(L) + a Y'(L) across and -b Y'(L) along
+the beam: its kinetic energy is 1/2 m Y_t(L)^2 + m a Y_t(L) Y_t'(L) + 1/2 (J_c + m (a^2 + b^2)) Y_t'(L)^2,
+the tip body above with S_p = m a and J_p = J_c + m (a^2 + b^2) (:mod:`flmgen.derive.modes.loads`).
 """
 
 from __future__ import annotations
@@ -84,7 +103,7 @@ def ratios(length, rho_a, hub_inertia, tip_mass, tip_inertia):
             _mpf(tip_inertia, "tip_inertia") / (ra * L**3))
 
 
-def payload_equation(eta, mu, jay, sigma=0):
+def payload_equation(eta, mu, jay, sigma=0, rho=0):
     """The frequency function G(u) of the module docstring (an mp function of u = beta L).
 
     Parameters
@@ -93,13 +112,20 @@ def payload_equation(eta, mu, jay, sigma=0):
         I_H / (rho A L^3), m_p / (rho A L), J_p / (rho A L^3) (dimensionless, >= 0).
     sigma : mp number or float
         S_p / (rho A L^2), the first moment of the tip body (dimensionless; 0 for a point payload).
+    rho : mp number or float
+        r0 / L, the hub radius (dimensionless, >= 0; 0: the closed form).
 
     Returns
     -------
     callable
         u -> G(u); its positive roots are beta_i L of the flexible modes.
     """
-    eta, mu, jay, sigma = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
+    eta, mu, jay, sigma, rho = (mpmath.mpf(v) for v in (eta, mu, jay, sigma, rho))
+    if rho:
+        def det(u):
+            (p1, q1), (p2, q2) = _tip_rows(u, eta, mu, jay, sigma, rho)
+            return (p1 * q2 - q1 * p2) / mpmath.cosh(u)
+        return det
 
     def g(u):
         r = eta * u**3
@@ -156,31 +182,43 @@ def _load_rows(u, mu, jay, sigma, y, y1, y2, y3):
     return row_m, row_f
 
 
-def _tip_rows(u, eta, mu, jay, sigma=0):
-    """The two tip-condition rows in (A2, A4), after Y(0) = 0 and the hub equation."""
+def _tip_rows(u, eta, mu, jay, sigma=0, rho=0):
+    """The two tip-condition rows in (A2, A4), after the two root conditions (module docstring)."""
     C, S, c, s = mpmath.cosh(u), mpmath.sinh(u), mpmath.cos(u), mpmath.sin(u)
     r = eta * u**3
-    # Y, Y_z, Y_zz, Y_zzz at z = u as (coefficient of A1, of A2, of A4)
-    rows = _load_rows(u, mu, jay, sigma, (C - c, S, s), (S + s, C, c), (C + c, S, -s), (S - s, C, -c))
-    # eliminate A1 = -r (A2 + A4) / 2
-    return [(row[1] - r * row[0] / 2, row[2] - r * row[0] / 2) for row in rows]
+    if not rho:
+        # Y, Y_z, Y_zz, Y_zzz at z = u as (coefficient of A1, of A2, of A4)
+        rows = _load_rows(u, mu, jay, sigma, (C - c, S, s), (S + s, C, c), (C + c, S, -s), (S - s, C, -c))
+        # eliminate A1 = -r (A2 + A4) / 2
+        return [(row[1] - r * row[0] / 2, row[2] - r * row[0] / 2) for row in rows]
+    # Y, Y_z, Y_zz, Y_zzz at z = u as (coefficient of A1, A2, A3, A4)
+    rows = _load_rows(u, mu, jay, sigma, (C, S, c, s), (S, C, -s, c), (C, S, -c, -s), (S, C, s, -c))
+    # eliminate A1 = rho u A2 - r (A2 + A4) / 2 and A3 = rho u A4 + r (A2 + A4) / 2
+    ru = rho * u
+    return [(k2 + k1 * (ru - r / 2) + k3 * r / 2, k4 - k1 * r / 2 + k3 * (ru + r / 2)) for k1, k2, k3, k4 in rows]
 
 
-def payload_raw_coeffs(u, eta, mu, jay, sigma=0):
-    """Unnormalised stable-form coefficients (a, b, c, d, e) of phi for a root u (mp numbers).
+def payload_raw_coeffs(u, eta, mu, jay, sigma=0, rho=0):
+    """Unnormalised stable-form coefficients of phi for a root u (mp numbers): (a, b, c, d, e), and
+    (a, b, c, d, e, f) with a hub radius (*rho* = r0 / L > 0).
 
     The null vector (A2, A4) of the 2 x 2 tip system is taken from the better
     conditioned (larger) row, as :mod:`flmgen.derive.modes.shapes` does. Call inside
     ``mpmath.workdps(...)``.
     """
-    eta, mu, jay, sigma = mpmath.mpf(eta), mpmath.mpf(mu), mpmath.mpf(jay), mpmath.mpf(sigma)
+    eta, mu, jay, sigma, rho = (mpmath.mpf(v) for v in (eta, mu, jay, sigma, rho))
     r = eta * u**3
-    p, q = max(_tip_rows(u, eta, mu, jay, sigma), key=lambda row: abs(row[0]) + abs(row[1]))
+    p, q = max(_tip_rows(u, eta, mu, jay, sigma, rho), key=lambda row: abs(row[0]) + abs(row[1]))
     a2, a4 = -q, p
-    a1 = -r * (a2 + a4) / 2
     E = mpmath.exp(u)
-    # Y = A1 (cosh - cos) + A2 sinh + A4 sin;  phi = Y - s Y'(0) = Y - (s/L) u (A2 + A4)
-    return (0.5 * (a1 + a2) * E, 0.5 * (a1 - a2), -a1, a4, -u * (a2 + a4))
+    if not rho:
+        a1 = -r * (a2 + a4) / 2
+        # Y = A1 (cosh - cos) + A2 sinh + A4 sin;  phi = Y - s Y'(0) = Y - (s/L) u (A2 + A4)
+        return (0.5 * (a1 + a2) * E, 0.5 * (a1 - a2), -a1, a4, -u * (a2 + a4))
+    a1 = rho * u * a2 - r * (a2 + a4) / 2
+    a3 = rho * u * a4 + r * (a2 + a4) / 2
+    # Y = A1 cosh + A2 sinh + A3 cos + A4 sin;  phi = Y - (r0 + s) Y'(0) = Y - (rho + s/L) u (A2 + A4)
+    return (0.5 * (a1 + a2) * E, 0.5 * (a1 - a2), a3, a4, -u * (a2 + a4), -rho * u * (a2 + a4))
 
 
 def clamped_raw_coeffs(u, mu, jay, sigma=0):
@@ -204,7 +242,7 @@ def clamped_roots(mu, jay, n: int, sigma=0) -> list:
     return first_roots(clamped_equation(mu, jay, sigma), n, step=0.05)
 
 
-def payload_roots(eta, mu, jay, n: int, sigma=0) -> list:
+def payload_roots(eta, mu, jay, n: int, sigma=0, rho=0) -> list:
     """First *n* positive roots u_i = beta_i L of G (mp numbers, at the caller's precision).
 
     Bracketing on a 0.05 grid in u, then the Illinois method to 1e-45, like
@@ -213,8 +251,7 @@ def payload_roots(eta, mu, jay, n: int, sigma=0) -> list:
     for every payload: consecutive roots interlace with those of the clamped
     and the pinned problem).
     """
-    return first_roots(payload_equation(eta, mu, jay, sigma), n, step=0.05)
-
+    return first_roots(payload_equation(eta, mu, jay, sigma, rho), n, step=0.05)
 
 
 def hub_payload_shapes(length, rho_a, ei, hub_inertia, tip_mass, tip_inertia, n: int):

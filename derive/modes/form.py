@@ -2,9 +2,10 @@
 
 Every shape is stored as
 
-    phi(s) = a e^{beta (s - L)} + b e^{-beta s} + c cos(beta s) + d sin(beta s) + e s/L
+    phi(s) = a e^{beta (s - L)} + b e^{-beta s} + c cos(beta s) + d sin(beta s) + e s/L [+ f]
 
-(no term grows beyond O(1) on [0, L], unlike cosh - sigma sinh, which cancels e^{beta L}-sized terms
+(the constant f only where a shape has one: the hub-exact shape of a link clamped at a hub radius, whose
+elastic part subtracts the rigid motion (r0 + s) theta; its coefficients are then six). No term grows beyond O(1) on [0, L], unlike cosh - sigma sinh, which cancels e^{beta L}-sized terms
 and has lost all double-precision digits by mode 6 or so), normalised to integral_0^L phi^2 ds = L
 with phi(L) > 0. :func:`shape_mp` evaluates it in mpmath, :func:`shape_values` in double precision;
 :func:`gl_nodes` are the Gauss-Legendre nodes of every integral on [0, L].
@@ -32,26 +33,27 @@ class ModeShape:
     ----------
     beta : float
         Wave number beta_i (1/m).
-    coeffs : tuple of float
-        (a, b, c, d, e), dimensionless.
+    coeffs : tuple of float, (5,) or (6,)
+        (a, b, c, d, e), or (a, b, c, d, e, f) with the constant term f, dimensionless.
     """
 
     beta: float
-    coeffs: tuple[float, float, float, float, float]
+    coeffs: tuple[float, ...]
 
     def as_dict(self) -> dict:
-        """``{"beta": beta, "coeffs": [a, b, c, d, e]}`` (plain JSON)."""
+        """``{"beta": beta, "coeffs": [a, b, c, d, e(, f)]}`` (plain JSON)."""
         return {"beta": self.beta, "coeffs": list(self.coeffs)}
 
 
 def shape_mp(coeffs, beta, length, x, deriv: int):
-    """phi (deriv 0), phi' (1) or phi'' (2) of the stable form at *x*, in mpmath (mp numbers in, out)."""
-    a, b, c, d, e = coeffs
+    """phi (deriv 0), phi' (1) or phi'' (2) of the stable form at *x*, in mpmath (mp numbers in, out);
+    *coeffs* (a, b, c, d, e) or (a, b, c, d, e, f)."""
+    a, b, c, d, e = coeffs[:5]
     z = beta * x
     ep, em = mpmath.exp(beta * (x - length)), mpmath.exp(-z)
     cz, sz = mpmath.cos(z), mpmath.sin(z)
     if deriv == 0:
-        return a * ep + b * em + c * cz + d * sz + e * x / length
+        return a * ep + b * em + c * cz + d * sz + e * x / length + (coeffs[5] if len(coeffs) > 5 else 0)
     if deriv == 1:
         return beta * (a * ep - b * em - c * sz + d * cz) + e / length
     if deriv == 2:
@@ -84,13 +86,14 @@ def shape_values(shape: ModeShape, length: float, s: np.ndarray, deriv: int = 0)
     -------
     ndarray, same shape as *s* (units 1, 1/m, 1/m^2).
     """
-    a, b, c, d, e = shape.coeffs
+    a, b, c, d, e = shape.coeffs[:5]
+    f = shape.coeffs[5] if len(shape.coeffs) > 5 else 0.0
     beta = shape.beta
     s = np.asarray(s, dtype=float)
     ep, em = np.exp(beta * (s - length)), np.exp(-beta * s)
     cz, sz = np.cos(beta * s), np.sin(beta * s)
     if deriv == 0:
-        return a * ep + b * em + c * cz + d * sz + e * s / length
+        return a * ep + b * em + c * cz + d * sz + e * s / length + f
     if deriv == 1:
         return beta * (a * ep - b * em - c * sz + d * cz) + e / length
     if deriv == 2:

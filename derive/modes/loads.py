@@ -2,8 +2,9 @@
 
 The ``clamped-loaded`` and ``hub-exact`` shapes of a link are the exact modes of that link with
 everything outboard of its tip attached there (:mod:`flmgen.derive.modes.bvp`): the outboard
-links as rigid bodies in the straight configuration (mass, first moment and rotary inertia of
-each about its joint, its joint's hub inertia turning with it), the joint masses and the payload.
+links as rigid bodies in their rest configuration (free joints straight, locked joints at their
+angle; each beam at its hub radius beyond its joint, its joint's hub inertia turning with it), the
+joint masses and the payload (its centre of mass at its offset [a, b] in the last tip frame).
 
 The joints carry no stiffness (the linearised arm at rest, torques off), so the outboard arm
 meets the tip of link i < n through the free joint i + 1: it puts no moment on that tip, and its
@@ -14,8 +15,11 @@ inertia reaches the tip as one effective mass, the Schur complement
 of the outboard arm's rigid mass matrix over (w, phi_{i+1}, ..., phi_n), w the tip's transverse
 displacement and phi_j the small absolute rotations of the outboard links, the rotations left free
 (for one outboard link of mass m, first moment S and inertia J about its joint, hub included,
-and a joint mass m_h: m_eff = m_h + m - S^2 / J). The last link n carries the payload, rigidly
-attached and turning with its tip slope: m_p and J_p.
+and a joint mass m_h: m_eff = m_h + m - S^2 / J). Through a locked joint i + 1 the outboard link
+turns with the tip, and the tip carries a rigid body with a first moment and an inertia too: the
+same condensation over (w, psi, the free joints' phi), psi the tip's rotation. The last link n
+carries the payload, rigidly attached and turning with its tip slope: m_p, S_p = m_p a and
+J_p + m_p (a^2 + b^2) about the tip.
 """
 
 from __future__ import annotations
@@ -64,51 +68,77 @@ def outboard_loads(arm: ArmSpec) -> tuple[TipLoad, ...]:
     Returns
     -------
     tuple of TipLoad, (n_links,)
-        Links 1..n-1: the effective mass of the outboard arm through its free joints (no first
-        moment, no inertia); link n: the payload (m_p, J_p).
+        Link i: the rigid outboard arm in its rest configuration, condensed onto the tip's transverse
+        displacement and rotation through its free joints (:func:`_tip_load`).
     """
     with mpmath.workdps(DPS):
-        out = [TipLoad(_effective_mass(arm, i), 0, 0) for i in range(arm.n_links - 1)]
-        out.append(TipLoad(mpmath.mpf(arm.payload_mass or 0), 0, mpmath.mpf(arm.payload_inertia or 0)))
-    return tuple(out)
+        return tuple(_tip_load(arm, i) for i in range(arm.n_links))
 
 
-def _effective_mass(arm: ArmSpec, i: int):
-    """m_eff of the rigid straight arm outboard of link *i* (0-based) on its tip (mp; inside workdps).
+def _tip_load(arm: ArmSpec, i: int) -> TipLoad:
+    """The rigid body at the tip of link *i* (0-based) equivalent to the outboard arm (mp; inside workdps).
 
-    Coordinates z = (w, phi_{i+2}, ..., phi_n): the tip's transverse displacement and the small
-    absolute rotations of the outboard links (1-based); a point of link j at x beyond its joint
-    moves by w + sum_{i+1 < k < j} L_k phi_k + x phi_j.
+    Coordinates z = (w, psi, phi_j for every free joint j > i + 1): the tip's transverse displacement and
+    rotation and the small absolute rotations of the links after the free joints. The outboard arm is
+    rigid in its rest configuration (free joints at 0, locked ones at their angle), drawn in the tip frame
+    of link *i* (x along the tip tangent); every body b turns by omega_b (psi, or its free joint's phi,
+    or its parent's through a locked joint) and a point x of it moves by d_b + omega_b k x (x - p_b),
+    d_b the displacement of its joint point p_b as a point of the parent body (small motions, first
+    order: the tip does not move along the link). M_zz = sum over the bodies of
+    int (d + omega k x r) . (d + omega k x r) dm; the rotations of the free joints are condensed out
+    (M_ab - M_ap M_pp^-1 M_pb, a, b in (w, psi)), leaving m_eff, S_eff and J_eff.
     """
+    zero = mpmath.mpf(0)
     outboard = arm.links[i + 1:]
-    size = 1 + len(outboard)
+    free = [k for k, link in enumerate(outboard) if not link.locked]
+    size = 2 + len(free)
     M = mpmath.zeros(size, size)
 
-    def add_point(mass, e):
+    def unit(k):
+        e = [zero] * size
+        e[k] = mpmath.mpf(1)
+        return e
+
+    def add_body(d, omega, mass, first, inertia):
+        """A rigid body of *mass*, first moment *first* (2-vector, about its reference point) and
+        *inertia* about it, whose reference point moves by d (two rows over z) and which turns by omega."""
+        kx, ky = -first[1], first[0]          # k x first
         for a in range(size):
             for b in range(size):
-                M[a, b] += mass * e[a] * e[b]
+                M[a, b] += (mass * (d[0][a] * d[0][b] + d[1][a] * d[1][b])
+                            + kx * (d[0][a] * omega[b] + omega[a] * d[0][b])
+                            + ky * (d[1][a] * omega[b] + omega[a] * d[1][b]) + inertia * omega[a] * omega[b])
 
-    e = [mpmath.mpf(1)] + [mpmath.mpf(0)] * len(outboard)   # influence of joint j's position
-    for k, link in enumerate(outboard, 1):
+    def moved(d, omega, r):
+        """The displacement rows of the point r (relative to the reference point of d) of a body."""
+        return [[d[0][a] - omega[a] * r[1] for a in range(size)], [d[1][a] + omega[a] * r[0] for a in range(size)]]
+
+    d, omega = [[zero] * size, unit(0)], unit(1)     # the tip: across by w, turning by psi
+    gamma = zero                                      # the direction of the current body in the tip frame
+    for k, link in enumerate(outboard):
+        if link.locked:
+            gamma += mpmath.mpf(link.angle)
+        else:
+            omega = unit(2 + free.index(k))
+        e = (mpmath.cos(gamma), mpmath.sin(gamma))
         if link.joint_mass is not None:
-            add_point(mpmath.mpf(link.joint_mass), e)
-        L = mpmath.mpf(link.length)
+            add_body(d, omega, mpmath.mpf(link.joint_mass), (zero, zero), zero)
+        L, r0 = mpmath.mpf(link.length), mpmath.mpf(link.hub_radius or 0)
         rho_a = mpmath.mpf(link.density) * mpmath.mpf(link.width) * mpmath.mpf(link.height)
-        add_point(rho_a * L, e)                       # rho A int (e.z + x phi_k)^2 dx
-        for a in range(size):
-            M[a, k] += rho_a * L**2 / 2 * e[a]
-            M[k, a] += rho_a * L**2 / 2 * e[a]
-        M[k, k] += rho_a * L**3 / 3 + mpmath.mpf(link.hub_inertia)
-        e = list(e)
-        e[k] = L
-    if arm.payload_mass is not None:
-        add_point(mpmath.mpf(arm.payload_mass), e)
-    if arm.payload_inertia is not None:
-        M[size - 1, size - 1] += mpmath.mpf(arm.payload_inertia)
-    if size == 1:
-        return M[0, 0]
-    rest = list(range(1, size))
+        mass = rho_a * L
+        along = rho_a * ((r0 + L) ** 2 - r0**2) / 2      # rho A int_r0^{r0+L} x dx
+        second = rho_a * ((r0 + L) ** 3 - r0**3) / 3
+        add_body(d, omega, mass, (along * e[0], along * e[1]), second + mpmath.mpf(link.hub_inertia))
+        d = moved(d, omega, ((r0 + L) * e[0], (r0 + L) * e[1]))   # the next joint, or the last tip
+    m_p, j_p = mpmath.mpf(arm.payload_mass or 0), mpmath.mpf(arm.payload_inertia or 0)
+    if m_p or j_p:   # at the last tip, turning with the last link (rigid here; for link n its tip slope)
+        a, b = (mpmath.mpf(v) for v in (arm.payload_offset or (0, 0)))
+        c = (a * mpmath.cos(gamma) - b * mpmath.sin(gamma), a * mpmath.sin(gamma) + b * mpmath.cos(gamma))
+        add_body(d, omega, m_p, (m_p * c[0], m_p * c[1]), j_p + m_p * (a * a + b * b))
+    if size == 2:
+        return TipLoad(M[0, 0], M[0, 1], M[1, 1])
+    keep, rest = [0, 1], list(range(2, size))
     Mpp = mpmath.matrix([[M[a, b] for b in rest] for a in rest])
-    Mwp = mpmath.matrix([[M[0, b] for b in rest]])
-    return M[0, 0] - (Mwp * mpmath.inverse(Mpp) * Mwp.T)[0, 0]
+    Mkp = mpmath.matrix([[M[a, b] for b in rest] for a in keep])
+    eff = Mkp * mpmath.inverse(Mpp) * Mkp.T
+    return TipLoad(M[0, 0] - eff[0, 0], M[0, 1] - eff[0, 1], M[1, 1] - eff[1, 1])

@@ -15,7 +15,11 @@ v(s, t) = sum_k phi_k(s) delta_k(t), measured in the frame that turns with the l
         eta = J_h / (rho A L^3)
 
     without a tip load. Since span{s, phi_1..phi_N} contains Y_1..Y_N, an N-mode model of that one
-    link reproduces its first N exact frequencies (:func:`exact_frequencies_hz`).
+    link reproduces its first N exact frequencies (:func:`exact_frequencies_hz`). With a hub radius r0
+    the beam's root moves on the circle of radius r0 (:mod:`flmgen.derive.modes.bvp`):
+    phi_k(s) = Y_k(s) - (r0 + s) Y_k'(0), and span{r0 + s, phi_1..phi_N} contains Y_1..Y_N. A locked
+    link's root does not turn: its hub-exact shapes are its clamped-loaded ones
+    (:meth:`flmgen.derive.spec.arm.ArmSpec.link_shapes`).
 ``clamped-loaded``
     Eigenfunctions of the link clamped at its joint and carrying its tip load
     (:func:`flmgen.derive.modes.bvp.clamped_equation`): for a single link the cantilever with the
@@ -167,9 +171,13 @@ def _payload(payload_mass: float | None, payload_inertia: float | None) -> bool:
     return bool(payload_mass or payload_inertia)
 
 
-def _exact_roots(link: LinkSpec, n: int, payload_mass: float | None, payload_inertia: float | None) -> list:
+def _exact_roots(link: LinkSpec, n: int, payload_mass: float | None, payload_inertia: float | None,
+                 tip_load: TipLoad | None = None) -> list:
     """beta_k L of the linearised hub-link(-payload) system (mp numbers; call inside workdps)."""
     rho_a = mpmath.mpf(link.density) * mpmath.mpf(link.width) * mpmath.mpf(link.height)
+    if tip_load is not None:
+        eta = mpmath.mpf(link.hub_inertia) / (rho_a * mpmath.mpf(link.length) ** 3)
+        return _family_roots("hub-exact", link, n, tip_load, rho_a, eta)[0]
     if _payload(payload_mass, payload_inertia):
         eta, mu, jay = ratios(link.length, rho_a, link.hub_inertia, payload_mass or 0.0, payload_inertia or 0.0)
         return payload_roots(eta, mu, jay, n)
@@ -186,17 +194,21 @@ def _family_roots(family: str, link: LinkSpec, n: int, load: TipLoad, rho_a, eta
     sigma = mpmath.mpf(load.first_moment) / (rho_a * L**2)
     if family == "clamped-loaded":
         return (clamped_roots(mu, jay, n, sigma) if n else []), lambda u: clamped_raw_coeffs(u, mu, jay, sigma)
-    if load.empty:
+    rho = mpmath.mpf(link.hub_radius or 0) / L
+    if load.empty and not rho:
         return (first_roots(_hub_eq(eta), n) if n else []), lambda u: _raw_coeffs(family, u, eta)
-    return (payload_roots(eta, mu, jay, n, sigma) if n else []), lambda u: payload_raw_coeffs(u, eta, mu, jay, sigma)
+    return ((payload_roots(eta, mu, jay, n, sigma, rho) if n else []),
+            lambda u: payload_raw_coeffs(u, eta, mu, jay, sigma, rho))
 
 
 def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = None,
-                         payload_inertia: float | None = None) -> tuple[float, ...]:
+                         payload_inertia: float | None = None, tip_load: TipLoad | None = None) -> tuple[float, ...]:
     """First *n* nonzero natural frequencies (Hz) of the linearised hub-link system of one link.
 
     With a payload at the tip (*payload_mass* kg, *payload_inertia* kg m^2 about the tip), those of
-    the hub-link-payload boundary value problem (:mod:`flmgen.derive.modes.bvp`).
+    the hub-link-payload boundary value problem (:mod:`flmgen.derive.modes.bvp`); with *tip_load* (it
+    replaces the payload) the tip body of :func:`flmgen.derive.modes.loads.outboard_loads`, and the
+    link's hub radius, as the hub-exact shapes do.
     """
     if n == 0:
         return ()
@@ -204,7 +216,7 @@ def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = No
         rho_a = mpmath.mpf(link.density) * mpmath.mpf(link.width) * mpmath.mpf(link.height)
         ei = mpmath.mpf(link.youngs_modulus) * mpmath.mpf(link.second_moment)
         scale = mpmath.sqrt(ei / rho_a) / mpmath.mpf(link.length) ** 2 / (2 * mpmath.pi)
-        return tuple(float(u**2 * scale) for u in _exact_roots(link, n, payload_mass, payload_inertia))
+        return tuple(float(u**2 * scale) for u in _exact_roots(link, n, payload_mass, payload_inertia, tip_load))
 
 
 def modal_data(link: LinkSpec, family: str = "clamped-free", n_modes: int | None = None,

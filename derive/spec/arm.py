@@ -286,7 +286,8 @@ class ArmSpec:
         """The assumed-mode family of every link when the derivation asks for *family* (``--shapes``).
 
         A link's own ``shapes`` wins; every other link gets *family* (for ``hub-exact`` in a chain: each
-        link's hub-beam modes about its own free joint, with its hub inertia and its tip load).
+        link's hub-beam modes about its own free joint, with its hub inertia and its tip load). A locked
+        link's root does not turn: ``hub-exact`` is ``clamped-loaded`` there.
 
         Raises
         ------
@@ -294,7 +295,9 @@ class ArmSpec:
             If *family* is not one of :data:`~flmgen.derive.spec.limits.SHAPE_FAMILIES`.
         """
         family = check_value("--shapes", family, "shapes")
-        return tuple(link.shapes or family for link in self.links)
+        chosen = (link.shapes or family for link in self.links)
+        return tuple("clamped-loaded" if fam == "hub-exact" and link.locked else fam
+                     for fam, link in zip(chosen, self.links))
 
     def features(self) -> ArmFeatures:
         """The terms the derivation needs.

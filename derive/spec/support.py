@@ -3,12 +3,13 @@
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
 (run-time physical parameters), a hub radius per link, a payload offset and locked joints 2..n, and
-each joint friction, a DC motor and an elastic joint. Refused: a parametric model needs clamped-free
-shapes on every link and no hub radius, payload offset or locked joint, and takes no joint friction or
-motor (their constants are not run-time parameters); a hub radius, a payload offset or a locked joint
-needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip loads carry none
-of them); a payload offset, a locked joint or an elastic joint is not derived with gravity; a locked
-joint has no drive (no elastic joint, friction or motor: it does not turn).
+each joint friction, a DC motor and an elastic joint; hub radii, the payload offset and locked joints
+with every mode family (the hub-exact and clamped-loaded shapes carry them:
+:mod:`flmgen.derive.modes.bvp`, :mod:`flmgen.derive.modes.loads`). Refused: a parametric model needs
+clamped-free shapes on every link and no hub radius, payload offset or locked joint, and takes no joint
+friction or motor (their constants are not run-time parameters); a payload offset, a locked joint or an
+elastic joint is not derived with gravity; a locked joint has no drive (no elastic joint, friction or
+motor: it does not turn).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
         on the parameters, no closed form exists), naming the family and what to do instead; a
         parametric model with a joint's drive (elastic joint, friction, motor); an elastic joint with
-        gravity; a hub radius or a payload offset with those shapes or with --parametric; a payload offset
+        gravity; a hub radius, a payload offset or a locked joint with --parametric; a payload offset
         with gravity; a locked joint with an elastic joint, friction or a motor.
     """
 
@@ -81,15 +82,9 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
         refuse(f"{locks[0]} with [gravity] is not supported: the gravity factorisation and the equilibrium are "
                "written about the origin of free joints (remove the lock or the [gravity] table)")
     geometry += locks
-    if geometry:
-        other = next((fam for fam in shapes if fam != "clamped-free"), None)
-        if other is not None:
-            refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
-                   "tip loads are written for a beam clamped on the joint axis, free joints and the payload at the "
-                   "tip (use --shapes clamped-free)")
-        if parametric:
-            refuse(f"--parametric does not take {geometry[0]}: hub radii, payload offsets and locked joints "
-                   "are not run-time parameters (derive one model per geometry)")
+    if geometry and parametric:
+        refuse(f"--parametric does not take {geometry[0]}: hub radii, payload offsets and locked joints "
+               "are not run-time parameters (derive one model per geometry)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (
