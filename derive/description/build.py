@@ -221,10 +221,11 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     eqs = derive_arm(features)
     say("natural frequencies (50-digit)")
     natural = rest_frequencies_hz(eqs, values)
-    # the hub-beam frequency equation has no hub radius, no payload offset and no elastic joint
+    # one link: the hub-beam(-payload) frequency equation, with its hub radius and the offset payload as its
+    # tip body (none for an elastic joint: the rotor and the spring are not in it)
     elastic = features.elastic
-    exact = (list(exact_frequencies_hz(arm.links[0], modes[0], arm.payload_mass, arm.payload_inertia))
-             if arm.n_links == 1 and not (features.hub_radius or features.payload_offset or elastic) else [])
+    exact = (list(exact_frequencies_hz(arm.links[0], modes[0], tip_load=outboard_loads(arm)[0]))
+             if arm.n_links == 1 and not elastic else [])
     nl, nm = arm.n_links, sum(modes)
     locked = features.locked
     nj = nl - len(locked)

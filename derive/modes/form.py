@@ -4,9 +4,10 @@ Every shape is stored as
 
     phi(s) = a e^{beta (s - L)} + b e^{-beta s} + c cos(beta s) + d sin(beta s) + e s/L [+ f]
 
-(the constant f only where a shape has one: the hub-exact shape of a link clamped at a hub radius, whose
-elastic part subtracts the rigid motion (r0 + s) theta; its coefficients are then six). No term grows beyond O(1) on [0, L], unlike cosh - sigma sinh, which cancels e^{beta L}-sized terms
-and has lost all double-precision digits by mode 6 or so), normalised to integral_0^L phi^2 ds = L
+(the constant f only where a shape has one: the hub-exact shape of a link clamped at a hub radius,
+whose elastic part subtracts the rigid motion (r0 + s) theta; its coefficients are then six; no term
+grows beyond O(1) on [0, L], unlike cosh - sigma sinh, which cancels e^{beta L}-sized terms and has
+lost all double-precision digits by mode 6 or so), normalised to integral_0^L phi^2 ds = L
 with phi(L) > 0. :func:`shape_mp` evaluates it in mpmath, :func:`shape_values` in double precision;
 :func:`gl_nodes` are the Gauss-Legendre nodes of every integral on [0, L].
 """

@@ -396,8 +396,8 @@ def test_bad_geometry_exits_2(tmp_path, extra, key):
 
 
 @pytest.mark.parametrize("args,extra,what", [
-    (["--shapes", "hub-exact"], f"radius = {R0!r}\n", "hub.radius"),
     (["--parametric"], f"radius = {R0!r}\n", "hub.radius"),
+    (["--parametric"], "[payload]\nmass = 0.1\noffset = [0.1, 0.0]\n", "payload.offset"),
     ([], "[payload]\nmass = 0.1\noffset = [0.1, 0.0]\n[gravity]\ng = 9.81\n", "payload.offset"),
 ])
 def test_refused_combinations_exit_2(tmp_path, args, extra, what):

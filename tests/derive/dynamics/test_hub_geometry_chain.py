@@ -314,7 +314,7 @@ TOL_LOCKED = 0.2
     ("angle = 0.3\n", [], "link[2].angle"),
     ("locked = true\nangle = nan\n", [], "link[2].angle"),
     ("locked = 1\nangle = 0.3\n", [], "link[2].locked"),
-    ("locked = true\nangle = 0.3\n", ["--shapes", "hub-exact"], "link[2].locked"),
+    ("locked = true\nangle = 0.3\n", ["--parametric"], "link[2].locked"),
     ("locked = true\nangle = 0.3\n[gravity]\ng = 9.81\n", [], "link[2].locked"),
 ])
 def test_bad_locks_exit_2(tmp_path, link2, args, key):

@@ -1,0 +1,210 @@
+"""hub-exact and clamped-loaded shapes with a hub radius, an offset payload and locked joints, against a
+finite-element model written here.
+
+The reference (:func:`fe_arm`) is a plane frame model: every link meshed with Hermite-cubic beam elements
+along its rest direction (free joints at 0, locked joints at their angle), global dofs (X, Y, psi) per
+node, inextensible (every node of a link moves along it as its root does), the root of link i joined to
+its joint point by a rigid arm r0_i along the link (root translation = joint translation + psi_root
+k x r0_i e_i), the joint point the ground for link 1 and the previous tip otherwise, the hub inertia on
+the root rotation, a joint mass on the joint point's translations, a locked joint tying the root
+rotation to the previous tip's (to the ground's for joint 1), and the payload a rigid body at the last
+tip whose centre of mass sits at [a, b] in the tip frame: m [[1, 0, -c_y], [0, 1, c_x], [-c_y, c_x, |c|^2]]
++ J_c on (X, Y, psi), c the offset turned into the plane. The constraints are eliminated by a null
+space; the free joints' rigid rotations (0 Hz) are left out.
+
+One link on its hub-exact shapes holds the exact modes of the hub-beam problem with the hub radius and
+the offset payload (span{r0 + s, phi_1..phi_N} contains them), so its N frequencies meet the converged
+FE model to its discretisation error; the roots of the frequency equation (EXACT_FREQUENCIES_HZ) too.
+"""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from arms import TABLE1_BEAM, TABLE1_LINK
+from conftest import import_generated
+
+from flmgen.derive.api import derive_model
+from flmgen.derive.spec.parse import load_arm
+
+pytestmark = pytest.mark.numerics
+
+R0 = 0.12                  # m, hub radius (Table 1's link is 0.9 m)
+PAYLOAD = (0.1, 1e-4)      # kg, kg m^2 about its centre of mass
+OFFSET = (0.04, 0.03)      # m, [a, b] in the tip frame
+LOCK = 0.7                 # rad, joint 2 held there
+JOINT_MASS = 0.3           # kg, at the elbow
+TABLE1 = dict(length=0.9, rho_a=2710.0 * 0.0032 * 0.019, ei=71e9 * 5.253e-11, hub_inertia=5.8598e-4)
+PAYLOAD_TOML = f"[payload]\nmass = {PAYLOAD[0]!r}\ninertia = {PAYLOAD[1]!r}\noffset = [{OFFSET[0]!r}, {OFFSET[1]!r}]\n"
+ONE = TABLE1_BEAM + f"radius = {R0!r}\n" + PAYLOAD_TOML
+CHAIN = (TABLE1_LINK + f"hub_radius = {R0!r}\n\n" + TABLE1_LINK
+         + f"hub_radius = {R0 / 2!r}\njoint_mass = {JOINT_MASS!r}\nlocked = true\nangle = {LOCK!r}\n" + PAYLOAD_TOML)
+
+
+# ------------------------------------------------------------------ the reference
+
+
+def _element(h, rho_a, ei):
+    """Local (m, k) of a frame element, dofs (u1, w1, r1, u2, w2, r2); no axial stiffness (inextensible by
+    constraint), consistent axial and bending mass."""
+    m, k = np.zeros((6, 6)), np.zeros((6, 6))
+    ax, bd = [0, 3], [1, 2, 4, 5]
+    m[np.ix_(ax, ax)] = rho_a * h / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    m[np.ix_(bd, bd)] = rho_a * h / 420 * np.array(
+        [[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+         [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    k[np.ix_(bd, bd)] = ei / h**3 * np.array(
+        [[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+         [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+    return m, k
+
+
+def fe_arm(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
+    """Flexible frequencies (Hz) of the module docstring's FE model, ascending.
+
+    *links*: dicts with length, rho_a, ei, hub_inertia, and optionally r0, joint_mass (at its joint, links
+    2..n), locked (bool) and angle (rad, the joint's rest angle)."""
+    per = 3 * (n_el + 1)
+    size = per * len(links)
+    M, K = np.zeros((size, size)), np.zeros((size, size))
+    rows = []
+
+    def dof(i, node, c):
+        return per * i + 3 * node + c
+
+    def row(pairs):
+        r = np.zeros(size)
+        for idx, val in pairs:
+            r[idx] += val
+        return r
+
+    gamma = 0.0
+    for i, link in enumerate(links):
+        gamma += link.get("angle", 0.0)
+        c, s = np.cos(gamma), np.sin(gamma)
+        R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        T6 = sl.block_diag(R, R)
+        m_loc, k_loc = _element(link["length"] / n_el, link["rho_a"], link["ei"])
+        for e in range(n_el):
+            idx = np.arange(dof(i, e, 0), dof(i, e, 0) + 6)
+            M[np.ix_(idx, idx)] += T6.T @ m_loc @ T6
+            K[np.ix_(idx, idx)] += T6.T @ k_loc @ T6
+        M[dof(i, 0, 2), dof(i, 0, 2)] += link["hub_inertia"]
+        r0 = link.get("r0", 0.0)
+        for cc, arm in ((0, -r0 * s), (1, r0 * c)):     # root = joint + psi_root k x (r0 e)
+            pairs = [(dof(i, 0, cc), 1.0), (dof(i, 0, 2), -arm)]
+            if i:
+                pairs.append((dof(i - 1, n_el, cc), -1.0))
+                M[dof(i - 1, n_el, cc), dof(i - 1, n_el, cc)] += link.get("joint_mass", 0.0)
+            rows.append(row(pairs))
+        if link.get("locked"):
+            rows.append(row([(dof(i, 0, 2), 1.0)] + ([(dof(i - 1, n_el, 2), -1.0)] if i else [])))
+        for node in range(1, n_el + 1):
+            rows.append(row([(dof(i, node, 0), c), (dof(i, node, 1), s), (dof(i, 0, 0), -c), (dof(i, 0, 1), -s)]))
+    mass, inertia = payload
+    cx = offset[0] * np.cos(gamma) - offset[1] * np.sin(gamma)
+    cy = offset[0] * np.sin(gamma) + offset[1] * np.cos(gamma)
+    idx = np.arange(dof(len(links) - 1, n_el, 0), dof(len(links) - 1, n_el, 0) + 3)
+    M[np.ix_(idx, idx)] += mass * np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [-cy, cx, cx * cx + cy * cy]])
+    M[idx[2], idx[2]] += inertia
+    Z = sl.null_space(np.array(rows))
+    w2 = np.sort(sl.eigh(Z.T @ K @ Z, Z.T @ M @ Z, eigvals_only=True))
+    rigid = sum(not link.get("locked") for link in links)
+    assert np.all(abs(w2[:rigid]) < 1e-6 * w2[rigid])
+    return np.sqrt(w2[rigid:]) / (2 * np.pi)
+
+
+def one_link(r0=R0):
+    return [dict(TABLE1, r0=r0)]
+
+
+def chain():
+    return [dict(TABLE1, r0=R0), dict(TABLE1, r0=R0 / 2, joint_mass=JOINT_MASS, locked=True, angle=LOCK)]
+
+
+# ------------------------------------------------------------------ the derived models
+
+
+@functools.cache
+def model(text: str, family: str, modes: int):
+    """The generated NumPy module of the arm *text* with *modes* modes per link, derived once per session."""
+    out = Path(tempfile.mkdtemp(prefix="flmgen-geometry-shapes-"))
+    params = out / "arm.toml"
+    params.write_text(text)
+    name = f"g{abs(hash(text)) % 10**6}_{family.replace('-', '_')}_{modes}"
+    return import_generated(derive_model(n_modes=modes, params=params, family=family, name=name, out_dir=out).folder)
+
+
+def model_hz(mod):
+    """Flexible frequencies (Hz) of the module's M(q) and K at rest, the free joints' rigid modes left out."""
+    x0 = np.zeros(mod.N_STATES)
+    A, _ = mod.jacobian(x0, np.zeros(mod.N_INPUTS))
+    w2 = np.sort(np.linalg.eigvals(-A[1::2, 0::2]).real)
+    return np.sqrt(w2[mod.N_INPUTS:]) / (2 * np.pi)
+
+
+# ------------------------------------------------------------------ tests
+
+
+def test_the_finite_element_reference_is_converged_and_the_geometry_matters():
+    """24 and 48 elements per link agree far below the tolerances used here; without the hub radius or the
+    offset the first frequency moves by more than those (so the tests below can fail)."""
+    pay = dict(payload=PAYLOAD, offset=OFFSET)
+    for links in (one_link(), chain()):
+        fine, coarse = fe_arm(links, **pay)[:3], fe_arm(links, n_el=24, **pay)[:3]
+        assert np.allclose(coarse, fine, rtol=1e-5), coarse / fine - 1
+    f = fe_arm(one_link(), **pay)[0]
+    assert abs(fe_arm(one_link(0.0), **pay)[0] / f - 1) > 1e-2
+    assert abs(fe_arm(one_link(), payload=PAYLOAD)[0] / f - 1) > 1e-3
+
+
+@pytest.mark.parametrize("modes", [2, 3])
+def test_one_link_hub_exact_meets_the_finite_elements(modes):
+    """One link, hub radius and offset payload, hub-exact: every frequency of the N-mode model and every root
+    of the frequency equation meet the FE model to its discretisation error (far inside 0.1 %)."""
+    mod = model(ONE, "hub-exact", modes)
+    fe = fe_arm(one_link(), n_el=96, payload=PAYLOAD, offset=OFFSET)[:modes]
+    assert np.allclose(model_hz(mod), fe, rtol=1e-6), model_hz(mod) / fe - 1
+    assert np.allclose(mod.EXACT_FREQUENCIES_HZ, fe, rtol=1e-6), np.asarray(mod.EXACT_FREQUENCIES_HZ) / fe - 1
+    # the shapes vanish with their slope at the beam's root (the constant term of phi = Y - (r0 + s) Y'(0))
+    assert np.allclose(mod.mode_shapes(np.array([0.0]), 0)[:, 0], 0.0, atol=1e-12)
+    assert np.allclose(mod.mode_shapes(np.array([0.0]), 1)[:, 0], 0.0, atol=1e-11)
+
+
+def test_one_link_clamped_loaded_bounds_the_finite_elements():
+    """Clamped-loaded shapes carry the offset payload at the tip but not the turning hub: a Ritz basis, above
+    the FE frequencies and close on the first."""
+    f = model_hz(model(ONE, "clamped-loaded", 3))
+    fe = fe_arm(one_link(), payload=PAYLOAD, offset=OFFSET)[:3]
+    assert np.all(f > fe * (1 - 1e-6)) and abs(f[0] / fe[0] - 1) < 1e-3 and np.all(f / fe - 1 < 0.06), f / fe - 1
+
+
+def test_locked_chain_hub_exact_meets_the_finite_elements():
+    """Two links with hub radii, joint 2 locked at 0.7 rad, a joint mass and an offset payload, hub-exact:
+    link 1 on its hub-beam modes carrying the welded outboard arm (mass, first moment, inertia), link 2
+    clamped-loaded (its root does not turn); the first two frequencies within 0.1 % of the FE model and
+    above it (Ritz)."""
+    mod = model(CHAIN, "hub-exact", 3)
+    assert tuple(mod.LINK_SHAPES) == ("hub-exact", "clamped-loaded")
+    f = model_hz(mod)[:2]
+    fe = fe_arm(chain(), payload=PAYLOAD, offset=OFFSET)[:2]
+    assert np.all(f > fe * (1 - 1e-6)) and np.allclose(f, fe, rtol=1e-3), f / fe - 1
+
+
+def test_the_combinations_derive_and_parametric_still_refuses(tmp_path):
+    """The hub-exact and clamped-loaded families take the geometry keys; --parametric does not (exit 2)."""
+    from click.testing import CliRunner
+
+    from flmgen.cli.main import main
+
+    params = tmp_path / "arm.toml"
+    params.write_text(CHAIN)
+    assert load_arm(params).link_shapes("hub-exact") == ("hub-exact", "clamped-loaded")
+    res = CliRunner().invoke(main, ["derive", "--modes", "1", "--params", str(params), "--out", str(tmp_path), "-q",
+                                    "--parametric"])
+    assert res.exit_code == 2 and "link[1].hub_radius" in res.output and "Traceback" not in res.output, res.output
