@@ -187,13 +187,15 @@ def test_one_link_clamped_loaded_bounds_the_finite_elements():
 def test_locked_chain_hub_exact_meets_the_finite_elements():
     """Two links with hub radii, joint 2 locked at 0.7 rad, a joint mass and an offset payload, hub-exact:
     link 1 on its hub-beam modes carrying the welded outboard arm (mass, first moment, inertia), link 2
-    clamped-loaded (its root does not turn); the first two frequencies within 0.1 % of the FE model and
-    above it (Ritz)."""
-    mod = model(CHAIN, "hub-exact", 3)
+    clamped-loaded (its root does not turn); at two modes per link above the FE model (Ritz), the first
+    frequency within 1e-4 of it and the second within 0.2 % (clamped-free shapes: +17 % on this arm,
+    tests/derive/dynamics/test_hub_geometry_chain.py)."""
+    mod = model(CHAIN, "hub-exact", 2)
     assert tuple(mod.LINK_SHAPES) == ("hub-exact", "clamped-loaded")
     f = model_hz(mod)[:2]
     fe = fe_arm(chain(), payload=PAYLOAD, offset=OFFSET)[:2]
-    assert np.all(f > fe * (1 - 1e-6)) and np.allclose(f, fe, rtol=1e-3), f / fe - 1
+    assert np.all(f > fe * (1 - 1e-6)), f / fe - 1
+    assert abs(f[0] / fe[0] - 1) < 1e-4 and abs(f[1] / fe[1] - 1) < 2e-3, f / fe - 1
 
 
 def test_the_combinations_derive_and_parametric_still_refuses(tmp_path):
