@@ -154,6 +154,8 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
             drop = nj
         elif syms.rotors:   # the joints are free, the springs of the elastic joints not: NJ rigid modes at 0 Hz
             drop = nj
+        elif nj == 0:       # every joint locked: the clamped arm, nothing to condense
+            drop = 0
         else:
             Mtt, Mtd, Mdd = M[0:nj, 0:nj], M[0:nj, nj:nj + nm], M[nj:nj + nm, nj:nj + nm]
             M, K = Mdd - Mtd.T * mpmath.inverse(Mtt) * Mtd, K[nj:nj + nm, nj:nj + nm]

@@ -134,7 +134,7 @@ def derive_arm(features: ArmFeatures) -> ArmEquations:
     if gravity:
         gamma = factorisation.gravity_gamma(alg, F)
         factorisation.prove_gravity(alg, F, gamma)
-    else:
+    elif syms.joints[0] is not None:    # (a locked joint 1 has no angle: the arm is clamped to the ground)
         th1 = syms.q[syms.joints[0]]
         polys = [e for m in (mo.M, mo.C, *nums.values()) for row in m for e in row] + mo.h
         if any(alg.has(e, th1) for e in polys):

@@ -96,8 +96,8 @@ def check_features(features: ArmFeatures) -> None:
         raise DerivationError(f"damping kinds are {DAMPING_KINDS}, got {features.damping!r}")
     if any(not isinstance(i, int) or not 1 <= i <= n for i in features.hub_radius):
         raise DerivationError(f"hub radii belong to links 1..{n}, got {features.hub_radius!r}")
-    if any(not isinstance(i, int) or not 2 <= i <= n for i in features.locked):
-        raise DerivationError(f"locked joints are joints 2..{n}, got {features.locked!r}")
+    if any(not isinstance(i, int) or not 1 <= i <= n for i in features.locked):
+        raise DerivationError(f"locked joints are joints 1..{n}, got {features.locked!r}")
     driven = ("viscous_friction", "coulomb_friction", "motor", "elastic")
     if any(set(getattr(features, what)) & set(features.locked) for what in driven):
         raise DerivationError(f"a locked joint has no drive (friction, motor, elastic joint), got {features!r}")
@@ -157,12 +157,12 @@ def joint_coordinates(n_links: int, locked: tuple[int, ...] = (), elastic: tuple
 
 
 def input_names(modes: tuple[int, ...], locked: tuple[int, ...] = (), motor: tuple[int, ...] = ()) -> tuple[str, ...]:
-    """Input names, one per free joint: the torque ``tau`` (one joint), ``tau{i}`` for each free joint i of
-    a chain; the armature voltage ``voltage`` (one joint), ``voltage{i}`` of a joint with a motor (1-based
-    indices *motor*)."""
+    """Input names, one per free joint (none for one locked link): the torque ``tau`` (one joint),
+    ``tau{i}`` for each free joint i of a chain; the armature voltage ``voltage`` (one joint),
+    ``voltage{i}`` of a joint with a motor (1-based indices *motor*)."""
     n = len(modes)
     if n == 1:
-        return ("voltage",) if motor else ("tau",)
+        return () if locked else ("voltage",) if motor else ("tau",)
     return tuple(f"voltage{i}" if i in motor else f"tau{i}" for i in range(1, n + 1) if i not in locked)
 
 
@@ -170,7 +170,7 @@ def output_names(modes: tuple[int, ...], locked: tuple[int, ...] = ()) -> tuple[
     """Names of the rows of the linearisation's C: free joint angles, y_i, tip deflections, tip x and y."""
     n = len(modes)
     if n == 1:
-        return ("theta", "y", "tip_deflection", "tip_x", "tip_y")
+        return ("y", "tip_deflection", "tip_x", "tip_y") if locked else ("theta", "y", "tip_deflection", "tip_x", "tip_y")
     rng = range(1, n + 1)
     return (tuple(f"theta{i}" for i in rng if i not in locked) + tuple(f"y{i}" for i in rng)
             + tuple(f"tip_deflection{i}" for i in rng) + ("tip_x", "tip_y"))

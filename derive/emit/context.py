@@ -310,7 +310,8 @@ def model_context(desc: dict) -> dict:
         "c_gain_i": "input_gain[i]" if gain else "1.0",
         "eq_iterations": EQUILIBRIUM_ITERATIONS,
         "eq_tol": repr(EQUILIBRIUM_TOL),
-        "symmetry": "none" if gravity else "rotation",
+        # theta_1 free of the dynamics needs joint 1 free (locked: the arm is clamped at its base)
+        "symmetry": "none" if gravity or 1 in ex["features"].locked else "rotation",
         "features_repr": repr({k: (tuple(v) if isinstance(v, list) else v) for k, v in sorted(desc["features"].items())}),
         "pivot_rtol": repr(MASS_PIVOT_RTOL),
         "model_status": MODEL_STATUS,

@@ -27,13 +27,18 @@ TARGETS: tuple[tuple[str, str, str], ...] = (
     ("c/sdre.c.j2", "{name}_sdre.c", "step"),
 )
 def render(desc: dict) -> dict[str, str]:
-    """Every file of the model folder of *desc*: {file name: text}."""
+    """Every file of the model folder of *desc*: {file name: text}.
+
+    An arm without a free joint (every joint locked: a clamped arm) has no input: its folder holds the
+    NumPy module and ``model.json`` only (the C model, its embedded step and solver copy take inputs)."""
     env = environment()
-    contexts = {"model": model_context(desc), "step": step_context(desc)}
+    inputs = int(desc["n_inputs"]) > 0
+    contexts = {"model": model_context(desc), "step": step_context(desc) if inputs else None}
     files = {"model.json": dumps(desc)}
-    for template, pattern, which in TARGETS:
+    for template, pattern, which in TARGETS if inputs else TARGETS[:1]:
         files[pattern.format(name=desc["name"])] = env.get_template(template).render(**contexts[which])
-    files.update(private_solver(desc["name"], desc["n_states"]))
+    if inputs:
+        files.update(private_solver(desc["name"], desc["n_states"]))
     files[MARKER] = marker_text("flmgen derive")  # ownership marker (flmgen.atomic), deterministic
     return files
 

@@ -177,7 +177,7 @@ def _exact_roots(link: LinkSpec, n: int, payload_mass: float | None, payload_ine
     rho_a = mpmath.mpf(link.density) * mpmath.mpf(link.width) * mpmath.mpf(link.height)
     if tip_load is not None:
         eta = mpmath.mpf(link.hub_inertia) / (rho_a * mpmath.mpf(link.length) ** 3)
-        return _family_roots("hub-exact", link, n, tip_load, rho_a, eta)[0]
+        return _family_roots("clamped-loaded" if link.locked else "hub-exact", link, n, tip_load, rho_a, eta)[0]
     if _payload(payload_mass, payload_inertia):
         eta, mu, jay = ratios(link.length, rho_a, link.hub_inertia, payload_mass or 0.0, payload_inertia or 0.0)
         return payload_roots(eta, mu, jay, n)
@@ -208,7 +208,8 @@ def exact_frequencies_hz(link: LinkSpec, n: int, payload_mass: float | None = No
     With a payload at the tip (*payload_mass* kg, *payload_inertia* kg m^2 about the tip), those of
     the hub-link-payload boundary value problem (:mod:`flmgen.derive.modes.bvp`); with *tip_load* (it
     replaces the payload) the tip body of :func:`flmgen.derive.modes.loads.outboard_loads`, and the
-    link's hub radius, as the hub-exact shapes do.
+    link's hub radius, as the hub-exact shapes do (a locked link: the beam clamped at its root with
+    that tip body, as the clamped-loaded shapes do).
     """
     if n == 0:
         return ()

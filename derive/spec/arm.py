@@ -249,7 +249,7 @@ class ArmSpec:
                 raise ParameterError(f"link {i} of the arm must be a LinkSpec, got {type(link).__name__}")
         object.__setattr__(self, "links", links)
         checked = check_arm({f: getattr(self, f) for f in ARM_FIELDS}, tuple(link.joint_mass for link in links),
-                            lambda field: key_name(field, "link", 1), tuple(bool(link.locked) for link in links))
+                            lambda field: key_name(field, "link", 1))
         for field, value in checked.items():
             object.__setattr__(self, field, value)
 

@@ -27,8 +27,9 @@ dataclasses enforce them on construction, so they also hold for Python callers.
 * a motor has a torque constant, a back-emf constant and a resistance, all three (the gear ratio
   needs them); a Coulomb smoothing needs a Coulomb friction; an elastic joint (a stiffness) needs a
   rotor inertia, and a joint damping or rotor inertia needs a stiffness;
-* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground) and
-  is not locked (the arm keeps an input); a locked joint has its angle, an unlocked one none;
+* an arm has 1..:data:`MAX_LINKS` links; link 1 has no joint mass (joint 1 is fixed to the ground); a
+  locked joint has its angle, an unlocked one none (any joint may be locked: joint 1 clamps the arm at
+  its base, and with every joint locked the model has no input);
 * a payload offset is two numbers and needs a payload mass.
 
 Soft limits
@@ -277,7 +278,7 @@ def _fmt_log(log_value: float) -> str:
     return f"{10 ** (exponent - e):.3g}e{e:+d}"
 
 
-def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name, locks: tuple = ()) -> dict:
+def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name) -> dict:
     """The arm-scope values (payload, gravity, foreshortening) and the limits on the links as a whole.
 
     Parameters
@@ -289,8 +290,6 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name, loc
         Each link's joint mass (kg, or None), in order: gives the number of links.
     name : callable
         Field -> the key as written (link-scope keys name link 1).
-    locks : tuple of bool
-        Whether each link's joint is locked, in order (empty: none).
 
     Returns
     -------
@@ -300,15 +299,12 @@ def check_arm(values: Mapping[str, object], joint_masses: tuple, name: Name, loc
     Raises
     ------
     ParameterError
-        No link, more than :data:`MAX_LINKS`, a joint mass or a lock on link 1, or an invalid value.
+        No link, more than :data:`MAX_LINKS`, a joint mass on link 1, or an invalid value.
     """
     if not joint_masses:
         raise ParameterError("an arm needs at least one link ([[link]] table)")
     if len(joint_masses) > MAX_LINKS:
         raise ParameterError(f"an arm has at most {MAX_LINKS} links, got {len(joint_masses)}")
-    if locks and locks[0]:
-        raise ParameterError(f"parameter '{name('locked')}' is not allowed on link 1: the arm would have no input "
-                             "(lock joints 2..n; joint 1 carries the arm)")
     if joint_masses[0] is not None:
         raise ParameterError(f"parameter '{name('joint_mass')}' is not allowed: joint 1 is fixed to the ground "
                              "(a joint mass belongs to links 2..n, carried at the previous tip)")

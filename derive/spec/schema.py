@@ -119,7 +119,8 @@ SCHEMA: tuple[Key, ...] = (
         "Hub radius r0: the beam is clamped at r0 from the joint axis, a beam point at (r0 + s - u_f(s), v(s)) "
         "in the link frame; the next joint sits at the tip, r0 + L from the joint."),
     Key("locked", "link", "locked", None, "", "bool", "false",
-        "Joint held fixed at its angle (links 2..n): its coordinate and its input are removed."),
+        "Joint held fixed at its angle: its coordinate and its input are removed (joint 1: the arm clamped at its "
+        "base; every joint locked: no input, free vibration only)."),
     Key("angle", "link", "angle", None, "rad", "real", "none",
         "The fixed angle theta_i of a locked joint (required with locked = true, only then)."),
     Key("joint_stiffness", "link", "joint_stiffness", "joint.stiffness", "N m/rad", "positive", "a rigid joint",

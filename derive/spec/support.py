@@ -2,7 +2,9 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters), a hub radius per link, a payload offset and locked joints 2..n, and
+(run-time physical parameters), a hub radius per link, a payload offset and locked joints (joint 1 too:
+the arm clamped at its base; with every joint locked the model has no input, and its folder holds the
+NumPy module only: control, the C model and the FMU are refused at run time, naming the lock), and
 each joint friction, a DC motor and an elastic joint; hub radii, the payload offset and locked joints
 with every mode family (the hub-exact and clamped-loaded shapes carry them:
 :mod:`flmgen.derive.modes.bvp`, :mod:`flmgen.derive.modes.loads`). Refused: a parametric model needs

@@ -92,7 +92,8 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
     d = res.description
     if not quiet:
         click.echo(f"model {d['name']}: {d['n_links']} link(s), modes per link {tuple(d['modes_per_link'])}, "
-                   f"{shapes_text(d['link_shapes'])} shapes, {d['n_states']} states, inputs {', '.join(d['input_names'])}, "
+                   f"{shapes_text(d['link_shapes'])} shapes, {d['n_states']} states, "
+                   f"inputs {', '.join(d['input_names']) or 'none (every joint locked)'}, "
                    f"source hash {d['input_hash'][:12]}")
         if parametric:
             click.echo("  parametric: run-time parameters " + ", ".join(p["name"] for p in d["parametric"]["params"])
@@ -102,8 +103,9 @@ def derive(n_modes, params_file, shapes, name, out_dir, from_file, force, quiet,
         click.echo("  natural frequencies (linearised model, Hz): "
                    + ", ".join(f"{f:.4f}" for f in d["natural_frequencies_hz"]))
         if d["exact_frequencies_hz"]:
-            label = ("exact hub-beam frequencies" if arm.payload_mass is None and arm.payload_inertia is None
-                     else "exact hub-beam-payload frequencies") + (", no gravity" if arm.gravity else "")
+            beam = "clamped-beam" if arm.links[0].locked else "hub-beam"
+            label = (f"exact {beam} frequencies" if arm.payload_mass is None and arm.payload_inertia is None
+                     else f"exact {beam}-payload frequencies") + (", no gravity" if arm.gravity else "")
             label = f"{label} (Hz): ".ljust(44)
             click.echo("  " + label + ", ".join(f"{f:.4f}" for f in d["exact_frequencies_hz"]))
         state = "reused derivation" if res.reused else "derived"
@@ -201,6 +203,7 @@ def check(model_name, samples, seed, alpha, as_json):
 
     validate_check_inputs(samples, seed, alpha)
     model = load_model(model_name)
+    model.require_inputs("the controllability check")
     rep = check_model(model, samples=samples, seed=seed, alpha=alpha)
     if as_json:
         click.echo(json.dumps(rep.as_dict(), indent=1, sort_keys=True))

@@ -92,6 +92,7 @@ def simulate(model_name, backend, case, duration, reference, seed, out, loop, co
     cases = expand_cases(case)
     options = LoopOptions(control_rate_hz=control_rate, substeps=substeps, record_rate_hz=record_rate, u_max=limit)
     model = load_model(model_name, backend=backend)
+    model.require_inputs("flmgen simulate (SDRE control)")
     weights = _weights(model, weights_on, weights_file, weights_r, weights_q0, weights_q2)
     scenario = Scenario(reference=parse_reference(reference), duration=duration, seed=seed, weights_on=weights_on,
                         solver=solver, fallback=fallback, loop=loop, options=options, weights=weights)

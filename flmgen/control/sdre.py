@@ -121,6 +121,8 @@ class SDRERegulator:
 
     def __post_init__(self) -> None:
         layout = self.model.layout
+        self.model.require_inputs("SDRE control")
+        self.model.require_free_base("SDRE tracking")
         if self.check_theta:
             self.model.require_theta_free()
             if not self.about_equilibrium:

@@ -491,6 +491,9 @@ def export_fmu(folder_or_name, out_dir=".", controller: bool = False, control_ra
             or not 1.0 <= control_rate <= 1e6:
         raise ParameterError(f"control rate (--control-rate) must be between 1 and 1e6 Hz, got {control_rate!r}")
     model = load_model(folder_or_name)
+    model.require_inputs("an FMU (its inputs are the joint torques)")
+    if controller:
+        model.require_free_base("an FMU with the SDRE controller")
     if model.folder is None:
         raise ModelError(f"model {model.name!r} has no generated folder with C sources; export a derived model")
     folder = Path(model.folder)

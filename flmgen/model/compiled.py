@@ -150,6 +150,9 @@ class CompiledModel:
 
     def __init__(self, folder: Path, name: str, numpy_module: Any):
         source = Path(folder) / f"{name}.c"
+        if int(numpy_module.N_INPUTS) == 0:
+            raise ModelError(f"model {name!r} has no input (every joint is locked, 'link[1].locked'): it has no C "
+                             "module (its functions take the joint torques); use the numpy backend")
         if not source.is_file():
             raise ModelError(f"{folder} has no C source {source.name}: regenerate it with flmgen derive")
         self._np = numpy_module

@@ -163,7 +163,7 @@ def layout_of(module) -> Layout:
     used = [*lay.joint_states, *lay.joint_rate_states, *lay.mode_states, *(i + 1 for i in lay.mode_states),
             *rotors, *(i + 1 for i in rotors)]
     n_free = sum(a is None for a in locks)
-    if (len(joints) != nu or nu < 1 or len(links) != len(lengths) or n_free != nu or len(lay.mode_states) != n_modes
+    if (len(joints) != nu or nu < 0 or len(links) != len(lengths) or n_free != nu or len(lay.mode_states) != n_modes
             or sorted(used) != list(range(ns)) or len(lay.input_names) != nu or not all(v > 0 for v in lengths)):
         raise ModelError(f"model layout does not fit its {ns} states: N_INPUTS = {nu}, JOINT_STATES = {joints}, "
                          f"LINK_MODE_STATES = {links}, N_MODES = {n_modes}, link lengths {lengths}, "

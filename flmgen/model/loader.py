@@ -334,6 +334,28 @@ class Model:
                         return True
         return False
 
+    def require_inputs(self, what: str) -> None:
+        """Raise :class:`ModelError` naming the missing input when the model has none.
+
+        An arm whose joints are all locked (one link clamped at joint 1) has ``N_INPUTS = 0``: its free
+        vibration is ``f(x)`` (``u`` None), and *what* (the control loop, a filter, the FMU, ...) has
+        nothing to act with.
+        """
+        if self.n_inputs == 0:
+            raise ModelError(f"model {self.name!r} has no input (every joint is locked, 'link[1].locked'): {what} "
+                             "needs a joint torque; free a joint, or integrate its free vibration with model.f(x)")
+
+    def require_free_base(self, what: str) -> None:
+        """Raise :class:`ModelError` when joint 1 is locked (a chain clamped at its base).
+
+        The tracking law regulates ``x - x_ref``, exact for an arm that turns as a whole about a free
+        joint 1 (``SYMMETRY = "rotation"``); with joint 1 held the outer joint angles enter the dynamics.
+        """
+        locks = self.layout.locked_angles
+        if locks and locks[0] is not None:
+            raise ModelError(f"model {self.name!r} has joint 1 locked ('link[1].locked'): {what} needs joint 1 free "
+                             "(the tracking law regulates x - x_ref, exact only for an arm turning about joint 1)")
+
     def require_theta_free(self) -> None:
         """Check the model against its declared ``SYMMETRY``; raise :class:`ModelError` if it is false.
 

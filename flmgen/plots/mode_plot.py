@@ -142,6 +142,8 @@ def mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarray, np.
     q_of = lambda state: int(state) // 2  # noqa: E731 (x interleaves q and q_dot)
     y, a, offset = 0.0, 0.0, 0.0
     sig, ws = [], []
+    locks = lay.locked_angles or (None,) * lay.n_links
+    free = iter(lay.joint_states)   # the free joints' angles, in order (a locked joint adds none)
     for i, length in enumerate(lay.link_lengths):
         s = np.linspace(0.0, length, int(n_points))
         d = vector[[q_of(j) for j in lay.link_mode_states[i]]]
@@ -151,7 +153,8 @@ def mode_deflection(model, vector, n_points: int = 201) -> tuple[np.ndarray, np.
                                        axes=(0, 0))[0])
         else:
             v, slope = np.zeros_like(s), 0.0
-        a = a + vector[q_of(lay.joint_states[i])]
+        if locks[i] is None:
+            a = a + vector[q_of(next(free))]
         w = y + a * s + v
         sig.append(offset + s)
         ws.append(w)

@@ -66,6 +66,7 @@ class _Split:
     """The joint / modal partition of a model's coordinates and the evaluation of both row blocks."""
 
     def __init__(self, model):
+        model.require_inputs("a prescribed joint motion")
         lay = model.layout
         self.model = model
         self.ns = model.n_states
