@@ -47,6 +47,7 @@ def run_motion(model_name: str, backend: str, motion_text: str, duration: float,
     dt = 1.0 / record_rate
     check_destination(out, "flmgen simulate")
     model = load_model(model_name, backend=backend)
+    model.require_inputs("a prescribed joint motion")
     motion = parse_motion(motion_text, len(model.layout.joint_states))
     if not quiet:
         click.echo(f"prescribed motion {motion.text} on {model.name} for {duration:g} s ...", err=True)

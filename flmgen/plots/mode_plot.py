@@ -204,7 +204,7 @@ def family_label(model) -> str:
 
 def frequency_table(models) -> str:
     """Plain-text table: per model and mode, linearised, published and exact frequencies (Hz)."""
-    rows = [("model", "family", "mode", "linearised Hz", "NATURAL_FREQUENCIES_HZ", "exact hub-beam Hz")]
+    rows = [("model", "family", "mode", "linearised Hz", "NATURAL_FREQUENCIES_HZ", "exact (BVP) Hz")]
     for model in models:
         lm = linearised_modes(model)
         exact = tuple(getattr(model.module, "EXACT_FREQUENCIES_HZ", ()))

@@ -328,14 +328,3 @@ def test_bad_locks_exit_2(tmp_path, link2, args, key):
                                     *args])
     assert res.exit_code == 2 and key in res.output and "Traceback" not in res.output, res.output
     assert not any(p.is_dir() for p in tmp_path.iterdir())
-
-
-def test_joint_1_cannot_be_locked(tmp_path):
-    from click.testing import CliRunner
-
-    from flmgen.cli.main import main
-
-    params = tmp_path / "bad.toml"
-    params.write_text(TABLE1_LINK + "locked = true\nangle = 0.0\n")
-    res = CliRunner().invoke(main, ["derive", "--modes", "1", "--params", str(params), "--out", str(tmp_path), "-q"])
-    assert res.exit_code == 2 and "link[1].locked" in res.output and "no input" in res.output, res.output

@@ -1,16 +1,7 @@
 """hub-exact and clamped-loaded shapes with a hub radius, an offset payload and locked joints, against a
-finite-element model written here.
+finite-element model written for the tests.
 
-The reference (:func:`fe_arm`) is a plane frame model: every link meshed with Hermite-cubic beam elements
-along its rest direction (free joints at 0, locked joints at their angle), global dofs (X, Y, psi) per
-node, inextensible (every node of a link moves along it as its root does), the root of link i joined to
-its joint point by a rigid arm r0_i along the link (root translation = joint translation + psi_root
-k x r0_i e_i), the joint point the ground for link 1 and the previous tip otherwise, the hub inertia on
-the root rotation, a joint mass on the joint point's translations, a locked joint tying the root
-rotation to the previous tip's (to the ground's for joint 1), and the payload a rigid body at the last
-tip whose centre of mass sits at [a, b] in the tip frame: m [[1, 0, -c_y], [0, 1, c_x], [-c_y, c_x, |c|^2]]
-+ J_c on (X, Y, psi), c the offset turned into the plane. The constraints are eliminated by a null
-space; the free joints' rigid rotations (0 Hz) are left out.
+The reference is the frame finite-element model of tests/geometry_fe.py (:func:`fe_arm`).
 
 One link on its hub-exact shapes holds the exact modes of the hub-beam problem with the hub radius and
 the offset payload (span{r0 + s, phi_1..phi_N} contains them), so its N frequencies meet the converged
@@ -25,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.linalg as sl
 from arms import TABLE1_BEAM, TABLE1_LINK
 from conftest import import_generated
+from geometry_fe import TABLE1_FE, fe_arm
 
 from flmgen.derive.api import derive_model
 from flmgen.derive.spec.parse import load_arm
@@ -39,92 +30,21 @@ PAYLOAD = (0.1, 1e-4)      # kg, kg m^2 about its centre of mass
 OFFSET = (0.04, 0.03)      # m, [a, b] in the tip frame
 LOCK = 0.7                 # rad, joint 2 held there
 JOINT_MASS = 0.3           # kg, at the elbow
-TABLE1 = dict(length=0.9, rho_a=2710.0 * 0.0032 * 0.019, ei=71e9 * 5.253e-11, hub_inertia=5.8598e-4)
 PAYLOAD_TOML = f"[payload]\nmass = {PAYLOAD[0]!r}\ninertia = {PAYLOAD[1]!r}\noffset = [{OFFSET[0]!r}, {OFFSET[1]!r}]\n"
 ONE = TABLE1_BEAM + f"radius = {R0!r}\n" + PAYLOAD_TOML
 CHAIN = (TABLE1_LINK + f"hub_radius = {R0!r}\n\n" + TABLE1_LINK
          + f"hub_radius = {R0 / 2!r}\njoint_mass = {JOINT_MASS!r}\nlocked = true\nangle = {LOCK!r}\n" + PAYLOAD_TOML)
 
 
-# ------------------------------------------------------------------ the reference
-
-
-def _element(h, rho_a, ei):
-    """Local (m, k) of a frame element, dofs (u1, w1, r1, u2, w2, r2); no axial stiffness (inextensible by
-    constraint), consistent axial and bending mass."""
-    m, k = np.zeros((6, 6)), np.zeros((6, 6))
-    ax, bd = [0, 3], [1, 2, 4, 5]
-    m[np.ix_(ax, ax)] = rho_a * h / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
-    m[np.ix_(bd, bd)] = rho_a * h / 420 * np.array(
-        [[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-         [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
-    k[np.ix_(bd, bd)] = ei / h**3 * np.array(
-        [[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-         [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
-    return m, k
-
-
-def fe_arm(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
-    """Flexible frequencies (Hz) of the module docstring's FE model, ascending.
-
-    *links*: dicts with length, rho_a, ei, hub_inertia, and optionally r0, joint_mass (at its joint, links
-    2..n), locked (bool) and angle (rad, the joint's rest angle)."""
-    per = 3 * (n_el + 1)
-    size = per * len(links)
-    M, K = np.zeros((size, size)), np.zeros((size, size))
-    rows = []
-
-    def dof(i, node, c):
-        return per * i + 3 * node + c
-
-    def row(pairs):
-        r = np.zeros(size)
-        for idx, val in pairs:
-            r[idx] += val
-        return r
-
-    gamma = 0.0
-    for i, link in enumerate(links):
-        gamma += link.get("angle", 0.0)
-        c, s = np.cos(gamma), np.sin(gamma)
-        R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        T6 = sl.block_diag(R, R)
-        m_loc, k_loc = _element(link["length"] / n_el, link["rho_a"], link["ei"])
-        for e in range(n_el):
-            idx = np.arange(dof(i, e, 0), dof(i, e, 0) + 6)
-            M[np.ix_(idx, idx)] += T6.T @ m_loc @ T6
-            K[np.ix_(idx, idx)] += T6.T @ k_loc @ T6
-        M[dof(i, 0, 2), dof(i, 0, 2)] += link["hub_inertia"]
-        r0 = link.get("r0", 0.0)
-        for cc, arm in ((0, -r0 * s), (1, r0 * c)):     # root = joint + psi_root k x (r0 e)
-            pairs = [(dof(i, 0, cc), 1.0), (dof(i, 0, 2), -arm)]
-            if i:
-                pairs.append((dof(i - 1, n_el, cc), -1.0))
-                M[dof(i - 1, n_el, cc), dof(i - 1, n_el, cc)] += link.get("joint_mass", 0.0)
-            rows.append(row(pairs))
-        if link.get("locked"):
-            rows.append(row([(dof(i, 0, 2), 1.0)] + ([(dof(i - 1, n_el, 2), -1.0)] if i else [])))
-        for node in range(1, n_el + 1):
-            rows.append(row([(dof(i, node, 0), c), (dof(i, node, 1), s), (dof(i, 0, 0), -c), (dof(i, 0, 1), -s)]))
-    mass, inertia = payload
-    cx = offset[0] * np.cos(gamma) - offset[1] * np.sin(gamma)
-    cy = offset[0] * np.sin(gamma) + offset[1] * np.cos(gamma)
-    idx = np.arange(dof(len(links) - 1, n_el, 0), dof(len(links) - 1, n_el, 0) + 3)
-    M[np.ix_(idx, idx)] += mass * np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [-cy, cx, cx * cx + cy * cy]])
-    M[idx[2], idx[2]] += inertia
-    Z = sl.null_space(np.array(rows))
-    w2 = np.sort(sl.eigh(Z.T @ K @ Z, Z.T @ M @ Z, eigvals_only=True))
-    rigid = sum(not link.get("locked") for link in links)
-    assert np.all(abs(w2[:rigid]) < 1e-6 * w2[rigid])
-    return np.sqrt(w2[rigid:]) / (2 * np.pi)
+# ------------------------------------------------------------------ the reference (tests/geometry_fe.py)
 
 
 def one_link(r0=R0):
-    return [dict(TABLE1, r0=r0)]
+    return [dict(TABLE1_FE, r0=r0)]
 
 
 def chain():
-    return [dict(TABLE1, r0=R0), dict(TABLE1, r0=R0 / 2, joint_mass=JOINT_MASS, locked=True, angle=LOCK)]
+    return [dict(TABLE1_FE, r0=R0), dict(TABLE1_FE, r0=R0 / 2, joint_mass=JOINT_MASS, locked=True, angle=LOCK)]
 
 
 # ------------------------------------------------------------------ the derived models
@@ -188,8 +108,8 @@ def test_locked_chain_hub_exact_meets_the_finite_elements():
     """Two links with hub radii, joint 2 locked at 0.7 rad, a joint mass and an offset payload, hub-exact:
     link 1 on its hub-beam modes carrying the welded outboard arm (mass, first moment, inertia), link 2
     clamped-loaded (its root does not turn); at two modes per link above the FE model (Ritz), the first
-    frequency within 1e-4 of it and the second within 0.2 % (clamped-free shapes: +17 % on this arm,
-    tests/derive/dynamics/test_hub_geometry_chain.py)."""
+    frequency within 1e-4 of it and the second within 0.2 % (clamped-free shapes on this arm: +15 % and
+    +0.8 %)."""
     mod = model(CHAIN, "hub-exact", 2)
     assert tuple(mod.LINK_SHAPES) == ("hub-exact", "clamped-loaded")
     f = model_hz(mod)[:2]
