@@ -171,7 +171,8 @@ def test_what_needs_an_input_exits_2_naming_the_lock(tmp_path, args):
 def test_a_chain_clamped_at_its_base():
     """Two links, joint 1 locked, joint 2 free (a cantilever inner link carrying a free outer joint), hub-exact:
     link 1 is clamped-loaded with the outboard arm's effective mass, link 2 on its hub-beam modes; one
-    input (tau2); the first two frequencies against the FE model with the root clamped, within 0.5 %.
+    input (tau2); the first two frequencies against the FE model with the root clamped, within 1e-4
+    (clamped-free shapes: +0.19 % and +0.94 %).
     SDRE tracking is refused (joint 1 held, the outer angle enters the dynamics)."""
     mod, folder = model(TWO, "hub-exact", 2)
     assert mod.INPUT_NAMES == ("tau2",) and tuple(mod.LINK_SHAPES) == ("clamped-loaded", "hub-exact")
@@ -179,7 +180,7 @@ def test_a_chain_clamped_at_its_base():
     fe = fe_arm(links, payload=TIP)[:2]
     assert np.allclose(fe, fe_arm(links, n_el=24, payload=TIP)[:2], rtol=1e-5)
     f = rest_hz(mod, rigid=1)[:2]
-    assert np.all(f > fe * (1 - 1e-6)) and np.allclose(f, fe, rtol=5e-3), f / fe - 1
+    assert np.all(f > fe * (1 - 1e-6)) and np.allclose(f, fe, rtol=1e-4), f / fe - 1
     res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--duration", "0.1", "--case", "sdre",
                                     "--out", str(Path(tempfile.mkdtemp()) / "o")])
     assert res.exit_code == 2 and "link[1].locked" in res.output, res.output
