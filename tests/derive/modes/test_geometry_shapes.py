@@ -118,6 +118,20 @@ def test_locked_chain_hub_exact_meets_the_finite_elements():
     assert abs(f[0] / fe[0] - 1) < 1e-4 and abs(f[1] / fe[1] - 1) < 2e-3, f / fe - 1
 
 
+def test_free_chain_with_hub_radii_hub_exact_meets_the_finite_elements():
+    """Two links with hub radii 0.12 and 0.06 m, both joints free, a joint mass and the offset payload,
+    hub-exact at two modes per link (each link on its hub-beam modes, link 1 carrying the outboard arm through
+    the free joint 2 as an effective mass): the first four frequencies within 1e-4 of the FE model and above
+    it (clamped-free shapes on this arm: +0.7 % to +19 %)."""
+    text = (TABLE1_LINK + f"hub_radius = {R0!r}\n\n" + TABLE1_LINK
+            + f"hub_radius = {R0 / 2!r}\njoint_mass = {JOINT_MASS!r}\n" + PAYLOAD_TOML)
+    links = [dict(TABLE1_FE, r0=R0), dict(TABLE1_FE, r0=R0 / 2, joint_mass=JOINT_MASS)]
+    fe = fe_arm(links, payload=PAYLOAD, offset=OFFSET)[:4]
+    assert np.allclose(fe, fe_arm(links, n_el=24, payload=PAYLOAD, offset=OFFSET)[:4], rtol=1e-5)
+    f = model_hz(model(text, "hub-exact", 2))[:4]
+    assert np.all(f > fe * (1 - 1e-6)) and np.allclose(f, fe, rtol=1e-4), f / fe - 1
+
+
 def test_the_combinations_derive_and_parametric_still_refuses(tmp_path):
     """The hub-exact and clamped-loaded families take the geometry keys; --parametric does not (exit 2)."""
     from click.testing import CliRunner
