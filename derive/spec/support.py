@@ -2,16 +2,17 @@
 
 Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voigt damping per
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
-(run-time physical parameters), a hub radius per link, a payload offset and locked joints (joint 1 too:
-the arm clamped at its base; with every joint locked the model has no input, and its folder holds the
-NumPy module only: control, the C model and the FMU are refused at run time, naming the lock), and
-each joint friction, a DC motor and an elastic joint; hub radii, the payload offset and locked joints
-with every mode family (the hub-exact and clamped-loaded shapes carry them:
-:mod:`flmgen.derive.modes.bvp`, :mod:`flmgen.derive.modes.loads`). Refused: a parametric model needs
-clamped-free shapes on every link and no hub radius, payload offset or locked joint, and takes no joint
-friction or motor (their constants are not run-time parameters); a payload offset, a locked joint or an
-elastic joint is not derived with gravity; a locked joint has no drive (no elastic joint, friction or
-motor: it does not turn).
+(run-time physical parameters), a hub radius per link, a payload offset, locked joints and, per joint,
+friction, a DC motor and an elastic joint. Hub radii, the payload offset and locked joints work with
+every mode family (the hub-exact and clamped-loaded shapes carry them: :mod:`flmgen.derive.modes.bvp`,
+:mod:`flmgen.derive.modes.loads`). Any joint may be locked: joint 1 clamps the arm at its base, and an
+arm with every joint locked has no input (its folder holds the NumPy module only; control, the C
+backend and the FMU refuse it at run time, naming the lock: ``Model.require_inputs``).
+
+Refused: a parametric model needs clamped-free shapes on every link and no hub radius, payload offset
+or locked joint, and takes no joint friction or motor (their constants are not run-time parameters); a
+payload offset, a locked joint or an elastic joint is not derived with gravity; a locked joint has no
+drive (no elastic joint, friction or motor: it does not turn).
 """
 
 from __future__ import annotations

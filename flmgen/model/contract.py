@@ -98,7 +98,7 @@ class ModelModule(Protocol):
     """What a model module provides (shapes for one state; batches add a trailing K axis)."""
 
     N_LINKS: int  #: number of links NL
-    N_INPUTS: int  #: number of joint torques NU (= NL)
+    N_INPUTS: int  #: number of joint torques NU (one per free joint; 0 with every joint locked)
     N_MODES: int  #: number of assumed modes, every link's
     N_STATES: int  #: 2 N_MODES + 2 N_INPUTS
     N_COORDS: int  #: N_MODES + N_INPUTS (the free joints and the modal coordinates)
