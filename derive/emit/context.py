@@ -333,6 +333,8 @@ def model_context(desc: dict) -> dict:
         "exact_freqs": [repr(float(f)) for f in desc["exact_frequencies_hz"]],
         "link_modes": [[(repr(float(m["beta"])), [repr(float(c)) for c in m["coeffs"]]) for m in link]
                        for link in desc["link_modes"]],
+        # a hub-exact shape at a hub radius has the constant term f (six coefficients)
+        "shape_constant": any(len(m["coeffs"]) > 5 for link in desc["link_modes"] for m in link),
         "regen": regenerate_command(desc),
         "has_gravity": gravity,
         # gravity loads the origin (no equilibrium there): sdc is exact only up to F(0), sdc_about exactly
@@ -345,7 +347,8 @@ def model_context(desc: dict) -> dict:
         "c_gain_i": c_gain_i,
         "eq_iterations": EQUILIBRIUM_ITERATIONS,
         "eq_tol": repr(EQUILIBRIUM_TOL),
-        "symmetry": "none" if gravity else "rotation",
+        # theta_1 free of the dynamics needs joint 1 free (locked: the arm is clamped at its base)
+        "symmetry": "none" if gravity or 1 in ex["features"].locked else "rotation",
         "features_repr": repr({k: (tuple(v) if isinstance(v, list) else v) for k, v in sorted(desc["features"].items())}),
         "pivot_rtol": repr(MASS_PIVOT_RTOL),
         "model_status": MODEL_STATUS,

@@ -4,11 +4,15 @@ Every arm of 1 to 6 links may have a payload, joint masses, modal or Kelvin-Voig
 link, rigid links, any mode family per link, gravity and foreshortening, and may be parametric
 (run-time physical parameters, the geometry and the joints' drive among them: hub radii, the payload
 offset, a locked joint's angle, elastic joints, friction and motors), a hub radius per link, a payload
-offset and locked joints 2..n, and each joint friction, a DC motor and an elastic joint. Refused: a
-parametric model needs clamped-free shapes on every link; a hub radius, a payload offset or a locked joint
-needs clamped-free shapes (the hub-exact and clamped-loaded frequency equations and tip loads carry none
-of them); a locked joint has no drive (no elastic joint, friction or motor: it does not turn). Gravity
-combines with every other feature (elastic joints, payload offsets, locked joints, hub radii).
+offset, locked joints and, per joint, friction, a DC motor and an elastic joint. Hub radii, the payload
+offset and locked joints work with every mode family (the hub-exact and clamped-loaded shapes carry them:
+:mod:`flmgen.derive.modes.bvp`, :mod:`flmgen.derive.modes.loads`). Any joint may be locked: joint 1 clamps
+the arm at its base, and an arm with every joint locked has no input (its folder holds the NumPy module
+only; control, the C backend and the FMU refuse it at run time, naming the lock: ``Model.require_inputs``).
+Gravity combines with every other feature (elastic joints, payload offsets, locked joints, hub radii).
+
+Refused: a parametric model needs clamped-free shapes on every link (their wave numbers would depend on
+the parameters); a locked joint has no drive (no elastic joint, friction or motor: it does not turn).
 """
 
 from __future__ import annotations
@@ -39,22 +43,14 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
     ------
     ParameterError
         A parametric model with a link whose shapes are not clamped-free (their wave numbers depend
-        on the parameters, no closed form exists), naming the family and what to do instead; a hub radius,
-        a payload offset or a locked joint with those shapes; a locked joint with an elastic joint, friction
-        or a motor.
+        on the parameters, no closed form exists), naming the family and what to do instead; a locked
+        joint with an elastic joint, friction or a motor.
     """
 
     def refuse(message: str) -> None:
         raise ParameterError(f"{source}: {message}" if source else message)
 
     shapes = arm.link_shapes(family)
-    # one link: named in both file forms
-    geometry = [f"'{key_name('hub_radius', 'link', i)}'" if arm.n_links > 1 else
-                f"'{key_name('hub_radius', 'beam')}' ('{key_name('hub_radius', 'link', 1)}')"
-                for i, link in enumerate(arm.links, 1) if link.hub_radius]
-    if arm.payload_offset is not None and any(arm.payload_offset):
-        geometry.append(f"'{key_name('payload_offset')}'")
-    locks = [f"'{key_name('locked', 'link', i)}'" for i, link in enumerate(arm.links, 1) if link.locked]
     for i, link in enumerate(arm.links, 1):
         driven = [f for f in _DRIVE_FIELDS if link.locked and getattr(link, f) is not None]
         if driven:
@@ -63,13 +59,6 @@ def supported(arm: ArmSpec, family: str = "clamped-free", parametric: bool = Fal
             refuse(f"{keys} on the locked joint {i} ('{key_name('locked', 'link', i)}') is not supported: {what} "
                    "needs the joint to turn, a locked joint has no coordinate and no input (remove the lock or "
                    "those keys)")
-    geometry += locks
-    if geometry:
-        other = next((fam for fam in shapes if fam != "clamped-free"), None)
-        if other is not None:
-            refuse(f"{geometry[0]} needs clamped-free shapes, got {other!r}: the {other} frequency equation and "
-                   "tip loads are written for a beam clamped on the joint axis, free joints and the payload at the "
-                   "tip (use --shapes clamped-free)")
     if parametric and any(fam != "clamped-free" for fam in shapes):
         other = next(fam for fam in shapes if fam != "clamped-free")
         message = (

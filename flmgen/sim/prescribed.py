@@ -78,6 +78,7 @@ class _Split:
     """The driven / free partition of a model's coordinates and the evaluation of both row blocks."""
 
     def __init__(self, model):
+        model.require_inputs("a prescribed joint motion")
         lay = model.layout
         self.model = model
         self.ns = model.n_states

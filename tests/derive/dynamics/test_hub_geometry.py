@@ -392,9 +392,8 @@ def test_bad_geometry_exits_2(tmp_path, extra, key):
 
 
 @pytest.mark.parametrize("args,extra,what", [
-    (["--shapes", "hub-exact"], f"radius = {R0!r}\n", "hub.radius"),
-    (["--parametric", "--shapes", "hub-exact"], f"radius = {R0!r}\n", "hub.radius"),
-    (["--shapes", "hub-exact"], "[payload]\nmass = 0.1\noffset = [0.1, 0.0]\n", "payload.offset"),
+    # a parametric model's shapes must be clamped-free, a hub radius or not
+    (["--parametric", "--shapes", "hub-exact"], f"radius = {R0!r}\n", "--parametric needs clamped-free shapes"),
 ])
 def test_refused_combinations_exit_2(tmp_path, args, extra, what):
     params = tmp_path / "refused.toml"
