@@ -35,11 +35,11 @@ from flmgen.derive.dynamics.features import ArmSymbols
 
 def absolute_angles(syms: ArmSymbols, v: Sequence[sp.Expr] | None = None, tip_frame: bool = False) -> list[sp.Expr]:
     """The absolute angles alpha_1..alpha_n at the coordinates *v* (default q), (NL,), and with *tip_frame*
-    alpha_{n+1} of the last tip's frame, (NL + 1,): alpha_1 = v_1, alpha_{i+1} = alpha_i + theta_{i+1} + sum_k
+    alpha_{n+1} of the last tip's frame, (NL + 1,): alpha_1 = v_1 (ANGLE1 locked), alpha_{i+1} = alpha_i + theta_{i+1} + sum_k
     SLOPE_i_k v[j_k] (the modal coordinates j_k of link i; theta_{n+1} = 0, a locked theta_i the constant ANGLE{i})."""
     v = syms.q if v is None else v
     jt = syms.joints
-    out = [v[jt[0]]]
+    out = [syms.constants["ANGLE1"] if jt[0] is None else v[jt[0]]]   # a locked joint 1: the base's angle
     for i in range(1, syms.n_links + (1 if tip_frame else 0)):
         slope = sp.Add(*[syms.constants[f"SLOPE_{i}_{k}"] * v[j] for k, j in enumerate(syms.link_deltas[i - 1], 1)])
         if i == syms.n_links:

@@ -223,6 +223,8 @@ def prove_gravity(alg: Algebra, F: list, gamma: Matrix, unloaded: bool = True) -
     at_q, at_qe, eq_trig = [], [], []
     for i, p in links.items():   # alpha_i = m_i + d_i, alpha_i,e = m_i - d_i
         cm, sm, ch, sh = p["cos_mean"], p["sin_mean"], p["cos_half"], p["sin_half"]
+        if not steps[i]:   # a constant angle (links held by locked joints from the base): d_i = 0
+            ch, sh = alg.R.one, alg.R.zero
         at_q += [(alg.cos_abs[i], cm * ch - sm * sh), (alg.sin_abs[i], sm * ch + cm * sh)]
         at_qe += [(alg.cos_abs[i], cm * ch + sm * sh), (alg.sin_abs[i], sm * ch - cm * sh)]
         eq_trig += [(p["cos_eq"], cm * ch + sm * sh), (p["sin_eq"], sm * ch - cm * sh)]

@@ -299,7 +299,8 @@ def model_context(desc: dict) -> dict:
         "coord_names": desc["coord_names"],
         "input_names": desc["input_names"],
         # what the equilibrium's u_eq holds, in the inputs' units (a motor's input is its armature voltage)
-        "holding_inputs": ("the holding voltages (V)" if all(n.startswith("voltage") for n in desc["input_names"])
+        "holding_inputs": ("no inputs (every joint locked)" if not desc["input_names"]
+                           else "the holding voltages (V)" if all(n.startswith("voltage") for n in desc["input_names"])
                            else "the holding torques (N m)" if not any(n.startswith("voltage")
                                                                         for n in desc["input_names"])
                            else "the holding inputs (N m for a torque, V for a voltage)"),

@@ -15,6 +15,7 @@ the commands that need an input exit 2 naming the lock.
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import tempfile
 from pathlib import Path
@@ -25,12 +26,12 @@ import scipy.linalg as sl
 from arms import TABLE1_LINK
 from click.testing import CliRunner
 from conftest import import_generated
+from derive_cache import derived_text
 from geometry_fe import TABLE1_FE, fe_arm
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from flmgen.cli.main import main
-from flmgen.derive.api import derive_model
 from flmgen.model.loader import load_model
 
 pytestmark = pytest.mark.numerics
@@ -82,11 +83,8 @@ def loaded_cantilever_hz(n, m=TIP[0], j=TIP[1]):
 @functools.cache
 def model(text: str, family: str, modes: int):
     """(module, folder) of the arm *text*, derived once per session."""
-    out = Path(tempfile.mkdtemp(prefix="flmgen-locked-base-"))
-    params = out / "arm.toml"
-    params.write_text(text)
-    name = f"lb{abs(hash(text)) % 10**6}_{family.replace('-', '_')}_{modes}"
-    folder = derive_model(n_modes=modes, params=params, family=family, name=name, out_dir=out).folder
+    name = f"lb{hashlib.sha256(text.encode()).hexdigest()[:8]}_{family.replace('-', '_')}_{modes}"
+    folder = derived_text(text, name, modes, family=family)
     return import_generated(folder), folder
 
 
@@ -184,3 +182,34 @@ def test_a_chain_clamped_at_its_base():
     res = CliRunner().invoke(main, ["simulate", "--model", str(folder), "--duration", "0.1", "--case", "sdre",
                                     "--out", str(Path(tempfile.mkdtemp()) / "o")])
     assert res.exit_code == 2 and "link[1].locked" in res.output, res.output
+
+
+def test_a_locked_base_under_gravity_sags_by_the_cantilever_formula():
+    """One link locked at 0.3 rad from the downward vertical, gravity: the static tip deflection of the
+    assumed-mode model (3 clamped-free modes) against the uniformly loaded cantilever, q L^4 / (8 EI) with
+    q = rho A g sin(0.3) towards the hanging line (the modal series converges as k^-4: 3 modes within 1e-3)."""
+    g, angle = 9.81, 0.3
+    text = TABLE1_LINK + f"locked = true\nangle = {angle!r}\n[gravity]\ng = {g!r}\n"
+    mod, _ = model(text, "clamped-free", 3)
+    x_eq, u_eq = mod.equilibrium(np.zeros(0))
+    assert u_eq.shape == (0,)
+    tip = float(np.ravel(mod.tip_deflection(x_eq))[0])
+    hand = -RHO_A * g * math.sin(angle) * L**4 / (8 * EI)
+    assert tip == pytest.approx(hand, rel=1e-3)
+    # at the equilibrium the arm is at rest: f(x_eq) = 0
+    assert np.allclose(mod.f(x_eq, np.zeros(0)), 0.0, atol=1e-9 * np.max(np.abs(x_eq)))
+
+
+def test_a_chain_on_a_locked_base_under_gravity_holds_its_outer_link_by_hand():
+    """Two rigid links (modes 0), joint 1 locked at 0.4 rad, gravity, a payload: the holding torque of joint 2
+    at theta2 is g sin(0.4 + theta2) (rho A L^2 / 2 + m_p L) by hand; NumPy and C agree."""
+    g, angle, theta2 = 9.81, 0.4, 0.5
+    text = (TABLE1_LINK + f"locked = true\nangle = {angle!r}\n\n" + TABLE1_LINK + "joint_mass = 0.3\n"
+            + f"[payload]\nmass = {TIP[0]!r}\ninertia = {TIP[1]!r}\n[gravity]\ng = {g!r}\n")
+    _, folder = model(text, "clamped-free", 0)
+    hand = g * math.sin(angle + theta2) * (RHO_A * L**2 / 2 + TIP[0] * L)
+    for backend in ("numpy", "c"):
+        m = load_model(folder, backend)
+        x_eq, u_eq = m.equilibrium(theta2)
+        assert u_eq == pytest.approx([hand], rel=1e-12), backend
+        assert np.allclose(m.f(x_eq, u_eq), 0.0, atol=1e-12 * hand)
