@@ -21,7 +21,7 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: longest accepted model name (it prefixes every C symbol and file name)
 NAME_MAX = 64
 #: The top-level modules of flmgen, of its runtime dependencies, of its optional extras (control, fmu,
-#: sweep, test), of everything those install, and of the build tools: what installs them -> distribution ->
+#: sweep, test, docs), of everything those install, and of the build tools: what installs them -> distribution ->
 #: modules. A model name must not be one of them (the generated NAME.py is importable as NAME and would
 #: shadow the module for anyone who imports it from the folder that holds NAME.py). tests/test_derive_inputs.py
 #: checks this table against the installed dependency closure; add a new dependency's modules here.
@@ -55,8 +55,22 @@ DEPENDENCY_MODULES: dict[str, dict[str, tuple[str, ...]]] = {
         "pygments": ("pygments",), "ruff": ("ruff",), "pytest-xdist": ("xdist",), "execnet": ("execnet",),
         "hypothesis": ("hypothesis", "_hypothesis_ftz_detector", "_hypothesis_globals", "_hypothesis_pytestplugin"),
     },
+    "installed with flmgen's docs extra": {
+        "sphinx": ("sphinx",), "pydata-sphinx-theme": ("pydata_sphinx_theme",), "numpydoc": ("numpydoc",),
+        "sphinx-gallery": ("sphinx_gallery",), "sphinx-click": ("sphinx_click",), "myst-parser": ("myst_parser",),
+        "accessible-pygments": ("a11y_pygments",), "alabaster": ("alabaster",), "babel": ("babel",),
+        "beautifulsoup4": ("bs4",), "certifi": ("certifi",), "charset-normalizer": ("charset_normalizer",),
+        "docutils": ("docutils",), "idna": ("idna",), "imagesize": ("imagesize",), "markdown-it-py": ("markdown_it",),
+        "mdit-py-plugins": ("mdit_py_plugins",), "mdurl": ("mdurl",), "requests": ("requests",),
+        "roman-numerals": ("roman_numerals",),
+        "snowballstemmer": ("snowballstemmer",), "soupsieve": ("soupsieve",), "urllib3": ("urllib3",),
+        "sphinxcontrib-applehelp": ("sphinxcontrib",), "sphinxcontrib-devhelp": ("sphinxcontrib",),
+        "sphinxcontrib-htmlhelp": ("sphinxcontrib",), "sphinxcontrib-jsmath": ("sphinxcontrib",),
+        "sphinxcontrib-qthelp": ("sphinxcontrib",), "sphinxcontrib-serializinghtml": ("sphinxcontrib",),
+    },
     "one of the build tools": {"setuptools": ("setuptools", "pkg_resources", "_distutils_hack"),
-                               "pip": ("pip",), "wheel": ("wheel",)},
+                               "pip": ("pip",), "wheel": ("wheel",), "build": ("build",),
+                               "pyproject-hooks": ("pyproject_hooks",)},
 }
 #: module -> where it comes from ("distribution tornado, installed with flmgen's sweep extra")
 _SHADOW_ORIGIN: dict[str, str] = {

@@ -133,7 +133,8 @@ def test_free_chain_with_hub_radii_hub_exact_meets_the_finite_elements():
 
 
 def test_the_combinations_derive_and_parametric_still_refuses(tmp_path):
-    """The hub-exact and clamped-loaded families take the geometry keys; --parametric does not (exit 2)."""
+    """The hub-exact and clamped-loaded families take the geometry keys; a parametric model needs clamped-free
+    shapes, with the geometry or without (exit 2)."""
     from click.testing import CliRunner
 
     from flmgen.cli.main import main
@@ -142,5 +143,6 @@ def test_the_combinations_derive_and_parametric_still_refuses(tmp_path):
     params.write_text(CHAIN)
     assert load_arm(params).link_shapes("hub-exact") == ("hub-exact", "clamped-loaded")
     res = CliRunner().invoke(main, ["derive", "--modes", "1", "--params", str(params), "--out", str(tmp_path), "-q",
-                                    "--parametric"])
-    assert res.exit_code == 2 and "link[1].hub_radius" in res.output and "Traceback" not in res.output, res.output
+                                    "--parametric", "--shapes", "hub-exact"])
+    assert res.exit_code == 2 and "--parametric needs clamped-free" in res.output and "Traceback" not in res.output, \
+        res.output
