@@ -85,7 +85,7 @@ __all__ = [
 
 CSRC = Path(__file__).resolve().parents[1] / "csrc"
 #: largest state dimension of the compiled solver (CARE_NMAX of care.h)
-NMAX = 26
+NMAX = 64
 _FLAGS = ("-std=c99", "-O2", f"-DCARE_NMAX={NMAX}")
 
 

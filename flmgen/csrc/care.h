@@ -87,13 +87,11 @@
 #include <stddef.h>
 
 #ifndef CARE_NMAX
-#define CARE_NMAX 26
+#define CARE_NMAX 64
 #endif
 #if CARE_NMAX < 1 || CARE_NMAX > 64
 #error "CARE_NMAX must be between 1 and 64"
 #endif
-/* number of unknowns of a symmetric n x n Lyapunov equation */
-#define CARE_NSYM (CARE_NMAX * (CARE_NMAX + 1) / 2)
 
 #ifndef CARE_API
 #define CARE_API
@@ -140,14 +138,15 @@ typedef struct care_info {
 
 typedef struct care_workspace {
     unsigned int magic;                         /* CARE_WS_MAGIC once initialised */
-    /* persistent between calls: LU of the last Lyapunov operator */
-    int lu_n;                                   /* order it was built for, 0 = none */
-    int piv[CARE_NSYM];
-    double lu[CARE_NSYM * CARE_NSYM];
-    int idx_n;                                  /* n the packing table was built for */
-    int idx[CARE_NMAX * CARE_NMAX];
+    /* persistent between calls: real Schur form E^-1 Acl E = U T U^T of the
+       last closed loop factorised (stored as e, U, U^T and T^T) */
+    int sch_n;                                  /* order it was built for, 0 = none */
+    int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
+    double U[CARE_NMAX * CARE_NMAX], Ut[CARE_NMAX * CARE_NMAX], Tt[CARE_NMAX * CARE_NMAX];
+    double e[CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
     /* scratch */
-    double vec[2 * CARE_NMAX > CARE_NSYM ? 2 * CARE_NMAX : CARE_NSYM];
+    double Y1[CARE_NMAX * CARE_NMAX], Y2[CARE_NMAX * CARE_NMAX];
+    double vec[2 * CARE_NMAX];
     double Q[CARE_NMAX * CARE_NMAX], G[CARE_NMAX * CARE_NMAX];
     double P[CARE_NMAX * CARE_NMAX], Pn[CARE_NMAX * CARE_NMAX];
     double AtP[CARE_NMAX * CARE_NMAX], PGP[CARE_NMAX * CARE_NMAX];
