@@ -74,6 +74,10 @@
 #define CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
 #define CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
 #define CARE_SIGN_TOL 1e-12
+/* iterative-refinement steps of each Newton / chord correction (newton_refine) */
+#ifndef CARE_REFINE
+#define CARE_REFINE 1
+#endif
 
 /* ------------------------------------------------------------------------ */
 /* small dense kernels                                                      */
@@ -978,6 +982,42 @@ static double control_residual(const care_workspace *ws, int n, double r)
 }
 
 /*
+ * Iterative refinement of X ~ L^{-1}(S), L(X) = Acl^T X + X Acl with the
+ * current closed loop ws->Acl (of evaluate()): X += Ls^{-1}(S - L(X)), with Ls
+ * the stored Schur form, CARE_REFINE times.  After a fresh factorisation it
+ * recovers the accuracy the orthogonal transformations lose on stiff, nearly
+ * marginal closed loops; after a chord step (Ls from an earlier iterate) it is
+ * a second inner step of the Newton equation.  Costs 2 n^3 flops plus a solve.
+ */
+static void newton_refine(care_workspace *ws, int n, const double *S, double *X)
+{
+    double *restrict M = ws->Xr;
+    const double *restrict Acl = ws->Acl;
+    int r, i, j, k;
+    for (r = 0; r < CARE_REFINE; r++) {
+        /* M = X Acl; L(X) = M + M^T for symmetric X */
+        for (i = 0; i < n * n; i++)
+            M[i] = 0.0;
+        for (i = 0; i < n; i++)
+            for (k = 0; k < n; k++) {
+                const double f = X[i * n + k];
+                const double *restrict a = Acl + k * n;
+                double *restrict mi = M + i * n;
+                for (j = 0; j < n; j++)
+                    mi[j] += f * a[j];
+            }
+        for (i = 0; i < n; i++)
+            for (j = i; j < n; j++) {
+                const double t = S[i * n + j] - M[i * n + j] - M[j * n + i];
+                M[i * n + j] = M[j * n + i] = t;
+            }
+        lyap_apply_inverse(ws, n, M, M);
+        for (i = 0; i < n * n; i++)
+            X[i] += M[i];
+    }
+}
+
+/*
  * Newton / chord iteration from ws->P (symmetric, balanced coordinates).  The
  * iteration runs until both the balanced and the original relative residual
  * are <= CARE_TOL, or their rounding floor is reached.  On CARE_OK, ws->P is
@@ -990,6 +1030,7 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
                    int force_fresh, int polish, double r_current, care_info *info)
 {
     int it, fresh, i, fs, stall = 0;
+    const size_t nn = (size_t)n * (size_t)n;
     /* r_current >= 0: evaluate() is already current at ws->P with that residual */
     double r = (r_current >= 0.0) ? r_current : evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
@@ -1002,14 +1043,15 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
         if (ws->sch_n != n) {
             info->factorizations++;
             fs = lyap_factor(ws, n, ws->Acl);
-            if (fs != CARE_OK)
-                return fs;
+            if (fs != CARE_OK) /* a singular L_P: Acl(P) has eigenvalues lambda, -lambda */
+                return fs == CARE_SINGULAR ? CARE_NOT_STABILISABLE : fs;
             fresh = 1;
         }
         info->iterations++;
         for (i = 0; i < n * n; i++)
             ws->W[i] = -ws->Ric[i];
         lyap_apply_inverse(ws, n, ws->W, ws->Pn);
+        newton_refine(ws, n, ws->W, ws->Pn);
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);
@@ -1038,7 +1080,7 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
             if (!polish && !ws->sch_hurwitz && !is_psd(n, ws->Pn, ws->L))
                 return CARE_NOT_STABILISABLE;
         }
-        memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
+        memcpy(ws->P, ws->Pn, nn * sizeof(double));
         if (fresh && rcn > 0.5 * rc) {
             /* a Newton step that does not halve the residual: rounding floor */
             if (rcn <= CARE_ACCEPT_TOL || (rcn < 1e-6 && ++stall >= 3)) {

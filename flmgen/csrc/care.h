@@ -145,7 +145,7 @@ typedef struct care_workspace {
     double U[CARE_NMAX * CARE_NMAX], Ut[CARE_NMAX * CARE_NMAX], Tt[CARE_NMAX * CARE_NMAX];
     double e[CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
     /* scratch */
-    double Y1[CARE_NMAX * CARE_NMAX], Y2[CARE_NMAX * CARE_NMAX];
+    double Y1[CARE_NMAX * CARE_NMAX], Y2[CARE_NMAX * CARE_NMAX], Xr[CARE_NMAX * CARE_NMAX];
     double vec[2 * CARE_NMAX];
     double Q[CARE_NMAX * CARE_NMAX], G[CARE_NMAX * CARE_NMAX];
     double P[CARE_NMAX * CARE_NMAX], Pn[CARE_NMAX * CARE_NMAX];
