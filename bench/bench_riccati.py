@@ -22,10 +22,11 @@ The methods are timed in interleaved rounds (each method once per round, median
 over rounds); "vs scipy" is the median over rounds of the within-round ratio, so
 load on a shared machine affects both sides alike.
 
---sizes N... adds a per-size table (n = 2N + 2 states, default N = 2, 6, 8, 12,
-i.e. n = 6, 14, 18, 26): controller CAREs of the default beam (the SDC of its
-derived N-mode model) along a smooth seeded hub-step path; warm
-(C sequence and Python per call) and cold, LU factorisations per solve and the
+--sizes n... adds a per-size table (default n = 6, 12, 18, 26, 30, 40, 64):
+controller CAREs of the default beam (the SDC of its derived (n - 2)/2-mode
+model; beyond n = 26 a synthetic hub + modes model) along a smooth seeded
+hub-step path; warm
+(C sequence and Python per call) and cold, Schur factorisations per solve and the
 workspace size of the Python library (CARE_NMAX = riccati.NMAX).
 
 One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
@@ -67,7 +68,11 @@ def load_sdc():
         spec = importlib.util.spec_from_file_location("flm2", MODEL)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
-        return "generated/flm2 (sdc, alpha=1)", mod.f, mod.sdc
+        def sdc1(x):  # the single input's column as a vector
+            A, B = mod.sdc(x)
+            return A, np.asarray(B).reshape(len(A), -1)[:, 0]
+
+        return "generated/flm2 (sdc, alpha=1)", lambda x, u: mod.f(x, np.atleast_1d(u)), sdc1
     w1, w2, z = 84.0, 230.0, 0.01
 
     def sdc(x):
@@ -147,19 +152,47 @@ def beam_sdc(n_modes):
     return (lambda x: mod.sdc(x)), w
 
 
-def size_table(modes, steps, repeats):
+def synthetic_sdc(n_modes):
+    """A hub and *n_modes* clamped-free modes (frequencies ~ beta_k^2, 1 % damping) coupled through the
+    hub rate as the synthetic 6-state model is: (sdc(x) -> (A, B), frequencies) for the sizes beyond
+    what one derived link has (n > 26)."""
+    beta = np.array([1.875, 4.694, 7.855] + [(2 * k - 1) * np.pi / 2 for k in range(4, n_modes + 1)])[:n_modes]
+    w = 84.0 * (beta / beta[0]) ** 2
+    ns = 2 * n_modes + 2
+    coupling = 150.0 * (-1.0) ** np.arange(n_modes) * w / w[0] / np.arange(1, n_modes + 1) ** 2
+    b_modes = -1200.0 * (-1.0) ** np.arange(n_modes) / np.arange(1, n_modes + 1)
+
+    def sdc(x):
+        A = np.zeros((ns, ns))
+        A[0, 1] = 1.0
+        A[1, 2::2] = coupling * (1 + 0.1 * x[1] ** 2)
+        A[range(2, ns, 2), range(3, ns, 2)] = 1.0
+        A[range(3, ns, 2), range(2, ns, 2)] = -(w**2) * (1 + 0.2 * x[1] ** 2)
+        A[range(3, ns, 2), range(3, ns, 2)] = -0.02 * w
+        B = np.zeros((ns, 1))
+        B[1, 0], B[3::2, 0] = 1700.0, b_modes
+        return A, B
+
+    return sdc, w
+
+
+def size_table(sizes, steps, repeats):
     """Per-size cost: controller CAREs along a smooth seeded hub-step path of *steps* states."""
-    print(f"\nper-size cost (default beam, controller CARE, paper Q, R = 2; {steps} states along a "
-          f"smooth seeded hub step, median of {repeats}, us per solve)")
+    print(f"\nper-size cost (controller CARE, paper Q, R = 2; {steps} states along a smooth seeded hub "
+          f"step, median of {repeats} interleaved rounds, us per solve; n <= 26: the default beam "
+          "derived with (n - 2)/2 modes, beyond: a synthetic hub + modes model)")
     print(f"{'n':>3s} {'scipy':>9s} {'C seq warm':>11s} {'Py warm':>9s} {'Py cold':>9s} "
           f"{'warm x':>7s} {'cold x':>7s} {'fact/solve':>10s} {'ws kB':>6s}"
           "   (x: speed-up of the Python per-call path vs scipy)")
-    from flmgen.control.riccati import _library
+    from flmgen.control.riccati import NMAX, _library
 
     rng = np.random.default_rng(1)
-    for N in modes:
-        sdc, w = beam_sdc(N)
-        ns = 2 * N + 2
+    for ns in sizes:
+        N = (ns - 2) // 2
+        if ns > NMAX:
+            print(f"{ns:3d}  refused (CARE_NMAX = {NMAX})")
+            continue
+        sdc, w = beam_sdc(N) if ns <= 26 else synthetic_sdc(N)
         amp = 2e-3 / np.arange(1, N + 1) ** 2
         ph = rng.uniform(0, 2 * np.pi, N)
         x_ref = np.zeros(ns)
@@ -176,7 +209,7 @@ def size_table(modes, steps, repeats):
             A, B = sdc(x)
             e = x - x_ref
             As.append(A)
-            Bs.append(B[:, None])
+            Bs.append(np.asarray(B).reshape(ns, -1))
             Qs.append(np.diag(1.0 + g * e * e))
         A3, B3, Q3 = np.array(As), np.array(Bs), np.array(Qs)
         R = np.array([[R_WEIGHT]])
@@ -217,8 +250,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--scipy-every", type=int, default=5,
                     help="time scipy on every k-th matrix (it is slow)")
-    ap.add_argument("--sizes", type=int, nargs="*", default=[2, 6, 8, 12], metavar="N",
-                    help="also time n = 2N + 2 states for these mode counts (none: skip)")
+    ap.add_argument("--sizes", type=int, nargs="*", default=[6, 12, 18, 26, 30, 40, 64], metavar="n",
+                    help="also time these state counts n = 2N + 2 (none: skip)")
     ap.add_argument("--size-steps", type=int, default=200, help="states per size")
     args = ap.parse_args()
 
@@ -288,7 +321,7 @@ def main() -> None:
     print("(us/solve: median over rounds; vs scipy: median over rounds of the within-round ratio)")
     print(f"C sequence over all {K} steps: max rel. residual {max_res_all:.1e}, "
           f"mean Newton/chord steps {info['iterations'].mean():.2f}, "
-          f"LU factorisations {int(info['factorizations'].sum())}, "
+          f"Schur factorisations {int(info['factorizations'].sum())}, "
           f"fallbacks {int(np.sum(info['method'] == 2))}")
     from flmgen.control.riccati import _extension
 

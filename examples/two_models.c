@@ -31,13 +31,14 @@
         static P##_sdre_workspace sws;                                                             \
         static P##_kf_workspace kws;                                                               \
         const P##_sdre_config sc = P##_sdre_config_paper();                                       \
-        const P##_kf_config kc = P##_kf_config_paper(1);                                          \
+        static P##_kf_config kc;                                                                   \
         double x[N] = {0.0}, xh[N] = {0.0}, xn[N], xr[N] = {0.0}, y[N], u[NU] = {0.0};             \
         double k1[N], k2[N], k3[N], k4[N], t[N];                                                   \
         P##_step_stats ss, ks;                                                                     \
         const long steps = (long)(duration / dt + 0.5);                                            \
         long k;                                                                                    \
         int i, j, st;                                                                              \
+        P##_kf_config_paper(1, &kc);                                                               \
         xr[0] = 1.57;                                                                              \
         P##_sdre_init(&sws);                                                                       \
         P##_kf_init(&kws);                                                                         \

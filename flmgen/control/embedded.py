@@ -271,8 +271,8 @@ def load_library(folder: str | Path, extra_sources=(), extra_flags=(), stem: str
     getattr(lib, f"{name}_sdre_get_gain").restype = ctypes.c_int
     getattr(lib, f"{name}_sdre_get_gain").argtypes = [ctypes.c_void_p, _DP]
     getattr(lib, f"{name}_sdre_config_paper").restype = sdre_t
-    getattr(lib, f"{name}_kf_config_paper").restype = kf_t
-    getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int]
+    getattr(lib, f"{name}_kf_config_paper").restype = None
+    getattr(lib, f"{name}_kf_config_paper").argtypes = [ctypes.c_int, ctypes.POINTER(kf_t)]
     out = _LIBS[path] = Library(name, ns, lib, sdre_t, kf_t, sizes, nu=nu, params_layout=layout,
                                 params_aliases=aliases)
     return out
@@ -404,8 +404,10 @@ class EmbeddedSDRE:
         return self._with_params(getattr(self.lib, f"{self.name}_sdre_config_paper")())
 
     def paper_kf_config(self, full: bool = True):
-        """``NAME_kf_config_paper(full)`` (kf-full, or kf-hub for full=False)."""
-        return self._with_params(getattr(self.lib, f"{self.name}_kf_config_paper")(int(bool(full))))
+        """``NAME_kf_config_paper(full, &cfg)`` (kf-full, or kf-hub for full=False)."""
+        cfg = self._KfConfig()
+        getattr(self.lib, f"{self.name}_kf_config_paper")(int(bool(full)), ctypes.byref(cfg))
+        return self._with_params(cfg)
 
     def _check_cfg(self, cfg, kind):
         if not isinstance(cfg, kind):

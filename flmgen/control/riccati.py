@@ -86,7 +86,7 @@ __all__ = [
 CSRC = Path(__file__).resolve().parents[1] / "csrc"
 #: largest state dimension of the compiled solver (CARE_NMAX of care.h)
 NMAX = 64
-_FLAGS = ("-std=c99", "-O2", f"-DCARE_NMAX={NMAX}")
+_FLAGS = ("-std=c99", "-O3", f"-DCARE_NMAX={NMAX}")
 
 
 class CareStatus(IntEnum):

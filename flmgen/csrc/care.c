@@ -982,12 +982,12 @@ static double control_residual(const care_workspace *ws, int n, double r)
 }
 
 /*
- * Iterative refinement of X ~ L^{-1}(S), L(X) = Acl^T X + X Acl with the
- * current closed loop ws->Acl (of evaluate()): X += Ls^{-1}(S - L(X)), with Ls
- * the stored Schur form, CARE_REFINE times.  After a fresh factorisation it
- * recovers the accuracy the orthogonal transformations lose on stiff, nearly
- * marginal closed loops; after a chord step (Ls from an earlier iterate) it is
- * a second inner step of the Newton equation.  Costs 2 n^3 flops plus a solve.
+ * Iterative refinement of a Newton correction X ~ L^{-1}(S), L(X) = Acl^T X +
+ * X Acl with the closed loop ws->Acl of evaluate() and its Schur form just
+ * computed: X += L^{-1}(S - L(X)), CARE_REFINE times.  It recovers the accuracy
+ * the orthogonal transformations lose on stiff, nearly marginal closed loops
+ * (where L is ill-conditioned and the Newton step otherwise stalls far above
+ * the rounding floor).  Costs 2 n^3 flops plus a solve.
  */
 static void newton_refine(care_workspace *ws, int n, const double *S, double *X)
 {
@@ -1051,7 +1051,8 @@ static int iterate(care_workspace *ws, int n, int m, const double *A, const doub
         for (i = 0; i < n * n; i++)
             ws->W[i] = -ws->Ric[i];
         lyap_apply_inverse(ws, n, ws->W, ws->Pn);
-        newton_refine(ws, n, ws->W, ws->Pn);
+        if (fresh) /* a chord step is refined by the next step anyway */
+            newton_refine(ws, n, ws->W, ws->Pn);
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);

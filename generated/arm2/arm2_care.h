@@ -92,13 +92,11 @@
 #include <stddef.h>
 
 #ifndef ARM2_CARE_NMAX
-#define ARM2_CARE_NMAX 26
+#define ARM2_CARE_NMAX 64
 #endif
 #if ARM2_CARE_NMAX < 1 || ARM2_CARE_NMAX > 64
 #error "ARM2_CARE_NMAX must be between 1 and 64"
 #endif
-/* number of unknowns of a symmetric n x n Lyapunov equation */
-#define ARM2_CARE_NSYM (ARM2_CARE_NMAX * (ARM2_CARE_NMAX + 1) / 2)
 
 #ifndef ARM2_CARE_API
 #define ARM2_CARE_API
@@ -145,14 +143,15 @@ typedef struct arm2_care_info {
 
 typedef struct arm2_care_workspace {
     unsigned int magic;                         /* ARM2_CARE_WS_MAGIC once initialised */
-    /* persistent between calls: LU of the last Lyapunov operator */
-    int lu_n;                                   /* order it was built for, 0 = none */
-    int piv[ARM2_CARE_NSYM];
-    double lu[ARM2_CARE_NSYM * ARM2_CARE_NSYM];
-    int idx_n;                                  /* n the packing table was built for */
-    int idx[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
+    /* persistent between calls: real Schur form E^-1 Acl E = U T U^T of the
+       last closed loop factorised (stored as e, U, U^T and T^T) */
+    int sch_n;                                  /* order it was built for, 0 = none */
+    int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
+    double U[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Ut[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Tt[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
+    double e[ARM2_CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
     /* scratch */
-    double vec[2 * ARM2_CARE_NMAX > ARM2_CARE_NSYM ? 2 * ARM2_CARE_NMAX : ARM2_CARE_NSYM];
+    double Y1[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Y2[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Xr[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
+    double vec[2 * ARM2_CARE_NMAX];
     double Q[ARM2_CARE_NMAX * ARM2_CARE_NMAX], G[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
     double P[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Pn[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
     double AtP[ARM2_CARE_NMAX * ARM2_CARE_NMAX], PGP[ARM2_CARE_NMAX * ARM2_CARE_NMAX];

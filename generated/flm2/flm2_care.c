@@ -74,14 +74,13 @@
 #ifndef FLM2_CARE_CHORD_RATE
 #define FLM2_CARE_CHORD_RATE 0.03
 #endif
-/* ... at n = 6; it grows with n(n+1)/2 up to FLM2_CARE_CHORD_RATE_MAX (the cost of a
-   factorisation grows like (n(n+1)/2)^3, that of a chord step like its square) */
-#ifndef FLM2_CARE_CHORD_RATE_MAX
-#define FLM2_CARE_CHORD_RATE_MAX 0.3
-#endif
 #define FLM2_CARE_CERT_RTOL 1e-12 /* Cholesky pivot / diagonal entry, for "> 0" */
 #define FLM2_CARE_PSD_SHIFT 1e-10 /* relative shift for ">= 0" tests */
 #define FLM2_CARE_SIGN_TOL 1e-12
+/* iterative-refinement steps of each Newton / chord correction (newton_refine) */
+#ifndef FLM2_CARE_REFINE
+#define FLM2_CARE_REFINE 1
+#endif
 
 /* ------------------------------------------------------------------------ */
 /* small dense kernels                                                      */
@@ -225,57 +224,619 @@ static void lu_solve(int N, const double *restrict a, const int *piv, double *re
 }
 
 /* ------------------------------------------------------------------------ */
-/* symmetric Lyapunov operator in packed form                               */
+/* real Schur form: Householder Hessenberg reduction, then the Francis       */
+/* double-shift QR algorithm with Schur vectors (the scheme of LAPACK's      */
+/* dlahqr), 2 x 2 blocks with real eigenvalues split by a rotation.          */
 
-static void build_index(flm2_care_workspace *ws, int n)
+#define FLM2_CARE_SAFMIN 2.2250738585072014e-308
+
+/* Householder reflector (dlarfg): on return *alpha = beta and x (len - 1
+   entries) holds v(2:), v(1) = 1, with (I - tau v v^T) [alpha; x] = [beta; 0];
+   returns tau (0 when x is already zero) */
+static double house(int len, double *alpha, double *x, int stride)
 {
-    int i, j, r = 0;
-    if (ws->idx_n == n)
-        return;
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) {
-            ws->idx[i * n + j] = r;
-            ws->idx[j * n + i] = r;
-            r++;
-        }
-    ws->idx_n = n;
+    double xmax = 0.0, s = 0.0, beta, tau, scal;
+    int i;
+    for (i = 0; i < len - 1; i++)
+        if (fabs(x[i * stride]) > xmax)
+            xmax = fabs(x[i * stride]);
+    if (xmax == 0.0)
+        return 0.0;
+    for (i = 0; i < len - 1; i++) {
+        const double t = x[i * stride] / xmax;
+        s += t * t;
+    }
+    beta = -copysign(hypot(*alpha, xmax * sqrt(s)), *alpha);
+    tau = (beta - *alpha) / beta;
+    scal = 1.0 / (*alpha - beta);
+    for (i = 0; i < len - 1; i++)
+        x[i * stride] *= scal;
+    *alpha = beta;
+    return tau;
 }
 
-/* factorise L(X) = Acl^T X + X Acl (packed upper triangle); 1 on success */
-static int lyap_factor(flm2_care_workspace *ws, int n, const double *Acl)
+/* H := Q^T H Q upper Hessenberg, U := Q (n x n, row-major); w: 2n scratch */
+static void hessenberg(int n, double *restrict H, double *restrict U, double *restrict w)
 {
-    const int ns = n * (n + 1) / 2;
-    const int *idx = ws->idx;
-    double *M = ws->lu;
+    double *restrict v = w, *restrict y = w + n;
     int i, j, k;
-    memset(M, 0, (size_t)ns * (size_t)ns * sizeof(double));
+    for (i = 0; i < n * n; i++)
+        U[i] = 0.0;
     for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) {
-            double *row = M + idx[i * n + j] * ns;
-            for (k = 0; k < n; k++) {
-                row[idx[k * n + j]] += Acl[k * n + i];
-                row[idx[i * n + k]] += Acl[k * n + j];
+        U[i * n + i] = 1.0;
+    for (k = 0; k + 2 < n; k++) {
+        const double tau = house(n - k - 1, &H[(k + 1) * n + k], &H[(k + 2) * n + k], n);
+        if (tau == 0.0)
+            continue;
+        v[k + 1] = 1.0;
+        for (i = k + 2; i < n; i++) {
+            v[i] = H[i * n + k];
+            H[i * n + k] = 0.0;
+        }
+        /* left: rows k+1.., columns k+1.. : H -= tau v (v^T H) */
+        for (j = k + 1; j < n; j++)
+            y[j] = 0.0;
+        for (i = k + 1; i < n; i++) {
+            const double vi = v[i];
+            const double *restrict h = H + i * n;
+            for (j = k + 1; j < n; j++)
+                y[j] += vi * h[j];
+        }
+        for (i = k + 1; i < n; i++) {
+            const double f = tau * v[i];
+            double *restrict h = H + i * n;
+            for (j = k + 1; j < n; j++)
+                h[j] -= f * y[j];
+        }
+        /* right: every row, columns k+1.. : H -= tau (H v) v^T, and U likewise */
+        for (i = 0; i < n; i++) {
+            double s = 0.0, t = 0.0;
+            double *restrict h = H + i * n, *restrict u = U + i * n;
+            for (j = k + 1; j < n; j++) {
+                s += h[j] * v[j];
+                t += u[j] * v[j];
+            }
+            s *= tau;
+            t *= tau;
+            for (j = k + 1; j < n; j++) {
+                h[j] -= s * v[j];
+                u[j] -= t * v[j];
             }
         }
-    ws->lu_n = 0;
-    if (!lu_factor(ns, M, ws->piv))
-        return 0;
-    ws->lu_n = n;
+    }
+}
+
+/* apply the rotation [c -s; s c] to rows/columns p, p+1 of the quasi-triangular
+   H (columns p.. of the rows, rows ..p+1 of the columns) and to columns of U */
+static void rotate_block(int n, double *H, double *U, int p, double c, double s)
+{
+    int j;
+    for (j = p; j < n; j++) {
+        const double x = H[p * n + j], y = H[(p + 1) * n + j];
+        H[p * n + j] = c * x + s * y;
+        H[(p + 1) * n + j] = c * y - s * x;
+    }
+    for (j = 0; j <= p + 1; j++) {
+        const double x = H[j * n + p], y = H[j * n + p + 1];
+        H[j * n + p] = c * x + s * y;
+        H[j * n + p + 1] = c * y - s * x;
+    }
+    for (j = 0; j < n; j++) {
+        const double x = U[j * n + p], y = U[j * n + p + 1];
+        U[j * n + p] = c * x + s * y;
+        U[j * n + p + 1] = c * y - s * x;
+    }
+}
+
+/* 2 x 2 diagonal block at p with real eigenvalues: make it upper triangular
+   when the rotation leaves a negligible (2, 1) entry (not so for a nearly
+   defective block, which is kept whole; the Lyapunov solver takes either) */
+static void split_block(int n, double *H, double *U, int p)
+{
+    const double a = H[p * n + p], b = H[p * n + p + 1], c = H[(p + 1) * n + p];
+    const double d = H[(p + 1) * n + p + 1], h = 0.5 * (a - d), disc = h * h + b * c;
+    double z, r, cs, sn, e21;
+    if (c == 0.0 || !(disc >= 0.0))
+        return;
+    /* eigenvalue d + z without cancellation; (z, c) is its eigenvector */
+    z = h + copysign(sqrt(disc), h);
+    r = hypot(z, c);
+    cs = z / r;
+    sn = c / r;
+    e21 = cs * (cs * c - sn * a) + sn * (cs * d - sn * b); /* (2, 1) of G^T B G */
+    if (!(fabs(e21) <= FLM2_CARE_EPS * (fabs(a) + fabs(b) + fabs(c) + fabs(d))))
+        return;
+    rotate_block(n, H, U, p, cs, sn);
+    H[(p + 1) * n + p] = 0.0;
+}
+
+/*
+ * Real Schur form of the upper Hessenberg H (n x n): H := Z^T H Z quasi upper
+ * triangular (1 x 1 blocks and 2 x 2 blocks of complex pairs), U := U Z.
+ * Returns 0 if the QR iteration did not converge.
+ */
+static int francis_qr(int n, double *restrict H, double *restrict U)
+{
+    const double ulp = FLM2_CARE_EPS, smlnum = FLM2_CARE_SAFMIN * ((double)n / FLM2_CARE_EPS);
+    const int itmax = 30 * (n > 10 ? n : 10);
+    int i, j, k, l, m, its;
+    double v[3];
+    for (j = 0; j + 3 < n; j++) {
+        H[(j + 2) * n + j] = 0.0;
+        H[(j + 3) * n + j] = 0.0;
+    }
+    if (n >= 3)
+        H[(n - 1) * n + n - 3] = 0.0;
+    i = n - 1;
+    while (i >= 0) {
+        l = 0;
+        for (its = 0; its <= itmax; its++) {
+            double h11, h12, h21, h22, s, rt1r, rt1i, rt2r, rt2i;
+            /* a negligible subdiagonal entry (Ahues-Kressner criterion) */
+            for (k = i; k > l; k--) {
+                const double hk = fabs(H[k * n + k - 1]);
+                double tst;
+                if (hk <= smlnum)
+                    break;
+                tst = fabs(H[(k - 1) * n + k - 1]) + fabs(H[k * n + k]);
+                if (tst == 0.0) {
+                    if (k - 2 >= 0)
+                        tst += fabs(H[(k - 1) * n + k - 2]);
+                    if (k + 1 < n)
+                        tst += fabs(H[(k + 1) * n + k]);
+                }
+                if (hk <= ulp * tst) {
+                    const double hu = fabs(H[(k - 1) * n + k]);
+                    const double ab = hk > hu ? hk : hu, ba = hk > hu ? hu : hk;
+                    const double e1 = fabs(H[k * n + k]);
+                    const double e2 = fabs(H[(k - 1) * n + k - 1] - H[k * n + k]);
+                    const double aa = e1 > e2 ? e1 : e2, bb = e1 > e2 ? e2 : e1;
+                    const double t = ulp * (bb * (aa / (aa + ab)));
+                    if (ba * (ab / (aa + ab)) <= (smlnum > t ? smlnum : t))
+                        break;
+                }
+            }
+            l = k;
+            if (l > 0)
+                H[l * n + l - 1] = 0.0;
+            if (l >= i - 1)
+                break; /* a 1 x 1 or 2 x 2 block has split off */
+            /* shifts: the trailing 2 x 2 block's eigenvalues, exceptional ones
+               at iterations 10 and 20 */
+            if (its == 10) {
+                s = fabs(H[(l + 1) * n + l]) + fabs(H[(l + 2) * n + l + 1]);
+                h11 = 0.75 * s + H[l * n + l];
+                h12 = -0.4375 * s;
+                h21 = s;
+                h22 = h11;
+            } else if (its == 20) {
+                s = fabs(H[i * n + i - 1]) + fabs(H[(i - 1) * n + i - 2]);
+                h11 = 0.75 * s + H[i * n + i];
+                h12 = -0.4375 * s;
+                h21 = s;
+                h22 = h11;
+            } else {
+                h11 = H[(i - 1) * n + i - 1];
+                h21 = H[i * n + i - 1];
+                h12 = H[(i - 1) * n + i];
+                h22 = H[i * n + i];
+            }
+            s = fabs(h11) + fabs(h12) + fabs(h21) + fabs(h22);
+            if (s == 0.0) {
+                rt1r = rt1i = rt2r = rt2i = 0.0;
+            } else {
+                double tr, det, rtdisc;
+                h11 /= s;
+                h21 /= s;
+                h12 /= s;
+                h22 /= s;
+                tr = 0.5 * (h11 + h22);
+                det = (h11 - tr) * (h22 - tr) - h12 * h21;
+                rtdisc = sqrt(fabs(det));
+                if (det >= 0.0) {
+                    rt1r = rt2r = tr * s;
+                    rt1i = rtdisc * s;
+                    rt2i = -rt1i;
+                } else {
+                    rt1r = tr + rtdisc;
+                    rt2r = tr - rtdisc;
+                    if (fabs(rt1r - h22) <= fabs(rt2r - h22))
+                        rt2r = rt1r = rt1r * s;
+                    else
+                        rt1r = rt2r = rt2r * s;
+                    rt1i = rt2i = 0.0;
+                }
+            }
+            /* start of the double-shift sweep: two consecutive small subdiagonals */
+            for (m = i - 2; m >= l; m--) {
+                double h21s = H[(m + 1) * n + m], h00, h11a;
+                s = fabs(H[m * n + m] - rt2r) + fabs(rt2i) + fabs(h21s);
+                h21s /= s;
+                v[0] = h21s * H[m * n + m + 1] + (H[m * n + m] - rt1r) * ((H[m * n + m] - rt2r) / s) -
+                       rt1i * (rt2i / s);
+                v[1] = h21s * (H[m * n + m] + H[(m + 1) * n + m + 1] - rt1r - rt2r);
+                v[2] = h21s * H[(m + 2) * n + m + 1];
+                s = fabs(v[0]) + fabs(v[1]) + fabs(v[2]);
+                v[0] /= s;
+                v[1] /= s;
+                v[2] /= s;
+                if (m == l)
+                    break;
+                h00 = fabs(H[m * n + m - 1]) * (fabs(v[1]) + fabs(v[2]));
+                h11a = fabs(v[0]) * (fabs(H[(m - 1) * n + m - 1]) + fabs(H[m * n + m]) +
+                                     fabs(H[(m + 1) * n + m + 1]));
+                if (h00 <= ulp * h11a)
+                    break;
+            }
+            /* bulge chase */
+            for (k = m; k <= i - 1; k++) {
+                const int nr = (i - k + 1 < 3) ? i - k + 1 : 3;
+                double t1, t2, t3, v2, v3, sum;
+                int jmax;
+                if (k > m) {
+                    v[0] = H[k * n + k - 1];
+                    v[1] = H[(k + 1) * n + k - 1];
+                    if (nr == 3)
+                        v[2] = H[(k + 2) * n + k - 1];
+                }
+                t1 = house(nr, &v[0], &v[1], 1);
+                if (k > m) {
+                    H[k * n + k - 1] = v[0];
+                    H[(k + 1) * n + k - 1] = 0.0;
+                    if (k < i - 1)
+                        H[(k + 2) * n + k - 1] = 0.0;
+                } else if (m > l) {
+                    H[k * n + k - 1] *= 1.0 - t1;
+                }
+                v2 = v[1];
+                t2 = t1 * v2;
+                if (nr == 3) {
+                    v3 = v[2];
+                    t3 = t1 * v3;
+                    for (j = k; j < n; j++) {
+                        sum = H[k * n + j] + v2 * H[(k + 1) * n + j] + v3 * H[(k + 2) * n + j];
+                        H[k * n + j] -= sum * t1;
+                        H[(k + 1) * n + j] -= sum * t2;
+                        H[(k + 2) * n + j] -= sum * t3;
+                    }
+                    jmax = (k + 3 < i) ? k + 3 : i;
+                    for (j = 0; j <= jmax; j++) {
+                        double *h = H + j * n + k;
+                        sum = h[0] + v2 * h[1] + v3 * h[2];
+                        h[0] -= sum * t1;
+                        h[1] -= sum * t2;
+                        h[2] -= sum * t3;
+                    }
+                    for (j = 0; j < n; j++) {
+                        double *u = U + j * n + k;
+                        sum = u[0] + v2 * u[1] + v3 * u[2];
+                        u[0] -= sum * t1;
+                        u[1] -= sum * t2;
+                        u[2] -= sum * t3;
+                    }
+                } else if (nr == 2) {
+                    for (j = k; j < n; j++) {
+                        sum = H[k * n + j] + v2 * H[(k + 1) * n + j];
+                        H[k * n + j] -= sum * t1;
+                        H[(k + 1) * n + j] -= sum * t2;
+                    }
+                    for (j = 0; j <= i; j++) {
+                        double *h = H + j * n + k;
+                        sum = h[0] + v2 * h[1];
+                        h[0] -= sum * t1;
+                        h[1] -= sum * t2;
+                    }
+                    for (j = 0; j < n; j++) {
+                        double *u = U + j * n + k;
+                        sum = u[0] + v2 * u[1];
+                        u[0] -= sum * t1;
+                        u[1] -= sum * t2;
+                    }
+                }
+            }
+        }
+        if (its > itmax)
+            return 0;
+        if (l == i - 1)
+            split_block(n, H, U, l);
+        i = l - 1;
+    }
     return 1;
 }
 
-/* X := L^{-1}(S) for symmetric S, both n x n full storage (may alias) */
+/* ------------------------------------------------------------------------ */
+/* Lyapunov operator L(X) = Acl^T X + X Acl by Bartels-Stewart              */
+/*                                                                          */
+/* With Acl = U T U^T (real Schur form, kept in the workspace), L(X) = S is */
+/* T^T Y + Y T = U^T S U for Y = U^T X U, solved block by block (forward    */
+/* substitution over the 1 x 1 and 2 x 2 diagonal blocks of T).  The Schur  */
+/* form is reused for later (chord) steps as long as they contract.         */
+
+/*
+ * Diagonal similarity T := E^-1 T E by powers of two that balances the row and
+ * column 1-norms of T, diagonal included (Parlett-Reinsch as in LAPACK's dgebal
+ * without permutations; counting the diagonal keeps nearly triangular matrices
+ * from being scaled to their harm, James, Langou and Lowery 2014); writes e (n).
+ * Exact: it changes no rounding.
+ */
+static void balance_closed_loop(int n, double *T, double *e)
+{
+    int i, j, sweep, changed = 1;
+    for (i = 0; i < n; i++)
+        e[i] = 1.0;
+    for (sweep = 0; sweep < 40 && changed; sweep++) {
+        changed = 0;
+        for (i = 0; i < n; i++) {
+            double c = 0.0, r = 0.0, g, f = 1.0, s;
+            for (j = 0; j < n; j++) {
+                c += fabs(T[j * n + i]);
+                r += fabs(T[i * n + j]);
+            }
+            if (!(c > 0.0) || !(r > 0.0) || !isfinite(c) || !isfinite(r))
+                continue;
+            s = c + r;
+            g = r / 2.0;
+            while (c < g && f < 1e150) {
+                f *= 2.0;
+                c *= 2.0;
+                r /= 2.0;
+                g /= 2.0;
+            }
+            g = c / 2.0;
+            while (g >= r && f > 1e-150) {
+                f /= 2.0;
+                c /= 2.0;
+                g /= 2.0;
+                r *= 2.0;
+            }
+            if (c + r < 0.95 * s) {
+                changed = 1;
+                e[i] *= f;
+                for (j = 0; j < n; j++) {
+                    T[i * n + j] /= f;
+                    T[j * n + i] *= f;
+                }
+            }
+        }
+    }
+}
+
+/*
+ * Real Schur form of the balanced closed loop E^-1 Acl E = U T U^T into ws
+ * (e, U, Ut = U^T, Tt = T^T); ws->sch_n = n on success.  Returns FLM2_CARE_OK, FLM2_CARE_NO_CONVERGENCE (QR iteration cap) or
+ * FLM2_CARE_SINGULAR (two eigenvalues of Acl sum to zero up to 1e-20 ||Acl||: L
+ * singular).  ws->sch_hurwitz tells whether every eigenvalue has a negative
+ * real part.
+ */
+static int lyap_factor(flm2_care_workspace *ws, int n, const double *Acl)
+{
+    double *T = ws->Y1, *wr = ws->vec, *wi = ws->vec + n, tmax = 0.0;
+    int i, j;
+    ws->sch_n = 0;
+    memcpy(T, Acl, (size_t)n * (size_t)n * sizeof(double));
+    for (i = 0; i < n * n; i++) {
+        const double a = fabs(T[i]);
+        if (!(a <= tmax))
+            tmax = a; /* also propagates NaN */
+    }
+    if (!isfinite(tmax))
+        return FLM2_CARE_SINGULAR;
+    balance_closed_loop(n, T, ws->e);
+    hessenberg(n, T, ws->U, ws->vec);
+    if (!francis_qr(n, T, ws->U))
+        return FLM2_CARE_NO_CONVERGENCE;
+    for (i = 0; i < n; i++) {
+        if (i + 1 < n && T[(i + 1) * n + i] != 0.0) {
+            const double a = T[i * n + i], b = T[i * n + i + 1], c = T[(i + 1) * n + i];
+            const double d = T[(i + 1) * n + i + 1], h = 0.5 * (a - d), disc = h * h + b * c;
+            const double root = sqrt(fabs(disc));
+            wr[i] = wr[i + 1] = 0.5 * (a + d);
+            wi[i] = wi[i + 1] = 0.0;
+            if (disc < 0.0) { /* a complex pair */
+                wi[i] = root;
+                wi[i + 1] = -root;
+            } else { /* a nearly defective real pair kept as a block */
+                wr[i] += root;
+                wr[i + 1] -= root;
+            }
+            i++;
+        } else {
+            wr[i] = T[i * n + i];
+            wi[i] = 0.0;
+        }
+    }
+    ws->sch_hurwitz = 1;
+    for (i = 0; i < n; i++) {
+        if (!(wr[i] < 0.0))
+            ws->sch_hurwitz = 0;
+        for (j = i; j < n; j++)
+            if (!(hypot(wr[i] + wr[j], wi[i] + wi[j]) > 1e-20 * tmax))
+                return FLM2_CARE_SINGULAR;
+    }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            ws->Tt[i * n + j] = T[j * n + i];
+            ws->Ut[i * n + j] = ws->U[j * n + i];
+        }
+    ws->sch_n = n;
+    return FLM2_CARE_OK;
+}
+
+/* solve the a*b (<= 4) unknowns y of M y = r by Gaussian elimination with
+   complete pivoting; pivots below smin are replaced by smin (finite result) */
+static void small_solve(int N, double *M, double *r, double *y, double smin)
+{
+    int perm[4], i, j, k;
+    for (i = 0; i < N; i++)
+        perm[i] = i;
+    for (k = 0; k < N; k++) {
+        int pr = k, pc = k;
+        double best = -1.0, piv;
+        for (i = k; i < N; i++)
+            for (j = k; j < N; j++)
+                if (fabs(M[i * 4 + j]) > best) {
+                    best = fabs(M[i * 4 + j]);
+                    pr = i;
+                    pc = j;
+                }
+        if (pr != k) {
+            for (j = 0; j < N; j++) {
+                const double t = M[k * 4 + j];
+                M[k * 4 + j] = M[pr * 4 + j];
+                M[pr * 4 + j] = t;
+            }
+            {
+                const double t = r[k];
+                r[k] = r[pr];
+                r[pr] = t;
+            }
+        }
+        if (pc != k) {
+            for (i = 0; i < N; i++) {
+                const double t = M[i * 4 + k];
+                M[i * 4 + k] = M[i * 4 + pc];
+                M[i * 4 + pc] = t;
+            }
+            {
+                const int t = perm[k];
+                perm[k] = perm[pc];
+                perm[pc] = t;
+            }
+        }
+        piv = M[k * 4 + k];
+        if (!(fabs(piv) >= smin))
+            M[k * 4 + k] = piv = (piv < 0.0) ? -smin : smin;
+        for (i = k + 1; i < N; i++) {
+            const double f = M[i * 4 + k] / piv;
+            for (j = k + 1; j < N; j++)
+                M[i * 4 + j] -= f * M[k * 4 + j];
+            r[i] -= f * r[k];
+        }
+    }
+    for (k = N - 1; k >= 0; k--) {
+        double s = r[k];
+        for (j = k + 1; j < N; j++)
+            s -= M[k * 4 + j] * r[j];
+        r[k] = s / M[k * 4 + k];
+    }
+    for (k = 0; k < N; k++)
+        y[perm[k]] = r[k];
+}
+
+/* X := L^{-1}(S) for symmetric S, both n x n full storage (may alias); uses
+   the Schur form of the last lyap_factor */
 static void lyap_apply_inverse(flm2_care_workspace *ws, int n, const double *S, double *X)
 {
-    const int ns = n * (n + 1) / 2;
-    int i, j;
+    double *restrict Z = ws->Y1, *restrict C = ws->Y2;
+    const double *restrict U = ws->U, *restrict Ut = ws->Ut, *restrict Tt = ws->Tt, *restrict e = ws->e;
+    double tmax = 0.0, smin;
+    int i, j, k;
+    /* balanced: Ab^T Xb + Xb Ab = E S E for Ab = E^-1 Acl E, Xb = E X E;
+       C = U^T (E S E) U (upper triangle), Z = U^T (E S E) */
+    for (i = 0; i < n * n; i++)
+        Z[i] = 0.0;
     for (i = 0; i < n; i++)
+        for (k = 0; k < n; k++) {
+            const double f = Ut[i * n + k] * e[k];
+            const double *restrict s = S + k * n;
+            double *restrict z = Z + i * n;
+            for (j = 0; j < n; j++)
+                z[j] += f * (s[j] * e[j]);
+        }
+    for (i = 0; i < n; i++) {
+        double *restrict c = C + i * n;
         for (j = i; j < n; j++)
-            ws->vec[ws->idx[i * n + j]] = S[i * n + j];
-    lu_solve(ns, ws->lu, ws->piv, ws->vec);
+            c[j] = 0.0;
+        for (k = 0; k < n; k++) {
+            const double f = Z[i * n + k];
+            const double *restrict u = U + k * n;
+            for (j = i; j < n; j++)
+                c[j] += f * u[j];
+        }
+    }
+    for (i = 0; i < n * n; i++)
+        if (fabs(Tt[i]) > tmax)
+            tmax = fabs(Tt[i]);
+    smin = 1e-20 * tmax + FLM2_CARE_SAFMIN;
+    /* T^T Y + Y T = C, Y symmetric, into C (both triangles); block rows rk,
+       block columns cl >= rk; Tt[p][q] = T[q][p] */
+    for (i = 0; i < n;) {
+        const int rk = i, a = (i + 1 < n && Tt[i * n + i + 1] != 0.0) ? 2 : 1;
+        for (j = rk; j < n;) {
+            const int cl = j, b = (j + 1 < n && Tt[j * n + j + 1] != 0.0) ? 2 : 1;
+            double M[16], r[4], y[4];
+            int p, q, t;
+            for (p = 0; p < a; p++)
+                for (q = 0; q < b; q++) {
+                    /* C - sum_{t<rk} T[t][rk+p] Y[t][cl+q] - sum_{t<cl} Y[rk+p][t] T[t][cl+q] */
+                    const double *restrict x1 = Tt + (rk + p) * n, *restrict y1 = C + (cl + q) * n;
+                    const double *restrict y2 = C + (rk + p) * n, *restrict x2 = Tt + (cl + q) * n;
+                    double s = (rk + p <= cl + q) ? C[(rk + p) * n + cl + q] : C[(cl + q) * n + rk + p];
+                    for (t = 0; t < rk; t++)
+                        s -= x1[t] * y1[t];
+                    for (t = 0; t < cl; t++)
+                        s -= y2[t] * x2[t];
+                    r[p * b + q] = s;
+                }
+            if (a == 1 && b == 1) {
+                double den = Tt[rk * n + rk] + Tt[cl * n + cl];
+                if (!(fabs(den) >= smin))
+                    den = (den < 0.0) ? -smin : smin;
+                y[0] = r[0] / den;
+            } else {
+                /* unknown (p, q) -> p b + q: sum_t T[rk+t][rk+p] Y[t][q] + sum_t Y[p][t] T[cl+t][cl+q] */
+                for (p = 0; p < 16; p++)
+                    M[p] = 0.0;
+                for (p = 0; p < a; p++)
+                    for (q = 0; q < b; q++) {
+                        for (t = 0; t < a; t++)
+                            M[(p * b + q) * 4 + t * b + q] += Tt[(rk + p) * n + rk + t];
+                        for (t = 0; t < b; t++)
+                            M[(p * b + q) * 4 + p * b + t] += Tt[(cl + q) * n + cl + t];
+                    }
+                small_solve(a * b, M, r, y, smin);
+            }
+            for (p = 0; p < a; p++)
+                for (q = 0; q < b; q++) {
+                    C[(rk + p) * n + cl + q] = y[p * b + q];
+                    C[(cl + q) * n + rk + p] = y[p * b + q];
+                }
+            if (a == 2 && cl == rk) {
+                const double s = 0.5 * (C[rk * n + rk + 1] + C[(rk + 1) * n + rk]);
+                C[rk * n + rk + 1] = C[(rk + 1) * n + rk] = s;
+            }
+            j += b;
+        }
+        i += a;
+    }
+    /* X = U Y U^T: Z = U Y, X = Z U^T (upper triangle, mirrored) */
+    for (i = 0; i < n * n; i++)
+        Z[i] = 0.0;
     for (i = 0; i < n; i++)
+        for (k = 0; k < n; k++) {
+            const double f = U[i * n + k];
+            const double *restrict c = C + k * n;
+            double *restrict z = Z + i * n;
+            for (j = 0; j < n; j++)
+                z[j] += f * c[j];
+        }
+    for (i = 0; i < n; i++) {
+        double *restrict x = X + i * n;
         for (j = i; j < n; j++)
-            X[i * n + j] = X[j * n + i] = ws->vec[ws->idx[i * n + j]];
+            x[j] = 0.0;
+        for (k = 0; k < n; k++) {
+            const double f = Z[i * n + k];
+            const double *restrict u = Ut + k * n;
+            for (j = i; j < n; j++)
+                x[j] += f * u[j];
+        }
+    }
+    for (i = 0; i < n; i++) {
+        for (j = i; j < n; j++)
+            X[i * n + j] /= e[i] * e[j];
+        for (j = 0; j < i; j++)
+            X[i * n + j] = X[j * n + i];
+    }
 }
 
 /* ------------------------------------------------------------------------ */
@@ -368,11 +929,11 @@ static int certify(flm2_care_workspace *ws, int n, flm2_care_info *info)
        a fresh one only if that does not converge. */
     if (!is_psd(n, ws->P, ws->L))
         return 0;
-    for (attempt = (ws->lu_n == n) ? 0 : 1; attempt < 2; attempt++) {
+    for (attempt = (ws->sch_n == n) ? 0 : 1; attempt < 2; attempt++) {
         double eprev = HUGE_VAL;
         if (attempt == 1) {
             info->factorizations++;
-            if (!lyap_factor(ws, n, ws->Acl))
+            if (lyap_factor(ws, n, ws->Acl) != FLM2_CARE_OK)
                 return 0;
         }
         for (i = 0; i < n * n; i++)
@@ -424,6 +985,42 @@ static double control_residual(const flm2_care_workspace *ws, int n, double r)
 }
 
 /*
+ * Iterative refinement of X ~ L^{-1}(S), L(X) = Acl^T X + X Acl with the
+ * current closed loop ws->Acl (of evaluate()): X += Ls^{-1}(S - L(X)), with Ls
+ * the stored Schur form, FLM2_CARE_REFINE times.  After a fresh factorisation it
+ * recovers the accuracy the orthogonal transformations lose on stiff, nearly
+ * marginal closed loops; after a chord step (Ls from an earlier iterate) it is
+ * a second inner step of the Newton equation.  Costs 2 n^3 flops plus a solve.
+ */
+static void newton_refine(flm2_care_workspace *ws, int n, const double *S, double *X)
+{
+    double *restrict M = ws->Xr;
+    const double *restrict Acl = ws->Acl;
+    int r, i, j, k;
+    for (r = 0; r < FLM2_CARE_REFINE; r++) {
+        /* M = X Acl; L(X) = M + M^T for symmetric X */
+        for (i = 0; i < n * n; i++)
+            M[i] = 0.0;
+        for (i = 0; i < n; i++)
+            for (k = 0; k < n; k++) {
+                const double f = X[i * n + k];
+                const double *restrict a = Acl + k * n;
+                double *restrict mi = M + i * n;
+                for (j = 0; j < n; j++)
+                    mi[j] += f * a[j];
+            }
+        for (i = 0; i < n; i++)
+            for (j = i; j < n; j++) {
+                const double t = S[i * n + j] - M[i * n + j] - M[j * n + i];
+                M[i * n + j] = M[j * n + i] = t;
+            }
+        lyap_apply_inverse(ws, n, M, M);
+        for (i = 0; i < n * n; i++)
+            X[i] += M[i];
+    }
+}
+
+/*
  * Newton / chord iteration from ws->P (symmetric, balanced coordinates).  The
  * iteration runs until both the balanced and the original relative residual
  * are <= FLM2_CARE_TOL, or their rounding floor is reached.  On FLM2_CARE_OK, ws->P is
@@ -433,34 +1030,31 @@ static double control_residual(const flm2_care_workspace *ws, int n, double r)
  * FLM2_CARE_SINGULAR, FLM2_CARE_NO_CONVERGENCE.
  */
 static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const double *B,
-                   int force_fresh, int allow_inaccurate, double r_current, flm2_care_info *info)
+                   int force_fresh, int polish, double r_current, flm2_care_info *info)
 {
-    int it, fresh, i, stall = 0;
-    /* a factorisation costs about n(n+1)/3 chord steps: the larger n, the weaker
-       the contraction a chord step may have before refactorising pays off */
-    const double ns = 0.5 * n * (n + 1);
-    const double chord_rate = (ns <= 21.0) ? FLM2_CARE_CHORD_RATE
-                              : (FLM2_CARE_CHORD_RATE * ns / 21.0 < FLM2_CARE_CHORD_RATE_MAX
-                                     ? FLM2_CARE_CHORD_RATE * ns / 21.0 : FLM2_CARE_CHORD_RATE_MAX);
+    int it, fresh, i, fs, stall = 0;
+    const size_t nn = (size_t)n * (size_t)n;
     /* r_current >= 0: evaluate() is already current at ws->P with that residual */
     double r = (r_current >= 0.0) ? r_current : evaluate(ws, n, m, A, B, ws->P), rn, rc, rcn;
     if (force_fresh)
-        ws->lu_n = 0;
+        ws->sch_n = 0;
     if (!(r < HUGE_VAL))
         return FLM2_CARE_NOT_STABILISABLE;
     rc = control_residual(ws, n, r);
     for (it = 0; it < FLM2_CARE_MAXIT && rc > FLM2_CARE_TOL; it++) {
         fresh = 0;
-        if (ws->lu_n != n) {
+        if (ws->sch_n != n) {
             info->factorizations++;
-            if (!lyap_factor(ws, n, ws->Acl))
-                return FLM2_CARE_SINGULAR;
+            fs = lyap_factor(ws, n, ws->Acl);
+            if (fs != FLM2_CARE_OK) /* a singular L_P: Acl(P) has eigenvalues lambda, -lambda */
+                return fs == FLM2_CARE_SINGULAR ? FLM2_CARE_NOT_STABILISABLE : fs;
             fresh = 1;
         }
         info->iterations++;
         for (i = 0; i < n * n; i++)
             ws->W[i] = -ws->Ric[i];
         lyap_apply_inverse(ws, n, ws->W, ws->Pn);
+        newton_refine(ws, n, ws->W, ws->Pn);
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);
@@ -471,18 +1065,25 @@ static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const
         if (!fresh) {
             if (!(rcn <= 0.5 * rc) && !(rcn <= FLM2_CARE_TOL)) {
                 /* stale factorisation useless: rebuild at P, redo as a Newton step */
-                ws->lu_n = 0;
+                ws->sch_n = 0;
                 r = evaluate(ws, n, m, A, B, ws->P);
                 continue;
             }
-            if (!(rcn <= chord_rate * rc) && rcn > FLM2_CARE_TOL)
-                ws->lu_n = 0; /* keep the step, refactorise at the new iterate */
+            if (!(rcn <= FLM2_CARE_CHORD_RATE * rc) && rcn > FLM2_CARE_TOL)
+                ws->sch_n = 0; /* keep the step, refactorise at the new iterate */
         } else {
-            /* Newton step: Pn >= 0 is necessary for Acl(P) Hurwitz */
-            if (!(rn < HUGE_VAL) || !is_psd(n, ws->Pn, ws->L))
+            /* Newton step of a warm start: Acl(P) Hurwitz (read off the Schur form
+               just computed) and its consequence Pn >= 0 are each necessary for a
+               stabilising P0; rounding blurs both near the imaginary axis and for
+               cond(P) ~ 1/eps, so the warm start is rejected only when neither
+               holds.  The polish of a cold start has nothing to fall back to: there
+               the certificate decides. */
+            if (!(rn < HUGE_VAL))
+                return FLM2_CARE_NOT_STABILISABLE;
+            if (!polish && !ws->sch_hurwitz && !is_psd(n, ws->Pn, ws->L))
                 return FLM2_CARE_NOT_STABILISABLE;
         }
-        memcpy(ws->P, ws->Pn, (size_t)n * (size_t)n * sizeof(double));
+        memcpy(ws->P, ws->Pn, nn * sizeof(double));
         if (fresh && rcn > 0.5 * rc) {
             /* a Newton step that does not halve the residual: rounding floor */
             if (rcn <= FLM2_CARE_ACCEPT_TOL || (rcn < 1e-6 && ++stall >= 3)) {
@@ -498,7 +1099,7 @@ static int iterate(flm2_care_workspace *ws, int n, int m, const double *A, const
     }
     info->balanced_residual = r;
     info->residual = original_residual(ws, n); /* evaluate() is current at ws->P */
-    if (rc > FLM2_CARE_ACCEPT_TOL && !allow_inaccurate)
+    if (rc > FLM2_CARE_ACCEPT_TOL && !polish)
         return FLM2_CARE_NO_CONVERGENCE;
     if (!certify(ws, n, info))
         return rc > FLM2_CARE_ACCEPT_TOL ? FLM2_CARE_NO_CONVERGENCE : FLM2_CARE_NOT_STABILISABLE;
@@ -640,8 +1241,7 @@ FLM2_CARE_API void flm2_care_workspace_init(flm2_care_workspace *ws)
 {
     if (ws) {
         ws->magic = FLM2_CARE_WS_MAGIC;
-        ws->lu_n = 0;
-        ws->idx_n = 0;
+        ws->sch_n = 0;
         ws->bal_n = 0;
         ws->hist_n = ws->hist_count = 0;
     }
@@ -848,7 +1448,6 @@ FLM2_CARE_API int flm2_care_solve(int n, int m, const double *A, const double *B
     hc = ws->hist_count; /* history survives only a successful call */
     ws->hist_count = 0;
     nn = (size_t)n * (size_t)n;
-    build_index(ws, n);
     st = prepare(ws, n, m, A, B, Q, R);
     if (st != FLM2_CARE_OK)
         return info->status = st;
@@ -858,7 +1457,7 @@ FLM2_CARE_API int flm2_care_solve(int n, int m, const double *A, const double *B
         if (ws->bal_n != n) {
             balance(ws, n, A, NULL, ws->d);
             ws->bal_n = n;
-            ws->lu_n = 0;
+            ws->sch_n = 0;
         }
         set_scaling(ws, n, m, A, B, NULL, ws->d);
         for (i = 0; i < n; i++)
@@ -893,7 +1492,7 @@ FLM2_CARE_API int flm2_care_solve(int n, int m, const double *A, const double *B
         if (!same) {
             set_scaling(ws, n, m, A, B, ws->d, ws->d2);
             memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
-            ws->lu_n = 0;
+            ws->sch_n = 0;
             for (i = 0; i < n; i++)
                 for (j = 0; j < n; j++)
                     ws->P[i * n + j] = 0.5 * (P0[i * n + j] + P0[j * n + i]) / (ws->d[i] * ws->d[j]);
@@ -905,17 +1504,12 @@ FLM2_CARE_API int flm2_care_solve(int n, int m, const double *A, const double *B
         }
         info->method = FLM2_CARE_METHOD_FALLBACK;
         info->warm_status = st;
-        ws->lu_n = 0;
+        ws->sch_n = 0;
     } else {
-        /* cold start.  A stored factorisation (same n, same scaling) is kept as
-           the chord preconditioner of the polish: along a trajectory solved
-           without warm starts it is that of a nearby problem (a useless one is
-           detected by the residual test and rebuilt; the certificate decides) */
+        /* cold start: the polish factorises afresh (a Schur form costs about
+           two chord steps), so a cold solve depends on its inputs only */
         balance(ws, n, A, NULL, ws->d2);
-        for (i = 0, same = (ws->bal_n == n); i < n && same; i++)
-            same = ws->d2[i] == ws->d[i];
-        if (!same)
-            ws->lu_n = 0;
+        ws->sch_n = 0;
         memcpy(ws->d, ws->d2, (size_t)n * sizeof(double));
         ws->bal_n = n;
         set_scaling(ws, n, m, A, B, NULL, ws->d);

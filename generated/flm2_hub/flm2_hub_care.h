@@ -92,13 +92,11 @@
 #include <stddef.h>
 
 #ifndef FLM2_HUB_CARE_NMAX
-#define FLM2_HUB_CARE_NMAX 26
+#define FLM2_HUB_CARE_NMAX 64
 #endif
 #if FLM2_HUB_CARE_NMAX < 1 || FLM2_HUB_CARE_NMAX > 64
 #error "FLM2_HUB_CARE_NMAX must be between 1 and 64"
 #endif
-/* number of unknowns of a symmetric n x n Lyapunov equation */
-#define FLM2_HUB_CARE_NSYM (FLM2_HUB_CARE_NMAX * (FLM2_HUB_CARE_NMAX + 1) / 2)
 
 #ifndef FLM2_HUB_CARE_API
 #define FLM2_HUB_CARE_API
@@ -145,14 +143,15 @@ typedef struct flm2_hub_care_info {
 
 typedef struct flm2_hub_care_workspace {
     unsigned int magic;                         /* FLM2_HUB_CARE_WS_MAGIC once initialised */
-    /* persistent between calls: LU of the last Lyapunov operator */
-    int lu_n;                                   /* order it was built for, 0 = none */
-    int piv[FLM2_HUB_CARE_NSYM];
-    double lu[FLM2_HUB_CARE_NSYM * FLM2_HUB_CARE_NSYM];
-    int idx_n;                                  /* n the packing table was built for */
-    int idx[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
+    /* persistent between calls: real Schur form E^-1 Acl E = U T U^T of the
+       last closed loop factorised (stored as e, U, U^T and T^T) */
+    int sch_n;                                  /* order it was built for, 0 = none */
+    int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
+    double U[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Ut[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Tt[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
+    double e[FLM2_HUB_CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
     /* scratch */
-    double vec[2 * FLM2_HUB_CARE_NMAX > FLM2_HUB_CARE_NSYM ? 2 * FLM2_HUB_CARE_NMAX : FLM2_HUB_CARE_NSYM];
+    double Y1[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Y2[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Xr[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
+    double vec[2 * FLM2_HUB_CARE_NMAX];
     double Q[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], G[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     double P[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], Pn[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];
     double AtP[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX], PGP[FLM2_HUB_CARE_NMAX * FLM2_HUB_CARE_NMAX];

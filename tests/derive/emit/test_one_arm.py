@@ -91,9 +91,10 @@ int main(void)
     P_sdre_workspace ws;
     P_kf_workspace kws;
     P_sdre_config c = P_sdre_config_paper();
-    P_kf_config k = P_kf_config_paper(1);
+    P_kf_config k;
     double x[P_SDRE_NS] = {0.0}, x_ref[P_SDRE_NS] = {0.0}, u[P_SDRE_NU], y[P_SDRE_NS] = {0.0}, xn[P_SDRE_NS];
     int s, j;
+    P_kf_config_paper(1, &k);
     P_sdre_init(&ws);
     P_kf_init(&kws);
     s = P_sdre_control(&c, x, x_ref, &ws, u);
@@ -166,12 +167,13 @@ int main(int argc, char **argv)
     P_sdre_workspace ws;
     P_kf_workspace kws;
     P_sdre_config c = P_sdre_config_paper();
-    P_kf_config k = P_kf_config_paper(1);
+    P_kf_config k;
     double x[NS] = {0.0}, xhat[NS] = {0.0}, x_ref[NS] = {0.0}, u[NU], y[NS], xn[NS], xhn[NS];
     const double dt = 1e-4;
     long i, steps = (long)(atof(argc > 1 ? argv[1] : "1") / dt + 0.5);
     int s, j, m;
     x_ref[0] = 1.5707963267948966;
+    P_kf_config_paper(1, &k);
     P_sdre_init(&ws);
     P_kf_init(&kws);
     for (i = 0; i < steps; ++i) {

@@ -332,9 +332,10 @@ int main(void)
     P_sdre_workspace ws;
     P_kf_workspace kws;
     P_sdre_config c = P_sdre_config_paper();
-    P_kf_config k = P_kf_config_paper(1);
+    P_kf_config k;
     double x[6] = {0.1, 0, 1e-3, 0, 0, 0}, xr[6] = {1.0, 0, 0, 0, 0, 0}, u = 1, y[3] = {0.1, 1e-3, 0}, xn[6];
     int s, i;
+    P_kf_config_paper(1, &k);
     P_sdre_init(&ws);
     P_kf_init(&kws);
     for (i = 0; i < 40; ++i) { /* the parameters change every call: constants and equilibrium rebuilt */
