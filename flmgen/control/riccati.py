@@ -15,7 +15,7 @@ certifies the result (P > 0 and -(Acl^T P + P Acl) > 0 prove the closed loop
 Hurwitz), and falls back to a matrix-sign-function cold start when the warm
 start does not stabilise. It never returns NaN: on failure ``P`` is ``None``
 and the status says why. Every model ``flmgen derive`` can produce fits
-(:data:`NMAX` = 26 states, N <= 12 modes).
+(:data:`NMAX` = 64 states: a chain of up to 32 coordinates).
 
 Per call, :meth:`CareSolver.solve` (and :func:`solve_care`) hand float64,
 C-contiguous arrays of valid shapes straight to C through a small CPython
@@ -36,8 +36,9 @@ Method
     * Symplectic balancing of the Hamiltonian by powers of two (exact), as scipy does, so stiff
       beams with kHz modes solve wherever scipy does; :attr:`CareStatus.OK` needs the relative
       residual <= 1e-10 in both the balanced and the original coordinates.
-    * Warm-started Newton-Kleinman on the packed n(n+1)/2 Kronecker form of the Lyapunov operator;
-      its LU factorisation is kept and reused across steps while the iteration contracts.
+    * Warm-started Newton-Kleinman; each step's Lyapunov equation is solved by Bartels-Stewart on
+      the real Schur form of the balanced closed loop (Hessenberg + Francis QR in C, O(n^3)), which
+      is kept and reused across steps while the iteration contracts.
     * Every result is certified: P > 0 and -(Acl^T P + P Acl) > 0 (Cholesky) prove the closed loop
       Hurwitz by Lyapunov's theorem. A warm start that does not stabilise is rejected and the
       matrix-sign-function cold start (determinant scaling) is used, then Newton polish and the
@@ -49,10 +50,9 @@ Coverage and cost
     and along a seeded trajectory, for the controller and both filter cases, on five beams (Table 1,
     a stiff steel beam with modes up to 3.9 kHz, a soft beam, a light and a heavy hub) and N = 1..12
     modes: wherever scipy's answer is valid, the fast solver returns OK with a residual no worse
-    than max(1e-9, 2x scipy's). A factorisation of the Kronecker Lyapunov operator costs O(n^6):
-    ``bench/bench_riccati.py --sizes`` measures about a millisecond per warm solve at n = 26, more
-    than the 0.1 ms control sample; a Schur-based Lyapunov solver would be the next step for the
-    largest models.
+    than max(1e-9, 2x scipy's); ``test_care_schur.py`` checks the Schur-based Lyapunov solver and
+    the CARE against scipy for n = 2..64. ``bench/bench_riccati.py`` measures the warm solve per
+    call against scipy's at n = 6..64.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ class CareInfo:
     method: CareMethod
     warm_status: CareStatus  #: why the warm start was rejected (OK if it was not)
     iterations: int  #: Newton / chord steps
-    factorizations: int  #: LU factorisations of the Lyapunov operator
+    factorizations: int  #: real Schur factorisations of a closed loop (the Lyapunov operator)
     sign_iterations: int  #: matrix-sign iterations
     residual: float  #: relative residual, see :func:`relative_residual`
     balanced_residual: float = float("nan")  #: the same measure in the solver's balanced coordinates

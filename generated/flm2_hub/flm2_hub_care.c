@@ -9,16 +9,23 @@
  *
  * Newton-Kleinman step from P:   Acl^T Pn + Pn Acl = -(Q + P G P),
  * written as a correction:        L_P(Pn - P) = -Ric(P),  L_P(X) = Acl^T X + X Acl.
- * L_P is assembled in the packed n(n+1)/2 Kronecker basis and factorised by LU
- * with partial pivoting.  The factorisation is kept in the workspace and used
- * as a (chord) preconditioner for later steps -- also in later calls: a step
- * that reduces the relative residual by less than FLM2_HUB_CARE_CHORD_RATE triggers a
- * refactorisation at the new iterate (a true Newton step next), one that does
- * not halve it is discarded and redone as a Newton step.
+ * L_P is solved by Bartels-Stewart: the closed loop, balanced by a diagonal
+ * similarity E^-1 Acl E (powers of two), is brought to real Schur form U T U^T
+ * (Householder Hessenberg reduction, Francis double-shift QR with Schur
+ * vectors), T^T Y + Y T = U^T E S E U is solved by forward substitution over
+ * T's 1 x 1 and 2 x 2 diagonal blocks, and X = E^-1 U Y U^T E^-1: O(n^3) flops,
+ * O(n^2) workspace.  A fresh Newton step is refined once (newton_refine).  The
+ * Schur form is kept in the workspace and used as a (chord) preconditioner for
+ * later steps -- also in later calls: a step that reduces the relative residual
+ * by less than FLM2_HUB_CARE_CHORD_RATE triggers a refactorisation at the new iterate (a
+ * true Newton step next), one that does not halve it is discarded and redone as
+ * a Newton step.
  *
- * Warm-start check: after a Newton step with a fresh factorisation, Pn must be
- * positive semidefinite (if Acl(P) is Hurwitz, Pn = int e^{Acl^T t}(Q+PGP)e^{Acl t}
- * dt >= 0); otherwise the warm start does not stabilise and is rejected.
+ * Warm-start check: after a Newton step with a fresh factorisation, Acl(P) must
+ * be Hurwitz (its eigenvalues are read off T) or Pn positive semidefinite (if
+ * Acl(P) is Hurwitz, Pn = int e^{Acl^T t}(Q+PGP)e^{Acl t} dt >= 0); if neither
+ * holds the warm start does not stabilise and is rejected.  The polish after
+ * a cold start skips the check (the certificate decides).
  *
  * Certificate of the returned P (independent of how it was found):
  *   Acl^T P + P Acl = -W,  W = 2 P G P - A^T P - P A  (= Q + PGP - Ric(P)),
@@ -985,12 +992,12 @@ static double control_residual(const flm2_hub_care_workspace *ws, int n, double 
 }
 
 /*
- * Iterative refinement of X ~ L^{-1}(S), L(X) = Acl^T X + X Acl with the
- * current closed loop ws->Acl (of evaluate()): X += Ls^{-1}(S - L(X)), with Ls
- * the stored Schur form, FLM2_HUB_CARE_REFINE times.  After a fresh factorisation it
- * recovers the accuracy the orthogonal transformations lose on stiff, nearly
- * marginal closed loops; after a chord step (Ls from an earlier iterate) it is
- * a second inner step of the Newton equation.  Costs 2 n^3 flops plus a solve.
+ * Iterative refinement of a Newton correction X ~ L^{-1}(S), L(X) = Acl^T X +
+ * X Acl with the closed loop ws->Acl of evaluate() and its Schur form just
+ * computed: X += L^{-1}(S - L(X)), FLM2_HUB_CARE_REFINE times.  It recovers the accuracy
+ * the orthogonal transformations lose on stiff, nearly marginal closed loops
+ * (where L is ill-conditioned and the Newton step otherwise stalls far above
+ * the rounding floor).  Costs 2 n^3 flops plus a solve.
  */
 static void newton_refine(flm2_hub_care_workspace *ws, int n, const double *S, double *X)
 {
@@ -1054,7 +1061,8 @@ static int iterate(flm2_hub_care_workspace *ws, int n, int m, const double *A, c
         for (i = 0; i < n * n; i++)
             ws->W[i] = -ws->Ric[i];
         lyap_apply_inverse(ws, n, ws->W, ws->Pn);
-        newton_refine(ws, n, ws->W, ws->Pn);
+        if (fresh) /* a chord step is refined by the next step anyway */
+            newton_refine(ws, n, ws->W, ws->Pn);
         for (i = 0; i < n * n; i++)
             ws->Pn[i] += ws->P[i];
         rn = evaluate(ws, n, m, A, B, ws->Pn);

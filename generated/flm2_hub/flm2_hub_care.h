@@ -26,16 +26,20 @@
  *      if it fails, D is recomputed for this problem and the warm start retried
  *      once before the cold start;
  *   1. warm start (P0 != NULL): Newton-Kleinman steps, written as corrections
- *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P in the packed
- *      n(n+1)/2 Kronecker basis, LU with partial pivoting.  The factorisation
+ *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P(X) = Acl^T X + X Acl
+ *      solved by Bartels-Stewart on the real Schur form of the (diagonally
+ *      balanced) closed loop: Hessenberg reduction and Francis double-shift QR
+ *      in C, O(n^3) flops; a fresh Newton step is refined once.  The Schur form
  *      is kept in the workspace and reused (chord steps) across iterations and
- *      calls while each step still cuts the residual ~30-fold; along a slowly
- *      varying SDRE trajectory most solves need no factorisation at all.  When
- *      P0 is bit-identical to the last solution this workspace returned and the
- *      one before it is known (two consecutive FLM2_HUB_CARE_OK calls), the iteration
- *      starts from the better (smaller residual) of P0 and 2 P0 - P_prev;
- *   2. a fresh Newton step from P must give Pn >= 0, otherwise A - B K(P) is
- *      not Hurwitz and the warm start is rejected;
+ *      calls while each step still cuts the residual FLM2_HUB_CARE_CHORD_RATE-fold;
+ *      along a slowly varying SDRE trajectory most solves need no
+ *      factorisation.  When P0 is bit-identical to the last solution this
+ *      workspace returned and the one before it is known (two consecutive
+ *      FLM2_HUB_CARE_OK calls), the iteration starts from the better (smaller residual)
+ *      of P0 and 2 P0 - P_prev;
+ *   2. at a fresh Newton step from P, Acl(P) must be Hurwitz (read off the
+ *      Schur form) or the new iterate Pn >= 0, otherwise A - B K(P) is not
+ *      Hurwitz and the warm start is rejected;
  *   3. the result is CERTIFIED, however it was found: P > 0 and
  *      W = -(Acl^T P + P Acl) > 0 (Cholesky) prove Acl = A - B R^-1 B^T P
  *      Hurwitz by Lyapunov's theorem, so P is the unique stabilising solution
@@ -44,9 +48,8 @@
  *   4. if the warm start is rejected (not stabilising, no convergence, failed
  *      certificate) or P0 == NULL: cold start by the matrix sign function of
  *      the balanced Hamiltonian with determinant scaling, then Newton polishing
- *      (a stored factorisation of the same n and scaling serves as its chord
- *      preconditioner, so cold solves along a trajectory seldom factorise) and
- *      the same certificate.
+ *      from a fresh factorisation (so a cold solve depends on its inputs only)
+ *      and the same certificate.
  *   The relative residual is
  *   ||Ric(P)||_F / (||Q||_F + 2 ||A^T P||_F + ||P G P||_F), G = B R^-1 B^T
  *   (flmgen.control.riccati.relative_residual).  Iteration stops when it is <= FLM2_HUB_CARE_TOL
@@ -54,20 +57,20 @@
  *   Newton step no longer halves it (rounding floor); FLM2_HUB_CARE_OK needs both
  *   <= FLM2_HUB_CARE_ACCEPT_TOL (1e-10).  info.residual is the original-coordinate one.
  *
- * Cost (double, x86-64 -O2, bench/bench_riccati.py on a loaded 2-core
- * machine): the factorisation of the (n(n+1)/2)^2 Lyapunov operator is
- * O(n^6/12) flops (about 5 ms at n = 26), a chord step O(n^4/4); the chord
- * rate grows with n so that warm solves along a trajectory factorise for
- * fewer than 1 in 10 steps at n >= 14.  Warm per SDRE step: about 3-9 us at
- * n = 6, 0.1-0.25 ms at n = 14, 0.3-0.6 ms at n = 18, 1.3-2.5 ms at n = 26;
- * a cold start (52 x 52 sign function) about 1.2-2 ms at n = 26.
+ * Cost (double, x86-64, bench/bench_riccati.py on a loaded 2-core machine):
+ * a Schur factorisation is about 25 n^3 flops (0.2 ms at n = 26, 2 ms at
+ * n = 64), a chord step (a Lyapunov solve, 7 n^3, and the residual) about a
+ * third of it.  Warm per SDRE step along a trajectory: about 8 us at n = 6,
+ * 0.1 ms at n = 18, 0.25-0.35 ms at n = 26, 3-4 ms at n = 64; a cold start
+ * (2n x 2n sign function) several times that.
  *
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
- *   FLM2_HUB_CARE_NMAX   largest state dimension (default 26, every model flmgen derive
- *               can produce: N <= 12 modes); sizeof(flm2_hub_care_workspace) is about
- *               14 kB for FLM2_HUB_CARE_NMAX 6, 140 kB for 14, 320 kB for 18 and 1.1 MB
- *               for 26 (dominated by the (n(n+1)/2)^2 Lyapunov factorisation).
+ *   FLM2_HUB_CARE_NMAX   largest state dimension (default 64: a chain of up to 32
+ *               coordinates); sizeof(flm2_hub_care_workspace) is 39 NMAX^2 doubles and a
+ *               few vectors: about 11 kB for FLM2_HUB_CARE_NMAX 6, 210 kB for 26 and
+ *               1.25 MB for 64 (a generated model's copy is sized by its own
+ *               state count).
  *   FLM2_HUB_CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define FLM2_HUB_CARE_API
  *               static` and `#include "care.c"` to embed a private copy
@@ -114,9 +117,12 @@ enum flm2_hub_care_status {
                                   stabilisable, (Q, A) has unobservable modes on the
                                   imaginary axis, or the problem is too ill-conditioned
                                   (cond(P) ~ 1e12 and more) to certify in double precision */
-    FLM2_HUB_CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function or Newton) */
+    FLM2_HUB_CARE_NO_CONVERGENCE = 6,   /* iteration cap reached (sign function, Newton, or the QR
+                                  algorithm of a closed loop's Schur form) */
     FLM2_HUB_CARE_SINGULAR = 7,         /* a linear system of the cold start was singular (Hamiltonian
-                                  eigenvalue on or near the imaginary axis) */
+                                  eigenvalue on or near the imaginary axis); a singular
+                                  Lyapunov operator inside the iteration (closed-loop
+                                  eigenvalues lambda, -lambda) is NOT_STABILISABLE */
     FLM2_HUB_CARE_INACCURATE = 8        /* certified stabilising, but a residual > FLM2_HUB_CARE_ACCEPT_TOL
                                   (rounding floor); P is written */
 };
@@ -134,7 +140,7 @@ typedef struct flm2_hub_care_info {
     int method;          /* enum flm2_hub_care_method */
     int warm_status;     /* why the warm start was rejected (enum flm2_hub_care_status), 0 if not */
     int iterations;      /* Newton / chord steps, all phases */
-    int factorizations;  /* LU factorisations of the Lyapunov operator */
+    int factorizations;  /* real Schur factorisations of a closed loop (Lyapunov operator) */
     int sign_iterations; /* matrix-sign iterations (0 unless a cold start ran) */
     double residual;     /* ||Ric(P)||_F / (||Q||_F + 2||A^T P||_F + ||P G P||_F) */
     double balanced_residual; /* the same measure in the solver's balanced coordinates

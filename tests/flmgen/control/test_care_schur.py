@@ -25,8 +25,17 @@ from bounds import EPS, care_relative_floor
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flmgen.control.riccati import CSRC, NMAX, CareMethod, CareSolver, CareStatus, _InfoC, _library, \
-    relative_residual, solve_care
+from flmgen.control.riccati import (
+    CSRC,
+    NMAX,
+    CareMethod,
+    CareSolver,
+    CareStatus,
+    _InfoC,
+    _library,
+    relative_residual,
+    solve_care,
+)
 from flmgen.model.cbuild import build_shared
 
 pytestmark = pytest.mark.numerics
