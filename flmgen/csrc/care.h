@@ -62,9 +62,9 @@
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
  *   CARE_NMAX   largest state dimension (default 64: a chain of up to 32
- *               coordinates); sizeof(care_workspace) is 39 NMAX^2 doubles and a
- *               few vectors: about 11 kB for CARE_NMAX 6, 210 kB for 26 and
- *               1.25 MB for 64 (a generated model's copy is sized by its own
+ *               coordinates); sizeof(care_workspace) is 41 NMAX^2 doubles and a
+ *               few vectors: about 12 kB for CARE_NMAX 6, 220 kB for 26 and
+ *               1.35 MB for 64 (a generated model's copy is sized by its own
  *               state count).
  *   CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define CARE_API
@@ -150,6 +150,7 @@ typedef struct care_workspace {
     int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
     double U[CARE_NMAX * CARE_NMAX], Ut[CARE_NMAX * CARE_NMAX], Tt[CARE_NMAX * CARE_NMAX];
     double e[CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
+    double Minv[2 * CARE_NMAX * CARE_NMAX + 4 * CARE_NMAX]; /* inverses of T's block-pair operators */
     /* scratch */
     double Y1[CARE_NMAX * CARE_NMAX], Y2[CARE_NMAX * CARE_NMAX], Xr[CARE_NMAX * CARE_NMAX];
     double vec[2 * CARE_NMAX];

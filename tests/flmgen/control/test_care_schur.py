@@ -204,6 +204,6 @@ def test_care_contract(n, m, data, warm):
 def test_workspace_is_quadratic_in_nmax():
     # no (n(n+1)/2)^2 operator any more: a few dozen n x n arrays
     ws = _library().ws_bytes
-    assert ws <= 40 * NMAX * NMAX * 8, ws
+    assert ws <= 48 * NMAX * NMAX * 8, ws
     P, status = solve_care(-np.eye(NMAX), np.ones((NMAX, 1)), np.eye(NMAX), 1.0)
     assert status == CareStatus.OK and np.all(np.isfinite(P))
