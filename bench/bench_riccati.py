@@ -153,8 +153,9 @@ def beam_sdc(n_modes):
 
 
 def synthetic_sdc(n_modes):
-    """A hub and *n_modes* clamped-free modes (frequencies ~ beta_k^2, 1 % damping) coupled through the
-    hub rate as the synthetic 6-state model is: (sdc(x) -> (A, B), frequencies) for the sizes beyond
+    """A hub and *n_modes* clamped-free modes (frequencies ~ beta_k^2, 1 % damping), the state entering
+    as in a rotating beam's SDC (the hub rate's centrifugal softening w_k^2 - theta'^2 of every mode,
+    the hub coupling scaled by 1 + 0.1 theta'^2): (sdc(x) -> (A, B), frequencies) for the sizes beyond
     what one derived link has (n > 26)."""
     beta = np.array([1.875, 4.694, 7.855] + [(2 * k - 1) * np.pi / 2 for k in range(4, n_modes + 1)])[:n_modes]
     w = 84.0 * (beta / beta[0]) ** 2
@@ -167,7 +168,7 @@ def synthetic_sdc(n_modes):
         A[0, 1] = 1.0
         A[1, 2::2] = coupling * (1 + 0.1 * x[1] ** 2)
         A[range(2, ns, 2), range(3, ns, 2)] = 1.0
-        A[range(3, ns, 2), range(2, ns, 2)] = -(w**2) * (1 + 0.2 * x[1] ** 2)
+        A[range(3, ns, 2), range(2, ns, 2)] = -(w**2) + x[1] ** 2
         A[range(3, ns, 2), range(3, ns, 2)] = -0.02 * w
         B = np.zeros((ns, 1))
         B[1, 0], B[3::2, 0] = 1700.0, b_modes
