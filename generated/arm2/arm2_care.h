@@ -67,9 +67,9 @@
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
  *   ARM2_CARE_NMAX   largest state dimension (default 64: a chain of up to 32
- *               coordinates); sizeof(arm2_care_workspace) is 39 NMAX^2 doubles and a
- *               few vectors: about 11 kB for ARM2_CARE_NMAX 6, 210 kB for 26 and
- *               1.25 MB for 64 (a generated model's copy is sized by its own
+ *               coordinates); sizeof(arm2_care_workspace) is 41 NMAX^2 doubles and a
+ *               few vectors: about 12 kB for ARM2_CARE_NMAX 6, 220 kB for 26 and
+ *               1.35 MB for 64 (a generated model's copy is sized by its own
  *               state count).
  *   ARM2_CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define ARM2_CARE_API
@@ -155,6 +155,7 @@ typedef struct arm2_care_workspace {
     int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
     double U[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Ut[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Tt[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
     double e[ARM2_CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
+    double Minv[2 * ARM2_CARE_NMAX * ARM2_CARE_NMAX + 4 * ARM2_CARE_NMAX]; /* inverses of T's block-pair operators */
     /* scratch */
     double Y1[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Y2[ARM2_CARE_NMAX * ARM2_CARE_NMAX], Xr[ARM2_CARE_NMAX * ARM2_CARE_NMAX];
     double vec[2 * ARM2_CARE_NMAX];

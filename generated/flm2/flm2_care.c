@@ -608,67 +608,6 @@ static void balance_closed_loop(int n, double *T, double *e)
     }
 }
 
-/*
- * Real Schur form of the balanced closed loop E^-1 Acl E = U T U^T into ws
- * (e, U, Ut = U^T, Tt = T^T); ws->sch_n = n on success.  Returns FLM2_CARE_OK, FLM2_CARE_NO_CONVERGENCE (QR iteration cap) or
- * FLM2_CARE_SINGULAR (two eigenvalues of Acl sum to zero up to 1e-20 ||Acl||: L
- * singular).  ws->sch_hurwitz tells whether every eigenvalue has a negative
- * real part.
- */
-static int lyap_factor(flm2_care_workspace *ws, int n, const double *Acl)
-{
-    double *T = ws->Y1, *wr = ws->vec, *wi = ws->vec + n, tmax = 0.0;
-    int i, j;
-    ws->sch_n = 0;
-    memcpy(T, Acl, (size_t)n * (size_t)n * sizeof(double));
-    for (i = 0; i < n * n; i++) {
-        const double a = fabs(T[i]);
-        if (!(a <= tmax))
-            tmax = a; /* also propagates NaN */
-    }
-    if (!isfinite(tmax))
-        return FLM2_CARE_SINGULAR;
-    balance_closed_loop(n, T, ws->e);
-    hessenberg(n, T, ws->U, ws->vec);
-    if (!francis_qr(n, T, ws->U))
-        return FLM2_CARE_NO_CONVERGENCE;
-    for (i = 0; i < n; i++) {
-        if (i + 1 < n && T[(i + 1) * n + i] != 0.0) {
-            const double a = T[i * n + i], b = T[i * n + i + 1], c = T[(i + 1) * n + i];
-            const double d = T[(i + 1) * n + i + 1], h = 0.5 * (a - d), disc = h * h + b * c;
-            const double root = sqrt(fabs(disc));
-            wr[i] = wr[i + 1] = 0.5 * (a + d);
-            wi[i] = wi[i + 1] = 0.0;
-            if (disc < 0.0) { /* a complex pair */
-                wi[i] = root;
-                wi[i + 1] = -root;
-            } else { /* a nearly defective real pair kept as a block */
-                wr[i] += root;
-                wr[i + 1] -= root;
-            }
-            i++;
-        } else {
-            wr[i] = T[i * n + i];
-            wi[i] = 0.0;
-        }
-    }
-    ws->sch_hurwitz = 1;
-    for (i = 0; i < n; i++) {
-        if (!(wr[i] < 0.0))
-            ws->sch_hurwitz = 0;
-        for (j = i; j < n; j++)
-            if (!(hypot(wr[i] + wr[j], wi[i] + wi[j]) > 1e-20 * tmax))
-                return FLM2_CARE_SINGULAR;
-    }
-    for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) {
-            ws->Tt[i * n + j] = T[j * n + i];
-            ws->Ut[i * n + j] = ws->U[j * n + i];
-        }
-    ws->sch_n = n;
-    return FLM2_CARE_OK;
-}
-
 /* solve the a*b (<= 4) unknowns y of M y = r by Gaussian elimination with
    complete pivoting; pivots below smin are replaced by smin (finite result) */
 static void small_solve(int N, double *M, double *r, double *y, double smin)
@@ -730,13 +669,120 @@ static void small_solve(int N, double *M, double *r, double *y, double smin)
         y[perm[k]] = r[k];
 }
 
+/*
+ * For every pair of diagonal blocks (rows rk, a; columns cl >= rk, b) of T, in
+ * the order lyap_apply_inverse visits them, the inverse of the operator
+ * Y -> T_kk^T Y + Y T_ll on a x b blocks (a b <= 4 unknowns), into ws->Minv:
+ * computed once per factorisation, so that a solve only multiplies.
+ */
+static void block_inverses(flm2_care_workspace *ws, int n, double smin)
+{
+    const double *Tt = ws->Tt;
+    double *inv = ws->Minv;
+    int i, j;
+    for (i = 0; i < n;) {
+        const int rk = i, a = (i + 1 < n && Tt[i * n + i + 1] != 0.0) ? 2 : 1;
+        for (j = rk; j < n;) {
+            const int cl = j, b = (j + 1 < n && Tt[j * n + j + 1] != 0.0) ? 2 : 1, N = a * b;
+            int p, q, t, c;
+            if (N == 1) {
+                double den = Tt[rk * n + rk] + Tt[cl * n + cl];
+                if (!(fabs(den) >= smin))
+                    den = (den < 0.0) ? -smin : smin;
+                inv[0] = 1.0 / den;
+            } else {
+                for (c = 0; c < N; c++) {
+                    /* unknown (p, q) -> p b + q: sum_t T[rk+t][rk+p] Y[t][q] + sum_t Y[p][t] T[cl+t][cl+q] */
+                    double M[16] = {0.0}, r[4] = {0.0}, y[4];
+                    for (p = 0; p < a; p++)
+                        for (q = 0; q < b; q++) {
+                            for (t = 0; t < a; t++)
+                                M[(p * b + q) * 4 + t * b + q] += Tt[(rk + p) * n + rk + t];
+                            for (t = 0; t < b; t++)
+                                M[(p * b + q) * 4 + p * b + t] += Tt[(cl + q) * n + cl + t];
+                        }
+                    r[c] = 1.0;
+                    small_solve(N, M, r, y, smin);
+                    for (p = 0; p < N; p++)
+                        inv[p * N + c] = y[p];
+                }
+            }
+            inv += N * N;
+            j += b;
+        }
+        i += a;
+    }
+}
+
+/*
+ * Real Schur form of the balanced closed loop E^-1 Acl E = U T U^T into ws
+ * (e, U, Ut = U^T, Tt = T^T); ws->sch_n = n on success.  Returns FLM2_CARE_OK, FLM2_CARE_NO_CONVERGENCE (QR iteration cap) or
+ * FLM2_CARE_SINGULAR (two eigenvalues of Acl sum to zero up to 1e-20 ||Acl||: L
+ * singular).  ws->sch_hurwitz tells whether every eigenvalue has a negative
+ * real part.
+ */
+static int lyap_factor(flm2_care_workspace *ws, int n, const double *Acl)
+{
+    double *T = ws->Y1, *wr = ws->vec, *wi = ws->vec + n, tmax = 0.0;
+    int i, j;
+    ws->sch_n = 0;
+    memcpy(T, Acl, (size_t)n * (size_t)n * sizeof(double));
+    for (i = 0; i < n * n; i++) {
+        const double a = fabs(T[i]);
+        if (!(a <= tmax))
+            tmax = a; /* also propagates NaN */
+    }
+    if (!isfinite(tmax))
+        return FLM2_CARE_SINGULAR;
+    balance_closed_loop(n, T, ws->e);
+    hessenberg(n, T, ws->U, ws->vec);
+    if (!francis_qr(n, T, ws->U))
+        return FLM2_CARE_NO_CONVERGENCE;
+    for (i = 0; i < n; i++) {
+        if (i + 1 < n && T[(i + 1) * n + i] != 0.0) {
+            const double a = T[i * n + i], b = T[i * n + i + 1], c = T[(i + 1) * n + i];
+            const double d = T[(i + 1) * n + i + 1], h = 0.5 * (a - d), disc = h * h + b * c;
+            const double root = sqrt(fabs(disc));
+            wr[i] = wr[i + 1] = 0.5 * (a + d);
+            wi[i] = wi[i + 1] = 0.0;
+            if (disc < 0.0) { /* a complex pair */
+                wi[i] = root;
+                wi[i + 1] = -root;
+            } else { /* a nearly defective real pair kept as a block */
+                wr[i] += root;
+                wr[i + 1] -= root;
+            }
+            i++;
+        } else {
+            wr[i] = T[i * n + i];
+            wi[i] = 0.0;
+        }
+    }
+    ws->sch_hurwitz = 1;
+    for (i = 0; i < n; i++) {
+        if (!(wr[i] < 0.0))
+            ws->sch_hurwitz = 0;
+        for (j = i; j < n; j++)
+            if (!(hypot(wr[i] + wr[j], wi[i] + wi[j]) > 1e-20 * tmax))
+                return FLM2_CARE_SINGULAR;
+    }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            ws->Tt[i * n + j] = T[j * n + i];
+            ws->Ut[i * n + j] = ws->U[j * n + i];
+        }
+    block_inverses(ws, n, 1e-20 * tmax + FLM2_CARE_SAFMIN);
+    ws->sch_n = n;
+    return FLM2_CARE_OK;
+}
+
 /* X := L^{-1}(S) for symmetric S, both n x n full storage (may alias); uses
    the Schur form of the last lyap_factor */
 static void lyap_apply_inverse(flm2_care_workspace *ws, int n, const double *S, double *X)
 {
     double *restrict Z = ws->Y1, *restrict C = ws->Y2;
     const double *restrict U = ws->U, *restrict Ut = ws->Ut, *restrict Tt = ws->Tt, *restrict e = ws->e;
-    double tmax = 0.0, smin;
+    const double *inv = ws->Minv;
     int i, j, k;
     /* balanced: Ab^T Xb + Xb Ab = E S E for Ab = E^-1 Acl E, Xb = E X E;
        C = U^T (E S E) U (upper triangle), Z = U^T (E S E) */
@@ -761,17 +807,14 @@ static void lyap_apply_inverse(flm2_care_workspace *ws, int n, const double *S, 
                 c[j] += f * u[j];
         }
     }
-    for (i = 0; i < n * n; i++)
-        if (fabs(Tt[i]) > tmax)
-            tmax = fabs(Tt[i]);
-    smin = 1e-20 * tmax + FLM2_CARE_SAFMIN;
+
     /* T^T Y + Y T = C, Y symmetric, into C (both triangles); block rows rk,
        block columns cl >= rk; Tt[p][q] = T[q][p] */
     for (i = 0; i < n;) {
         const int rk = i, a = (i + 1 < n && Tt[i * n + i + 1] != 0.0) ? 2 : 1;
         for (j = rk; j < n;) {
             const int cl = j, b = (j + 1 < n && Tt[j * n + j + 1] != 0.0) ? 2 : 1;
-            double M[16], r[4], y[4];
+            double r[4], y[4];
             int p, q, t;
             for (p = 0; p < a; p++)
                 for (q = 0; q < b; q++) {
@@ -785,24 +828,14 @@ static void lyap_apply_inverse(flm2_care_workspace *ws, int n, const double *S, 
                         s -= y2[t] * x2[t];
                     r[p * b + q] = s;
                 }
-            if (a == 1 && b == 1) {
-                double den = Tt[rk * n + rk] + Tt[cl * n + cl];
-                if (!(fabs(den) >= smin))
-                    den = (den < 0.0) ? -smin : smin;
-                y[0] = r[0] / den;
-            } else {
-                /* unknown (p, q) -> p b + q: sum_t T[rk+t][rk+p] Y[t][q] + sum_t Y[p][t] T[cl+t][cl+q] */
-                for (p = 0; p < 16; p++)
-                    M[p] = 0.0;
-                for (p = 0; p < a; p++)
-                    for (q = 0; q < b; q++) {
-                        for (t = 0; t < a; t++)
-                            M[(p * b + q) * 4 + t * b + q] += Tt[(rk + p) * n + rk + t];
-                        for (t = 0; t < b; t++)
-                            M[(p * b + q) * 4 + p * b + t] += Tt[(cl + q) * n + cl + t];
-                    }
-                small_solve(a * b, M, r, y, smin);
+            /* y = M^-1 r with the inverse of the block pair's operator (lyap_factor) */
+            for (p = 0; p < a * b; p++) {
+                double acc = 0.0;
+                for (q = 0; q < a * b; q++)
+                    acc += inv[p * a * b + q] * r[q];
+                y[p] = acc;
             }
+            inv += a * b * a * b;
             for (p = 0; p < a; p++)
                 for (q = 0; q < b; q++) {
                     C[(rk + p) * n + cl + q] = y[p * b + q];

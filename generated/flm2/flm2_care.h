@@ -67,9 +67,9 @@
  * Configuration macros, to be defined BEFORE including this header (and
  * identically for care.c):
  *   FLM2_CARE_NMAX   largest state dimension (default 64: a chain of up to 32
- *               coordinates); sizeof(flm2_care_workspace) is 39 NMAX^2 doubles and a
- *               few vectors: about 11 kB for FLM2_CARE_NMAX 6, 210 kB for 26 and
- *               1.25 MB for 64 (a generated model's copy is sized by its own
+ *               coordinates); sizeof(flm2_care_workspace) is 41 NMAX^2 doubles and a
+ *               few vectors: about 12 kB for FLM2_CARE_NMAX 6, 220 kB for 26 and
+ *               1.35 MB for 64 (a generated model's copy is sized by its own
  *               state count).
  *   FLM2_CARE_API    storage class of the public functions (default empty, i.e.
  *               extern); a single translation unit may `#define FLM2_CARE_API
@@ -155,6 +155,7 @@ typedef struct flm2_care_workspace {
     int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
     double U[FLM2_CARE_NMAX * FLM2_CARE_NMAX], Ut[FLM2_CARE_NMAX * FLM2_CARE_NMAX], Tt[FLM2_CARE_NMAX * FLM2_CARE_NMAX];
     double e[FLM2_CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
+    double Minv[2 * FLM2_CARE_NMAX * FLM2_CARE_NMAX + 4 * FLM2_CARE_NMAX]; /* inverses of T's block-pair operators */
     /* scratch */
     double Y1[FLM2_CARE_NMAX * FLM2_CARE_NMAX], Y2[FLM2_CARE_NMAX * FLM2_CARE_NMAX], Xr[FLM2_CARE_NMAX * FLM2_CARE_NMAX];
     double vec[2 * FLM2_CARE_NMAX];
