@@ -44,7 +44,7 @@ Every model exports, whatever its number of links: NU inputs and NL outputs of e
     ``1/control_rate``: ``u = NAME_sdre_control(NAME_sdre_config_paper(), x or xhat, x_ref)`` (the
     joint references in ``x_ref``, the rest 0);
     with ``filter`` ("hub" or "full") the estimate advances by
-    ``NAME_kf_step(NAME_kf_config_paper(full), xhat, u, H x, dt)`` (noise-free
+    ``NAME_kf_step(cfg, xhat, u, H x, dt)``, ``cfg`` from ``NAME_kf_config_paper(full, &cfg)`` (noise-free
     measurements, estimate starting at 0); the plant by one RK4 step of ``dt``
     with ``u`` held -- exactly the per-sample calls of flmgen's compiled closed
     loop (:mod:`flmgen.sim.compiled_loop`, ``substeps = 1``). ``fmi2DoStep`` accepts

@@ -134,7 +134,8 @@ def test_both_forms_have_an_embedded_step_that_runs_at_rest(both, tmp_path):
 
 #: the paper's scenario on the embedded step: x(0) = 0, a pi/2 step of the hub angle, the paper's weights
 #: and full-state filter (noise free), 10 kHz, plant by classical RK4 with u held; prints t, theta, u
-#: every 5 ms. OLD_API: the single-link signatures of before (NAME_f and the filter steps take a double u).
+#: every 5 ms. OLD_API: the single-link signatures of before (NAME_f and the filter steps take a double u,
+#: NAME_kf_config_paper returns the config).
 _SCENARIO = r"""
 #include <math.h>
 #include <stdio.h>
@@ -173,7 +174,11 @@ int main(int argc, char **argv)
     long i, steps = (long)(atof(argc > 1 ? argv[1] : "1") / dt + 0.5);
     int s, j, m;
     x_ref[0] = 1.5707963267948966;
+#ifdef OLD_API
+    k = P_kf_config_paper(1);
+#else
     P_kf_config_paper(1, &k);
+#endif
     P_sdre_init(&ws);
     P_kf_init(&kws);
     for (i = 0; i < steps; ++i) {
