@@ -608,65 +608,44 @@ static void balance_closed_loop(int n, double *T, double *e)
     }
 }
 
-/* solve the a*b (<= 4) unknowns y of M y = r by Gaussian elimination with
-   complete pivoting; pivots below smin are replaced by smin (finite result) */
-static void small_solve(int N, double *M, double *r, double *y, double smin)
+/* inv (N x N, N <= 4) := M^-1 for M with row stride 4, by Gauss-Jordan elimination
+   with partial pivoting; pivots below smin are replaced by smin (finite result) */
+static void small_inverse(int N, double *M, double *inv, double smin)
 {
-    int perm[4], i, j, k;
+    double W[4][8];
+    int i, j, k;
     for (i = 0; i < N; i++)
-        perm[i] = i;
+        for (j = 0; j < N; j++) {
+            W[i][j] = M[i * 4 + j];
+            W[i][N + j] = (i == j) ? 1.0 : 0.0;
+        }
     for (k = 0; k < N; k++) {
-        int pr = k, pc = k;
-        double best = -1.0, piv;
-        for (i = k; i < N; i++)
-            for (j = k; j < N; j++)
-                if (fabs(M[i * 4 + j]) > best) {
-                    best = fabs(M[i * 4 + j]);
-                    pr = i;
-                    pc = j;
-                }
-        if (pr != k) {
-            for (j = 0; j < N; j++) {
-                const double t = M[k * 4 + j];
-                M[k * 4 + j] = M[pr * 4 + j];
-                M[pr * 4 + j] = t;
+        int pr = k;
+        double piv;
+        for (i = k + 1; i < N; i++)
+            if (fabs(W[i][k]) > fabs(W[pr][k]))
+                pr = i;
+        if (pr != k)
+            for (j = 0; j < 2 * N; j++) {
+                const double t = W[k][j];
+                W[k][j] = W[pr][j];
+                W[pr][j] = t;
             }
-            {
-                const double t = r[k];
-                r[k] = r[pr];
-                r[pr] = t;
-            }
-        }
-        if (pc != k) {
-            for (i = 0; i < N; i++) {
-                const double t = M[i * 4 + k];
-                M[i * 4 + k] = M[i * 4 + pc];
-                M[i * 4 + pc] = t;
-            }
-            {
-                const int t = perm[k];
-                perm[k] = perm[pc];
-                perm[pc] = t;
-            }
-        }
-        piv = M[k * 4 + k];
+        piv = W[k][k];
         if (!(fabs(piv) >= smin))
-            M[k * 4 + k] = piv = (piv < 0.0) ? -smin : smin;
-        for (i = k + 1; i < N; i++) {
-            const double f = M[i * 4 + k] / piv;
-            for (j = k + 1; j < N; j++)
-                M[i * 4 + j] -= f * M[k * 4 + j];
-            r[i] -= f * r[k];
-        }
+            piv = (piv < 0.0) ? -smin : smin;
+        for (j = 0; j < 2 * N; j++)
+            W[k][j] /= piv;
+        for (i = 0; i < N; i++)
+            if (i != k && W[i][k] != 0.0) {
+                const double f = W[i][k];
+                for (j = 0; j < 2 * N; j++)
+                    W[i][j] -= f * W[k][j];
+            }
     }
-    for (k = N - 1; k >= 0; k--) {
-        double s = r[k];
-        for (j = k + 1; j < N; j++)
-            s -= M[k * 4 + j] * r[j];
-        r[k] = s / M[k * 4 + k];
-    }
-    for (k = 0; k < N; k++)
-        y[perm[k]] = r[k];
+    for (i = 0; i < N; i++)
+        for (j = 0; j < N; j++)
+            inv[i * N + j] = W[i][N + j];
 }
 
 /*
@@ -684,28 +663,23 @@ static void block_inverses(flm2_care_workspace *ws, int n, double smin)
         const int rk = i, a = (i + 1 < n && Tt[i * n + i + 1] != 0.0) ? 2 : 1;
         for (j = rk; j < n;) {
             const int cl = j, b = (j + 1 < n && Tt[j * n + j + 1] != 0.0) ? 2 : 1, N = a * b;
-            int p, q, t, c;
+            int p, q, t;
             if (N == 1) {
                 double den = Tt[rk * n + rk] + Tt[cl * n + cl];
                 if (!(fabs(den) >= smin))
                     den = (den < 0.0) ? -smin : smin;
                 inv[0] = 1.0 / den;
             } else {
-                for (c = 0; c < N; c++) {
-                    /* unknown (p, q) -> p b + q: sum_t T[rk+t][rk+p] Y[t][q] + sum_t Y[p][t] T[cl+t][cl+q] */
-                    double M[16] = {0.0}, r[4] = {0.0}, y[4];
-                    for (p = 0; p < a; p++)
-                        for (q = 0; q < b; q++) {
-                            for (t = 0; t < a; t++)
-                                M[(p * b + q) * 4 + t * b + q] += Tt[(rk + p) * n + rk + t];
-                            for (t = 0; t < b; t++)
-                                M[(p * b + q) * 4 + p * b + t] += Tt[(cl + q) * n + cl + t];
-                        }
-                    r[c] = 1.0;
-                    small_solve(N, M, r, y, smin);
-                    for (p = 0; p < N; p++)
-                        inv[p * N + c] = y[p];
-                }
+                /* unknown (p, q) -> p b + q: sum_t T[rk+t][rk+p] Y[t][q] + sum_t Y[p][t] T[cl+t][cl+q] */
+                double M[16] = {0.0};
+                for (p = 0; p < a; p++)
+                    for (q = 0; q < b; q++) {
+                        for (t = 0; t < a; t++)
+                            M[(p * b + q) * 4 + t * b + q] += Tt[(rk + p) * n + rk + t];
+                        for (t = 0; t < b; t++)
+                            M[(p * b + q) * 4 + p * b + t] += Tt[(cl + q) * n + cl + t];
+                    }
+                small_inverse(N, M, inv, smin);
             }
             inv += N * N;
             j += b;
@@ -922,14 +896,20 @@ static double evaluate(flm2_care_workspace *ws, int n, int m, const double *rest
                 Acl[i * n + j] = A[i * n + j] - t;
             }
     }
-    for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) {
-            double s = 0.0;
-            for (k = 0; k < n; k++)
-                s += A[k * n + i] * P[k * n + j];
-            AtP[i * n + j] = s;
-            na += s * s;
+    /* AtP = A^T P by rows of A and P (contiguous inner loops) */
+    for (i = 0; i < n * n; i++)
+        AtP[i] = 0.0;
+    for (k = 0; k < n; k++) {
+        const double *restrict a = A + k * n, *restrict p = P + k * n;
+        for (i = 0; i < n; i++) {
+            const double f = a[i];
+            double *restrict o = AtP + i * n;
+            for (j = 0; j < n; j++)
+                o[j] += f * p[j];
         }
+    }
+    for (i = 0; i < n * n; i++)
+        na += AtP[i] * AtP[i];
     for (i = 0; i < n; i++)
         for (j = i; j < n; j++) {
             const double g = 0.5 * (PGP[i * n + j] + PGP[j * n + i]);
