@@ -32,12 +32,12 @@ workspace size of the Python library (CARE_NMAX = riccati.NMAX).
 One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
 times are noisy there and ratios swing between runs) printed:
 
-* n = 6, 5000 steps, median of 7 interleaved rounds: scipy ``solve_continuous_are`` 589 us; fast,
-  C sequence 3.45 us (171x); fast, per call from Python through the CPython extension 4.82 us
-  (122x); cold start 27.6 us (21x); largest relative residual 9.9e-13, gains within 9.5e-12 of
+* n = 6, 5000 steps, median of 7 interleaved rounds: scipy ``solve_continuous_are`` about 0.5 ms;
+  fast, C sequence 5.0 us (99x); fast, per call from Python through the CPython extension 7.2 us
+  (66x); cold start 37 us (13x); largest relative residual 1.0e-12, gains within 9.4e-12 of
   scipy's, no fallbacks;
-* per size (us per warm solve from Python, against scipy): n = 6: 5.9 (108x), n = 14: 83 (15x),
-  n = 18: 202 (8.5x), n = 26: 824 (3.4x; a cold solve there takes 4.1 ms, 0.7x scipy).
+* per size (warm solve per call from Python against scipy): n = 6: 68x, 12: 34x, 18: 17.6x,
+  26: 15x, 30: 10.9x, 40: 9.9x, 64: 8.4x (2.6 ms per solve at n = 64).
 """
 
 from __future__ import annotations
