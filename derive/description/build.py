@@ -22,6 +22,7 @@ import mpmath
 import sympy as sp
 
 import flmgen
+from flmgen.derive.description.parse import remember
 from flmgen.derive.description.schema import (
     FORMAT_VERSION,
     SDC_PARAMETERISATIONS,
@@ -165,11 +166,11 @@ def rest_frequencies_hz(eqs: ArmEquations, values: dict[str, float]) -> list[flo
         return [float(mpmath.sqrt(max(v, 0)) / (2 * mpmath.pi)) for v in w2]
 
 
-def expressions(eqs: ArmEquations) -> dict:
-    """Every expression of the description as text (the shapes of :mod:`flmgen.derive.description.schema`)."""
+def expression_values(eqs: ArmEquations) -> dict:
+    """Every expression of the description (the keys of :data:`flmgen.derive.description.schema.EXPRESSIONS`)."""
     nq = len(eqs.syms.q)
     gamma = eqs.gravity_gamma if eqs.gravity_gamma is not None else sp.zeros(nq, nq)
-    return expression_text({
+    return {
         "mass_matrix": eqs.M, "coriolis_vector": eqs.h, "coriolis_matrix": eqs.C, "stiffness": eqs.K,
         "damping": eqs.D, "gravity_force": eqs.F, "gravity_gamma": gamma,
         "sdc_numerator": eqs.numerators, "output": eqs.outputs, "tip_deflection": eqs.tips,
@@ -177,7 +178,12 @@ def expressions(eqs: ArmEquations) -> dict:
         "mass_derivative_qdd": eqs.mass_derivative_qdd, "equilibrium_residual": eqs.equilibrium_residual,
         "equilibrium_stiffness": eqs.equilibrium_stiffness, "equilibrium_torque": eqs.equilibrium_torque,
         "friction_force": eqs.friction, "input_matrix": eqs.input_matrix,
-    })
+    }
+
+
+def expressions(eqs: ArmEquations) -> dict:
+    """Every expression of the description as text (the shapes of :mod:`flmgen.derive.description.schema`)."""
+    return expression_text(expression_values(eqs))
 
 
 def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[str], None] | None = None,
@@ -232,7 +238,8 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
     if elastic:
         section["rotor_states"] = rotor_states(modes, locked, elastic)
     fingerprint = generator_fingerprint()
-    return with_content_hash({
+    derived = expression_values(eqs)
+    desc = with_content_hash({
         "format": FORMAT_VERSION,
         "name": name,
         "generator": {"name": "flmgen", "version": flmgen.__version__, "fingerprint": fingerprint},
@@ -261,7 +268,9 @@ def build_description(arm: ArmSpec, family: str, name: str, progress: Callable[[
         "natural_frequencies_hz": natural,
         "exact_frequencies_hz": exact,
         "sdc_parameterisations": dict(SDC_PARAMETERISATIONS),
-        "expressions": expressions(eqs),
+        "expressions": expression_text(derived),
         **section,
     })
+    remember(desc, derived)
+    return desc
 

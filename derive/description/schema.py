@@ -27,6 +27,7 @@ import json
 import warnings
 
 import sympy as sp
+from sympy.printing.str import StrPrinter
 
 from flmgen.derive.dynamics.features import constant_names, coord_names, input_names, joint_coordinates, output_names, state_names
 from flmgen.derive.modes.shapes import FAMILIES
@@ -103,26 +104,47 @@ def shape_of(kind: str, dims: dict[str, int]) -> tuple[int, ...]:
     return tuple(2 if c == "2" else dims[c] for c in kind)
 
 
-def text(e: sp.Expr) -> str:
+class TextPrinter(StrPrinter):
+    """``sympy.sstr(e, order="none")`` with every composite subexpression printed once: the same
+    text, memoised on the expression (the collected sums of a derivation share their coefficient
+    polynomials and their cos/sin factors across thousands of terms)."""
+
+    def __init__(self):
+        super().__init__({"order": "none"})
+        self._memo: dict = {}
+
+    def _print(self, expr, **kwargs) -> str:
+        if kwargs or not isinstance(expr, sp.Basic) or not expr.args:
+            return super()._print(expr, **kwargs)
+        out = self._memo.get(expr)
+        if out is None:
+            out = self._memo[expr] = super()._print(expr)
+        return out
+
+
+def text(e: sp.Expr, printer: TextPrinter | None = None) -> str:
     """str(e) with the terms in sympy's own (canonical, compare-based, hash-independent) argument order:
-    faster than the sorted default on long sums, and as deterministic."""
-    return sp.sstr(e, order="none")
+    faster than the sorted default on long sums, and as deterministic. *printer* (a
+    :class:`TextPrinter`) shares its memo across calls."""
+    return (printer or TextPrinter()).doprint(e)
 
 
-def _as_text(value, kind: str):
+def _as_text(value, kind: str, printer: TextPrinter):
     if kind == "":
-        return text(value)
+        return text(value, printer)
     if len(kind) == 1:
-        return [text(e) for e in (list(value) if not isinstance(value, list) else value)]
-    return [[text(value[i, j]) for j in range(value.shape[1])] for i in range(value.shape[0])]
+        return [text(e, printer) for e in (list(value) if not isinstance(value, list) else value)]
+    return [[text(value[i, j], printer) for j in range(value.shape[1])] for i in range(value.shape[0])]
 
 
 def expression_text(exprs: dict) -> dict:
     """The ``expressions`` entry of a description: every expression of :data:`EXPRESSIONS` as text."""
     out = {}
+    printer = TextPrinter()
     for key, kind in EXPRESSIONS.items():
         value = exprs[key]
-        out[key] = {k: _as_text(v, kind) for k, v in value.items()} if key == "sdc_numerator" else _as_text(value, kind)
+        out[key] = ({k: _as_text(v, kind, printer) for k, v in value.items()} if key == "sdc_numerator"
+                    else _as_text(value, kind, printer))
     return out
 
 
