@@ -57,7 +57,7 @@ def expressions(desc: dict) -> dict:
 
 
 def _numerator_rhs(ex: dict) -> sp.Matrix:
-    """r = -h - K q - D q' - F(q) - Ff(q'): the numerator of the accelerations."""
+    """r = -h - K q - D q' - F(q) - Ff(q'): the numerator of the accelerations (expanded)."""
     syms = ex["syms"]
     return (-ex["coriolis_vector"] - ex["stiffness"] * sp.Matrix(syms.q) - ex["damping"] * sp.Matrix(syms.qd)
             - ex["gravity_force"] - ex["friction_force"]).applyfunc(sp.expand)
@@ -73,16 +73,27 @@ def _about_numerator(ex: dict, which: str) -> sp.Matrix:
     return N
 
 
-def _output_matrix(ex: dict, nl: int) -> sp.Matrix:
+def _output_matrix(ex: dict) -> sp.Matrix:
     """d(outputs)/dx, (NO, NS): the joint angles, y_i, v_i(L_i) and the tip position (rows OUTPUT_NAMES)."""
     syms = ex["syms"]
     rows = [syms.q[j] for j in syms.joints if j is not None] + list(ex["output"]) + list(ex["tip_deflection"]) + list(ex["tip_position"])
     return sp.Matrix(rows).jacobian(sp.Matrix(syms.x)).applyfunc(sp.expand)
 
 
-def _function_targets(ex: dict, nl: int, gravity: bool, flat: bool) -> dict[str, tuple[list, str, bool]]:
+def _derived_matrices(ex: dict, gravity: bool) -> dict[str, sp.Matrix]:
+    """The matrices the generated functions print beyond the description's: ``r``
+    (:func:`_numerator_rhs`), ``Cm`` (:func:`_output_matrix`) and, with gravity, ``N1_about``,
+    ``N2_about`` (:func:`_about_numerator`)."""
+    out = {"r": _numerator_rhs(ex), "Cm": _output_matrix(ex)}
+    if gravity:
+        out |= {"N1_about": _about_numerator(ex, "christoffel"), "N2_about": _about_numerator(ex, "paper")}
+    return out
+
+
+def _function_targets(ex: dict, derived: dict, gravity: bool, flat: bool) -> dict[str, tuple[list, str, bool]]:
     """name -> (targets, CSE prefix, skip_zero) of every generated function, NumPy (``M[i, j]``) or C
-    (*flat*: ``M[k]``) targets; the same expressions in the same order either way."""
+    (*flat*: ``M[k]``) targets; the same expressions in the same order either way (*derived*:
+    :func:`_derived_matrices`)."""
     M = ex["mass_matrix"]
     num = ex["sdc_numerator"]
 
@@ -91,7 +102,7 @@ def _function_targets(ex: dict, nl: int, gravity: bool, flat: bool) -> dict[str,
 
     out = {
         "mass": (e("M", M, True), "t", True),
-        "dynamics": (e("M", M, True) + items("r", _numerator_rhs(ex)), "t", True),
+        "dynamics": (e("M", M, True) + items("r", derived["r"]), "t", True),
         "sdc": (e("M", M, True) + e("N1", num["christoffel"]) + e("N2", num["paper"]), "t", True),
         "coriolis_vector": (items("h", ex["coriolis_vector"]), "t", True),
         "coriolis_matrix": (e("C", ex["coriolis_matrix"]), "t", True),
@@ -102,13 +113,13 @@ def _function_targets(ex: dict, nl: int, gravity: bool, flat: bool) -> dict[str,
         "tip_position": (items("p", ex["tip_position"]), "w", False),
         "energy": ([("e", ex["energy"])], "t", False),
         "jacobian": (e("J", ex["jacobian_rhs"]) + e("Dm", ex["mass_derivative_qdd"]), "w", True),
-        "output_matrix": (e("Cm", _output_matrix(ex, nl)), "w", True),
+        "output_matrix": (e("Cm", derived["Cm"]), "w", True),
     }
     if gravity:
         out["equilibrium"] = (e("Ke", ex["equilibrium_stiffness"]) + items("Re", ex["equilibrium_residual"]), "w", True)
         out["equilibrium_torque"] = (items("ue", ex["equilibrium_torque"]), "w", False)
-        out["sdc_about"] = (e("M", M, True) + e("N1", _about_numerator(ex, "christoffel"))
-                            + e("N2", _about_numerator(ex, "paper")), "w", True)
+        out["sdc_about"] = (e("M", M, True) + e("N1", derived["N1_about"]) + e("N2", derived["N2_about"]),
+                            "w", True)
     return out
 
 
@@ -254,8 +265,9 @@ def model_context(desc: dict) -> dict:
     cse = CseBlocks()
     py = PyPrinter()
     nj = desc["n_inputs"]    # the free joints' angles are q[:NJ]
-    blocks = _blocks(_function_targets(ex, nj, gravity, False), cse, lambda fn: py)
-    c_targets = {k: v for k, v in _function_targets(ex, nj, gravity, True).items()
+    derived = _derived_matrices(ex, gravity)
+    blocks = _blocks(_function_targets(ex, derived, gravity, False), cse, lambda fn: py)
+    c_targets = {k: v for k, v in _function_targets(ex, derived, gravity, True).items()
                  if k not in ("stiffness", "coriolis_vector", "coriolis_matrix", "output_matrix")}
     cblocks = _blocks(c_targets, cse, lambda fn: c_printer.get(fn, px))
     c_used = set().union(*(b.names() for b in cblocks.values()))

@@ -41,7 +41,30 @@ class Block:
                 for w in re.findall(r"[A-Za-z_][A-Za-z0-9_]*", code)}
 
 
-class PyPrinter(PythonCodePrinter):
+class _Memo:
+    """Each composite subexpression printed once per printer: the same text, memoised on the
+    expression (CSE temporaries and outputs share their factors). A print that records something
+    on the printer (an unsupported function, a number symbol, a module import) is not memoised."""
+
+    def _memo_state(self) -> tuple[int, int, int]:
+        imports = getattr(self, "module_imports", {})
+        return (len(getattr(self, "_not_supported", ())), len(getattr(self, "_number_symbols", ())),
+                sum(len(v) for v in imports.values()))
+
+    def _print(self, expr, **kwargs) -> str:
+        if kwargs or not isinstance(expr, sp.Basic) or not expr.args:
+            return super()._print(expr, **kwargs)
+        memo = self.__dict__.setdefault("_memo", {})
+        out = memo.get(expr)
+        if out is None:
+            before = self._memo_state()
+            out = super()._print(expr)
+            if self._memo_state() == before:
+                memo[expr] = out
+        return out
+
+
+class PyPrinter(_Memo, PythonCodePrinter):
     """Plain Python arithmetic: NumPy sin, cos, tanh and sqrt, the module's ``_sinc`` and ``_tanhc``, small powers as products."""
 
     def __init__(self):
@@ -73,7 +96,7 @@ class PyPrinter(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
 
-class CPrinter(C99CodePrinter):
+class CPrinter(_Memo, C99CodePrinter):
     """C99 with symbols mapped to their slots (``x[i]``, ``q[i]``, ``c->K``, file-scope constants)
     and small powers as products."""
 
