@@ -185,8 +185,9 @@ def test_care_contract(n, m, data, warm):
             for k in (n * n, n * m, n * n, m * m, n * n)]
     A, B, Q, R, P0 = mats
     if data.draw(st.booleans()):  # often a valid Q, R so the solver gets past the input checks
-        Q = (Q.reshape(n, n) @ Q.reshape(n, n).T).ravel() if np.all(np.isfinite(Q)) else Q
-        R = (np.eye(m) + (R.reshape(m, m) @ R.reshape(m, m).T) if np.all(np.isfinite(R)) else R).ravel()
+        with np.errstate(over="ignore", invalid="ignore"):  # huge entries overflow to inf: inputs too
+            Q = (Q.reshape(n, n) @ Q.reshape(n, n).T).ravel() if np.all(np.isfinite(Q)) else Q
+            R = (np.eye(m) + (R.reshape(m, m) @ R.reshape(m, m).T) if np.all(np.isfinite(R)) else R).ravel()
     P = np.full(n * n, -7.0)
     info = _InfoC()
     args = [np.ascontiguousarray(M) for M in (A, B, Q, R, P0)]
