@@ -27,7 +27,7 @@ extensions = [
     "sphinx_click",
     "sphinx_gallery.gen_gallery",
     "myst_parser",
-    "flmgen_keys",
+    "flmgen_directives",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}

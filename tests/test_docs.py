@@ -47,17 +47,19 @@ def test_every_schema_key_is_in_the_generated_key_table():
         assert row[2] == flmgen_keys._unit(key.unit)
         assert row[3] == schema.LIMITS[key.limit]
         assert row[4] == ("required" if key.default is None else key.default)
-    runtime = {row[6] for row in rows}
+    runtime = " ".join(row[6] for row in rows)
     for field, _unit in parametric.BASE_PARAMS:
         assert f"``link<i>.{field}``" in runtime
-    for name, _field, _unit, _kind in (*parametric.LINK_OPTIONAL,):
+    for name, _field, _unit, _kind in parametric.LINK_OPTIONAL:
         assert f"``link<i>.{name}``" in runtime
+    for field, _unit, _kind, _when in parametric.LINK_DRIVE:
+        assert f"``link<i>.{field}``" in runtime
     for name, _field, _unit, _kind in parametric.ARM_OPTIONAL:
         assert f"``{name}``" in runtime
-    table = flmgen_keys._table_node(flmgen_keys.HEADER, rows, [1] * len(flmgen_keys.HEADER))
-    body_rows = [n for n in table.findall() if n.tagname == "row"][1:]
-    assert len(body_rows) == len(schema.SCHEMA)
-    assert body_rows[0].astext().startswith("length")
+    for name, _index in parametric.OFFSET_PARAMS:
+        assert f"``{name}``" in runtime
+    assert rows[0][0] == "``length``"
+    assert [r[0] for r in flmgen_keys.status_rows("model")][:1] == ["0"]
     limit_text = " ".join(v for _, v in flmgen_keys.limit_rows())
     assert f"1 to {limits.MAX_LINKS}" in limit_text and f"to {limits.MAX_LINK_MODES}" in limit_text
 
@@ -67,7 +69,7 @@ def test_the_arm_page_prints_the_generated_table_and_no_hand_written_one():
     assert "```{flmgen-keys}" in page and "```{flmgen-limits}" in page
     assert "| key (" not in page and "| `length`" not in page
     conf = (DOCS / "conf.py").read_text()
-    assert '"flmgen_keys"' in conf
+    assert '"flmgen_directives"' in conf
 
 
 def test_the_version_is_one_number():
