@@ -11,11 +11,10 @@ the mean and the 99th percentile per sample (median over rounds), the share of a
 restarts, and the worst-path stack of the two steps from GCC's ``-fcallgraph-info=su``
 (``-fstack-usage`` frames summed along the deepest call chain; -O2).
 
-One run on a shared 2-core machine (``OPENBLAS_NUM_THREADS=1``; absolute times are noisy there)
-printed, us per sample (% of a 10 kHz budget), workspace bytes, stack bytes: flm2 16.3 (16 %),
-30 288, 2 000; arm2 90 (90 %), 118 224, 4 528; N = 8: 240, 262 992, 5 776; N = 12: 669, 546 128,
-11 488 (the deepest chain at N = 12 runs through the model's NAME_sdc, 11 kB of its own); no
-solver restarts.
+One run on the 2-core machine with nothing else running (``OPENBLAS_NUM_THREADS=1``) printed, us per
+sample (% of a 10 kHz budget), workspace bytes, stack bytes: flm2 7.1 (7.1 %), 38 128, 1 968; arm2 58
+(58 %), 118 224, 4 528; N = 8: 159, 262 992, 5 776; N = 12: 425, 546 128, 11 488 (the deepest chain
+at N = 12 runs through the model's NAME_sdc, 11 kB of its own); no solver restarts.
 """
 
 from __future__ import annotations

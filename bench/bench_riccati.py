@@ -29,15 +29,15 @@ hub-step path; warm
 (C sequence and Python per call) and cold, Schur factorisations per solve and the
 workspace size of the Python library (CARE_NMAX = riccati.NMAX).
 
-One run on a shared 2-core machine (numpy 2.4.6, scipy 1.17.1, ``OPENBLAS_NUM_THREADS=1``; absolute
-times are noisy there and ratios swing between runs) printed:
+One run on the 2-core machine with nothing else running (numpy 2.4.6, scipy 1.17.1,
+``OPENBLAS_NUM_THREADS=1``) printed:
 
-* n = 6, 5000 steps, median of 7 interleaved rounds: scipy ``solve_continuous_are`` about 0.5 ms;
-  fast, C sequence 5.0 us (99x); fast, per call from Python through the CPython extension 7.2 us
-  (66x); cold start 37 us (13x); largest relative residual 1.0e-12, gains within 9.4e-12 of
+* n = 6, 5000 steps, median of 7 interleaved rounds: scipy ``solve_continuous_are`` about 0.31 ms;
+  fast, C sequence 2.1 us (144x); fast, per call from Python through the CPython extension 3.3 us
+  (94x); cold start 23 us (13x); largest relative residual 9.9e-13, gains within 9.4e-12 of
   scipy's, no fallbacks;
-* per size (warm solve per call from Python against scipy): n = 6: 68x, 12: 34x, 18: 17.6x,
-  26: 15x, 30: 10.9x, 40: 9.9x, 64: 8.4x (2.6 ms per solve at n = 64).
+* per size (warm solve per call from Python against scipy): n = 6: 87x, 12: 28x, 18: 18.9x,
+  26: 14.9x, 30: 10.6x, 40: 9.0x, 64: 8.0x (1.6 ms per solve at n = 64).
 """
 
 from __future__ import annotations

@@ -102,7 +102,8 @@ def private_solver(name: str, ns: int) -> dict[str, str]:
 
     Every external identifier and type of ``flmgen/csrc/care.[ch]`` (``care_*``,
     ``CARE_*``, the include guard) is prefixed with the model name, the state
-    dimension is fixed (``NAME_CARE_NMAX = NS``) and the extras are dropped
+    dimension is fixed (``NAME_CARE_NMAX = NS``; the dense Lyapunov path ``NAME_CARE_KRON_NMAX`` kept only
+    when NS is within it), and the extras are dropped
     (``NAME_CARE_MINIMAL``), so two models' headers can be included in one
     translation unit and two models linked into one program. ``NAME_sdre.c``
     includes ``NAME_care.c``; it is not compiled on its own.
@@ -110,6 +111,9 @@ def private_solver(name: str, ns: int) -> dict[str, str]:
     upper = name.upper()
     csrc = resources.files("flmgen.csrc")
     template = environment().get_template("c/solver_copy.j2")
+    # the dense Lyapunov path only where this model's order takes it (else its arrays would be dead weight)
+    kron = int(re.search(r"#define CARE_KRON_NMAX (\d+)", csrc.joinpath("care.h").read_text()).group(1))
+    kron = kron if ns <= kron else 0
     out = {}
     for src in SOLVER_SOURCES:
         text = csrc.joinpath(src).read_text()
@@ -118,6 +122,6 @@ def private_solver(name: str, ns: int) -> dict[str, str]:
         text = _CARE_LOWER.sub(f"{name}_care_", text)
         text = _CARE_UPPER.sub(f"{upper}_CARE_", text)
         # fixed in the header, not overridable: the workspace layout must match the compiled copy
-        out[f"{name}_{src}"] = template.render(name=name, upper=upper, src=src, ns=ns, header=src.endswith(".h"),
-                                                text=text)
+        out[f"{name}_{src}"] = template.render(name=name, upper=upper, src=src, ns=ns, kron=kron,
+                                                header=src.endswith(".h"), text=text)
     return out

@@ -24,7 +24,9 @@
  *      L_P(Pn - P) = -Ric(P) with the Lyapunov operator L_P(X) = Acl^T X + X Acl
  *      solved by Bartels-Stewart on the real Schur form of the (diagonally
  *      balanced) closed loop: Hessenberg reduction and Francis double-shift QR
- *      in C, O(n^3) flops; a fresh Newton step is refined once.  The Schur form
+ *      in C, O(n^3) flops (up to n = CARE_KRON_NMAX, 6 by default, the dense
+ *      operator in the packed n(n+1)/2 basis by LU instead: cheaper there); a
+ *      fresh Newton step is refined once.  The factorisation
  *      is kept in the workspace and reused (chord steps) across iterations and
  *      calls while each step still cuts the residual CARE_CHORD_RATE-fold;
  *      along a slowly varying SDRE trajectory most solves need no
@@ -100,6 +102,18 @@
 #define CARE_API
 #endif
 
+/* Up to this order the Lyapunov steps use the dense operator in the packed n(n+1)/2 basis, LU-factorised
+   ((n(n+1)/2)^3 / 3 flops: fewer than a Schur factorisation's overhead for small n); above it
+   Bartels-Stewart on the closed loop's real Schur form. 0 disables the dense path. */
+#ifndef CARE_KRON_NMAX
+#define CARE_KRON_NMAX 6
+#endif
+#if CARE_KRON_NMAX < 0 || CARE_KRON_NMAX > 12
+#error "CARE_KRON_NMAX must be between 0 and 12"
+#endif
+#define CARE_KRON_N (CARE_KRON_NMAX < CARE_NMAX ? CARE_KRON_NMAX : CARE_NMAX)
+#define CARE_KRON_NS (CARE_KRON_N * (CARE_KRON_N + 1) / 2)
+
 /* Status codes (returned, and stored in care_info.status). */
 enum care_status {
     CARE_OK = 0,               /* converged, certified, residual (original and balanced)
@@ -148,6 +162,11 @@ typedef struct care_workspace {
        last closed loop factorised (stored as e, U, U^T and T^T) */
     int sch_n;                                  /* order it was built for, 0 = none */
     int sch_hurwitz;                            /* 1 if that closed loop is Hurwitz */
+#if CARE_KRON_N > 0
+    /* n <= CARE_KRON_NMAX: the Lyapunov operator in the packed n(n+1)/2 basis, LU-factorised */
+    int kidx[CARE_KRON_N * CARE_KRON_N], kpiv[CARE_KRON_NS];
+    double klu[CARE_KRON_NS * CARE_KRON_NS], kvec[CARE_KRON_NS];
+#endif
     double U[CARE_NMAX * CARE_NMAX], Ut[CARE_NMAX * CARE_NMAX], Tt[CARE_NMAX * CARE_NMAX];
     double e[CARE_NMAX];                        /* its balancing E^-1 Acl E, powers of two */
     double Minv[2 * CARE_NMAX * CARE_NMAX + 4 * CARE_NMAX]; /* inverses of T's block-pair operators */

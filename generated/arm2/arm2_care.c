@@ -695,11 +695,62 @@ static void block_inverses(arm2_care_workspace *ws, int n, double smin)
  * singular).  ws->sch_hurwitz tells whether every eigenvalue has a negative
  * real part.
  */
+#if ARM2_CARE_KRON_N > 0
+/* n <= ARM2_CARE_KRON_NMAX: L(X) = Acl^T X + X Acl in the packed upper triangle, LU with partial pivoting into
+   ws->klu (sch_hurwitz 0: not known, the warm-start check falls back to Pn >= 0); ARM2_CARE_OK or ARM2_CARE_SINGULAR */
+static int kron_factor(arm2_care_workspace *ws, int n, const double *Acl)
+{
+    const int ns = n * (n + 1) / 2;
+    int *idx = ws->kidx;
+    double *M = ws->klu;
+    int i, j, k, r = 0;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            idx[i * n + j] = idx[j * n + i] = r;
+            r++;
+        }
+    if (!all_finite(n * n, Acl))
+        return ARM2_CARE_SINGULAR;
+    memset(M, 0, (size_t)ns * (size_t)ns * sizeof(double));
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            double *row = M + idx[i * n + j] * ns;
+            for (k = 0; k < n; k++) {
+                row[idx[k * n + j]] += Acl[k * n + i];
+                row[idx[i * n + k]] += Acl[k * n + j];
+            }
+        }
+    if (!lu_factor(ns, M, ws->kpiv))
+        return ARM2_CARE_SINGULAR;
+    ws->sch_hurwitz = 0;
+    ws->sch_n = n;
+    return ARM2_CARE_OK;
+}
+
+/* X := L^{-1}(S) with the dense factorisation of kron_factor (S, X symmetric, may alias) */
+static void kron_apply_inverse(arm2_care_workspace *ws, int n, const double *S, double *X)
+{
+    const int ns = n * (n + 1) / 2;
+    int i, j;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++)
+            ws->kvec[ws->kidx[i * n + j]] = S[i * n + j];
+    lu_solve(ns, ws->klu, ws->kpiv, ws->kvec);
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++)
+            X[i * n + j] = X[j * n + i] = ws->kvec[ws->kidx[i * n + j]];
+}
+#endif
+
 static int lyap_factor(arm2_care_workspace *ws, int n, const double *Acl)
 {
     double *T = ws->Y1, *wr = ws->vec, *wi = ws->vec + n, tmax = 0.0;
     int i, j;
     ws->sch_n = 0;
+#if ARM2_CARE_KRON_N > 0
+    if (n <= ARM2_CARE_KRON_N)
+        return kron_factor(ws, n, Acl);
+#endif
     memcpy(T, Acl, (size_t)n * (size_t)n * sizeof(double));
     for (i = 0; i < n * n; i++) {
         const double a = fabs(T[i]);
@@ -758,6 +809,12 @@ static void lyap_apply_inverse(arm2_care_workspace *ws, int n, const double *S, 
     const double *restrict U = ws->U, *restrict Ut = ws->Ut, *restrict Tt = ws->Tt, *restrict e = ws->e;
     const double *inv = ws->Minv;
     int i, j, k;
+#if ARM2_CARE_KRON_N > 0
+    if (n <= ARM2_CARE_KRON_N) {
+        kron_apply_inverse(ws, n, S, X);
+        return;
+    }
+#endif
     /* balanced: Ab^T Xb + Xb Ab = E S E for Ab = E^-1 Acl E, Xb = E X E;
        C = U^T (E S E) U (upper triangle), Z = U^T (E S E) */
     for (i = 0; i < n * n; i++)
