@@ -801,6 +801,35 @@ static int lyap_factor(arm2_care_workspace *ws, int n, const double *Acl)
     return ARM2_CARE_OK;
 }
 
+/* Out (upper triangle) := L M R for n x n L, M, R; Z (n x n) receives L M.  M is read in full before Out is
+   written, so Out may be M. */
+static void upper_congruence(int n, const double *restrict L, const double *M, const double *restrict R,
+                             double *restrict Z, double *Out)
+{
+    int i, j, k;
+    for (i = 0; i < n * n; i++)
+        Z[i] = 0.0;
+    for (i = 0; i < n; i++)
+        for (k = 0; k < n; k++) {
+            const double f = L[i * n + k];
+            const double *m = M + k * n;
+            double *restrict z = Z + i * n;
+            for (j = 0; j < n; j++)
+                z[j] += f * m[j];
+        }
+    for (i = 0; i < n; i++) {
+        double *out = Out + i * n;
+        for (j = i; j < n; j++)
+            out[j] = 0.0;
+        for (k = 0; k < n; k++) {
+            const double f = Z[i * n + k];
+            const double *restrict r = R + k * n;
+            for (j = i; j < n; j++)
+                out[j] += f * r[j];
+        }
+    }
+}
+
 /* X := L^{-1}(S) for symmetric S, both n x n full storage (may alias); uses
    the Schur form of the last lyap_factor */
 static void lyap_apply_inverse(arm2_care_workspace *ws, int n, const double *S, double *X)
@@ -808,7 +837,7 @@ static void lyap_apply_inverse(arm2_care_workspace *ws, int n, const double *S, 
     double *restrict Z = ws->Y1, *restrict C = ws->Y2;
     const double *restrict U = ws->U, *restrict Ut = ws->Ut, *restrict Tt = ws->Tt, *restrict e = ws->e;
     const double *inv = ws->Minv;
-    int i, j, k;
+    int i, j;
 #if ARM2_CARE_KRON_N > 0
     if (n <= ARM2_CARE_KRON_N) {
         kron_apply_inverse(ws, n, S, X);
@@ -816,28 +845,11 @@ static void lyap_apply_inverse(arm2_care_workspace *ws, int n, const double *S, 
     }
 #endif
     /* balanced: Ab^T Xb + Xb Ab = E S E for Ab = E^-1 Acl E, Xb = E X E;
-       C = U^T (E S E) U (upper triangle), Z = U^T (E S E) */
-    for (i = 0; i < n * n; i++)
-        Z[i] = 0.0;
+       C = U^T (E S E) U (upper triangle) */
     for (i = 0; i < n; i++)
-        for (k = 0; k < n; k++) {
-            const double f = Ut[i * n + k] * e[k];
-            const double *restrict s = S + k * n;
-            double *restrict z = Z + i * n;
-            for (j = 0; j < n; j++)
-                z[j] += f * (s[j] * e[j]);
-        }
-    for (i = 0; i < n; i++) {
-        double *restrict c = C + i * n;
-        for (j = i; j < n; j++)
-            c[j] = 0.0;
-        for (k = 0; k < n; k++) {
-            const double f = Z[i * n + k];
-            const double *restrict u = U + k * n;
-            for (j = i; j < n; j++)
-                c[j] += f * u[j];
-        }
-    }
+        for (j = 0; j < n; j++)
+            C[i * n + j] = e[i] * S[i * n + j] * e[j];
+    upper_congruence(n, Ut, C, U, Z, C);
 
     /* T^T Y + Y T = C, Y symmetric, into C (both triangles); block rows rk,
        block columns cl >= rk; Tt[p][q] = T[q][p] */
@@ -880,28 +892,8 @@ static void lyap_apply_inverse(arm2_care_workspace *ws, int n, const double *S, 
         }
         i += a;
     }
-    /* X = U Y U^T: Z = U Y, X = Z U^T (upper triangle, mirrored) */
-    for (i = 0; i < n * n; i++)
-        Z[i] = 0.0;
-    for (i = 0; i < n; i++)
-        for (k = 0; k < n; k++) {
-            const double f = U[i * n + k];
-            const double *restrict c = C + k * n;
-            double *restrict z = Z + i * n;
-            for (j = 0; j < n; j++)
-                z[j] += f * c[j];
-        }
-    for (i = 0; i < n; i++) {
-        double *restrict x = X + i * n;
-        for (j = i; j < n; j++)
-            x[j] = 0.0;
-        for (k = 0; k < n; k++) {
-            const double f = Z[i * n + k];
-            const double *restrict u = Ut + k * n;
-            for (j = i; j < n; j++)
-                x[j] += f * u[j];
-        }
-    }
+    /* X = U Y U^T (upper triangle, then unbalanced and mirrored) */
+    upper_congruence(n, U, C, Ut, Z, X);
     for (i = 0; i < n; i++) {
         for (j = i; j < n; j++)
             X[i * n + j] /= e[i] * e[j];
