@@ -37,8 +37,10 @@ def _element(h, rho_a, ei):
     return m, k
 
 
-def fe_arm(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
-    """Flexible frequencies (Hz) of the module docstring's FE model, ascending.
+def fe_arm_matrices(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
+    """(M, K, C) of the module docstring's FE model before the constraints are eliminated: M, K over the
+    global dofs (X, Y, psi) node by node, link by link (dof of link i, node j, component c: 3 (n_el + 1) i
+    + 3 j + c); C, one row per constraint, C d = 0.
 
     *links*: dicts with length, rho_a, ei, hub_inertia, and optionally r0, joint_mass (at its joint, links
     2..n), locked (bool) and angle (rad, the joint's rest angle)."""
@@ -85,7 +87,14 @@ def fe_arm(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
     idx = np.arange(dof(len(links) - 1, n_el, 0), dof(len(links) - 1, n_el, 0) + 3)
     M[np.ix_(idx, idx)] += mass * np.array([[1.0, 0.0, -cy], [0.0, 1.0, cx], [-cy, cx, cx * cx + cy * cy]])
     M[idx[2], idx[2]] += inertia
-    Z = sl.null_space(np.array(rows))
+    return M, K, np.array(rows)
+
+
+def fe_arm(links, n_el=48, payload=(0.0, 0.0), offset=(0.0, 0.0)):
+    """Flexible frequencies (Hz) of the module docstring's FE model, ascending (*links* as
+    :func:`fe_arm_matrices`)."""
+    M, K, C = fe_arm_matrices(links, n_el, payload, offset)
+    Z = sl.null_space(C)
     w2 = np.sort(sl.eigh(Z.T @ K @ Z, Z.T @ M @ Z, eigvals_only=True))
     rigid = sum(not link.get("locked") for link in links)
     assert np.all(abs(w2[:rigid]) < 1e-6 * w2[rigid])

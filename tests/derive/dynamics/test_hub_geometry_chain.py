@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 from arms import TABLE1_LINK
-from chain_refs import _frame_element, table1_link
+from chain_refs import table1_link
 from conftest import import_generated
 from derive_cache import derived_text
+from geometry_fe import TABLE1_FE, fe_arm_matrices
 from scipy.integrate import simpson
 from step_harness import first_step
 
@@ -114,54 +115,16 @@ def test_chain_mass_matrix_is_the_gram_matrix_of_the_chain_with_hub_radii(arm):
 
 
 def fe_chain_r0(thetas, n_el=24, r0=R0, welded=False, full=False):
-    """Reduced (M, K) of the frame model with hub radii (module docstring), two Table 1 links; *welded*: joint 2
-    locked, link 2's root turning with link 1's tip; *full*: the unreduced (M, K, constraint matrix C), the
-    global dofs (X, Y, psi) node by node, link by link."""
-    links = [table1_link(), table1_link(joint_mass=JOINT_MASS)]
-    per = 3 * (n_el + 1)
-    size = per * 2
-    M, K = np.zeros((size, size)), np.zeros((size, size))
-    rows = []
-
-    def dof(i, node, c):
-        return per * i + 3 * node + c
-
-    def row(pairs):
-        r = np.zeros(size)
-        for idx, val in pairs:
-            r[idx] += val
-        return r
-
-    angle = 0.0
-    for i, link in enumerate(links):
-        angle += float(thetas[i])
-        c, s = np.cos(angle), np.sin(angle)
-        R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        T6 = sl.block_diag(R, R)
-        m_loc, k_loc = _frame_element(link.length / n_el, link.rho_a, link.ei, 0.0)
-        for e in range(n_el):
-            idx = np.arange(dof(i, e, 0), dof(i, e, 0) + 6)
-            M[np.ix_(idx, idx)] += T6.T @ m_loc @ T6
-            K[np.ix_(idx, idx)] += T6.T @ k_loc @ T6
-        M[dof(i, 0, 2), dof(i, 0, 2)] += link.hub_inertia
-        # root translations = the joint's + r0 psi_root [-sin, cos] (the joint: ground, or the previous tip)
-        arm_ = (-r0[i] * s, r0[i] * c)
-        for cc in (0, 1):
-            pairs = [(dof(i, 0, cc), 1.0), (dof(i, 0, 2), -arm_[cc])]
-            if i:
-                pairs.append((dof(i - 1, n_el, cc), -1.0))
-                M[dof(i - 1, n_el, cc), dof(i - 1, n_el, cc)] += link.joint_mass
-            rows.append(row(pairs))
-        if i and welded:
-            rows.append(row([(dof(i, 0, 2), 1.0), (dof(i - 1, n_el, 2), -1.0)]))
-        for node in range(1, n_el + 1):     # inextensible: every node moves axially as the root
-            rows.append(row([(dof(i, node, 0), c), (dof(i, node, 1), s), (dof(i, 0, 0), -c), (dof(i, 0, 1), -s)]))
-    for cc in (0, 1):
-        M[dof(1, n_el, cc), dof(1, n_el, cc)] += PAYLOAD[0]
-    M[dof(1, n_el, 2), dof(1, n_el, 2)] += PAYLOAD[1]
+    """Reduced (M, K) of the frame model with hub radii (module docstring; :func:`geometry_fe.fe_arm_matrices`),
+    two Table 1 links at rest angles *thetas*; *welded*: joint 2 locked, link 2's root turning with link 1's
+    tip; *full*: the unreduced (M, K, constraint matrix C), the global dofs (X, Y, psi) node by node, link by
+    link."""
+    links = [dict(TABLE1_FE, r0=r0[0], angle=float(thetas[0])),
+             dict(TABLE1_FE, r0=r0[1], angle=float(thetas[1]), joint_mass=JOINT_MASS, locked=welded)]
+    M, K, C = fe_arm_matrices(links, n_el, payload=PAYLOAD)
     if full:
-        return M, K, np.array(rows)
-    Z = sl.null_space(np.array(rows))
+        return M, K, C
+    Z = sl.null_space(C)
     return Z.T @ M @ Z, Z.T @ K @ Z
 
 
